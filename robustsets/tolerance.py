@@ -25,6 +25,13 @@ lp_residual
     :class:`~robustsets.errors.NumericalError`.
 convergence
     Default stopping threshold of iterative set algorithms (Hausdorff change, ε of mRPI).
+rank
+    Relative threshold on singular values (``sigma_i <= rank * sigma_max``) for rank
+    decisions: constraint back-propagation in the neighboring-extremal recursion, active
+    constraint Jacobians, affine-hull computations.
+kkt
+    Default stopping tolerance on the KKT residual of the NMPC solvers (‖Λ‖ of (2.83));
+    the same value is used by every method so that comparisons are fair.
 """
 
 from __future__ import annotations
@@ -44,6 +51,8 @@ class Tolerance:
     zero: float = 1e-12
     lp_residual: float = 1e-6
     convergence: float = 1e-6
+    rank: float = 1e-9
+    kkt: float = 1e-6
 
     def replace(self, **changes: float) -> "Tolerance":
         """Return a copy with the given fields changed."""
