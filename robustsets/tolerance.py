@@ -54,7 +54,7 @@ class Tolerance:
     rank: float = 1e-9
     kkt: float = 1e-6
 
-    def replace(self, **changes: float) -> "Tolerance":
+    def replace(self, **changes: float) -> Tolerance:
         """Return a copy with the given fields changed."""
         return replace(self, **changes)
 

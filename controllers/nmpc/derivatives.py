@@ -1,0 +1,492 @@
+"""Exact derivatives of an optimal control model, generated once at construction.
+
+The user's functions ``f(x, u)``, ``L(x, u)``, ``Phi(x)``, ``C(x, u)`` and
+``Cbar(x)`` are traced with sympy symbols (:func:`trace_model`); sympy then gives the
+Jacobians and the Hessians of the stage Hamiltonian (2.7)
+
+.. math:: H = L + \\lambda^T f + \\mu^T C
+
+and of the state-constraint term :math:`\\bar\\mu^T \\bar C`.  After common
+subexpression elimination the expressions are printed as NumPy code that evaluates all
+``K`` stages of a horizon at once (inputs are stacked ``(K, n)`` arrays, outputs
+``(K, ...)`` arrays), plus a scalar ``math`` version of the dynamics for sequential
+simulation.  Nothing symbolic happens after construction.
+
+:class:`CallableModel` is the alternative for user-supplied derivative callables; it has
+the same interface but loops over stages.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from sympy.printing.numpy import NumPyPrinter
+from sympy.printing.pycode import PythonCodePrinter
+
+from robustsets.errors import InvalidInputError
+
+__all__ = ["TracedModel", "CompiledModel", "CallableModel", "trace_model", "compile_model"]
+
+
+@dataclass(frozen=True)
+class TracedModel:
+    """Symbolic form of a model: symbols and the expressions of f, L, C, Phi, Cbar."""
+
+    xs: tuple[sp.Symbol, ...]
+    us: tuple[sp.Symbol, ...]
+    f: tuple[sp.Expr, ...]
+    L: sp.Expr
+    C: tuple[sp.Expr, ...]
+    Phi: sp.Expr
+    Cbar: tuple[sp.Expr, ...]
+
+
+def _as_expr_vector(value: Any, name: str, expected: int | None) -> tuple[sp.Expr, ...]:
+    if value is None:
+        return ()
+    if isinstance(value, sp.MatrixBase):
+        items = list(value)
+    else:
+        arr = np.asarray(value, dtype=object)
+        items = list(arr.ravel())
+    try:
+        exprs = tuple(sp.sympify(v) for v in items)
+    except (sp.SympifyError, TypeError) as exc:
+        raise InvalidInputError(
+            f"{name} returned values that are not expressions of x and u ({exc}); write the "
+            "model with array arithmetic and controllers.nmpc.ops functions"
+        ) from exc
+    if expected is not None and len(exprs) != expected:
+        raise InvalidInputError(f"{name} returned {len(exprs)} values, expected {expected}")
+    return exprs
+
+
+def _as_scalar_expr(value: Any, name: str) -> sp.Expr:
+    arr = np.asarray(value, dtype=object)
+    if arr.size != 1:
+        raise InvalidInputError(f"{name} must return a scalar, got {arr.size} values")
+    try:
+        return sp.sympify(arr.ravel()[0])
+    except (sp.SympifyError, TypeError) as exc:
+        raise InvalidInputError(f"{name} returned a non-expression ({exc})") from exc
+
+
+def trace_model(
+    nx: int,
+    nu: int,
+    dynamics: Callable[[Any, Any], Any],
+    stage_cost: Callable[[Any, Any], Any],
+    terminal_cost: Callable[[Any], Any],
+    constraints: Callable[[Any, Any], Any] | None = None,
+    state_constraints: Callable[[Any], Any] | None = None,
+) -> TracedModel:
+    """Call the model functions once on object arrays of sympy symbols.
+
+    Parameters
+    ----------
+    nx, nu
+        State and input dimensions.
+    dynamics, stage_cost, terminal_cost, constraints, state_constraints
+        The functions of (2.2)-(2.6), written with array operations and
+        :mod:`controllers.nmpc.ops`.
+
+    Returns
+    -------
+    TracedModel
+
+    Notes
+    -----
+    Cost: one call of each function on symbolic input.
+    """
+    xs = tuple(sp.Symbol(f"_x{i}", real=True) for i in range(nx))
+    us = tuple(sp.Symbol(f"_u{i}", real=True) for i in range(nu))
+    x = np.array(xs, dtype=object)
+    u = np.array(us, dtype=object)
+    try:
+        f = _as_expr_vector(dynamics(x, u), "dynamics", nx)
+        L = _as_scalar_expr(stage_cost(x, u), "stage_cost")
+        Phi = _as_scalar_expr(terminal_cost(x), "terminal_cost")
+        C = _as_expr_vector(constraints(x, u), "constraints", None) if constraints else ()
+        Cbar = (
+            _as_expr_vector(state_constraints(x), "state_constraints", None)
+            if state_constraints
+            else ()
+        )
+    except (AttributeError, TypeError) as exc:
+        raise InvalidInputError(
+            "the model could not be traced symbolically "
+            f"({type(exc).__name__}: {exc}); use controllers.nmpc.ops.sin etc. instead of "
+            "numpy/math functions, or pass derivatives= callables"
+        ) from exc
+    allowed = set(xs) | set(us)
+    for name, exprs in (("dynamics", f), ("stage_cost", (L,)), ("constraints", C)):
+        for e in exprs:
+            extra = e.free_symbols - allowed
+            if extra:
+                raise InvalidInputError(f"{name} depends on unknown symbols {sorted(map(str, extra))}")
+    for name, exprs in (("terminal_cost", (Phi,)), ("state_constraints", Cbar)):
+        for e in exprs:
+            extra = e.free_symbols - set(xs)
+            if extra:
+                raise InvalidInputError(
+                    f"{name} may depend on x only, but depends on {sorted(map(str, extra))}"
+                )
+    return TracedModel(xs, us, f, L, C, Phi, Cbar)
+
+
+# --------------------------------------------------------------------------- codegen
+
+
+class _Printer(NumPyPrinter):
+    def _print_Symbol(self, expr: sp.Symbol) -> str:  # noqa: N802 (sympy naming)
+        return expr.name
+
+
+class _MathPrinter(PythonCodePrinter):
+    def _print_Symbol(self, expr: sp.Symbol) -> str:  # noqa: N802
+        return expr.name
+
+
+def _generate(
+    fname: str,
+    args: Sequence[tuple[str, Sequence[sp.Symbol]]],
+    outputs: Sequence[tuple[tuple[int, ...], Sequence[sp.Expr], bool]],
+) -> Callable[..., tuple[np.ndarray, ...]]:
+    """Print vectorised NumPy code for a list of outputs.
+
+    ``outputs`` are ``(shape, flat expressions, symmetric)``; each output is returned as
+    an array of shape ``(K,) + shape``; for symmetric square outputs only the upper
+    triangle is computed.
+    """
+    flat: list[sp.Expr] = []
+    where: list[tuple[int, tuple[int, ...]]] = []
+    mirror: list[tuple[int, tuple[int, ...], tuple[int, ...]]] = []
+    for oi, (shape, exprs, symmetric) in enumerate(outputs):
+        exprs = list(exprs)
+        for fi, idx in enumerate(np.ndindex(*shape) if shape else [()]):
+            e = exprs[fi]
+            if symmetric and idx[0] > idx[1]:
+                mirror.append((oi, idx, (idx[1], idx[0])))
+                continue
+            if e == 0:
+                continue
+            flat.append(e)
+            where.append((oi, idx))
+    repl, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_t"), order="none")
+    pr = _Printer()
+    lines = [f"def {fname}({', '.join(a for a, _ in args)}):"]
+    lines.append(f"    _K = {args[0][0]}.shape[0]")
+    for aname, syms in args:
+        for j, s in enumerate(syms):
+            lines.append(f"    {s.name} = {aname}[:, {j}]")
+    for s, e in repl:
+        lines.append(f"    {s.name} = {pr.doprint(e)}")
+    for oi, (shape, _, _) in enumerate(outputs):
+        lines.append(f"    _o{oi} = numpy.zeros((_K,) + {tuple(shape)!r})")
+    for (oi, idx), e in zip(where, reduced, strict=True):
+        sl = ", ".join([":"] + [str(i) for i in idx])
+        lines.append(f"    _o{oi}[{sl}] = {pr.doprint(e)}")
+    for oi, idx, src in mirror:
+        sl = ", ".join([":"] + [str(i) for i in idx])
+        ss = ", ".join([":"] + [str(i) for i in src])
+        lines.append(f"    _o{oi}[{sl}] = _o{oi}[{ss}]")
+    lines.append("    return (" + "".join(f"_o{oi}, " for oi in range(len(outputs))) + ")")
+    src = "\n".join(lines)
+    namespace: dict[str, Any] = {"numpy": np}
+    exec(compile(src, f"<nmpc-generated {fname}>", "exec"), namespace)  # noqa: S102
+    fun = namespace[fname]
+    fun.source = src
+    return fun
+
+
+def _generate_point(
+    fname: str, args: Sequence[tuple[str, Sequence[sp.Symbol]]], exprs: Sequence[sp.Expr]
+) -> Callable[..., list[float]]:
+    """Scalar (``math`` module) code for one evaluation of a vector function."""
+    repl, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols("_t"), order="none")
+    pr = _MathPrinter()
+    lines = [f"def {fname}({', '.join(a for a, _ in args)}):"]
+    for aname, syms in args:
+        if syms:
+            lines.append(f"    {', '.join(s.name for s in syms)}, = {aname}")
+    for s, e in repl:
+        lines.append(f"    {s.name} = {pr.doprint(e)}")
+    lines.append("    return [" + ", ".join(pr.doprint(e) for e in reduced) + "]")
+    src = "\n".join(lines)
+    namespace: dict[str, Any] = {"math": math}
+    exec(compile(src, f"<nmpc-generated {fname}>", "exec"), namespace)  # noqa: S102
+    fun = namespace[fname]
+    fun.source = src
+    return fun
+
+
+def _jac(exprs: Sequence[sp.Expr], syms: Sequence[sp.Symbol]) -> list[sp.Expr]:
+    return [sp.diff(e, s) for e in exprs for s in syms]
+
+
+class CompiledModel:
+    """Vectorised NumPy evaluation of a traced model and its exact derivatives.
+
+    All evaluation methods take stacked inputs: ``X`` of shape ``(K, nx)``, ``U`` of
+    shape ``(K, nu)``, multipliers ``LAM`` ``(K, nx)``, ``MU`` ``(K, nc)``, ``MUB``
+    ``(K, ncs)``, and return arrays with leading dimension ``K``.  Cost: O(K) NumPy
+    operations per call, one per nonzero derivative entry (after CSE).
+    """
+
+    def __init__(self, traced: TracedModel):
+        t = traced
+        self.traced = t
+        self.nx, self.nu = len(t.xs), len(t.us)
+        self.nc, self.ncs = len(t.C), len(t.Cbar)
+        nx, nu, nc, ncs = self.nx, self.nu, self.nc, self.ncs
+        xs, us = list(t.xs), list(t.us)
+        lam = [sp.Symbol(f"_l{i}", real=True) for i in range(nx)]
+        mu = [sp.Symbol(f"_m{i}", real=True) for i in range(nc)]
+        mub = [sp.Symbol(f"_b{i}", real=True) for i in range(ncs)]
+        H = t.L + sum((li * fi for li, fi in zip(lam, t.f, strict=True)), sp.Integer(0))
+        H = H + sum((mi * ci for mi, ci in zip(mu, t.C, strict=True)), sp.Integer(0))
+        Lx = [sp.diff(t.L, s) for s in xs]
+        Lu = [sp.diff(t.L, s) for s in us]
+        Hx = [sp.diff(H, s) for s in xs]
+        Hu = [sp.diff(H, s) for s in us]
+        Hxx = [sp.diff(h, s) for h in Hx for s in xs]
+        Hxu = [sp.diff(h, s) for h in Hx for s in us]
+        Huu = [sp.diff(h, s) for h in Hu for s in us]
+        stage_args = [("X", xs), ("U", us)]
+        self._stage_values = _generate(
+            "stage_values",
+            stage_args,
+            [((nx,), t.f, False), ((), [t.L], False), ((nc,), t.C, False)],
+        )
+        self._stage_full = _generate(
+            "stage_full",
+            stage_args + [("LAM", lam), ("MU", mu)],
+            [
+                ((nx,), t.f, False),
+                ((), [t.L], False),
+                ((nc,), t.C, False),
+                ((nx, nx), _jac(t.f, xs), False),
+                ((nx, nu), _jac(t.f, us), False),
+                ((nx,), Lx, False),
+                ((nu,), Lu, False),
+                ((nc, nx), _jac(t.C, xs), False),
+                ((nc, nu), _jac(t.C, us), False),
+                ((nx, nx), Hxx, True),
+                ((nx, nu), Hxu, False),
+                ((nu, nu), Huu, True),
+            ],
+        )
+        G = sum((bi * ci for bi, ci in zip(mub, t.Cbar, strict=True)), sp.Integer(0))
+        Gx = [sp.diff(G, s) for s in xs]
+        self._state_values = _generate("state_values", [("X", xs)], [((ncs,), t.Cbar, False)])
+        self._state_full = _generate(
+            "state_full",
+            [("X", xs), ("MUB", mub)],
+            [
+                ((ncs,), t.Cbar, False),
+                ((ncs, nx), _jac(t.Cbar, xs), False),
+                ((nx, nx), [sp.diff(g, s) for g in Gx for s in xs], True),
+            ],
+        )
+        Px = [sp.diff(t.Phi, s) for s in xs]
+        self._terminal_full = _generate(
+            "terminal_full",
+            [("X", xs)],
+            [((), [t.Phi], False), ((nx,), Px, False), ((nx, nx), _jac(Px, xs), True)],
+        )
+        self._terminal_values = _generate("terminal_values", [("X", xs)], [((), [t.Phi], False)])
+        self._dyn_point = _generate_point("dyn_point", [("x", xs), ("u", us)], t.f)
+
+    # -- public evaluation API (same for CallableModel) --------------------------------
+    def stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(F, L, C)``: f(x_k, u_k) ``(K, nx)``, L ``(K,)``, C ``(K, nc)``."""
+        return self._stage_values(X, U)
+
+    def stage_full(
+        self, X: np.ndarray, U: np.ndarray, LAM: np.ndarray, MU: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """``(F, L, C, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu)`` of H = L + λᵀf + μᵀC (2.7)."""
+        return self._stage_full(X, U, LAM, MU)
+
+    def state_values(self, X: np.ndarray) -> np.ndarray:
+        """C̄(x_k), shape ``(K, ncs)``."""
+        return self._state_values(X)[0]
+
+    def state_full(self, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(Cbar, Cbar_x, d²(μ̄ᵀC̄)/dx²)`` with shapes (K, ncs), (K, ncs, nx), (K, nx, nx)."""
+        return self._state_full(X, MUB)
+
+    def terminal_values(self, X: np.ndarray) -> np.ndarray:
+        """Φ(x) for each row of X, shape ``(K,)``."""
+        return self._terminal_values(X)[0]
+
+    def terminal_full(self, X: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``(Phi, Phi_x, Phi_xx)`` with shapes (K,), (K, nx), (K, nx, nx)."""
+        return self._terminal_full(X)
+
+    def dynamics_point(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """f(x, u) for one point (scalar code, for sequential simulation)."""
+        return np.asarray(self._dyn_point(x, u), dtype=float)
+
+
+def compile_model(traced: TracedModel) -> CompiledModel:
+    """Generate the vectorised derivative code of a traced model (done once)."""
+    return CompiledModel(traced)
+
+
+_CALLABLE_KEYS = (
+    "f_x",
+    "f_u",
+    "L_x",
+    "L_u",
+    "L_xx",
+    "L_xu",
+    "L_uu",
+    "Phi_x",
+    "Phi_xx",
+)
+_OPTIONAL_KEYS = ("f_hess", "C_x", "C_u", "C_hess", "Cbar_x", "Cbar_hess")
+
+
+class CallableModel:
+    """Model evaluated from user-supplied derivative callables (loops over stages).
+
+    Parameters
+    ----------
+    nx, nu, nc, ncs
+        Dimensions.
+    f, L, Phi, C, Cbar
+        Value functions ``f(x, u)``, ``L(x, u)``, ``Phi(x)``, ``C(x, u)``, ``Cbar(x)``.
+    derivatives
+        Mapping with the callables ``f_x(x,u)`` (nx, nx), ``f_u`` (nx, nu), ``L_x`` (nx,),
+        ``L_u`` (nu,), ``L_xx``, ``L_xu``, ``L_uu``, ``Phi_x`` (nx,), ``Phi_xx``; for
+        constraints ``C_x``, ``C_u``, ``Cbar_x``.  Optional second-order terms of the
+        dynamics and constraints: ``f_hess(x, u, lam) -> (xx, xu, uu)`` of λᵀf,
+        ``C_hess(x, u, mu)`` of μᵀC and ``Cbar_hess(x, mub)`` of μ̄ᵀC̄ (nx, nx); when
+        omitted they are taken as zero (a Gauss-Newton-type Hessian).
+
+    Notes
+    -----
+    Cost: O(K) Python calls per evaluation, far slower than :class:`CompiledModel`.
+    """
+
+    def __init__(
+        self,
+        nx: int,
+        nu: int,
+        nc: int,
+        ncs: int,
+        f: Callable[..., Any],
+        L: Callable[..., Any],
+        Phi: Callable[..., Any],
+        C: Callable[..., Any] | None,
+        Cbar: Callable[..., Any] | None,
+        derivatives: dict[str, Callable[..., Any]],
+    ):
+        missing = [k for k in _CALLABLE_KEYS if k not in derivatives]
+        if nc and not {"C_x", "C_u"} <= set(derivatives):
+            missing += ["C_x", "C_u"]
+        if ncs and "Cbar_x" not in derivatives:
+            missing += ["Cbar_x"]
+        unknown = set(derivatives) - set(_CALLABLE_KEYS) - set(_OPTIONAL_KEYS)
+        if missing:
+            raise InvalidInputError(f"derivatives is missing the callables {missing}")
+        if unknown:
+            raise InvalidInputError(f"derivatives has unknown keys {sorted(unknown)}")
+        self.nx, self.nu, self.nc, self.ncs = nx, nu, nc, ncs
+        self.f, self.L, self.Phi, self.C, self.Cbar = f, L, Phi, C, Cbar
+        self.d = derivatives
+
+    def _c(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return np.asarray(self.C(x, u), float).reshape(self.nc) if self.nc else np.zeros(0)
+
+    def stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
+        """See :meth:`CompiledModel.stage_values`."""
+        K = X.shape[0]
+        F = np.array([np.asarray(self.f(X[k], U[k]), float) for k in range(K)]).reshape(
+            K, self.nx
+        )
+        Lv = np.array([float(self.L(X[k], U[k])) for k in range(K)])
+        Cv = np.array([self._c(X[k], U[k]) for k in range(K)]).reshape(K, self.nc)
+        return F, Lv, Cv
+
+    def stage_full(
+        self, X: np.ndarray, U: np.ndarray, LAM: np.ndarray, MU: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """See :meth:`CompiledModel.stage_full`."""
+        K, nx, nu, nc = X.shape[0], self.nx, self.nu, self.nc
+        F, Lv, Cv = self.stage_values(X, U)
+        d = self.d
+        fx = np.empty((K, nx, nx))
+        fu = np.empty((K, nx, nu))
+        Lx = np.empty((K, nx))
+        Lu = np.empty((K, nu))
+        Cx = np.zeros((K, nc, nx))
+        Cu = np.zeros((K, nc, nu))
+        Hxx = np.empty((K, nx, nx))
+        Hxu = np.empty((K, nx, nu))
+        Huu = np.empty((K, nu, nu))
+        for k in range(K):
+            x, u = X[k], U[k]
+            fx[k] = d["f_x"](x, u)
+            fu[k] = np.reshape(d["f_u"](x, u), (nx, nu))
+            Lx[k] = d["L_x"](x, u)
+            Lu[k] = np.reshape(d["L_u"](x, u), (nu,))
+            Hxx[k] = d["L_xx"](x, u)
+            Hxu[k] = np.reshape(d["L_xu"](x, u), (nx, nu))
+            Huu[k] = np.reshape(d["L_uu"](x, u), (nu, nu))
+            if "f_hess" in d:
+                a, b, c = d["f_hess"](x, u, LAM[k])
+                Hxx[k] += a
+                Hxu[k] += np.reshape(b, (nx, nu))
+                Huu[k] += np.reshape(c, (nu, nu))
+            if nc:
+                Cx[k] = np.reshape(d["C_x"](x, u), (nc, nx))
+                Cu[k] = np.reshape(d["C_u"](x, u), (nc, nu))
+                if "C_hess" in d:
+                    a, b, c = d["C_hess"](x, u, MU[k])
+                    Hxx[k] += a
+                    Hxu[k] += np.reshape(b, (nx, nu))
+                    Huu[k] += np.reshape(c, (nu, nu))
+        return F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu
+
+    def state_values(self, X: np.ndarray) -> np.ndarray:
+        """See :meth:`CompiledModel.state_values`."""
+        K = X.shape[0]
+        if not self.ncs:
+            return np.zeros((K, 0))
+        return np.array([np.asarray(self.Cbar(X[k]), float).reshape(self.ncs) for k in range(K)])
+
+    def state_full(self, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
+        """See :meth:`CompiledModel.state_full`."""
+        K, nx, ncs = X.shape[0], self.nx, self.ncs
+        Cb = self.state_values(X)
+        Cbx = np.zeros((K, ncs, nx))
+        Gxx = np.zeros((K, nx, nx))
+        if ncs:
+            for k in range(K):
+                Cbx[k] = np.reshape(self.d["Cbar_x"](X[k]), (ncs, nx))
+                if "Cbar_hess" in self.d:
+                    Gxx[k] = self.d["Cbar_hess"](X[k], MUB[k])
+        return Cb, Cbx, Gxx
+
+    def terminal_values(self, X: np.ndarray) -> np.ndarray:
+        """See :meth:`CompiledModel.terminal_values`."""
+        return np.array([float(self.Phi(X[k])) for k in range(X.shape[0])])
+
+    def terminal_full(self, X: np.ndarray) -> tuple[np.ndarray, ...]:
+        """See :meth:`CompiledModel.terminal_full`."""
+        K = X.shape[0]
+        P = self.terminal_values(X)
+        Px = np.array([np.reshape(self.d["Phi_x"](X[k]), (self.nx,)) for k in range(K)])
+        Pxx = np.array([np.reshape(self.d["Phi_xx"](X[k]), (self.nx, self.nx)) for k in range(K)])
+        return P, Px, Pxx
+
+    def dynamics_point(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """f(x, u) for one point."""
+        return np.asarray(self.f(x, u), dtype=float).reshape(self.nx)

@@ -1,0 +1,451 @@
+"""The discrete-time optimal control problem (2.1)-(2.6) of chapter 2.
+
+.. math::
+
+    \\min_{u, x}\\ \\sum_{k=0}^{N-1} L(x_k, u_k) + \\Phi(x_N)
+    \\quad\\text{s.t.}\\quad x_{k+1} = f(x_k, u_k),\\ x_0 = \\bar x_0,\\
+    C(x_k, u_k) \\le 0\\ (k = 0..N-1),\\ \\bar C(x_k) \\le 0\\ (k = 1..N).
+
+State-only constraints are imposed for ``k = 1..N``: ``x_0`` is data, not a decision
+variable (a state constraint active at ``k = 0`` would make :math:`\\hat C_x(0)`
+non-empty, Remark 2.1.7).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from robustsets.errors import DimensionMismatchError, InvalidInputError
+
+from .derivatives import CallableModel, CompiledModel, compile_model, trace_model
+
+__all__ = ["OptimalControlProblem", "Linearization", "DerivativeCheck", "integrate"]
+
+
+def integrate(
+    ode: Callable[[Any, Any], Any], x: Any, u: Any, dt: float, method: str = "rk4", substeps: int = 1
+) -> Any:
+    """One integration step of ``xdot = ode(x, u)`` over ``dt`` (zero-order hold on u).
+
+    Parameters
+    ----------
+    ode
+        Right-hand side, written with array operations (works on symbols and numbers).
+    x, u
+        State and input (arrays, possibly symbolic).
+    dt
+        Step length.
+    method
+        ``"euler"`` (explicit Euler, as used for the ship model in 2.2.4) or ``"rk4"``.
+    substeps
+        Number of equal sub-steps.
+
+    Returns
+    -------
+    The state after ``dt``.  Cost: ``substeps`` (Euler) or ``4 * substeps`` (RK4) calls
+    of ``ode``.
+    """
+    h = dt / substeps
+    xk = np.asarray(x) if not isinstance(x, np.ndarray) else x
+    for _ in range(substeps):
+        if method == "euler":
+            xk = xk + h * np.asarray(ode(xk, u))
+        elif method == "rk4":
+            k1 = np.asarray(ode(xk, u))
+            k2 = np.asarray(ode(xk + (h / 2) * k1, u))
+            k3 = np.asarray(ode(xk + (h / 2) * k2, u))
+            k4 = np.asarray(ode(xk + h * k3, u))
+            xk = xk + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+        else:
+            raise InvalidInputError(f"integrate: method must be 'euler' or 'rk4', got {method!r}")
+    return xk
+
+
+@dataclass
+class Linearization:
+    """Values and derivatives of the problem along a trajectory (one vectorised pass).
+
+    Shapes: stages ``k = 0..N-1`` lead with N, nodes ``k = 0..N`` with N+1.
+    ``Hxx``/``Hxu``/``Huu`` are the Hessians of the Hamiltonian (2.7) including
+    :math:`\\bar\\mu^T\\bar C` (``k >= 1``); ``Sxx_N`` is
+    :math:`\\Phi_{xx} + \\partial_x(\\bar C_x^T\\bar\\mu(N))` of (2.20).
+    ``Hu`` is :math:`H_u(k)` and ``hx`` the stationarity residual
+    :math:`H_x(k) - \\lambda(k)` (``hx[N]`` for the terminal condition of (2.8)).
+    ``defect`` is :math:`f(x_k, u_k) - x_{k+1}`.
+    """
+
+    F: np.ndarray
+    L: np.ndarray
+    C: np.ndarray
+    fx: np.ndarray
+    fu: np.ndarray
+    Lx: np.ndarray
+    Lu: np.ndarray
+    Cx: np.ndarray
+    Cu: np.ndarray
+    Hxx: np.ndarray
+    Hxu: np.ndarray
+    Huu: np.ndarray
+    Cb: np.ndarray
+    Cbx: np.ndarray
+    Phi: float
+    Phix: np.ndarray
+    Sxx_N: np.ndarray
+    Hu: np.ndarray
+    hx: np.ndarray
+    defect: np.ndarray
+    objective: float
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class DerivativeCheck:
+    """Result of :meth:`OptimalControlProblem.check_derivatives`.
+
+    ``errors`` maps each derivative name to its largest absolute deviation from a
+    central finite difference, relative to ``max(1, |value|)``; ``ok`` is True when all
+    are below ``threshold``.
+    """
+
+    errors: Mapping[str, float]
+    threshold: float
+    ok: bool
+
+
+class OptimalControlProblem:
+    """Optimal control problem (2.1)-(2.6) with exact, vectorised derivatives.
+
+    Parameters
+    ----------
+    nx, nu
+        State and input dimensions n and m.
+    N
+        Horizon length.
+    dynamics
+        ``f(x, u) -> x_next`` (2.3), written with array operations and
+        :mod:`controllers.nmpc.ops`.
+    stage_cost
+        ``L(x, u) -> scalar``.
+    terminal_cost
+        ``Phi(x) -> scalar``.
+    constraints
+        Mixed constraints ``C(x, u) -> vector``, feasible when ``<= 0`` (2.5).
+    state_constraints
+        State-only constraints ``Cbar(x) -> vector <= 0`` (2.6), imposed at k = 1..N.
+    derivatives
+        Optional mapping of derivative callables (see :class:`CallableModel`); when
+        given, the functions are not traced and are evaluated with plain numbers.
+
+    Notes
+    -----
+    Construction traces the functions once with sympy and generates NumPy code for all
+    first and second derivatives (cost grows with the size of the expressions, typically
+    well below a second).  Each later evaluation along a horizon is O(N) vectorised work.
+
+    Examples
+    --------
+    >>> ocp = OptimalControlProblem(
+    ...     2, 1, 20,
+    ...     dynamics=lambda x, u: np.array([x[0] + 0.1 * x[1], x[1] + 0.1 * u[0]]),
+    ...     stage_cost=lambda x, u: x @ x + 0.1 * u @ u,
+    ...     terminal_cost=lambda x: 10 * (x @ x),
+    ...     constraints=lambda x, u: np.array([u[0] - 1.0, -u[0] - 1.0]))
+    """
+
+    def __init__(
+        self,
+        nx: int,
+        nu: int,
+        N: int,
+        dynamics: Callable[[Any, Any], Any],
+        stage_cost: Callable[[Any, Any], Any],
+        terminal_cost: Callable[[Any], Any],
+        constraints: Callable[[Any, Any], Any] | None = None,
+        state_constraints: Callable[[Any], Any] | None = None,
+        *,
+        derivatives: Mapping[str, Callable[..., Any]] | None = None,
+        _model: CompiledModel | CallableModel | None = None,
+    ):
+        for name, v in (("nx", nx), ("nu", nu), ("N", N)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise InvalidInputError(f"OptimalControlProblem: {name} must be a positive int, got {v!r}")
+        self.nx, self.nu, self.N = int(nx), int(nu), int(N)
+        self.dynamics = dynamics
+        self.stage_cost = stage_cost
+        self.terminal_cost = terminal_cost
+        self.constraints = constraints
+        self.state_constraints = state_constraints
+        if _model is not None:
+            self.model = _model
+        elif derivatives is not None:
+            nc = ncs = 0
+            x0, u0 = np.zeros(self.nx), np.zeros(self.nu)
+            if constraints is not None:
+                nc = int(np.asarray(constraints(x0, u0), float).size)
+            if state_constraints is not None:
+                ncs = int(np.asarray(state_constraints(x0), float).size)
+            self.model = CallableModel(
+                self.nx, self.nu, nc, ncs, dynamics, stage_cost, terminal_cost,
+                constraints, state_constraints, dict(derivatives),
+            )
+        else:
+            traced = trace_model(
+                self.nx, self.nu, dynamics, stage_cost, terminal_cost, constraints,
+                state_constraints,
+            )
+            self.model = compile_model(traced)
+        self.nc = self.model.nc
+        self.ncs = self.model.ncs
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_continuous(
+        cls,
+        nx: int,
+        nu: int,
+        N: int,
+        ode: Callable[[Any, Any], Any],
+        stage_cost: Callable[[Any, Any], Any],
+        terminal_cost: Callable[[Any], Any],
+        constraints: Callable[[Any, Any], Any] | None = None,
+        state_constraints: Callable[[Any], Any] | None = None,
+        *,
+        dt: float,
+        method: str = "rk4",
+        substeps: int = 1,
+    ) -> OptimalControlProblem:
+        """Discretise ``xdot = ode(x, u)`` with :func:`integrate` and build the problem.
+
+        The stage cost is used as given (multiply by ``dt`` yourself for a quadrature of
+        an integral cost).  ``method`` is ``"euler"`` or ``"rk4"``.
+        """
+        if not (np.isfinite(dt) and dt > 0):
+            raise InvalidInputError(f"from_continuous: dt must be positive, got {dt!r}")
+        if method not in ("euler", "rk4"):
+            raise InvalidInputError(f"from_continuous: method must be 'euler' or 'rk4', got {method!r}")
+
+        def dyn(x: Any, u: Any) -> Any:
+            return integrate(ode, x, u, dt, method, substeps)
+
+        ocp = cls(nx, nu, N, dyn, stage_cost, terminal_cost, constraints, state_constraints)
+        ocp.ode = ode  # type: ignore[attr-defined]
+        ocp.dt = dt  # type: ignore[attr-defined]
+        return ocp
+
+    def with_horizon(self, N: int) -> OptimalControlProblem:
+        """The same model with another horizon; the generated code is shared (no retrace)."""
+        return OptimalControlProblem(
+            self.nx, self.nu, N, self.dynamics, self.stage_cost, self.terminal_cost,
+            self.constraints, self.state_constraints, _model=self.model,
+        )
+
+    # ------------------------------------------------------------------ validation
+    def check_state(self, x0: Any, name: str = "x0") -> np.ndarray:
+        """Return ``x0`` as a float vector of length nx or raise (naming ``name``)."""
+        try:
+            arr = np.asarray(x0, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(f"{name} must be a numeric vector ({exc})") from exc
+        if arr.ndim != 1 or arr.shape[0] != self.nx:
+            raise DimensionMismatchError(
+                f"{name} must have shape ({self.nx},), got {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise InvalidInputError(f"{name} contains NaN or inf: {arr}")
+        return arr
+
+    def check_trajectory(self, x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Validate ``x`` of shape (N+1, nx) and ``u`` of shape (N, nu)."""
+        xa = np.asarray(x, dtype=float)
+        ua = np.asarray(u, dtype=float)
+        if xa.shape != (self.N + 1, self.nx):
+            raise DimensionMismatchError(f"x must have shape {(self.N + 1, self.nx)}, got {xa.shape}")
+        if ua.shape != (self.N, self.nu):
+            raise DimensionMismatchError(f"u must have shape {(self.N, self.nu)}, got {ua.shape}")
+        if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ua))):
+            raise InvalidInputError("x or u contains NaN or inf")
+        return xa, ua
+
+    # ------------------------------------------------------------------ evaluation
+    def simulate(self, x0: Any, u: Any) -> np.ndarray:
+        """Roll out (2.3) from ``x0`` with inputs ``u`` (N, nu); returns (N+1, nx). O(N)."""
+        x0 = self.check_state(x0)
+        ua = np.asarray(u, dtype=float).reshape(-1, self.nu)
+        x = np.empty((ua.shape[0] + 1, self.nx))
+        x[0] = x0
+        step = self.model.dynamics_point
+        for k in range(ua.shape[0]):
+            x[k + 1] = step(x[k], ua[k])
+        return x
+
+    def objective(self, x: np.ndarray, u: np.ndarray) -> float:
+        """J of (2.2) along (x, u) (the dynamics are not enforced). O(N)."""
+        _, Lv, _ = self.model.stage_values(x[:-1], u)
+        return float(np.sum(Lv) + self.model.terminal_values(x[-1:])[0])
+
+    def constraint_values(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(C, Cbar)``: C(x_k, u_k) (N, nc) and C̄(x_k) (N+1, ncs); row 0 of C̄ is not imposed."""
+        _, _, Cv = self.model.stage_values(x[:-1], u)
+        return Cv, self.model.state_values(x)
+
+    def dynamics_defect(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """f(x_k, u_k) - x_{k+1}, shape (N, nx)."""
+        F, _, _ = self.model.stage_values(x[:-1], u)
+        return F - x[1:]
+
+    def linearize(
+        self,
+        x: np.ndarray,
+        u: np.ndarray,
+        lam: np.ndarray,
+        mu: np.ndarray,
+        mubar: np.ndarray,
+    ) -> Linearization:
+        """All values, Jacobians and Hamiltonian Hessians along a trajectory.
+
+        Parameters
+        ----------
+        x, u
+            Trajectory, (N+1, nx) and (N, nu).
+        lam
+            Co-states λ(k), (N+1, nx); λ(k+1) multiplies f at stage k.
+        mu, mubar
+            Multipliers of C (N, nc) and C̄ (N+1, ncs); zero for inactive constraints.
+
+        Returns
+        -------
+        Linearization
+            Cost: one vectorised evaluation of each generated kernel, O(N).
+        """
+        N, m = self.N, self.model
+        F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu = m.stage_full(x[:-1], u, lam[1:], mu)
+        Cb, Cbx, Gxx = m.state_full(x, mubar)
+        Phi, Phix, Phixx = m.terminal_full(x[-1:])
+        Hxx = Hxx.copy()
+        Hxx[1:] += Gxx[1:N]
+        Sxx_N = Phixx[0] + Gxx[N]
+        # H_u(k) = L_u + f_u^T lam(k+1) + C_u^T mu(k)
+        Hu = Lu + np.einsum("kij,ki->kj", fu, lam[1:])
+        if self.nc:
+            Hu += np.einsum("kij,ki->kj", Cu, mu)
+        hx = np.zeros((N + 1, self.nx))
+        hx[:N] = Lx + np.einsum("kij,ki->kj", fx, lam[1:]) - lam[:N]
+        if self.nc:
+            hx[:N] += np.einsum("kij,ki->kj", Cx, mu)
+        hx[N] = Phix[0] - lam[N]
+        if self.ncs:
+            hx[1:] += np.einsum("kij,ki->kj", Cbx[1:], mubar[1:])
+        hx[0] = 0.0  # lambda(0) = H_x(0) defines lambda(0); no condition on it
+        return Linearization(
+            F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Hxx=Hxx, Hxu=Hxu,
+            Huu=Huu, Cb=Cb, Cbx=Cbx, Phi=float(Phi[0]), Phix=Phix[0], Sxx_N=Sxx_N, Hu=Hu,
+            hx=hx, defect=F - x[1:], objective=float(np.sum(Lv) + Phi[0]),
+        )
+
+    # ------------------------------------------------------------------ checking
+    def check_derivatives(
+        self,
+        x: Any = None,
+        u: Any = None,
+        *,
+        lam: Any = None,
+        mu: Any = None,
+        mubar: Any = None,
+        step: float = 1e-6,
+        threshold: float = 1e-5,
+        seed: int = 0,
+    ) -> DerivativeCheck:
+        """Compare the exact derivatives with central finite differences (a checker only).
+
+        Parameters
+        ----------
+        x, u
+            Point of one stage, shapes (nx,) and (nu,); random (seeded) when omitted.
+        lam, mu, mubar
+            Multipliers for the Hessian check; random when omitted.
+        step
+            Finite-difference step.
+        threshold
+            Pass threshold on the relative error.
+        seed
+            Seed of the random point.
+
+        Returns
+        -------
+        DerivativeCheck
+            Cost: O(nx + nu) evaluations of the value kernels.
+        """
+        rng = np.random.default_rng(seed)
+        nx, nu, nc, ncs = self.nx, self.nu, self.nc, self.ncs
+        xv = rng.standard_normal(nx) * 0.5 if x is None else self.check_state(x, "x")
+        uv = rng.standard_normal(nu) * 0.5 if u is None else np.asarray(u, float).reshape(nu)
+        lv = rng.standard_normal(nx) if lam is None else np.asarray(lam, float).reshape(nx)
+        mv = rng.standard_normal(nc) if mu is None else np.asarray(mu, float).reshape(nc)
+        bv = rng.standard_normal(ncs) if mubar is None else np.asarray(mubar, float).reshape(ncs)
+        m = self.model
+        X, U, LA, MU = xv[None], uv[None], lv[None], mv[None]
+        F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu = m.stage_full(X, U, LA, MU)
+        Cb, Cbx, Gxx = m.state_full(X, bv[None])
+        Phi, Phix, Phixx = m.terminal_full(X)
+
+        def grads(xx: np.ndarray, uu: np.ndarray) -> tuple[np.ndarray, ...]:
+            r = m.stage_full(xx[None], uu[None], LA, MU)
+            s = m.state_full(xx[None], bv[None])
+            t = m.terminal_full(xx[None])
+            ham_x = r[5][0] + r[3][0].T @ lv + (r[7][0].T @ mv if nc else 0.0)
+            ham_u = r[6][0] + r[4][0].T @ lv + (r[8][0].T @ mv if nc else 0.0)
+            g_x = s[1][0].T @ bv if ncs else np.zeros(nx)
+            return r[0][0], r[1][0], r[2][0], s[0][0], t[0][0], ham_x, ham_u, g_x, t[1][0]
+
+        num: dict[str, list[np.ndarray]] = {k: [] for k in (
+            "f_x", "L_x", "C_x", "Cbar_x", "Phi_x", "H_xx", "H_ux", "Cbar_xx", "Phi_xx",
+            "f_u", "L_u", "C_u", "H_xu_col", "H_uu")}
+        for i in range(nx):
+            e = np.zeros(nx)
+            e[i] = step
+            p, q = grads(xv + e, uv), grads(xv - e, uv)
+            d = [(a - b) / (2 * step) for a, b in zip(p, q, strict=True)]
+            num["f_x"].append(d[0])
+            num["L_x"].append(np.atleast_1d(d[1]))
+            num["C_x"].append(d[2])
+            num["Cbar_x"].append(d[3])
+            num["Phi_x"].append(np.atleast_1d(d[4]))
+            num["H_xx"].append(d[5])
+            num["H_ux"].append(d[6])
+            num["Cbar_xx"].append(d[7])
+            num["Phi_xx"].append(d[8])
+        for j in range(nu):
+            e = np.zeros(nu)
+            e[j] = step
+            p, q = grads(xv, uv + e), grads(xv, uv - e)
+            d = [(a - b) / (2 * step) for a, b in zip(p, q, strict=True)]
+            num["f_u"].append(d[0])
+            num["L_u"].append(np.atleast_1d(d[1]))
+            num["C_u"].append(d[2])
+            num["H_xu_col"].append(d[5])
+            num["H_uu"].append(d[6])
+
+        def col(name: str) -> np.ndarray:
+            return np.array(num[name]).T
+
+        Hxx_stage = Hxx[0]
+        exact = {
+            "f_x": fx[0], "f_u": fu[0], "L_x": Lx[0][None], "L_u": Lu[0][None],
+            "C_x": Cx[0], "C_u": Cu[0], "Cbar_x": Cbx[0], "Phi_x": Phix[0][None],
+            "H_xx": Hxx_stage, "H_ux": Hxu[0].T, "H_xu_col": Hxu[0], "H_uu": Huu[0],
+            "Cbar_xx": Gxx[0], "Phi_xx": Phixx[0],
+        }
+        errors: dict[str, float] = {}
+        for key, ex in exact.items():
+            nm = col(key).reshape(ex.shape) if num[key] else np.zeros(ex.shape)
+            if ex.size == 0:
+                errors[key] = 0.0
+                continue
+            scale = max(1.0, float(np.max(np.abs(ex))))
+            errors[key] = float(np.max(np.abs(nm - ex)) / scale)
+        return DerivativeCheck(errors=errors, threshold=threshold,
+                               ok=all(v <= threshold for v in errors.values()))

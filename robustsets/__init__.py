@@ -1,0 +1,21 @@
+"""robustsets — polytopic set computation for robust constrained control.
+
+The ground floor of the toolbox: the :class:`Polytope` value type, set operations,
+projection, invariant sets, plotting and I/O.  It imports neither ``controllers`` nor
+``cases``, and importing it does not import matplotlib.
+"""
+
+from __future__ import annotations
+
+from . import errors
+from .operations import convex_hull, hausdorff_distance
+from .polytope import Polytope
+from .tolerance import DEFAULT as DEFAULT_TOLERANCE
+from .tolerance import Tolerance
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Polytope", "convex_hull", "hausdorff_distance", "Tolerance", "DEFAULT_TOLERANCE",
+    "errors", "__version__",
+]

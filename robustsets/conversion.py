@@ -1,0 +1,380 @@
+"""Conversion between H- and V-representations, and canonical (minimal) forms.
+
+This module holds the algorithms; :class:`~robustsets.polytope.Polytope` only calls them
+lazily and caches their results.
+
+Canonical form
+--------------
+A non-empty polyhedron ``P ⊆ R^n`` of affine dimension ``r`` is stored as
+
+* its affine hull ``{x : E x = e}`` with ``E`` (n − r, n) having orthonormal rows,
+* a minimal list of facet inequalities ``A x <= b`` whose rows have unit norm and lie in
+  the direction space of the affine hull (``A Eᵀ = 0``), so the description is unique up
+  to row order,
+* its vertices ``V`` (k, n) and, when unbounded, extreme rays ``R`` (lines appear as two
+  opposite rays).
+
+Algorithms
+----------
+V → H (``canonical_from_points``): affine hull by SVD, then Qhull (``scipy.spatial.
+ConvexHull``) in hull coordinates; coplanar triangles of one facet are merged (Qhull
+copies the facet's hyperplane to each of them).  Cost O(k log k) in 2-D/3-D and
+O(k^⌊r/2⌋) in general.  1-D and 0-D hulls are closed form.
+
+H → V (``canonical_from_halfspaces``): explicit equalities are eliminated by an
+orthonormal null-space basis; a Chebyshev-ball LP decides emptiness and yields an
+interior point; implicit equalities (zero Chebyshev radius) are found with cddlib's
+``matrix_canonicalize_linearity``; boundedness is decided by one LP (Stiemke: the rows
+positively span the space iff ``Aᵀλ = 0, λ ≥ 1`` is feasible and rank A = r).  Bounded
+sets use Qhull's halfspace intersection from the interior point (its dual vertices are
+exactly the facets); unbounded ones use cddlib's double description (vertices and rays)
+and its LP redundancy removal.  Qhull failures fall back to cddlib.
+
+After each conversion the result is checked: every vertex satisfies every inequality,
+and every facet is tight at ``r`` affinely independent vertices.  A violation raises
+:class:`~robustsets.errors.NumericalError` with the measured residual — a conversion
+that changed the set is a numerical failure, not a result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cdd
+import numpy as np
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+
+from .errors import NumericalError
+from .lp import LinearProgram
+from .tolerance import Tolerance
+
+__all__ = ["Canonical", "affine_hull", "canonical_from_points", "canonical_from_halfspaces",
+           "normalize_rows", "unique_points", "facets_by_incidence"]
+
+
+@dataclass(frozen=True)
+class Canonical:
+    """Canonical data of a polyhedron (see module docstring); ``empty`` sets carry no data.
+
+    Attributes
+    ----------
+    n : ambient dimension.
+    empty : whether the set is empty.
+    A, b : minimal facet inequalities, unit rows orthogonal to ``E``'s rows.
+    E, e : affine hull ``E x = e`` with orthonormal rows, shape (n − r, n).
+    V : vertices (k, n).  R : extreme rays (q, n), empty when bounded.
+    origin, basis : affine hull parametrisation ``x = origin + basis @ y``, basis (n, r).
+    """
+
+    n: int
+    empty: bool
+    A: np.ndarray
+    b: np.ndarray
+    E: np.ndarray
+    e: np.ndarray
+    V: np.ndarray
+    R: np.ndarray
+    origin: np.ndarray
+    basis: np.ndarray
+
+    @property
+    def affine_dim(self) -> int:
+        return -1 if self.empty else self.basis.shape[1]
+
+    @property
+    def bounded(self) -> bool:
+        return self.R.shape[0] == 0
+
+    @staticmethod
+    def empty_set(n: int) -> Canonical:
+        z = np.zeros((0, n))
+        return Canonical(n, True, np.zeros((1, n)) if n else z, np.array([-1.0]),
+                         z, np.zeros(0), z, z, np.zeros(n), np.zeros((n, 0)))
+
+
+def normalize_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance
+                   ) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Scale rows of ``A x <= b`` to unit norm and drop zero rows.
+
+    Returns ``(A, b, infeasible)``; ``infeasible`` is True when a zero row demands
+    ``0 <= b_i`` with ``b_i < 0`` (beyond the feasibility tolerance).  O(m n).
+    """
+    norms = np.linalg.norm(A, axis=1)
+    zero = norms <= tol.zero * max(1.0, float(np.max(norms, initial=0.0)))
+    infeasible = bool(np.any(b[zero] < -tol.feasibility * (1.0 + np.abs(b[zero]))))
+    keep = ~zero
+    return A[keep] / norms[keep, None], b[keep] / norms[keep], infeasible
+
+
+def unique_points(X: np.ndarray, tol: Tolerance) -> np.ndarray:
+    """Merge points closer than ``tol.redundancy`` (relative to the data's scale).  O(k log k)."""
+    if X.shape[0] <= 1:
+        return X
+    scale = max(1.0, float(np.max(np.abs(X))))
+    key = np.round(X / (scale * max(tol.redundancy, 1e-15) * 1e3))
+    _, idx = np.unique(key, axis=0, return_index=True)
+    return X[np.sort(idx)]
+
+
+def affine_hull(X: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Affine hull of the rows of ``X``: ``(origin, basis, normals)``.
+
+    ``aff(X) = origin + range(basis)``, ``basis`` (n, r) orthonormal, ``normals`` (n, n − r)
+    orthonormal with ``normalsᵀ (x − origin) = 0`` on the hull.  Rank is decided by
+    ``σ_i > tol.rank · max(1, σ_max)``.  O(k n²) (one SVD).
+    """
+    n = X.shape[1]
+    origin = X.mean(axis=0)
+    if X.shape[0] == 1:
+        return origin, np.zeros((n, 0)), np.eye(n)
+    _, s, vt = np.linalg.svd(X - origin, full_matrices=True)
+    r = int(np.sum(s > tol.rank * max(1.0, float(s[0]) if s.size else 0.0)))
+    return origin, vt[:r].T, vt[r:].T
+
+
+def _orthonormal_null(E: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
+    """Row space and null space bases of E (orthonormal), rank by the rank tolerance."""
+    n = E.shape[1]
+    if E.shape[0] == 0:
+        return np.zeros((0, n)), np.eye(n)
+    _, s, vt = np.linalg.svd(E, full_matrices=True)
+    r = int(np.sum(s > tol.rank * max(1.0, float(s[0]))))
+    return vt[:r], vt[r:].T
+
+
+def _facet_check(A: np.ndarray, b: np.ndarray, V: np.ndarray, R: np.ndarray, r: int,
+                 tol: Tolerance, where: str) -> None:
+    """Verify vertices satisfy every facet and each facet touches enough vertices."""
+    if A.shape[0] == 0 or V.shape[0] == 0:
+        return
+    scale = 1.0 + float(np.max(np.abs(b)))
+    slack = A @ V.T - b[:, None]
+    viol = float(np.max(slack))
+    if viol > tol.lp_residual * scale:
+        raise NumericalError(f"{where}: a vertex violates a facet by {viol:.3e}; the float "
+                             "conversion changed the set (data badly scaled or degenerate)")
+    if R.shape[0]:
+        rv = float(np.max(A @ R.T))
+        if rv > tol.lp_residual * scale:
+            raise NumericalError(f"{where}: a ray leaves the set (residual {rv:.3e})")
+    if R.shape[0] == 0 and r >= 1:
+        tight = (slack >= -tol.lp_residual * scale).sum(axis=1)
+        if np.any(tight < r):
+            raise NumericalError(f"{where}: a facet touches fewer than {r} vertices; "
+                                 "the float conversion lost vertices")
+
+
+def canonical_from_points(X: np.ndarray, tol: Tolerance) -> Canonical:
+    """Canonical form of ``conv(rows of X)`` (V → H).  See the module docstring."""
+    n = X.shape[1]
+    if X.shape[0] == 0:
+        return Canonical.empty_set(n)
+    X = unique_points(X, tol)
+    origin, basis, normals = affine_hull(X, tol)
+    r = basis.shape[1]
+    E = normals.T.copy()
+    e = E @ origin
+    Y = (X - origin) @ basis
+    if r == 0:
+        return Canonical(n, False, np.zeros((0, n)), np.zeros(0), E, e, origin[None, :],
+                         np.zeros((0, n)), origin, basis)
+    if r == 1:
+        lo, hi = int(np.argmin(Y[:, 0])), int(np.argmax(Y[:, 0]))
+        Asub = np.array([[1.0], [-1.0]])
+        bsub = np.array([Y[hi, 0], -Y[lo, 0]])
+        V = X[[lo, hi]]
+    else:
+        try:
+            hull = ConvexHull(Y)
+        except QhullError:
+            return _canonical_from_points_cdd(X, origin, basis, E, e, tol)
+        eq = np.unique(hull.equations + 0.0, axis=0)
+        Asub, bsub = eq[:, :-1], -eq[:, -1]
+        Asub, bsub = _merge_rows(Asub, bsub, tol)
+        V = X[np.sort(hull.vertices)]
+    A = Asub @ basis.T
+    b = bsub + A @ origin
+    A, b, _ = normalize_rows(A, b, tol)
+    _facet_check(A, b, V, np.zeros((0, n)), r, tol, "vertex-to-facet conversion")
+    return Canonical(n, False, A, b, E, e, V, np.zeros((0, n)), origin, basis)
+
+
+def _merge_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
+    """Drop rows equal (within tol.redundancy, rows normalised) to an earlier row.  O(m² n)."""
+    if A.shape[0] <= 1:
+        return A, b
+    H = np.hstack([A, b[:, None]])
+    keep: list[int] = []
+    for i in range(H.shape[0]):
+        if not keep or np.min(np.max(np.abs(H[keep] - H[i]), axis=1)) > tol.redundancy * 1e3:
+            keep.append(i)
+    return A[keep], b[keep]
+
+
+def _canonical_from_points_cdd(X, origin, basis, E, e, tol) -> Canonical:
+    """cddlib fallback for V → H in hull coordinates."""
+    n, r = X.shape[1], basis.shape[1]
+    Y = (X - origin) @ basis
+    mat = cdd.matrix_from_array(np.hstack([np.ones((Y.shape[0], 1)), Y]),
+                                rep_type=cdd.RepType.GENERATOR)
+    poly = cdd.polyhedron_from_matrix(mat)
+    H = np.array(cdd.copy_inequalities(poly).array, dtype=float).reshape(-1, r + 1)
+    Asub, bsub = -H[:, 1:], H[:, 0]
+    Asub, bsub, _ = normalize_rows(Asub, bsub, tol)
+    A = Asub @ basis.T
+    b = bsub + A @ origin
+    ext = np.array(cdd.copy_generators(poly).array, dtype=float).reshape(-1, r + 1)
+    V = origin + ext[:, 1:] @ basis.T
+    _facet_check(A, b, V, np.zeros((0, n)), r, tol, "vertex-to-facet conversion (cddlib)")
+    return Canonical(n, False, A, b, E, e, V, np.zeros((0, n)), origin, basis)
+
+
+def _chebyshev(A: np.ndarray, b: np.ndarray, tol: Tolerance, cap: float = 1.0
+               ) -> tuple[np.ndarray | None, float]:
+    """Largest ball (radius capped at ``cap``) in ``{y : A y <= b}``, rows unit norm.
+
+    Returns ``(center, radius)``; ``center`` is None when the set is empty.  One LP.
+    """
+    m, r = A.shape
+    if m == 0:
+        return np.zeros(r), cap
+    lp = LinearProgram(np.hstack([A, np.ones((m, 1))]), b,
+                       lower=np.r_[np.full(r, -np.inf), -cap],
+                       upper=np.r_[np.full(r, np.inf), cap], tol=tol)
+    res = lp.maximize(np.r_[np.zeros(r), 1.0])
+    if res.status != "optimal" or res.value < -tol.feasibility * (1 + float(np.max(np.abs(b)))):
+        return None, -np.inf
+    return res.x[:r], float(res.value)
+
+
+def _positively_spanning(A: np.ndarray, tol: Tolerance) -> bool:
+    """Whether rows of A positively span R^r (then {A y <= b} is bounded).  One LP."""
+    m, r = A.shape
+    if m <= r or np.linalg.matrix_rank(A) < r:
+        return False
+    lp = LinearProgram(np.zeros((0, m)), np.zeros(0), Aeq=A.T, beq=np.zeros(r),
+                       lower=np.ones(m), tol=tol)
+    return lp.minimize(np.zeros(m)).status == "optimal"
+
+
+def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
+                              beq: np.ndarray, tol: Tolerance) -> Canonical:
+    """Canonical form of ``{x : A x <= b, Aeq x = beq}`` (H → V).  See the module docstring.
+
+    Cost: a few LPs of size m × n plus one Qhull halfspace intersection (bounded case) or
+    one cddlib double-description run (unbounded case).
+    """
+    n = A.shape[1]
+    A, b, bad = normalize_rows(A, b, tol)
+    if bad:
+        return Canonical.empty_set(n)
+    while True:
+        # eliminate equalities: x = xp + Z y
+        if Aeq.shape[0]:
+            rows, Z = _orthonormal_null(Aeq, tol)
+            xp, *_ = np.linalg.lstsq(Aeq, beq, rcond=None)
+            res = float(np.max(np.abs(Aeq @ xp - beq)))
+            if res > tol.feasibility * (1.0 + float(np.max(np.abs(beq)))) * 1e3:
+                return Canonical.empty_set(n)
+        else:
+            rows, Z, xp = np.zeros((0, n)), np.eye(n), np.zeros(n)
+        r = Z.shape[1]
+        Ar = A @ Z
+        br = b - A @ xp
+        Ar, br, bad = normalize_rows(Ar, br, tol)
+        if bad:
+            return Canonical.empty_set(n)
+        E = rows
+        if r == 0:
+            return Canonical(n, False, np.zeros((0, n)), np.zeros(0), E, E @ xp, xp[None, :],
+                             np.zeros((0, n)), xp, Z)
+        center, radius = _chebyshev(Ar, br, tol)
+        if center is None:
+            return Canonical.empty_set(n)
+        if radius > tol.feasibility * (1.0 + float(np.max(np.abs(br), initial=0.0))):
+            break
+        # zero radius: find implicit equalities and repeat in the smaller space
+        lin = _implicit_equalities(Ar, br)
+        if not lin:
+            raise NumericalError("halfspace conversion: the set has no interior but no "
+                                 "implicit equality was found (nearly degenerate data)")
+        Aeq = np.vstack([Aeq, (Ar[lin] @ Z.T)])
+        beq = np.r_[beq, br[lin] + Ar[lin] @ (Z.T @ xp)]
+    # full-dimensional in y-coordinates, interior point `center`
+    if _positively_spanning(Ar, tol):
+        Asub, bsub, Y = _bounded_facets_vertices(Ar, br, center, tol)
+        Ry = np.zeros((0, r))
+    else:
+        Asub, bsub, Y, Ry = _cdd_facets_generators(Ar, br, tol)
+    Afull = Asub @ Z.T
+    bfull = bsub + Afull @ xp
+    Afull, bfull, _ = normalize_rows(Afull, bfull, tol)
+    V = xp + Y @ Z.T
+    R = Ry @ Z.T
+    if R.shape[0]:
+        R = R / np.linalg.norm(R, axis=1, keepdims=True)
+    _facet_check(Afull, bfull, V, R, r, tol, "facet-to-vertex conversion")
+    return Canonical(n, False, Afull, bfull, E, E @ xp, V, R, xp, Z)
+
+
+def _implicit_equalities(A: np.ndarray, b: np.ndarray) -> list[int]:
+    mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
+    lin, _ = cdd.matrix_canonicalize_linearity(mat)
+    return sorted(int(i) for i in lin)
+
+
+def _bounded_facets_vertices(A, b, center, tol):
+    """Qhull halfspace intersection from an interior point; cddlib fallback.
+
+    Vertices: the intersection points, merged and pruned to extreme points by one hull.
+    Facets: the rows whose tight vertices span an (r − 1)-dimensional affine set.
+    """
+    try:
+        hs = HalfspaceIntersection(np.hstack([A, -b[:, None]]), center)
+        Y = unique_points(hs.intersections, tol)
+        if Y.shape[0] > A.shape[1] + 1:
+            Y = Y[np.sort(ConvexHull(Y).vertices)]
+    except QhullError:
+        Asub, bsub, Y, _ = _cdd_facets_generators(A, b, tol)
+        return Asub, bsub, Y
+    Asub, bsub = facets_by_incidence(A, b, Y, tol)
+    return Asub, bsub, Y
+
+
+def facets_by_incidence(A: np.ndarray, b: np.ndarray, V: np.ndarray, tol: Tolerance
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``A x <= b`` that are facets of the full-dimensional polytope ``conv(V)``.
+
+    A row is a facet when the vertices on it span an affine set of dimension r − 1 (r the
+    dimension of the space); duplicates are merged.  O(m k r²).
+    """
+    r = A.shape[1]
+    scale = 1.0 + float(np.max(np.abs(b), initial=0.0))
+    slack = A @ V.T - b[:, None]
+    tight = slack >= -tol.lp_residual * scale
+    keep = []
+    for i in np.flatnonzero(tight.sum(axis=1) >= r):
+        T = V[tight[i]]
+        s = np.linalg.svd(T[1:] - T[0], compute_uv=False)
+        if int(np.sum(s > tol.rank * max(1.0, float(s[0])))) >= r - 1:
+            keep.append(i)
+    return _merge_rows(A[keep], b[keep], tol)
+
+
+def _cdd_facets_generators(A, b, tol):
+    """cddlib: minimal inequalities, vertices and rays of {y : A y <= b}."""
+    r = A.shape[1]
+    mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
+    cdd.matrix_canonicalize(mat)
+    H = np.array(mat.array, dtype=float).reshape(-1, r + 1)
+    Asub, bsub, _ = normalize_rows(-H[:, 1:], H[:, 0], tol)
+    poly = cdd.polyhedron_from_matrix(mat)
+    gen = cdd.copy_generators(poly)
+    G = np.array(gen.array, dtype=float).reshape(-1, r + 1)
+    lines = sorted(gen.lin_set)
+    is_vertex = G[:, 0] > 0.5
+    Y = G[is_vertex, 1:] / G[is_vertex, :1]
+    Ry = G[~is_vertex, 1:]
+    if lines:
+        Ry = np.vstack([Ry, -G[lines, 1:]])
+    return Asub, bsub, Y, Ry

@@ -1,0 +1,182 @@
+"""The one place that talks to LP solvers.
+
+Backend
+-------
+HiGHS through ``highspy``, with one solver object per constraint system that is
+re-solved for each new objective.  Measured on the 2-core CI machine (4-D, 50 rows):
+``scipy.optimize.linprog(method="highs")`` costs about 1.5 ms a call, a reused HiGHS
+model about 0.23 ms (warm-started dual simplex), so every repeated LP in the toolbox
+(support functions in a batch, redundancy tests, containment) uses :class:`LinearProgram`.
+
+Every solver status is mapped explicitly (optimal, infeasible, unbounded; anything else
+raises :class:`~robustsets.errors.SolverError`), and every returned point is re-checked
+against the constraints: a violation above ``Tolerance.lp_residual`` raises
+:class:`~robustsets.errors.NumericalError` with the measured residual.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import NumericalError, SolverError
+from .tolerance import Tolerance, resolve
+
+__all__ = ["LPResult", "LinearProgram", "solve_lp"]
+
+try:  # the core class skips the Python wrapper's callback machinery and its banner
+    from highspy._core import _Highs as _HighsClass
+except ImportError:  # pragma: no cover - older or newer highspy layouts
+    from highspy import Highs as _HighsClass
+import highspy
+
+_INF = highspy.kHighsInf
+_MS = highspy.HighsModelStatus
+
+
+@dataclass(frozen=True)
+class LPResult:
+    """Outcome of one LP ``min c·x``.
+
+    Attributes
+    ----------
+    status
+        ``"optimal"``, ``"infeasible"`` or ``"unbounded"``.
+    x
+        An optimal point (``None`` unless optimal).
+    value
+        Optimal value ``c·x``; ``+inf`` when infeasible, ``-inf`` when unbounded.
+    """
+
+    status: str
+    x: np.ndarray | None
+    value: float
+
+    @property
+    def optimal(self) -> bool:
+        return self.status == "optimal"
+
+
+class LinearProgram:
+    """Reusable LP ``min c·x  s.t.  A x <= b,  Aeq x = beq,  lower <= x <= upper``.
+
+    The constraint system is passed to HiGHS once; :meth:`minimize` and :meth:`maximize`
+    only change the objective, so consecutive solves are warm started.  Cost per solve is
+    that of a (warm) dual simplex on an m × n system, about 0.2–0.3 ms for small m, n.
+
+    Parameters
+    ----------
+    A, b
+        Inequalities, shapes (m, n) and (m,); m may be 0.
+    Aeq, beq
+        Equalities, shapes (p, n) and (p,), optional.
+    lower, upper
+        Variable bounds (n,), default free (−inf, +inf).
+    tol
+        Tolerance policy; ``lp_residual`` bounds the accepted constraint violation.
+    """
+
+    def __init__(self, A: np.ndarray, b: np.ndarray, Aeq: np.ndarray | None = None,
+                 beq: np.ndarray | None = None, lower: np.ndarray | None = None,
+                 upper: np.ndarray | None = None, tol: Tolerance | None = None,
+                 n: int | None = None):
+        A = np.asarray(A, dtype=float)
+        n = A.shape[1] if A.ndim == 2 else int(n or 0)
+        A = A.reshape(-1, n)
+        b = np.asarray(b, dtype=float).reshape(-1)
+        if Aeq is None or np.size(Aeq) == 0:
+            Aeq = np.zeros((0, n))
+            beq = np.zeros(0)
+        Aeq = np.asarray(Aeq, dtype=float).reshape(-1, n)
+        beq = np.asarray(beq, dtype=float).reshape(-1)
+        self.n = n
+        self.A, self.b, self.Aeq, self.beq = A, b, Aeq, beq
+        self.lower = np.full(n, -np.inf) if lower is None else np.asarray(lower, float)
+        self.upper = np.full(n, np.inf) if upper is None else np.asarray(upper, float)
+        self.tol = resolve(tol)
+        self._scale = 1.0 + max(np.max(np.abs(b), initial=0.0), np.max(np.abs(beq), initial=0.0))
+        self._h = _HighsClass()
+        self._h.setOptionValue("output_flag", False)
+        self._h.setOptionValue("log_to_console", False)
+        self._idx = np.arange(n, dtype=np.int32)
+        lp = highspy.HighsLp()
+        lp.num_col_ = n
+        lp.num_row_ = A.shape[0] + Aeq.shape[0]
+        lp.col_cost_ = np.zeros(n)
+        lp.col_lower_ = np.where(np.isfinite(self.lower), self.lower, -_INF)
+        lp.col_upper_ = np.where(np.isfinite(self.upper), self.upper, _INF)
+        lp.row_lower_ = np.concatenate([np.full(A.shape[0], -_INF), beq])
+        lp.row_upper_ = np.concatenate([b, beq])
+        M = sp.csc_matrix(np.vstack([A, Aeq])) if lp.num_row_ else sp.csc_matrix((0, n))
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = M.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = M.indices.astype(np.int32)
+        lp.a_matrix_.value_ = M.data
+        lp.a_matrix_.num_col_ = n
+        lp.a_matrix_.num_row_ = lp.num_row_
+        self._h.passModel(lp)
+
+    def minimize(self, c: np.ndarray) -> LPResult:
+        """Solve ``min c·x`` over the fixed constraints; see :class:`LPResult`."""
+        c = np.asarray(c, dtype=float).reshape(self.n)
+        if self.n == 0:
+            return self._empty_dim_result()
+        self._h.changeColsCost(self.n, self._idx, c)
+        self._h.run()
+        status = self._h.getModelStatus()
+        if status == _MS.kOptimal:
+            x = np.array(self._h.getSolution().col_value, dtype=float)
+            self._check(x)
+            return LPResult("optimal", x, float(c @ x))
+        if status == _MS.kInfeasible:
+            return LPResult("infeasible", None, np.inf)
+        if status == _MS.kUnbounded:
+            return LPResult("unbounded", None, -np.inf)
+        if status == _MS.kUnboundedOrInfeasible:
+            # decide with a zero objective: feasible means the original was unbounded
+            self._h.changeColsCost(self.n, self._idx, np.zeros(self.n))
+            self._h.run()
+            if self._h.getModelStatus() == _MS.kOptimal:
+                return LPResult("unbounded", None, -np.inf)
+            return LPResult("infeasible", None, np.inf)
+        raise SolverError(f"HiGHS stopped with model status {status.name}; "
+                          "rescale the data or loosen the tolerance policy")
+
+    def maximize(self, c: np.ndarray) -> LPResult:
+        """Solve ``max c·x``; ``value`` is the maximum (``+inf`` when unbounded)."""
+        res = self.minimize(-np.asarray(c, dtype=float))
+        if res.status == "infeasible":
+            return LPResult("infeasible", None, -np.inf)
+        if res.status == "unbounded":
+            return LPResult("unbounded", None, np.inf)
+        return LPResult("optimal", res.x, -res.value)
+
+    def _empty_dim_result(self) -> LPResult:
+        feasible = bool(np.all(self.b >= -self.tol.lp_residual) and
+                        np.all(np.abs(self.beq) <= self.tol.lp_residual))
+        return LPResult("optimal", np.zeros(0), 0.0) if feasible else LPResult(
+            "infeasible", None, np.inf)
+
+    def _check(self, x: np.ndarray) -> None:
+        viol = 0.0
+        if self.A.shape[0]:
+            viol = max(viol, float(np.max(self.A @ x - self.b)))
+        if self.Aeq.shape[0]:
+            viol = max(viol, float(np.max(np.abs(self.Aeq @ x - self.beq))))
+        viol = max(viol, float(np.max(self.lower - x, initial=0.0)),
+                   float(np.max(x - self.upper, initial=0.0)))
+        if viol > self.tol.lp_residual * self._scale:
+            raise NumericalError(
+                f"LP solution violates its constraints by {viol:.3e} "
+                f"(accepted: {self.tol.lp_residual * self._scale:.3e}); the data is badly "
+                "scaled or nearly degenerate")
+
+
+def solve_lp(c: np.ndarray, A: np.ndarray, b: np.ndarray, Aeq: np.ndarray | None = None,
+             beq: np.ndarray | None = None, lower: np.ndarray | None = None,
+             upper: np.ndarray | None = None, tol: Tolerance | None = None) -> LPResult:
+    """Solve one LP ``min c·x  s.t.  A x <= b, Aeq x = beq, lower <= x <= upper``."""
+    c = np.asarray(c, dtype=float)
+    return LinearProgram(A, b, Aeq, beq, lower, upper, tol, n=c.size).minimize(c)
