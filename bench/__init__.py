@@ -1,0 +1,1 @@
+"""Benchmarks of robustsets against its peers (never part of the tests)."""
