@@ -318,6 +318,8 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
 
 
 def _implicit_equalities(A: np.ndarray, b: np.ndarray) -> list[int]:
+    if A.shape[0] == 0:
+        return []
     mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
     lin, _ = cdd.matrix_canonicalize_linearity(mat)
     return sorted(int(i) for i in lin)
@@ -364,6 +366,8 @@ def facets_by_incidence(A: np.ndarray, b: np.ndarray, V: np.ndarray, tol: Tolera
 def _cdd_facets_generators(A, b, tol):
     """cddlib: minimal inequalities, vertices and rays of {y : A y <= b}."""
     r = A.shape[1]
+    if A.shape[0] == 0:  # the whole space: one point and a line per axis
+        return A, b, np.zeros((1, r)), np.vstack([np.eye(r), -np.eye(r)])
     mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
     cdd.matrix_canonicalize(mat)
     H = np.array(mat.array, dtype=float).reshape(-1, r + 1)
