@@ -128,7 +128,8 @@ def trace_model(
         for e in exprs:
             extra = e.free_symbols - allowed
             if extra:
-                raise InvalidInputError(f"{name} depends on unknown symbols {sorted(map(str, extra))}")
+                names = sorted(map(str, extra))
+                raise InvalidInputError(f"{name} depends on unknown symbols {names}")
     for name, exprs in (("terminal_cost", (Phi,)), ("state_constraints", Cbar)):
         for e in exprs:
             extra = e.free_symbols - set(xs)
@@ -238,7 +239,9 @@ class CompiledModel:
     operations per call, one per nonzero derivative entry (after CSE).
     """
 
-    def __init__(self, traced: TracedModel):
+    def __init__(
+        self, traced: TracedModel, integrator: tuple[str, float, int] | None = None
+    ):
         t = traced
         self.traced = t
         self.nx, self.nu = len(t.xs), len(t.us)
@@ -248,39 +251,90 @@ class CompiledModel:
         lam = [sp.Symbol(f"_l{i}", real=True) for i in range(nx)]
         mu = [sp.Symbol(f"_m{i}", real=True) for i in range(nc)]
         mub = [sp.Symbol(f"_b{i}", real=True) for i in range(ncs)]
-        H = t.L + sum((li * fi for li, fi in zip(lam, t.f, strict=True)), sp.Integer(0))
-        H = H + sum((mi * ci for mi, ci in zip(mu, t.C, strict=True)), sp.Integer(0))
-        Lx = [sp.diff(t.L, s) for s in xs]
-        Lu = [sp.diff(t.L, s) for s in us]
-        Hx = [sp.diff(H, s) for s in xs]
-        Hu = [sp.diff(H, s) for s in us]
-        Hxx = [sp.diff(h, s) for h in Hx for s in xs]
-        Hxu = [sp.diff(h, s) for h in Hx for s in us]
-        Huu = [sp.diff(h, s) for h in Hu for s in us]
         stage_args = [("X", xs), ("U", us)]
-        self._stage_values = _generate(
-            "stage_values",
-            stage_args,
-            [((nx,), t.f, False), ((), [t.L], False), ((nc,), t.C, False)],
-        )
-        self._stage_full = _generate(
-            "stage_full",
-            stage_args + [("LAM", lam), ("MU", mu)],
-            [
-                ((nx,), t.f, False),
-                ((), [t.L], False),
-                ((nc,), t.C, False),
-                ((nx, nx), _jac(t.f, xs), False),
-                ((nx, nu), _jac(t.f, us), False),
-                ((nx,), Lx, False),
-                ((nu,), Lu, False),
-                ((nc, nx), _jac(t.C, xs), False),
-                ((nc, nu), _jac(t.C, us), False),
-                ((nx, nx), Hxx, True),
-                ((nx, nu), Hxu, False),
-                ((nu, nu), Huu, True),
-            ],
-        )
+        self.integrator = integrator
+        if integrator is None:
+            H = t.L + sum((li * fi for li, fi in zip(lam, t.f, strict=True)), sp.Integer(0))
+            H = H + sum((mi * ci for mi, ci in zip(mu, t.C, strict=True)), sp.Integer(0))
+            Hx = [sp.diff(H, s) for s in xs]
+            Hu = [sp.diff(H, s) for s in us]
+            self._stage_values = _generate(
+                "stage_values",
+                stage_args,
+                [((nx,), t.f, False), ((), [t.L], False), ((nc,), t.C, False)],
+            )
+            self._stage_full = _generate(
+                "stage_full",
+                stage_args + [("LAM", lam), ("MU", mu)],
+                [
+                    ((nx,), t.f, False),
+                    ((), [t.L], False),
+                    ((nc,), t.C, False),
+                    ((nx, nx), _jac(t.f, xs), False),
+                    ((nx, nu), _jac(t.f, us), False),
+                    ((nx,), [sp.diff(t.L, s) for s in xs], False),
+                    ((nu,), [sp.diff(t.L, s) for s in us], False),
+                    ((nc, nx), _jac(t.C, xs), False),
+                    ((nc, nu), _jac(t.C, us), False),
+                    ((nx, nx), [sp.diff(h, s) for h in Hx for s in xs], True),
+                    ((nx, nu), [sp.diff(h, s) for h in Hx for s in us], False),
+                    ((nu, nu), [sp.diff(h, s) for h in Hu for s in us], True),
+                ],
+            )
+            self._dyn_point = _generate_point("dyn_point", [("x", xs), ("u", us)], t.f)
+        else:
+            method, dt, substeps = integrator
+            if method not in _TABLEAUS:
+                raise InvalidInputError(f"integrator method must be one of {sorted(_TABLEAUS)}")
+            self._tableau = _TABLEAUS[method]
+            self._h = float(dt) / int(substeps)
+            self._substeps = int(substeps)
+            # t.f holds the ODE right-hand side g(x, u)
+            W = lam
+            G = sum((wi * gi for wi, gi in zip(W, t.f, strict=True)), sp.Integer(0))
+            Gx = [sp.diff(G, s) for s in xs]
+            Gu = [sp.diff(G, s) for s in us]
+            self._ode_first = _generate(
+                "ode_first",
+                stage_args,
+                [((nx,), t.f, False), ((nx, nx), _jac(t.f, xs), False),
+                 ((nx, nu), _jac(t.f, us), False)],
+            )
+            self._ode_values = _generate("ode_values", stage_args, [((nx,), t.f, False)])
+            self._ode_hess = _generate(
+                "ode_hess",
+                stage_args + [("LAM", W)],
+                [
+                    ((nx, nx), [sp.diff(g, s) for g in Gx for s in xs], True),
+                    ((nx, nu), [sp.diff(g, s) for g in Gx for s in us], False),
+                    ((nu, nu), [sp.diff(g, s) for g in Gu for s in us], True),
+                ],
+            )
+            Hc = t.L + sum((mi * ci for mi, ci in zip(mu, t.C, strict=True)), sp.Integer(0))
+            Hcx = [sp.diff(Hc, s) for s in xs]
+            Hcu = [sp.diff(Hc, s) for s in us]
+            self._cost_values = _generate(
+                "cost_values", stage_args, [((), [t.L], False), ((nc,), t.C, False)]
+            )
+            self._cost_full = _generate(
+                "cost_full",
+                stage_args + [("MU", mu)],
+                [
+                    ((), [t.L], False),
+                    ((nc,), t.C, False),
+                    ((nx,), [sp.diff(t.L, s) for s in xs], False),
+                    ((nu,), [sp.diff(t.L, s) for s in us], False),
+                    ((nc, nx), _jac(t.C, xs), False),
+                    ((nc, nu), _jac(t.C, us), False),
+                    ((nx, nx), [sp.diff(h, s) for h in Hcx for s in xs], True),
+                    ((nx, nu), [sp.diff(h, s) for h in Hcx for s in us], False),
+                    ((nu, nu), [sp.diff(h, s) for h in Hcu for s in us], True),
+                ],
+            )
+            self._ode_point = _generate_point("ode_point", [("x", xs), ("u", us)], t.f)
+            self._stage_values = self._rk_stage_values
+            self._stage_full = self._rk_stage_full
+            self._dyn_point = self._rk_point
         G = sum((bi * ci for bi, ci in zip(mub, t.Cbar, strict=True)), sp.Integer(0))
         Gx = [sp.diff(G, s) for s in xs]
         self._state_values = _generate("state_values", [("X", xs)], [((ncs,), t.Cbar, False)])
@@ -300,7 +354,112 @@ class CompiledModel:
             [((), [t.Phi], False), ((nx,), Px, False), ((nx, nx), _jac(Px, xs), True)],
         )
         self._terminal_values = _generate("terminal_values", [("X", xs)], [((), [t.Phi], False)])
-        self._dyn_point = _generate_point("dyn_point", [("x", xs), ("u", us)], t.f)
+
+    # -- explicit Runge-Kutta discretisation with exact derivatives ---------------------
+    def _rk_point(self, x: np.ndarray, u: np.ndarray) -> list[float]:
+        A, b = self._tableau
+        h = self._h
+        xk = np.asarray(x, dtype=float)
+        for _ in range(self._substeps):
+            ks: list[np.ndarray] = []
+            for i in range(len(b)):
+                y = xk + h * sum((A[i][j] * ks[j] for j in range(i) if A[i][j]), np.zeros_like(xk))
+                ks.append(np.asarray(self._ode_point(y, u), dtype=float))
+            xk = xk + h * sum(bi * ki for bi, ki in zip(b, ks, strict=True))
+        return list(xk)
+
+    def _rk_values(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        A, b = self._tableau
+        h = self._h
+        xk = X
+        for _ in range(self._substeps):
+            ks: list[np.ndarray] = []
+            for i in range(len(b)):
+                y = xk
+                for j in range(i):
+                    if A[i][j]:
+                        y = y + (h * A[i][j]) * ks[j]
+                ks.append(self._ode_values(y, U)[0])
+            for bi, ki in zip(b, ks, strict=True):
+                xk = xk + (h * bi) * ki
+        return xk
+
+    def _rk_stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
+        Lv, Cv = self._cost_values(X, U)
+        return self._rk_values(X, U), Lv, Cv
+
+    def _rk_stage_full(
+        self, X: np.ndarray, U: np.ndarray, LAM: np.ndarray, MU: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """Exact Jacobians (forward mode) and λ-weighted Hessians (second-order adjoint).
+
+        For an explicit RK step y_i = x + h Σ_j A_ij k_j, k_i = g(y_i, u),
+        x+ = x + h Σ b_i k_i, the Hessian of λᵀx+ is Σ_i D_iᵀ ∇²(ω_iᵀ g)(y_i, u) D_i with
+        D_i the Jacobian of (y_i, u) and ω_i the adjoint of k_i.  Cost per stage:
+        2·s·substeps kernel evaluations (s = number of RK stages).
+        """
+        A, b = self._tableau
+        h = self._h
+        K, nx, nu = X.shape[0], self.nx, self.nu
+        J = nx + nu
+        Dx = np.zeros((K, nx, J))
+        Dx[:, :, :nx] = np.eye(nx)
+        xk = X
+        tape: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (y, Dy, g_x)
+        for _ in range(self._substeps):
+            ks: list[np.ndarray] = []
+            Dks: list[np.ndarray] = []
+            for i in range(len(b)):
+                y, Dy = xk, Dx
+                for j in range(i):
+                    if A[i][j]:
+                        y = y + (h * A[i][j]) * ks[j]
+                        Dy = Dy + (h * A[i][j]) * Dks[j]
+                g, gx, gu = self._ode_first(y, U)
+                Dk = gx @ Dy
+                Dk[:, :, nx:] += gu
+                ks.append(g)
+                Dks.append(Dk)
+                tape.append((y, Dy, gx))
+            for bi, ki, Dki in zip(b, ks, Dks, strict=True):
+                xk = xk + (h * bi) * ki
+                Dx = Dx + (h * bi) * Dki
+        # reverse sweep for the adjoints ω of each k
+        s = len(b)
+        a = LAM
+        Hzz = np.zeros((K, J, J))
+        for sub in range(self._substeps - 1, -1, -1):
+            ybar: list[np.ndarray | None] = [None] * s
+            omegas: list[np.ndarray | None] = [None] * s
+            for i in range(s - 1, -1, -1):
+                om = (h * b[i]) * a
+                for l in range(i + 1, s):
+                    if A[l][i]:
+                        om = om + (h * A[l][i]) * ybar[l]
+                y, Dy, gx = tape[sub * s + i]
+                omegas[i] = om
+                ybar[i] = np.einsum("kij,ki->kj", gx, om)
+            for i in range(s):
+                y, Dy, gx = tape[sub * s + i]
+                hxx, hxu, huu = self._ode_hess(y, U, omegas[i])
+                Hl = np.empty((K, J, J))
+                Hl[:, :nx, :nx] = hxx
+                Hl[:, :nx, nx:] = hxu
+                Hl[:, nx:, :nx] = np.swapaxes(hxu, 1, 2)
+                Hl[:, nx:, nx:] = huu
+                Dz = np.zeros((K, J, J))
+                Dz[:, :nx, :] = Dy
+                Dz[:, nx:, nx:] = np.eye(nu)
+                Hzz += np.swapaxes(Dz, 1, 2) @ Hl @ Dz
+            a = a + sum(ybar)  # type: ignore[arg-type]
+        Lv, Cv, Lx, Lu, Cx, Cu, Cxx, Cxu, Cuu = self._cost_full(X, U, MU)
+        Hxx = Hzz[:, :nx, :nx] + Cxx
+        Hxu = Hzz[:, :nx, nx:] + Cxu
+        Huu = Hzz[:, nx:, nx:] + Cuu
+        Hxx = 0.5 * (Hxx + np.swapaxes(Hxx, 1, 2))
+        Huu = 0.5 * (Huu + np.swapaxes(Huu, 1, 2))
+        return (xk, Lv, Cv, Dx[:, :, :nx].copy(), Dx[:, :, nx:].copy(), Lx, Lu, Cx, Cu,
+                Hxx, Hxu, Huu)
 
     # -- public evaluation API (same for CallableModel) --------------------------------
     def stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -334,9 +493,25 @@ class CompiledModel:
         return np.asarray(self._dyn_point(x, u), dtype=float)
 
 
-def compile_model(traced: TracedModel) -> CompiledModel:
-    """Generate the vectorised derivative code of a traced model (done once)."""
-    return CompiledModel(traced)
+_TABLEAUS: dict[str, tuple[tuple[tuple[float, ...], ...], tuple[float, ...]]] = {
+    "euler": (((0.0,),), (1.0,)),
+    "rk4": (
+        ((0.0,), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)),
+        (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0),
+    ),
+}
+
+
+def compile_model(
+    traced: TracedModel, integrator: tuple[str, float, int] | None = None
+) -> CompiledModel:
+    """Generate the vectorised derivative code of a traced model (done once).
+
+    With ``integrator=(method, dt, substeps)`` the traced ``f`` is an ODE right-hand
+    side and the discrete dynamics is its explicit Runge-Kutta step (``"euler"`` or
+    ``"rk4"``) with exact derivatives by the chain rule (no symbolic nesting).
+    """
+    return CompiledModel(traced, integrator)
 
 
 _CALLABLE_KEYS = (

@@ -27,7 +27,12 @@ __all__ = ["OptimalControlProblem", "Linearization", "DerivativeCheck", "integra
 
 
 def integrate(
-    ode: Callable[[Any, Any], Any], x: Any, u: Any, dt: float, method: str = "rk4", substeps: int = 1
+    ode: Callable[[Any, Any], Any],
+    x: Any,
+    u: Any,
+    dt: float,
+    method: str = "rk4",
+    substeps: int = 1,
 ) -> Any:
     """One integration step of ``xdot = ode(x, u)`` over ``dt`` (zero-order hold on u).
 
@@ -169,10 +174,13 @@ class OptimalControlProblem:
         *,
         derivatives: Mapping[str, Callable[..., Any]] | None = None,
         _model: CompiledModel | CallableModel | None = None,
+        _integrator: tuple[str, float, int] | None = None,
     ):
         for name, v in (("nx", nx), ("nu", nu), ("N", N)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise InvalidInputError(f"OptimalControlProblem: {name} must be a positive int, got {v!r}")
+                raise InvalidInputError(
+                    f"OptimalControlProblem: {name} must be a positive int, got {v!r}"
+                )
         self.nx, self.nu, self.N = int(nx), int(nu), int(N)
         self.dynamics = dynamics
         self.stage_cost = stage_cost
@@ -197,7 +205,7 @@ class OptimalControlProblem:
                 self.nx, self.nu, dynamics, stage_cost, terminal_cost, constraints,
                 state_constraints,
             )
-            self.model = compile_model(traced)
+            self.model = compile_model(traced, _integrator)
         self.nc = self.model.nc
         self.ncs = self.model.ncs
 
@@ -226,14 +234,24 @@ class OptimalControlProblem:
         if not (np.isfinite(dt) and dt > 0):
             raise InvalidInputError(f"from_continuous: dt must be positive, got {dt!r}")
         if method not in ("euler", "rk4"):
-            raise InvalidInputError(f"from_continuous: method must be 'euler' or 'rk4', got {method!r}")
+            raise InvalidInputError(
+                f"from_continuous: method must be 'euler' or 'rk4', got {method!r}"
+            )
+
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise InvalidInputError(
+                f"from_continuous: substeps must be a positive int, got {substeps!r}"
+            )
 
         def dyn(x: Any, u: Any) -> Any:
             return integrate(ode, x, u, dt, method, substeps)
 
-        ocp = cls(nx, nu, N, dyn, stage_cost, terminal_cost, constraints, state_constraints)
+        traced = trace_model(nx, nu, ode, stage_cost, terminal_cost, constraints, state_constraints)
+        model = compile_model(traced, (method, float(dt), int(substeps)))
+        ocp = cls(nx, nu, N, dyn, stage_cost, terminal_cost, constraints, state_constraints,
+                  _model=model)
         ocp.ode = ode  # type: ignore[attr-defined]
-        ocp.dt = dt  # type: ignore[attr-defined]
+        ocp.dt = float(dt)  # type: ignore[attr-defined]
         return ocp
 
     def with_horizon(self, N: int) -> OptimalControlProblem:
@@ -263,7 +281,9 @@ class OptimalControlProblem:
         xa = np.asarray(x, dtype=float)
         ua = np.asarray(u, dtype=float)
         if xa.shape != (self.N + 1, self.nx):
-            raise DimensionMismatchError(f"x must have shape {(self.N + 1, self.nx)}, got {xa.shape}")
+            raise DimensionMismatchError(
+                f"x must have shape {(self.N + 1, self.nx)}, got {xa.shape}"
+            )
         if ua.shape != (self.N, self.nu):
             raise DimensionMismatchError(f"u must have shape {(self.N, self.nu)}, got {ua.shape}")
         if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ua))):

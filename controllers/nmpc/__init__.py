@@ -1,0 +1,36 @@
+"""Neighboring-extremal, active-set SQP and InPA-SQP solvers of chapter 2.
+
+Public names
+------------
+OptimalControlProblem   problem (2.1)-(2.6) with exact vectorised derivatives
+ActiveSetSQP            active-set SQP in closed form (2.74)-(2.78)
+InPASQP                 InPA-SQP (2.79)-(2.83) and its MPC step (2.84)-(2.86)
+NMPCResult              result of a solve/step
+"""
+
+from __future__ import annotations
+
+from . import ops
+from .inpa import InPASQP
+from .kkt import kkt_components, kkt_residual
+from .multipliers import Multipliers, adjoint_costates, lagrange_multipliers
+from .problem import DerivativeCheck, Linearization, OptimalControlProblem, integrate
+from .result import STATUSES, NMPCResult
+from .sqp import ActiveSetSQP
+
+__all__ = [
+    "OptimalControlProblem",
+    "InPASQP",
+    "ActiveSetSQP",
+    "NMPCResult",
+    "STATUSES",
+    "DerivativeCheck",
+    "Linearization",
+    "Multipliers",
+    "adjoint_costates",
+    "lagrange_multipliers",
+    "kkt_components",
+    "kkt_residual",
+    "integrate",
+    "ops",
+]

@@ -1,0 +1,52 @@
+"""KKT residual ‖Λ‖ of (2.83), extended to infeasible iterates."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .problem import Linearization
+
+__all__ = ["kkt_components", "kkt_residual"]
+
+
+def kkt_components(
+    lin: Linearization,
+    x: np.ndarray,
+    x0: np.ndarray,
+    mu: np.ndarray,
+    mubar: np.ndarray,
+) -> dict[str, float]:
+    """Parts of the first-order conditions (2.8) at an iterate (max-norms).
+
+    ``stationarity_u``: max |H_u(k)| (the entries of Λ in (2.83));
+    ``stationarity_x``: max |H_x(k) - λ(k)|, k = 1..N, and the terminal condition;
+    ``initial``: |x(0) - x0| (the δx0 entry of Λ); ``dynamics``: max |f(x_k,u_k) - x_{k+1}|;
+    ``primal``: largest constraint violation; ``dual``: largest negative multiplier;
+    ``complementarity``: max |μ_j C_j|.  Cost O(N (n + m + l)).
+    """
+    comp = {
+        "stationarity_u": float(np.max(np.abs(lin.Hu))) if lin.Hu.size else 0.0,
+        "stationarity_x": float(np.max(np.abs(lin.hx))) if lin.hx.size else 0.0,
+        "initial": float(np.max(np.abs(x[0] - x0))),
+        "dynamics": float(np.max(np.abs(lin.defect))) if lin.defect.size else 0.0,
+    }
+    primal = 0.0
+    dual = 0.0
+    compl = 0.0
+    if lin.C.size:
+        primal = max(primal, float(np.max(lin.C)))
+        dual = max(dual, float(np.max(-mu)))
+        compl = max(compl, float(np.max(np.abs(mu * lin.C))))
+    if lin.Cb.shape[1] and lin.Cb.shape[0] > 1:
+        primal = max(primal, float(np.max(lin.Cb[1:])))
+        dual = max(dual, float(np.max(-mubar[1:])))
+        compl = max(compl, float(np.max(np.abs(mubar[1:] * lin.Cb[1:]))))
+    comp["primal"] = max(primal, 0.0)
+    comp["dual"] = max(dual, 0.0)
+    comp["complementarity"] = compl
+    return comp
+
+
+def kkt_residual(components: dict[str, float]) -> float:
+    """‖Λ‖_∞: the largest of the components of :func:`kkt_components`."""
+    return max(components.values())
