@@ -1,0 +1,711 @@
+"""Problem files of the command line: schema, loader and validator.
+
+A *problem file* is a JSON object that states one set computation of the toolbox — the
+system matrices and the sets — so that ``robustsets mrpi|maxrpi|mria|roa FILE`` can run
+it.  Example (``docs/examples/mrpi.json``)::
+
+    {
+      "problem": "mrpi",
+      "version": 1,
+      "title": "LQR loop of a double integrator",
+      "A": [[0.72, 0.86], [-0.29, 0.58]],
+      "W": {"box": {"lower": [-0.1, -0.1], "upper": [0.1, 0.1]}},
+      "epsilon": 1e-3
+    }
+
+Top-level keys
+--------------
+problem (required)
+    Which computation the file describes: one of :data:`PROBLEM_KINDS`
+    (``"mrpi"``, ``"maxrpi"``, ``"mria"``, ``"roa"``).  The command that reads the file
+    must match.
+version (optional, default 1)
+    Schema version; this reader knows :data:`SCHEMA_VERSION`.
+title, description (optional)
+    Free text, printed by the command line.
+options (optional)
+    An object of extra keyword arguments for the library function (iteration caps and
+    the like); each key must be a keyword of that function.
+plot_dims (optional)
+    Coordinates (0-based) drawn in the PNG, at most three; default the first
+    ``min(n, 2)`` (``min(n, 3)`` for ``n = 3``).
+*fields*
+    The matrices, numbers and sets of the problem kind, see :data:`PROBLEM_KINDS`.
+
+Matrices are nested lists (rows), a bare number is a 1x1 matrix; every entry must be a
+finite number.  A *set* is an object with exactly one of the keys
+
+* ``"box"``: ``{"lower": [...], "upper": [...]}`` — the box ``{x : lower <= x <= upper}``,
+* ``"hrep"``: ``{"A": [[...]], "b": [...]}`` with optional ``"Aeq"``, ``"beq"`` —
+  ``{x : A x <= b, Aeq x = beq}``,
+* ``"vrep"``: ``[[...], ...]`` — the convex hull of the listed points (rows),
+* ``"file"``: ``"path.json"`` — a set file written by :func:`robustsets.io` /
+  ``Polytope.to_dict`` (relative paths are taken from the problem file's folder),
+
+or a set dictionary exactly as ``Polytope.to_dict`` writes it.
+
+Errors
+------
+Every defect raises :class:`robustsets.errors.FileFormatError` with a one-line message
+that names the file and the field, e.g.
+``"mrpi.json: field 'W': set has dimension 3, expected n = 2 (the size of 'A')"``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import robustsets as rs
+from robustsets.errors import FileFormatError, RobustSetsError
+
+__all__ = [
+    "SCHEMA_VERSION", "FieldSpec", "ProblemKind", "PROBLEM_KINDS", "Problem",
+    "load_problem", "parse_problem", "parse_set", "load_set_file", "read_json",
+    "schema_markdown",
+]
+
+#: the problem-file schema version this reader understands
+SCHEMA_VERSION = 1
+
+_TOP_KEYS = {"problem", "version", "title", "description", "options", "plot_dims"}
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One field of a problem kind.
+
+    Attributes
+    ----------
+    name
+        JSON key.
+    kind
+        ``"matrix"``, ``"set"``, ``"float"`` or ``"int"``.
+    shape
+        For a matrix, the symbolic shape ``(rows, cols)``; for a set, its symbolic
+        dimension as a 1-tuple.  Symbols are bound at their first appearance (fields are
+        read in order) and checked at every later one; ``"m+n"`` is a sum of symbols.
+    required
+        Whether the field must be present.
+    doc
+        One line for the schema documentation.
+    positive
+        For numbers: must be > 0 (floats) or >= 1 (ints).
+    """
+
+    name: str
+    kind: str
+    shape: tuple[str, ...] = ()
+    required: bool = True
+    doc: str = ""
+    positive: bool = False
+    default: Any = None
+
+
+@dataclass(frozen=True)
+class ProblemKind:
+    """A problem kind: its fields, the library call it feeds and a cross-field check."""
+
+    name: str
+    summary: str
+    call: str
+    fields: tuple[FieldSpec, ...]
+    check: Callable[[dict[str, Any], Callable[[str, str], FileFormatError]], None] | None = None
+
+
+def _check_maxrpi(values: dict[str, Any], err: Callable[[str, str], FileFormatError]) -> None:
+    if (values.get("B") is None) != (values.get("K") is None):
+        name = "B" if values.get("B") is None else "K"
+        raise err(name, "'B' and 'K' go together (the loop x+ = (A + B K) x); give both or neither")
+    if values.get("U") is not None and values.get("K") is None:
+        raise err("U", "input constraints need the gain: give 'B' and 'K' as well")
+
+
+def _check_roa(values: dict[str, Any], err: Callable[[str, str], FileFormatError]) -> None:
+    has_omega = values.get("Omega") is not None
+    has_xu = values.get("X") is not None or values.get("U") is not None
+    if has_omega and has_xu:
+        raise err("Omega", "give either 'Omega' or 'X' and 'U', not both")
+    if not has_omega and (values.get("X") is None or values.get("U") is None):
+        missing = "X" if values.get("X") is None else "U"
+        raise err(missing, "missing: give 'Omega' (in the (u, x) space, u first) or both "
+                           "'X' and 'U'")
+
+
+def _check_mria(values: dict[str, Any], err: Callable[[str, str], FileFormatError]) -> None:
+    if (values.get("F") is None) != (values.get("G") is None):
+        name = "F" if values.get("F") is None else "G"
+        raise err(name, "'F' and 'G' go together (w = F w_prev + G v); give both or neither")
+    if values.get("F") is None and values["V"].dim != values["W"].dim:
+        raise err("V", f"set has dimension {values['V'].dim} but W has dimension "
+                       f"{values['W'].dim}; without F and G, w = w_prev + v")
+
+
+#: every problem kind the command line knows, by name
+PROBLEM_KINDS: dict[str, ProblemKind] = {
+    "mrpi": ProblemKind(
+        "mrpi",
+        "outer epsilon-approximation of the minimal robust positively invariant set of "
+        "x+ = A x + w, w in W",
+        "robustsets.mrpi(A, W, epsilon=epsilon, **options)",
+        (
+            FieldSpec("A", "matrix", ("n", "n"), doc="Schur-stable state matrix"),
+            FieldSpec("W", "set", ("n",), doc="disturbance set (bounded, contains 0)"),
+            FieldSpec("epsilon", "float", required=False, positive=True, default=1e-4,
+                      doc="approximation accuracy (infinity-norm ball radius)"),
+        ),
+    ),
+    "maxrpi": ProblemKind(
+        "maxrpi",
+        "maximal (robust) positively invariant subset of X for x+ = (A + B K) x (+ w)",
+        "robustsets.max_rpi(A + B K, X ∩ {x : K x in U}, W, **options)",
+        (
+            FieldSpec("A", "matrix", ("n", "n"), doc="state matrix (closed loop if no B, K)"),
+            FieldSpec("B", "matrix", ("n", "m"), required=False,
+                      doc="input matrix; with K the loop is A + B K"),
+            FieldSpec("K", "matrix", ("m", "n"), required=False, doc="gain, u = K x"),
+            FieldSpec("X", "set", ("n",), doc="state constraint set"),
+            FieldSpec("U", "set", ("m",), required=False,
+                      doc="input constraint set (needs B and K)"),
+            FieldSpec("W", "set", ("n",), required=False,
+                      doc="additive disturbance set; omit for the nominal system"),
+        ),
+        _check_maxrpi,
+    ),
+    "mria": ProblemKind(
+        "mria",
+        "maximal robust invariant approximation (chapter 5) in the lifted space "
+        "z = (x, w_prev) of x+ = A_L x + BM w_prev + C w, w = F w_prev + G v",
+        "robustsets.mria(A_L, C, W, V, F=F, G=G, BM=BM, tol=tol, **options)",
+        (
+            FieldSpec("A_L", "matrix", ("n", "n"), doc="closed-loop matrix A + B L"),
+            FieldSpec("C", "matrix", ("n", "p"), doc="disturbance input matrix"),
+            FieldSpec("W", "set", ("p",), doc="disturbance set (w and w_prev lie in W)"),
+            FieldSpec("V", "set", ("q",), doc="set of the innovation v"),
+            FieldSpec("F", "matrix", ("p", "p"), required=False,
+                      doc="w = F w_prev + G v; omit F and G for F = G = I (rate bound V)"),
+            FieldSpec("G", "matrix", ("p", "q"), required=False, doc="see F"),
+            FieldSpec("BM", "matrix", ("n", "p"), required=False,
+                      doc="feed-forward of w_prev (B M in u = L x + M w_prev); default 0"),
+            FieldSpec("tol", "float", required=False, positive=True, default=1e-6,
+                      doc="stop when the Hausdorff change of an iterate is below tol"),
+        ),
+        _check_mria,
+    ),
+    "roa": ProblemKind(
+        "roa",
+        "region of attraction of the optimization-free robust controller (chapter 4, "
+        "Thm 4.2.2)",
+        "controllers.OptimizationFreeController(A, B, K, W, Omega, N, terminal_set)"
+        ".region_of_attraction()",
+        (
+            FieldSpec("A", "matrix", ("n", "n"), doc="state matrix"),
+            FieldSpec("B", "matrix", ("n", "m"), doc="input matrix"),
+            FieldSpec("K", "matrix", ("m", "n"), doc="stabilising gain, u = K x"),
+            FieldSpec("W", "set", ("n",), doc="additive disturbance set"),
+            FieldSpec("N", "int", positive=True, doc="horizon"),
+            FieldSpec("Omega", "set", ("m+n",), required=False,
+                      doc="constraint set of (u, x), u first, as in (4.2)"),
+            FieldSpec("X", "set", ("n",), required=False,
+                      doc="state constraints (with U instead of Omega: Omega = U x X)"),
+            FieldSpec("U", "set", ("m",), required=False, doc="input constraints"),
+            FieldSpec("terminal_set", "set", ("n",), required=False,
+                      doc="terminal set; default the controller's own choice"),
+        ),
+        _check_roa,
+    ),
+}
+
+
+@dataclass
+class Problem:
+    """A validated problem file.
+
+    Attributes
+    ----------
+    kind
+        The problem kind (a key of :data:`PROBLEM_KINDS`).
+    path
+        The file it was read from.
+    values
+        Field name -> value: float ``numpy`` arrays for matrices, :class:`Polytope` for
+        sets, ``float``/``int`` for numbers, ``None`` for an absent optional field.
+    options
+        Extra keyword arguments for the library call (JSON values).
+    dims
+        The bound dimension symbols, e.g. ``{"n": 2, "m": 1}``.
+    title, description
+        Free text from the file ("" when absent).
+    plot_dims
+        Coordinates to draw, or ``None`` for the command's default.
+    """
+
+    kind: str
+    path: Path
+    values: dict[str, Any]
+    options: dict[str, Any] = field(default_factory=dict)
+    dims: dict[str, int] = field(default_factory=dict)
+    title: str = ""
+    description: str = ""
+    plot_dims: list[int] | None = None
+
+
+# ----------------------------------------------------------------------------- reading
+
+def _reject_constant(name: str) -> float:
+    # NaN/Infinity literals are not JSON; keep them so that the field can be named.
+    return float(name.replace("Infinity", "inf"))
+
+
+def read_json(path: Path | str) -> Any:
+    """Read a JSON file; errors become one-line :class:`FileFormatError` messages."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileFormatError(f"{p}: no such file") from None
+    except IsADirectoryError:
+        raise FileFormatError(f"{p}: is a directory, expected a JSON file") from None
+    except UnicodeDecodeError:
+        raise FileFormatError(f"{p}: not a text file (expected JSON)") from None
+    except OSError as exc:
+        raise FileFormatError(f"{p}: cannot read ({exc.strerror})") from None
+    try:
+        return json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"{p}: not valid JSON (line {exc.lineno}, column {exc.colno}: "
+                              f"{exc.msg})") from None
+
+
+class _Reader:
+    """Validates the fields of one file, producing messages that name file and field."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.dims: dict[str, int] = {}
+        self.bound_by: dict[str, str] = {}
+
+    def err(self, fieldname: str, message: str) -> FileFormatError:
+        return FileFormatError(f"{self.path.name}: field '{fieldname}': {message}")
+
+    # -- numbers
+    def number(self, fieldname: str, value: Any) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.err(fieldname, f"expected a number, got {_describe(value)}")
+        if not math.isfinite(value):
+            raise self.err(fieldname, f"must be finite, got {value}")
+        return float(value)
+
+    def integer(self, fieldname: str, value: Any) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise self.err(fieldname, f"expected an integer, got {_describe(value)}")
+        return int(value)
+
+    def array(self, fieldname: str, value: Any, ndim: int) -> np.ndarray:
+        """A finite float array with ``ndim`` dimensions (a scalar is promoted)."""
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = [value] if ndim == 1 else [[value]]
+        if not isinstance(value, list):
+            raise self.err(fieldname, f"expected a {'list' if ndim == 1 else 'list of rows'}, "
+                                      f"got {_describe(value)}")
+        if ndim == 2:
+            if value and not all(isinstance(r, list) for r in value):
+                bad = next(i for i, r in enumerate(value) if not isinstance(r, list))
+                raise self.err(fieldname, f"row {bad} is {_describe(value[bad])}, "
+                                          "expected a list of numbers")
+            lengths = {len(r) for r in value}
+            if len(lengths) > 1:
+                raise self.err(fieldname, f"rows have different lengths {sorted(lengths)}")
+            flat = [x for r in value for x in r]
+        else:
+            flat = list(value)
+        for x in flat:
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise self.err(fieldname, f"entries must be numbers, found {_describe(x)}")
+        arr = np.array(value, dtype=float)
+        if ndim == 2 and arr.ndim == 1:  # [] -> (0, 0)
+            arr = arr.reshape(0, 0)
+        if not np.all(np.isfinite(arr)):
+            kind = "NaN" if np.any(np.isnan(arr)) else "an infinite value"
+            raise self.err(fieldname, f"contains {kind}; every entry must be a finite number")
+        return arr
+
+    # -- symbolic dimensions
+    def bind(self, fieldname: str, symbol: str, size: int, what: str) -> None:
+        if "+" in symbol:
+            parts = symbol.split("+")
+            if all(s in self.dims for s in parts):
+                expect = sum(self.dims[s] for s in parts)
+                if size != expect:
+                    src = " + ".join(f"{s} = {self.dims[s]}" for s in parts)
+                    raise self.err(fieldname, f"{what} {size}, expected {symbol} ({src})")
+            return
+        if symbol in self.dims:
+            if size != self.dims[symbol]:
+                raise self.err(fieldname, f"{what} {size}, expected {symbol} = "
+                                          f"{self.dims[symbol]} (from '{self.bound_by[symbol]}')")
+        else:
+            if size == 0:
+                raise self.err(fieldname, f"{what} 0; dimensions must be at least 1")
+            self.dims[symbol] = size
+            self.bound_by[symbol] = fieldname
+
+    def matrix(self, spec: FieldSpec, value: Any) -> np.ndarray:
+        arr = self.array(spec.name, value, 2)
+        r, c = spec.shape
+        self.bind(spec.name, r, arr.shape[0], f"has {arr.shape[0]} rows (shape "
+                                             f"{arr.shape[0]}x{arr.shape[1]}); rows =")
+        self.bind(spec.name, c, arr.shape[1], f"has {arr.shape[1]} columns (shape "
+                                             f"{arr.shape[0]}x{arr.shape[1]}); columns =")
+        return arr
+
+    def set(self, spec: FieldSpec, value: Any) -> rs.Polytope:
+        P = parse_set(value, where=spec.name, path=self.path)
+        self.bind(spec.name, spec.shape[0], P.dim, "set has dimension")
+        return P
+
+
+def _describe(value: Any) -> str:
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, str):
+        short = value if len(value) <= 20 else value[:17] + "..."
+        return f"the string {short!r}"
+    if isinstance(value, dict):
+        return "an object"
+    if isinstance(value, list):
+        return f"a list of length {len(value)}"
+    return repr(value)
+
+
+_SET_FORMS = ("box", "hrep", "vrep", "file")
+
+
+def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") -> rs.Polytope:
+    """Build a :class:`Polytope` from a problem file's set description.
+
+    Parameters
+    ----------
+    value
+        One of the forms listed in the module docstring (``box``, ``hrep``, ``vrep``,
+        ``file``) or a ``Polytope.to_dict`` dictionary.
+    where
+        The field name used in error messages (e.g. ``"W"``).
+    path
+        The problem file (for messages, and as the base of relative ``file`` paths).
+
+    Returns
+    -------
+    Polytope
+
+    Raises
+    ------
+    FileFormatError
+        Naming ``path`` and ``where`` when the description is malformed.
+    """
+    p = Path(path)
+    r = _Reader(p)
+    if not isinstance(value, dict):
+        raise r.err(where, f"expected a set object (one of {', '.join(_SET_FORMS)}), "
+                           f"got {_describe(value)}")
+    forms = [k for k in _SET_FORMS if k in value]
+    if not forms:
+        return _from_set_dict(value, where, p)
+    if len(forms) > 1 or len(value) > 1:
+        extra = sorted(set(value) - {forms[0]})
+        raise r.err(where, f"a set has exactly one key ({', '.join(_SET_FORMS)}); found "
+                           f"{', '.join([forms[0], *extra])}")
+    form = forms[0]
+    body = value[form]
+    try:
+        if form == "box":
+            if not isinstance(body, dict):
+                raise r.err(f"{where}.box", "expected {\"lower\": [...], \"upper\": [...]}, "
+                                            f"got {_describe(body)}")
+            for k in ("lower", "upper"):
+                if k not in body:
+                    raise r.err(f"{where}.box.{k}", "missing")
+            unknown = sorted(set(body) - {"lower", "upper"})
+            if unknown:
+                raise r.err(f"{where}.box.{unknown[0]}", "unknown key (expected lower, upper)")
+            lo = r.array(f"{where}.box.lower", body["lower"], 1)
+            hi = r.array(f"{where}.box.upper", body["upper"], 1)
+            if lo.shape != hi.shape:
+                raise r.err(f"{where}.box", f"lower has length {lo.size} but upper has "
+                                            f"length {hi.size}")
+            if lo.size == 0:
+                raise r.err(f"{where}.box", "lower and upper are empty")
+            if np.any(lo > hi):
+                i = int(np.argmax(lo > hi))
+                raise r.err(f"{where}.box", f"lower[{i}] = {lo[i]:g} exceeds upper[{i}] = "
+                                            f"{hi[i]:g}")
+            return rs.Polytope.box(lo, hi)
+        if form == "hrep":
+            if not isinstance(body, dict):
+                raise r.err(f"{where}.hrep", f"expected an object with A and b, got "
+                                             f"{_describe(body)}")
+            for k in ("A", "b"):
+                if k not in body:
+                    raise r.err(f"{where}.hrep.{k}", "missing")
+            unknown = sorted(set(body) - {"A", "b", "Aeq", "beq"})
+            if unknown:
+                raise r.err(f"{where}.hrep.{unknown[0]}", "unknown key (expected A, b, Aeq, beq)")
+            A = r.array(f"{where}.hrep.A", body["A"], 2)
+            b = r.array(f"{where}.hrep.b", body["b"], 1)
+            if A.shape[0] != b.size:
+                raise r.err(f"{where}.hrep.b", f"has length {b.size} but A has {A.shape[0]} rows")
+            if A.shape[1] == 0:
+                raise r.err(f"{where}.hrep.A", "has no columns; the dimension must be >= 1")
+            kw: dict[str, Any] = {}
+            if ("Aeq" in body) != ("beq" in body):
+                raise r.err(f"{where}.hrep", "'Aeq' and 'beq' go together")
+            if "Aeq" in body:
+                Aeq = r.array(f"{where}.hrep.Aeq", body["Aeq"], 2)
+                beq = r.array(f"{where}.hrep.beq", body["beq"], 1)
+                if Aeq.shape[0] and Aeq.shape[1] != A.shape[1]:
+                    raise r.err(f"{where}.hrep.Aeq", f"has {Aeq.shape[1]} columns but A has "
+                                                     f"{A.shape[1]}")
+                if Aeq.shape[0] != beq.size:
+                    raise r.err(f"{where}.hrep.beq", f"has length {beq.size} but Aeq has "
+                                                     f"{Aeq.shape[0]} rows")
+                kw = {"Aeq": Aeq.reshape(-1, A.shape[1]), "beq": beq}
+            return rs.Polytope.from_hrep(A, b, **kw)
+        if form == "vrep":
+            V = r.array(f"{where}.vrep", body, 2)
+            if V.shape[0] == 0 or V.shape[1] == 0:
+                raise r.err(f"{where}.vrep", "needs at least one point of dimension >= 1")
+            return rs.Polytope.from_vrep(V)
+        # file
+        if not isinstance(body, str) or not body:
+            raise r.err(f"{where}.file", f"expected a file name, got {_describe(body)}")
+        target = Path(body)
+        if not target.is_absolute():
+            target = p.parent / target
+        sets = load_set_file(target)
+        if len(sets) != 1:
+            raise r.err(f"{where}.file", f"{target.name} holds {len(sets)} sets; expected one")
+        return sets[0]
+    except FileFormatError:
+        raise
+    except RobustSetsError as exc:
+        raise r.err(where, _first_line(exc)) from None
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def _from_set_dict(value: dict, where: str, path: Path) -> rs.Polytope:
+    """A ``Polytope.to_dict`` dictionary, with errors re-worded to name file and field."""
+    try:
+        return rs.Polytope.from_dict(value)
+    except (ImportError, AttributeError):  # robustsets.io not available in this tree
+        raise FileFormatError(f"{path.name}: field '{where}': set dictionaries need "
+                              "robustsets.io, which is not available; use box/hrep/vrep"
+                              ) from None
+    except (RobustSetsError, KeyError, TypeError, ValueError) as exc:
+        msg = _first_line(exc)
+        if isinstance(exc, KeyError):
+            msg = f"missing key {exc.args[0]!r}"
+        raise FileFormatError(f"{path.name}: field '{where}': not a valid set description "
+                              f"({msg}); expected one of {', '.join(_SET_FORMS)} or a set "
+                              "dictionary written by Polytope.to_dict") from None
+
+
+def load_set_file(path: Path | str) -> list[rs.Polytope]:
+    """Read a set file (``Polytope.to_dict`` JSON, one set or a list of them).
+
+    Parameters
+    ----------
+    path
+        The JSON file.  It holds one set dictionary, a list of them, or an object with a
+        ``"sets"`` list.
+
+    Returns
+    -------
+    list of Polytope
+
+    Raises
+    ------
+    FileFormatError
+        With a one-line message naming the file (and the offending entry).
+    """
+    p = Path(path)
+    data = read_json(p)
+    if isinstance(data, list):
+        items = [(f"[{i}]", d) for i, d in enumerate(data)]
+    elif isinstance(data, dict) and isinstance(data.get("sets"), list) and not _looks_like_set(
+            data):
+        items = [(f"sets[{i}]", d) for i, d in enumerate(data["sets"])]
+    elif isinstance(data, dict):
+        items = [("", data)]
+    else:
+        raise FileFormatError(f"{p}: expected a set object (or a list of sets), got "
+                              f"{_describe(data)}")
+    if not items:
+        raise FileFormatError(f"{p}: holds no set")
+    out = []
+    for label, d in items:
+        if not isinstance(d, dict):
+            raise FileFormatError(f"{p}: entry {label}: expected a set object, got "
+                                  f"{_describe(d)}")
+        try:
+            if any(k in d for k in _SET_FORMS) and len(d) == 1:
+                out.append(parse_set(d, where=label or "set", path=p))
+            else:
+                out.append(rs.Polytope.from_dict(d))
+        except FileFormatError as exc:
+            msg = str(exc)
+            if not msg.startswith((str(p), p.name)):
+                msg = f"{p}: {msg}"
+            raise FileFormatError(msg.splitlines()[0]) from None
+        except (ImportError, AttributeError):
+            raise FileFormatError(f"{p}: reading set files needs robustsets.io, which is "
+                                  "not available") from None
+        except (RobustSetsError, KeyError, TypeError, ValueError) as exc:
+            msg = f"missing key {exc.args[0]!r}" if isinstance(exc, KeyError) else \
+                _first_line(exc)
+            at = f"entry {label}: " if label else ""
+            raise FileFormatError(f"{p}: {at}not a valid set file ({msg})") from None
+    return out
+
+
+def _looks_like_set(d: dict) -> bool:
+    return any(k in d for k in ("A", "b", "V", "vertices", "dim", "hrep", "vrep"))
+
+
+# ----------------------------------------------------------------------------- problems
+
+def load_problem(path: Path | str, expect: str | None = None) -> Problem:
+    """Read and validate a problem file.
+
+    Parameters
+    ----------
+    path
+        The JSON problem file (schema in the module docstring).
+    expect
+        The problem kind the caller runs (e.g. ``"mrpi"``); a file of another kind is
+        an error that says which command to use.
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    FileFormatError
+        One line naming the file and the field.
+    """
+    p = Path(path)
+    return parse_problem(read_json(p), p, expect=expect)
+
+
+def parse_problem(data: Any, path: Path | str = "<data>", expect: str | None = None) -> Problem:
+    """Validate the decoded JSON ``data`` of a problem file (see :func:`load_problem`)."""
+    p = Path(path)
+    r = _Reader(p)
+    if not isinstance(data, dict):
+        raise FileFormatError(f"{p.name}: expected a JSON object at the top level, got "
+                              f"{_describe(data)}")
+    if "problem" not in data:
+        raise r.err("problem", "missing; say which computation this is: one of "
+                               + ", ".join(PROBLEM_KINDS))
+    kind = data["problem"]
+    if not isinstance(kind, str) or kind not in PROBLEM_KINDS:
+        raise r.err("problem", f"unknown problem {kind!r}; expected one of "
+                               + ", ".join(PROBLEM_KINDS))
+    if expect is not None and kind != expect:
+        raise r.err("problem", f"this file describes a {kind!r} problem; run "
+                               f"'robustsets {kind} {p.name}' (or change the field)")
+    version = data.get("version", SCHEMA_VERSION)
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise r.err("version", f"expected a positive integer, got {_describe(version)}")
+    if version > SCHEMA_VERSION:
+        raise r.err("version", f"schema version {version} is newer than this reader "
+                               f"({SCHEMA_VERSION}); upgrade robustsets")
+    spec = PROBLEM_KINDS[kind]
+    known = _TOP_KEYS | {f.name for f in spec.fields}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise r.err(unknown[0], f"unknown field for a {kind!r} problem; known fields: "
+                                + ", ".join(f.name for f in spec.fields))
+    for key in ("title", "description"):
+        if key in data and not isinstance(data[key], str):
+            raise r.err(key, f"expected a string, got {_describe(data[key])}")
+    options = data.get("options", {})
+    if not isinstance(options, dict):
+        raise r.err("options", f"expected an object of keyword arguments, got "
+                               f"{_describe(options)}")
+    values: dict[str, Any] = {}
+    for f in spec.fields:
+        if f.name not in data or data[f.name] is None:
+            if f.required:
+                raise r.err(f.name, f"missing ({f.doc})")
+            values[f.name] = f.default
+            continue
+        v = data[f.name]
+        if f.kind == "matrix":
+            values[f.name] = r.matrix(f, v)
+        elif f.kind == "set":
+            values[f.name] = r.set(f, v)
+        elif f.kind == "float":
+            x = r.number(f.name, v)
+            if f.positive and x <= 0:
+                raise r.err(f.name, f"must be positive, got {x:g}")
+            values[f.name] = x
+        elif f.kind == "int":
+            k = r.integer(f.name, v)
+            if f.positive and k < 1:
+                raise r.err(f.name, f"must be at least 1, got {k}")
+            values[f.name] = k
+        else:  # pragma: no cover - schema definition error
+            raise AssertionError(f.kind)
+    if spec.check is not None:
+        spec.check(values, r.err)
+    plot_dims = None
+    if "plot_dims" in data:
+        pd = data["plot_dims"]
+        if (not isinstance(pd, list) or not 1 <= len(pd) <= 3
+                or not all(isinstance(i, int) and not isinstance(i, bool) for i in pd)):
+            raise r.err("plot_dims", "expected a list of 1 to 3 coordinate indices (0-based)")
+        if len(set(pd)) != len(pd) or min(pd) < 0:
+            raise r.err("plot_dims", "indices must be distinct and non-negative")
+        plot_dims = list(pd)
+    return Problem(kind=kind, path=p, values=values, options=dict(options), dims=dict(r.dims),
+                   title=data.get("title", ""), description=data.get("description", ""),
+                   plot_dims=plot_dims)
+
+
+def schema_markdown(kinds: Mapping[str, ProblemKind] | None = None) -> str:
+    """The field tables of every problem kind, as Markdown (used by the documentation)."""
+    kinds = PROBLEM_KINDS if kinds is None else kinds
+    out: list[str] = []
+    for k in kinds.values():
+        out.append(f"### `{k.name}`\n")
+        out.append(f"{k.summary[0].upper()}{k.summary[1:]}.  Library call: `{k.call}`.\n")
+        out.append("| field | kind | shape / dimension | required | meaning |")
+        out.append("|---|---|---|---|---|")
+        for f in k.fields:
+            if f.kind == "matrix":
+                shape = f"{f.shape[0]} x {f.shape[1]}"
+            elif f.kind == "set":
+                shape = f"set in R^{f.shape[0]}" if "+" not in f.shape[0] else \
+                    f"set in R^({f.shape[0]})"
+            else:
+                shape = "number" if f.kind == "float" else "integer"
+            req = "yes" if f.required else (f"no (default {f.default:g})"
+                                            if isinstance(f.default, (int, float)) else "no")
+            out.append(f"| `{f.name}` | {f.kind} | {shape} | {req} | {f.doc} |")
+        out.append("")
+    return "\n".join(out)
