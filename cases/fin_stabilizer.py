@@ -396,3 +396,355 @@ class FinStabilizer:
             "w_max": self.w_max, "rf_over_U": self.rf_over_U, "alpha_sat": self.alpha_sat,
             "alpha_stall": self.alpha_stall, "N": self.N, "Ts": self.Ts, "x0": self.x0,
         }
+
+
+# ============================================================================ chapter 4
+
+#: closed-loop lengths (steps of T_s = 0.1 s) of the figures: full and quick
+LOOP_STEPS = 200
+LOOP_STEPS_QUICK = 80
+#: epsilon of the mRPI outer approximation (Raković et al. 2005), as a fraction of X_t
+MRPI_EPSILON = 1e-5
+
+_CACHE: dict[tuple, Any] = {}
+
+
+def _cached(key: tuple, build: Any) -> Any:
+    if key not in _CACHE:
+        _CACHE[key] = build()
+    return _CACHE[key]
+
+
+def clear_cache() -> None:
+    """Forget the cached designs, closed loops and MRIA sets of this module."""
+    _CACHE.clear()
+
+
+def _area(P: rs.Polytope) -> float:
+    return float(P.volume())
+
+
+@dataclass(frozen=True, eq=False)
+class Chapter4Design:
+    """The chapter-4 design of 4.4 for one case.
+
+    Attributes
+    ----------
+    case : the FinStabilizer data.
+    controller : the :class:`controllers.OptimizationFreeController` (before ``reset``).
+    F_K : outer approximation of the mRPI set of ``x+ = A_K x + w``, ``w ∈ W`` (4.4),
+        within ``epsilon`` (``rs.mrpi``).
+    X_N : the set (4.54).
+    X_f : the maximal RPI set of ``x+ = A_K x + w``, ``w ∈ A_K^N W``, inside ``X_N``
+        (4.9)–(4.10) (``rs.max_rpi``).
+    R : region of attraction of Thm 4.2.2 (``controller.region_of_attraction()``).
+    X_t : target set.
+    timings : seconds spent on each offline computation.
+    """
+
+    case: FinStabilizer
+    controller: Any
+    F_K: rs.Polytope
+    X_N: rs.Polytope
+    X_f: rs.Polytope
+    R: rs.Polytope
+    X_t: rs.Polytope
+    timings: dict[str, float]
+    diagnostics: dict[str, Any]
+
+    @property
+    def sets(self) -> dict[str, rs.Polytope]:
+        """The named sets ``R, X_N, X_f, X_t, F_K``."""
+        return {"R": self.R, "X_N": self.X_N, "X_f": self.X_f, "X_t": self.X_t,
+                "F_K": self.F_K}
+
+    @property
+    def areas(self) -> dict[str, float]:
+        """Areas of the named sets (m^0: rad · rad/s)."""
+        return {k: _area(P) for k, P in self.sets.items()}
+
+    @property
+    def F_K_inside_X_t(self) -> bool:
+        """Condition (4.4): ``F_K ⊆ X_t``."""
+        return bool(self.F_K <= self.X_t)
+
+    @property
+    def x0_in_R(self) -> bool:
+        """Whether the thesis's initial state lies in the region of attraction."""
+        return bool(self.R.contains(self.case.x0))
+
+    @property
+    def bounding_box_R(self) -> dict[str, list[float]]:
+        """Bounding box of R as ``{"lower": [...], "upper": [...]}``."""
+        lo, hi = self.R.bounding_box()
+        return {"lower": list(map(float, lo)), "upper": list(map(float, hi))}
+
+    def vertex_dict(self, keys: Any) -> dict[str, np.ndarray]:
+        """Vertices of the named sets (for figure functions and JSON files)."""
+        return {k: self.sets[k].vertices for k in keys}
+
+
+def chapter4_design(case: FinStabilizer | None = None, *, quick: bool = False
+                    ) -> Chapter4Design:
+    """Offline design of 4.4: F_K, X_N, X_f, the controller and its region of attraction.
+
+    Steps: ``F_K = rs.mrpi(A_K, W, epsilon)`` (4.25) and check (4.4); ``X_N`` by (4.54);
+    ``X_f = rs.max_rpi(A_K, X_N, A_K^N W)`` (4.9)–(4.10); the controller
+    ``OptimizationFreeController(A_d, B_d, K, W, Omega, N, terminal_set=X_f)`` and its
+    region of attraction ``R`` (Thm 4.2.2).  Cached per case for the run (``quick`` only
+    selects the cache slot; the design is the same).
+
+    Complexity: dominated by the maximal-RPI iteration and the backward projection of R
+    (a few hundred LPs / small vertex enumerations for n = 2, N = 10).
+    """
+    case = FinStabilizer.from_dissertation() if case is None else case
+
+    def build() -> Chapter4Design:
+        from time import perf_counter
+
+        from controllers import OptimizationFreeController
+
+        t: dict[str, float] = {}
+        diag: dict[str, Any] = {}
+        t0 = perf_counter()
+        F_K, dm = rs.mrpi(case.A_K, case.W, epsilon=MRPI_EPSILON, return_diagnostics=True)
+        t["mrpi_s"] = perf_counter() - t0
+        diag["mrpi"] = {"s": dm.s, "alpha": dm.alpha, "error_bound": dm.error_bound,
+                        "iterations": dm.iterations}
+        X_N = case.X_N()
+        W_N = np.linalg.matrix_power(case.A_K, case.N) @ case.W
+        t0 = perf_counter()
+        X_f, dx = rs.max_rpi(case.A_K, X_N, W_N, return_diagnostics=True)
+        t["max_rpi_s"] = perf_counter() - t0
+        diag["max_rpi"] = {"determination_index": dx.determination_index,
+                           "iterations": dx.iterations}
+        t0 = perf_counter()
+        ctrl = OptimizationFreeController(case.A, case.B, case.K, case.W, case.Omega, case.N,
+                                          terminal_set=X_f)
+        t["controller_s"] = perf_counter() - t0
+        t0 = perf_counter()
+        R = ctrl.region_of_attraction()
+        t["region_s"] = perf_counter() - t0
+        return Chapter4Design(case, ctrl, F_K, X_N, X_f, R, case.X_t, t, diag)
+
+    return _cached(("design4", case.key), build)
+
+
+@dataclass(frozen=True, eq=False)
+class ClosedLoop:
+    """One closed-loop run from ``x0``.
+
+    Attributes
+    ----------
+    name : controller name.  x : (T+1, 2) states.  u : (T,) fin angles ``alpha_m``.
+    w : (T,) normalized moments.  t_x : (T+1,) and t_u : (T,) times in s.
+    alpha_e : (T,) angles of attack (4.48).  step_times : (T,) seconds per control call
+    (for the optimization-free controller, entry 0 includes the initial LP).
+    first_step_s : the time of the call at k = 0.
+    """
+
+    name: str
+    x: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    t_x: np.ndarray
+    t_u: np.ndarray
+    alpha_e: np.ndarray
+    step_times: np.ndarray
+    first_step_s: float
+    target: rs.Polytope = field(repr=False)
+
+    @property
+    def alpha_m(self) -> np.ndarray:
+        """Fin angle, the input ``u = alpha_m``."""
+        return self.u
+
+    @property
+    def max_alpha_e(self) -> float:
+        """``max_k |alpha_e(k)|``."""
+        return float(np.max(np.abs(self.alpha_e)))
+
+    @property
+    def max_alpha_m(self) -> float:
+        """``max_k |alpha_m(k)|``."""
+        return float(np.max(np.abs(self.u)))
+
+    @property
+    def entry_step(self) -> int | None:
+        """First k from which ``x(j) ∈ X_t`` for all later j of the run (None if never)."""
+        inside = np.asarray(self.target.contains(self.x), dtype=bool)
+        if not inside[-1]:
+            return None
+        outside = np.flatnonzero(~inside)
+        return 0 if outside.size == 0 else int(outside[-1] + 1)
+
+    @property
+    def entry_time(self) -> float | None:
+        """``entry_step`` in seconds."""
+        k = self.entry_step
+        return None if k is None else float(self.t_x[k])
+
+    @property
+    def time_per_step(self) -> float:
+        """Median time of the calls for k >= 1 (the online steps), seconds."""
+        return float(np.median(self.step_times[1:])) if self.step_times.size > 1 else 0.0
+
+
+def run_closed_loop(case: FinStabilizer, control: Any, w: Any, *, x0: Any = None,
+                    name: str = "controller") -> ClosedLoop:
+    """Simulate ``x(k+1) = A_d x(k) + B_d u(k) + B_w w(k)`` with ``u(k) = control(x(k))``.
+
+    ``control`` is any callable state -> input (the controllers of
+    :mod:`controllers.robust`; the optimization-free controller must have been ``reset``
+    at ``x0``).  Each call is timed with ``perf_counter``.  O(T) calls.
+    """
+    from time import perf_counter
+
+    x = case.x0.copy() if x0 is None else np.asarray(x0, dtype=float).copy()
+    W = np.asarray(w, dtype=float).reshape(-1, 1)
+    T = W.shape[0]
+    X = np.empty((T + 1, 2))
+    U = np.empty(T)
+    times = np.empty(T)
+    X[0] = x
+    for k in range(T):
+        t0 = perf_counter()
+        u = np.asarray(control(X[k]), dtype=float).reshape(-1)
+        times[k] = perf_counter() - t0
+        U[k] = u[0]
+        X[k + 1] = case.A @ X[k] + case.B[:, 0] * U[k] + case.Bw[:, 0] * W[k, 0]
+    return ClosedLoop(name=name, x=X, u=U, w=W[:, 0], t_x=np.arange(T + 1) * case.Ts,
+                      t_u=np.arange(T) * case.Ts, alpha_e=case.alpha_e(X[:-1], U),
+                      step_times=times, first_step_s=float(times[0]) if T else 0.0,
+                      target=case.X_t)
+
+
+def _robust_mpc(design: Chapter4Design) -> Any:
+    """The robust MPC of 4.4: tightened constraints (4.52)/(4.54), the same X_f, cost
+    ``sum_{i<10} R u_i^2 + x_i^T Q x_i + x_10^T S_f x_10`` with the stated weights and
+    ``S_f`` the Riccati solution (so it shares the region of attraction)."""
+    from controllers import RobustMPC
+
+    case = design.case
+    return RobustMPC(case.A, case.B, case.K, case.W, case.Omega, case.N,
+                     Q=case.lqr_Q, R=np.array([[case.lqr_R]]), terminal_set=design.X_f)
+
+
+def chapter4_loops(case: FinStabilizer | None = None, *, quick: bool = False,
+                   disturbance: str = "sinusoid", steps: int | None = None
+                   ) -> dict[str, ClosedLoop]:
+    """Closed loops of Figs. 4.2–4.5 from ``x0 = [0, 0.45]``: the optimization-free
+    controller (4.11)–(4.13) and the robust MPC of 4.4 under the same disturbance.
+
+    ``disturbance`` is a kind of :meth:`FinStabilizer.disturbance_sequence` (default the
+    7-s sinusoid of 4.4).  ``steps`` defaults to 200 (20 s), 80 with ``quick``.  Cached.
+    Returns ``{"optimization-free": ClosedLoop, "robust-mpc": ClosedLoop}``.
+    """
+    case = FinStabilizer.from_dissertation() if case is None else case
+    T = (LOOP_STEPS_QUICK if quick else LOOP_STEPS) if steps is None else int(steps)
+
+    def build() -> dict[str, ClosedLoop]:
+        design = chapter4_design(case, quick=quick)
+        w = case.disturbance_sequence(T, disturbance)
+        ctrl = design.controller
+        ctrl.reset(case.x0)
+        of = run_closed_loop(case, ctrl, w, name="optimization-free")
+        mpc = _cached(("mpc4", case.key), lambda: _robust_mpc(design))
+        if hasattr(mpc, "reset"):
+            mpc.reset(case.x0)
+        rm = run_closed_loop(case, mpc, w, name="robust-mpc")
+        return {"optimization-free": of, "robust-mpc": rm}
+
+    return _cached(("loops4", case.key, T, disturbance), build)
+
+
+# ============================================================================ chapter 5
+
+#: Hausdorff tolerance of the MRIA iteration (full and quick)
+MRIA_TOL = 1e-5
+MRIA_TOL_QUICK = 1e-3
+
+
+def matched_M(case: FinStabilizer) -> np.ndarray:
+    """A designed ``M`` for ``u = L x + M w(k-1)`` (an improvement over the reproduction's
+    ``M = 0``): the least-squares cancellation ``M = -(B^T B)^{-1} B^T B_w``, which makes
+    ``B M + B_w`` small, so that only the change ``w(k) - w(k-1)`` drives the state.
+    Ignores the input constraints (the chapter-5 example has none).  O(n m^2).
+    """
+    return -np.linalg.lstsq(case.B, case.Bw, rcond=None)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class Chapter5MRIA:
+    """MRIA sets of (5.53) in the lifted space ``z = (phi, p, w(k-1))`` (section 5.6).
+
+    Attributes
+    ----------
+    case : the chapter-5 case (``|w| <= 1``).
+    M : (1, 1) array, the ``M`` of ``u = L x + M w(k-1)`` (0 for the reproduction).
+    lifted : ``{"inf": Γ, "0.1": Γ}``, the MRIA sets (3-D).
+    projected : their projections onto ``x = (phi, p)``.
+    diagnostics : iterations and final Hausdorff changes of each ``rs.mria`` run.
+    headline : areas, volumes, the ratio of projected areas (r_w = 0.1 over r_w = inf).
+    """
+
+    case: FinStabilizer
+    M: np.ndarray
+    lifted: dict[str, rs.Polytope]
+    projected: dict[str, rs.Polytope]
+    diagnostics: dict[str, Any]
+    headline: dict[str, Any]
+
+
+def _rate_key(r: float | None) -> str:
+    return "inf" if r is None else f"{r:g}"
+
+
+def chapter5_mria(*, rate_bounds: tuple[float | None, ...] = (None, 0.1),
+                  M: str = "zero", reading: str = "b", gain: str = "printed",
+                  quick: bool = False, tol: float | None = None) -> Chapter5MRIA:
+    """MRIA sets of section 5.6 for each rate bound, lifted and projected (Fig. 5.2).
+
+    For each ``r_w``: ``Γ = rs.mria(A_K, B_w, W, V, BM=B_d M)`` with ``W = [-1, 1]``,
+    ``V = [-r_w, r_w]`` (``[-2, 2]`` for ``r_w = inf``, i.e. w free in W), iterated from
+    ``{0}`` until the Hausdorff change is below ``tol``; then ``Proj_x Γ``.  ``M="zero"``
+    reproduces the thesis (SEED-NOTES item 4); ``M="matched"`` uses :func:`matched_M`.
+    Cached.  Complexity: one LP-based projection (5.50)–(5.52) per iterate.
+    """
+    if M not in ("zero", "matched"):
+        raise InvalidInputError(f"M must be 'zero' or 'matched'; got {M!r}")
+    tol_ = (MRIA_TOL_QUICK if quick else MRIA_TOL) if tol is None else float(tol)
+
+    def build() -> Chapter5MRIA:
+        from time import perf_counter
+
+        lifted: dict[str, rs.Polytope] = {}
+        projected: dict[str, rs.Polytope] = {}
+        diag: dict[str, Any] = {}
+        base = FinStabilizer.from_dissertation(reading, gain, "ch5")
+        Mv = np.zeros((1, 1)) if M == "zero" else matched_M(base)
+        for r in rate_bounds:
+            case = FinStabilizer.from_dissertation(reading, gain, "ch5", r)
+            BM = None if M == "zero" else case.B @ Mv
+            t0 = perf_counter()
+            G, d = rs.mria(case.A_K, case.Bw, case.W_scalar, case.V, BM=BM, tol=tol_,
+                           return_diagnostics=True)
+            key = _rate_key(r)
+            lifted[key] = G
+            projected[key] = G.project([0, 1])
+            diag[key] = {"iterations": d.iterations, "converged": d.converged,
+                         "last_hausdorff": float(d.hausdorff[-1]) if len(d.hausdorff) else None,
+                         "vertices": int(G.vertices.shape[0]), "time_s": perf_counter() - t0}
+        keys = list(lifted)
+        head: dict[str, Any] = {"M": float(Mv[0, 0]), "tol": tol_}
+        for k in keys:
+            head[f"area_projected_r_{k}"] = _area(projected[k])
+            head[f"volume_lifted_r_{k}"] = _area(lifted[k])
+        if "inf" in lifted and "0.1" in lifted:
+            head["ratio_projected_area_0.1_over_inf"] = (
+                head["area_projected_r_0.1"] / head["area_projected_r_inf"])
+            head["ratio_lifted_volume_0.1_over_inf"] = (
+                head["volume_lifted_r_0.1"] / head["volume_lifted_r_inf"])
+        return Chapter5MRIA(base, Mv, lifted, projected, diag, head)
+
+    return _cached(("mria5", rate_bounds, M, reading, gain, tol_), build)
