@@ -488,10 +488,10 @@ def chapter4_design(case: FinStabilizer | None = None, *, quick: bool = False
                     ) -> Chapter4Design:
     """Offline design of 4.4: F_K, X_N, X_f, the controller and its region of attraction.
 
-    Steps: ``F_K = rs.mrpi(A_K, W, epsilon)`` (4.25) and check (4.4); ``X_N`` by (4.54);
-    ``X_f = rs.max_rpi(A_K, X_N, A_K^N W)`` (4.9)–(4.10); the controller
-    ``OptimizationFreeController(A_d, B_d, K, W, Omega, N, terminal_set=X_f)`` and its
-    region of attraction ``R`` (Thm 4.2.2).  Cached per case for the run (``quick`` only
+    Steps: ``F_K = rs.mrpi(A_K, W, epsilon)`` (4.25) and check (4.4); the controller
+    ``OptimizationFreeController(A_d, B_d, K, W, Omega, N)``, whose default terminal set is
+    the thesis's choice ``X_f = max_rpi(A_K, X_N, A_K^N W)`` (4.9)–(4.10) with ``X_N`` of
+    (4.54); its region of attraction ``R`` (Thm 4.2.2).  Cached per case for the run (``quick`` only
     selects the cache slot; the design is the same).
 
     Complexity: dominated by the maximal-RPI iteration and the backward projection of R
@@ -511,17 +511,12 @@ def chapter4_design(case: FinStabilizer | None = None, *, quick: bool = False
         t["mrpi_s"] = perf_counter() - t0
         diag["mrpi"] = {"s": dm.s, "alpha": dm.alpha, "error_bound": dm.error_bound,
                         "iterations": dm.iterations}
-        X_N = case.X_N()
-        W_N = np.linalg.matrix_power(case.A_K, case.N) @ case.W
         t0 = perf_counter()
-        X_f, dx = rs.max_rpi(case.A_K, X_N, W_N, return_diagnostics=True)
-        t["max_rpi_s"] = perf_counter() - t0
-        diag["max_rpi"] = {"determination_index": dx.determination_index,
-                           "iterations": dx.iterations}
-        t0 = perf_counter()
-        ctrl = OptimizationFreeController(case.A, case.B, case.K, case.W, case.Omega, case.N,
-                                          terminal_set=X_f)
+        # X_f: the controller's default, the maximal RPI set of x+ = A_K x + w,
+        # w in A_K^N W, inside X_N of (4.54) (rs.max_rpi), as chosen in 4.4
+        ctrl = OptimizationFreeController(case.A, case.B, case.K, case.W, case.Omega, case.N)
         t["controller_s"] = perf_counter() - t0
+        X_N, X_f = ctrl.X_N, ctrl.terminal_set
         t0 = perf_counter()
         R = ctrl.region_of_attraction()
         t["region_s"] = perf_counter() - t0
