@@ -1,0 +1,22 @@
+"""Invariant sets: mRPI approximations, maximal RPI sets, pre/reach and N-step sets, and
+the chapter-5 minimal robust invariant attractor (MRIA) with its correspondence g.
+
+Public names (re-exported by :mod:`robustsets`):
+
+* :func:`mrpi`, :func:`mrpi_inner`, :func:`mrpi_bounds`, :func:`minkowski_series`
+* results: :class:`MRPIResult` (and the others in :mod:`.results`)
+
+Diagnostics: every iterative routine takes ``return_diagnostics=True`` and then returns
+``(set, result)`` with a frozen result object (``converged``, ``iterations``,
+``message`` and the algorithm's own quantities); ``progress=True`` draws a bar on stderr.
+"""
+
+from __future__ import annotations
+
+from .mrpi import minkowski_series, mrpi, mrpi_bounds, mrpi_inner
+from .results import FixedPointResult, MaxRPIResult, MRIAResult, MRPIResult, NStepResult
+
+__all__ = [
+    "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series",
+    "MRPIResult", "MaxRPIResult", "MRIAResult", "FixedPointResult", "NStepResult",
+]

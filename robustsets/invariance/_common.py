@@ -1,0 +1,89 @@
+"""Shared validation and linear-algebra helpers of the invariance package."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .._validation import check_dims
+from ..errors import EmptySetError, InvalidInputError, UnboundedSetError, UnstableSystemError
+from ..polytope import Polytope
+from ..tolerance import Tolerance
+
+__all__ = ["check_set", "spectral_radius", "require_schur", "matrix_powers",
+           "krylov_basis", "check_positive"]
+
+
+def check_set(op: str, name: str, S: Any, n: int | None = None, *, bounded: bool = True,
+              nonempty: bool = True) -> Polytope:
+    """Validate a Polytope argument (type, dimension, non-empty, bounded)."""
+    if not isinstance(S, Polytope):
+        raise InvalidInputError(f"{op}: {name} must be a Polytope; got {type(S).__name__}")
+    if n is not None:
+        check_dims(op, ("A", n), (name, S.dim))
+    if nonempty and S.is_empty:
+        raise EmptySetError(f"{op}: {name} is empty")
+    if bounded and not S.is_bounded:
+        raise UnboundedSetError(f"{op}: {name} must be bounded (a polytope)")
+    return S
+
+
+def check_positive(op: str, name: str, value: Any, *, integer: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{op}: {name} must be a number; got {value!r}") from None
+    if not np.isfinite(v) or v <= 0 or (integer and v != int(v)):
+        kind = "a positive integer" if integer else "positive and finite"
+        raise InvalidInputError(f"{op}: {name} must be {kind}; got {value!r}")
+    return v
+
+
+def spectral_radius(A: np.ndarray) -> float:
+    return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+
+
+def require_schur(op: str, name: str, A: np.ndarray) -> float:
+    """Return ρ(A) or raise UnstableSystemError when ρ(A) >= 1."""
+    rho = spectral_radius(A)
+    if rho >= 1.0:
+        raise UnstableSystemError(
+            f"{op}: {name} must be Schur stable (spectral radius < 1); got ρ = {rho:.6g}")
+    return rho
+
+
+def matrix_powers(A: np.ndarray, count: int, start: np.ndarray | None = None) -> np.ndarray:
+    """``(count, n, n)`` array of ``start·A^0, start·A^1, ...`` (start = I by default)."""
+    n = A.shape[0]
+    out = np.empty((count, n, n))
+    P = np.eye(n) if start is None else start.copy()
+    for k in range(count):
+        out[k] = P
+        P = A @ P
+    return out
+
+
+def krylov_basis(A: np.ndarray, S: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, int]:
+    """Orthonormal basis Q (n, r) of ``span{A^i S : i >= 0}`` and the block count m.
+
+    m is the least number of terms ``S, AS, ..., A^{m-1}S`` that span the whole Krylov
+    space (m <= n; 0 when S = {0}).  Rank by ``tol.rank`` relative to the largest singular
+    value.  O(n^3).
+    """
+    n = A.shape[0]
+    if S.shape[1] == 0:
+        return np.zeros((n, 0)), 0
+    blocks = [S]
+    rank_prev = -1
+    Q = np.zeros((n, 0))
+    m = 0
+    for k in range(n + 1):
+        M = np.hstack(blocks)
+        U, s, _ = np.linalg.svd(M, full_matrices=False)
+        r = int(np.sum(s > tol.rank * 1e3 * max(1.0, float(s[0]) if s.size else 0.0)))
+        if r == rank_prev:
+            break
+        rank_prev, Q, m = r, U[:, :r], k + 1
+        blocks.append(A @ blocks[-1])
+    return Q, m

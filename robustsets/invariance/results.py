@@ -1,0 +1,140 @@
+"""Result objects of the invariant-set routines (diagnostics).
+
+Every routine returns its set; with ``return_diagnostics=True`` it returns
+``(set, result)`` where ``result`` is one of these frozen dataclasses.  All of them carry
+``converged``, ``iterations`` and ``message`` (the scipy ``OptimizeResult`` convention);
+the rest is algorithm specific and listed per class.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..polytope import Polytope
+
+__all__ = ["MRPIResult", "MaxRPIResult", "MRIAResult", "FixedPointResult", "NStepResult"]
+
+
+@dataclass(frozen=True)
+class MRPIResult:
+    """Diagnostics of :func:`~robustsets.invariance.mrpi`.
+
+    Attributes
+    ----------
+    set : the returned outer approximation F.
+    inner : an inner approximation ``F_s ⊕ {A^s c} ⊆ F_inf`` (= F_s when 0 ∈ W).
+    s, alpha : the pair of the stopping test ``A^s F_m ⊆ α F_m``.
+    block : m, the number of steps after which ``F_m`` spans the reachable subspace
+        (1 when W is full-dimensional with 0 in its interior).
+    epsilon : the requested ε.  error_bound : the certified
+        ``α/(1−α) · max_{j<m} max_i h_{A^j F_s}(±e_i) <= epsilon``.
+    center : ``c = (I − A)^{-1} w_c``, the image of the centring point ``w_c ∈ relint W``.
+    subspace_dim : dimension of the A-invariant subspace that holds ``F_inf − c``.
+    alpha_history, bound_history : α(s) and the error bound for each s tried.
+    """
+
+    set: Polytope
+    inner: Polytope
+    s: int
+    alpha: float
+    block: int
+    epsilon: float
+    error_bound: float
+    center: np.ndarray
+    subspace_dim: int
+    iterations: int
+    converged: bool
+    message: str
+    alpha_history: np.ndarray = field(repr=False)
+    bound_history: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class MaxRPIResult:
+    """Diagnostics of :func:`~robustsets.invariance.max_rpi`.
+
+    Attributes
+    ----------
+    set : the maximal (robust) positively invariant set O_∞ (possibly empty).
+    determination_index : k*, the first k at which the rows of step k + 1 are redundant
+        for O_k (so O_∞ = O_{k*}); None when not converged.
+    tightening : (k* + 1, m) array, row k is ``Σ_{j<k} h_W(A^{jᵀ} a_i)``.
+    rows_per_step : number of non-redundant new rows found at each step.
+    finitely_determined : whether the a-priori sufficient condition holds:
+        A Schur, X bounded in the observable directions and 0 ∈ int(X ⊖ F) for an outer
+        mRPI approximation F (None when it was not checked).
+    verified : ``A O ⊕ W ⊆ O`` and ``O ⊆ X`` checked by support functions afterwards.
+    """
+
+    set: Polytope
+    determination_index: int | None
+    iterations: int
+    converged: bool
+    message: str
+    tightening: np.ndarray = field(repr=False)
+    rows_per_step: tuple[int, ...] = ()
+    finitely_determined: bool | None = None
+    verified: bool | None = None
+
+
+@dataclass(frozen=True)
+class MRIAResult:
+    """Diagnostics of :func:`~robustsets.invariance.mria`.
+
+    Attributes
+    ----------
+    set : the last iterate Γ_N (lifted space z = (x, w_prev)).
+    history : the iterates Γ_0 = {0}, Γ_1, ..., Γ_N (when ``keep_history=True``;
+        otherwise only the last one).
+    hausdorff : δ_H(Γ_{k}, Γ_{k+1}) for k = 0..N−1 (exact; see the docstring of mria).
+    vertex_counts : vertices of each iterate.
+    merged : the largest vertex displacement of the near-duplicate merge (0 when off).
+    fixed_point_residual : δ_H(Γ_N, R(Γ_N)), measured after the loop.
+    """
+
+    set: Polytope
+    iterations: int
+    converged: bool
+    message: str
+    hausdorff: np.ndarray = field(repr=False)
+    vertex_counts: np.ndarray = field(repr=False)
+    history: tuple[Polytope, ...] = field(repr=False, default=())
+    merged: float = 0.0
+    fixed_point_residual: float | None = None
+
+
+@dataclass(frozen=True)
+class FixedPointResult:
+    """Diagnostics of :func:`~robustsets.invariance.correspondence_fixed_point`.
+
+    Attributes
+    ----------
+    set : the last iterate g^N(S_0).  hausdorff : δ_H of consecutive iterates.
+    history : the iterates S_0, g(S_0), ..., g^N(S_0).
+    """
+
+    set: Polytope
+    iterations: int
+    converged: bool
+    message: str
+    hausdorff: np.ndarray = field(repr=False)
+    history: tuple[Polytope, ...] = field(repr=False, default=())
+
+
+@dataclass(frozen=True)
+class NStepResult:
+    """Diagnostics of :func:`~robustsets.invariance.n_step_controllable_set`.
+
+    Attributes
+    ----------
+    set : K_N.  sets : (K_0, K_1, ..., K_N) (K_0 the target).  converged : whether
+        K_{i+1} = K_i was reached (then K_i is the maximal controllable set).
+    """
+
+    set: Polytope
+    sets: tuple[Polytope, ...]
+    iterations: int
+    converged: bool
+    message: str
