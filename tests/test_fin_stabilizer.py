@@ -164,3 +164,195 @@ def test_F_K_inside_X_t_by_truncated_sum():
     c = FinStabilizer.from_dissertation()
     box = sum(np.abs(np.linalg.matrix_power(c.A_K, i) @ c.Bw[:, 0]) * 0.2 for i in range(300))
     assert box[0] < 0.02 and box[1] < 0.06
+
+
+# --------------------------------------------------------------------------- chapter 4
+
+@pytest.fixture(scope="module")
+def design4():
+    from cases.fin_stabilizer import chapter4_design
+
+    return chapter4_design(quick=True)
+
+
+@pytest.fixture(scope="module")
+def loops4():
+    from cases.fin_stabilizer import chapter4_loops
+
+    return chapter4_loops(quick=True)
+
+
+def test_mrpi_inside_target_set(design4):
+    assert design4.F_K_inside_X_t
+    assert design4.F_K <= design4.X_t
+    # independent outer bound: the truncated series box plus its geometric tail
+    c = design4.case
+    lo, hi = design4.F_K.bounding_box()
+    box = sum(np.abs(np.linalg.matrix_power(c.A_K, i) @ c.Bw[:, 0]) * 0.2 for i in range(400))
+    np.testing.assert_allclose(hi, box, rtol=1e-3)
+    np.testing.assert_allclose(lo, -box, rtol=1e-3)
+
+
+def test_X_N_of_controller_matches_formula_4_54(design4):
+    assert design4.X_N.equals(design4.case.X_N())
+    assert design4.X_f <= design4.X_N
+
+
+def test_terminal_set_is_robust_invariant(design4):
+    c = design4.case
+    AK = c.A_K
+    VN = c.W.vertices @ np.linalg.matrix_power(AK, c.N).T
+    V = design4.X_f.vertices
+    succ = (V @ AK.T)[:, None, :] + VN[None, :, :]
+    assert np.all(design4.X_f.contains(succ.reshape(-1, 2)))
+
+
+def test_x0_recoverable_in_reading_b_not_in_reading_a(design4):
+    from cases.fin_stabilizer import chapter4_design
+
+    assert design4.x0_in_R
+    a = chapter4_design(FinStabilizer.from_dissertation("a"), quick=True)
+    assert not a.x0_in_R
+    assert a.F_K_inside_X_t      # same A_K, same W: same F_K
+
+
+def test_closed_loop_from_x0_satisfies_constraints_and_enters_target(loops4, design4):
+    c = design4.case
+    for name, loop in loops4.items():
+        assert loop.max_alpha_e <= c.alpha_stall + 1e-9, name
+        assert loop.max_alpha_m <= c.alpha_sat + 1e-9, name
+        assert loop.entry_time is not None, name
+        # independent re-simulation of the recorded inputs
+        x = c.x0.copy()
+        for k, u in enumerate(loop.u):
+            x = c.A @ x + c.B[:, 0] * u + c.Bw[:, 0] * loop.w[k]
+        np.testing.assert_allclose(x, loop.x[-1], atol=1e-12)
+        np.testing.assert_allclose(loop.alpha_e, loop.u + c.rf_over_U * loop.x[:-1, 1])
+    # the two controllers perform similarly (4.4)
+    of, mpc = loops4["optimization-free"], loops4["robust-mpc"]
+    assert abs(of.entry_time - mpc.entry_time) <= 1.0
+
+
+def test_closed_loop_under_random_extreme_disturbance(design4):
+    from cases.fin_stabilizer import run_closed_loop
+
+    c = design4.case
+    ctrl = design4.controller
+    ctrl.reset(c.x0)
+    loop = run_closed_loop(c, ctrl, c.disturbance_sequence(120, "extreme", seed=3))
+    assert loop.max_alpha_e <= c.alpha_stall + 1e-9
+    assert loop.max_alpha_m <= c.alpha_sat + 1e-9
+    # Thm 4.2.2: converges to F_K (inside X_t, which is what we can check cheaply)
+    assert design4.X_t.contains(loop.x[-1])
+
+
+# --------------------------------------------------------------------------- chapter 5
+
+@pytest.fixture(scope="module")
+def mria5():
+    from cases.fin_stabilizer import chapter5_mria
+
+    return chapter5_mria(quick=True)
+
+
+def test_mria_rate_bound_shrinks_projected_area(mria5):
+    ratio = mria5.headline["ratio_projected_area_0.1_over_inf"]
+    print(f"projected MRIA area ratio r_w = 0.1 / r_w = inf: {ratio:.4f}")
+    assert 0 < ratio < 1
+    assert mria5.headline["ratio_lifted_volume_0.1_over_inf"] < 1
+    assert mria5.projected["0.1"] <= mria5.projected["inf"]
+
+
+def test_mria_without_rate_bound_projects_to_the_mrpi_set(mria5):
+    # r_w = inf: the x-projection is the mRPI set of x+ = A_K x + B_w w, |w| <= 1, i.e.
+    # 5 F_K of chapter 4 (|w| <= 0.2); independent: support of the truncated series
+    c = mria5.case
+    P = mria5.projected["inf"]
+    rng = np.random.default_rng(0)
+    D = rng.normal(size=(16, 2))
+    series = sum(np.abs(D @ np.linalg.matrix_power(c.A_K, i) @ c.Bw[:, 0]) for i in range(400))
+    np.testing.assert_allclose(P.support(D), series, rtol=2e-2)
+    assert np.all(P.support(D) <= series * (1 + 1e-6))
+
+
+def test_matched_M_shrinks_mria_further():
+    from cases.fin_stabilizer import chapter5_mria, matched_M
+
+    c = FinStabilizer.from_dissertation(disturbance="ch5")
+    M = matched_M(c)
+    assert np.linalg.norm(c.B @ M + c.Bw) < 0.1 * np.linalg.norm(c.Bw)
+    res = chapter5_mria(rate_bounds=(0.1,), M="matched", quick=True)
+    zero = chapter5_mria(quick=True)
+    assert res.headline["area_projected_r_0.1"] < zero.headline["area_projected_r_0.1"]
+
+
+# --------------------------------------------------------------------------- figures, demo
+
+def test_plot_functions_take_plain_arrays(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from cases import fin_stabilizer_figures as ff
+
+    sq = np.array([[-1.0, -1], [1, -1], [1, 1], [-1, 1]])
+    sets = {"X_N": 2 * sq, "X_f": 1.5 * sq, "X_t": 0.1 * sq, "F_K": 0.05 * sq}
+    t = np.arange(5) * 0.1
+    figs = [
+        ff.plot_fig_4_2(sets, np.zeros((5, 2)), x0=[0, 0.45]),
+        ff.plot_fig_4_3(t, t, -t, alpha_stall=0.41, alpha_sat=0.436),
+        ff.plot_fig_4_4_4_5(t, {"a": t, "b": 2 * t}, bound=0.02, quantity="roll angle",
+                            unit="rad"),
+        ff.plot_fig_4_6({"R": 3 * sq, **sets}, x0=[0, 0.45]),
+        ff.plot_fig_5_2({"r_w = inf": np.c_[np.r_[sq, sq], np.r_[-np.ones(4), np.ones(4)]],
+                         "r_w = 0.1": 0.5 * np.c_[np.r_[sq, sq],
+                                                  np.r_[-np.ones(4), np.ones(4)]]},
+                        {"r_w = inf": sq, "r_w = 0.1": 0.5 * sq}),
+    ]
+    for i, fig in enumerate(figs):
+        p = tmp_path / f"f{i}.png"
+        fig.savefig(p)
+        assert p.stat().st_size > 1000
+        # every axis has labelled axes
+        for ax in fig.axes:
+            assert ax.get_xlabel() and ax.get_ylabel()
+
+
+def test_polygon_order_is_counter_clockwise():
+    from cases.fin_stabilizer_figures import polygon_order
+
+    V = np.array([[1.0, 1], [-1, -1], [1, -1], [-1, 1]])
+    P = polygon_order(V)
+    area = 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
+    assert area == pytest.approx(4.0)
+
+
+@pytest.mark.parametrize("number", ["4.2", "4.3", "4.4", "4.5", "4.6", "5.2"])
+def test_figure_generators_write_png_and_json(number, tmp_path):
+    import json
+
+    from cases.figures import generate
+
+    (out,) = generate([number], tmp_path, quick=True)
+    assert out.png.exists() and out.png.stat().st_size > 5000
+    payload = json.loads(out.json.read_text())
+    assert payload["figure"] == number and payload["headline"] and payload["data"]
+
+
+def test_demo_writes_summary_and_refuses_to_overwrite(tmp_path):
+    import io
+    import json
+
+    from cases.demo import run_demo
+
+    buf = io.StringIO()
+    summary = run_demo(tmp_path / "demo", quick=True, stream=buf)
+    text = buf.getvalue()
+    assert "region of attraction" in text and "time per step" in text
+    assert summary["F_K_inside_X_t"] and summary["x0_in_region_of_attraction"]
+    assert summary["margin_alpha_e"] >= 0 and summary["margin_alpha_m"] >= 0
+    saved = json.loads((tmp_path / "demo" / "summary.json").read_text())
+    assert saved["region_of_attraction_area"] == pytest.approx(
+        summary["region_of_attraction_area"])
+    with pytest.raises(InvalidInputError, match="summary.json"):
+        run_demo(tmp_path / "demo", quick=True, stream=io.StringIO())
+    run_demo(tmp_path / "demo", quick=True, force=True, stream=io.StringIO())
