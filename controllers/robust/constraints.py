@@ -1,0 +1,258 @@
+"""Offline constraint data shared by the robust controllers of chapters 4 and 5.
+
+Everything here runs once, at a controller's construction: validation of the system
+matrices, the mixed constraint set Ω of (4.2) as normalised inequality rows, the
+tightening of (4.6) by support functions (4.52), the check of a terminal set against
+(4.9)–(4.10), the default terminal set (maximal RPI set, 4.4) and the backward recursion
+that gives the region of attraction of Thm 4.2.2 as a Polytope.
+
+Notation (u first, as in (4.2))::
+
+    Ω = {(u, x) : G_u u + G_x x <= g}
+
+and with the feedback u = K x + c the same rows read ``(G_u K + G_x) x + G_u c <= g``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from robustsets import Polytope
+from robustsets._validation import as_matrix, as_square, check_dims
+from robustsets.conversion import normalize_rows
+from robustsets.errors import (
+    DimensionMismatchError,
+    EmptySetError,
+    InfeasibleError,
+    InvalidInputError,
+    UnstableSystemError,
+)
+from robustsets.tolerance import Tolerance
+
+__all__ = [
+    "MixedConstraints",
+    "system_matrices",
+    "require_schur",
+    "mixed_constraints",
+    "halfspaces",
+    "tightening_offsets",
+    "check_terminal_set",
+    "default_terminal_set",
+    "backward_region",
+    "matrix_powers",
+]
+
+
+def system_matrices(A: Any, B: Any, K: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Validate ``A`` (n, n), ``B`` (n, m) and ``K`` (m, n) of x+ = A x + B u, u = K x."""
+    A = as_square("A", A)
+    n = A.shape[0]
+    B = as_matrix("B", B, rows=n)
+    m = B.shape[1]
+    if m == 0:
+        raise InvalidInputError("B must have at least one column (one input)")
+    K = as_matrix("K", K, rows=m, cols=n)
+    return A, B, K
+
+
+def require_schur(name: str, M: np.ndarray, tol: Tolerance) -> float:
+    """Return the spectral radius of ``M``; raise UnstableSystemError unless it is < 1."""
+    rho = float(np.max(np.abs(np.linalg.eigvals(M)))) if M.size else 0.0
+    if not rho < 1.0 - tol.zero:
+        raise UnstableSystemError(
+            f"{name} must be Schur stable (spectral radius < 1); its spectral radius is "
+            f"{rho:.6g}. Check the sign convention of K (u = K x, so A_K = A + B K)")
+    return rho
+
+
+def matrix_powers(M: np.ndarray, count: int) -> np.ndarray:
+    """``[M^0, M^1, ..., M^(count-1)]`` as a (count, n, n) array.  O(count n^3)."""
+    n = M.shape[0]
+    out = np.empty((count, n, n))
+    P = np.eye(n)
+    for i in range(count):
+        out[i] = P
+        P = M @ P
+    return out
+
+
+def halfspaces(P: Polytope, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
+    """A valid description ``{x : H x <= h}`` of P with unit rows (equalities split in two).
+
+    Uses the stored H-data when there is some (no conversion), else the minimal form.
+    Raises EmptySetError when the data is trivially infeasible.
+    """
+    A, b, Aeq, beq = P.hrep(minimal=not P.has_hrep)
+    if Aeq.shape[0]:
+        A = np.vstack([A, Aeq, -Aeq])
+        b = np.r_[b, beq, -beq]
+    H, h, infeasible = normalize_rows(A, b, tol)
+    if infeasible:
+        raise EmptySetError("the set is empty (a zero row demands 0 <= b with b < 0)")
+    return H, h
+
+
+@dataclass(frozen=True)
+class MixedConstraints:
+    """The rows of Ω = {(u, x) : G_u u + G_x x <= g}, unit norm in (u, x).
+
+    Attributes
+    ----------
+    Gu : (r, m) array
+    Gx : (r, n) array
+    g : (r,) array
+    """
+
+    Gu: np.ndarray
+    Gx: np.ndarray
+    g: np.ndarray
+
+    @property
+    def rows(self) -> int:
+        return int(self.g.shape[0])
+
+    def closed_loop(self, K: np.ndarray) -> np.ndarray:
+        """``G_u K + G_x``: the rows acting on x when u = K x + c.  Shape (r, n)."""
+        return self.Gu @ K + self.Gx
+
+    def as_polytope(self, tol: Tolerance) -> Polytope:
+        """Ω itself, as a Polytope in (u, x)."""
+        return Polytope.from_hrep(np.hstack([self.Gu, self.Gx]), self.g, tol=tol)
+
+
+def mixed_constraints(Omega: Any, n: int, m: int, tol: Tolerance,
+                      name: str = "Omega") -> MixedConstraints:
+    """Validate Ω, a Polytope in R^{m+n} (u first), and return its normalised rows.
+
+    Equalities are kept as pairs of inequalities.  O(r (m + n)) when H-data is stored,
+    else one vertex-to-facet conversion.
+    """
+    if not isinstance(Omega, Polytope):
+        raise InvalidInputError(f"{name} must be a Polytope in the (u, x) space of (4.2); "
+                                f"got {type(Omega).__name__}")
+    if Omega.dim != m + n:
+        raise DimensionMismatchError(
+            f"{name} must have dimension m + n = {m} + {n} = {m + n} (u first, then x); "
+            f"got dimension {Omega.dim}")
+    try:
+        H, h = halfspaces(Omega, tol)
+    except EmptySetError:
+        raise EmptySetError(f"{name} is empty") from None
+    if H.shape[0] == 0:
+        raise InvalidInputError(f"{name} has no constraints (it is the whole space)")
+    return MixedConstraints(H[:, :m].copy(), H[:, m:].copy(), h.copy())
+
+
+def tightening_offsets(rows: np.ndarray, AK: np.ndarray, W: Polytope, count: int) -> np.ndarray:
+    """Cumulative support-function tightening of (4.6)/(4.52).
+
+    For rows ``a_r`` acting on the state (here ``G_u K + G_x``), returns ``off`` of shape
+    (count + 1, r) with
+
+        off[i, r] = Σ_{j=0}^{i-1} h_{A_K^j W}(a_r) = Σ_{j<i} h_W((A_K^j)ᵀ a_r),
+
+    so that Ω_i = {(u, x) : G_u u + G_x x <= g − off[i]} is exactly
+    Ω ⊖ [K; I] W ⊖ ... ⊖ [K; I] A_K^{i−1} W (the Pontryagin difference of a polyhedron by
+    a set only shifts each of its rows by the set's support function).  Cost: count
+    batched support evaluations of W (one matrix product when W's vertices are known).
+    """
+    r, n = rows.shape
+    off = np.zeros((count + 1, r))
+    D = rows.copy()
+    for j in range(count):
+        h = np.asarray(W.support(D), dtype=float).reshape(r) if r else np.zeros(0)
+        if np.any(~np.isfinite(h)):
+            raise InvalidInputError("W must be bounded (a polytope): its support function is "
+                                    "infinite in a constraint direction")
+        off[j + 1] = off[j] + h
+        D = D @ AK  # rows of a (A_K^{j+1}) = ((A_K^{j+1})ᵀ a)ᵀ
+    return off
+
+
+def _margin(b: np.ndarray, tol: Tolerance) -> np.ndarray:
+    return tol.feasibility * np.maximum(1.0, np.abs(b))
+
+
+def check_terminal_set(Xf: Polytope, AK: np.ndarray, W_N: Polytope, rows: np.ndarray,
+                       bound: np.ndarray, tol: Tolerance, name: str = "terminal_set") -> None:
+    """Raise InvalidInputError unless X_f satisfies (4.9) and (4.10).
+
+    (4.10): ``[K; I] X_f ⊆ Ω_N``, i.e. ``h_{X_f}(a_r) <= b_N,r`` for the closed-loop rows.
+    (4.9):  ``A_K X_f ⊕ A_K^N W ⊆ X_f``, i.e. for each row (f_j, φ_j) of X_f,
+    ``h_{X_f}(A_Kᵀ f_j) + h_{A_K^N W}(f_j) <= φ_j``.
+    Both within ``tol.feasibility · max(1, |b|)``.  Cost: one support evaluation of X_f
+    per row of Ω and per row of X_f.
+    """
+    if not isinstance(Xf, Polytope):
+        raise InvalidInputError(f"{name} must be a Polytope; got {type(Xf).__name__}")
+    check_dims(name, (name, Xf.dim), ("A", AK.shape[0]))
+    if Xf.is_empty:
+        raise InvalidInputError(f"{name} is empty")
+    h = np.asarray(Xf.support(rows), dtype=float)
+    bad = h > bound + _margin(bound, tol)
+    if np.any(bad):
+        r = int(np.argmax(h - bound))
+        raise InvalidInputError(
+            f"{name} violates (4.10) [K; I] X_f ⊆ Ω_N: constraint row {r} reaches "
+            f"{h[r]:.6g} > {bound[r]:.6g}")
+    F, f = halfspaces(Xf, tol)
+    lhs = np.asarray(Xf.support(F @ AK), dtype=float) + np.asarray(W_N.support(F), dtype=float)
+    if np.any(lhs > f + _margin(f, tol)):
+        j = int(np.argmax(lhs - f))
+        raise InvalidInputError(
+            f"{name} violates (4.9) A_K X_f ⊕ A_K^N W ⊆ X_f: row {j} reaches "
+            f"{lhs[j]:.6g} > {f[j]:.6g}")
+
+
+def default_terminal_set(AK: np.ndarray, X_N: Polytope, W_N: Polytope | None,
+                         tol: Tolerance, **kwargs: Any) -> Polytope:
+    """Maximal RPI set of x+ = A_K x + w, w ∈ W_N, inside X_N (``rs.max_rpi``), as in 4.4.
+
+    ``W_N = None`` gives the maximal positively invariant set of x+ = A_K x.
+    """
+    try:
+        from robustsets import max_rpi  # type: ignore[attr-defined]
+    except ImportError:  # pragma: no cover - depends on the invariant-set layer
+        raise InvalidInputError(
+            "terminal_set=None needs robustsets.max_rpi, which is not available in this "
+            "installation; pass terminal_set explicitly") from None
+    Xf = max_rpi(AK, X_N, W=W_N, **kwargs)
+    if Xf.is_empty:
+        raise InfeasibleError("the maximal RPI terminal set is empty: the disturbance is too "
+                              "large for the tightened constraints Ω_N")
+    return Xf
+
+
+def backward_region(Xf: Polytope, stage_rows_x: np.ndarray, stage_rows_v: np.ndarray,
+                    stage_bounds: np.ndarray, Ax: np.ndarray, Bv: np.ndarray,
+                    tol: Tolerance) -> list[Polytope]:
+    """Backward recursion of the feasible sets of a horizon-N linear constraint system.
+
+    With the stage constraints ``S_x x + S_v v <= s_i`` (i = 0..N−1) and dynamics
+    x+ = Ax x + Bv v, the set of states from which the remaining horizon is feasible is
+
+        R_N = X_f,   R_i = proj_x {(x, v) : S_x x + S_v v <= s_i,  Ax x + Bv v ∈ R_{i+1}},
+
+    so ``R_0 = {x : C(x) feasible}`` (Thm 4.2.2), the projection onto x of the lifted
+    polyhedron in (x, v_0, ..., v_{N−1}), computed as N projections from R^{n+m} to R^n
+    instead of one from R^{n+Nm}.  Returns ``[R_0, ..., R_N]``.
+    """
+    n = Ax.shape[0]
+    N = stage_bounds.shape[0]
+    sets: list[Polytope] = [Xf]
+    R = Xf
+    for i in range(N - 1, -1, -1):
+        if R.is_empty:
+            sets.append(Polytope.empty(n))
+            continue
+        F, f = halfspaces(R, tol)
+        A_lift = np.vstack([np.hstack([stage_rows_x, stage_rows_v]),
+                            np.hstack([F @ Ax, F @ Bv])])
+        b_lift = np.r_[stage_bounds[i], f]
+        lifted = Polytope.from_hrep(A_lift, b_lift, tol=tol)
+        R = lifted.project(range(n)) if not lifted.is_empty else Polytope.empty(n)
+        sets.append(R)
+    return sets[::-1]

@@ -1,0 +1,685 @@
+"""The optimization-free robust controller of chapter 4, (4.5)–(4.13).
+
+Offline (construction): the tightened sets Ω_i of (4.6) by support functions (4.52), the
+terminal set X_f (4.9)–(4.10), the stacked constraint system of C(x) and the fused
+matrices of the online step.  At ``reset(x0)``: the one LP that finds a feasible plan.
+Online: the shift-and-correct update (4.11)–(4.12), which is pure arithmetic.
+
+A useful identity behind the online step
+----------------------------------------
+Write the plan in correction form, ``u_i* = K x_i* + c_i``.  Then (4.11) says exactly
+that the corrections shift, ``c_i(k+1) = c_{i+1}(k)`` with ``c_{N−1}(k+1) = 0``:
+
+    u_i*(x(k+1)) − K x_i*(x(k+1)) = u_{i+1}*(x(k)) − K x_{i+1}*(x(k)),
+
+so after the LP at k = 0 the law (4.13) is ``u(k) = K x(k) + c_k`` with ``c_k = 0`` for
+k ≥ N, and the whole plan at time k is determined by x(k) and the remaining corrections.
+The online step therefore evaluates one fused affine map of the measured state: the
+input ``K x + c_k``, the predicted successor ``A_K x + B c_k`` (for the consistency check
+of the next measurement) and nothing else.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from robustsets import Polytope
+from robustsets._validation import as_points, as_vector
+from robustsets.errors import (
+    DimensionMismatchError,
+    DisturbanceOutOfBoundsError,
+    InfeasibleError,
+    InvalidInputError,
+)
+from robustsets.lp import LinearProgram
+from robustsets.tolerance import Tolerance, resolve
+
+from .constraints import (
+    backward_region,
+    check_terminal_set,
+    default_terminal_set,
+    halfspaces,
+    matrix_powers,
+    mixed_constraints,
+    require_schur,
+    system_matrices,
+    tightening_offsets,
+)
+
+__all__ = ["OptimizationFreeController", "Plan", "Violation", "BatchResult"]
+
+OBJECTIVES = ("l1", "linf", "margin")
+ON_VIOLATION = ("raise", "flag", "ignore")
+FAST_PATHS = ("auto", "python", "numpy")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A feasible plan of C(x): ``u`` (N, m), ``x`` (N+1, n), corrections ``c`` (N, m).
+
+    ``u[i] = K x[i] + c[i]`` and ``x[i+1] = A x[i] + B u[i]``; ``margin`` is the smallest
+    slack of the constraints of C(x) (rows of unit norm in (u, x)).
+    """
+
+    u: np.ndarray
+    x: np.ndarray
+    c: np.ndarray
+    margin: float
+
+
+@dataclass(frozen=True)
+class Violation:
+    """A measured disturbance outside W: step index, the disturbance, the excess."""
+
+    step: int
+    w: np.ndarray
+    excess: float
+
+
+@dataclass
+class BatchResult:
+    """Outcome of :meth:`OptimizationFreeController.simulate_batch`.
+
+    Attributes
+    ----------
+    x_final : (T, n) final states.
+    min_margin : (T,) smallest slack of the original constraints Ω over the run
+        (negative means a violation).
+    violations : number of (trial, step) pairs with a constraint violation beyond the
+        tolerance policy.
+    plan_infeasible : number of (trial, step) pairs at which the shifted plan violated
+        C(x(k)) (recursive feasibility, Thm 4.2.1); ``None`` if not checked.
+    error_bound : (T,) final ``‖x(k) − e(k)‖``, where e(k+1) = A_K e(k) + w(k), e(0) = 0,
+        lies in F_K: an upper bound on the distance d(x(k), F_K) (Thm 4.2.2); ``None``
+        if not tracked.
+    x : (T, steps+1, n) trajectories when ``store=True``, else ``None``.
+    u : (T, steps, m) inputs when ``store=True``, else ``None``.
+    seconds : wall time of the loop.
+    """
+
+    x_final: np.ndarray
+    min_margin: np.ndarray
+    violations: int
+    plan_infeasible: int | None
+    error_bound: np.ndarray | None
+    x: np.ndarray | None = None
+    u: np.ndarray | None = None
+    seconds: float = 0.0
+
+
+class OptimizationFreeController:
+    """Robust controller of chapter 4: one LP at start-up, then shift-and-correct.
+
+    For x(k+1) = A x(k) + B u(k) + w(k), w ∈ W, (u, x) ∈ Ω (4.1)–(4.2), with u = K x and
+    A_K = A + B K Schur stable, the controller keeps a plan satisfying C(x(k)):
+
+    * (4.5) x_0 = x, x_{i+1} = A x_i + B u_i;
+    * (4.6) (u_i, x_i) ∈ Ω_i,  Ω_0 = Ω,  Ω_{i+1} = Ω_i ⊖ [K; I] A_K^i W;
+    * (4.7) x_N ∈ X_f, with X_f robust invariant for x+ = A_K x + w, w ∈ A_K^N W (4.9)
+      and [K; I] X_f ⊆ Ω_N (4.10).
+
+    ``reset(x0)`` solves one LP for a feasible plan; each later call applies (4.11)–(4.13)
+    without optimisation.  Thm 4.2.1: the constraints (4.2) hold and C(x(k)) stays
+    feasible for every disturbance sequence in W; Thm 4.2.2: d(x(k), F_K) → 0, where F_K
+    is the minimal RPI set of x+ = A_K x + w, from every x0 in R = {x : C(x) feasible}.
+
+    Parameters
+    ----------
+    A : (n, n), B : (n, m), K : (m, n)
+        Model and feedback gain, u = K x convention.
+    W : Polytope in R^n
+        Disturbance set (bounded; may be lower-dimensional, e.g. {B_w w : |w| <= 0.2}).
+    Omega : Polytope in R^{m+n}
+        Mixed constraints on (u, x), u first (4.2).
+    N : int >= 1
+        Horizon.
+    terminal_set : Polytope in R^n, optional
+        X_f; checked against (4.9)–(4.10).  Default: the maximal RPI set of
+        x+ = A_K x + w, w ∈ A_K^N W, inside X_N = {x : (K x, x) ∈ Ω_N} (as in 4.4), from
+        ``robustsets.max_rpi``.
+    objective : {"l1", "linf", "margin"}
+        Objective of the reset LP over the corrections c (u_i = K x_i + c_i):
+        ``"l1"`` minimises Σ|c_i| (default: sparse corrections, c = 0 whenever the pure
+        K-law is feasible), ``"linf"`` minimises max|c_i|, ``"margin"`` maximises the
+        smallest slack of C(x) (a plan deep inside the constraints).
+    on_violation : {"raise", "flag", "ignore"}
+        What to do when a measured disturbance x(k+1) − A x(k) − B u(k) leaves W (by
+        more than ``disturbance_tol``): raise DisturbanceOutOfBoundsError, record a
+        :class:`Violation` in :attr:`violations` and go on, or skip the check.  The
+        guarantees hold only inside W.
+    disturbance_tol : float, optional
+        Accepted excess of the measured disturbance over W's (unit-row) inequalities.
+        Default ``10^3 · tol.feasibility · max(1, max |h_W|)`` (1e-6 for unit-scale
+        data): room for the rounding of plant and controller arithmetic.
+    fast_path : {"auto", "python", "numpy"}
+        Implementation of the online step: unrolled float arithmetic generated for this
+        system (fastest for small n, m) or preallocated NumPy buffers.  ``"auto"`` picks
+        the former when (m + n + rows of W) · n <= 64.
+    tol : Tolerance, optional
+    terminal_options : dict, optional
+        Keyword arguments passed to ``robustsets.max_rpi`` for the default X_f.
+
+    Notes
+    -----
+    Offline cost: N batched support evaluations of W (4.52), the terminal set, and the
+    stacked system of C(x) with N r + q rows.  ``reset``: one LP with 2 N m variables.
+    Online: O((m + n + r_W) n) flops, no set operation, solver or allocation beyond the
+    returned input.
+    """
+
+    def __init__(self, A: Any, B: Any, K: Any, W: Polytope, Omega: Polytope, N: int,
+                 terminal_set: Polytope | None = None, *, objective: str = "l1",
+                 on_violation: str = "raise", disturbance_tol: float | None = None,
+                 fast_path: str = "auto", tol: Tolerance | None = None,
+                 terminal_options: dict | None = None):
+        self.tol = resolve(tol)
+        self.A, self.B, self.K = system_matrices(A, B, K)
+        n, m = self.B.shape
+        self.n, self.m = n, m
+        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+            raise InvalidInputError(f"N must be a positive integer; got {N!r}")
+        self.N = N = int(N)
+        if objective not in OBJECTIVES:
+            raise InvalidInputError(f"objective must be one of {OBJECTIVES}; got {objective!r}")
+        if on_violation not in ON_VIOLATION:
+            raise InvalidInputError(
+                f"on_violation must be one of {ON_VIOLATION}; got {on_violation!r}")
+        if fast_path not in FAST_PATHS:
+            raise InvalidInputError(f"fast_path must be one of {FAST_PATHS}; got {fast_path!r}")
+        self.objective = objective
+        self.on_violation = on_violation
+        if not isinstance(W, Polytope):
+            raise InvalidInputError(f"W must be a Polytope in R^{n}; got {type(W).__name__}")
+        if W.dim != n:
+            raise DimensionMismatchError(f"W must have dimension n = {n}; got {W.dim}")
+        if W.is_empty:
+            raise InvalidInputError("W is empty")
+        if not W.is_bounded:
+            raise InvalidInputError("W must be bounded (a polytope)")
+        self.W = W
+        self.AK = self.A + self.B @ self.K
+        self.spectral_radius = require_schur("A_K = A + B K", self.AK, self.tol)
+        self.omega = mixed_constraints(Omega, n, m, self.tol)
+        self.Omega = Omega
+        self._AKpow = matrix_powers(self.AK, N + 1)
+
+        # (4.6)/(4.52): Ω_i = {G_u u + G_x x <= g − off[i]}
+        self._GK = self.omega.closed_loop(self.K)
+        self.offsets = tightening_offsets(self._GK, self.AK, W, N)
+        self.bounds = self.omega.g[None, :] - self.offsets          # (N+1, r)
+        if np.any(self.bounds[N] < -self.tol.feasibility):
+            raise InfeasibleError(
+                f"Ω_N is empty for N = {N}: the accumulated tightening Σ h_{{A_K^j W}} exceeds "
+                "the constraint bounds (reduce W or N)")
+        self.W_N = Polytope.from_vrep(W.vertices @ self._AKpow[N].T, tol=self.tol)
+        X_N = Polytope.from_hrep(self._GK, self.bounds[N], tol=self.tol)
+        self.X_N = X_N
+        if terminal_set is None:
+            terminal_set = default_terminal_set(self.AK, X_N, self.W_N, self.tol,
+                                                **(terminal_options or {}))
+        check_terminal_set(terminal_set, self.AK, self.W_N, self._GK, self.bounds[N],
+                           self.tol)
+        self.terminal_set = terminal_set
+        self._F, self._f = halfspaces(terminal_set, self.tol)
+
+        self._build_stacked()
+        self._build_consistency(disturbance_tol)
+        self._region: Polytope | None = None
+        self.violations: list[Violation] = []
+        self._c: np.ndarray | None = None
+        self._x0: np.ndarray | None = None
+        self._want_python = fast_path == "python" or (
+            fast_path == "auto" and (m + n + self._Hw.shape[0]) * n <= 64)
+        self._step: Callable[[Any], np.ndarray] = self._unset_step
+        self._state: Callable[[], tuple[int, bool, np.ndarray]] | None = None
+
+    # ------------------------------------------------------------------ offline data
+    def _build_stacked(self) -> None:
+        """Stack C(x) as ``Hx x + Hc c <= h`` in the corrections c = (c_0, ..., c_{N−1})."""
+        n, m, N = self.n, self.m, self.N
+        AK, B, Gu = self.AK, self.B, self.omega.Gu
+        # x_i = A_K^i x0 + Σ_{j<i} A_K^{i−1−j} B c_j
+        Phi = self._AKpow
+        Gam = np.zeros((N + 1, n, N * m))
+        for i in range(1, N + 1):
+            Gam[i] = AK @ Gam[i - 1]
+            Gam[i][:, (i - 1) * m:i * m] += B
+        r = self.omega.rows
+        Hx_rows, Hc_rows, h_rows = [], [], []
+        for i in range(N):
+            Hx_rows.append(self._GK @ Phi[i])
+            Hc = self._GK @ Gam[i]
+            Hc[:, i * m:(i + 1) * m] += Gu
+            Hc_rows.append(Hc)
+            h_rows.append(self.bounds[i])
+        Hx_rows.append(self._F @ Phi[N])
+        Hc_rows.append(self._F @ Gam[N])
+        h_rows.append(self._f)
+        self.Hx = np.vstack(Hx_rows)
+        self.Hc = np.vstack(Hc_rows)
+        self.h = np.concatenate(h_rows)
+        self._Phi, self._Gam = Phi, Gam
+        self._stage_rows = r
+
+    def _build_consistency(self, disturbance_tol: float | None) -> None:
+        Hw, hw = halfspaces(self.W, self.tol)
+        self._Hw, self._hw = Hw, hw
+        if disturbance_tol is None:
+            disturbance_tol = 1e3 * self.tol.feasibility * max(1.0, float(np.max(np.abs(hw))))
+        if not np.isfinite(disturbance_tol) or disturbance_tol < 0:
+            raise InvalidInputError(
+                f"disturbance_tol must be a non-negative number; got {disturbance_tol}")
+        self.disturbance_tol = float(disturbance_tol)
+
+    def tightened_sets(self) -> list[Polytope]:
+        """``[Ω_0, ..., Ω_N]`` of (4.6) as Polytopes in (u, x) (same rows, shifted bounds)."""
+        G = np.hstack([self.omega.Gu, self.omega.Gx])
+        return [Polytope.from_hrep(G, self.bounds[i], tol=self.tol) for i in range(self.N + 1)]
+
+    def lifted_polyhedron(self) -> Polytope:
+        """The polyhedron of C(x) in (x, c_0, ..., c_{N−1}) space (dimension n + N m)."""
+        return Polytope.from_hrep(np.hstack([self.Hx, self.Hc]), self.h, tol=self.tol)
+
+    def region_of_attraction(self) -> Polytope:
+        """R = {x : C(x) feasible} of Thm 4.2.2, as a Polytope (computed once, cached).
+
+        The projection onto x of the lifted polyhedron of C(x), computed by the exact
+        backward recursion R_N = X_f, R_i = proj_x{(x, c) : ((K x + c, x) ∈ Ω_i,
+        A_K x + B c ∈ R_{i+1}} (N projections from R^{n+m}).
+        """
+        if self._region is None:
+            stage = np.broadcast_to(self.omega.Gu, (self.omega.rows, self.m))
+            sets = backward_region(self.terminal_set, self._GK, np.asarray(stage),
+                                   self.bounds[: self.N], self.AK, self.B, self.tol)
+            self._region = sets[0]
+        return self._region
+
+    # ------------------------------------------------------------------ the one LP
+    def solve_plan(self, x0: Any) -> Plan:
+        """The LP (4.5)–(4.7) for state x0 with the chosen objective; no state change.
+
+        Raises InfeasibleError when x0 ∉ R.  One LP in 2 N m (or N m + 1) variables.
+        """
+        x0 = as_vector("x0", x0, size=self.n)
+        Nm = self.N * self.m
+        rhs = self.h - self.Hx @ x0
+        Hc = self.Hc
+        eye = np.eye(Nm)
+        if self.objective == "l1":
+            A = np.vstack([np.hstack([Hc, np.zeros((Hc.shape[0], Nm))]),
+                           np.hstack([eye, -eye]), np.hstack([-eye, -eye])])
+            b = np.r_[rhs, np.zeros(2 * Nm)]
+            cost = np.r_[np.zeros(Nm), np.ones(Nm)]
+            lower = None
+            upper = None
+        elif self.objective == "linf":
+            one = np.ones((Nm, 1))
+            A = np.vstack([np.hstack([Hc, np.zeros((Hc.shape[0], 1))]),
+                           np.hstack([eye, -one]), np.hstack([-eye, -one])])
+            b = np.r_[rhs, np.zeros(2 * Nm)]
+            cost = np.r_[np.zeros(Nm), 1.0]
+            lower = None
+            upper = None
+        else:  # margin: max t s.t. Hc c + t‖row‖ <= rhs, t <= cap
+            norms = np.linalg.norm(np.hstack([self.Hx, Hc]), axis=1)
+            A = np.hstack([Hc, norms[:, None]])
+            b = rhs
+            cost = np.r_[np.zeros(Nm), -1.0]
+            cap = 1.0 + float(np.max(np.abs(self.h)))
+            lower = np.r_[np.full(Nm, -np.inf), -np.inf]
+            upper = np.r_[np.full(Nm, np.inf), cap]
+        res = LinearProgram(A, b, lower=lower, upper=upper, tol=self.tol).minimize(cost)
+        if res.status != "optimal":
+            raise InfeasibleError(
+                f"reset: C(x0) is infeasible for x0 = {x0}: the state lies outside the "
+                "region of attraction R (Thm 4.2.2)")
+        c = res.x[:Nm].copy()
+        if self.objective == "margin" and res.x[Nm] < -self.tol.feasibility:
+            raise InfeasibleError(
+                f"reset: C(x0) is infeasible for x0 = {x0} (best margin {res.x[Nm]:.3g}); "
+                "the state lies outside the region of attraction R (Thm 4.2.2)")
+        return self._plan_from(x0, c.reshape(self.N, self.m))
+
+    def _plan_from(self, x0: np.ndarray, c: np.ndarray) -> Plan:
+        N, n = self.N, self.n
+        x = np.empty((N + 1, n))
+        u = np.empty((N, self.m))
+        x[0] = x0
+        for i in range(N):
+            u[i] = self.K @ x[i] + c[i]
+            x[i + 1] = self.A @ x[i] + self.B @ u[i]
+        slack = self.h - self.Hx @ x0 - self.Hc @ c.reshape(-1)
+        return Plan(u, x, c.copy(), float(np.min(slack)))
+
+    def reset(self, x0: Any) -> Plan:
+        """Solve the one LP for the current state x0 and start a new run.
+
+        Returns the feasible plan.  Raises InfeasibleError when x0 ∉ R.  The next call
+        ``ctrl(x0)`` returns its first input u_0.
+        """
+        plan = self.solve_plan(x0)
+        self._c = plan.c.copy()
+        self._x0 = plan.x[0].copy()
+        self.violations = []
+        self._make_step()
+        self._step = self._first_step
+        return plan
+
+    # ------------------------------------------------------------------ online step
+    def __call__(self, x: Any) -> np.ndarray:
+        """u(k) = κ_N*(x(k)) (4.13): the first input of the plan for the measured state.
+
+        The first call after :meth:`reset` must pass the same state x0; each later call
+        passes the next measured state and performs one step of (4.11)–(4.12) (with the
+        consistency check of the measured disturbance).  Calling without a reset first
+        runs :meth:`reset` on x.
+        """
+        return self._step(x)
+
+    def _unset_step(self, x: Any) -> np.ndarray:
+        self.reset(x)
+        return self._step(x)
+
+    def _first_step(self, x: Any) -> np.ndarray:
+        xv = as_vector("x", x, size=self.n)
+        x0 = self._x0
+        assert x0 is not None
+        if np.max(np.abs(xv - x0)) > self.tol.equality * max(1.0, float(np.max(np.abs(x0)))):
+            raise InvalidInputError(
+                "the first call after reset(x0) must pass the same state x0; call "
+                "reset(x) to start from a new state")
+        self._step = self._fast
+        return self._fast(xv)
+
+    def _report(self, k: int, w: Any, excess: float) -> None:
+        w = np.asarray(w, dtype=float)
+        if self.on_violation == "raise":
+            raise DisturbanceOutOfBoundsError(
+                f"step {k}: the measured disturbance x(k+1) − A x(k) − B u(k) = {w} lies "
+                f"outside W by {excess:.3e} (tolerance {self.disturbance_tol:.1e}); the "
+                "guarantees of Thm 4.2.1–4.2.2 hold only for w ∈ W")
+        self.violations.append(Violation(k, w, float(excess)))
+
+    def _offsets(self) -> np.ndarray:
+        """Per-step constants [c_k; B c_k] for k = 0..N−1 and zeros for k >= N: (N+1, m+n)."""
+        assert self._c is not None
+        off = np.zeros((self.N + 1, self.m + self.n))
+        off[: self.N, : self.m] = self._c
+        off[: self.N, self.m:] = self._c @ self.B.T
+        return off
+
+    def _make_step(self) -> None:
+        check = self.on_violation != "ignore"
+        if self._want_python:
+            self._fast, self._state = _python_step(
+                self.K, self.AK, self._Hw, self._hw, self._offsets(), self.N,
+                self.disturbance_tol, check, self._report)
+        else:
+            self._fast, self._state = _numpy_step(
+                self.K, self.AK, self._Hw, self._hw, self._offsets(), self.N,
+                self.disturbance_tol, check, self._report)
+
+    @property
+    def step_index(self) -> int:
+        """Number of inputs computed since the last reset."""
+        return 0 if self._state is None else self._state()[0]
+
+    def current_plan(self) -> Plan:
+        """The plan (4.11)–(4.12) for the last measured state (after at least one call)."""
+        if self._state is None or self._c is None or not self._state()[1]:
+            raise InvalidInputError("current_plan: call reset(x0) and ctrl(x0) first")
+        k, _, x = self._state()
+        t = k - 1
+        c = np.zeros((self.N, self.m))
+        rem = max(0, self.N - t)
+        if rem:
+            c[:rem] = self._c[t:t + rem]
+        return self._plan_from(x, c)
+
+    # ------------------------------------------------------------------ batch verification
+    def simulate_batch(self, x0: Any, disturbance: Any, steps: int | None = None, *,
+                       E: Any = None, check_plans: bool = False, track_error: bool = False,
+                       store: bool = False, seed: int | None = None,
+                       check_disturbance: bool = True) -> BatchResult:
+        """Closed loop for many disturbance sequences at once, as array arithmetic.
+
+        Parameters
+        ----------
+        x0 : (n,) or (T, n)
+            A common initial state (one LP) or one per trial (one LP each).
+        disturbance : (T, steps, p) array, or a generator from
+            :mod:`controllers.robust.disturbances` (called as ``gen(k, X)`` on the (T, n)
+            batch of states after ``gen.reset(T, seed)``).
+        steps : int
+            Number of steps (taken from the array when omitted).
+        E : (n, p), optional
+            Disturbance input matrix: the state receives ``E w``; default identity.
+        check_plans : bool
+            Check at every step that the shifted plan satisfies C(x(k)) (Thm 4.2.1):
+            ``Hx x(k) + Hc c(k) <= h`` for all trials.
+        track_error : bool
+            Propagate e(k+1) = A_K e(k) + w(k), e(0) = 0 (so e(k) ∈ F_K) and return
+            ``‖x(k) − e(k)‖`` at the end: an upper bound on d(x(k), F_K) (Thm 4.2.2).
+        store : bool
+            Keep the (T, steps+1, n) trajectories and (T, steps, m) inputs.
+        check_disturbance : bool
+            Raise DisturbanceOutOfBoundsError if a sampled disturbance lies outside W.
+
+        Each step costs a few (T, n) × (n, ·) matrix products: u = X Kᵀ + c_k,
+        X ← X A_Kᵀ + B c_k + W_k, margins X (G_u K + G_x)ᵀ.  No LP after the resets.
+        """
+        n, m, N = self.n, self.m, self.N
+        X0, single = as_points("x0", x0, n)
+        from .disturbances import Disturbance
+        gen: Disturbance | None = None
+        if isinstance(disturbance, Disturbance):
+            gen = disturbance
+            if steps is None:
+                raise InvalidInputError("simulate_batch: give steps with a generator")
+            T = 1 if single else X0.shape[0]
+            if single and hasattr(disturbance, "trials_hint"):
+                T = disturbance.trials_hint
+            Wseq = None
+        else:
+            Wseq = np.asarray(disturbance, dtype=float)
+            if Wseq.ndim != 3:
+                raise InvalidInputError("simulate_batch: disturbance must have shape "
+                                        f"(T, steps, p); got {Wseq.shape}")
+            T = Wseq.shape[0]
+            if steps is None:
+                steps = Wseq.shape[1]
+            if Wseq.shape[1] < steps:
+                raise InvalidInputError(f"simulate_batch: disturbance has {Wseq.shape[1]} "
+                                        f"steps, fewer than steps = {steps}")
+        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+            raise InvalidInputError(f"simulate_batch: steps must be a non-negative integer; "
+                                    f"got {steps!r}")
+        steps = int(steps)
+        p = n if E is None else np.asarray(E).shape[1]
+        Em = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, p)
+        if Wseq is not None and Wseq.shape[2] != p:
+            raise DimensionMismatchError(
+                f"simulate_batch: disturbance has {Wseq.shape[2]} components but E has {p} "
+                "columns")
+        if single:
+            C = np.broadcast_to(self.solve_plan(X0[0]).c, (T, N, m))
+            X = np.repeat(X0, T, axis=0)
+        else:
+            if X0.shape[0] != T:
+                raise DimensionMismatchError(
+                    f"simulate_batch: {X0.shape[0]} initial states for {T} trials")
+            C = np.stack([self.solve_plan(x).c for x in X0])
+            X = X0.copy()
+        C = np.ascontiguousarray(C)
+        if gen is not None:
+            gen.reset(T, seed)
+        tol = self.tol
+        Gu, GK, g = self.omega.Gu, self._GK, self.omega.g
+        gmarg = tol.feasibility * np.maximum(1.0, np.abs(g))
+        KT, AKT, BT, GKT, GuT = self.K.T, self.AK.T, self.B.T, GK.T, Gu.T
+        ET = Em.T
+        Hw, hw = self._Hw, self._hw
+        min_margin = np.full(T, np.inf)
+        violations = 0
+        infeasible = 0 if check_plans else None
+        e = np.zeros((T, n)) if track_error else None
+        xs = np.empty((T, steps + 1, n)) if store else None
+        us = np.empty((T, steps, m)) if store else None
+        if xs is not None:
+            xs[:, 0] = X
+        Cflat = C.reshape(T, N * m)
+        Nm = N * m
+        t0 = time.perf_counter()
+        for k in range(steps):
+            if k < N:
+                ck = C[:, k, :]
+                U = X @ KT + ck
+                Z = X @ GKT + ck @ GuT
+            else:
+                ck = None
+                U = X @ KT
+                Z = X @ GKT
+            slack = np.min(g - Z, axis=1)
+            np.minimum(min_margin, slack, out=min_margin)
+            violations += int(np.count_nonzero(np.any(Z - g > gmarg, axis=1)))
+            if check_plans and infeasible is not None:
+                # plan at time k: corrections c_{k..N−1} shifted to the front, zeros after
+                if k < N:
+                    Ck = np.zeros((T, Nm))
+                    Ck[:, : Nm - k * m] = Cflat[:, k * m:]
+                    S = X @ self.Hx.T + Ck @ self.Hc.T - self.h
+                else:
+                    S = X @ self.Hx.T - self.h
+                marg = tol.feasibility * np.maximum(1.0, np.abs(self.h))
+                infeasible += int(np.count_nonzero(np.any(S > marg, axis=1)))
+            w = gen(k, X) if gen is not None else Wseq[:, k, :]
+            Wx = w @ ET
+            if check_disturbance:
+                ex = np.max(Wx @ Hw.T - hw, axis=1)
+                if np.any(ex > self.disturbance_tol):
+                    i = int(np.argmax(ex))
+                    raise DisturbanceOutOfBoundsError(
+                        f"simulate_batch: trial {i}, step {k}: disturbance {Wx[i]} lies "
+                        f"outside W by {ex[i]:.3e}")
+            if us is not None:
+                us[:, k] = U
+            X = X @ AKT + Wx
+            if ck is not None:
+                X += ck @ BT
+            if e is not None:
+                e = e @ AKT + Wx
+            if xs is not None:
+                xs[:, k + 1] = X
+        seconds = time.perf_counter() - t0
+        err = None if e is None else np.linalg.norm(X - e, axis=1)
+        return BatchResult(X, min_margin, violations, infeasible, err, xs, us, seconds)
+
+
+# ---------------------------------------------------------------------- step factories
+def _numpy_step(K, AK, Hw, hw, off, N, wtol, check, report):
+    """Online step on preallocated NumPy buffers (any n, m)."""
+    m, n = K.shape
+    M = np.vstack([K, AK])                 # [u; x_pred] = M x + off_k
+    y = np.empty(m + n)
+    w = np.empty(n)
+    hwx = np.empty(Hw.shape[0])
+    pred = np.zeros(n)
+    last = np.zeros(n)
+    st = [0, False]
+
+    def step(x: Any) -> np.ndarray:
+        xa = np.asarray(x, dtype=float)
+        if xa.shape != (n,):
+            raise DimensionMismatchError(f"x must have shape ({n},); got {xa.shape}")
+        k = st[0]
+        if st[1] and check:
+            np.subtract(xa, pred, out=w)
+            np.dot(Hw, w, out=hwx)
+            np.subtract(hwx, hw, out=hwx)
+            ex = hwx.max()
+            if not ex <= wtol:
+                report(k, w.copy(), float(ex))
+        np.dot(M, xa, out=y)
+        np.add(y, off[k if k < N else N], out=y)
+        pred[:] = y[m:]
+        last[:] = xa
+        st[0] = k + 1
+        st[1] = True
+        return y[:m].copy()
+
+    def state() -> tuple[int, bool, np.ndarray]:
+        return st[0], st[1], last.copy()
+
+    return step, state
+
+
+def _python_step(K, AK, Hw, hw, off, N, wtol, check, report):
+    """Online step as unrolled float arithmetic generated for this (small) system.
+
+    The generated function holds the matrices as literal constants and the plan state
+    (step counter, predicted successor, last state) in closure variables; one call does
+    (m + n) n multiply-adds for the input and the predicted successor and r_W n for the
+    disturbance check, then builds the returned array.
+    """
+    m, n = K.shape
+    xs = [f"x{j}" for j in range(n)]
+    ps = [f"p{j}" for j in range(n)]
+    ls = [f"l{j}" for j in range(n)]
+
+    def dot(row: np.ndarray, names: list[str]) -> str:
+        return " + ".join(f"({float(a)!r})*{v}" for a, v in zip(row, names, strict=True)) or "0.0"
+
+    src: list[str] = []
+    src.append("def _factory(_off, _N, _report, _array, _err, _tuple, _empty):")
+    src.append("    _k = 0")
+    src.append("    _started = False")
+    for j in range(n):
+        src.append(f"    {ps[j]} = 0.0")
+        src.append(f"    {ls[j]} = 0.0")
+    nl = ", ".join(["_k", "_started"] + ps + ls)
+    src.append("    def step(x):")
+    src.append(f"        nonlocal {nl}")
+    src.append("        try:")
+    src.append(f"            {', '.join(xs)}, = x.tolist() if type(x) is _array_t else x")
+    src.append("        except (TypeError, ValueError, AttributeError):")
+    src.append(f"            raise _err('x must be a vector of length {n}') from None")
+    if check:
+        src.append("        if _started:")
+        for j in range(n):
+            src.append(f"            w{j} = {xs[j]} - {ps[j]}")
+        ws = [f"w{j}" for j in range(n)]
+        terms = [f"{dot(Hw[i], ws)} - ({float(hw[i])!r})" for i in range(Hw.shape[0])]
+        if len(terms) == 1:
+            src.append(f"            _ex = {terms[0]}")
+        else:
+            src.append(f"            _ex = max({', '.join(terms)})")
+        src.append(f"            if not _ex <= {float(wtol)!r}:")
+        src.append(f"                _report(_k, _tuple(({', '.join(ws)},)), _ex)")
+    src.append("        _o = _off[_k if _k < _N else _N]")
+    us = []
+    for i in range(m):
+        src.append(f"        u{i} = {dot(K[i], xs)} + _o[{i}]")
+        us.append(f"u{i}")
+    for j in range(n):
+        src.append(f"        {ps[j]} = {dot(AK[j], xs)} + _o[{m + j}]")
+    for j in range(n):
+        src.append(f"        {ls[j]} = {xs[j]}")
+    src.append("        _k += 1")
+    src.append("        _started = True")
+    src.append("        _u = _empty(" + str(m) + ")")
+    for i in range(m):
+        src.append(f"        _u[{i}] = u{i}")
+    src.append("        return _u")
+    src.append("    def state():")
+    src.append(f"        return _k, _started, _array(({', '.join(ls)},))")
+    src.append("    return step, state")
+    namespace: dict[str, Any] = {"_array_t": np.ndarray}
+    exec("\n".join(src), namespace)  # noqa: S102 - source built from numbers above only
+    offs = [tuple(float(v) for v in row) for row in off]
+    return namespace["_factory"](offs, N, report, np.array, DimensionMismatchError, tuple,
+                                 np.empty)
