@@ -3,6 +3,7 @@ the chapter-5 minimal robust invariant attractor (MRIA) with its correspondence 
 
 Public names (re-exported by :mod:`robustsets`):
 
+* :func:`max_rpi`
 * :func:`mrpi`, :func:`mrpi_inner`, :func:`mrpi_bounds`, :func:`minkowski_series`
 * results: :class:`MRPIResult` (and the others in :mod:`.results`)
 
@@ -13,10 +14,11 @@ Diagnostics: every iterative routine takes ``return_diagnostics=True`` and then 
 
 from __future__ import annotations
 
+from .maximal import max_rpi
 from .mrpi import minkowski_series, mrpi, mrpi_bounds, mrpi_inner
 from .results import FixedPointResult, MaxRPIResult, MRIAResult, MRPIResult, NStepResult
 
 __all__ = [
-    "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series",
+    "max_rpi", "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series",
     "MRPIResult", "MaxRPIResult", "MRIAResult", "FixedPointResult", "NStepResult",
 ]
