@@ -93,7 +93,7 @@ def run_demo(out_dir: Path | str = DEFAULT_OUT, *, quick: bool = False, force: b
         "margin_alpha_m": case.alpha_sat - max(of.max_alpha_m, mpc.max_alpha_m),
         "time_per_step_s": {"optimization_free": of.time_per_step,
                             "robust_mpc": mpc.time_per_step},
-        "initial_lp_s": of.first_step_s,
+        "initial_lp_s": of.init_s,
         "offline_s": design.timings,
     }
     ratio = mpc.time_per_step / of.time_per_step if of.time_per_step > 0 else float("inf")
@@ -112,7 +112,7 @@ def run_demo(out_dir: Path | str = DEFAULT_OUT, *, quick: bool = False, force: b
       f"of {case.alpha_sat} rad (margin {case.alpha_sat - of.max_alpha_m:.3f})\n")
     w(f"  time per step: optimization-free {of.time_per_step * 1e6:.1f} us, robust MPC "
       f"{mpc.time_per_step * 1e3:.2f} ms ({ratio:.0f}x); initial LP "
-      f"{of.first_step_s * 1e3:.2f} ms\n")
+      f"{of.init_s * 1e3:.2f} ms\n")
     figs = generate(list(DEMO_FIGURES), out, quick=quick)
     summary["figures"] = {f.number: {"png": str(f.png), "json": str(f.json)} for f in figs}
     if "5.2" in summary["figures"]:

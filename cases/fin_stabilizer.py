@@ -61,6 +61,8 @@ __all__ = [
     "A_PRINTED", "B_PRINTED", "BW_PRINTED", "K_PRINTED", "ALPHA_SAT", "ALPHA_STALL",
     "R_F", "U_KNOTS", "U_MS", "TS", "HORIZON", "X0", "XT_PHI", "XT_P", "WAVE_PERIOD",
     "LQR_Q", "LQR_R", "FinStabilizer", "lqr_gain", "wave_moment",
+    "Chapter4Design", "ClosedLoop", "Chapter5MRIA", "chapter4_design", "chapter4_loops",
+    "chapter5_mria", "run_closed_loop", "matched_M", "clear_cache",
 ]
 
 # ----------------------------------------------------------------------------- printed data
@@ -534,8 +536,9 @@ class ClosedLoop:
     name : controller name.  x : (T+1, 2) states.  u : (T,) fin angles ``alpha_m``.
     w : (T,) normalized moments.  t_x : (T+1,) and t_u : (T,) times in s.
     alpha_e : (T,) angles of attack (4.48).  step_times : (T,) seconds per control call
-    (for the optimization-free controller, entry 0 includes the initial LP).
-    first_step_s : the time of the call at k = 0.
+    (the first call of the optimization-free controller follows its initial LP).
+    init_s : seconds of the controller's ``reset(x0)`` (the one LP of the
+    optimization-free controller; 0 when the controller has no reset).
     """
 
     name: str
@@ -546,7 +549,7 @@ class ClosedLoop:
     t_u: np.ndarray
     alpha_e: np.ndarray
     step_times: np.ndarray
-    first_step_s: float
+    init_s: float
     target: rs.Polytope = field(repr=False)
 
     @property
@@ -581,21 +584,27 @@ class ClosedLoop:
 
     @property
     def time_per_step(self) -> float:
-        """Median time of the calls for k >= 1 (the online steps), seconds."""
-        return float(np.median(self.step_times[1:])) if self.step_times.size > 1 else 0.0
+        """Median time of the control calls (the online steps), seconds."""
+        return float(np.median(self.step_times)) if self.step_times.size else 0.0
 
 
 def run_closed_loop(case: FinStabilizer, control: Any, w: Any, *, x0: Any = None,
-                    name: str = "controller") -> ClosedLoop:
+                    name: str = "controller", reset: bool = True) -> ClosedLoop:
     """Simulate ``x(k+1) = A_d x(k) + B_d u(k) + B_w w(k)`` with ``u(k) = control(x(k))``.
 
     ``control`` is any callable state -> input (the controllers of
-    :mod:`controllers.robust`; the optimization-free controller must have been ``reset``
-    at ``x0``).  Each call is timed with ``perf_counter``.  O(T) calls.
+    :mod:`controllers.robust`).  With ``reset`` and a controller that has ``reset``, it
+    is called once with ``x0`` first (timed separately: the optimization-free
+    controller's one LP).  Each call is timed with ``perf_counter``.  O(T) calls.
     """
     from time import perf_counter
 
     x = case.x0.copy() if x0 is None else np.asarray(x0, dtype=float).copy()
+    init_s = 0.0
+    if reset and hasattr(control, "reset"):
+        t0 = perf_counter()
+        control.reset(x)
+        init_s = perf_counter() - t0
     W = np.asarray(w, dtype=float).reshape(-1, 1)
     T = W.shape[0]
     X = np.empty((T + 1, 2))
@@ -610,7 +619,7 @@ def run_closed_loop(case: FinStabilizer, control: Any, w: Any, *, x0: Any = None
         X[k + 1] = case.A @ X[k] + case.B[:, 0] * U[k] + case.Bw[:, 0] * W[k, 0]
     return ClosedLoop(name=name, x=X, u=U, w=W[:, 0], t_x=np.arange(T + 1) * case.Ts,
                       t_u=np.arange(T) * case.Ts, alpha_e=case.alpha_e(X[:-1], U),
-                      step_times=times, first_step_s=float(times[0]) if T else 0.0,
+                      step_times=times, init_s=init_s,
                       target=case.X_t)
 
 
@@ -641,12 +650,8 @@ def chapter4_loops(case: FinStabilizer | None = None, *, quick: bool = False,
     def build() -> dict[str, ClosedLoop]:
         design = chapter4_design(case, quick=quick)
         w = case.disturbance_sequence(T, disturbance)
-        ctrl = design.controller
-        ctrl.reset(case.x0)
-        of = run_closed_loop(case, ctrl, w, name="optimization-free")
+        of = run_closed_loop(case, design.controller, w, name="optimization-free")
         mpc = _cached(("mpc4", case.key), lambda: _robust_mpc(design))
-        if hasattr(mpc, "reset"):
-            mpc.reset(case.x0)
         rm = run_closed_loop(case, mpc, w, name="robust-mpc")
         return {"optimization-free": of, "robust-mpc": rm}
 

@@ -237,9 +237,7 @@ def test_closed_loop_under_random_extreme_disturbance(design4):
     from cases.fin_stabilizer import run_closed_loop
 
     c = design4.case
-    ctrl = design4.controller
-    ctrl.reset(c.x0)
-    loop = run_closed_loop(c, ctrl, c.disturbance_sequence(120, "extreme", seed=3))
+    loop = run_closed_loop(c, design4.controller, c.disturbance_sequence(120, "extreme", seed=3))
     assert loop.max_alpha_e <= c.alpha_stall + 1e-9
     assert loop.max_alpha_m <= c.alpha_sat + 1e-9
     # Thm 4.2.2: converges to F_K (inside X_t, which is what we can check cheaply)
