@@ -2,10 +2,32 @@
 
 * :class:`OptimizationFreeController` — chapter 4: one LP at start-up, then the
   shift-and-correct law (4.11)–(4.13), with batch verification (:meth:`simulate_batch`).
+* :func:`simulate`, :class:`LinearPlant`, :class:`SimulationResult` — closed loops.
+* Disturbance generators: :class:`Sinusoid`, :class:`UniformInW`, :class:`BangBang`,
+  :class:`RateBounded`, :class:`Filtered`, :class:`Adversarial`, :class:`FromArray`,
+  :class:`Zero`.
 """
 
 from __future__ import annotations
 
+from .disturbances import (
+    Adversarial,
+    BangBang,
+    Disturbance,
+    Filtered,
+    FromArray,
+    RateBounded,
+    Sinusoid,
+    UniformInW,
+    Zero,
+    sample_uniform,
+)
 from .optimization_free import BatchResult, OptimizationFreeController, Plan, Violation
+from .simulation import LinearPlant, SimulationResult, constraint_margins, simulate
 
-__all__ = ["OptimizationFreeController", "Plan", "Violation", "BatchResult"]
+__all__ = [
+    "OptimizationFreeController", "Plan", "Violation", "BatchResult",
+    "simulate", "LinearPlant", "SimulationResult", "constraint_margins",
+    "Disturbance", "Sinusoid", "UniformInW", "BangBang", "RateBounded", "Filtered",
+    "Adversarial", "FromArray", "Zero", "sample_uniform",
+]

@@ -443,8 +443,8 @@ class OptimizationFreeController:
 
     # ------------------------------------------------------------------ batch verification
     def simulate_batch(self, x0: Any, disturbance: Any, steps: int | None = None, *,
-                       E: Any = None, check_plans: bool = False, track_error: bool = False,
-                       store: bool = False, seed: int | None = None,
+                       trials: int | None = None, E: Any = None, check_plans: bool = False,
+                       track_error: bool = False, store: bool = False, seed: int | None = None,
                        check_disturbance: bool = True) -> BatchResult:
         """Closed loop for many disturbance sequences at once, as array arithmetic.
 
@@ -457,6 +457,8 @@ class OptimizationFreeController:
             batch of states after ``gen.reset(T, seed)``).
         steps : int
             Number of steps (taken from the array when omitted).
+        trials : int
+            Number of runs T for a common x0 and a generator.
         E : (n, p), optional
             Disturbance input matrix: the state receives ``E w``; default identity.
         check_plans : bool
@@ -481,9 +483,13 @@ class OptimizationFreeController:
             gen = disturbance
             if steps is None:
                 raise InvalidInputError("simulate_batch: give steps with a generator")
-            T = 1 if single else X0.shape[0]
-            if single and hasattr(disturbance, "trials_hint"):
-                T = disturbance.trials_hint
+            if single:
+                if trials is None:
+                    raise InvalidInputError("simulate_batch: give trials with a common x0 "
+                                            "and a generator")
+                T = int(trials)
+            else:
+                T = X0.shape[0]
             Wseq = None
         else:
             Wseq = np.asarray(disturbance, dtype=float)

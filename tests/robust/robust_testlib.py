@@ -66,3 +66,79 @@ def reference_max_rpi(AK: np.ndarray, H: np.ndarray, h: np.ndarray, Wv: np.ndarr
         rows.append(D.copy())
         rhs.append(new_b)
     raise RuntimeError("max RPI not determined")
+
+
+# ---------------------------------------------------------------- random systems
+def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Gain K in the u = K x convention."""
+    from scipy.linalg import solve_discrete_are
+    P = solve_discrete_are(A, B, Q, R)
+    return -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+
+
+def random_system(seed: int, n: int = 2, m: int = 1, w: float = 0.04, N: int = 4):
+    """A seeded random system, stable by its LQR gain, with box constraints on (u, x),
+    a box W and the terminal set of (4.9)-(4.10) from the reference max RPI."""
+    from controllers.robust.constraints import mixed_constraints, tightening_offsets
+    from robustsets.tolerance import DEFAULT
+    rng = np.random.default_rng(seed)
+    for _ in range(100):
+        A = rng.normal(size=(n, n))
+        A *= rng.uniform(0.8, 1.2) / max(np.max(np.abs(np.linalg.eigvals(A))), 1e-3)
+        B = rng.normal(size=(n, m))
+        K = dlqr(A, B, np.eye(n), np.eye(m))
+        AK = A + B @ K
+        if np.max(np.abs(np.linalg.eigvals(AK))) > 0.9:
+            continue
+        W = rs.Polytope.box(-w * np.ones(n), w * np.ones(n))
+        Om = rs.Polytope.box(-np.r_[np.ones(m), 2 * np.ones(n)], np.r_[np.ones(m), 2 * np.ones(n)])
+        mc = mixed_constraints(Om, n, m, DEFAULT)
+        GK = mc.closed_loop(K)
+        off = tightening_offsets(GK, AK, W, N)
+        bN = mc.g - off[N]
+        if np.any(bN < 0.2):
+            continue
+        WN = W.vertices @ np.linalg.matrix_power(AK, N).T
+        Xf = reference_max_rpi(AK, GK, bN, WN)
+        return dict(A=A, B=B, K=K, W=W, Omega=Om, N=N, terminal_set=Xf)
+    raise RuntimeError("no suitable random system")
+
+
+def fin_system(N: int = N_FIN) -> dict:
+    """The fin-stabilizer data of 4.4 with the reference max RPI terminal set."""
+    from controllers.robust.constraints import mixed_constraints, tightening_offsets
+    from robustsets.tolerance import DEFAULT
+    W, Om = fin_W(), fin_omega()
+    AK = A_FIN + B_FIN @ K_FIN
+    mc = mixed_constraints(Om, 2, 1, DEFAULT)
+    GK = mc.closed_loop(K_FIN)
+    off = tightening_offsets(GK, AK, W, N)
+    WN = W.vertices @ np.linalg.matrix_power(AK, N).T
+    Xf = reference_max_rpi(AK, GK, mc.g - off[N], WN)
+    return dict(A=A_FIN, B=B_FIN, K=K_FIN, W=W, Omega=Om, N=N, terminal_set=Xf)
+
+
+def plan_satisfies_C(plan, A, B, sets, Xf, x0, tol=1e-8) -> bool:
+    """Independent check of C(x0) (4.5)-(4.7) on a plan, with the Ω_i given as Polytopes."""
+    x = plan.x
+    if np.max(np.abs(x[0] - x0)) > tol:
+        return False
+    for i in range(plan.u.shape[0]):
+        if np.max(np.abs(x[i + 1] - A @ x[i] - B @ plan.u[i])) > tol:
+            return False
+        if not sets[i].contains(np.r_[plan.u[i], x[i]], tol=rs.Tolerance(feasibility=tol)):
+            return False
+    return bool(Xf.contains(x[-1], tol=rs.Tolerance(feasibility=tol)))
+
+
+def pontryagin_tightening(Omega, K, AK, W, N):
+    """Ω_0..Ω_N by the set recursion (4.6) with Polytope operations (independent of the
+    support-function formula (4.52) used by the controller)."""
+    n = AK.shape[0]
+    L = np.vstack([K, np.eye(n)])
+    sets = [Omega]
+    P = np.eye(n)
+    for _ in range(N):
+        sets.append(sets[-1] - W.affine_map(L @ P))  # ndarray @ Polytope: see report
+        P = AK @ P
+    return sets
