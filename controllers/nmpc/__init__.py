@@ -14,9 +14,11 @@ from . import ops
 from .inpa import InPASQP
 from .kkt import kkt_components, kkt_residual
 from .multipliers import Multipliers, adjoint_costates, lagrange_multipliers
+from .ne import NESolution, PathResult, ne_factorization, ne_path, neighboring_extremal
 from .problem import DerivativeCheck, Linearization, OptimalControlProblem, integrate
 from .result import STATUSES, NMPCResult
 from .sqp import ActiveSetSQP
+from .ssc import SSCVerdict, check_ssc
 
 __all__ = [
     "OptimalControlProblem",
@@ -33,4 +35,11 @@ __all__ = [
     "kkt_residual",
     "integrate",
     "ops",
+    "NESolution",
+    "PathResult",
+    "neighboring_extremal",
+    "ne_factorization",
+    "ne_path",
+    "SSCVerdict",
+    "check_ssc",
 ]

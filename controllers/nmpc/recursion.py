@@ -207,6 +207,10 @@ class Factorization:
         return StepSolution(dx, du, dlam, dmu, dmub, viol)
 
 
+_EMPTY = np.zeros(0)
+_EMPTY_IDX = np.zeros(0, dtype=np.intp)
+
+
 def _chol(a: np.ndarray) -> np.ndarray | None:
     c, info = dpotrf(a, lower=1, clean=1, overwrite_a=0)
     return c if info == 0 else None
@@ -271,20 +275,40 @@ def factorize(
     N = data.fx.shape[0]
     nx = data.fx.shape[1]
     nu = data.fu.shape[2]
-    zeros_x = np.zeros(nx)
+    n1 = nx + 1
+    # batched stage blocks, columns ordered [x | affine | u]:
+    #   G_k = [f_x | d | f_u],  Hk = [[H_xx, h_x, H_xu], [H_ux, H_u, H_uu]]
+    G = np.empty((N, nx, n1 + nu))
+    G[:, :, :nx] = data.fx
+    G[:, :, nx] = data.d if affine else 0.0
+    G[:, :, n1:] = data.fu
+    Hk = np.empty((N, nx + nu, n1 + nu))
+    Hk[:, :nx, :nx] = data.Hxx
+    Hk[:, :nx, n1:] = data.Hxu
+    Hk[:, nx:, :nx] = np.swapaxes(data.Hxu, 1, 2)
+    Hk[:, nx:, n1:] = data.Huu
+    if affine:
+        Hk[:, :nx, nx] = data.hx[:N]
+        Hk[:, nx:, nx] = data.hu
+    else:
+        Hk[:, :, nx] = 0.0
+    GT = np.ascontiguousarray(np.concatenate([np.swapaxes(data.fx, 1, 2),
+                                              np.swapaxes(data.fu, 1, 2)], axis=1))
+    any_c = data.Wc.any(axis=1) if data.Wc.size else np.zeros(N, bool)
+    any_b = data.Wb.any(axis=1) if data.Wb.size else np.zeros(N + 1, bool)
     # terminal (2.20)
     S = data.S_N
-    s = data.hx[N] if affine else zeros_x
-    idx_b_N = np.flatnonzero(data.Wb[N])
-    scale_thr = tol.rank
+    s = data.hx[N] if affine else np.zeros(nx)
+    idx_b_N = np.flatnonzero(data.Wb[N]) if any_b[N] else _EMPTY_IDX
+    thr_rel = tol.rank
     if idx_b_N.size:
         raw = data.Cbx[N, idx_b_N]
         rv = data.cb[N, idx_b_N] if affine else np.zeros(idx_b_N.size)
-        thr = scale_thr * max(1.0, float(np.max(np.linalg.norm(raw, axis=1))))
+        thr = thr_rel * max(1.0, float(np.max(np.abs(raw))))
         Chat, chat, B_N, incons = _orthonormal_rows(raw, rv, thr)
     else:
         Chat = np.zeros((0, nx))
-        chat = np.zeros(0)
+        chat = _EMPTY
         B_N = np.zeros((0, 0))
         incons = 0.0
     S_N, s_N, Chat_N, chat_N = S, s, Chat, chat
@@ -292,29 +316,20 @@ def factorize(
     stages: list[StageFactor] = [None] * N  # type: ignore[list-item]
     regularized = False
     eye_u = np.eye(nu)
+    empty_rx = np.zeros((0, nx))
+    empty_ru = np.zeros((0, nu))
+    empty_00 = np.zeros((0, 0))
     for k in range(N - 1, -1, -1):
-        A = data.fx[k]
-        Bm = data.fu[k]
-        SB = S @ Bm
-        SA = S @ A
-        Zuu = data.Huu[k] + Bm.T @ SB
-        Zux = data.Hxu[k].T + Bm.T @ SA
-        Zxx = data.Hxx[k] + A.T @ SA
+        M = S @ G[k]
+        M[:, nx] += s
+        Z = Hk[k] + GT[k] @ M  # rows [x; u], columns [x | affine | u] (2.25)
+        Zuu = Z[nx:, n1:]
         Zuu = 0.5 * (Zuu + Zuu.T)
-        if affine:
-            t = S @ data.d[k] + s
-            zu = data.hu[k] + Bm.T @ t
-            zx = data.hx[k] + A.T @ t
-        else:
-            zu = np.zeros(nu)
-            zx = zeros_x
-        idx_c = np.flatnonzero(data.Wc[k])
-        idx_b = np.flatnonzero(data.Wb[k]) if k > 0 else np.zeros(0, dtype=int)
-        p1, p2, p3 = idx_c.size, Chat.shape[0], idx_b.size
-        p = p1 + p2 + p3
+        has_c = bool(any_c[k])
+        has_b = k > 0 and bool(any_b[k])
+        p2 = Chat.shape[0]
         tau = 0.0
-        if p == 0:
-            V0 = eye_u
+        if not (has_c or has_b or p2):
             c = _chol(Zuu)
             reduced_pd = c is not None
             if c is None:
@@ -326,25 +341,28 @@ def factorize(
                 regularized = True
                 if c is None:
                     raise NumericalError(f"convexification of Z_uu({k}) failed")
-            rhs = np.empty((nu, nx + 1))
-            rhs[:, :nx] = Zux
-            rhs[:, nx] = zu
-            sol = _cho_solve(c, rhs)
-            K = -sol[:, :nx]
-            kff = -sol[:, nx]
-            Snew = Zxx + Zux.T @ K
-            snew = zx + Zux.T @ kff
-            empty_r = np.zeros((0, nx))
+            sol = _cho_solve(c, Z[nx:, :n1])
+            Ss = Z[:nx, :n1] - Z[:nx, n1:] @ sol  # [S(k) | T(k)] (2.26), (2.77)
+            Snew = Ss[:, :nx]
             st = StageFactor(
-                K=K, kff=kff, Kmu=empty_r, kmu=np.zeros(0), S=0.5 * (Snew + Snew.T), s=snew,
-                Chat=np.zeros((0, nx)), chat=np.zeros(0), Ar=np.zeros((0, 0)),
-                Bq=np.zeros((0, 0)), idx_c=idx_c, idx_b=idx_b, p2=0,
-                Ctil_u=np.zeros((0, nu)), Ctil_x=empty_r, V0=V0, Zuu=Zuu, tau=tau,
-                reduced_pd=reduced_pd,
+                K=-sol[:, :nx], kff=-sol[:, nx], Kmu=empty_rx, kmu=_EMPTY,
+                S=0.5 * (Snew + Snew.T), s=Ss[:, nx], Chat=empty_rx, chat=_EMPTY, Ar=empty_00,
+                Bq=empty_00, idx_c=_EMPTY_IDX, idx_b=_EMPTY_IDX, p2=0, Ctil_u=empty_ru,
+                Ctil_x=empty_rx, V0=eye_u, Zuu=Zuu, tau=tau, reduced_pd=reduced_pd,
             )
             stages[k] = st
-            S, s, Chat, chat = st.S, st.s, st.Chat, st.chat
+            S, s, Chat, chat = st.S, st.s, empty_rx, _EMPTY
             continue
+        Zux = Z[nx:, :nx]
+        zu = Z[nx:, nx]
+        Zxx = Z[:nx, :nx]
+        zx = Z[:nx, nx]
+        A = data.fx[k]
+        Bm = data.fu[k]
+        idx_c = np.flatnonzero(data.Wc[k]) if has_c else _EMPTY_IDX
+        idx_b = np.flatnonzero(data.Wb[k]) if has_b else _EMPTY_IDX
+        p1, p3 = idx_c.size, idx_b.size
+        p = p1 + p2 + p3
         # assemble the working rows (2.21), (2.23)
         Eu = np.zeros((p, nu))
         Ex = np.empty((p, nx))
@@ -363,8 +381,8 @@ def factorize(
             Ex[p1 + p2 :] = data.Cbx[k, idx_b]
             if affine:
                 e[p1 + p2 :] = data.cb[k, idx_b]
-        row_scale = max(1.0, float(np.max(np.abs(np.hstack([Eu, Ex])))))
-        thr = scale_thr * row_scale
+        row_scale = max(1.0, float(np.max(np.abs(Eu))), float(np.max(np.abs(Ex))))
+        thr = thr_rel * row_scale
         U, sig, Vt = np.linalg.svd(Eu, full_matrices=True)
         r = int(np.sum(sig > thr))
         Ur, U0 = U[:, :r], U[:, r:]
@@ -399,11 +417,10 @@ def factorize(
             else:
                 Zuu_eff = Zuu
             # du = Vr ur + V0 w, ur = -(Ctil_x dx + ctil)
-            G = Zux - Zuu_eff @ Vr @ Ctil_x
-            g = zu - Zuu_eff @ Vr @ ctil
-            rhs = np.empty((nr, nx + 1))
-            rhs[:, :nx] = V0.T @ G
-            rhs[:, nx] = V0.T @ g
+            ZV = Zuu_eff @ Vr
+            rhs = np.empty((nr, n1))
+            rhs[:, :nx] = V0.T @ (Zux - ZV @ Ctil_x)
+            rhs[:, nx] = V0.T @ (zu - ZV @ ctil)
             sol = _cho_solve(c, rhs)
             K = -Vr @ Ctil_x - V0 @ sol[:, :nx]
             kff = -Vr @ ctil - V0 @ sol[:, nx]

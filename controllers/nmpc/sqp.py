@@ -46,7 +46,7 @@ from .problem import Linearization, OptimalControlProblem
 from .recursion import EQPData, Factorization, factorize
 from .result import NMPCResult
 
-__all__ = ["ActiveSetSQP", "Iterate", "build_eqp"]
+__all__ = ["ActiveSetSQP", "Iterate", "build_eqp", "project_hessians"]
 
 
 @dataclass
@@ -93,6 +93,30 @@ def build_eqp(lin: Linearization, it: Iterate, affine: bool = True) -> EQPData:
     )
 
 
+def project_hessians(data: EQPData, regularization: float) -> EQPData:
+    """Eigenvalue projection of each stage Hessian and of S(N) onto ``>= delta I``.
+
+    ``delta = regularization * max(1, ||H_k||_max)`` per stage.  Vectorised over the
+    horizon (one batched ``eigh``), O(N (n + m)^3).
+    """
+    nx = data.Hxx.shape[1]
+    H = np.concatenate(
+        [np.concatenate([data.Hxx, data.Hxu], axis=2),
+         np.concatenate([np.swapaxes(data.Hxu, 1, 2), data.Huu], axis=2)], axis=1)
+    w, V = np.linalg.eigh(H)
+    floor = regularization * np.maximum(1.0, np.abs(H).max(axis=(1, 2)))
+    w = np.maximum(w, floor[:, None])
+    Hp = (V * w[:, None, :]) @ np.swapaxes(V, 1, 2)
+    wN, VN = np.linalg.eigh(data.S_N)
+    wN = np.maximum(wN, regularization * max(1.0, float(np.abs(data.S_N).max())))
+    SN = (VN * wN) @ VN.T
+    return EQPData(
+        fx=data.fx, fu=data.fu, Hxx=Hp[:, :nx, :nx], Hxu=Hp[:, :nx, nx:], Huu=Hp[:, nx:, nx:],
+        S_N=SN, hx=data.hx, hu=data.hu, d=data.d, Cx=data.Cx, Cu=data.Cu, c=data.c,
+        Cbx=data.Cbx, cb=data.cb, Wc=data.Wc, Wb=data.Wb,
+    )
+
+
 def _result_from(
     ocp: OptimalControlProblem, it: Iterate, lin: Linearization, x0: np.ndarray, **kw: Any
 ) -> NMPCResult:
@@ -120,9 +144,20 @@ class ActiveSetSQP:
     line_search
         Safeguard steps with the ℓ1 merit line search (default True).
     convexify
-        Regularise non-convex stages (see :func:`~controllers.nmpc.recursion.factorize`).
+        Hessian convexification rule for non-convex problems:
+
+        ``"auto"`` (default): use the exact Hessian of the Lagrangian whenever the QP is
+        strictly convex on its feasible set (every reduced :math:`Z_{uu}(k) \\succ 0`, the
+        condition of Theorem 2.1.1 -- always true near a solution satisfying it, so the
+        local convergence stays quadratic); otherwise replace every stage Hessian
+        :math:`[H_{xx}, H_{xu}; H_{ux}, H_{uu}]` and :math:`S(N)` by its eigenvalue
+        projection onto :math:`\\succeq \\delta I` with
+        :math:`\\delta = \text{regularization}\\cdot\\max(1, \\|H\\|)`.
+        ``"reduced"``: shift only the failing reduced :math:`Z_{uu}(k)` by
+        :math:`\tau_k I` (:func:`~controllers.nmpc.recursion.factorize`).
+        ``"project"``: always project.  ``"none"``: raise on a non-convex QP.
     regularization
-        Relative floor of the convexification shift.
+        Relative floor δ of the convexification.
     raise_on_failure
         Raise :class:`~robustsets.errors.NotConvergedError` (or
         :class:`~robustsets.errors.InfeasibleError`) instead of returning an
@@ -146,7 +181,7 @@ class ActiveSetSQP:
         max_iter: int = 100,
         tol_policy: Tolerance | None = None,
         line_search: bool = True,
-        convexify: bool = True,
+        convexify: str = "auto",
         regularization: float = 1e-8,
         raise_on_failure: bool = True,
         lp_trust_region: float = 1.0,
@@ -164,6 +199,10 @@ class ActiveSetSQP:
             raise InvalidInputError(f"max_iter must be a non-negative int, got {max_iter!r}")
         self.max_iter = max_iter
         self.line_search = line_search
+        if convexify not in ("auto", "reduced", "project", "none"):
+            raise InvalidInputError(
+                f"convexify must be 'auto', 'reduced', 'project' or 'none', got {convexify!r}"
+            )
         self.convexify = convexify
         self.regularization = float(regularization)
         self.raise_on_failure = raise_on_failure
@@ -323,8 +362,7 @@ class ActiveSetSQP:
             iterations += 1
             t0 = time.perf_counter()
             try:
-                fac = factorize(build_eqp(lin, it), pol, convexify=self.convexify,
-                                regularization=self.regularization)
+                fac = self._factorize(build_eqp(lin, it))
             except NumericalError as exc:
                 status, message = "numerical_error", str(exc)
                 break
@@ -467,6 +505,18 @@ class ActiveSetSQP:
         if not res.converged:
             self._last_iterate = it
         return res
+
+    def _factorize(self, data: EQPData) -> Factorization:
+        mode, pol, reg = self.convexify, self.tol_policy, self.regularization
+        if mode in ("auto", "none"):
+            try:
+                return factorize(data, pol, convexify=False, regularization=reg)
+            except NumericalError:
+                if mode == "none":
+                    raise
+        if mode == "reduced":
+            return factorize(data, pol, convexify=True, regularization=reg)
+        return factorize(project_hessians(data, reg), pol, convexify=True, regularization=reg)
 
     @staticmethod
     def _advance(it: Iterate, sol: Any, alpha: float) -> Iterate:

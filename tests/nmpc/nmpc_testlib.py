@@ -25,7 +25,7 @@ def random_eqp(
         A = rng.standard_normal((n, n))
         return A @ A.T / n + shift * np.eye(n)
 
-    fx = rng.standard_normal((N, nx, nx)) / np.sqrt(nx)
+    fx = 0.7 * rng.standard_normal((N, nx, nx)) / np.sqrt(nx)
     fu = rng.standard_normal((N, nx, nu))
     Hxx = np.empty((N, nx, nx))
     Hxu = np.empty((N, nx, nu))
@@ -135,3 +135,133 @@ def pendulum_ode(x, u):
         x[3],
         1.5 * (x[1] ** 2 * s - c * s) / d + 3 / d * u[0],
     ])
+
+
+# ---------------------------------------------------------------- small test problems
+PEND_XR = np.array([np.pi, 0.0, 0.0, 0.0])
+PEND_Q = np.diag([10.0, 1.0, 1.0, 1.0])
+
+
+def pendulum_ocp(N: int = 12, umax: float = 2.0, cart_max: float | None = 0.35):
+    """Small upright-pendulum problem: RK4 at 0.1 s, |u| <= umax, optional x3 <= cart_max."""
+    from controllers.nmpc import OptimalControlProblem
+
+    xr, Q = PEND_XR, PEND_Q
+    sc = None
+    if cart_max is not None:
+        def sc(x):
+            return np.array([x[2] - cart_max])
+    return OptimalControlProblem.from_continuous(
+        4, 1, N, pendulum_ode,
+        stage_cost=lambda x, u: 0.1 * ((x - xr) @ Q @ (x - xr) + 0.1 * (u @ u)),
+        terminal_cost=lambda x: 5.0 * ((x - xr) @ Q @ (x - xr)),
+        constraints=lambda x, u: np.array([u[0] - umax, -u[0] - umax]),
+        state_constraints=sc,
+        dt=0.1, method="rk4",
+    )
+
+
+SHIP = {"a": 1.084, "b": 0.62, "c": 3.553, "r1": -0.0375, "r3": 0.0, "f": 0.86, "W": 0.067}
+
+
+def ship_ode(x, u):
+    """Ship model (2.87) with the parameters of Table I (time in minutes)."""
+    p = SHIP
+    turn = p["r1"] * x[3] + p["r3"] * x[3] ** 3
+    return np.array([
+        x[4] * ops.cos(x[2]) - turn * ops.sin(x[2]),
+        x[4] * ops.sin(x[2]) + turn * ops.cos(x[2]),
+        x[3],
+        -p["a"] * x[3] - p["b"] * x[3] ** 3 + p["c"] * u[0],
+        -p["f"] * x[4] - p["W"] * x[3] ** 2 + u[1],
+    ])
+
+
+def ship_ocp(N: int = 25, dt: float = 0.1):
+    """Ship-steering-like problem (2.88)-(2.90): Euler, smooth |u_t|^{3/2}, rudder bounds."""
+    from controllers.nmpc import OptimalControlProblem
+
+    return OptimalControlProblem.from_continuous(
+        5, 2, N, ship_ode,
+        stage_cost=lambda x, u: 0.1 * u[0] ** 2 + 10.0 * ops.smooth_pow_abs(u[1], 1.5, 1e-2),
+        terminal_cost=lambda x: 20.0 * (x[0] ** 2 + x[1] ** 2),
+        constraints=lambda x, u: np.array([0.02 - u[0], u[0] - 0.61, u[1] - 0.215,
+                                           -u[1] - 0.215]),
+        dt=dt, method="euler",
+    )
+
+
+def independent_kkt(ocp, res, h: float = 1e-6):
+    """KKT check with the user's functions and central differences (not the solver's code).
+
+    Returns the max-norms of stationarity of the Lagrangian, primal infeasibility
+    (dynamics, initial state, inequalities), dual infeasibility and complementarity.
+    """
+    N, nx, nu = ocp.N, ocp.nx, ocp.nu
+    x, u, lam, mu, mub = res.x, res.u, res.lam, res.mu, res.mubar
+    f = ocp.model.dynamics_point
+    L, Phi = ocp.stage_cost, ocp.terminal_cost
+    C, Cb = ocp.constraints, ocp.state_constraints
+
+    def lag(z):
+        xx = z[: (N + 1) * nx].reshape(N + 1, nx)
+        uu = z[(N + 1) * nx :].reshape(N, nu)
+        v = float(Phi(xx[N]))
+        for k in range(N):
+            v += float(L(xx[k], uu[k]))
+            v += lam[k + 1] @ (f(xx[k], uu[k]) - xx[k + 1])
+            if C is not None:
+                v += mu[k] @ np.asarray(C(xx[k], uu[k]), float)
+        if Cb is not None:
+            for k in range(1, N + 1):
+                v += mub[k] @ np.asarray(Cb(xx[k]), float)
+        return v
+
+    z = np.concatenate([x.ravel(), u.ravel()])
+    g = np.empty_like(z)
+    for i in range(z.size):
+        e = np.zeros_like(z)
+        e[i] = h
+        g[i] = (lag(z + e) - lag(z - e)) / (2 * h)
+    g[:nx] = 0.0  # x(0) is fixed by x(0) = x0 (its multiplier lambda(0) is free)
+    defects = np.array([f(x[k], u[k]) - x[k + 1] for k in range(N)])
+    cv = np.array([np.asarray(C(x[k], u[k]), float) for k in range(N)]) if C else np.zeros((N, 0))
+    bv = (np.array([np.asarray(Cb(x[k]), float) for k in range(1, N + 1)]) if Cb
+          else np.zeros((N, 0)))
+    primal = max(np.max(np.abs(defects)), np.max(np.abs(x[0] - res.x0)),
+                 np.max(cv, initial=0.0), np.max(bv, initial=0.0))
+    dual = max(np.max(-mu, initial=0.0), np.max(-mub[1:], initial=0.0))
+    comp = max(np.max(np.abs(mu * cv), initial=0.0), np.max(np.abs(mub[1:] * bv), initial=0.0))
+    return {"stationarity": float(np.max(np.abs(g))), "primal": float(primal),
+            "dual": float(dual), "complementarity": float(comp)}
+
+
+def scipy_single_shooting(ocp, x0, u_guess):
+    """Independent NLP solve: SLSQP over the inputs, states by simulation."""
+    from scipy.optimize import minimize
+
+    N, nu = ocp.N, ocp.nu
+
+    def roll(v):
+        return ocp.simulate(x0, v.reshape(N, nu))
+
+    def obj(v):
+        xx = roll(v)
+        uu = v.reshape(N, nu)
+        return sum(float(ocp.stage_cost(xx[k], uu[k])) for k in range(N)) + float(
+            ocp.terminal_cost(xx[N]))
+
+    def cons(v):
+        xx = roll(v)
+        uu = v.reshape(N, nu)
+        out = []
+        if ocp.constraints is not None:
+            out += [np.asarray(ocp.constraints(xx[k], uu[k]), float) for k in range(N)]
+        if ocp.state_constraints is not None:
+            out += [np.asarray(ocp.state_constraints(xx[k]), float) for k in range(1, N + 1)]
+        return -np.concatenate(out) if out else np.zeros(0)
+
+    r = minimize(obj, u_guess.ravel(), method="SLSQP",
+                 constraints=[{"type": "ineq", "fun": cons}],
+                 options={"ftol": 1e-13, "maxiter": 500})
+    return r.x.reshape(N, nu), r
