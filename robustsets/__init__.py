@@ -8,7 +8,16 @@ projection, invariant sets, plotting and I/O.  It imports neither ``controllers`
 from __future__ import annotations
 
 from . import errors
-from .invariance import max_rpi, minkowski_series, mrpi, mrpi_bounds, mrpi_inner
+from .invariance import (
+    max_rpi,
+    minkowski_series,
+    mrpi,
+    mrpi_bounds,
+    mrpi_inner,
+    n_step_controllable_set,
+    pre_set,
+    reach_set,
+)
 from .operations import convex_hull, hausdorff_distance
 from .polytope import Polytope
 from .tolerance import DEFAULT as DEFAULT_TOLERANCE
@@ -20,4 +29,5 @@ __all__ = [
     "Polytope", "convex_hull", "hausdorff_distance", "Tolerance", "DEFAULT_TOLERANCE",
     "errors", "__version__",
     "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series", "max_rpi",
+    "pre_set", "reach_set", "n_step_controllable_set",
 ]

@@ -4,6 +4,7 @@ the chapter-5 minimal robust invariant attractor (MRIA) with its correspondence 
 Public names (re-exported by :mod:`robustsets`):
 
 * :func:`max_rpi`
+* :func:`pre_set`, :func:`reach_set`, :func:`n_step_controllable_set`
 * :func:`mrpi`, :func:`mrpi_inner`, :func:`mrpi_bounds`, :func:`minkowski_series`
 * results: :class:`MRPIResult` (and the others in :mod:`.results`)
 
@@ -16,9 +17,11 @@ from __future__ import annotations
 
 from .maximal import max_rpi
 from .mrpi import minkowski_series, mrpi, mrpi_bounds, mrpi_inner
+from .reach import n_step_controllable_set, pre_set, reach_set
 from .results import FixedPointResult, MaxRPIResult, MRIAResult, MRPIResult, NStepResult
 
 __all__ = [
-    "max_rpi", "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series",
+    "max_rpi", "pre_set", "reach_set", "n_step_controllable_set",
+    "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series",
     "MRPIResult", "MaxRPIResult", "MRIAResult", "FixedPointResult", "NStepResult",
 ]
