@@ -360,34 +360,44 @@ class FinStabilizer:
         b = np.array([self.alpha_stall - se] * 2 + [self.alpha_sat - sm] * 2)
         return rs.Polytope.from_hrep(A, b)
 
+    def disturbance_generator(self, kind: str = "sinusoid") -> Any:
+        """A disturbance generator of :mod:`controllers.robust` for the moment ``w``.
+
+        ``"sinusoid"``: the wave of 4.4, ``Sinusoid(amplitude=w_max, period=7, dt=T_s)``
+        (0.2 in chapter 4: the thesis's magnitude ``0.2 I_phiphi``).  ``"random"``: uniform
+        in ``[-w_max, w_max]`` (``UniformInW``), or ``RateBounded`` when ``r_w`` is set.
+        ``"extreme"``: a random vertex ``±w_max`` each step (``BangBang``).
+        ``"adversarial"``: the vertex pushing the state toward the nearest of the
+        closed-loop constraints ``|(c_x + c_u K) x| <= alpha_stall``, ``|K x| <= alpha_sat``
+        (``Adversarial`` with ``E = B_w``).
+        """
+        from controllers import robust as cr
+
+        Wm = self.W_scalar
+        if kind == "sinusoid":
+            return cr.Sinusoid(amplitude=self.w_max, period=WAVE_PERIOD, dt=self.Ts)
+        if kind == "random":
+            return cr.UniformInW(Wm) if self.rate_bound is None else cr.RateBounded(Wm, self.V)
+        if kind == "extreme":
+            return cr.BangBang(Wm)
+        if kind == "adversarial":
+            de = self.c_x + self.c_u * self.K[0]
+            H = np.array([de, -de, self.K[0], -self.K[0]])
+            h = np.array([self.alpha_stall] * 2 + [self.alpha_sat] * 2)
+            return cr.Adversarial(Wm, H, h, E=self.Bw)
+        raise InvalidInputError(
+            f"kind must be 'sinusoid', 'random', 'extreme' or 'adversarial'; got {kind!r}")
+
     def disturbance_sequence(self, steps: int, kind: str = "sinusoid", *,
                              seed: int = 0) -> np.ndarray:
-        """Normalized moments ``w(k)``, shape (steps, 1), for the closed loops.
-
-        ``"sinusoid"``: the wave of 4.4 with amplitude ``w_max`` (0.2 in chapter 4: the
-        thesis's magnitude ``0.2 I_phiphi``), period 7 s.  ``"random"``: uniform in
-        ``[-w_max, w_max]`` (rate-limited to ``r_w`` if set).  ``"extreme"``: random signs
-        ``±w_max`` (vertices of W).  Seeded, reproducible.
-        """
-        steps = int(steps)
-        if kind == "sinusoid":
-            return wave_moment(steps, amplitude=self.w_max)
-        rng = np.random.default_rng(seed)
-        if kind == "random":
-            if self.rate_bound is None:
-                return rng.uniform(-self.w_max, self.w_max, size=(steps, 1))
-            w = np.empty((steps, 1))
-            prev = 0.0
-            for k in range(steps):
-                lo = max(-self.w_max, prev - self.rate_bound)
-                hi = min(self.w_max, prev + self.rate_bound)
-                prev = rng.uniform(lo, hi)
-                w[k, 0] = prev
-            return w
-        if kind == "extreme":
-            return self.w_max * rng.choice([-1.0, 1.0], size=(steps, 1))
-        raise InvalidInputError(
-            f"kind must be 'sinusoid', 'random' or 'extreme'; got {kind!r}")
+        """``steps`` moments ``w(k)`` of a state-independent generator of
+        :meth:`disturbance_generator` (seeded, reproducible), shape (steps, 1)."""
+        if kind == "adversarial":
+            raise InvalidInputError("kind='adversarial' depends on the state: pass "
+                                    "case.disturbance_generator('adversarial') to run_closed_loop")
+        gen = self.disturbance_generator(kind).reset(None, seed)
+        x = np.zeros(2)
+        return np.array([gen(k, x) for k in range(int(steps))]).reshape(int(steps), 1)
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-number summary of the case (for JSON files)."""
@@ -589,38 +599,38 @@ class ClosedLoop:
 
 
 def run_closed_loop(case: FinStabilizer, control: Any, w: Any, *, x0: Any = None,
-                    name: str = "controller", reset: bool = True) -> ClosedLoop:
+                    name: str = "controller", reset: bool = True, steps: int | None = None,
+                    seed: Any = 0) -> ClosedLoop:
     """Simulate ``x(k+1) = A_d x(k) + B_d u(k) + B_w w(k)`` with ``u(k) = control(x(k))``.
 
-    ``control`` is any callable state -> input (the controllers of
-    :mod:`controllers.robust`).  With ``reset`` and a controller that has ``reset``, it
-    is called once with ``x0`` first (timed separately: the optimization-free
-    controller's one LP).  Each call is timed with ``perf_counter``.  O(T) calls.
+    Uses :func:`controllers.robust.simulate` on the plant ``(A_d, B_d, B_w)``.
+    ``control`` is any controller or callable state -> input; ``w`` a (steps, 1) array
+    of moments or a disturbance generator (then ``steps`` is required).  With ``reset``
+    and a controller that has ``reset``, ``reset(x0)`` is called first and timed
+    separately (the optimization-free controller's one LP).  O(steps) calls.
     """
     from time import perf_counter
 
+    from controllers.robust import simulate
+
     x = case.x0.copy() if x0 is None else np.asarray(x0, dtype=float).copy()
+    if isinstance(w, np.ndarray) or isinstance(w, (list, tuple)):
+        w = np.asarray(w, dtype=float).reshape(-1, 1)
+        steps = w.shape[0] if steps is None else int(steps)
+    elif steps is None:
+        raise InvalidInputError("steps is required with a disturbance generator")
     init_s = 0.0
     if reset and hasattr(control, "reset"):
         t0 = perf_counter()
         control.reset(x)
         init_s = perf_counter() - t0
-    W = np.asarray(w, dtype=float).reshape(-1, 1)
-    T = W.shape[0]
-    X = np.empty((T + 1, 2))
-    U = np.empty(T)
-    times = np.empty(T)
-    X[0] = x
-    for k in range(T):
-        t0 = perf_counter()
-        u = np.asarray(control(X[k]), dtype=float).reshape(-1)
-        times[k] = perf_counter() - t0
-        U[k] = u[0]
-        X[k + 1] = case.A @ X[k] + case.B[:, 0] * U[k] + case.Bw[:, 0] * W[k, 0]
-    return ClosedLoop(name=name, x=X, u=U, w=W[:, 0], t_x=np.arange(T + 1) * case.Ts,
-                      t_u=np.arange(T) * case.Ts, alpha_e=case.alpha_e(X[:-1], U),
-                      step_times=times, init_s=init_s,
-                      target=case.X_t)
+    res = simulate(control, (case.A, case.B, case.Bw), x, int(steps), w, seed=seed,
+                   reset=False)
+    U = res.u[:, 0]
+    T = U.size
+    return ClosedLoop(name=name, x=res.x, u=U, w=res.w[:, 0], t_x=np.arange(T + 1) * case.Ts,
+                      t_u=np.arange(T) * case.Ts, alpha_e=case.alpha_e(res.x[:-1], U),
+                      step_times=res.times, init_s=init_s, target=case.X_t)
 
 
 def _robust_mpc(design: Chapter4Design) -> Any:
@@ -640,8 +650,9 @@ def chapter4_loops(case: FinStabilizer | None = None, *, quick: bool = False,
     """Closed loops of Figs. 4.2–4.5 from ``x0 = [0, 0.45]``: the optimization-free
     controller (4.11)–(4.13) and the robust MPC of 4.4 under the same disturbance.
 
-    ``disturbance`` is a kind of :meth:`FinStabilizer.disturbance_sequence` (default the
-    7-s sinusoid of 4.4).  ``steps`` defaults to 200 (20 s), 80 with ``quick``.  Cached.
+    ``disturbance`` is a kind of :meth:`FinStabilizer.disturbance_generator` (default the 7-s
+    sinusoid of 4.4; both loops see the same seeded stream).  ``steps`` defaults to
+    200 (20 s), 80 with ``quick``.  Cached.
     Returns ``{"optimization-free": ClosedLoop, "robust-mpc": ClosedLoop}``.
     """
     case = FinStabilizer.from_dissertation() if case is None else case
@@ -649,10 +660,11 @@ def chapter4_loops(case: FinStabilizer | None = None, *, quick: bool = False,
 
     def build() -> dict[str, ClosedLoop]:
         design = chapter4_design(case, quick=quick)
-        w = case.disturbance_sequence(T, disturbance)
-        of = run_closed_loop(case, design.controller, w, name="optimization-free")
+        of = run_closed_loop(case, design.controller, case.disturbance_generator(disturbance),
+                             steps=T, name="optimization-free")
         mpc = _cached(("mpc4", case.key), lambda: _robust_mpc(design))
-        rm = run_closed_loop(case, mpc, w, name="robust-mpc")
+        rm = run_closed_loop(case, mpc, case.disturbance_generator(disturbance), steps=T,
+                             name="robust-mpc")
         return {"optimization-free": of, "robust-mpc": rm}
 
     return _cached(("loops4", case.key, T, disturbance), build)

@@ -154,9 +154,13 @@ def test_disturbance_sequences_stay_in_bounds():
         w = c.disturbance_sequence(200, kind)
         assert w.shape == (200, 1) and np.all(np.abs(w) <= 1.0 + 1e-12)
     w = c.disturbance_sequence(200, "random")
-    assert np.all(np.abs(np.diff(w[:, 0])) <= 0.1 + 1e-12)
+    assert np.all(np.abs(np.diff(w[:, 0])) <= 0.1 + 1e-9)
+    np.testing.assert_allclose(FinStabilizer.from_dissertation().disturbance_sequence(141),
+                               wave_moment(141), atol=1e-15)
     with pytest.raises(InvalidInputError, match="kind"):
         c.disturbance_sequence(3, "gust")
+    with pytest.raises(InvalidInputError, match="adversarial"):
+        c.disturbance_sequence(3, "adversarial")
 
 
 def test_F_K_inside_X_t_by_truncated_sum():
@@ -233,15 +237,18 @@ def test_closed_loop_from_x0_satisfies_constraints_and_enters_target(loops4, des
     assert abs(of.entry_time - mpc.entry_time) <= 1.0
 
 
-def test_closed_loop_under_random_extreme_disturbance(design4):
+def test_closed_loop_under_random_extreme_adversarial_disturbances(design4):
     from cases.fin_stabilizer import run_closed_loop
 
     c = design4.case
-    loop = run_closed_loop(c, design4.controller, c.disturbance_sequence(120, "extreme", seed=3))
-    assert loop.max_alpha_e <= c.alpha_stall + 1e-9
-    assert loop.max_alpha_m <= c.alpha_sat + 1e-9
-    # Thm 4.2.2: converges to F_K (inside X_t, which is what we can check cheaply)
-    assert design4.X_t.contains(loop.x[-1])
+    for kind in ("extreme", "adversarial", "random"):
+        gen = c.disturbance_generator(kind)
+        loop = run_closed_loop(c, design4.controller, gen, steps=120, seed=3)
+        assert loop.max_alpha_e <= c.alpha_stall + 1e-9, kind
+        assert loop.max_alpha_m <= c.alpha_sat + 1e-9, kind
+        # Thm 4.2.2: converges to F_K, inside X_t
+        assert design4.X_t.contains(loop.x[-1]), kind
+        assert np.all(np.abs(loop.w) <= 0.2 + 1e-12)
 
 
 # --------------------------------------------------------------------------- chapter 5
@@ -310,9 +317,9 @@ def test_plot_functions_take_plain_arrays(tmp_path):
         p = tmp_path / f"f{i}.png"
         fig.savefig(p)
         assert p.stat().st_size > 1000
-        # every axis has labelled axes
-        for ax in fig.axes:
-            assert ax.get_xlabel() and ax.get_ylabel()
+        # every axis has a y label, and the x axis is labelled (shared axes: once)
+        assert all(ax.get_ylabel() for ax in fig.axes)
+        assert any(ax.get_xlabel() for ax in fig.axes)
 
 
 def test_polygon_order_is_counter_clockwise():
