@@ -11,6 +11,8 @@ NMPCResult              result of a solve/step
 from __future__ import annotations
 
 from . import ops
+from .delay import DelayCompensator, augment_input_delay
+from .forecasting import ForecastingMPC
 from .inpa import InPASQP
 from .kkt import kkt_components, kkt_residual
 from .multipliers import Multipliers, adjoint_costates, lagrange_multipliers
@@ -42,4 +44,7 @@ __all__ = [
     "ne_path",
     "SSCVerdict",
     "check_ssc",
+    "DelayCompensator",
+    "augment_input_delay",
+    "ForecastingMPC",
 ]
