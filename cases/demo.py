@@ -73,9 +73,12 @@ def run_demo(out_dir: Path | str = DEFAULT_OUT, *, quick: bool = False, force: b
     case = fs.FinStabilizer.from_dissertation()
     design = fs.chapter4_design(case, quick=quick)
     loops = fs.chapter4_loops(case, quick=quick)
-    of, mpc = loops["optimization-free"], loops["robust-mpc"]
+    of = loops["optimization-free"]
+    mpc = loops.get("robust-mpc")
     areas = design.areas
     t_design = perf_counter() - t_start
+    runs = {"optimization_free": of} if mpc is None else {"optimization_free": of,
+                                                          "robust_mpc": mpc}
     summary: dict[str, Any] = {
         "case": {"reading": case.reading, "gain": case.gain, "K": case.K[0].tolist(),
                  "disturbance": f"|w| <= {case.w_max} (W = B_w w)", "N": case.N,
@@ -86,18 +89,15 @@ def run_demo(out_dir: Path | str = DEFAULT_OUT, *, quick: bool = False, force: b
         "F_K_inside_X_t": design.F_K_inside_X_t,
         "areas": areas,
         "closed_loop_steps": int(of.u.size),
-        "entry_time_X_t_s": {"optimization_free": of.entry_time, "robust_mpc": mpc.entry_time},
-        "max_abs_alpha_e": {"optimization_free": of.max_alpha_e, "robust_mpc": mpc.max_alpha_e},
-        "max_abs_alpha_m": {"optimization_free": of.max_alpha_m, "robust_mpc": mpc.max_alpha_m},
-        "margin_alpha_e": case.alpha_stall - max(of.max_alpha_e, mpc.max_alpha_e),
-        "margin_alpha_m": case.alpha_sat - max(of.max_alpha_m, mpc.max_alpha_m),
-        "time_per_step_s": {"optimization_free": of.time_per_step,
-                            "robust_mpc": mpc.time_per_step},
+        "entry_time_X_t_s": {k: r.entry_time for k, r in runs.items()},
+        "max_abs_alpha_e": {k: r.max_alpha_e for k, r in runs.items()},
+        "max_abs_alpha_m": {k: r.max_alpha_m for k, r in runs.items()},
+        "margin_alpha_e": case.alpha_stall - max(r.max_alpha_e for r in runs.values()),
+        "margin_alpha_m": case.alpha_sat - max(r.max_alpha_m for r in runs.values()),
+        "time_per_step_s": {k: r.time_per_step for k, r in runs.items()},
         "initial_lp_s": of.init_s,
         "offline_s": design.timings,
     }
-    ratio = mpc.time_per_step / of.time_per_step if of.time_per_step > 0 else float("inf")
-    summary["mpc_over_optimization_free_time_ratio"] = ratio
     w = stream.write
     w("robustsets demo — ship fin stabilizer (Ghaemi 2010, ch. 4), reading "
       f"'{case.reading}' (B_d -> -B_d, u = K x, K = {case.K[0].round(2).tolist()})\n")
@@ -106,14 +106,27 @@ def run_demo(out_dir: Path | str = DEFAULT_OUT, *, quick: bool = False, force: b
     w(f"  mRPI set F_K inside X_t: {'yes' if design.F_K_inside_X_t else 'no'} "
       f"(area F_K {areas['F_K']:.2e}, X_t {areas['X_t']:.2e})\n")
     w(f"  closed loop {of.u.size * case.Ts:.0f} s under the 7-s wave: enters X_t at "
-      f"{_fmt(of.entry_time, '.1f')} s (robust MPC {_fmt(mpc.entry_time, '.1f')} s)\n")
+      f"{_fmt(of.entry_time, '.1f')} s"
+      + ("" if mpc is None else f" (robust MPC {_fmt(mpc.entry_time, '.1f')} s)") + "\n")
     w(f"  constraint margins: |alpha_e| <= {of.max_alpha_e:.3f} of {case.alpha_stall} rad "
       f"(margin {case.alpha_stall - of.max_alpha_e:.3f}), |alpha_m| <= {of.max_alpha_m:.3f} "
       f"of {case.alpha_sat} rad (margin {case.alpha_sat - of.max_alpha_m:.3f})\n")
-    w(f"  time per step: optimization-free {of.time_per_step * 1e6:.1f} us, robust MPC "
-      f"{mpc.time_per_step * 1e3:.2f} ms ({ratio:.0f}x); initial LP "
-      f"{of.init_s * 1e3:.2f} ms\n")
-    figs = generate(list(DEMO_FIGURES), out, quick=quick)
+    if mpc is None:
+        w(f"  time per step: optimization-free {of.time_per_step * 1e6:.1f} us; robust MPC "
+          f"not available (controllers.RobustMPC missing); initial LP "
+          f"{of.init_s * 1e3:.2f} ms\n")
+    else:
+        ratio = mpc.time_per_step / of.time_per_step if of.time_per_step > 0 else float("inf")
+        summary["mpc_over_optimization_free_time_ratio"] = ratio
+        w(f"  time per step: optimization-free {of.time_per_step * 1e6:.1f} us, robust MPC "
+          f"{mpc.time_per_step * 1e3:.2f} ms ({ratio:.0f}x); initial LP "
+          f"{of.init_s * 1e3:.2f} ms\n")
+    import robustsets as rs
+
+    numbers = [n for n in DEMO_FIGURES if n != "5.2" or hasattr(rs, "mria")]
+    if "5.2" not in numbers:
+        w("  chapter 5 (Fig. 5.2): skipped, robustsets.mria is not available\n")
+    figs = generate(numbers, out, quick=quick)
     summary["figures"] = {f.number: {"png": str(f.png), "json": str(f.json)} for f in figs}
     if "5.2" in summary["figures"]:
         ch5 = fs.chapter5_mria(quick=quick)

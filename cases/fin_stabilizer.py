@@ -653,7 +653,8 @@ def chapter4_loops(case: FinStabilizer | None = None, *, quick: bool = False,
     ``disturbance`` is a kind of :meth:`FinStabilizer.disturbance_generator` (default the 7-s
     sinusoid of 4.4; both loops see the same seeded stream).  ``steps`` defaults to
     200 (20 s), 80 with ``quick``.  Cached.
-    Returns ``{"optimization-free": ClosedLoop, "robust-mpc": ClosedLoop}``.
+    Returns ``{"optimization-free": ClosedLoop, "robust-mpc": ClosedLoop}`` (without the
+    second entry when ``controllers.RobustMPC`` is not available).
     """
     case = FinStabilizer.from_dissertation() if case is None else case
     T = (LOOP_STEPS_QUICK if quick else LOOP_STEPS) if steps is None else int(steps)
@@ -662,7 +663,11 @@ def chapter4_loops(case: FinStabilizer | None = None, *, quick: bool = False,
         design = chapter4_design(case, quick=quick)
         of = run_closed_loop(case, design.controller, case.disturbance_generator(disturbance),
                              steps=T, name="optimization-free")
-        mpc = _cached(("mpc4", case.key), lambda: _robust_mpc(design))
+        try:
+            mpc = _cached(("mpc4", case.key), lambda: _robust_mpc(design))
+        except (ImportError, AttributeError):
+            # controllers.RobustMPC is not available in this installation
+            return {"optimization-free": of}
         rm = run_closed_loop(case, mpc, case.disturbance_generator(disturbance), steps=T,
                              name="robust-mpc")
         return {"optimization-free": of, "robust-mpc": rm}
