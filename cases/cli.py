@@ -197,8 +197,11 @@ def _check_options(func: Callable[..., Any], fname: str, options: dict[str, Any]
         return
     allowed = [n for n, p in params.items()
                if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) and n not in reserved
-               and n != "progress"]
+               and n not in ("progress", "return_diagnostics")]
     for key in options:
+        if key in ("progress", "return_diagnostics"):
+            raise FileFormatError(f"{path.name}: field 'options.{key}': set by the command "
+                                  "line (--progress), not by the problem file")
         if key in reserved:
             raise FileFormatError(f"{path.name}: field 'options.{key}': set it as a field of "
                                   "the problem, not as an option")
@@ -211,13 +214,15 @@ def _diag_dict(obj: Any) -> dict[str, Any]:
     """Plain dict view of a diagnostics object (dataclass, mapping or attributes)."""
     if obj is None:
         return {}
+    items: list[tuple[str, Any]]
     if isinstance(obj, dict):
-        items = obj.items()
+        items = list(obj.items())
     elif hasattr(obj, "__dataclass_fields__"):
-        items = ((k, getattr(obj, k)) for k in obj.__dataclass_fields__)
+        items = [(k, getattr(obj, k)) for k in obj.__dataclass_fields__]
     else:
-        items = ((k, v) for k, v in vars(obj).items() if not k.startswith("_"))
-    out = {}
+        items = [(k, v) for k, v in vars(obj).items() if not k.startswith("_")]
+    out: dict[str, Any] = {}
+    items.sort(key=lambda kv: kv[0] not in ("converged", "iterations"))
     for k, v in items:
         if isinstance(v, (list, tuple)) and len(v) > 6:
             continue  # histories are not printed; the last value usually is a field
@@ -314,9 +319,8 @@ def _run_mrpi(pb: Any, progress: bool) -> tuple[robustsets.Polytope, dict, list]
     kw = dict(pb.options)
     if progress and _accepts(fn, "progress"):
         kw["progress"] = True
-    F = fn(v["A"], v["W"], epsilon=v["epsilon"], **kw)
-    diag = _library_diagnostics(F)
-    return F, diag, [(v["W"], "W", {"alpha": 0.5})]
+    F, res = _call_with_diagnostics(fn, v["A"], v["W"], epsilon=v["epsilon"], **kw)
+    return F, res, [(v["W"], "W", {"alpha": 0.5})]
 
 
 def _run_maxrpi(pb: Any, progress: bool) -> tuple[robustsets.Polytope, dict, list]:
@@ -331,9 +335,9 @@ def _run_maxrpi(pb: Any, progress: bool) -> tuple[robustsets.Polytope, dict, lis
     kw = dict(pb.options)
     if progress and _accepts(fn, "progress"):
         kw["progress"] = True
-    O_ = fn(A, X, v["W"], **kw)
     rho = float(max(abs(np.linalg.eigvals(A)))) if A.size else 0.0
-    diag = {"spectral radius of the loop": rho, **_library_diagnostics(O_)}
+    O_, res = _call_with_diagnostics(fn, A, X, v["W"], **kw)
+    diag = {"spectral radius of the loop": rho, **res}
     return O_, diag, [(X, "X (constraints)", {"alpha": 0.25})]
 
 
@@ -345,8 +349,9 @@ def _run_mria(pb: Any, progress: bool) -> tuple[robustsets.Polytope, dict, list]
     kw = dict(pb.options)
     if progress and _accepts(fn, "progress"):
         kw["progress"] = True
-    G = fn(v["A_L"], v["C"], v["W"], v["V"], F=v["F"], G=v["G"], BM=v["BM"], tol=v["tol"], **kw)
-    return G, _library_diagnostics(G), []
+    G, res = _call_with_diagnostics(fn, v["A_L"], v["C"], v["W"], v["V"], F=v["F"], G=v["G"],
+                                    BM=v["BM"], tol=v["tol"], **kw)
+    return G, res, []
 
 
 def _run_roa(pb: Any, progress: bool) -> tuple[robustsets.Polytope, dict, list]:
@@ -365,7 +370,12 @@ def _run_roa(pb: Any, progress: bool) -> tuple[robustsets.Polytope, dict, list]:
                                       terminal_set=v["terminal_set"], **kw)
     R = ctrl.region_of_attraction()
     diag: dict[str, Any] = {"horizon N": v["N"]}
-    diag.update(_library_diagnostics(ctrl))
+    rho = getattr(ctrl, "spectral_radius", None)
+    if rho is not None:
+        diag["spectral radius of A + B K"] = float(rho)
+    Xf = getattr(ctrl, "terminal_set", None)
+    if isinstance(Xf, robustsets.Polytope):
+        diag["terminal set inequalities"] = int(Xf.A.shape[0])
     ctx = []
     m = v["B"].shape[1]
     Xc = v["X"] if v["X"] is not None else Omega.project(list(range(m, m + R.dim)))
@@ -386,6 +396,16 @@ def _product(P: robustsets.Polytope, Q: robustsets.Polytope) -> robustsets.Polyt
                               [np.zeros((Eq.shape[0], P.dim)), Eq]])
         kw["beq"] = np.concatenate([ep, eq])
     return robustsets.Polytope.from_hrep(A, b, **kw)
+
+
+def _call_with_diagnostics(fn: Callable[..., Any], *args: Any, **kw: Any
+                           ) -> tuple[robustsets.Polytope, dict[str, Any]]:
+    """Call ``fn`` asking for its result object when it offers one (``return_diagnostics``)."""
+    if _accepts(fn, "return_diagnostics"):
+        out, res = fn(*args, return_diagnostics=True, **kw)
+        return out, _diag_dict(res)
+    out = fn(*args, **kw)
+    return out, _library_diagnostics(out)
 
 
 def _library_diagnostics(obj: Any) -> dict[str, Any]:

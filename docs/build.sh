@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Build the documentation: HTML into docs/_build/html, warnings are errors.
+# Needs the docs extra (pip install ".[docs]": sphinx, numpydoc, myst-parser).
+# No network is used.  Usage: bash docs/build.sh [extra sphinx-build options]
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+py="${PYTHON:-}"
+if [ -z "$py" ]; then
+  if command -v python >/dev/null 2>&1; then py=python; else py=python3; fi
+fi
+export MPLBACKEND=Agg
+rm -rf "$here/_build/html" "$here/_build/doctrees" "$here/api/generated" "$here/_generated"
+"$py" -m sphinx -W --keep-going -b html -d "$here/_build/doctrees" "$@" "$here" "$here/_build/html"
+echo "docs built: $here/_build/html/index.html"
