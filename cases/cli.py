@@ -224,7 +224,8 @@ def _diag_dict(obj: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     items.sort(key=lambda kv: kv[0] not in ("converged", "iterations"))
     for k, v in items:
-        if isinstance(v, (list, tuple)) and len(v) > 6:
+        if isinstance(v, (list, tuple)) and (len(v) > 6 or any(
+                isinstance(e, (robustsets.Polytope, np.ndarray)) for e in v)):
             continue  # histories are not printed; the last value usually is a field
         if isinstance(v, robustsets.Polytope):
             continue
@@ -349,8 +350,19 @@ def _run_mria(pb: Any, progress: bool) -> tuple[robustsets.Polytope, dict, list]
     kw = dict(pb.options)
     if progress and _accepts(fn, "progress"):
         kw["progress"] = True
-    G, res = _call_with_diagnostics(fn, v["A_L"], v["C"], v["W"], v["V"], F=v["F"], G=v["G"],
-                                    BM=v["BM"], tol=v["tol"], **kw)
+    if _accepts(fn, "keep_history"):
+        kw.setdefault("keep_history", False)  # the command prints, it does not keep iterates
+    if _accepts(fn, "return_diagnostics"):
+        G, obj = fn(v["A_L"], v["C"], v["W"], v["V"], F=v["F"], G=v["G"], BM=v["BM"],
+                    tol=v["tol"], return_diagnostics=True, **kw)
+        res = _diag_dict(obj)
+        hd = np.asarray(getattr(obj, "hausdorff", []), dtype=float)
+        if hd.size:
+            res["last Hausdorff change"] = float(hd[-1])
+    else:
+        G = fn(v["A_L"], v["C"], v["W"], v["V"], F=v["F"], G=v["G"], BM=v["BM"], tol=v["tol"],
+               **kw)
+        res = {}
     return G, res, []
 
 
