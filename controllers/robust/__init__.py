@@ -2,6 +2,8 @@
 
 * :class:`OptimizationFreeController` — chapter 4: one LP at start-up, then the
   shift-and-correct law (4.11)–(4.13), with batch verification (:meth:`simulate_batch`).
+* :class:`RobustMPC` — the same tightened constraints with the quadratic cost of 4.4
+  (cvxpy + Clarabel / OSQP as a DPP problem, or OSQP directly on the condensed QP).
 * :func:`simulate`, :class:`LinearPlant`, :class:`SimulationResult` — closed loops.
 * Disturbance generators: :class:`Sinusoid`, :class:`UniformInW`, :class:`BangBang`,
   :class:`RateBounded`, :class:`Filtered`, :class:`Adversarial`, :class:`FromArray`,
@@ -23,10 +25,12 @@ from .disturbances import (
     sample_uniform,
 )
 from .optimization_free import BatchResult, OptimizationFreeController, Plan, Violation
+from .robust_mpc import SOLVERS, RobustMPC, riccati_terminal_weight
 from .simulation import LinearPlant, SimulationResult, constraint_margins, simulate
 
 __all__ = [
     "OptimizationFreeController", "Plan", "Violation", "BatchResult",
+    "RobustMPC", "SOLVERS", "riccati_terminal_weight",
     "simulate", "LinearPlant", "SimulationResult", "constraint_margins",
     "Disturbance", "Sinusoid", "UniformInW", "BangBang", "RateBounded", "Filtered",
     "Adversarial", "FromArray", "Zero", "sample_uniform",

@@ -256,3 +256,84 @@ def backward_region(Xf: Polytope, stage_rows_x: np.ndarray, stage_rows_v: np.nda
         R = lifted.project(range(n)) if not lifted.is_empty else Polytope.empty(n)
         sets.append(R)
     return sets[::-1]
+
+
+@dataclass(frozen=True)
+class TightenedDesign:
+    """Offline data of (4.5)–(4.10) shared by the chapter-4 controller and robust MPC.
+
+    Attributes
+    ----------
+    A, B, K, AK : system matrices and A_K = A + B K.
+    W : disturbance set; W_N = A_K^N W.
+    omega : rows of Ω; GK = G_u K + G_x.
+    offsets : (N+1, r) support-function tightening (4.52); bounds = g − offsets, so that
+        Ω_i = {G_u u + G_x x <= bounds[i]}.
+    X_N : {x : (K x, x) ∈ Ω_N} (4.54); terminal_set : X_f with (4.9)–(4.10).
+    AK_powers : (N+1, n, n) powers of A_K.  spectral_radius : of A_K.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    K: np.ndarray
+    AK: np.ndarray
+    W: Polytope
+    W_N: Polytope
+    omega: MixedConstraints
+    GK: np.ndarray
+    offsets: np.ndarray
+    bounds: np.ndarray
+    X_N: Polytope
+    terminal_set: Polytope
+    AK_powers: np.ndarray
+    spectral_radius: float
+    N: int
+
+    @property
+    def n(self) -> int:
+        return int(self.A.shape[0])
+
+    @property
+    def m(self) -> int:
+        return int(self.B.shape[1])
+
+
+def tightened_design(A: Any, B: Any, K: Any, W: Any, Omega: Any, N: Any,
+                     terminal_set: Polytope | None, tol: Tolerance,
+                     terminal_options: dict | None = None) -> TightenedDesign:
+    """Validate the data of chapter 4 and compute Ω_0..Ω_N (4.6), X_N and X_f (4.7)–(4.10).
+
+    Cost: N batched support evaluations of W, plus ``robustsets.max_rpi`` for the default
+    X_f (or the (4.9)–(4.10) check of a given one).
+    """
+    A, B, K = system_matrices(A, B, K)
+    n, m = B.shape
+    if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+        raise InvalidInputError(f"N must be a positive integer; got {N!r}")
+    N = int(N)
+    if not isinstance(W, Polytope):
+        raise InvalidInputError(f"W must be a Polytope in R^{n}; got {type(W).__name__}")
+    if W.dim != n:
+        raise DimensionMismatchError(f"W must have dimension n = {n}; got {W.dim}")
+    if W.is_empty:
+        raise InvalidInputError("W is empty")
+    if not W.is_bounded:
+        raise InvalidInputError("W must be bounded (a polytope)")
+    AK = A + B @ K
+    rho = require_schur("A_K = A + B K", AK, tol)
+    omega = mixed_constraints(Omega, n, m, tol)
+    powers = matrix_powers(AK, N + 1)
+    GK = omega.closed_loop(K)
+    offsets = tightening_offsets(GK, AK, W, N)
+    bounds = omega.g[None, :] - offsets
+    if np.any(bounds[N] < -tol.feasibility):
+        raise InfeasibleError(
+            f"Ω_N is empty for N = {N}: the accumulated tightening Σ h_{{A_K^j W}} exceeds "
+            "the constraint bounds (reduce W or N)")
+    W_N = Polytope.from_vrep(W.vertices @ powers[N].T, tol=tol)
+    X_N = Polytope.from_hrep(GK, bounds[N], tol=tol)
+    if terminal_set is None:
+        terminal_set = default_terminal_set(AK, X_N, W_N, tol, **(terminal_options or {}))
+    check_terminal_set(terminal_set, AK, W_N, GK, bounds[N], tol)
+    return TightenedDesign(A, B, K, AK, W, W_N, omega, GK, offsets, bounds, X_N,
+                           terminal_set, powers, rho, N)

@@ -39,17 +39,7 @@ from robustsets.errors import (
 from robustsets.lp import LinearProgram
 from robustsets.tolerance import Tolerance, resolve
 
-from .constraints import (
-    backward_region,
-    check_terminal_set,
-    default_terminal_set,
-    halfspaces,
-    matrix_powers,
-    mixed_constraints,
-    require_schur,
-    system_matrices,
-    tightening_offsets,
-)
+from .constraints import backward_region, halfspaces, tightened_design
 
 __all__ = ["OptimizationFreeController", "Plan", "Violation", "BatchResult"]
 
@@ -178,12 +168,6 @@ class OptimizationFreeController:
                  fast_path: str = "auto", tol: Tolerance | None = None,
                  terminal_options: dict | None = None):
         self.tol = resolve(tol)
-        self.A, self.B, self.K = system_matrices(A, B, K)
-        n, m = self.B.shape
-        self.n, self.m = n, m
-        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
-            raise InvalidInputError(f"N must be a positive integer; got {N!r}")
-        self.N = N = int(N)
         if objective not in OBJECTIVES:
             raise InvalidInputError(f"objective must be one of {OBJECTIVES}; got {objective!r}")
         if on_violation not in ON_VIOLATION:
@@ -193,39 +177,20 @@ class OptimizationFreeController:
             raise InvalidInputError(f"fast_path must be one of {FAST_PATHS}; got {fast_path!r}")
         self.objective = objective
         self.on_violation = on_violation
-        if not isinstance(W, Polytope):
-            raise InvalidInputError(f"W must be a Polytope in R^{n}; got {type(W).__name__}")
-        if W.dim != n:
-            raise DimensionMismatchError(f"W must have dimension n = {n}; got {W.dim}")
-        if W.is_empty:
-            raise InvalidInputError("W is empty")
-        if not W.is_bounded:
-            raise InvalidInputError("W must be bounded (a polytope)")
-        self.W = W
-        self.AK = self.A + self.B @ self.K
-        self.spectral_radius = require_schur("A_K = A + B K", self.AK, self.tol)
-        self.omega = mixed_constraints(Omega, n, m, self.tol)
+        d = tightened_design(A, B, K, W, Omega, N, terminal_set, self.tol, terminal_options)
+        self.design = d
+        self.A, self.B, self.K, self.AK = d.A, d.B, d.K, d.AK
+        self.n, self.m, self.N = d.n, d.m, d.N
+        n, m, N = self.n, self.m, self.N
+        self.W, self.W_N, self.X_N = d.W, d.W_N, d.X_N
+        self.spectral_radius = d.spectral_radius
+        self.omega = d.omega
         self.Omega = Omega
-        self._AKpow = matrix_powers(self.AK, N + 1)
-
-        # (4.6)/(4.52): Ω_i = {G_u u + G_x x <= g − off[i]}
-        self._GK = self.omega.closed_loop(self.K)
-        self.offsets = tightening_offsets(self._GK, self.AK, W, N)
-        self.bounds = self.omega.g[None, :] - self.offsets          # (N+1, r)
-        if np.any(self.bounds[N] < -self.tol.feasibility):
-            raise InfeasibleError(
-                f"Ω_N is empty for N = {N}: the accumulated tightening Σ h_{{A_K^j W}} exceeds "
-                "the constraint bounds (reduce W or N)")
-        self.W_N = Polytope.from_vrep(W.vertices @ self._AKpow[N].T, tol=self.tol)
-        X_N = Polytope.from_hrep(self._GK, self.bounds[N], tol=self.tol)
-        self.X_N = X_N
-        if terminal_set is None:
-            terminal_set = default_terminal_set(self.AK, X_N, self.W_N, self.tol,
-                                                **(terminal_options or {}))
-        check_terminal_set(terminal_set, self.AK, self.W_N, self._GK, self.bounds[N],
-                           self.tol)
-        self.terminal_set = terminal_set
-        self._F, self._f = halfspaces(terminal_set, self.tol)
+        self._AKpow = d.AK_powers
+        self._GK = d.GK
+        self.offsets, self.bounds = d.offsets, d.bounds
+        self.terminal_set = d.terminal_set
+        self._F, self._f = halfspaces(self.terminal_set, self.tol)
 
         self._build_stacked()
         self._build_consistency(disturbance_tol)
