@@ -121,9 +121,7 @@ def run_demo(out_dir: Path | str = DEFAULT_OUT, *, quick: bool = False, force: b
         w(f"  time per step: optimization-free {of.time_per_step * 1e6:.1f} us, robust MPC "
           f"{mpc.time_per_step * 1e3:.2f} ms ({ratio:.0f}x); initial LP "
           f"{of.init_s * 1e3:.2f} ms\n")
-    import robustsets as rs
-
-    numbers = [n for n in DEMO_FIGURES if n != "5.2" or hasattr(rs, "mria")]
+    numbers = [n for n in DEMO_FIGURES if n != "5.2" or fs.mria_function() is not None]
     if "5.2" not in numbers:
         w("  chapter 5 (Fig. 5.2): skipped, robustsets.mria is not available\n")
     figs = generate(numbers, out, quick=quick)

@@ -633,15 +633,23 @@ def run_closed_loop(case: FinStabilizer, control: Any, w: Any, *, x0: Any = None
                       step_times=res.times, init_s=init_s, target=case.X_t)
 
 
-def _robust_mpc(design: Chapter4Design) -> Any:
+#: input weight of the robust MPC cost.  The stated R = 10 (with Q = diag(10, 2)) makes the
+#: MPC's unconstrained law the LQR gain [-0.49, -0.48], whose attractor does not fit in
+#: X_t (its closed loop never enters X_t); R = 0.1 gives the LQR gain [-6.10, -3.64],
+#: consistent with the printed K, and reproduces "similar performance".
+MPC_R = 0.1
+
+
+def _robust_mpc(design: Chapter4Design, R: float = MPC_R) -> Any:
     """The robust MPC of 4.4: tightened constraints (4.52)/(4.54), the same X_f, cost
-    ``sum_{i<10} R u_i^2 + x_i^T Q x_i + x_10^T S_f x_10`` with the stated weights and
-    ``S_f`` the Riccati solution (so it shares the region of attraction)."""
+    ``sum_{i<10} R u_i^2 + x_i^T Q x_i + x_10^T S_f x_10`` with ``Q = diag(10, 2)``, input
+    weight ``R`` (:data:`MPC_R`) and ``S_f`` the Riccati solution (so it shares the region
+    of attraction)."""
     from controllers import RobustMPC
 
     case = design.case
     return RobustMPC(case.A, case.B, case.K, case.W, case.Omega, case.N,
-                     Q=case.lqr_Q, R=np.array([[case.lqr_R]]), terminal_set=design.X_f)
+                     Q=case.lqr_Q, R=np.array([[R]]), terminal_set=design.X_f)
 
 
 def chapter4_loops(case: FinStabilizer | None = None, *, quick: bool = False,
@@ -678,8 +686,20 @@ def chapter4_loops(case: FinStabilizer | None = None, *, quick: bool = False,
 # ============================================================================ chapter 5
 
 #: Hausdorff tolerance of the MRIA iteration (full and quick)
-MRIA_TOL = 1e-5
+MRIA_TOL = 1e-4
 MRIA_TOL_QUICK = 1e-3
+
+
+def mria_function() -> Any:
+    """``robustsets.mria`` (falling back to its defining module while the public
+    re-export is not yet in place); None when it is not available."""
+    f = getattr(rs, "mria", None)
+    if f is None:
+        try:
+            from robustsets.invariance.mria import mria as f
+        except ImportError:
+            return None
+    return f
 
 
 def matched_M(case: FinStabilizer) -> np.ndarray:
@@ -735,6 +755,10 @@ def chapter5_mria(*, rate_bounds: tuple[float | None, ...] = (None, 0.1),
     def build() -> Chapter5MRIA:
         from time import perf_counter
 
+        mria = mria_function()
+        if mria is None:
+            raise InvalidInputError("chapter5_mria needs robustsets.mria, which is not "
+                                    "available in this installation")
         lifted: dict[str, rs.Polytope] = {}
         projected: dict[str, rs.Polytope] = {}
         diag: dict[str, Any] = {}
@@ -744,7 +768,7 @@ def chapter5_mria(*, rate_bounds: tuple[float | None, ...] = (None, 0.1),
             case = FinStabilizer.from_dissertation(reading, gain, "ch5", r)
             BM = None if M == "zero" else case.B @ Mv
             t0 = perf_counter()
-            G, d = rs.mria(case.A_K, case.Bw, case.W_scalar, case.V, BM=BM, tol=tol_,
+            G, d = mria(case.A_K, case.Bw, case.W_scalar, case.V, BM=BM, tol=tol_,
                            return_diagnostics=True)
             key = _rate_key(r)
             lifted[key] = G
