@@ -9,8 +9,11 @@ from __future__ import annotations
 
 from . import errors
 from .invariance import (
+    Correspondence,
+    correspondence_fixed_point,
     max_rpi,
     minkowski_series,
+    mria,
     mrpi,
     mrpi_bounds,
     mrpi_inner,
@@ -30,4 +33,5 @@ __all__ = [
     "errors", "__version__",
     "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series", "max_rpi",
     "pre_set", "reach_set", "n_step_controllable_set",
+    "mria", "Correspondence", "correspondence_fixed_point",
 ]

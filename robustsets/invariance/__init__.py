@@ -6,6 +6,8 @@ Public names (re-exported by :mod:`robustsets`):
 * :func:`max_rpi`
 * :func:`pre_set`, :func:`reach_set`, :func:`n_step_controllable_set`
 * :func:`mrpi`, :func:`mrpi_inner`, :func:`mrpi_bounds`, :func:`minkowski_series`
+* :func:`mria`, :func:`mria_step`, :class:`LiftedSystem` (chapter 5)
+* :class:`Correspondence` (g of (5.16)), :func:`correspondence_fixed_point`
 * results: :class:`MRPIResult` (and the others in :mod:`.results`)
 
 Diagnostics: every iterative routine takes ``return_diagnostics=True`` and then returns
@@ -15,7 +17,9 @@ Diagnostics: every iterative routine takes ``return_diagnostics=True`` and then 
 
 from __future__ import annotations
 
+from .correspondence import Correspondence, correspondence_fixed_point
 from .maximal import max_rpi
+from .mria import LiftedSystem, mria, mria_step
 from .mrpi import minkowski_series, mrpi, mrpi_bounds, mrpi_inner
 from .reach import n_step_controllable_set, pre_set, reach_set
 from .results import FixedPointResult, MaxRPIResult, MRIAResult, MRPIResult, NStepResult
@@ -23,5 +27,6 @@ from .results import FixedPointResult, MaxRPIResult, MRIAResult, MRPIResult, NSt
 __all__ = [
     "max_rpi", "pre_set", "reach_set", "n_step_controllable_set",
     "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series",
+    "mria", "mria_step", "LiftedSystem", "Correspondence", "correspondence_fixed_point",
     "MRPIResult", "MaxRPIResult", "MRIAResult", "FixedPointResult", "NStepResult",
 ]

@@ -88,7 +88,8 @@ class MRIAResult:
     set : the last iterate Γ_N (lifted space z = (x, w_prev)).
     history : the iterates Γ_0 = {0}, Γ_1, ..., Γ_N (when ``keep_history=True``;
         otherwise only the last one).
-    hausdorff : δ_H(Γ_{k}, Γ_{k+1}) for k = 0..N−1 (exact; see the docstring of mria).
+    hausdorff : δ_H(Γ_{k}, Γ_{k+1}) for k = 0..N−1 — exact where ``hausdorff_exact`` is
+        True, else a certified lower bound that already exceeded tol (see mria).
     vertex_counts : vertices of each iterate.
     merged : the largest vertex displacement of the near-duplicate merge (0 when off).
     fixed_point_residual : δ_H(Γ_N, R(Γ_N)), measured after the loop.
@@ -103,6 +104,7 @@ class MRIAResult:
     history: tuple[Polytope, ...] = field(repr=False, default=())
     merged: float = 0.0
     fixed_point_residual: float | None = None
+    hausdorff_exact: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0, bool))
 
 
 @dataclass(frozen=True)
