@@ -212,7 +212,7 @@ def _draw_polytope_3d(ax: Any, V: np.ndarray, color: str, alpha: float, label: s
     for (i, j), fs in edges.items():
         if len(fs) == 2 and np.allclose(eq[fs[0]], eq[fs[1]], atol=1e-9):
             continue
-        ax.plot(*V[[i, j]].T, color=color, lw=0.8)
+        ax.plot(*V[[i, j]].T, color=color, lw=0.35, alpha=0.6)
     ax.plot([], [], color=color, lw=4, alpha=0.6, label=label)
 
 
@@ -241,6 +241,11 @@ def plot_fig_5_2(lifted: dict[str, Any], projected: dict[str, Any]) -> Any:
         a.set_zlim(lo[2], hi[2])
         a.set_xlabel(r"$\phi$ [rad]")
         a.set_ylabel(r"$p$ [rad/s]")
+    from matplotlib.ticker import MaxNLocator
+
+    for a in (a_top, a_obl):
+        a.xaxis.set_major_locator(MaxNLocator(4))
+        a.yaxis.set_major_locator(MaxNLocator(5))
     a_top.view_init(elev=90, azim=-90)
     a_top.set_zticks([])
     a_top.set_title("Lifted space, viewed from above\n(third axis $w(k-1)$ not shown)")
@@ -252,7 +257,9 @@ def plot_fig_5_2(lifted: dict[str, Any], projected: dict[str, Any]) -> Any:
 
     for (label, V), c in zip(projected.items(), colors, strict=False):
         P = polygon_order(np.asarray(V, dtype=float))
-        a_2d.add_patch(Polygon(P, closed=True, facecolor=c, alpha=0.2, edgecolor=c, lw=1.5,
+        from matplotlib.colors import to_rgba
+
+        a_2d.add_patch(Polygon(P, closed=True, facecolor=to_rgba(c, 0.2), edgecolor=c, lw=1.5,
                                label=f"projection, {label}"))
     a_2d.autoscale_view()
     a_2d.set_xlabel(r"roll angle $\phi$ [rad]")
