@@ -25,7 +25,7 @@ from ..polytope import Polytope
 from ..tolerance import Tolerance, resolve
 from ._common import check_positive, check_set, require_schur
 from ._progress import ProgressBar
-from ._vertex_ops import affine_frame, hull_points
+from ._vertex_ops import affine_frame
 from .results import MRIAResult
 
 __all__ = ["mria", "mria_step", "LiftedSystem"]
@@ -121,12 +121,14 @@ class LiftedSystem:
 
     # ------------------------------------------------------------------ fast array path
     def step_vertices(self, H: _Hull, merge: float) -> np.ndarray:
-        """Vertices of R(conv Z) for a full-dimensional conv Z with known facets.
+        """Points whose hull is R(conv H.Z), for a full-dimensional iterate (merged).
 
         Θ's halfspaces go to Qhull's halfspace intersection from a Chebyshev centre (one
         LP); the vertices are mapped by T and pruned by one hull (with the near-duplicate
         merge).  Falls back to :meth:`step` when Qhull rejects the data.
         """
+        if self.p == 1 and self.l == 1:
+            return _merge_points(self._scalar_theta_map(H), merge)
         A, b = H.A, H.b
         k = A.shape[0]
         Ath = np.vstack([np.hstack([A, np.zeros((k, self.l))]), self._fixed_A])
@@ -150,7 +152,74 @@ class LiftedSystem:
         Y = hs.intersections
         Y = Y[np.all(np.isfinite(Y), axis=1)]
         pts = Y[:, : self.dim] @ self.Mz.T + Y[:, self.dim:] @ self.Mv.T
-        return hull_points(pts, self.tol, merge=merge)
+        return _merge_points(pts, merge)
+
+
+    def _scalar_theta_map(self, H: _Hull) -> np.ndarray:
+        """T(vertices of Θ) for scalar w and v (p = l = 1), by clipping edges.
+
+        Θ = (Γ × V) ∩ {w_lo <= F w_prev + G v <= w_hi}.  The two coupling hyperplanes are
+        parallel, so at most one is active at a vertex of Θ; such a vertex has three more
+        independent active constraints of Γ × V, i.e. it lies on an edge of Γ × V.  The
+        vertices of Θ are therefore among: the vertices of Γ × V that satisfy the
+        coupling, and the crossings of the coupling hyperplanes with the edges
+        ``edges(Γ) × vert(V)`` and ``vert(Γ) × V``.  Qhull's triangulation supplies the
+        edges (diagonals of non-triangular facets only add points inside Θ).  O(edges).
+        """
+        Z = H.Z
+        f, gq = float(self.F[0, 0]), float(self.G[0, 0])
+        wv = self.W.vertices[:, 0]
+        vv = self.V.vertices[:, 0]
+        w_lo, w_hi = float(wv.min()), float(wv.max())
+        v_lo, v_hi = float(vv.min()), float(vv.max())
+        slack = 1e3 * self.tol.feasibility * max(1.0, abs(w_lo), abs(w_hi))
+        wp = Z[:, self.n]
+        pts_z, pts_v = [], []
+        # vertices of Γ × V
+        for v in (v_lo, v_hi):
+            s_ = f * wp + gq * v
+            ok = (s_ >= w_lo - slack) & (s_ <= w_hi + slack)
+            pts_z.append(Z[ok])
+            pts_v.append(np.full(int(ok.sum()), v))
+        # vert(Γ) × [v_lo, v_hi]
+        if gq != 0.0:
+            for wb in (w_lo, w_hi):
+                v = (wb - f * wp) / gq
+                ok = (v >= v_lo) & (v <= v_hi)
+                pts_z.append(Z[ok])
+                pts_v.append(v[ok])
+        # edges(Γ) × vert(V)
+        S = H.simplices
+        E = np.vstack([S[:, [i, j]] for i in range(S.shape[1]) for j in range(i + 1, S.shape[1])])
+        E = np.sort(E, axis=1)
+        E = E[np.unique(E[:, 0] * Z.shape[0] + E[:, 1], return_index=True)[1]]
+        za, zb = Z[E[:, 0]], Z[E[:, 1]]
+        dw = f * (zb[:, self.n] - za[:, self.n])
+        nz = np.abs(dw) > 0
+        za, zb, dw = za[nz], zb[nz], dw[nz]
+        for v in (v_lo, v_hi):
+            s0 = f * za[:, self.n] + gq * v
+            for wb in (w_lo, w_hi):
+                tpar = (wb - s0) / dw
+                ok = (tpar > 0.0) & (tpar < 1.0)
+                pts_z.append(za[ok] + tpar[ok, None] * (zb[ok] - za[ok]))
+                pts_v.append(np.full(int(ok.sum()), v))
+        Zt = np.vstack(pts_z)
+        vt = np.concatenate(pts_v)
+        if Zt.shape[0] == 0:
+            raise NumericalPath
+        return Zt @ self.Mz.T + vt[:, None] @ self.Mv.T
+
+
+def _merge_points(P: np.ndarray, merge: float) -> np.ndarray:
+    """Grid merge of near-duplicate points (cell ``merge`` × extent); 0 = off."""
+    if merge <= 0.0 or P.shape[0] < 2:
+        return P
+    ext = max(float(np.max(np.ptp(P, axis=0))), 1e-300)
+    key = np.ascontiguousarray(np.round(P / (ext * merge)))
+    _, idx = np.unique(key.view(np.dtype((np.void, key.dtype.itemsize * key.shape[1]))),
+                       return_index=True)
+    return P[np.sort(idx)]
 
 
 class NumericalPath(Exception):
@@ -158,21 +227,28 @@ class NumericalPath(Exception):
 
 
 class _Hull:
-    """A full-dimensional iterate: vertices, merged facets and Qhull's simplicial facets."""
+    """A full-dimensional iterate: vertices, merged facets and Qhull's simplicial facets.
+
+    Built from any finite point set (one Qhull call); ``Z`` keeps only the extreme points
+    and ``simplices`` index into ``Z``.
+    """
 
     __slots__ = ("Z", "A", "b", "simplices", "sA", "sb")
 
-    def __init__(self, Z: np.ndarray):
-        hull = ConvexHull(Z)
+    def __init__(self, pts: np.ndarray):
+        hull = ConvexHull(pts)
+        verts = np.sort(hull.vertices)
+        remap = np.full(pts.shape[0], -1)
+        remap[verts] = np.arange(verts.size)
         eq = hull.equations
         A, b = eq[:, :-1], -eq[:, -1]
         nrm = np.linalg.norm(A, axis=1)
         A, b = A / nrm[:, None], b / nrm
-        self.sA, self.sb, self.simplices = A, b, hull.simplices
+        self.sA, self.sb, self.simplices = A, b, remap[hull.simplices]
         key = np.round(np.hstack([A, b[:, None]]) * 1e10)
         _, idx = np.unique(key, axis=0, return_index=True)
         idx = np.sort(idx)
-        self.Z, self.A, self.b = Z, A[idx], b[idx]
+        self.Z, self.A, self.b = pts[verts], A[idx], b[idx]
 
 
 def _segment_distance(P: np.ndarray, S0: np.ndarray, S1: np.ndarray) -> np.ndarray:
@@ -335,18 +411,18 @@ def mria(A_L: Any, C: Any, W: Polytope, V: Polytope, F: Any = None, G: Any = Non
         nonlocal merged
         if fc is not None:
             try:
-                Zn = sysm.step_vertices(fc, merge)
-                ext = float(np.max(np.ptp(Zn, axis=0)))
+                pts = sysm.step_vertices(fc, merge)
+                ext = float(np.max(np.ptp(pts, axis=0)))
                 merged = max(merged, np.sqrt(d) * merge * ext)
-                if affine_frame(Zn, t)[1].shape[1] == d:
-                    Hn = _Hull(Zn)
+                if affine_frame(pts, t)[1].shape[1] == d:
+                    Hn = _Hull(pts)
                     return Hn.Z, Polytope.from_vrep(Hn.Z, tol=t), Hn
             except (NumericalPath, QhullError):
                 pass
         Pn = sysm.step(Gc)
         Zn = Pn.vertices
         if Zn.shape[0] > d and affine_frame(Zn, t)[1].shape[1] == d:
-            Hn = _Hull(hull_points(Zn, t, merge=merge))
+            Hn = _Hull(_merge_points(Zn, merge))
             return Hn.Z, Polytope.from_vrep(Hn.Z, tol=t), Hn
         return Zn, Pn, None
 
