@@ -102,6 +102,13 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def _interactive_backend() -> bool:
+    """Whether pyplot picked a backend that can open a window (it falls back to Agg)."""
+    import matplotlib.pyplot as plt
+    return plt.get_backend().lower() not in ("agg", "pdf", "ps", "svg", "pgf", "cairo",
+                                              "template")
+
+
 def _new_figure(ndim: int) -> tuple[Any, Any]:
     """A figure (not registered with pyplot) and axes suited to ``ndim`` (1..3)."""
     from matplotlib.figure import Figure
@@ -268,7 +275,7 @@ def _cmd_plot(args: argparse.Namespace, stream: TextIO) -> int:
         raise ComputationFailed("every set is empty; nothing to draw")
     ndim = len(dims) if dims is not None else n
     out = Path(args.out) if args.out else None
-    show = out is None and _has_display()
+    show = out is None and _has_display() and _interactive_backend()
     if out is None and not show:
         out = Path("plot.png")
     if out is not None:

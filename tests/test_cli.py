@@ -354,6 +354,20 @@ def test_plot_without_display_writes_plot_png_and_refuses_to_overwrite(capsys, w
     assert run(capsys, "plot", "P.json", "--force")[0] == 0
 
 
+def test_plot_opens_a_window_when_a_display_exists(capsys, work, needs_io, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    shown = []
+    monkeypatch.setattr(cli, "_has_display", lambda: True)
+    monkeypatch.setattr(cli, "_interactive_backend", lambda: True)
+    monkeypatch.setattr(plt, "show", lambda *a, **k: shown.append(plt.gcf().axes))
+    write(work / "P.json", rs.Polytope.box([0, 0], [1, 1]).to_dict())
+    code, out, _ = run(capsys, "plot", "P.json")
+    plt.close("all")
+    assert code == 0 and len(shown) == 1 and shown[0]
+    assert not (work / "plot.png").exists()
+
+
 def test_plot_3d_and_projection(capsys, work, needs_io):
     C = rs.Polytope.box([0, 0, 0], [1, 2, 3])
     write(work / "C.json", C.to_dict())
