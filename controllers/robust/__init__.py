@@ -4,6 +4,7 @@
   shift-and-correct law (4.11)–(4.13), with batch verification (:meth:`simulate_batch`).
 * :class:`RobustMPC` — the same tightened constraints with the quadratic cost of 4.4
   (cvxpy + Clarabel / OSQP as a DPP problem, or OSQP directly on the condensed QP).
+* :class:`TubeMPC` (Mayne, Seron & Raković 2005) and :class:`MRIATubeMPC` (5.41)–(5.47).
 * :func:`simulate`, :class:`LinearPlant`, :class:`SimulationResult` — closed loops.
 * Disturbance generators: :class:`Sinusoid`, :class:`UniformInW`, :class:`BangBang`,
   :class:`RateBounded`, :class:`Filtered`, :class:`Adversarial`, :class:`FromArray`,
@@ -27,10 +28,11 @@ from .disturbances import (
 from .optimization_free import BatchResult, OptimizationFreeController, Plan, Violation
 from .robust_mpc import SOLVERS, RobustMPC, riccati_terminal_weight
 from .simulation import LinearPlant, SimulationResult, constraint_margins, simulate
+from .tube import MRIATubeMPC, TubeMPC
 
 __all__ = [
     "OptimizationFreeController", "Plan", "Violation", "BatchResult",
-    "RobustMPC", "SOLVERS", "riccati_terminal_weight",
+    "RobustMPC", "SOLVERS", "riccati_terminal_weight", "TubeMPC", "MRIATubeMPC",
     "simulate", "LinearPlant", "SimulationResult", "constraint_margins",
     "Disturbance", "Sinusoid", "UniformInW", "BangBang", "RateBounded", "Filtered",
     "Adversarial", "FromArray", "Zero", "sample_uniform",

@@ -1,0 +1,407 @@
+"""Tube MPC (Mayne, Seron & Raković 2005) and the MRIA-based tube MPC of 5.4.
+
+Both solve, at each step, a nominal MPC problem whose initial nominal state is a
+decision variable, and apply the nominal input plus a feedback on the deviation:
+
+TubeMPC
+    error e = x − y ∈ Z (an RPI set of e+ = A_K e + w, w ∈ W; default the mRPI outer
+    approximation ``rs.mrpi``); nominal constraints (v, y) ∈ Ω ⊖ [K; I] Z (= U ⊖ K Z and
+    X ⊖ Z for Ω = U × X), y_N ∈ Y_f, x ∈ y_0 ⊕ Z (5.46); u = v_0* + K (x − y_0*) (5.47).
+
+MRIATubeMPC (5.41)–(5.47)
+    lifted state z = (x, w(k−1)), with w(k) = F w(k−1) + G v(k−1), v ∈ V, w ∈ W, and
+    u = L x + M w(k−1) + v on the deviation; the tube is the MRIA set Γ* of (5.28)
+    (``rs.mria``).  The nominal lifted state is taken as y = (y_x, 0): its disturbance
+    part is zero, so the deviation z − y = (x − y_x, w(k−1)) follows exactly the lifted
+    closed loop (5.19)–(5.21) for which Γ* is robust invariant (Thm 5.3.1), and
+    z ∈ y ⊕ Γ* is kept for ever.  (With a free nominal disturbance part the deviation's
+    disturbance component would no longer be w(k−1), and the invariance of Γ* under the
+    state-dependent set g of (5.16) would not apply; this is the reading of "an analysis
+    similar to [53]" in 5.4.)  The constraints are (u, x) ∈ Ω, tightened by the support
+    function of Γ* along [G_u L + G_x, G_u M]; the measured w(k−1) is recovered from
+    consecutive states by Remark 5.2.1, w(k−1) = C⁺(x(k) − A x(k−1) − B u(k−1)).
+
+The nominal problem is one cvxpy DPP problem (parameter: the measured state), built
+once and warm started, solved by Clarabel or OSQP.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from robustsets import Polytope
+from robustsets._validation import as_matrix, as_square, as_vector
+from robustsets.errors import (
+    DimensionMismatchError,
+    DisturbanceOutOfBoundsError,
+    InfeasibleError,
+    InvalidInputError,
+    SolverError,
+)
+from robustsets.lp import LinearProgram
+from robustsets.tolerance import Tolerance, resolve
+
+from .constraints import (
+    backward_region,
+    default_terminal_set,
+    halfspaces,
+    mixed_constraints,
+    require_schur,
+    system_matrices,
+)
+from .robust_mpc import _psd_factor, riccati_terminal_weight
+
+__all__ = ["TubeMPC", "MRIATubeMPC"]
+
+_TUBE_SOLVERS = ("clarabel", "osqp")
+
+
+def _margin(b: np.ndarray, tol: Tolerance) -> np.ndarray:
+    return tol.feasibility * np.maximum(1.0, np.abs(b))
+
+
+class _NominalProblem:
+    """min Σ y_iᵀQy_i + v_iᵀRv_i + y_NᵀPy_N  s.t.  y+ = A y + B v, G_u v_i + G_x y_i <= ḡ,
+    F y_N <= f, Hy y_0 <= h0 − Hθ θ   (θ: the measurement), as a cvxpy DPP problem."""
+
+    def __init__(self, A, B, Gu, Gx, gbar, F, f, N, Q, R, P, Hy, Htheta, h0, solver, eps):
+        import cvxpy as cp
+        n, m = B.shape
+        self.theta = cp.Parameter(Htheta.shape[1], name="theta")
+        Y = cp.Variable((N + 1, n), name="y")
+        V = cp.Variable((N, m), name="v")
+        Lq, Lr, Lp = _psd_factor("Q", Q), _psd_factor("R", R), _psd_factor("P", P)
+        cost = (cp.sum_squares(Y[:N] @ Lq.T) + cp.sum_squares(V @ Lr.T)
+                + cp.sum_squares(Lp @ Y[N]))
+        cons = [Y[1:] == Y[:N] @ A.T + V @ B.T,
+                V @ Gu.T + Y[:N] @ Gx.T <= np.broadcast_to(gbar, (N, gbar.size)),
+                F @ Y[N] <= f,
+                Hy @ Y[0] <= h0 - Htheta @ self.theta]
+        self.prob = cp.Problem(cp.Minimize(cost), cons)
+        if not self.prob.is_dpp():  # pragma: no cover - structure fixed above
+            raise SolverError("internal: the tube MPC problem is not DPP")
+        self.Y, self.V = Y, V
+        self.kwargs: dict[str, Any] = (
+            {"solver": cp.CLARABEL, "warm_start": True} if solver == "clarabel" else
+            {"solver": cp.OSQP, "warm_start": True, "eps_abs": eps, "eps_rel": eps,
+             "max_iter": 100000, "polishing": False})
+
+    def solve(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        import cvxpy as cp
+        self.theta.value = theta
+        try:
+            self.prob.solve(**self.kwargs)
+        except cp.error.SolverError as exc:
+            raise SolverError(f"tube MPC: solver failed: {exc}") from None
+        st = self.prob.status
+        if st in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE):
+            raise InfeasibleError("tube MPC: the nominal problem (5.46) is infeasible: the "
+                                  "state lies outside the region of attraction")
+        if st not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+            raise SolverError(f"tube MPC: solver status {st!r}")
+        return np.asarray(self.Y.value, float), np.asarray(self.V.value, float)
+
+
+def _weights(Q, R, P, A, B, n, m):
+    Q = np.eye(n) if Q is None else as_square("Q", Q, n)
+    R = np.eye(m) if R is None else as_square("R", R, m)
+    _psd_factor("Q", Q)
+    _psd_factor("R", R)
+    if np.min(np.linalg.eigvalsh(0.5 * (R + R.T))) <= 0:
+        raise InvalidInputError("R must be positive definite")
+    P = riccati_terminal_weight(A, B, Q, R) if P is None else as_square("P", P, n)
+    _psd_factor("P", P)
+    return Q, R, P
+
+
+def _nominal_terminal(AL: np.ndarray, rows: np.ndarray, gbar: np.ndarray,
+                      terminal_set: Polytope | None, tol: Tolerance,
+                      options: dict | None) -> Polytope:
+    """Y_f: positively invariant for y+ = A_L y inside {y : rows y <= ḡ} (given or maximal)."""
+    Xbar = Polytope.from_hrep(rows, gbar, tol=tol)
+    if terminal_set is None:
+        return default_terminal_set(AL, Xbar, None, tol, **(options or {}))
+    if not isinstance(terminal_set, Polytope) or terminal_set.dim != AL.shape[0]:
+        raise InvalidInputError(f"terminal_set must be a Polytope in R^{AL.shape[0]}")
+    h = np.asarray(terminal_set.support(rows), dtype=float)
+    if np.any(h > gbar + _margin(gbar, tol)):
+        raise InvalidInputError("terminal_set is not inside the tightened constraints")
+    F, f = halfspaces(terminal_set, tol)
+    if np.any(np.asarray(terminal_set.support(F @ AL)) > f + _margin(f, tol)):
+        raise InvalidInputError("terminal_set is not positively invariant for the nominal "
+                                "closed loop")
+    return terminal_set
+
+
+class TubeMPC:
+    """Tube MPC of Mayne, Seron & Raković (2005) with the (u, x) constraints of (4.2).
+
+    Parameters
+    ----------
+    A, B, K : system and tube feedback (u = v + K (x − y), A_K = A + B K Schur).
+    W : Polytope in R^n, disturbance set.  Omega : Polytope in R^{m+n}, u first.
+    N : horizon.  Q, R, P : nominal cost weights (P default: Riccati solution).
+    Z : Polytope, optional
+        The tube: RPI for e+ = A_K e + w (checked: A_K Z ⊕ W ⊆ Z).  Default
+        ``rs.mrpi(A_K, W, epsilon=mrpi_epsilon)``.
+    terminal_set : Polytope, optional
+        Y_f, positively invariant for y+ = A_K y inside the tightened constraints
+        (default: the maximal one, ``rs.max_rpi``).
+    solver : {"clarabel", "osqp"}
+
+    Notes
+    -----
+    ``u = ctrl(x)`` solves (5.46) with x ∈ y_0 ⊕ Z and returns (5.47); the optimal
+    nominal state and input are in :attr:`last_nominal`.  Every closed-loop state stays
+    in y_0*(k) ⊕ Z and the constraints hold for all w ∈ W.  One QP of N (n + m) + n
+    variables per call.
+    """
+
+    def __init__(self, A: Any, B: Any, K: Any, W: Polytope, Omega: Polytope, N: int,
+                 Q: Any = None, R: Any = None, *, P: Any = None, Z: Polytope | None = None,
+                 terminal_set: Polytope | None = None, mrpi_epsilon: float = 1e-4,
+                 solver: str = "clarabel", eps: float = 1e-7, tol: Tolerance | None = None,
+                 terminal_options: dict | None = None):
+        self.tol = t = resolve(tol)
+        self.A, self.B, self.K = system_matrices(A, B, K)
+        n, m = self.B.shape
+        self.n, self.m = n, m
+        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+            raise InvalidInputError(f"N must be a positive integer; got {N!r}")
+        self.N = int(N)
+        if solver not in _TUBE_SOLVERS:
+            raise InvalidInputError(f"solver must be one of {_TUBE_SOLVERS}; got {solver!r}")
+        if not isinstance(W, Polytope) or W.dim != n:
+            raise DimensionMismatchError(f"W must be a Polytope of dimension n = {n}")
+        self.W = W
+        self.AK = self.A + self.B @ self.K
+        require_schur("A_K = A + B K", self.AK, t)
+        self.omega = mixed_constraints(Omega, n, m, t)
+        self.Omega = Omega
+        if Z is None:
+            from robustsets import mrpi
+            Z = mrpi(self.AK, W, epsilon=mrpi_epsilon)
+        if not isinstance(Z, Polytope) or Z.dim != n:
+            raise InvalidInputError(f"Z must be a Polytope in R^{n}")
+        Hz, hz = halfspaces(Z, t)
+        lhs = np.asarray(Z.support(Hz @ self.AK)) + np.asarray(W.support(Hz))
+        if np.any(lhs > hz + 10 * _margin(hz, t)):
+            raise InvalidInputError("Z is not robust positively invariant: A_K Z ⊕ W ⊄ Z")
+        self.Z = Z
+        GK = self.omega.closed_loop(self.K)
+        self.gbar = self.omega.g - np.asarray(Z.support(GK), dtype=float)
+        if np.any(self.gbar < -t.feasibility):
+            raise InfeasibleError("the tightened constraints Ω ⊖ [K; I] Z are empty: the "
+                                  "tube Z is too large for Ω")
+        self.terminal_set = _nominal_terminal(self.AK, GK, self.gbar, terminal_set, t,
+                                              terminal_options)
+        self.Q, self.R, self.P = _weights(Q, R, P, self.A, self.B, n, m)
+        F, f = halfspaces(self.terminal_set, t)
+        self._Hz, self._hz = Hz, hz
+        self._nominal = _NominalProblem(self.A, self.B, self.omega.Gu, self.omega.Gx,
+                                        self.gbar, F, f, self.N, self.Q, self.R, self.P,
+                                        -Hz, Hz, hz, solver, eps)
+        self.last_nominal: tuple[np.ndarray, np.ndarray] | None = None
+        self._region: Polytope | None = None
+
+    def nominal_region(self) -> Polytope:
+        """Initial nominal states y_0 for which the nominal problem is feasible."""
+        om = self.omega
+        return backward_region(self.terminal_set, om.Gx, om.Gu,
+                               np.broadcast_to(self.gbar, (self.N, self.gbar.size)),
+                               self.A, self.B, self.tol)[0]
+
+    def region_of_attraction(self) -> Polytope:
+        """{x : (5.46) feasible} = (nominal region) ⊕ Z (cached)."""
+        if self._region is None:
+            self._region = self.nominal_region() + self.Z
+        return self._region
+
+    def reset(self, x0: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Solve (5.46) at x0 (InfeasibleError outside the region); returns (y, v)."""
+        return self.solve(x0)
+
+    def solve(self, x: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Optimal nominal states (N+1, n) and inputs (N, m) of (5.46) for state x."""
+        xv = as_vector("x", x, size=self.n)
+        Y, V = self._nominal.solve(xv)
+        self.last_nominal = (Y, V)
+        return Y, V
+
+    def __call__(self, x: Any) -> np.ndarray:
+        """(5.47): u = v_0* + K (x − y_0*)."""
+        xv = as_vector("x", x, size=self.n)
+        Y, V = self.solve(xv)
+        return V[0] + self.K @ (xv - Y[0])
+
+
+class MRIATubeMPC:
+    """MRIA-based tube MPC of 5.4, (5.41)–(5.47), on z = (x, w(k−1)).
+
+    Parameters
+    ----------
+    A (n, n), B (n, m), C (n, p) : x(k+1) = A x + B u + C w(k) (5.12); C full column rank.
+    L (m, n), M (m, p) : u = L x + M w(k−1) on the deviation (5.18); A_L = A + B L Schur.
+    W : Polytope in R^p, V : Polytope in R^l : w(k) = F w(k−1) + G v(k−1), v ∈ V, w ∈ W.
+    Omega : Polytope in R^{m+n}, the (u, x) constraints, u first.
+    N : horizon.  F (p, p), G (p, l) : disturbance model (default identities: rate bound).
+    Q, R, P : nominal cost weights.
+    Gamma : Polytope in R^{n+p}, optional
+        The tube; default ``rs.mria(A_L, C, W, V, F=F, G=G, BM=B M, **mria_options)``.
+        Checked for robust invariance of the lifted closed loop (5.21): one LP per facet.
+    terminal_set : Polytope in R^n, optional
+        Nominal terminal set (default: maximal PI set of y+ = A_L y in the tightened set).
+    w_prev0 : (p,), optional
+        w(−1) for the first call (default 0).
+    on_violation : {"raise", "ignore"}
+        Raise DisturbanceOutOfBoundsError when a measured w(k−1) leaves W (or the
+        residual is not in the range of C) by more than ``disturbance_tol``.
+
+    Notes
+    -----
+    ``u = ctrl(x)`` measures w(k−1) from the previous state and input, solves (5.46)
+    with (x − y_0, w(k−1)) ∈ Γ* and returns u = v_0* + L (x − y_0*) + M w(k−1) (5.47).
+    """
+
+    def __init__(self, A: Any, B: Any, C: Any, L: Any, M: Any, W: Polytope, V: Polytope,
+                 Omega: Polytope, N: int, F: Any = None, G: Any = None, Q: Any = None,
+                 R: Any = None, *, P: Any = None, Gamma: Polytope | None = None,
+                 terminal_set: Polytope | None = None, w_prev0: Any = None,
+                 on_violation: str = "raise", disturbance_tol: float = 1e-6,
+                 mria_options: dict | None = None, solver: str = "clarabel",
+                 eps: float = 1e-7, tol: Tolerance | None = None,
+                 terminal_options: dict | None = None):
+        self.tol = t = resolve(tol)
+        self.A, self.B, self.L = system_matrices(A, B, L)
+        n, m = self.B.shape
+        self.n, self.m = n, m
+        self.C = as_matrix("C", C, rows=n)
+        p = self.C.shape[1]
+        self.p = p
+        if np.linalg.matrix_rank(self.C) < p:
+            raise InvalidInputError("C must have full column rank (Remark 5.2.1: w(k−1) is "
+                                    "recovered from consecutive states)")
+        self.M = as_matrix("M", M, rows=m, cols=p)
+        if not isinstance(W, Polytope) or W.dim != p:
+            raise DimensionMismatchError(f"W must be a Polytope of dimension p = {p}")
+        if not isinstance(V, Polytope):
+            raise InvalidInputError("V must be a Polytope")
+        self.W, self.V = W, V
+        self.F = np.eye(p) if F is None else as_square("F", F, p)
+        self.G = np.eye(p, V.dim) if G is None else as_matrix("G", G, rows=p, cols=V.dim)
+        if G is None and V.dim != p:
+            raise DimensionMismatchError(f"G is needed: V has dimension {V.dim}, W has {p}")
+        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+            raise InvalidInputError(f"N must be a positive integer; got {N!r}")
+        self.N = int(N)
+        if solver not in _TUBE_SOLVERS:
+            raise InvalidInputError(f"solver must be one of {_TUBE_SOLVERS}; got {solver!r}")
+        if on_violation not in ("raise", "ignore"):
+            raise InvalidInputError(f"on_violation must be 'raise' or 'ignore'; got "
+                                    f"{on_violation!r}")
+        self.on_violation = on_violation
+        self.disturbance_tol = float(disturbance_tol)
+        self.AL = self.A + self.B @ self.L
+        require_schur("A_L = A + B L", self.AL, t)
+        self.omega = mixed_constraints(Omega, n, m, t)
+        self.Omega = Omega
+        if Gamma is None:
+            try:
+                from robustsets import mria  # type: ignore[attr-defined]
+            except ImportError:  # pragma: no cover - depends on the invariant-set layer
+                raise InvalidInputError("Gamma=None needs robustsets.mria, which is not "
+                                        "available; pass Gamma explicitly") from None
+            Gamma = mria(self.AL, self.C, W, V, F=self.F, G=self.G, BM=self.B @ self.M,
+                         **(mria_options or {}))
+        if not isinstance(Gamma, Polytope) or Gamma.dim != n + p:
+            raise InvalidInputError(f"Gamma must be a Polytope in R^{n + p} (x, w_prev)")
+        self.Gamma = Gamma
+        self._check_gamma()
+        rows_e = np.hstack([self.omega.Gu @ self.L + self.omega.Gx, self.omega.Gu @ self.M])
+        self.gbar = self.omega.g - np.asarray(Gamma.support(rows_e), dtype=float)
+        if np.any(self.gbar < -t.feasibility):
+            raise InfeasibleError("the constraints tightened by Γ* are empty: the MRIA tube "
+                                  "is too large for Ω")
+        GL = self.omega.Gu @ self.L + self.omega.Gx
+        self.terminal_set = _nominal_terminal(self.AL, GL, self.gbar, terminal_set, t,
+                                              terminal_options)
+        self.Q, self.R, self.P = _weights(Q, R, P, self.A, self.B, n, m)
+        Hg, hg = halfspaces(Gamma, t)
+        Hx, Hw = Hg[:, :n], Hg[:, n:]
+        Ff, ff = halfspaces(self.terminal_set, t)
+        self._nominal = _NominalProblem(self.A, self.B, self.omega.Gu, self.omega.Gx,
+                                        self.gbar, Ff, ff, self.N, self.Q, self.R, self.P,
+                                        -Hx, np.hstack([Hx, Hw]), hg, solver, eps)
+        self._Hw, self._hw = halfspaces(W, t)
+        self._Cpinv = np.linalg.pinv(self.C)
+        self.w_prev0 = np.zeros(p) if w_prev0 is None else as_vector("w_prev0", w_prev0,
+                                                                     size=p)
+        self.last_nominal: tuple[np.ndarray, np.ndarray] | None = None
+        self.last_w_prev: np.ndarray | None = None
+        self._prev: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _check_gamma(self) -> None:
+        """R(Γ) ⊆ Γ for the lifted loop (5.21): max over {z ∈ Γ, w ∈ (F z_w + G V) ∩ W} of
+        each facet's a·(Ã z + B̃ w) is at most its bound (one LP per facet)."""
+        n, p, t = self.n, self.p, self.tol
+        Hg, hg = halfspaces(self.Gamma, t)
+        Hv, hv = halfspaces(self.V, t)
+        Hw, hw = halfspaces(self.W, t)
+        l = self.V.dim
+        # variables (z (n+p), w (p), v (l))
+        nz = n + p
+        rows = [np.hstack([Hg, np.zeros((Hg.shape[0], p + l))]),
+                np.hstack([np.zeros((Hw.shape[0], nz)), Hw, np.zeros((Hw.shape[0], l))]),
+                np.hstack([np.zeros((Hv.shape[0], nz + p)), Hv])]
+        Aeq = np.hstack([np.zeros((p, n)), self.F, -np.eye(p), self.G])
+        lp = LinearProgram(np.vstack(rows), np.r_[hg, hw, hv], Aeq, np.zeros(p), tol=t)
+        At = np.block([[self.AL, self.B @ self.M], [np.zeros((p, n)), np.zeros((p, p))]])
+        Bt = np.vstack([self.C, np.eye(p)])
+        for a, b in zip(Hg, hg, strict=True):
+            c = np.r_[a @ At, a @ Bt, np.zeros(l)]
+            res = lp.maximize(c)
+            # LP optima are accurate to the solver's feasibility tolerance: accept lp_residual
+            if res.status != "optimal" or res.value > b + t.lp_residual * max(1.0, abs(b)):
+                raise InvalidInputError("Gamma is not robust invariant for the lifted closed "
+                                        "loop (5.21): R(Γ) ⊄ Γ")
+
+    def reset(self, x0: Any, w_prev: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """Start at x0 with w(−1) = w_prev (default ``w_prev0``); solve (5.46)."""
+        xv = as_vector("x0", x0, size=self.n)
+        w = self.w_prev0 if w_prev is None else as_vector("w_prev", w_prev, size=self.p)
+        self._prev = None
+        self.last_w_prev = w.copy()
+        return self._solve(xv, w)
+
+    def _solve(self, x: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Y, V = self._nominal.solve(np.r_[x, w])
+        self.last_nominal = (Y, V)
+        return Y, V
+
+    def measure_w_prev(self, x: np.ndarray) -> np.ndarray:
+        """w(k−1) = C⁺ (x(k) − A x(k−1) − B u(k−1)) (Remark 5.2.1), checked against W."""
+        if self._prev is None:
+            return self.w_prev0 if self.last_w_prev is None else self.last_w_prev
+        xp, up = self._prev
+        r = x - self.A @ xp - self.B @ up
+        w = self._Cpinv @ r
+        if self.on_violation == "raise":
+            off_range = float(np.max(np.abs(self.C @ w - r), initial=0.0))
+            excess = max(float(np.max(self._Hw @ w - self._hw)), off_range)
+            if excess > self.disturbance_tol:
+                raise DisturbanceOutOfBoundsError(
+                    f"the measured disturbance w(k−1) = {w} leaves W (or C's range) by "
+                    f"{excess:.3e}")
+        return w
+
+    def __call__(self, x: Any) -> np.ndarray:
+        """(5.47): u = v_0* + L (x − y_0*) + M w(k−1)."""
+        xv = as_vector("x", x, size=self.n)
+        w = self.measure_w_prev(xv)
+        Y, V = self._solve(xv, w)
+        u = V[0] + self.L @ (xv - Y[0]) + self.M @ w
+        self.last_w_prev = w
+        self._prev = (xv.copy(), u.copy())
+        return u
