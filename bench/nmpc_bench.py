@@ -1,0 +1,268 @@
+"""Benchmark of the chapter-2 NMPC solvers (InPA-SQP vs active-set SQP, N scaling, CasADi).
+
+Run ``python bench/nmpc_bench.py`` (add ``--quick`` for fewer steps).  Prints markdown
+tables: per-step time (median, p95), iterations and ‖Λ‖ at exit for InPA-SQP and
+ActiveSetSQP on the same formulation with the same shifted warm start (SQP: inputs
+rolled out from the measured state, no NE correction), time per iteration versus N
+with a fitted log-log exponent, and CasADi (IPOPT warm-started, sqpmethod + qrqp) when
+``import casadi`` works.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from controllers.nmpc import ActiveSetSQP, InPASQP, OptimalControlProblem, integrate, ops
+
+XR = np.array([np.pi, 0.0, 0.0, 0.0])
+Q = np.diag([10.0, 1.0, 1.0, 1.0])
+DT = 0.1
+
+
+def pendulum_ode(x: Any, u: Any) -> Any:
+    """Inverted pendulum on a cart (2.2.4); x1 = pi upright (SEED-NOTES item 5)."""
+    s, c = ops.sin(x[0]), ops.cos(x[0])
+    d = 1 + 0.5 * s**2
+    return np.array([
+        x[1],
+        -0.5 * (x[1] ** 2 * s * c + s) / d - c / d * u[0],
+        x[3],
+        1.5 * (x[1] ** 2 * s - c * s) / d + 3 / d * u[0],
+    ])
+
+
+def pendulum_ocp(N: int) -> OptimalControlProblem:
+    return OptimalControlProblem.from_continuous(
+        4, 1, N, pendulum_ode,
+        stage_cost=lambda x, u: DT * ((x - XR) @ Q @ (x - XR) + 0.1 * (u @ u)),
+        terminal_cost=lambda x: 5.0 * ((x - XR) @ Q @ (x - XR)),
+        constraints=lambda x, u: np.array([u[0] - 2.0, -u[0] - 2.0]),
+        dt=DT, method="rk4",
+    )
+
+
+def ship_ode(x: Any, u: Any) -> Any:
+    a, b, c, r1, f, W = 1.084, 0.62, 3.553, -0.0375, 0.86, 0.067
+    turn = r1 * x[3]
+    return np.array([
+        x[4] * ops.cos(x[2]) - turn * ops.sin(x[2]),
+        x[4] * ops.sin(x[2]) + turn * ops.cos(x[2]),
+        x[3],
+        -a * x[3] - b * x[3] ** 3 + c * u[0],
+        -f * x[4] - W * x[3] ** 2 + u[1],
+    ])
+
+
+def ship_ocp(N: int = 140, dt: float = 0.1) -> OptimalControlProblem:
+    """(2.87)-(2.90), T = 0.1 min (SEED-NOTES item 6), smooth (u_t² + ε²)^{3/4}."""
+    return OptimalControlProblem.from_continuous(
+        5, 2, N, ship_ode,
+        stage_cost=lambda x, u: 0.1 * u[0] ** 2 + 10.0 * ops.smooth_pow_abs(u[1], 1.5, 1e-2),
+        terminal_cost=lambda x: 2000.0 * (x[0] ** 2 + x[1] ** 2),
+        constraints=lambda x, u: np.array([0.02 - u[0], u[0] - 0.61, u[1] - 0.215,
+                                           -u[1] - 0.215]),
+        dt=dt, method="euler",
+    )
+
+
+def mpc_loop(ocp: OptimalControlProblem, cls: type, x0: np.ndarray, plant: Callable,
+             steps: int, noise: float, tol: float, seed: int = 0) -> dict[str, Any]:
+    solver = cls(ocp, tol=tol, max_iter=200, raise_on_failure=False)
+    rng = np.random.default_rng(seed)
+    x = x0.copy()
+    res = solver.solve(x)
+    times, its, kkts, fails, us = [], [], [], 0, []
+    for _ in range(steps):
+        x = plant(x, res.u[0]) + noise * rng.standard_normal(x.size)
+        t = time.perf_counter()
+        res = solver.step(x)
+        times.append(time.perf_counter() - t)
+        its.append(res.iterations)
+        kkts.append(res.kkt_residual)
+        us.append(res.u[0].copy())
+        fails += not res.converged
+    return {"times": np.array(times), "iters": np.array(its), "kkt": np.array(kkts),
+            "fails": fails, "u": np.array(us)}
+
+
+def _row(name: str, r: dict[str, Any]) -> str:
+    t = r["times"] * 1e3
+    return (f"| {name} | {np.median(t):.2f} | {np.percentile(t, 95):.2f} | "
+            f"{r['iters'].mean():.2f} | {r['kkt'].max():.1e} | {r['fails']} |")
+
+
+def bench_pendulum(N: int, steps: int = 40) -> dict[str, Any]:
+    ocp = pendulum_ocp(N)
+
+    def plant(x, u):  # true system: 10 % weaker input gain (model mismatch)
+        return integrate(lambda xx, uu: pendulum_ode(xx, 0.9 * uu), x, u, DT, "rk4", 4)
+
+    x0 = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
+    out = {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 0.02, 1e-6) for c in
+           (InPASQP, ActiveSetSQP)}
+    out["ocp"] = ocp
+    return out
+
+
+def bench_ship(N: int = 140, steps: int = 20) -> dict[str, Any]:
+    ocp = ship_ocp(N)
+
+    def plant(x, u):
+        return integrate(ship_ode, x, u, 0.1, "euler", 1)
+
+    x0 = np.array([3.0, 0.0, np.pi / 3, 0.0, 0.25])
+    return {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 1e-3, 1e-6) for c in
+            (InPASQP, ActiveSetSQP)}
+
+
+def bench_scaling(Ns: tuple[int, ...] = (10, 30, 100, 300, 1000)) -> dict[str, Any]:
+    base = pendulum_ocp(10)
+    per_it = []
+    for N in Ns:
+        ocp = base.with_horizon(N)
+        s = ActiveSetSQP(ocp, tol=1e-8, max_iter=200, raise_on_failure=False)
+        x0 = np.array([np.pi - 0.2, 0.0, 0.1, 0.0])
+        r = s.solve(x0)
+        best = np.inf
+        for _ in range(3):
+            t = time.perf_counter()
+            r2 = s.solve(x0 + 0.01, warm_start=r)
+            el = time.perf_counter() - t
+            best = min(best, el / max(r2.iterations, 1))
+        per_it.append(best)
+    slope = float(np.polyfit(np.log(Ns), np.log(per_it), 1)[0])
+    return {"N": Ns, "per_iteration": per_it, "exponent": slope}
+
+
+def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
+    try:
+        import casadi as ca
+    except ImportError:
+        return "casadi not installed (pip install casadi) -- skipped"
+    X = ca.SX.sym("x", 4)
+    U = ca.SX.sym("u", 1)
+    s, c = ca.sin(X[0]), ca.cos(X[0])
+    d = 1 + 0.5 * s**2
+    rhs = ca.vertcat(X[1], -0.5 * (X[1] ** 2 * s * c + s) / d - c / d * U[0], X[3],
+                     1.5 * (X[1] ** 2 * s - c * s) / d + 3 / d * U[0])
+    ode = ca.Function("ode", [X, U], [rhs])
+    k1 = ode(X, U)
+    k2 = ode(X + DT / 2 * k1, U)
+    k3 = ode(X + DT / 2 * k2, U)
+    k4 = ode(X + DT * k3, U)
+    F = ca.Function("F", [X, U], [X + DT / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    Qc, xr = ca.DM(Q), ca.DM(XR)
+    w, g, lbg, ubg, lbw, ubw = [], [], [], [], [], []
+    P = ca.SX.sym("p", 4)
+    xs = [ca.SX.sym(f"x{k}", 4) for k in range(N + 1)]
+    us = [ca.SX.sym(f"u{k}", 1) for k in range(N)]
+    J = 0
+    g.append(xs[0] - P)
+    for k in range(N):
+        e = xs[k] - xr
+        J += DT * (ca.mtimes([e.T, Qc, e]) + 0.1 * us[k] ** 2)
+        g.append(F(xs[k], us[k]) - xs[k + 1])
+    e = xs[N] - xr
+    J += 5.0 * ca.mtimes([e.T, Qc, e])
+    for k in range(N):
+        w += [xs[k], us[k]]
+        lbw += [-np.inf] * 4 + [-2.0]
+        ubw += [np.inf] * 4 + [2.0]
+    w.append(xs[N])
+    lbw += [-np.inf] * 4
+    ubw += [np.inf] * 4
+    nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g), "p": P}
+    lbg = ubg = [0.0] * (4 * (N + 1))
+    solvers = {
+        "CasADi IPOPT (warm)": ca.nlpsol("ip", "ipopt", nlp, {
+            "ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-6,
+            "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+            "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6}),
+        "CasADi sqpmethod+qrqp": ca.nlpsol("sq", "sqpmethod", nlp, {
+            "qpsol": "qrqp", "print_time": 0, "print_header": False, "print_iteration": False,
+            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "tol_pr": 1e-6, "tol_du": 1e-6}),
+    }
+
+    def plant(x, u):
+        return integrate(lambda xx, uu: pendulum_ode(xx, 0.9 * uu), x, u, DT, "rk4", 4)
+
+    out: dict[str, Any] = {}
+    for name, solver in solvers.items():
+        rng = np.random.default_rng(0)
+        x = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
+        sol = solver(x0=0, p=x, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
+        times, its = [], []
+        for _ in range(steps):
+            uopt = float(sol["x"][4])
+            x = plant(x, np.array([uopt])) + 0.02 * rng.standard_normal(4)
+            wv = np.array(sol["x"]).ravel()
+            shifted = np.concatenate([wv[5:], wv[-4:]])  # shift by one stage (x, u)
+            shifted = np.concatenate([shifted[: 5 * N], wv[-4:]])
+            t = time.perf_counter()
+            sol = solver(x0=shifted, p=x, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg,
+                         lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
+            times.append(time.perf_counter() - t)
+            its.append(solver.stats().get("iter_count", np.nan))
+        out[name] = {"times": np.array(times), "iters": np.array(its, float),
+                     "kkt": np.array([np.nan]), "fails": 0}
+    return out
+
+
+def cases() -> list[tuple[str, Callable[[], Any]]]:
+    """The benchmark scenarios as (name, callable) pairs."""
+    return [
+        ("pendulum N=20", lambda: bench_pendulum(20)),
+        ("pendulum N=50", lambda: bench_pendulum(50)),
+        ("ship N=140", lambda: bench_ship(140)),
+        ("per-iteration scaling", bench_scaling),
+        ("casadi pendulum N=20", lambda: bench_casadi(20)),
+        ("casadi pendulum N=50", lambda: bench_casadi(50)),
+    ]
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    quick = "--quick" in argv
+    steps = 15 if quick else 40
+    print("## InPA-SQP vs active-set SQP (same formulation, tol 1e-6 on ||Lambda||)\n")
+    print("| case / method | median ms/step | p95 ms/step | mean iters | max ||Lambda|| | "
+          "not converged |")
+    print("|---|---|---|---|---|---|")
+    speed = {}
+    for N in (20, 50):
+        r = bench_pendulum(N, steps)
+        for m in ("InPASQP", "ActiveSetSQP"):
+            print(_row(f"pendulum N={N} {m}", r[m]))
+        speed[f"pendulum N={N}"] = (np.median(r["ActiveSetSQP"]["times"])
+                                    / np.median(r["InPASQP"]["times"]))
+        casadi = bench_casadi(N, steps)
+        if isinstance(casadi, str):
+            print(f"| pendulum N={N} CasADi | {casadi} | | | | |")
+        else:
+            for m, rr in casadi.items():
+                t = rr["times"] * 1e3
+                print(f"| pendulum N={N} {m} | {np.median(t):.2f} | {np.percentile(t, 95):.2f} | "
+                      f"{np.nanmean(rr['iters']):.2f} | n/a | |")
+    r = bench_ship(140, 10 if quick else 20)
+    for m in ("InPASQP", "ActiveSetSQP"):
+        print(_row(f"ship N=140 {m}", r[m]))
+    speed["ship N=140"] = np.median(r["ActiveSetSQP"]["times"]) / np.median(r["InPASQP"]["times"])
+    print("\n| case | speed-up InPA-SQP over SQP (median) |\n|---|---|")
+    for k, v in speed.items():
+        print(f"| {k} | {v:.2f}x |")
+    sc = bench_scaling()
+    print("\n## Time per iteration vs N (pendulum, ActiveSetSQP)\n")
+    print("| N | ms/iteration |\n|---|---|")
+    for N, t in zip(sc["N"], sc["per_iteration"], strict=True):
+        print(f"| {N} | {t * 1e3:.2f} |")
+    print(f"\nfitted log-log exponent: {sc['exponent']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
