@@ -486,68 +486,81 @@ class OptimizationFreeController:
                     f"simulate_batch: {X0.shape[0]} initial states for {T} trials")
             C = np.stack([self.solve_plan(x).c for x in X0])
             X = X0.copy()
-        C = np.ascontiguousarray(C)
+        # work in the (n, T) layout: einsum over a long trailing axis is ~20x faster than
+        # (T, n) @ (n, k) matrix products with tiny inner dimensions
+        Ct = np.ascontiguousarray(np.moveaxis(C, 0, -1))          # (N, m, T)
+        shared = single
         if gen is not None:
             gen.reset(T, seed)
         tol = self.tol
         Gu, GK, g = self.omega.Gu, self._GK, self.omega.g
-        gmarg = tol.feasibility * np.maximum(1.0, np.abs(g))
-        KT, AKT, BT, GKT, GuT = self.K.T, self.AK.T, self.B.T, GK.T, Gu.T
-        ET = Em.T
-        Hw, hw = self._Hw, self._hw
+        gcol = g[:, None]
+        gmarg = (tol.feasibility * np.maximum(1.0, np.abs(g)))[:, None]
+        Hw, hwc = self._Hw, self._hw[:, None]
+        AK, K, B = self.AK, self.K, self.B
+        Xt = np.ascontiguousarray(X.T)
         min_margin = np.full(T, np.inf)
         violations = 0
         infeasible = 0 if check_plans else None
-        e = np.zeros((T, n)) if track_error else None
+        hmarg = (tol.feasibility * np.maximum(1.0, np.abs(self.h)))[:, None]
+        hcol = self.h[:, None]
+        e = np.zeros((n, T)) if track_error else None
         xs = np.empty((T, steps + 1, n)) if store else None
         us = np.empty((T, steps, m)) if store else None
         if xs is not None:
             xs[:, 0] = X
-        Cflat = C.reshape(T, N * m)
         Nm = N * m
+        C0 = C[0] if shared else None                               # (N, m)
+        ein = np.einsum
         t0 = time.perf_counter()
         for k in range(steps):
             if k < N:
-                ck = C[:, k, :]
-                U = X @ KT + ck
-                Z = X @ GKT + ck @ GuT
+                if shared:
+                    ck = C0[k][:, None]                             # (m, 1)
+                    Z = ein("rn,nt->rt", GK, Xt) + (Gu @ ck)
+                else:
+                    ck = Ct[k]                                      # (m, T)
+                    Z = ein("rn,nt->rt", GK, Xt) + ein("rm,mt->rt", Gu, ck)
             else:
                 ck = None
-                U = X @ KT
-                Z = X @ GKT
-            slack = np.min(g - Z, axis=1)
-            np.minimum(min_margin, slack, out=min_margin)
-            violations += int(np.count_nonzero(np.any(Z - g > gmarg, axis=1)))
-            if check_plans and infeasible is not None:
-                # plan at time k: corrections c_{k..N−1} shifted to the front, zeros after
+                Z = ein("rn,nt->rt", GK, Xt)
+            np.minimum(min_margin, (gcol - Z).min(axis=0), out=min_margin)
+            violations += int(np.count_nonzero((Z - gcol > gmarg).any(axis=0)))
+            if infeasible is not None:
+                # plan at time k: corrections c_k..c_{N−1} shifted to the front, zeros after
+                S = ein("rn,nt->rt", self.Hx, Xt) - hcol
                 if k < N:
-                    Ck = np.zeros((T, Nm))
-                    Ck[:, : Nm - k * m] = Cflat[:, k * m:]
-                    S = X @ self.Hx.T + Ck @ self.Hc.T - self.h
-                else:
-                    S = X @ self.Hx.T - self.h
-                marg = tol.feasibility * np.maximum(1.0, np.abs(self.h))
-                infeasible += int(np.count_nonzero(np.any(S > marg, axis=1)))
-            w = gen(k, X) if gen is not None else Wseq[:, k, :]
-            Wx = w @ ET
+                    Hc_k = self.Hc[:, : Nm - k * m]
+                    if shared:
+                        S += (Hc_k @ C0[k:].reshape(-1))[:, None]
+                    else:
+                        S += ein("rc,ct->rt", Hc_k, Ct[k:].reshape(Nm - k * m, T))
+                infeasible += int(np.count_nonzero((S > hmarg).any(axis=0)))
+            w = gen(k, Xt.T) if gen is not None else Wseq[:, k, :]
+            Wx = ein("np,tp->nt", Em, w)
             if check_disturbance:
-                ex = np.max(Wx @ Hw.T - hw, axis=1)
+                ex = (ein("rn,nt->rt", Hw, Wx) - hwc).max(axis=0)
                 if np.any(ex > self.disturbance_tol):
                     i = int(np.argmax(ex))
                     raise DisturbanceOutOfBoundsError(
-                        f"simulate_batch: trial {i}, step {k}: disturbance {Wx[i]} lies "
+                        f"simulate_batch: trial {i}, step {k}: disturbance {Wx[:, i]} lies "
                         f"outside W by {ex[i]:.3e}")
             if us is not None:
-                us[:, k] = U
-            X = X @ AKT + Wx
+                U = ein("mn,nt->mt", K, Xt)
+                if ck is not None:
+                    U = U + ck
+                us[:, k] = U.T
+            Xn = ein("ij,jt->it", AK, Xt) + Wx
             if ck is not None:
-                X += ck @ BT
+                Xn += B @ ck if shared else ein("nm,mt->nt", B, ck)
+            Xt = Xn
             if e is not None:
-                e = e @ AKT + Wx
+                e = ein("ij,jt->it", AK, e) + Wx
             if xs is not None:
-                xs[:, k + 1] = X
+                xs[:, k + 1] = Xt.T
+        X = np.ascontiguousarray(Xt.T)
         seconds = time.perf_counter() - t0
-        err = None if e is None else np.linalg.norm(X - e, axis=1)
+        err = None if e is None else np.linalg.norm(Xt - e, axis=0)
         return BatchResult(X, min_margin, violations, infeasible, err, xs, us, seconds)
 
 
