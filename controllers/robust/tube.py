@@ -250,7 +250,11 @@ class MRIATubeMPC:
     Q, R, P : nominal cost weights.
     Gamma : Polytope in R^{n+p}, optional
         The tube; default ``rs.mria(A_L, C, W, V, F=F, G=G, BM=B M, **mria_options)``.
-        Checked for robust invariance of the lifted closed loop (5.21): one LP per facet.
+        Checked for robust invariance of the lifted closed loop (5.21): one LP per facet,
+        accepted within ``tol.lp_residual``.  Note that ``rs.mria`` iterates from {0}
+        and returns an iterate within its Hausdorff ``tol`` (default 1e-6) of Γ*, so the
+        tube property x ∈ y ⊕ Γ holds up to that amount; pass an RPI superset for an
+        exact guarantee.
     terminal_set : Polytope in R^n, optional
         Nominal terminal set (default: maximal PI set of y+ = A_L y in the tightened set).
     w_prev0 : (p,), optional
