@@ -26,9 +26,10 @@ orthonormal null-space basis; a Chebyshev-ball LP decides emptiness and yields a
 interior point; implicit equalities (zero Chebyshev radius) are found with cddlib's
 ``matrix_canonicalize_linearity``; boundedness is decided by one LP (Stiemke: the rows
 positively span the space iff ``Aᵀλ = 0, λ ≥ 1`` is feasible and rank A = r).  Bounded
-sets use Qhull's halfspace intersection from the interior point (its dual vertices are
-exactly the facets); unbounded ones use cddlib's double description (vertices and rays)
-and its LP redundancy removal.  Qhull failures fall back to cddlib.
+sets use one Qhull hull of the polar dual about the interior point (its vertices are
+exactly the facets, its facets the vertices); unbounded ones use cddlib's double
+description (vertices and rays) and its LP redundancy removal.  Qhull failures fall back
+to cddlib.
 
 After each conversion the result is checked: every vertex satisfies every inequality,
 and every facet is tight at ``r`` affinely independent vertices.  A violation raises
@@ -42,7 +43,7 @@ from dataclasses import dataclass
 
 import cdd
 import numpy as np
-from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
+from scipy.spatial import ConvexHull, QhullError
 
 from .errors import NumericalError
 from .lp import LinearProgram
@@ -200,15 +201,18 @@ def canonical_from_points(X: np.ndarray, tol: Tolerance) -> Canonical:
 
 
 def _merge_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
-    """Drop rows equal (within tol.redundancy, rows normalised) to an earlier row.  O(m² n)."""
+    """Drop rows equal (within ``tol.redundancy``, rows normalised) to an earlier row.
+
+    Rows are compared on a grid of that spacing (scaled to the data), so the cost is one
+    sort, O(m log m · n).
+    """
     if A.shape[0] <= 1:
         return A, b
     H = np.hstack([A, b[:, None]])
-    keep: list[int] = []
-    for i in range(H.shape[0]):
-        if not keep or np.min(np.max(np.abs(H[keep] - H[i]), axis=1)) > tol.redundancy * 1e3:
-            keep.append(i)
-    return A[keep], b[keep]
+    kept = unique_points(H, tol)
+    if kept.shape[0] == H.shape[0]:
+        return A, b
+    return kept[:, :-1], kept[:, -1]
 
 
 def _canonical_from_points_cdd(X, origin, basis, E, e, tol) -> Canonical:
@@ -326,20 +330,30 @@ def _implicit_equalities(A: np.ndarray, b: np.ndarray) -> list[int]:
 
 
 def _bounded_facets_vertices(A, b, center, tol):
-    """Qhull halfspace intersection from an interior point; cddlib fallback.
+    """Facets and vertices of the bounded full-dimensional ``{y : A y <= b}``.
 
-    Vertices: the intersection points, merged and pruned to extreme points by one hull.
-    Facets: the rows whose tight vertices span an (r − 1)-dimensional affine set.
+    Polar duality about the interior point c: the rows become the points
+    ``a_i / (b_i − a_i·c)``; Qhull's hull of these points has the non-redundant rows as
+    its vertices and one facet ``ν·p + ω = 0`` per vertex ``y = c − ν/ω`` of the
+    polytope.  One hull in R^r, no incidence tests; duplicate rows map to one point.
+    cddlib is the fallback when Qhull fails.
     """
+    r = A.shape[1]
+    if r == 1:
+        up, lo = A[:, 0] > 0, A[:, 0] < 0
+        hi_i = np.flatnonzero(up)[np.argmin(b[up])]
+        lo_i = np.flatnonzero(lo)[np.argmin(b[lo])]
+        return A[[hi_i, lo_i]], b[[hi_i, lo_i]], np.array([[b[hi_i]], [-b[lo_i]]])
+    slack = b - A @ center
     try:
-        hs = HalfspaceIntersection(np.hstack([A, -b[:, None]]), center)
-        Y = unique_points(hs.intersections, tol)
-        if Y.shape[0] > A.shape[1] + 1:
-            Y = Y[np.sort(ConvexHull(Y).vertices)]
+        hull = ConvexHull(A / slack[:, None])
     except QhullError:
         Asub, bsub, Y, _ = _cdd_facets_generators(A, b, tol)
         return Asub, bsub, Y
-    Asub, bsub = facets_by_incidence(A, b, Y, tol)
+    facets = np.sort(hull.vertices)
+    eq = hull.equations
+    Y = unique_points(center - eq[:, :-1] / eq[:, -1:], tol)
+    Asub, bsub = _merge_rows(A[facets], b[facets], tol)
     return Asub, bsub, Y
 
 

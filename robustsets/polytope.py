@@ -44,6 +44,9 @@ class Polytope:
 
     __slots__ = ("_n", "_hraw", "_vraw", "_canon", "_lp", "_tol", "__weakref__")
 
+    # numpy must defer to Polytope.__rmatmul__ / __radd__ for `M @ P`, `v + P`
+    __array_ufunc__ = None
+
     def __init__(self, n: int, *, hraw: tuple[np.ndarray, ...] | None = None,
                  vraw: np.ndarray | None = None, canon: Canonical | None = None,
                  tol: Tolerance | None = None):

@@ -1,0 +1,133 @@
+"""Foundation benchmarks: vertex enumeration, facet enumeration, redundancy removal.
+
+Random polytopes in 4-D and 6-D (seeded): the hull of random points for facet
+enumeration, their H-representation (plus redundant rows) for vertex enumeration and
+redundancy removal.  Peers: ``polytope`` (tulip-control) and ``pypoman`` where they
+install, and plain cddlib (pycddlib) as the common engine of both.  Every result is
+compared with robustsets' for equality (same vertex set / same facet count).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+import robustsets as rs
+
+
+def _time(fn: Callable[[], object], repeats: int) -> tuple[float, float, object]:
+    out = fn()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)), float(np.percentile(ts, 95)), out
+
+
+def _same_vertices(X: np.ndarray, Y: np.ndarray, tol: float = 1e-6) -> bool:
+    X, Y = np.asarray(X, float), np.asarray(Y, float)
+    if X.shape != Y.shape:
+        return False
+    D = np.linalg.norm(X[:, None] - Y[None], axis=2)
+    return bool(np.all(D.min(0) < tol) and np.all(D.min(1) < tol))
+
+
+def _problems(quick: bool) -> list[tuple[str, np.ndarray]]:
+    rng = np.random.default_rng(2024)
+    sizes = [(4, 40), (6, 40)] if not quick else [(4, 20)]
+    return [(f"{n}-D hull of {k} points", rng.normal(size=(k, n))) for n, k in sizes]
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Rows for the runner (see bench/run.py)."""
+    repeats = 3 if quick else 7
+    rows: list[dict] = []
+    try:
+        import polytope as tulip
+    except Exception as exc:  # noqa: BLE001 - a peer that does not import is reported
+        tulip = None
+        tulip_note = f"not installed: {exc}"
+    try:
+        import pypoman
+    except Exception as exc:  # noqa: BLE001
+        pypoman = None
+        pypoman_note = f"not installed: {exc}"
+    import cdd
+
+    for label, X in _problems(quick):
+        ref = rs.Polytope.from_vrep(X)
+        A, b, V = ref.A, ref.b, ref.vertices
+        m = A.shape[0]
+        # ---- vertex enumeration from H
+        case = f"vertex enumeration, {label} ({m} facets)"
+        med, p95, P = _time(lambda: rs.Polytope.from_hrep(A, b).vertices, repeats)
+        rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95,
+                         ok=_same_vertices(P, V), note=f"{len(V)} vertices"))
+
+        def cdd_vertices():
+            mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]),
+                                        rep_type=cdd.RepType.INEQUALITY)
+            g = np.array(cdd.copy_generators(cdd.polyhedron_from_matrix(mat)).array)
+            return g[:, 1:]
+        med, p95, G = _time(cdd_vertices, repeats)
+        rows.append(dict(case=case, library="cddlib (pycddlib)", median_s=med, p95_s=p95,
+                         ok=_same_vertices(G, V), note=""))
+        if tulip is not None:
+            med, p95, G = _time(lambda: tulip.extreme(tulip.Polytope(A, b)), repeats)
+            rows.append(dict(case=case, library="polytope (tulip)", median_s=med, p95_s=p95,
+                             ok=_same_vertices(G, V), note=""))
+        else:
+            rows.append(dict(case=case, library="polytope (tulip)", median_s=None, p95_s=None,
+                             ok=False, note=tulip_note))
+        if pypoman is not None:
+            med, p95, G = _time(lambda: np.array(pypoman.compute_polytope_vertices(A, b)),
+                                repeats)
+            rows.append(dict(case=case, library="pypoman", median_s=med, p95_s=p95,
+                             ok=_same_vertices(G, V), note=""))
+        else:
+            rows.append(dict(case=case, library="pypoman", median_s=None, p95_s=None,
+                             ok=False, note=pypoman_note))
+        # ---- facet enumeration from V
+        case = f"facet enumeration, {label}"
+        med, p95, H = _time(lambda: rs.Polytope.from_vrep(X).A, repeats)
+        rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95,
+                         ok=H.shape[0] == m, note=f"{m} facets"))
+        if tulip is not None:
+            med, p95, T = _time(lambda: tulip.qhull(X), repeats)
+            rows.append(dict(case=case, library="polytope (tulip)", median_s=med, p95_s=p95,
+                             ok=T.A.shape[0] == m, note=f"{T.A.shape[0]} rows"))
+        if pypoman is not None:
+            med, p95, T = _time(lambda: pypoman.compute_polytope_halfspaces(X), repeats)
+            rows.append(dict(case=case, library="pypoman", median_s=med, p95_s=p95,
+                             ok=T[0].shape[0] == m, note=f"{T[0].shape[0]} rows"))
+        # ---- redundancy removal: the facets plus as many redundant rows
+        rng = np.random.default_rng(7)
+        Ar = np.vstack([A, A + 0.05 * rng.normal(size=A.shape)])
+        br = np.r_[b, b + 0.5 + np.abs(A + 0.05 * rng.normal(size=A.shape)).sum(1)]
+        Ar, br = Ar, br
+        case = f"redundancy removal, {label} ({2 * m} rows)"
+        med, p95, H = _time(lambda: rs.Polytope.from_hrep(Ar, br).A, repeats)
+        rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95,
+                         ok=H.shape[0] == m, note=f"{H.shape[0]} rows kept"))
+        if tulip is not None:
+            med, p95, T = _time(lambda: tulip.reduce(tulip.Polytope(Ar, br)), repeats)
+            rows.append(dict(case=case, library="polytope (tulip)", median_s=med, p95_s=p95,
+                             ok=T.A.shape[0] == m, note=f"{T.A.shape[0]} rows kept"))
+
+        def cdd_reduce():
+            mat = cdd.matrix_from_array(np.hstack([br[:, None], -Ar]),
+                                        rep_type=cdd.RepType.INEQUALITY)
+            cdd.matrix_canonicalize(mat)
+            return np.array(mat.array)
+        med, p95, T = _time(cdd_reduce, repeats)
+        rows.append(dict(case=case, library="cddlib (pycddlib)", median_s=med, p95_s=p95,
+                         ok=T.shape[0] == m, note=f"{T.shape[0]} rows kept"))
+    return rows
+
+
+if __name__ == "__main__":
+    for row in run():
+        print(row)
