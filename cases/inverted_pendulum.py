@@ -1,0 +1,359 @@
+"""Inverted pendulum on a cart (section 2.2.4): MPC with SQP and with InPA-SQP.
+
+Model (dissertation, 2.2.4, from its reference [110]), state
+``x = (x1, x2, x3, x4)`` = (pendulum angle, angular velocity, cart position, cart
+velocity), input ``u`` = normalised force on the cart:
+
+.. math::
+
+    \\dot x_1 = x_2,\\qquad
+    \\dot x_2 = \\frac{-0.5(x_2^2 \\sin x_1\\cos x_1 + \\sin x_1) - u\\cos x_1}
+                     {1 + 0.5\\sin^2 x_1},\\qquad
+    \\dot x_3 = x_4,\\qquad
+    \\dot x_4 = \\frac{1.5(x_2^2 \\sin x_1 - \\cos x_1 \\sin x_1) + 3u}{1 + 0.5\\sin^2 x_1}.
+
+Readings of the data (SEED-NOTES item 5; the docs page ``reproduction_ch2_3.md`` shows
+them):
+
+* **Upright is x1 = π.**  As printed, ``x1 = 0`` is the stable *hanging* position (the
+  ``-sin x1`` term); the MPC regulates to ``x_up = (π, 0, 0, 0)``.
+* **Cost weights are ours** (none are given): ``L = (x-x_up)^T Q (x-x_up) + R u^2`` with
+  ``Q = diag(10, 1, 0.1, 0.1)``, ``R = 1``; horizon ``N = 20`` at the stated 100 ms
+  sampling (2 s look-ahead).  These weights were picked from a grid because their
+  LQR gain keeps the *linearised* loop stable for both 40 % length errors
+  (rho = 0.6 and 1.4) with and without the 60 ms delay (spectral radius 0.968); with
+  ``Q = diag(10, 1, 1, 1)``, ``R = 0.1`` the rho = 1.4 plant falls over.
+  The input bound ``|u| <= 520`` is imposed as printed; it never binds for these
+  weights (as SEED-NOTES notes, it never binds for reasonable ones).
+* **Terminal weight = Riccati solution** of the linearisation of the discretised model
+  at ``x_up`` (a terminal weight equal to Q does not stabilise this N = 20 MPC).
+* **Discretisation**: RK4, two sub-steps per 100 ms sample (zero-order hold on u).
+* **Length mismatch (40 %)**: the text states the uncertainty but not how it enters.
+  We treat the model as a point-mass pendulum of nominal length ``l0`` and let the
+  plant have ``l = rho * l0``: the gravity and force terms of the angular equation
+  scale with ``1/rho`` and the centripetal term of the cart equation with ``rho``
+  (as in the Lagrangian cart-pole equations).  Default scenario ``rho = 1.4``; the
+  MPC always uses ``rho = 1``.
+* **Computation delay (60 ms)**: the input computed from the state sampled at
+  ``t_k`` reaches the cart at ``t_k + delay``; until then the previous input is held.
+  The MPC does not know the delay (the "uncompensated" case of the text).
+* **Initial state** (not given): ``x0 = (π - 0.5, 0, 0.5, 0)``; 15 s closed loop.
+
+We reproduce the comparison (equal trajectories, fewer iterations / less time for
+InPA-SQP), not the exact curves of Figs 2.3-2.4.
+
+Figures: 2.3 (trajectories, SQP vs InPA-SQP) and 2.4 (cumulative computation time).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.nmpc import ops
+from controllers.nmpc.problem import OptimalControlProblem, integrate
+from robustsets.errors import InvalidInputError
+
+from .figures import FigureOutput, register, save_figure
+from .nmpc_common import SolveLog, make_solver, riccati_terminal, rk4_jacobians, step_times
+
+__all__ = [
+    "PendulumSetup",
+    "PendulumRun",
+    "pendulum_ode",
+    "X_UP",
+    "make_ocp",
+    "plant_step",
+    "simulate",
+    "compare_solvers",
+    "plot_trajectories",
+    "plot_cumulative_time",
+]
+
+#: upright equilibrium (x1 = π, SEED-NOTES item 5)
+X_UP = np.array([np.pi, 0.0, 0.0, 0.0])
+
+
+def pendulum_ode(x: Any, u: Any, rho: float = 1.0) -> Any:
+    """Right-hand side of the cart-pendulum model of 2.2.4.
+
+    Parameters
+    ----------
+    x, u
+        State (4,) and input (1,) (numbers or traced symbols).
+    rho
+        Length ratio ``l / l0`` of the simulated pendulum (1 = the printed model).
+
+    Returns
+    -------
+    numpy array (4,) of the derivatives.  Cost: O(1).
+    """
+    s, c = ops.sin(x[0]), ops.cos(x[0])
+    den = 1.0 + 0.5 * s * s
+    f = u[0]
+    dx2 = (-0.5 * x[1] * x[1] * s * c - (0.5 * s + c * f) / rho) / den
+    dx4 = (1.5 * rho * x[1] * x[1] * s - 1.5 * c * s + 3.0 * f) / den
+    return np.array([x[1], dx2, x[3], dx4])
+
+
+@dataclass(frozen=True)
+class PendulumSetup:
+    """Scenario and MPC data of the pendulum case (defaults: the readings above)."""
+
+    dt: float = 0.1
+    N: int = 20
+    u_max: float = 520.0
+    Q: tuple[float, ...] = (10.0, 1.0, 0.1, 0.1)
+    R: float = 1.0
+    rho: float = 1.4
+    delay: float = 0.06
+    x0: tuple[float, ...] = (np.pi - 0.5, 0.0, 0.5, 0.0)
+    steps: int = 150
+    substeps: int = 2
+    tol: float = 1e-6
+    plant_substeps: int = 10
+
+    def __post_init__(self) -> None:
+        if not (self.dt > 0 and 0 <= self.delay < self.dt):
+            raise InvalidInputError(
+                f"PendulumSetup: need dt > 0 and 0 <= delay < dt, got dt={self.dt}, "
+                f"delay={self.delay}")
+        if self.rho <= 0:
+            raise InvalidInputError(f"PendulumSetup: rho must be positive, got {self.rho}")
+        if len(self.x0) != 4 or len(self.Q) != 4:
+            raise InvalidInputError("PendulumSetup: x0 and Q must have 4 entries")
+
+
+def terminal_weight(setup: PendulumSetup) -> np.ndarray:
+    """Riccati terminal weight of the discretised model linearised at :data:`X_UP`."""
+    A, B = rk4_jacobians(pendulum_ode, X_UP, np.zeros(1), setup.dt, setup.substeps)
+    return riccati_terminal(A, B, np.diag(setup.Q), np.array([[setup.R]]))
+
+
+def make_ocp(setup: PendulumSetup | None = None) -> OptimalControlProblem:
+    """The MPC problem of the pendulum (nominal model, rho = 1).
+
+    ``min sum_k (x_k - x_up)^T Q (x_k - x_up) + R u_k^2 + (x_N - x_up)^T P (x_N - x_up)``
+    subject to the RK4-discretised model and ``|u_k| <= u_max``.
+    """
+    setup = setup or PendulumSetup()
+    Q = np.diag(setup.Q)
+    P = terminal_weight(setup)
+    R = setup.R
+    umax = setup.u_max
+
+    def stage(x: Any, u: Any) -> Any:
+        e = x - X_UP
+        return e @ (Q @ e) + R * u[0] * u[0]
+
+    def terminal(x: Any) -> Any:
+        e = x - X_UP
+        return e @ (P @ e)
+
+    def cons(x: Any, u: Any) -> Any:
+        return np.array([u[0] - umax, -u[0] - umax])
+
+    return OptimalControlProblem.from_continuous(
+        4, 1, setup.N, pendulum_ode, stage, terminal, cons, dt=setup.dt, method="rk4",
+        substeps=setup.substeps)
+
+
+def plant_step(x: np.ndarray, u_prev: float, u_new: float, setup: PendulumSetup) -> np.ndarray:
+    """Advance the true plant (length ratio ``rho``) by one sample ``dt``.
+
+    ``u_prev`` acts during the first ``delay`` seconds, ``u_new`` for the rest.
+    RK4 with ``plant_substeps`` sub-steps per sample.  Cost: O(plant_substeps).
+    """
+    def ode(xx: Any, uu: Any) -> Any:
+        return pendulum_ode(xx, uu, setup.rho)
+
+    h = setup.dt / setup.plant_substeps
+    xk = np.asarray(x, dtype=float)
+    t = 0.0
+    for _ in range(setup.plant_substeps):
+        # split the sub-step at the moment the new input arrives
+        if t < setup.delay < t + h - 1e-15:
+            xk = integrate(ode, xk, np.array([u_prev]), setup.delay - t, "rk4")
+            xk = integrate(ode, xk, np.array([u_new]), t + h - setup.delay, "rk4")
+        else:
+            uu = u_prev if t + 1e-15 < setup.delay else u_new
+            xk = integrate(ode, xk, np.array([uu]), h, "rk4")
+        t += h
+    return np.asarray(xk, dtype=float)
+
+
+@dataclass
+class PendulumRun:
+    """Closed-loop record: times, states (steps+1, 4), inputs (steps,), solver log."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    log: SolveLog
+    cost: float
+    solver: str
+
+
+def closed_loop_cost(x: np.ndarray, u: np.ndarray, setup: PendulumSetup) -> float:
+    """Closed-loop cost ``sum_k (x_k-x_up)^T Q (x_k-x_up) + R u_k^2`` along a run."""
+    e = x[:-1] - X_UP
+    return float(np.sum(e @ np.diag(setup.Q) * e) + setup.R * np.sum(u ** 2))
+
+
+def simulate(setup: PendulumSetup | None = None, solver: str = "inpa",
+             ocp: OptimalControlProblem | None = None) -> PendulumRun:
+    """Run the MPC closed loop on the (mismatched, delayed) plant.
+
+    Parameters
+    ----------
+    setup
+        Scenario (default :class:`PendulumSetup`).
+    solver
+        ``"inpa"`` (InPA-SQP), ``"sqp"`` (active-set SQP) or ``"slsqp"`` (reference).
+    ocp
+        Re-use an already built problem (it depends on the setup's dt, N, Q, R only).
+
+    Returns
+    -------
+    PendulumRun.  Cost: ``steps`` solver steps.
+    """
+    setup = setup or PendulumSetup()
+    ocp = ocp or make_ocp(setup)
+    opt = make_solver(solver, ocp, tol=setup.tol)
+    log = SolveLog()
+    x = np.empty((setup.steps + 1, 4))
+    u = np.empty(setup.steps)
+    x[0] = setup.x0
+    u_prev = 0.0
+    for k in range(setup.steps):
+        if k == 0:
+            res = log.call(lambda: opt.solve(x[0]))
+        else:
+            xk = x[k]
+            res = log.call(lambda xk=xk: opt.step(xk))
+        u[k] = float(res.u[0, 0])
+        x[k + 1] = plant_step(x[k], u_prev, u[k], setup)
+        u_prev = u[k]
+    t = np.arange(setup.steps + 1) * setup.dt
+    return PendulumRun(t, x, u, log, closed_loop_cost(x, u, setup), solver)
+
+
+def compare_solvers(setup: PendulumSetup | None = None,
+                    solvers: tuple[str, ...] = ("sqp", "inpa")) -> dict[str, PendulumRun]:
+    """The same closed loop with each solver (one problem shared)."""
+    setup = setup or PendulumSetup()
+    ocp = make_ocp(setup)
+    return {s: simulate(setup, s, ocp) for s in solvers}
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def plot_trajectories(t: np.ndarray, xs: dict[str, np.ndarray], us: dict[str, np.ndarray],
+                      u_max: float, styles: dict[str, dict[str, Any]] | None = None):
+    """Fig. 2.3: angle, angular rate, cart position/velocity and input per solver."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(5, 1, figsize=(7, 9), sharex=True)
+    labels = ["angle $x_1$ [rad]", "angular rate $x_2$ [rad/s]", "cart position $x_3$",
+              "cart velocity $x_4$", "force $u$"]
+    styles = styles or {}
+    for name, x in xs.items():
+        st = styles.get(name, {})
+        for i in range(4):
+            axes[i].plot(t, x[:, i], label=name, **st)
+        axes[4].step(t[:-1], us[name], where="post", label=name, **st)
+    axes[0].axhline(np.pi, color="0.6", lw=0.8, ls="--", label="upright $\\pi$")
+    for i in range(1, 4):
+        axes[i].axhline(0.0, color="0.6", lw=0.8, ls="--")
+    umax_vis = max(float(np.max(np.abs(np.concatenate(list(us.values()))))) * 1.3, 1.0)
+    if u_max <= umax_vis:
+        axes[4].axhline(u_max, color="r", lw=0.8, label="bound $|u|\\le$" + f"{u_max:g}")
+        axes[4].axhline(-u_max, color="r", lw=0.8)
+    else:
+        axes[4].text(0.99, 0.05, f"bound |u| ≤ {u_max:g} (outside the plotted range)",
+                     transform=axes[4].transAxes, ha="right", fontsize=8)
+    for ax, lab in zip(axes, labels, strict=True):
+        ax.set_ylabel(lab, fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, loc="best")
+    axes[4].set_xlabel("time [s]")
+    fig.suptitle("Inverted pendulum: MPC with SQP (solid) and InPA-SQP (dotted)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_cumulative_time(steps: np.ndarray, cum: dict[str, np.ndarray],
+                         iters: dict[str, np.ndarray]):
+    """Fig. 2.4: cumulative computation time (and iterations) per MPC step."""
+    import matplotlib.pyplot as plt
+
+    fig, (ax, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    for name, c in cum.items():
+        ax.plot(steps, c * 1e3, label=name)
+        ax2.step(steps, iters[name], where="mid", label=name)
+    ax.set_ylabel("cumulative computation time [ms]")
+    ax2.set_ylabel("SQP iterations per step")
+    ax2.set_xlabel("MPC step k (100 ms each)")
+    ax.legend()
+    ax2.legend()
+    ax.grid(alpha=0.3)
+    ax2.grid(alpha=0.3)
+    ax.set_title("Inverted pendulum: cumulative computation time (median of repeated runs)")
+    fig.tight_layout()
+    return fig
+
+
+def _quick(setup: PendulumSetup, quick: bool) -> PendulumSetup:
+    return replace(setup, steps=15) if quick else setup
+
+
+@register("2.3", "Inverted pendulum: MPC with SQP and InPA-SQP")
+def fig_2_3(out_dir: Path, *, quick: bool = False) -> FigureOutput:
+    """Generator of Fig. 2.3 (closed-loop trajectories of both solvers)."""
+    setup = _quick(PendulumSetup(), quick)
+    runs = compare_solvers(setup)
+    t = runs["sqp"].t
+    names = {"sqp": "SQP (active set)", "inpa": "InPA-SQP"}
+    xs = {names[k]: r.x for k, r in runs.items()}
+    us = {names[k]: r.u for k, r in runs.items()}
+    styles = {names["sqp"]: {"ls": "-"}, names["inpa"]: {"ls": ":", "lw": 2.0}}
+    fig = plot_trajectories(t, xs, us, setup.u_max, styles)
+    headline = {
+        "cost_sqp": runs["sqp"].cost, "cost_inpa": runs["inpa"].cost,
+        "max_state_difference": float(np.max(np.abs(runs["sqp"].x - runs["inpa"].x))),
+        "final_angle_error": float(abs(runs["inpa"].x[-1, 0] - np.pi)),
+        "max_abs_u": float(max(np.max(np.abs(r.u)) for r in runs.values())),
+        "mean_iterations_sqp": float(np.mean(runs["sqp"].log.iterations)),
+        "mean_iterations_inpa": float(np.mean(runs["inpa"].log.iterations)),
+        "rho": setup.rho, "delay_s": setup.delay,
+    }
+    data = {"t": t, "x": xs, "u": us, "setup": {"Q": setup.Q, "R": setup.R, "N": setup.N}}
+    return save_figure(fig, "2.3", "Inverted pendulum: MPC with SQP and InPA-SQP", out_dir,
+                       data, headline)
+
+
+@register("2.4", "Inverted pendulum: cumulative computation time")
+def fig_2_4(out_dir: Path, *, quick: bool = False) -> FigureOutput:
+    """Generator of Fig. 2.4 (times measured with the bench protocol)."""
+    setup = _quick(PendulumSetup(), quick)
+    ocp = make_ocp(setup)
+    repeats = 1 if quick else 5
+    times, iters = {}, {}
+    for kind, label in (("sqp", "SQP (active set)"), ("inpa", "InPA-SQP")):
+        med, it = step_times(lambda k=kind: simulate(setup, k, ocp).log, repeats)
+        times[label], iters[label] = med, it
+    steps = np.arange(setup.steps)
+    cum = {k: np.cumsum(v) for k, v in times.items()}
+    fig = plot_cumulative_time(steps, cum, iters)
+    mean_sqp = float(np.mean(times["SQP (active set)"]))
+    mean_inpa = float(np.mean(times["InPA-SQP"]))
+    headline = {"mean_step_s_sqp": mean_sqp, "mean_step_s_inpa": mean_inpa,
+                "time_reduction_percent": 100.0 * (1 - mean_inpa / mean_sqp),
+                "repeats": repeats, "thesis_reduction_percent": 40.0}
+    data = {"step": steps, "step_seconds_median": times, "iterations": iters}
+    return save_figure(fig, "2.4", "Inverted pendulum: cumulative computation time", out_dir,
+                       data, headline)

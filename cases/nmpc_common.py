@@ -1,0 +1,361 @@
+"""Shared tools of the NMPC case studies of chapters 2 and 3.
+
+* exact Jacobians of a model written with :mod:`controllers.nmpc.ops`
+  (:func:`jacobians`), zero-order-hold discretisation (:func:`zoh`) and the Riccati
+  terminal weight (:func:`riccati_terminal`);
+* :class:`SLSQPReference`, an independent single-shooting solver of the problem
+  (2.1)-(2.6) built on :func:`scipy.optimize.minimize` (method SLSQP) with the same
+  ``solve``/``step`` interface as :class:`controllers.InPASQP`; the tests and the
+  benchmark use it to check the chapter-2 solvers against a different algorithm;
+* :class:`SolveLog`, the per-step record of a closed loop (iterations, KKT residual,
+  convergence, measured wall time), and :func:`make_solver`.
+
+Nothing here prints; timings are measured with :func:`time.perf_counter` and only
+reported, never asserted (the benchmark repeats them, see ``bench/nmpc_cases_bench.py``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+import sympy as sp
+from scipy.optimize import minimize
+
+from robustsets._validation import as_matrix, as_square
+from robustsets.errors import InvalidInputError, NotConvergedError
+
+__all__ = [
+    "jacobians",
+    "jacobian_function",
+    "rk4_jacobians",
+    "zoh",
+    "riccati_terminal",
+    "SLSQPReference",
+    "ReferenceResult",
+    "SolveLog",
+    "make_solver",
+    "total_variation",
+    "SOLVER_KINDS",
+    "step_times",
+    "require_converged",
+]
+
+#: solver names accepted by :func:`make_solver`
+SOLVER_KINDS = ("inpa", "sqp", "slsqp")
+
+
+def jacobian_function(fun: Callable[[Any, Any], Any], n: int, m: int
+                      ) -> Callable[[Any, Any], tuple[np.ndarray, np.ndarray]]:
+    r"""Compiled exact Jacobians ``(x, u) -> (df/dx, df/du)`` of a model function.
+
+    ``fun(x, u)`` must be written with array arithmetic and :mod:`controllers.nmpc.ops`
+    (so that it accepts sympy symbols); it is traced once, differentiated symbolically
+    and turned into NumPy code with :func:`sympy.lambdify`.
+
+    Parameters
+    ----------
+    fun
+        Vector function of the state (length n) and the input (length m).
+    n, m
+        Dimensions.
+
+    Returns
+    -------
+    Callable returning arrays of shapes (p, n) and (p, m).  Cost: one trace plus p(n+m)
+    symbolic derivatives at construction; O(p(n+m)) per call.
+    """
+    xs = sp.symbols(f"_jx0:{n}", real=True)
+    us = sp.symbols(f"_ju0:{m}", real=True)
+    out = sp.Matrix(list(np.asarray(fun(np.array(xs, dtype=object),
+                                        np.array(us, dtype=object)), dtype=object).ravel()))
+    fa = sp.lambdify([xs, us], out.jacobian(list(xs)), "numpy")
+    fb = sp.lambdify([xs, us], out.jacobian(list(us)), "numpy")
+
+    def jac(x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+        xv = np.atleast_1d(np.asarray(x, dtype=float))
+        uv = np.atleast_1d(np.asarray(u, dtype=float))
+        return (np.array(fa(xv, uv), dtype=float).reshape(out.shape[0], n),
+                np.array(fb(xv, uv), dtype=float).reshape(out.shape[0], m))
+
+    return jac
+
+
+def jacobians(fun: Callable[[Any, Any], Any], x: Any, u: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Exact Jacobians of ``fun`` at one point (see :func:`jacobian_function`)."""
+    xv = np.atleast_1d(np.asarray(x, dtype=float))
+    uv = np.atleast_1d(np.asarray(u, dtype=float))
+    return jacobian_function(fun, xv.size, uv.size)(xv, uv)
+
+
+def rk4_jacobians(ode: Callable[[Any, Any], Any], x: Any, u: Any, dt: float,
+                  substeps: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    r"""Exact Jacobians of the RK4 map of :func:`controllers.nmpc.problem.integrate`.
+
+    The chain rule through the four stages of each sub-step, with the exact Jacobians
+    of ``ode`` (no symbolic expansion of the whole map).  Cost: ``4 * substeps``
+    Jacobian evaluations.
+    """
+    xv = np.atleast_1d(np.asarray(x, dtype=float))
+    uv = np.atleast_1d(np.asarray(u, dtype=float))
+    n, m = xv.size, uv.size
+    jac = jacobian_function(ode, n, m)
+
+    def f(xx: np.ndarray) -> np.ndarray:
+        return np.asarray(ode(xx, uv), dtype=float)
+
+    h = dt / substeps
+    X, D = xv.copy(), np.hstack([np.eye(n), np.zeros((n, m))])
+    E = np.hstack([np.zeros((m, n)), np.eye(m)])
+    for _ in range(substeps):
+        pts, ds, ks, dks = [X], [D], [], []
+        for c in (0.5, 0.5, 1.0, None):
+            Jx, Ju = jac(pts[-1], uv)
+            ks.append(f(pts[-1]))
+            dks.append(Jx @ ds[-1] + Ju @ E)
+            if c is not None:
+                pts.append(X + c * h * ks[-1])
+                ds.append(D + c * h * dks[-1])
+        X = X + (h / 6) * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+        D = D + (h / 6) * (dks[0] + 2 * dks[1] + 2 * dks[2] + dks[3])
+    return D[:, :n], D[:, n:]
+
+
+def zoh(Ac: Any, Bc: Any, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    r"""Zero-order hold: :math:`A = e^{A_c dt}`, :math:`B = \int_0^{dt} e^{A_c s} ds\, B_c`.
+
+    Computed from the matrix exponential of the block matrix ``[[Ac, Bc], [0, 0]] dt``
+    (exact for stiff ``Ac``).  Cost: one ``(n+m)``-dimensional ``expm``.
+    """
+    A = as_square("Ac", Ac)
+    B = as_matrix("Bc", Bc, rows=A.shape[0])
+    if not (np.isfinite(dt) and dt > 0):
+        raise InvalidInputError(f"zoh: dt must be positive, got {dt!r}")
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A, B
+    E = sla.expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+def riccati_terminal(A: Any, B: Any, Q: Any, R: Any) -> np.ndarray:
+    r"""Solution :math:`P` of the discrete algebraic Riccati equation.
+
+    :math:`P = Q + A^T(P - PB(R + B^TPB)^{-1}B^TP)A`, the terminal weight of (3.29)
+    and of the pendulum MPC (SEED-NOTES item 5).  Cost: one ``solve_discrete_are``,
+    :math:`O(n^3)`.
+    """
+    A = as_square("A", A)
+    B = as_matrix("B", B, rows=A.shape[0])
+    Q = as_square("Q", Q, size=A.shape[0])
+    R = as_square("R", np.atleast_2d(R), size=B.shape[1])
+    P = sla.solve_discrete_are(A, B, Q, R)
+    return 0.5 * (P + P.T)
+
+
+def total_variation(u: Any) -> float:
+    r"""Total variation :math:`\sum_k \|u_{k+1} - u_k\|_1` of a command sequence (rows)."""
+    arr = np.asarray(u, dtype=float)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    return float(np.sum(np.abs(np.diff(arr, axis=0))))
+
+
+# --------------------------------------------------------------------------- reference
+
+
+@dataclass
+class ReferenceResult:
+    """Result of :class:`SLSQPReference` (same attribute names as the chapter-2 solvers)."""
+
+    u: np.ndarray
+    x: np.ndarray
+    iterations: int
+    kkt_residual: float
+    converged: bool
+    status: str
+    objective: float
+
+
+class SLSQPReference:
+    """Single-shooting SQP (SciPy SLSQP) for an :class:`~controllers.OptimalControlProblem`.
+
+    The decision variables are the inputs only; the states are eliminated by the
+    dynamics (2.3), the gradient of J and the Jacobian of the constraints are computed
+    exactly by forward sensitivities :math:`S_{k+1} = f_x S_k + f_u E_k` from the
+    problem's generated derivatives.  State constraints :math:`\\bar C(x_k) \\le 0` are
+    imposed for k = 1..N, as in the problem definition.
+
+    Parameters
+    ----------
+    ocp
+        The problem.
+    tol
+        SLSQP ``ftol``.
+    maxiter
+        Iteration cap.
+
+    Notes
+    -----
+    Cost per iteration: :math:`O(N^2 n (n + m))` for the sensitivities plus SLSQP's
+    dense :math:`O((Nm)^3)` QP; meant for small horizons and as a check.
+    """
+
+    def __init__(self, ocp: Any, tol: float = 1e-10, maxiter: int = 500):
+        self.ocp = ocp
+        self.tol = float(tol)
+        self.maxiter = int(maxiter)
+        self._last: ReferenceResult | None = None
+
+    # ---- problem pieces along a single-shooting trajectory
+    def _evaluate(self, x0: np.ndarray, w: np.ndarray) -> dict[str, Any]:
+        ocp = self.ocp
+        N, nx, nu = ocp.N, ocp.nx, ocp.nu
+        u = w.reshape(N, nu)
+        x = ocp.simulate(x0, u)
+        zeros = np.zeros
+        lin = ocp.linearize(x, u, zeros((N + 1, nx)), zeros((N, ocp.nc)), zeros((N + 1, ocp.ncs)))
+        S = np.zeros((N + 1, nx, N * nu))
+        for k in range(N):
+            S[k + 1] = lin.fx[k] @ S[k]
+            S[k + 1][:, k * nu:(k + 1) * nu] += lin.fu[k]
+        grad = np.einsum("kn,knj->j", lin.Lx, S[:N]) + lin.Phix @ S[N]
+        grad += lin.Lu.reshape(-1)
+        cons, jac = [], []
+        if ocp.nc:
+            for k in range(N):
+                Jk = lin.Cx[k] @ S[k]
+                Jk[:, k * nu:(k + 1) * nu] += lin.Cu[k]
+                cons.append(lin.C[k])
+                jac.append(Jk)
+        if ocp.ncs:
+            for k in range(1, N + 1):
+                cons.append(lin.Cb[k])
+                jac.append(lin.Cbx[k] @ S[k])
+        c = np.concatenate(cons) if cons else np.zeros(0)
+        J = np.vstack(jac) if jac else np.zeros((0, N * nu))
+        return {"x": x, "u": u, "f": lin.objective, "g": grad, "c": c, "J": J}
+
+    def solve(self, x0: Any, warm_start: Any = None) -> ReferenceResult:
+        """Solve the problem for ``x0`` (warm start: a previous result or an (N, m) array)."""
+        ocp = self.ocp
+        x0 = ocp.check_state(x0)
+        if warm_start is None:
+            w0 = np.zeros(ocp.N * ocp.nu)
+        else:
+            u0 = warm_start.u if hasattr(warm_start, "u") else warm_start
+            w0 = np.asarray(u0, dtype=float).reshape(-1)
+        cache: dict[str, Any] = {}
+
+        def ev(w: np.ndarray) -> dict[str, Any]:
+            if "w" not in cache or not np.array_equal(cache["w"], w):
+                cache["w"] = w.copy()
+                cache["v"] = self._evaluate(x0, w)
+            return cache["v"]
+
+        constraints = []
+        if ocp.nc or ocp.ncs:
+            constraints.append({"type": "ineq", "fun": lambda w: -ev(w)["c"],
+                                "jac": lambda w: -ev(w)["J"]})
+        sol = minimize(lambda w: ev(w)["f"], w0, jac=lambda w: ev(w)["g"], method="SLSQP",
+                       constraints=constraints,
+                       options={"ftol": self.tol, "maxiter": self.maxiter})
+        v = ev(sol.x)
+        viol = float(np.max(v["c"], initial=0.0))
+        res = ReferenceResult(u=v["u"].copy(), x=v["x"].copy(), iterations=int(sol.nit),
+                              kkt_residual=float("nan"), converged=bool(sol.success),
+                              status=str(sol.message), objective=float(v["f"]))
+        if viol > 1e-6:
+            res.converged = False
+            res.status = f"constraint violation {viol:.2e} ({sol.message})"
+        self._last = res
+        return res
+
+    def step(self, x_measured: Any) -> ReferenceResult:
+        """One MPC step: solve for ``x_measured`` warm-started from the shifted last plan."""
+        if self._last is None:
+            return self.solve(x_measured)
+        u = np.vstack([self._last.u[1:], self._last.u[-1:]])
+        return self.solve(x_measured, warm_start=u)
+
+
+# --------------------------------------------------------------------------- logging
+
+
+@dataclass
+class SolveLog:
+    """Per-step record of the optimiser in a closed loop."""
+
+    iterations: list[int] = field(default_factory=list)
+    kkt: list[float] = field(default_factory=list)
+    converged: list[bool] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+    status: list[str] = field(default_factory=list)
+
+    def call(self, fn: Callable[[], Any]) -> Any:
+        """Run ``fn()`` (a solve or step), time it and record its result."""
+        t0 = time.perf_counter()
+        res = fn()
+        self.seconds.append(time.perf_counter() - t0)
+        self.iterations.append(int(getattr(res, "iterations", 0)))
+        self.kkt.append(float(getattr(res, "kkt_residual", float("nan"))))
+        self.converged.append(bool(getattr(res, "converged", False)))
+        self.status.append(str(getattr(res, "status", "")))
+        return res
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """Arrays of the record (for figure data)."""
+        return {"iterations": np.array(self.iterations), "kkt": np.array(self.kkt),
+                "converged": np.array(self.converged), "seconds": np.array(self.seconds)}
+
+
+def make_solver(kind: str, ocp: Any, tol: float = 1e-6, **options: Any) -> Any:
+    """The solver named ``kind`` for ``ocp``.
+
+    ``"inpa"`` -> :class:`controllers.InPASQP`, ``"sqp"`` -> :class:`controllers.ActiveSetSQP`,
+    ``"slsqp"`` -> :class:`SLSQPReference`.  Extra keyword options go to the constructor.
+    """
+    if kind == "inpa":
+        from controllers import InPASQP
+        return InPASQP(ocp, tol=tol, **options)
+    if kind == "sqp":
+        from controllers import ActiveSetSQP
+        return ActiveSetSQP(ocp, tol=tol, **options)
+    if kind == "slsqp":
+        return SLSQPReference(ocp, **options)
+    raise InvalidInputError(f"make_solver: kind must be one of {SOLVER_KINDS}, got {kind!r}")
+
+
+def require_converged(res: Any, where: str) -> Any:
+    """Raise :class:`NotConvergedError` naming ``where`` if ``res`` did not converge."""
+    if not getattr(res, "converged", False):
+        raise NotConvergedError(f"{where}: solver did not converge ({getattr(res, 'status', '')})",
+                                last_iterate=res)
+    return res
+
+
+def step_times(run: Callable[[], SolveLog], repeats: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step solver wall time of a closed loop: the median over ``repeats`` runs.
+
+    ``run()`` performs the whole closed loop and returns its :class:`SolveLog`; the
+    loops must be deterministic (same iterations each run; checked).  This is the
+    timing protocol shared by the figure generators and ``bench/nmpc_cases_bench.py``.
+
+    Returns
+    -------
+    (seconds, iterations)
+        Median seconds per step (steps,) and the iteration counts of the first run.
+    """
+    if repeats < 1:
+        raise InvalidInputError(f"step_times: repeats must be >= 1, got {repeats}")
+    logs = [run() for _ in range(repeats)]
+    its = np.array(logs[0].iterations)
+    for lg in logs[1:]:
+        if not np.array_equal(np.array(lg.iterations), its):
+            raise NotConvergedError("step_times: repeated closed loops differ (not deterministic)")
+    secs = np.median(np.array([lg.seconds for lg in logs]), axis=0)
+    return secs, its
