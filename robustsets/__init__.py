@@ -8,6 +8,7 @@ projection, invariant sets, plotting and I/O.  It imports neither ``controllers`
 from __future__ import annotations
 
 from . import errors
+from .generators import from_generators
 from .invariance import (
     Correspondence,
     correspondence_fixed_point,
@@ -23,6 +24,7 @@ from .invariance import (
 )
 from .operations import convex_hull, hausdorff_distance
 from .polytope import Polytope
+from .support import matrix_powers, support_sum
 from .tolerance import DEFAULT as DEFAULT_TOLERANCE
 from .tolerance import Tolerance
 
@@ -34,4 +36,5 @@ __all__ = [
     "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series", "max_rpi",
     "pre_set", "reach_set", "n_step_controllable_set",
     "mria", "Correspondence", "correspondence_fixed_point",
+    "from_generators", "support_sum", "matrix_powers",
 ]

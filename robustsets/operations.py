@@ -19,7 +19,7 @@ from .tolerance import Tolerance, resolve
 __all__ = [
     "translate", "minkowski_sum", "pontryagin_difference", "linear_map", "affine_map",
     "scale", "intersection", "preimage", "is_subset", "equals", "convex_hull",
-    "hausdorff_distance", "distances_to",
+    "hausdorff_distance", "distances_to", "MINKOWSKI_METHODS", "LINEAR_MAP_METHODS",
 ]
 
 
@@ -50,33 +50,142 @@ def _shift_canonical(c, v):
                      c.origin + v, c.basis)
 
 
-def minkowski_sum(P: Polytope, Q: Polytope) -> Polytope:
+def _operand_lift(S: Polytope) -> tuple[np.ndarray, ...]:
+    """A lifted H-description of S: ``S = {L w : A w <= b, Aeq w = beq}``.
+
+    H-data known: ``w = x``, ``L = I``.  Only V-data known (points V, rays R):
+    ``w = (λ, μ)``, ``λ, μ >= 0``, ``Σλ = 1``, ``L = [Vᵀ Rᵀ]`` — exact, no conversion.
+    """
+    n = S.dim
+    if S.has_hrep:
+        A, b, Aeq, beq = S.hrep(minimal=False)
+        return A, b, Aeq, beq, np.eye(n)
+    V, R = S.generators if S._canon is not None else (S._vraw, np.zeros((0, n)))
+    k, q = V.shape[0], R.shape[0]
+    A = -np.eye(k + q)
+    b = np.zeros(k + q)
+    Aeq = np.r_[np.ones(k), np.zeros(q)][None, :]
+    return A, b, Aeq, np.ones(1), np.hstack([V.T, R.T])
+
+
+def _block_lift(parts: list[tuple[np.ndarray, ...]], maps: list[np.ndarray]
+                ) -> tuple[np.ndarray, ...]:
+    """Stack lifted descriptions block-diagonally; the output map is Σ_i maps_i L_i."""
+    import scipy.linalg as sla
+    A = sla.block_diag(*[p[0] for p in parts])
+    b = np.concatenate([p[1] for p in parts])
+    Aeq = sla.block_diag(*[p[2] for p in parts])
+    beq = np.concatenate([p[3] for p in parts])
+    L = np.hstack([M @ p[4] for p, M in zip(parts, maps, strict=True)])
+    # block_diag of (0, w) blocks keeps the column count right
+    return A.reshape(-1, L.shape[1]), b, Aeq.reshape(-1, L.shape[1]), beq, L
+
+
+def _from_points_rays(V: np.ndarray, R: np.ndarray, tol: Tolerance) -> Polytope:
+    if R.shape[0]:
+        from .generators import from_generators
+        return from_generators(V, R, tol=tol)
+    return Polytope.from_vrep(V, tol=tol)
+
+
+def _raw_generators(S: Polytope) -> tuple[np.ndarray, np.ndarray]:
+    """Points and rays without conversion when only V-data is stored."""
+    if S._canon is None and S._vraw is not None:
+        return S._vraw, np.zeros((0, S.dim))
+    V, R = S.generators
+    if V.shape[0] == 0 and not S.is_empty:
+        # cddlib lists no vertex for a pointed cone {A y <= 0} in hull coordinates
+        # (robustsets.conversion keeps that): its apex is the hull origin
+        apex = S._canonical().origin
+        if not S.contains(apex):
+            from .errors import NumericalError
+            raise NumericalError("generators: a non-empty polyhedron came without vertices "
+                                 "and its hull origin is not a point of it")
+        V = apex[None, :]
+    return V, R
+
+
+MINKOWSKI_METHODS = ("auto", "vertex", "projection")
+
+#: auto rule of :func:`minkowski_sum`: largest number of pairwise sums for "vertex"
+MAX_PAIRWISE_SUMS = 20_000
+
+
+def _minkowski_auto(P: Polytope, Q: Polytope) -> str:
+    if (P.has_vrep and Q.has_vrep) or P.dim <= 3:
+        kp = _raw_generators(P)[0].shape[0]
+        kq = _raw_generators(Q)[0].shape[0]
+        return "vertex" if kp * kq <= MAX_PAIRWISE_SUMS else "projection"
+    return "projection"
+
+
+def minkowski_sum(P: Polytope, Q: Polytope, *, method: str = "auto") -> Polytope:
     """Minkowski sum ``P ⊕ Q = {p + q : p ∈ P, q ∈ Q}``.
 
-    Bounded operands: the hull of the k_P · k_Q pairwise vertex sums, pruned to the true
-    vertices by Qhull in the affine hull of the result (lower-dimensional operands work
-    unchanged).  Cost O(k_P k_Q n) plus one hull.  An empty operand gives the empty set.
+    Parameters
+    ----------
+    P, Q : Polytope of the same dimension n (bounded or not, any affine dimension).
+    method : ``"auto"``, ``"vertex"`` or ``"projection"``.
+
+    Methods
+    -------
+    ``"vertex"``
+        Generators: the hull of the ``k_P · k_Q`` pairwise sums of points, plus the union
+        of the rays, ``P ⊕ Q = conv{v_i + w_j} + cone(R_P ∪ R_Q)``.  Bounded results are
+        pruned to their true vertices at once (one Qhull run in the affine hull, so a
+        segment plus a polygon works unchanged).  Cost O(k_P k_Q n) plus one hull.
+    ``"projection"``
+        H-data: ``P ⊕ Q = π_z{(z, y) : y ∈ Q, z − y ∈ P}``, the projection of the lifted set,
+        computed by the output-sensitive iterative hull (:mod:`robustsets.iterative_hull`)
+        on one LP over the block-diagonal lifted system.  An operand known only by points
+        enters the lifted system through convex weights (no conversion).  Cost
+        ``O((f + v) · LP)`` in the size ``f + v`` of the result.
+    ``"auto"``
+        ``"vertex"`` when both operands have V-data at hand or ``n <= 3`` (vertex
+        enumeration is then cheap) and there are at most ``MAX_PAIRWISE_SUMS`` pairs;
+        otherwise ``"projection"``.
+
+    An empty operand gives the empty set.  Translation ``P + v`` is :func:`translate`.
     """
     _check_poly("minkowski_sum", "P", P)
     _check_poly("minkowski_sum", "Q", Q)
     check_dims("minkowski_sum", ("P", P.dim), ("Q", Q.dim))
+    if method not in MINKOWSKI_METHODS:
+        raise InvalidInputError(
+            f"minkowski_sum: method must be one of {MINKOWSKI_METHODS}; got {method!r}")
     if P.is_empty or Q.is_empty:
         return Polytope.empty(P.dim)
-    if not (P.is_bounded and Q.is_bounded):
-        raise UnboundedSetError("minkowski_sum: unbounded operands are not supported yet")
-    VP, VQ = P.vertices, Q.vertices
+    if method == "auto":
+        method = _minkowski_auto(P, Q)
+    if method == "projection":
+        from .iterative_hull import lifted_image
+        eye = np.eye(P.dim)
+        A, b, Aeq, beq, L = _block_lift([_operand_lift(P), _operand_lift(Q)], [eye, eye])
+        return lifted_image(A, b, Aeq, beq, L, tol=P.tol)
+    VP, RP = _raw_generators(P)
+    VQ, RQ = _raw_generators(Q)
     sums = (VP[:, None, :] + VQ[None, :, :]).reshape(-1, P.dim)
-    return Polytope.from_vrep(sums, tol=P.tol)
+    out = _from_points_rays(sums, np.vstack([RP, RQ]), P.tol)
+    if not (RP.shape[0] or RQ.shape[0]):
+        out._canonical()  # prune to the true vertices now, not in every later query
+    return out
 
 
 def pontryagin_difference(P: Polytope, Q: Polytope) -> Polytope:
     """Pontryagin difference ``P ⊖ Q = {x : x + Q ⊆ P}``.
 
-    Exact on P's minimal H-representation: ``b_i − h_Q(a_i)`` for each facet, and the
-    affine hull shifted by Q's (unique) offset along its normals; when Q is not flat along
-    those normals the result is empty.  ``P ⊖ P = {0}``.  Q may be lower-dimensional or
-    given by vertices: only its support function is used.  Cost: one support evaluation
-    per facet of P (a matrix product when Q's vertices are known).
+    For any H-description ``P = {x : a_i·x <= b_i, E x = e}`` (redundant rows allowed):
+    ``P ⊖ Q = {x : a_i·x <= b_i − h_Q(a_i), E x = e − E q}``, where the equalities need Q
+    to be flat along E's rows (``E q`` constant on Q; otherwise the result is empty).
+    Exact; only Q's support function is used, so Q may be lower-dimensional, unbounded
+    or given by vertices.  A row with ``h_Q(a_i) = +inf`` makes the result empty.
+    ``P ⊖ P = {0}`` for every non-empty polytope P (implicit equalities of the result are
+    found by the canonical form).  An empty result is ``Polytope.empty(n)``.
+
+    Cost: one support evaluation of Q per row of P's stored H-data — one matrix product
+    when Q's vertices are known, else one LP per row on a reused model.  P is converted
+    to H-form first if only its vertices are known.  Raises EmptySetError when Q is empty
+    (``P ⊖ ∅`` is the whole space).
     """
     _check_poly("pontryagin_difference", "P", P)
     _check_poly("pontryagin_difference", "Q", Q)
@@ -85,12 +194,16 @@ def pontryagin_difference(P: Polytope, Q: Polytope) -> Polytope:
         raise EmptySetError("pontryagin_difference: Q is empty (P ⊖ ∅ is the whole space)")
     if P.is_empty:
         return Polytope.empty(P.dim)
-    A, b, E, e = P.hrep()
+    tol = P.tol
+    A, b, E, e = P.hrep(minimal=not P.has_hrep)
+    A, b, bad = normalize_rows(A, b, tol)
+    if bad:
+        return Polytope.empty(P.dim)
     hq = Q.support(A) if A.shape[0] else np.zeros(0)
     if np.any(~np.isfinite(hq)):
         return Polytope.empty(P.dim)
-    tol = P.tol
     if E.shape[0]:
+        E, e, bad = normalize_rows(E, e, tol)
         up = Q.support(E)
         lo = -Q.support(-E)
         if np.any(~np.isfinite(up)) or np.any(up - lo > tol.feasibility * (1 + np.abs(e))):
@@ -99,19 +212,60 @@ def pontryagin_difference(P: Polytope, Q: Polytope) -> Polytope:
     return Polytope.from_hrep(A, b - hq, tol=tol)
 
 
-def linear_map(M: Any, P: Polytope) -> Polytope:
+LINEAR_MAP_METHODS = ("auto", "vertex", "inverse", "projection")
+
+
+def linear_map(M: Any, P: Polytope, *, method: str = "auto") -> Polytope:
     """Linear image ``M P = {M x : x ∈ P}`` for any M of shape (k, n).
 
-    Bounded P: the hull of the mapped vertices (rank-deficient M gives a lower-dimensional
-    result, k > n an embedded one).  O(k_V n k) plus one hull.
+    Methods
+    -------
+    ``"vertex"``
+        Map the generators: ``M P = conv(M v_i) + cone(M r_j)``; a rank-deficient M
+        gives a lower-dimensional result, ``k > n`` an embedded one.  O(k_V n k) plus one
+        hull when the result is queried.
+    ``"inverse"``
+        Square, well-conditioned M (``cond(M) < 1/tol.rank``):
+        ``M P = {y : A M⁻¹ y <= b, Aeq M⁻¹ y = beq}`` from P's stored H-data, one solve,
+        O(m n²); no conversion.
+    ``"projection"``
+        ``M P = π_y{(y, x) : y = M x, x ∈ P}`` by the iterative hull on P's H-data
+        (output-sensitive; unbounded P works).
+    ``"auto"``
+        ``"vertex"`` when V-data is known; else ``"inverse"`` when M is square and
+        well-conditioned; else ``"vertex"`` for n <= 3 and ``"projection"`` otherwise.
     """
     _check_poly("linear_map", "P", P)
     M = as_matrix("M", M, cols=P.dim)
+    if method not in LINEAR_MAP_METHODS:
+        raise InvalidInputError(
+            f"linear_map: method must be one of {LINEAR_MAP_METHODS}; got {method!r}")
+    k, n = M.shape
+    if P._canon is not None and P._canon.empty or P._vraw is not None and not P._vraw.size:
+        return Polytope.empty(k)
+    square_ok = k == n and np.linalg.cond(M) < 1.0 / P.tol.rank
+    if method == "auto":
+        if P.has_vrep:
+            method = "vertex"
+        elif square_ok:
+            method = "inverse"
+        else:
+            method = "vertex" if n <= 3 else "projection"
+    if method == "inverse":
+        if not square_ok:
+            raise InvalidInputError("linear_map: method 'inverse' needs a square, "
+                                    "well-conditioned M")
+        A, b, Aeq, beq = P.hrep(minimal=False)
+        Minv = np.linalg.inv(M)
+        return Polytope.from_hrep(A @ Minv, b, Aeq=Aeq @ Minv, beq=beq, tol=P.tol)
+    if method == "projection":
+        from .iterative_hull import lifted_image
+        A, b, Aeq, beq, L = _operand_lift(P)
+        return lifted_image(A, b, Aeq, beq, M @ L, tol=P.tol)
     if P.is_empty:
-        return Polytope.empty(M.shape[0])
-    if not P.is_bounded:
-        raise UnboundedSetError("linear_map: unbounded polyhedra are not supported yet")
-    return Polytope.from_vrep(P.vertices @ M.T, tol=P.tol)
+        return Polytope.empty(k)
+    V, R = _raw_generators(P)
+    return _from_points_rays(V @ M.T, R @ M.T, P.tol)
 
 
 def affine_map(P: Polytope, M: Any, c: Any = None) -> Polytope:
@@ -215,7 +369,12 @@ def equals(P: Polytope, Q: Polytope, *, tol: Tolerance | None = None) -> bool:
 
 
 def convex_hull(*sets: Polytope) -> Polytope:
-    """Convex hull of the union of bounded sets: Qhull on all their vertices."""
+    """Closed convex hull of the union ``cl conv(S_1 ∪ ... ∪ S_p)``.
+
+    From generators: ``conv(all points) + cone(all rays)`` — for polytopes the hull of
+    all vertices (Qhull), for unbounded sets the closure of the hull (cddlib).  Empty
+    sets are skipped.  Cost: one hull of ``Σ k_i`` points.
+    """
     if not sets:
         raise InvalidInputError("convex_hull: give at least one set")
     for i, S in enumerate(sets):
@@ -224,10 +383,9 @@ def convex_hull(*sets: Polytope) -> Polytope:
     live = [S for S in sets if not S.is_empty]
     if not live:
         return Polytope.empty(sets[0].dim)
-    for i, S in enumerate(live):
-        if not S.is_bounded:
-            raise UnboundedSetError(f"convex_hull: sets[{i}] is unbounded")
-    return Polytope.from_vrep(np.vstack([S.vertices for S in live]), tol=sets[0].tol)
+    gens = [_raw_generators(S) for S in live]
+    return _from_points_rays(np.vstack([g[0] for g in gens]), np.vstack([g[1] for g in gens]),
+                             sets[0].tol)
 
 
 def distances_to(X: Any, Q: Polytope) -> np.ndarray:
