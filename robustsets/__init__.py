@@ -22,7 +22,9 @@ from .invariance import (
     pre_set,
     reach_set,
 )
+from .io import load, save
 from .operations import convex_hull, hausdorff_distance
+from .plotting import plot_sets
 from .polytope import Polytope
 from .support import matrix_powers, support_sum
 from .tolerance import DEFAULT as DEFAULT_TOLERANCE
@@ -36,5 +38,5 @@ __all__ = [
     "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series", "max_rpi",
     "pre_set", "reach_set", "n_step_controllable_set",
     "mria", "Correspondence", "correspondence_fixed_point",
-    "from_generators", "support_sum", "matrix_powers",
+    "from_generators", "support_sum", "matrix_powers", "save", "load", "plot_sets",
 ]

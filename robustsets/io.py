@@ -1,0 +1,172 @@
+"""JSON-ready dictionaries and files for :class:`~robustsets.polytope.Polytope`.
+
+Schema (version 1)
+------------------
+::
+
+    {"type": "Polytope", "schema_version": 1, "dim": n, "empty": false,
+     "hrep": {"A": [[...]], "b": [...], "Aeq": [[...]], "beq": [...]},   # optional
+     "vrep": {"points": [[...]], "rays": [[...]]}}                      # optional
+
+At least one of ``hrep`` / ``vrep`` is present for a non-empty set.  ``to_dict`` stores
+what the set already knows without converting: the stored H-data, and the stored points
+or the canonical vertices and rays.  Floats are stored as Python floats, and
+:func:`save` writes them with ``json`` (shortest repr, round-trip exact), so
+``load(save(P))`` reproduces every number bit for bit.
+
+Errors: a malformed dictionary or file raises
+:class:`~robustsets.errors.FileFormatError` naming the offending field (and the file).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Any
+
+import numpy as np
+
+from .errors import FileFormatError
+from .polytope import Polytope
+
+__all__ = ["SCHEMA_VERSION", "to_dict", "from_dict", "save", "load"]
+
+SCHEMA_VERSION = 1
+
+
+def _rows(M: np.ndarray) -> list[list[float]]:
+    return [[float(x) for x in row] for row in np.asarray(M, dtype=float)]
+
+
+def to_dict(P: Polytope) -> dict:
+    """JSON-ready dictionary of P (schema in the module docstring).  O(size of data).
+
+    No conversion is triggered: the representations already at hand are stored.
+    """
+    if not isinstance(P, Polytope):
+        raise FileFormatError(f"to_dict: expected a Polytope; got {type(P).__name__}")
+    d: dict[str, Any] = {"type": "Polytope", "schema_version": SCHEMA_VERSION, "dim": P.dim}
+    if P._canon is not None and P._canon.empty or (
+            P._vraw is not None and P._vraw.shape[0] == 0):
+        d["empty"] = True
+        return d
+    d["empty"] = False
+    if P._hraw is not None:
+        A, b, Aeq, beq = P._hraw
+        d["hrep"] = {"A": _rows(A), "b": [float(x) for x in b], "Aeq": _rows(Aeq),
+                     "beq": [float(x) for x in beq]}
+    if P._vraw is not None:
+        d["vrep"] = {"points": _rows(P._vraw), "rays": []}
+    elif P._canon is not None:
+        c = P._canon
+        d["vrep"] = {"points": _rows(c.V), "rays": _rows(c.R)}
+        if "hrep" not in d:
+            d["hrep"] = {"A": _rows(c.A), "b": [float(x) for x in c.b], "Aeq": _rows(c.E),
+                         "beq": [float(x) for x in c.e]}
+    return d
+
+
+def _field(d: dict, key: str, where: str) -> Any:
+    if key not in d:
+        raise FileFormatError(f"{where}missing field '{key}'")
+    return d[key]
+
+
+def _matrix(value: Any, name: str, cols: int, where: str) -> np.ndarray:
+    if not isinstance(value, list):
+        raise FileFormatError(f"{where}field '{name}' must be a list of rows")
+    if len(value) == 0:
+        return np.zeros((0, cols))
+    try:
+        M = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise FileFormatError(f"{where}field '{name}' must hold numbers in rows of equal "
+                              "length") from None
+    if M.ndim != 2 or M.shape[1] != cols:
+        raise FileFormatError(f"{where}field '{name}' must have shape (k, {cols}); "
+                              f"got {M.shape}")
+    if not np.all(np.isfinite(M)):
+        raise FileFormatError(f"{where}field '{name}' contains NaN or inf")
+    return M
+
+
+def _vector(value: Any, name: str, size: int, where: str) -> np.ndarray:
+    if not isinstance(value, list):
+        raise FileFormatError(f"{where}field '{name}' must be a list of numbers")
+    try:
+        v = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise FileFormatError(f"{where}field '{name}' must hold numbers") from None
+    if v.size != size or len(value) != size:
+        raise FileFormatError(f"{where}field '{name}' must have length {size}; got {v.size}")
+    if not np.all(np.isfinite(v)):
+        raise FileFormatError(f"{where}field '{name}' contains NaN or inf")
+    return v
+
+
+def from_dict(d: Any, *, _where: str = "") -> Polytope:
+    """Inverse of :func:`to_dict`; raises FileFormatError naming the bad field.
+
+    H-data is preferred when both are stored (no conversion at load); the stored points
+    are attached as well when there are no rays, so vertex-based queries stay cheap.
+    """
+    where = _where
+    if not isinstance(d, dict):
+        raise FileFormatError(f"{where}expected a JSON object (dict); got {type(d).__name__}")
+    if _field(d, "type", where) != "Polytope":
+        raise FileFormatError(f"{where}field 'type' must be 'Polytope'; got {d['type']!r}")
+    version = _field(d, "schema_version", where)
+    if version != SCHEMA_VERSION:
+        raise FileFormatError(f"{where}field 'schema_version' is {version!r}; this version "
+                              f"of robustsets reads schema {SCHEMA_VERSION}")
+    n = _field(d, "dim", where)
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise FileFormatError(f"{where}field 'dim' must be a positive integer; got {n!r}")
+    empty = d.get("empty", False)
+    if not isinstance(empty, bool):
+        raise FileFormatError(f"{where}field 'empty' must be true or false")
+    if empty:
+        return Polytope.empty(n)
+    H = d.get("hrep")
+    V = d.get("vrep")
+    if H is None and V is None:
+        raise FileFormatError(f"{where}field 'hrep' or 'vrep' is required for a non-empty set")
+    hraw = points = rays = None
+    if H is not None:
+        if not isinstance(H, dict):
+            raise FileFormatError(f"{where}field 'hrep' must be an object")
+        A = _matrix(_field(H, "A", where + "hrep: "), "hrep.A", n, where)
+        b = _vector(_field(H, "b", where + "hrep: "), "hrep.b", A.shape[0], where)
+        Aeq = _matrix(H.get("Aeq", []), "hrep.Aeq", n, where)
+        beq = _vector(H.get("beq", []), "hrep.beq", Aeq.shape[0], where)
+        hraw = (A, b, Aeq, beq)
+    if V is not None:
+        if not isinstance(V, dict):
+            raise FileFormatError(f"{where}field 'vrep' must be an object")
+        points = _matrix(_field(V, "points", where + "vrep: "), "vrep.points", n, where)
+        rays = _matrix(V.get("rays", []), "vrep.rays", n, where)
+    if hraw is not None:
+        P = Polytope(n, hraw=hraw)
+        if points is not None and rays is not None and rays.shape[0] == 0 and points.size:
+            P._vraw = points
+        return P
+    if rays is not None and rays.shape[0]:
+        from .generators import from_generators
+        return from_generators(points, rays)
+    return Polytope.from_vrep(points)
+
+
+def save(P: Polytope, path: str | os.PathLike) -> None:
+    """Write ``to_dict(P)`` as JSON to ``path`` (floats round-trip exactly)."""
+    with open(path, "w", encoding="utf-8") as fh:
+        json.dump(to_dict(P), fh)
+
+
+def load(path: str | os.PathLike) -> Polytope:
+    """Read a Polytope written by :func:`save`; FileFormatError names the field and file."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"{os.fspath(path)}: not valid JSON ({exc})") from None
+    return from_dict(data, _where=f"{os.fspath(path)}: ")
