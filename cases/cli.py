@@ -119,22 +119,30 @@ def _new_figure(ndim: int) -> tuple[Any, Any]:
 
 def _plot_sets(ax: Any, sets: Sequence[tuple[robustsets.Polytope, str, dict]], ndim: int
                ) -> None:
+    """Draw the sets, larger ones first (so that none hides a smaller one); colours and
+    legend entries follow the given order."""
     import matplotlib as mpl
     cycle = mpl.rcParams["axes.prop_cycle"].by_key().get("color", ["C0", "C1", "C2"])
-    for i, (P, label, style) in enumerate(sets):
-        st = {"color": cycle[i % len(cycle)], "label": label}
-        st.update(style)
-        P.plot(ax=ax, **st)
+
+    def size(P: robustsets.Polytope) -> float:
+        return float(P.volume()) if P.is_fulldim else 0.0
+
+    handles: dict[int, Any] = {}
+    for i in sorted(range(len(sets)), key=lambda j: -size(sets[j][0])):
+        P, label, style = sets[i]
+        st = {"label": label, **style}
+        color = st.pop("color", cycle[i % len(cycle)])
+        solid = P.dim >= 2 and P.affine_dim >= 2   # a patch: colour its face, keep edges
+        st.setdefault("facecolor" if solid else "color", color)
+        artists = P.plot(ax=ax, **st)
+        if artists:
+            handles[i] = artists[0]
     if ndim == 1:
         ax.set_yticks([])
-        ax.set_xlabel("x0")
-    else:
-        ax.set_xlabel("x0")
-        ax.set_ylabel("x1")
-        if ndim == 3:
-            ax.set_zlabel("x2")
-    if any(label for _, label, _ in sets):
-        ax.legend(loc="best", fontsize="small")
+    order = [i for i in range(len(sets)) if i in handles and sets[i][1]]
+    if order:
+        ax.legend([handles[i] for i in order], [sets[i][1] for i in order], loc="best",
+                  fontsize="small")
 
 
 def _axis_labels(ax: Any, dims: Sequence[int]) -> None:

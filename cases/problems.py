@@ -419,7 +419,7 @@ def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") ->
         raise r.err(where, f"expected a set object (one of {', '.join(_SET_FORMS)}), "
                            f"got {_describe(value)}")
     forms = [k for k in _SET_FORMS if k in value]
-    if not forms:
+    if not forms or "type" in value or "schema_version" in value:  # a to_dict dictionary
         return _from_set_dict(value, where, p)
     if len(forms) > 1 or len(value) > 1:
         extra = sorted(set(value) - {forms[0]})
