@@ -43,6 +43,7 @@ __all__ = [
     "SOLVER_KINDS",
     "step_times",
     "require_converged",
+    "warm_start_result",
 ]
 
 #: solver names accepted by :func:`make_solver`
@@ -359,3 +360,31 @@ def step_times(run: Callable[[], SolveLog], repeats: int = 5) -> tuple[np.ndarra
             raise NotConvergedError("step_times: repeated closed loops differ (not deterministic)")
     secs = np.median(np.array([lg.seconds for lg in logs]), axis=0)
     return secs, its
+
+
+def warm_start_result(ocp: Any, x0: Any, u: Any, tol: float = 1e-7) -> Any:
+    """An :class:`~controllers.nmpc.NMPCResult` to warm-start a solver from inputs ``u``.
+
+    States are rolled out from ``x0``; every constraint with ``C >= -tol`` starts in the
+    working set (the solvers' cold start begins with an empty working set and adds one
+    blocking constraint per iteration, which is slow when many bounds are active at
+    the guess, e.g. the ship's rudder bound along the whole horizon); co-states from
+    the adjoint recursion, multipliers zero.  Cost: one rollout and one linearisation.
+    """
+    from controllers.nmpc import NMPCResult, adjoint_costates
+
+    x0 = ocp.check_state(x0)
+    ua = np.asarray(u, dtype=float).reshape(ocp.N, ocp.nu)
+    x = ocp.simulate(x0, ua)
+    N, nx = ocp.N, ocp.nx
+    mu, mub = np.zeros((N, ocp.nc)), np.zeros((N + 1, ocp.ncs))
+    lin = ocp.linearize(x, ua, np.zeros((N + 1, nx)), mu, mub)
+    lam = adjoint_costates(lin, mu, mub)
+    Cv, Cb = ocp.constraint_values(x, ua)
+    Wc = Cv >= -tol
+    Wb = Cb >= -tol
+    Wb[0] = False
+    return NMPCResult(u=ua.copy(), x=x, lam=lam, mu=mu, mubar=mub, active=Wc, active_state=Wb,
+                      iterations=0, kkt_residual=float("nan"), kkt_components={},
+                      converged=False, status="max_iterations", message="warm start",
+                      objective=ocp.objective(x, ua), x0=x0.copy())

@@ -1,0 +1,456 @@
+"""Full-bridge DC/DC converter (section 3.1): peak-current constrained MPC with InPA-SQP.
+
+* Peak current (3.1)-(3.2), mode boundary (3.3) and peak-current curves (3.4)-(3.5);
+  Table 3.1: L = 10.5 µH, C_o = 1410 µF, n = 2, switching period T = 100 µs,
+  V1 = 60 V, V_o* = 80 V, nominal load R = 6.4 Ω, i_pk = 75 A.
+* Averaged model (3.6)-(3.7), state ``(i_L, V_o)``, input the phase shift β:
+  ``di/dt = βV1/L - 4 i V_o / (β T (n V1 - V_o))``, ``dV_o/dt = i/(n C_o) - V_o/(R C_o)``.
+* Nonlinear observer (3.9)-(3.11) with the stated gains H1 = 2759, H2 = 2859; only
+  ``V_o`` is measured.
+* MPC of 3.1.3: the model linearised at ``x° = (25, 80)``, ``u°`` and discretised
+  (zero-order hold) at the sampling time, ``x = (i - 25, V_o - 80)``, ``u = β - u°``,
+  N = 10, ``G = x^T Q x + W u^2`` with ``Q = diag(0, 0.01)``, ``W = 1``, ``Φ = 0``, and
+  the constraints (3.25): ``0 <= β <= 1`` and the CCM peak-current constraint
+  ``E1 <= 0`` (3.14)-(3.16), nonlinear in ``(x2, u)``.
+
+Readings of the data (SEED-NOTES item 8; shown on ``docs/reproduction_ch2_3.md``):
+
+* **Sampling time**: 150 µs is the value chosen in 3.1.3 and our default
+  (``sampling="150us"``); the introduction of 3.1 says 300 µs, offered as
+  ``sampling="300us"``.
+* **Nominal phase shift**: the text linearises at ``u° = 0.62``, but the averaged model
+  (3.6)-(3.7) has its equilibrium for V_o = 80 V, R = 6.4 Ω at
+  ``β° = sqrt(4 i V L / (T V1 (n V1 - V))) = 0.5916``; (25, 80, 0.62) is not an
+  equilibrium of the model.  Default ``nominal="equilibrium"`` linearises at
+  ``(25, 80, 0.5916)``; ``nominal="printed"`` at ``(25, 80, 0.62)`` as (3.12) states
+  (dropping the drift term, as the printed ``f = Ax + Bu`` does).
+* **Observer gains** are used as printed; with this model they do not put the observer
+  eigenvalues at -2000 (the linearisation has a fast eigenvalue near -1.3e5, not -800);
+  :func:`observer_eigenvalues` reports the actual values.  The observer uses the
+  actual load R (it is measured on the testbed's electronic load).
+* **Peak current shown** in the closed-loop figures is the ideal peak of (3.1) (DCM,
+  β below the boundary (3.3)) or (3.2) (CCM) at the applied β and the actual V_o; the
+  MPC constrains the CCM formula (3.14) everywhere, as the text does.  The averaged
+  current of (3.6) is not bounded by it (the model knows no peak current).
+* **Plant**: (3.6)-(3.7) integrated with 1 µs sub-steps, the stiff current equation
+  solved exactly over each sub-step (it is linear in i for frozen V_o); the controller
+  applies β over the whole sampling interval (no computation delay).
+
+Figures: 3.3 (mode boundary and peak-current curves) and simulated versions of 3.5
+(load step 12.8 -> 6.4 Ω), 3.6 (start-up at 6.4 Ω) and 3.7 (overload 1.6 Ω).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from controllers.nmpc.problem import OptimalControlProblem
+from robustsets.errors import InvalidInputError, NumericalError
+
+from .figures import FigureOutput, register, save_figure
+from .nmpc_common import SolveLog, jacobians, make_solver, zoh
+
+__all__ = [
+    "CONVERTER",
+    "SAMPLING",
+    "DCDCSetup",
+    "DCDCRun",
+    "averaged_ode",
+    "peak_current",
+    "beta_boundary",
+    "beta_ccm_limit",
+    "beta_dcm_limit",
+    "equilibrium_beta",
+    "linear_model",
+    "observer_eigenvalues",
+    "make_ocp",
+    "simulate",
+    "SCENARIOS",
+    "plot_mode_curves",
+    "plot_waveforms",
+]
+
+#: Table 3.1, the peak-current limit and the observer gains of 3.1.2
+CONVERTER: dict[str, float] = {
+    "L": 10.5e-6, "Co": 1410e-6, "n": 2.0, "T": 100e-6, "V1": 60.0, "Vref": 80.0,
+    "R": 6.4, "ipk": 75.0, "H1": 2759.0, "H2": 2859.0,
+}
+#: the two readings of the controller sampling time [s]
+SAMPLING: dict[str, float] = {"150us": 150e-6, "300us": 300e-6}
+
+
+def averaged_ode(x: Any, beta: Any, R: float, p: dict[str, float] | None = None) -> Any:
+    """Averaged model (3.6)-(3.7): derivatives of ``(i_L, V_o)``.  Cost: O(1)."""
+    p = p or CONVERTER
+    i, v = x[0], x[1]
+    nv1 = p["n"] * p["V1"]
+    di = beta * p["V1"] / p["L"] - 4.0 * i * v / (beta * p["T"] * (nv1 - v))
+    dv = i / (p["n"] * p["Co"]) - v / (R * p["Co"])
+    return np.array([di, dv])
+
+
+def peak_current(beta: Any, v: Any, p: dict[str, float] | None = None) -> np.ndarray:
+    """Ideal inductor peak current: (3.1) in DCM (β <= V_o/(nV1)), (3.2) in CCM."""
+    p = p or CONVERTER
+    b, vv = np.asarray(beta, dtype=float), np.asarray(v, dtype=float)
+    n, V1, L, T = p["n"], p["V1"], p["L"], p["T"]
+    dcm = (n * V1 - vv) * b * T / (2 * n * L)
+    ccm = (n * V1 - vv) * (vv + n * V1 * b) * T / (8 * n * L * V1)
+    return np.where(b <= vv / (n * V1), dcm, ccm)
+
+
+def beta_boundary(v: Any, p: dict[str, float] | None = None) -> np.ndarray:
+    """DCM/CCM boundary L_βb (3.3): β = V_o / (n V1)."""
+    p = p or CONVERTER
+    return np.asarray(v, dtype=float) / (p["n"] * p["V1"])
+
+
+def beta_ccm_limit(v: Any, ipk: float | None = None, p: dict[str, float] | None = None
+                   ) -> np.ndarray:
+    """CCM peak-current curve L_βc (3.4): β = 8 L i_pk / (T (nV1 - V_o)) - V_o/(nV1)."""
+    p = p or CONVERTER
+    ipk = p["ipk"] if ipk is None else ipk
+    vv = np.asarray(v, dtype=float)
+    nv1 = p["n"] * p["V1"]
+    return 8 * p["L"] * ipk / (p["T"] * (nv1 - vv)) - vv / nv1
+
+
+def beta_dcm_limit(v: Any, ipk: float | None = None, p: dict[str, float] | None = None
+                   ) -> np.ndarray:
+    """DCM peak-current curve L_βd (3.5): β = 2 n L i_pk / (T (nV1 - V_o))."""
+    p = p or CONVERTER
+    ipk = p["ipk"] if ipk is None else ipk
+    vv = np.asarray(v, dtype=float)
+    return 2 * p["n"] * p["L"] * ipk / (p["T"] * (p["n"] * p["V1"] - vv))
+
+
+def equilibrium_beta(v: float, R: float, p: dict[str, float] | None = None) -> tuple[float, float]:
+    """Steady state of (3.6)-(3.7) at output voltage ``v``: returns ``(i_L, β)``."""
+    p = p or CONVERTER
+    i = p["n"] * v / R
+    b2 = 4 * i * v * p["L"] / (p["T"] * p["V1"] * (p["n"] * p["V1"] - v))
+    return i, math.sqrt(b2)
+
+
+def _u_nominal(nominal: str) -> float:
+    if nominal == "equilibrium":
+        return equilibrium_beta(CONVERTER["Vref"], CONVERTER["R"])[1]
+    if nominal == "printed":
+        return 0.62
+    raise InvalidInputError(f"nominal must be 'equilibrium' or 'printed', got {nominal!r}")
+
+
+def linear_model(Ts: float, nominal: str = "equilibrium") -> tuple[np.ndarray, np.ndarray, float]:
+    """(A, B, u°) of (3.12): exact linearisation at (25, 80, u°), zero-order hold at Ts."""
+    u0 = _u_nominal(nominal)
+    Ac, Bc = jacobians(lambda x, u: averaged_ode(x, u[0], CONVERTER["R"]),
+                       np.array([25.0, 80.0]), np.array([u0]))
+    A, B = zoh(Ac, Bc, Ts)
+    return A, B, u0
+
+
+def observer_eigenvalues(nominal: str = "equilibrium") -> dict[str, np.ndarray]:
+    """Eigenvalues of the linearised plant and of the observer error with H1, H2."""
+    u0 = _u_nominal(nominal)
+    Ac, _ = jacobians(lambda x, u: averaged_ode(x, u[0], CONVERTER["R"]),
+                      np.array([25.0, 80.0]), np.array([u0]))
+    H = np.array([[CONVERTER["H1"]], [CONVERTER["H2"]]])
+    C = np.array([[0.0, 1.0]])
+    return {"plant": np.sort(np.linalg.eigvals(Ac).real),
+            "observer": np.sort(np.linalg.eigvals(Ac - H @ C).real)}
+
+
+@dataclass(frozen=True)
+class DCDCSetup:
+    """Scenario and MPC data (defaults: 150 µs, u° at the model equilibrium)."""
+
+    sampling: str = "150us"
+    nominal: str = "equilibrium"
+    N: int = 10
+    Q: tuple[float, float] = (0.0, 0.01)
+    W: float = 1.0
+    ipk: float = 75.0
+    duration: float = 20e-3
+    load_steps: tuple[tuple[float, float], ...] = ((0.0, 6.4),)
+    x_init: tuple[float, float] = (25.0, 80.0)
+    observer_init: tuple[float, float] | None = None
+    substep: float = 1e-6
+    tol: float = 1e-8
+    name: str = ""
+    options: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.sampling not in SAMPLING:
+            raise InvalidInputError(
+                f"DCDCSetup: sampling must be one of {sorted(SAMPLING)}, got {self.sampling!r}")
+        _u_nominal(self.nominal)
+
+    @property
+    def Ts(self) -> float:
+        """Controller sampling time [s]."""
+        return SAMPLING[self.sampling]
+
+    def load(self, t: float) -> float:
+        """Load resistance at time t (piecewise constant)."""
+        R = self.load_steps[0][1]
+        for t0, r in self.load_steps:
+            if t >= t0 - 1e-12:
+                R = r
+        return R
+
+
+def make_ocp(setup: DCDCSetup | None = None) -> tuple[OptimalControlProblem, float]:
+    """The MPC problem (3.17)-(3.25) and u°."""
+    setup = setup or DCDCSetup()
+    A, B, u0 = linear_model(setup.Ts, setup.nominal)
+    p = CONVERTER
+    nv1 = p["n"] * p["V1"]
+    lim = 8 * p["n"] * p["L"] * setup.ipk / p["T"]
+    Q, W = np.diag(setup.Q), setup.W
+
+    def dyn(x: Any, u: Any) -> Any:
+        return A @ x + B @ u
+
+    def stage(x: Any, u: Any) -> Any:
+        return x @ (Q @ x) + W * u[0] * u[0]
+
+    def terminal(x: Any) -> Any:
+        return 0.0 * x[0]
+
+    def cons(x: Any, u: Any) -> Any:
+        v = p["Vref"] + x[1]
+        e1 = (nv1 - v) * v / p["V1"] + (nv1 - v) * (nv1 * (u0 + u[0])) / p["V1"] - lim
+        return np.array([u[0] - (1.0 - u0), -u[0] - u0, e1])
+
+    return OptimalControlProblem(2, 1, setup.N, dyn, stage, terminal, cons), u0
+
+
+def _substep(i: float, v: float, beta: float, R: float, h: float, inj_i: float = 0.0,
+             inj_v: float = 0.0) -> tuple[float, float]:
+    """One sub-step: exact for the current (linear in i at frozen V_o), Euler for V_o."""
+    p = CONVERTER
+    nv1 = p["n"] * p["V1"]
+    if not (0.0 <= v < nv1):
+        raise NumericalError(f"DC/DC plant left the model's range: V_o = {v:.3f} V")
+    b = max(beta, 1e-9)
+    k = 4.0 * v / (b * p["T"] * (nv1 - v))
+    src = b * p["V1"] / p["L"] + inj_i
+    kh = k * h
+    decay = math.exp(-kh)
+    gain = h if kh < 1e-12 else -math.expm1(-kh) / k
+    i_new = i * decay + src * gain
+    v_new = v + h * (i_new / (p["n"] * p["Co"]) - v / (R * p["Co"]) + inj_v)
+    return i_new, v_new
+
+
+@dataclass
+class DCDCRun:
+    """Closed-loop record (arrays over sampling instants k = 0..K)."""
+
+    name: str
+    t: np.ndarray
+    i: np.ndarray
+    v: np.ndarray
+    i_hat: np.ndarray
+    v_hat: np.ndarray
+    beta: np.ndarray
+    R: np.ndarray
+    peak: np.ndarray
+    beta_limit: np.ndarray
+    log: SolveLog
+    sampling: str
+
+    def steady_state(self, fraction: float = 0.25) -> slice:
+        """Slice of the last ``fraction`` of the run."""
+        return slice(int(len(self.beta) * (1 - fraction)), None)
+
+
+def simulate(setup: DCDCSetup | None = None, solver: str = "inpa") -> DCDCRun:
+    """Closed loop: averaged plant, nonlinear observer (3.9)-(3.11), MPC each Ts.
+
+    Returns
+    -------
+    DCDCRun.  Cost: ``duration / Ts`` solver steps plus ``duration / substep``
+    plant/observer sub-steps.
+    """
+    setup = setup or DCDCSetup()
+    ocp, u0 = make_ocp(setup)
+    opt = make_solver(solver, ocp, tol=setup.tol)
+    p = CONVERTER
+    K = int(round(setup.duration / setup.Ts))
+    nsub = max(1, int(round(setup.Ts / setup.substep)))
+    h = setup.Ts / nsub
+    i, v = setup.x_init
+    ih, vh = setup.observer_init if setup.observer_init is not None else setup.x_init
+    rec = {k: np.empty(K) for k in ("t", "i", "v", "ih", "vh", "beta", "R", "peak", "blim")}
+    log = SolveLog()
+    for k in range(K):
+        t = k * setup.Ts
+        R = setup.load(t)
+        xk = np.array([ih - 25.0, vh - p["Vref"]])
+        res = log.call(lambda xk=xk, k=k: opt.solve(xk) if k == 0 else opt.step(xk))
+        beta = float(np.clip(u0 + res.u[0, 0], 0.0, 1.0))
+        for name, val in (("t", t), ("i", i), ("v", v), ("ih", ih), ("vh", vh),
+                          ("beta", beta), ("R", R)):
+            rec[name][k] = val
+        rec["peak"][k] = float(peak_current(beta, v))
+        rec["blim"][k] = float(min(1.0, beta_ccm_limit(vh, setup.ipk)))
+        for j in range(nsub):
+            Rj = setup.load(t + j * h)
+            e = v - vh
+            i, v = _substep(i, v, beta, Rj, h)
+            ih, vh = _substep(ih, vh, beta, Rj, h, p["H1"] * e, p["H2"] * e)
+    return DCDCRun(setup.name, rec["t"], rec["i"], rec["v"], rec["ih"], rec["vh"], rec["beta"],
+                   rec["R"], rec["peak"], rec["blim"], log, setup.sampling)
+
+
+def _steady(R: float) -> tuple[float, float]:
+    return equilibrium_beta(CONVERTER["Vref"], R)[0], CONVERTER["Vref"]
+
+
+#: the three scenarios of 3.1.4 (figure number -> setup)
+SCENARIOS: dict[str, DCDCSetup] = {
+    "3.5": DCDCSetup(name="load step 12.8 -> 6.4 Ohm", load_steps=((0.0, 12.8), (5e-3, 6.4)),
+                     x_init=_steady(12.8)),
+    "3.6": DCDCSetup(name="start-up at 6.4 Ohm", load_steps=((0.0, 6.4),), x_init=(0.0, 0.0)),
+    "3.7": DCDCSetup(name="overload 6.4 -> 1.6 Ohm", load_steps=((0.0, 6.4), (5e-3, 1.6)),
+                     x_init=_steady(6.4)),
+}
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def plot_mode_curves(v: np.ndarray, curves: dict[str, np.ndarray],
+                     points: dict[str, tuple[float, float]]):
+    """Fig. 3.3: L_βb, L_βd, L_βc against V_o (β clipped to [0, 1])."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for lab, c in curves.items():
+        ax.plot(v, c, label=lab)
+    for lab, (x, y) in points.items():
+        ax.plot(x, y, "o", label=lab)
+    ax.set_xlim(v[0], v[-1])
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("output voltage $V_o$ [V]")
+    ax.set_ylabel("phase shift β [-]")
+    ax.set_title("DCM/CCM boundary and peak-current curves ($V_1$ = 60 V, $i_{pk}$ = 75 A)")
+    ax.text(5, 0.9, "CCM (above $L_{\\beta b}$)", fontsize=8)
+    ax.text(60, 0.15, "DCM (below $L_{\\beta b}$)", fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, 0.85))
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_waveforms(t_ms: np.ndarray, v: np.ndarray, i: np.ndarray, i_hat: np.ndarray,
+                   peak: np.ndarray, beta: np.ndarray, beta_limit: np.ndarray,
+                   R: np.ndarray, ipk: float, title: str):
+    """Figs 3.5-3.7: voltage, currents against the 75 A limit, β against its bounds."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    ax = axes[0]
+    ax.plot(t_ms, v, label="$V_o$")
+    ax.axhline(80.0, color="0.5", ls="--", lw=0.8, label="reference 80 V")
+    ax.set_ylabel("output voltage [V]")
+    ax2 = ax.twinx()
+    ax2.step(t_ms, R, where="post", color="0.6", lw=0.8)
+    ax2.set_ylabel("load R [Ω]", color="0.5")
+    ax.legend(fontsize=8, loc="lower right")
+    ax = axes[1]
+    ax.plot(t_ms, i, label="$\\bar i_L$ (model)")
+    ax.plot(t_ms, i_hat, ":", label="$\\hat i_L$ (observer)")
+    ax.plot(t_ms, peak, label="peak current (3.1)/(3.2)")
+    ax.axhline(ipk, color="r", lw=1.0, label=f"limit {ipk:g} A")
+    ax.set_ylabel("current [A]")
+    top = max(ipk * 1.3, min(float(np.max(i)) * 1.05, 4 * ipk))
+    ax.set_ylim(min(0.0, float(np.min(i))), top)
+    ax.legend(fontsize=8, loc="upper right")
+    ax = axes[2]
+    ax.step(t_ms, beta, where="post", label="β applied")
+    ax.plot(t_ms, beta_limit, "r--", lw=0.9, label="peak-current limit (3.14) at $\\hat V_o$")
+    ax.axhline(1.0, color="r", lw=1.0, label="upper limit 1")
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("phase shift β [-]")
+    ax.set_xlabel("time [ms]")
+    ax.legend(fontsize=8, loc="lower right")
+    for a in axes:
+        a.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+@register("3.3", "DC/DC converter: mode boundary and peak-current curves")
+def fig_3_3(out_dir: Path, *, quick: bool = False) -> FigureOutput:
+    """Generator of Fig. 3.3 (pure computation from (3.3)-(3.5))."""
+    v = np.linspace(0.0, 90.0, 46 if quick else 451)
+    curves = {"$L_{\\beta b}$ boundary (3.3)": beta_boundary(v),
+              "$L_{\\beta d}$ DCM peak limit (3.5)": np.clip(beta_dcm_limit(v), 0, 1),
+              "$L_{\\beta c}$ CCM peak limit (3.4)": np.clip(beta_ccm_limit(v), 0, 1)}
+    ueq = equilibrium_beta(80.0, 6.4)[1]
+    points = {"text's nominal (80 V, 0.62)": (80.0, 0.62),
+              f"model equilibrium (80 V, {ueq:.3f})": (80.0, ueq)}
+    fig = plot_mode_curves(v, curves, points)
+    gap = beta_dcm_limit(v) - beta_boundary(v)
+    headline = {"boundary_at_80V": float(beta_boundary(80.0)),
+                "min_gap_dcm_limit_minus_boundary": float(np.min(gap)),
+                "v_at_min_gap": float(v[int(np.argmin(gap))]),
+                "model_equilibrium_beta_80V_6.4ohm": ueq,
+                "peak_current_at_nominal_A": float(peak_current(0.62, 80.0)),
+                "peak_current_at_model_equilibrium_A": float(peak_current(ueq, 80.0))}
+    data = {"V_o": v, "L_beta_b": beta_boundary(v), "L_beta_d": beta_dcm_limit(v),
+            "L_beta_c": beta_ccm_limit(v)}
+    return save_figure(fig, "3.3", "DC/DC converter: mode boundary and peak-current curves",
+                       out_dir, data, headline)
+
+
+def _scenario_figure(number: str, out_dir: Path, quick: bool) -> FigureOutput:
+    setup = SCENARIOS[number]
+    if quick:
+        setup = replace(setup, duration=8e-3,
+                        load_steps=tuple((min(t0, 2e-3), r) for t0, r in setup.load_steps))
+    run = simulate(setup)
+    t_ms = run.t * 1e3
+    title = f"DC/DC converter, {setup.name} (simulated, Ts = {setup.sampling})"
+    fig = plot_waveforms(t_ms, run.v, run.i, run.i_hat, run.peak, run.beta, run.beta_limit,
+                         run.R, setup.ipk, title)
+    ss = run.steady_state()
+    headline = {
+        "final_voltage_V": float(run.v[-1]), "min_voltage_V": float(np.min(run.v)),
+        "max_peak_current_A": float(np.max(run.peak)),
+        "steady_peak_current_A": float(np.max(run.peak[ss])),
+        "max_avg_current_A": float(np.max(run.i)),
+        "max_observer_current_error_A": float(np.max(np.abs(run.i - run.i_hat)[ss])),
+        "mean_iterations": float(np.mean(run.log.iterations)),
+        "all_converged": bool(all(run.log.converged)),
+    }
+    data = {"t_s": run.t, "V_o": run.v, "i_L": run.i, "i_hat": run.i_hat, "V_hat": run.v_hat,
+            "peak": run.peak, "beta": run.beta, "beta_limit": run.beta_limit, "R": run.R,
+            "iterations": np.array(run.log.iterations)}
+    return save_figure(fig, number, title, out_dir, data, headline)
+
+
+@register("3.5", "DC/DC converter: load step 12.8 -> 6.4 Ohm (simulated)")
+def fig_3_5(out_dir: Path, *, quick: bool = False) -> FigureOutput:
+    """Generator of the simulated Fig. 3.5."""
+    return _scenario_figure("3.5", out_dir, quick)
+
+
+@register("3.6", "DC/DC converter: start-up (simulated)")
+def fig_3_6(out_dir: Path, *, quick: bool = False) -> FigureOutput:
+    """Generator of the simulated Fig. 3.6."""
+    return _scenario_figure("3.6", out_dir, quick)
+
+
+@register("3.7", "DC/DC converter: overload 1.6 Ohm (simulated)")
+def fig_3_7(out_dir: Path, *, quick: bool = False) -> FigureOutput:
+    """Generator of the simulated Fig. 3.7."""
+    return _scenario_figure("3.7", out_dir, quick)
