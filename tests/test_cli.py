@@ -471,18 +471,35 @@ def test_demo_missing_module_exits_1(capsys, work, monkeypatch):
     assert code == 1 and "cases.demo" in err and "Traceback" not in err
 
 
-@pytest.mark.slow
-def test_demo_runs_and_refuses_to_overwrite(capsys, work):
+def test_demo_refuses_to_overwrite_before_any_work(capsys, work):
+    """The real run_demo checks its outputs first: an existing file is exit code 2."""
     pytest.importorskip("cases.demo")
-    code, out, err = run(capsys, "demo", "--out", "d", "--quick")
-    assert code == 0, err
-    assert out.strip()
-    pngs = sorted((work / "d").glob("*.png"))
-    assert pngs and all(is_png(p) for p in pngs)
-    for p in pngs:
-        assert p.with_suffix(".json").exists()
-    code, _, err = run(capsys, "demo", "--out", "d", "--quick")
-    assert code == 2 and "already exists" in err
+    (work / "d").mkdir()
+    (work / "d" / "summary.json").write_text("{}")
+    code, out, err = run(capsys, "demo", "--out", "d")
+    assert code == 2
+    assert "summary.json already exists" in err and "--force" in err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert (work / "d" / "summary.json").read_text() == "{}"
+
+
+def test_demo_passes_its_options_to_run_demo(capsys, work, monkeypatch):
+    """Wiring: --out (default ./robustsets-demo), --quick and --force reach run_demo, and
+    the summary is printed to standard output.  (The full run is exercised by
+    tests/test_fin_stabilizer.py and by CI's `robustsets demo` step.)"""
+    demo = pytest.importorskip("cases.demo")
+    calls = []
+
+    def fake_run_demo(out_dir, *, quick=False, force=False, stream=None):
+        calls.append((Path(out_dir), quick, force))
+        stream.write("summary line\n")
+        return {}
+
+    monkeypatch.setattr(demo, "run_demo", fake_run_demo)
+    code, out, _ = run(capsys, "demo")
+    assert code == 0 and out == "summary line\n"
+    assert run(capsys, "demo", "--out", "x", "--quick", "--force")[0] == 0
+    assert calls == [(Path("robustsets-demo"), False, False), (Path("x"), True, True)]
 
 
 # ------------------------------------------------------------------------ the console script
