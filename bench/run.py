@@ -58,10 +58,54 @@ def _table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _child(name: str, quick: bool, memory_gb: float, conn) -> None:  # pragma: no cover
+    try:
+        import resource
+        cap = int(memory_gb * 2**30)
+        resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+    except (ImportError, ValueError, OSError):
+        pass
+    try:
+        mod = importlib.import_module(f"bench.{name}")
+        conn.send(mod.run(quick=quick))
+    except BaseException as exc:  # a broken module is reported, the rest still runs
+        traceback.print_exc(file=sys.stderr)
+        conn.send([{"case": "(module failed)", "library": "-", "median_s": None,
+                    "p95_s": None, "ok": False, "note": f"{type(exc).__name__}: {exc}"}])
+
+
+def _run_isolated(name: str, quick: bool, memory_gb: float, timeout: float) -> list[dict]:
+    """Run one benchmark module in a child process under a memory cap and a time limit."""
+    import multiprocessing as mp
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(name, quick, memory_gb, child))
+    proc.start()
+    child.close()
+    rows: list[dict] | None = None
+    if parent.poll(timeout):
+        try:
+            rows = parent.recv()
+        except EOFError:
+            rows = None
+    proc.join(5)
+    if proc.is_alive():
+        proc.kill()
+    if rows is None:
+        why = "timed out" if proc.exitcode is None else f"died (exit code {proc.exitcode})"
+        rows = [{"case": "(module failed)", "library": "-", "median_s": None, "p95_s": None,
+                 "ok": False, "note": f"module {why}; see stderr"}]
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m bench", description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes, fewer repeats")
     parser.add_argument("--only", nargs="*", default=None, help="module names to run")
+    parser.add_argument("--memory-gb", type=float, default=8.0,
+                        help="address-space cap per module (a peer that exhausts memory, "
+                             "e.g. tulip's Fourier-Motzkin in 6-D, fails alone)")
+    parser.add_argument("--timeout", type=float, default=1800.0, help="seconds per module")
     args = parser.parse_args(argv)
     sys.path.insert(0, str(HERE.parent))
     names = discover() if not args.only else [n if n.endswith("_bench") else f"{n}_bench"
@@ -69,13 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[dict] = []
     for name in names:
         t0 = time.perf_counter()
-        try:
-            mod = importlib.import_module(f"bench.{name}")
-            got = mod.run(quick=args.quick)
-        except Exception as exc:  # a broken module is reported, the rest still runs
-            got = [{"case": "(module failed)", "library": "-", "median_s": None, "p95_s": None,
-                    "ok": False, "note": f"{type(exc).__name__}: {exc}"}]
-            traceback.print_exc(file=sys.stderr)
+        got = _run_isolated(name, args.quick, args.memory_gb, args.timeout)
         for r in got:
             r["module"] = name.removesuffix("_bench")
         rows.extend(got)

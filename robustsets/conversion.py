@@ -24,11 +24,12 @@ O(k^⌊r/2⌋) in general.  1-D and 0-D hulls are closed form.
 H → V (``canonical_from_halfspaces``): explicit equalities are eliminated by an
 orthonormal null-space basis; a Chebyshev-ball LP decides emptiness and yields an
 interior point; implicit equalities (zero Chebyshev radius) are found with cddlib's
-``matrix_canonicalize_linearity``; boundedness is decided by one LP (Stiemke: the rows
-positively span the space iff ``Aᵀλ = 0, λ ≥ 1`` is feasible and rank A = r).  Bounded
-sets use one Qhull hull of the polar dual about the interior point (its vertices are
-exactly the facets, its facets the vertices); unbounded ones use cddlib's double
-description (vertices and rays) and its LP redundancy removal.  Qhull failures fall back
+``matrix_canonicalize_linearity``; boundedness is read off the polar dual about the
+interior point: the set is bounded iff the origin is interior to the hull of the dual
+points ``a_i/(b_i − a_i·c)``.
+Bounded sets then take their facets (the dual hull's vertices) and vertices (its
+facets) from that one Qhull hull; unbounded ones use cddlib's double description
+(vertices and rays) and its LP redundancy removal.  Qhull failures fall back
 to cddlib.
 
 After each conversion the result is checked: every vertex satisfies every inequality,
@@ -251,16 +252,6 @@ def _chebyshev(A: np.ndarray, b: np.ndarray, tol: Tolerance, cap: float = 1.0
     return res.x[:r], float(res.value)
 
 
-def _positively_spanning(A: np.ndarray, tol: Tolerance) -> bool:
-    """Whether rows of A positively span R^r (then {A y <= b} is bounded).  One LP."""
-    m, r = A.shape
-    if m <= r or np.linalg.matrix_rank(A) < r:
-        return False
-    lp = LinearProgram(np.zeros((0, m)), np.zeros(0), Aeq=A.T, beq=np.zeros(r),
-                       lower=np.ones(m), tol=tol)
-    return lp.minimize(np.zeros(m)).status == "optimal"
-
-
 def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
                               beq: np.ndarray, tol: Tolerance) -> Canonical:
     """Canonical form of ``{x : A x <= b, Aeq x = beq}`` (H → V).  See the module docstring.
@@ -305,8 +296,9 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
         Aeq = np.vstack([Aeq, (Ar[lin] @ Z.T)])
         beq = np.r_[beq, br[lin] + Ar[lin] @ (Z.T @ xp)]
     # full-dimensional in y-coordinates, interior point `center`
-    if _positively_spanning(Ar, tol):
-        Asub, bsub, Y = _bounded_facets_vertices(Ar, br, center, tol)
+    bounded = _bounded_facets_vertices(Ar, br, center, tol)
+    if bounded is not None:
+        Asub, bsub, Y = bounded
         Ry = np.zeros((0, r))
     else:
         Asub, bsub, Y, Ry = _cdd_facets_generators(Ar, br, tol)
@@ -330,28 +322,36 @@ def _implicit_equalities(A: np.ndarray, b: np.ndarray) -> list[int]:
 
 
 def _bounded_facets_vertices(A, b, center, tol):
-    """Facets and vertices of the bounded full-dimensional ``{y : A y <= b}``.
+    """Facets and vertices of ``{y : A y <= b}`` if it is bounded, else None.
 
     Polar duality about the interior point c: the rows become the points
-    ``a_i / (b_i − a_i·c)``; Qhull's hull of these points has the non-redundant rows as
-    its vertices and one facet ``ν·p + ω = 0`` per vertex ``y = c − ν/ω`` of the
-    polytope.  One hull in R^r, no incidence tests; duplicate rows map to one point.
-    cddlib is the fallback when Qhull fails.
+    ``a_i / (b_i − a_i·c)``; the set is bounded iff the origin lies in the interior of
+    their hull.  Then Qhull's hull of these points has the non-redundant rows as its
+    vertices and one facet ``ν·p + ω = 0`` (ω < 0) per vertex ``y = c − ν/ω`` of the
+    polytope.  One hull in R^r, no LP and no incidence tests; duplicate rows map to one
+    point.  Returns None (unbounded, or Qhull failed) so that cddlib takes over.
     """
     r = A.shape[1]
     if r == 1:
         up, lo = A[:, 0] > 0, A[:, 0] < 0
+        if not (up.any() and lo.any()):
+            return None
         hi_i = np.flatnonzero(up)[np.argmin(b[up])]
         lo_i = np.flatnonzero(lo)[np.argmin(b[lo])]
         return A[[hi_i, lo_i]], b[[hi_i, lo_i]], np.array([[b[hi_i]], [-b[lo_i]]])
+    if A.shape[0] <= r:
+        return None
     slack = b - A @ center
     try:
         hull = ConvexHull(A / slack[:, None])
     except QhullError:
-        Asub, bsub, Y, _ = _cdd_facets_generators(A, b, tol)
-        return Asub, bsub, Y
-    facets = np.sort(hull.vertices)
+        return None
     eq = hull.equations
+    # origin strictly inside the dual hull <=> bounded; the margin is relative to the
+    # dual points' scale, itself ~1/slack
+    if np.max(eq[:, -1]) >= -tol.rank * max(1.0, float(np.max(1.0 / slack))):
+        return None
+    facets = np.sort(hull.vertices)
     Y = unique_points(center - eq[:, :-1] / eq[:, -1:], tol)
     Asub, bsub = _merge_rows(A[facets], b[facets], tol)
     return Asub, bsub, Y

@@ -19,7 +19,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .errors import NumericalError, SolverError
 from .tolerance import Tolerance, resolve
@@ -109,11 +108,14 @@ class LinearProgram:
         lp.col_upper_ = np.where(np.isfinite(self.upper), self.upper, _INF)
         lp.row_lower_ = np.concatenate([np.full(A.shape[0], -_INF), beq])
         lp.row_upper_ = np.concatenate([b, beq])
-        M = sp.csc_matrix(np.vstack([A, Aeq])) if lp.num_row_ else sp.csc_matrix((0, n))
+        # dense column-wise storage built directly (scipy.sparse costs ~1 ms a model)
+        M = np.vstack([A, Aeq])
+        rows = M.shape[0]
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = M.indptr.astype(np.int32)
-        lp.a_matrix_.index_ = M.indices.astype(np.int32)
-        lp.a_matrix_.value_ = M.data
+        lp.a_matrix_.start_ = np.arange(0, rows * n + 1, max(rows, 1), dtype=np.int32)[: n + 1] \
+            if rows else np.zeros(n + 1, dtype=np.int32)
+        lp.a_matrix_.index_ = np.tile(np.arange(rows, dtype=np.int32), n)
+        lp.a_matrix_.value_ = np.ascontiguousarray(M.T).reshape(-1)
         lp.a_matrix_.num_col_ = n
         lp.a_matrix_.num_row_ = lp.num_row_
         self._h.passModel(lp)
