@@ -2,6 +2,8 @@
 # Build the documentation: HTML into docs/_build/html, warnings are errors.
 # Needs the docs extra (pip install ".[docs]": sphinx, numpydoc, myst-parser).
 # No network is used.  Usage: bash docs/build.sh [extra sphinx-build options]
+# Every warning fails the build.  RSDOCS_DOCSTRINGS=report lists formatting problems found
+# in docstrings (as "docstring problem: ...") without failing; all other warnings still do.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 py="${PYTHON:-}"

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging as pylogging
 import os
 import re
 import tempfile
@@ -187,8 +188,30 @@ def _generate(app: Sphinx) -> None:
     _write_if_changed(gen / "benchmarks.md", _bench_results(root))
 
 
+class _DocstringReporter(pylogging.Filter):
+    """With ``RSDOCS_DOCSTRINGS=report``: docstring formatting problems are listed, not fatal.
+
+    Default (unset or ``strict``): every warning, including those from docstrings, fails
+    the ``-W`` build.  ``report`` is a lever for CI while a docstring elsewhere is being
+    fixed: warnings whose location is a docstring are re-logged as information (prefixed
+    ``docstring problem:``) and do not count; every other warning still fails the build.
+    """
+
+    def filter(self, record: pylogging.LogRecord) -> bool:
+        where = f"{getattr(record, 'location', '') or ''} {record.getMessage()}"
+        if record.levelno >= pylogging.WARNING and "docstring of " in where:
+            logger.info("docstring problem: %s: %s", getattr(record, "location", ""),
+                        record.getMessage())
+            return False
+        return True
+
+
 def setup(app: Sphinx) -> dict[str, Any]:
     app.add_directive("runcode", RunCode)
     app.add_transform(AbsoluteBars)
+    if os.environ.get("RSDOCS_DOCSTRINGS", "strict") == "report":
+        for handler in pylogging.getLogger("sphinx").handlers:
+            if type(handler).__name__ == "WarningStreamHandler":
+                handler.filters.insert(0, _DocstringReporter())
     app.connect("builder-inited", _generate)
     return {"version": "1.0", "parallel_read_safe": False, "parallel_write_safe": True}
