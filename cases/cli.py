@@ -169,8 +169,10 @@ def _projected(P: robustsets.Polytope, dims: Sequence[int] | None, where: str
 def _fmt(x: Any) -> str:
     if isinstance(x, (float, np.floating)):
         return f"{float(x):.6g}"
+    if isinstance(x, np.ndarray) and x.ndim == 1 and x.size and np.issubdtype(x.dtype, np.number):
+        return "[" + ", ".join(f"{float(v) + 0.0:.6g}" for v in x) + "]"
     if isinstance(x, np.ndarray):
-        return np.array2string(x, precision=4, separator=", ")
+        return np.array2string(x + 0.0, precision=4, separator=", ")
     return str(x)
 
 
@@ -191,7 +193,8 @@ def _set_summary(P: robustsets.Polytope) -> dict[str, Any]:
         info["vertices"] = int(P.vertices.shape[0])
         info["volume"] = float(P.volume())
         lo, hi = P.bounding_box()
-        info["bounding box"] = f"[{_fmt(np.asarray(lo))}, {_fmt(np.asarray(hi))}]"
+        pairs = zip(np.asarray(lo), np.asarray(hi), strict=True)
+        info["bounding box"] = " x ".join(f"[{a + 0.0:.6g}, {b + 0.0:.6g}]" for a, b in pairs)
     else:
         info["bounded"] = False
     return info
