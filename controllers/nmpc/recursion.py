@@ -35,9 +35,10 @@ Cost: O(N (n + m)^3) time, O(N (n + m)^2) memory.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgesdd as _dgesdd
 from scipy.linalg.lapack import dpotrf, dpotrs
 
 from robustsets.errors import NumericalError
@@ -105,34 +106,121 @@ class StepSolution:
     initial_violation: float  # |Chat(0) dx0 + chat(0)| (0 when Chat(0) is empty)
 
 
-@dataclass
 class Factorization:
-    """Result of the backward run; :meth:`forward` gives the step for any δx0."""
+    """Result of the backward run; :meth:`forward` gives the step for any δx0.
 
-    stages: list[StageFactor]
-    S_N: np.ndarray
-    s_N: np.ndarray
-    Chat_N: np.ndarray
-    chat_N: np.ndarray
-    B_N: np.ndarray  # multipliers of working terminal state constraints from mu^(N)
-    idx_b_N: np.ndarray
-    data: EQPData
-    inconsistent: float = 0.0  # largest residual of dropped dependent rows
-    regularized: bool = False
-    info: dict[str, float] = field(default_factory=dict)
+    The per-stage results are kept as stacked arrays (``K`` (N, nu, nx), ``kff``
+    (N, nu), ``Sa`` (N, nx+1, nx+1) holding [S(k), T(k)] of (2.26)/(2.77), ``Zuu``
+    (N, nu, nu), ``tau`` (N,)); stages with working or back-propagated rows also keep
+    their full :class:`StageFactor` (``constrained``).  :attr:`stages` builds the list
+    of every stage's :class:`StageFactor` on demand.
+    """
+
+    def __init__(
+        self,
+        *,
+        K: np.ndarray,
+        kff: np.ndarray,
+        Sa: np.ndarray,
+        Zuu: np.ndarray,
+        tau: np.ndarray,
+        reduced_pd: np.ndarray,
+        constrained: dict[int, StageFactor],
+        omegas: dict[int, np.ndarray],
+        S_N: np.ndarray,
+        s_N: np.ndarray,
+        Chat_N: np.ndarray,
+        chat_N: np.ndarray,
+        B_N: np.ndarray,
+        idx_b_N: np.ndarray,
+        data: EQPData,
+        inconsistent: float = 0.0,
+        regularized: bool = False,
+    ):
+        self.K = K
+        self.kff = kff
+        self.Sa = Sa
+        self.Zuu = Zuu
+        self.tau = tau
+        self.reduced_pd = reduced_pd
+        self.constrained = constrained
+        self.omegas = omegas
+        self.S_N = S_N
+        self.s_N = s_N
+        self.Chat_N = Chat_N
+        self.chat_N = chat_N
+        self.B_N = B_N
+        self.idx_b_N = idx_b_N
+        self.data = data
+        self.inconsistent = inconsistent
+        self.regularized = regularized
+        self.info: dict[str, float] = {}
+        self._stages: list[StageFactor] | None = None
+        self._closed: dict[bool, np.ndarray] = {}
+
+    @property
+    def N(self) -> int:
+        """Horizon length."""
+        return int(self.K.shape[0])
+
+    @property
+    def stages(self) -> list[StageFactor]:
+        """Every stage's :class:`StageFactor` (built on first access, O(N))."""
+        if self._stages is None:
+            N, nu, nx = self.K.shape
+            ex = np.zeros((0, nx))
+            eu = np.zeros((0, nu))
+            e00 = np.zeros((0, 0))
+            eye_u = np.eye(nu)
+            out: list[StageFactor] = []
+            for k in range(N):
+                st = self.constrained.get(k)
+                if st is None:
+                    st = StageFactor(
+                        K=self.K[k], kff=self.kff[k], Kmu=ex, kmu=_EMPTY,
+                        S=self.Sa[k, :nx, :nx], s=self.Sa[k, :nx, nx], Chat=ex, chat=_EMPTY,
+                        Ar=e00, Bq=e00, idx_c=_EMPTY_IDX, idx_b=_EMPTY_IDX, p2=0,
+                        Ctil_u=eu, Ctil_x=ex, V0=eye_u, Zuu=self.Zuu[k],
+                        tau=float(self.tau[k]), reduced_pd=bool(self.reduced_pd[k]),
+                    )
+                out.append(st)
+            self._stages = out
+        return self._stages
 
     @property
     def Chat0(self) -> np.ndarray:
         """:math:`\\hat C_x(0)`; empty (0 rows) when the working set is regular (Thm 2.1.1)."""
-        return self.stages[0].Chat if self.stages else self.Chat_N
+        if self.N == 0:
+            return self.Chat_N
+        st = self.constrained.get(0)
+        return st.Chat if st is not None else np.zeros((0, self.K.shape[2]))
 
     @property
     def gains(self) -> np.ndarray:
         """Feedback gains K*(k) of (2.47), shape (N, nu, nx)."""
-        return np.array([st.K for st in self.stages])
+        return self.K.copy()
+
+    def _closed_loop(self, affine: bool) -> np.ndarray:
+        """Augmented closed-loop maps [[f_x + f_u K, f_u k + d], [0, 1]], (N, nx+1, nx+1)."""
+        M = self._closed.get(affine)
+        if M is None:
+            data = self.data
+            N, nu, nx = self.K.shape
+            M = np.zeros((N, nx + 1, nx + 1))
+            M[:, :nx, :nx] = data.fx + data.fu @ self.K
+            if affine:
+                M[:, :nx, nx] = data.d + np.einsum("kij,kj->ki", data.fu, self.kff)
+            M[:, nx, nx] = 1.0
+            self._closed[affine] = M
+        return M
 
     def forward(self, dx0: np.ndarray, affine: bool = True) -> StepSolution:
         """Forward run: δu(k) = K*(k)δx(k) + k(k), δx(k+1) = f_xδx + f_uδu + d (2.76)/(2.79).
+
+        The state recursion runs on the precomputed closed-loop maps (one small
+        matrix-vector product per stage); δu and δλ(k) = S(k)δx(k) + T(k) + Ĉ_x^T μ̂(k)
+        are then evaluated for all stages at once, and the multipliers (2.65), (2.57)
+        only at the stages with working or back-propagated rows.
 
         Parameters
         ----------
@@ -147,68 +235,77 @@ class Factorization:
             Cost: O(N (n + m)^2).
         """
         data = self.data
-        N = len(self.stages)
-        nx = data.fx.shape[1]
-        nu = data.fu.shape[2]
+        N, nu, nx = self.K.shape
         nc = data.Cx.shape[1]
         ncs = data.Cbx.shape[1]
-        dx = np.empty((N + 1, nx))
-        du = np.empty((N, nu))
+        M = self._closed_loop(affine)
+        xa = np.empty((N + 1, nx + 1))
+        xa[0, :nx] = dx0
+        xa[0, nx] = 1.0
+        mv = np.matmul
+        for k in range(N):
+            mv(M[k], xa[k], out=xa[k + 1])
+        dx = xa[:, :nx]
+        Sa = self.Sa
+        if affine:
+            du = np.einsum("kij,kj->ki", self.K, dx[:N]) + self.kff
+            dlam_body = np.einsum("kij,kj->ki", Sa[:, :nx, :], xa[:N])
+        else:
+            du = np.einsum("kij,kj->ki", self.K, dx[:N])
+            dlam_body = np.einsum("kij,kj->ki", Sa[:, :nx, :nx], dx[:N])
         dlam = np.empty((N + 1, nx))
+        dlam[:N] = dlam_body
         dmu = np.zeros((N, nc))
         dmub = np.zeros((N + 1, ncs))
-        dx[0] = dx0
-        st0 = self.stages[0]
-        if st0.Chat.shape[0]:
+        viol = 0.0
+        st0 = self.constrained.get(0)
+        if st0 is not None and st0.Chat.shape[0]:
             r0 = st0.Chat @ dx0 + (st0.chat if affine else 0.0)
             viol = float(np.max(np.abs(r0)))
-        else:
-            viol = 0.0
-        muhat = np.zeros(st0.Chat.shape[0])
-        for k, st in enumerate(self.stages):
+        muhat = _EMPTY
+        prev = -2
+        for k in sorted(self.constrained):
+            st = self.constrained[k]
+            if prev != k - 1:
+                muhat = _EMPTY
             xk = dx[k]
-            if affine:
-                u = st.K @ xk + st.kff
-            else:
-                u = st.K @ xk
-            du[k] = u
-            lam = st.S @ xk
-            if affine:
-                lam = lam + st.s
+            if muhat.shape[0] != st.Chat.shape[0]:
+                muhat = np.zeros(st.Chat.shape[0])
             if muhat.shape[0]:
-                lam = lam + st.Chat.T @ muhat
-            dlam[k] = lam
+                dlam[k] += st.Chat.T @ muhat
             p1 = st.idx_c.shape[0]
-            if st.Ar.shape[0]:
-                mut = st.Kmu @ xk + (st.kmu if affine else 0.0)
-                om = st.Ar @ mut
+            Om = self.omegas.get(k)
+            if Om is not None:
+                om = Om @ xa[k] if affine else Om[:, :nx] @ xk
                 if muhat.shape[0]:
                     om = om + st.Bq @ muhat
                 if p1:
                     dmu[k, st.idx_c] = om[:p1]
-                muhat_next = om[p1 : p1 + st.p2]
+                muhat = om[p1 : p1 + st.p2]
                 if st.idx_b.shape[0]:
                     dmub[k, st.idx_b] = om[p1 + st.p2 :]
             else:
-                muhat_next = np.zeros(0)
-            nxt = data.fx[k] @ xk + data.fu[k] @ u
-            if affine:
-                nxt = nxt + data.d[k]
-            dx[k + 1] = nxt
-            muhat = muhat_next
+                muhat = _EMPTY
+            prev = k
+        if prev != N - 1:
+            muhat = _EMPTY
         lamN = self.S_N @ dx[N]
         if affine:
             lamN = lamN + self.s_N
-        if muhat.shape[0]:
+        if muhat.shape[0] and muhat.shape[0] == self.Chat_N.shape[0]:
             lamN = lamN + self.Chat_N.T @ muhat
             if self.idx_b_N.shape[0]:
                 dmub[N, self.idx_b_N] = self.B_N @ muhat
         dlam[N] = lamN
-        return StepSolution(dx, du, dlam, dmu, dmub, viol)
+        return StepSolution(np.ascontiguousarray(dx), du, dlam, dmu, dmub, viol)
 
 
 _EMPTY = np.zeros(0)
 _EMPTY_IDX = np.zeros(0, dtype=np.intp)
+
+
+def _gesdd(a: np.ndarray, full_matrices: int = 1) -> tuple[np.ndarray, ...]:
+    return _dgesdd(a, full_matrices=full_matrices)  # type: ignore[no-any-return]
 
 
 def _chol(a: np.ndarray) -> np.ndarray | None:
@@ -276,29 +373,48 @@ def factorize(
     nx = data.fx.shape[1]
     nu = data.fu.shape[2]
     n1 = nx + 1
-    # batched stage blocks, columns ordered [x | affine | u]:
-    #   G_k = [f_x | d | f_u],  Hk = [[H_xx, h_x, H_xu], [H_ux, H_u, H_uu]]
-    G = np.empty((N, nx, n1 + nu))
-    G[:, :, :nx] = data.fx
-    G[:, :, nx] = data.d if affine else 0.0
-    G[:, :, n1:] = data.fu
-    Hk = np.empty((N, nx + nu, n1 + nu))
-    Hk[:, :nx, :nx] = data.Hxx
-    Hk[:, :nx, n1:] = data.Hxu
-    Hk[:, nx:, :nx] = np.swapaxes(data.Hxu, 1, 2)
-    Hk[:, nx:, n1:] = data.Huu
+    nz = n1 + nu
+    # Batched stage blocks in the augmented variables z = [δx; 1; δu]:
+    #   Ga_k = [[f_x, d, f_u], [0, 1, 0]]                       (n1, nz)
+    #   Ha_k = [[H_xx, h_x, H_xu], [h_x^T, 0, H_u^T], [H_ux, H_u, H_uu]]   (nz, nz)
+    # and the augmented cost-to-go Sa = [[S, T], [T^T, *]], so that (2.25) is the single
+    # product Z = Ha + Ga^T Sa Ga and (2.26)/(2.77) its Schur complement on the u block.
+    Ga = np.zeros((N, n1, nz))
+    Ga[:, :nx, :nx] = data.fx
     if affine:
-        Hk[:, :nx, nx] = data.hx[:N]
-        Hk[:, nx:, nx] = data.hu
-    else:
-        Hk[:, :, nx] = 0.0
-    GT = np.ascontiguousarray(np.concatenate([np.swapaxes(data.fx, 1, 2),
-                                              np.swapaxes(data.fu, 1, 2)], axis=1))
+        Ga[:, :nx, nx] = data.d
+    Ga[:, :nx, n1:] = data.fu
+    Ga[:, nx, nx] = 1.0
+    GaT = np.ascontiguousarray(np.swapaxes(Ga, 1, 2))
+    Ha = np.zeros((N, nz, nz))
+    Ha[:, :nx, :nx] = data.Hxx
+    Ha[:, :nx, n1:] = data.Hxu
+    Ha[:, n1:, :nx] = np.swapaxes(data.Hxu, 1, 2)
+    Ha[:, n1:, n1:] = data.Huu
+    if affine:
+        Ha[:, :nx, nx] = data.hx[:N]
+        Ha[:, nx, :nx] = data.hx[:N]
+        Ha[:, n1:, nx] = data.hu
+        Ha[:, nx, n1:] = data.hu
     any_c = data.Wc.any(axis=1) if data.Wc.size else np.zeros(N, bool)
     any_b = data.Wb.any(axis=1) if data.Wb.size else np.zeros(N + 1, bool)
+    nc = data.Cx.shape[1]
+    ncs = data.Cbx.shape[1]
+    # augmented constraint rows [C_x | c | C_u] and [Cbar_x | cbar | 0]
+    Ca = np.zeros((N, nc, nz))
+    Cba = np.zeros((N, ncs, nz))
+    if nc and any_c.any():
+        Ca[:, :, :nx] = data.Cx
+        if affine:
+            Ca[:, :, nx] = data.c
+        Ca[:, :, n1:] = data.Cu
+    if ncs and any_b[:N].any():
+        Cba[:, :, :nx] = data.Cbx[:N]
+        if affine:
+            Cba[:, :, nx] = data.cb[:N]
     # terminal (2.20)
-    S = data.S_N
-    s = data.hx[N] if affine else np.zeros(nx)
+    S_N = np.array(data.S_N, dtype=float)
+    s_N = np.array(data.hx[N], dtype=float) if affine else np.zeros(nx)
     idx_b_N = np.flatnonzero(data.Wb[N]) if any_b[N] else _EMPTY_IDX
     thr_rel = tol.rank
     if idx_b_N.size:
@@ -311,136 +427,207 @@ def factorize(
         chat = _EMPTY
         B_N = np.zeros((0, 0))
         incons = 0.0
-    S_N, s_N, Chat_N, chat_N = S, s, Chat, chat
+    Chat_N, chat_N = Chat, chat
     worst_incons = incons
-    stages: list[StageFactor] = [None] * N  # type: ignore[list-item]
+    # stacked outputs
+    Kall = np.empty((N, nu, nx))
+    kall = np.empty((N, nu))
+    Sall = np.empty((N, n1, n1))
+    Zall = np.empty((N, nu, nu))
+    tau_all = np.zeros(N)
+    pd_all = np.ones(N, bool)
+    constrained: dict[int, StageFactor] = {}
+    omegas: dict[int, np.ndarray] = {}
     regularized = False
     eye_u = np.eye(nu)
-    empty_rx = np.zeros((0, nx))
-    empty_ru = np.zeros((0, nu))
-    empty_00 = np.zeros((0, 0))
+    Sa = np.zeros((n1, n1))
+    Sa[:nx, :nx] = S_N
+    Sa[:nx, nx] = s_N
+    Sa[nx, :nx] = s_N
+    mm = np.matmul
+    T = np.empty((n1, nz))
+    Z = np.empty((nz, nz))
     for k in range(N - 1, -1, -1):
-        M = S @ G[k]
-        M[:, nx] += s
-        Z = Hk[k] + GT[k] @ M  # rows [x; u], columns [x | affine | u] (2.25)
-        Zuu = Z[nx:, n1:]
-        Zuu = 0.5 * (Zuu + Zuu.T)
+        mm(Sa, Ga[k], out=T)
+        mm(GaT[k], T, out=Z)
+        Z += Ha[k]  # rows/columns [x | affine | u] (2.25)
         has_c = bool(any_c[k])
         has_b = k > 0 and bool(any_b[k])
         p2 = Chat.shape[0]
-        tau = 0.0
         if not (has_c or has_b or p2):
-            c = _chol(Zuu)
-            reduced_pd = c is not None
-            if c is None:
-                if not convexify:
-                    raise NumericalError(f"Z_uu({k}) is not positive definite (Theorem 2.1.1)")
-                lmin = float(np.linalg.eigvalsh(Zuu)[0])
-                tau = 1.5 * max(0.0, -lmin) + regularization * max(1.0, float(np.abs(Zuu).max()))
-                c = _chol(Zuu + tau * eye_u)
-                regularized = True
+            # unconstrained stage: K0 = Z_uu^{-1}; [S | T] = Schur complement (2.26)/(2.77)
+            if nu == 1:
+                z = float(Z[n1, n1])
+                Zall[k, 0, 0] = z
+                if not z > 0.0:
+                    if not convexify:
+                        raise NumericalError(
+                            f"Z_uu({k}) is not positive definite (Theorem 2.1.1)"
+                        )
+                    tau = 1.5 * max(0.0, -z) + regularization * max(1.0, abs(z))
+                    tau_all[k] = tau
+                    pd_all[k] = False
+                    regularized = True
+                    z += tau
+                g = Z[n1, :n1] / z  # (n1,) = -[K | kff]
+                Kall[k, 0] = -g[:nx]
+                kall[k, 0] = -g[nx]
+                Snew = Sall[k]
+                np.subtract(Z[:n1, :n1], np.multiply.outer(Z[:n1, n1], g), out=Snew)
+            else:
+                Zuu = Z[n1:, n1:]
+                Zall[k] = Zuu
+                c = _chol(Zuu)
                 if c is None:
-                    raise NumericalError(f"convexification of Z_uu({k}) failed")
-            sol = _cho_solve(c, Z[nx:, :n1])
-            Ss = Z[:nx, :n1] - Z[:nx, n1:] @ sol  # [S(k) | T(k)] (2.26), (2.77)
-            Snew = Ss[:, :nx]
-            st = StageFactor(
-                K=-sol[:, :nx], kff=-sol[:, nx], Kmu=empty_rx, kmu=_EMPTY,
-                S=0.5 * (Snew + Snew.T), s=Ss[:, nx], Chat=empty_rx, chat=_EMPTY, Ar=empty_00,
-                Bq=empty_00, idx_c=_EMPTY_IDX, idx_b=_EMPTY_IDX, p2=0, Ctil_u=empty_ru,
-                Ctil_x=empty_rx, V0=eye_u, Zuu=Zuu, tau=tau, reduced_pd=reduced_pd,
-            )
-            stages[k] = st
-            S, s, Chat, chat = st.S, st.s, empty_rx, _EMPTY
+                    if not convexify:
+                        raise NumericalError(
+                            f"Z_uu({k}) is not positive definite (Theorem 2.1.1)"
+                        )
+                    Zs = 0.5 * (Zuu + Zuu.T)
+                    lmin = float(np.linalg.eigvalsh(Zs)[0])
+                    tau = 1.5 * max(0.0, -lmin) + regularization * max(
+                        1.0, float(np.abs(Zs).max())
+                    )
+                    c = _chol(Zs + tau * eye_u)
+                    tau_all[k] = tau
+                    pd_all[k] = False
+                    regularized = True
+                    if c is None:
+                        raise NumericalError(f"convexification of Z_uu({k}) failed")
+                sol = _cho_solve(c, Z[n1:, :n1])  # (nu, n1) = -[K | kff]
+                Kall[k] = -sol[:, :nx]
+                kall[k] = -sol[:, nx]
+                Snew = Sall[k]
+                np.subtract(Z[:n1, :n1], Z[:n1, n1:] @ sol, out=Snew)
+            Snew += Snew.T
+            Snew *= 0.5
+            Sa = Snew
             continue
-        Zux = Z[nx:, :nx]
-        zu = Z[nx:, nx]
-        Zxx = Z[:nx, :nx]
-        zx = Z[:nx, nx]
-        A = data.fx[k]
-        Bm = data.fu[k]
+        # ---- stage with working rows and/or rows back-propagated from k+1
         idx_c = np.flatnonzero(data.Wc[k]) if has_c else _EMPTY_IDX
         idx_b = np.flatnonzero(data.Wb[k]) if has_b else _EMPTY_IDX
-        p1, p3 = idx_c.size, idx_b.size
-        p = p1 + p2 + p3
-        # assemble the working rows (2.21), (2.23)
-        Eu = np.zeros((p, nu))
-        Ex = np.empty((p, nx))
-        e = np.zeros(p)
+        p1 = idx_c.size
+        parts = []
         if p1:
-            Eu[:p1] = data.Cu[k, idx_c]
-            Ex[:p1] = data.Cx[k, idx_c]
-            if affine:
-                e[:p1] = data.c[k, idx_c]
+            parts.append(Ca[k, idx_c])
         if p2:
-            Eu[p1 : p1 + p2] = Chat @ Bm
-            Ex[p1 : p1 + p2] = Chat @ A
-            if affine:
-                e[p1 : p1 + p2] = Chat @ data.d[k] + chat
-        if p3:
-            Ex[p1 + p2 :] = data.Cbx[k, idx_b]
-            if affine:
-                e[p1 + p2 :] = data.cb[k, idx_b]
-        row_scale = max(1.0, float(np.max(np.abs(Eu))), float(np.max(np.abs(Ex))))
-        thr = thr_rel * row_scale
-        U, sig, Vt = np.linalg.svd(Eu, full_matrices=True)
-        r = int(np.sum(sig > thr))
-        Ur, U0 = U[:, :r], U[:, r:]
-        Vr = Vt[:r].T
-        V0 = Vt[r:].T
-        Ar = Ur / sig[:r]
-        Ctil_x = Ar.T @ Ex
-        ctil = Ar.T @ e
-        Chat_raw = U0.T @ Ex
-        chat_raw = U0.T @ e
-        Chat, chat, Bw, incons = _orthonormal_rows(Chat_raw, chat_raw, thr)
-        worst_incons = max(worst_incons, incons)
-        Bq = U0 @ Bw if Bw.size else np.zeros((p, 0))
-        # null-space solve of (2.27)
-        nr = nu - r
-        if nr:
-            Zr = V0.T @ Zuu @ V0
-            c = _chol(Zr)
-            reduced_pd = c is not None
-            if c is None:
-                if not convexify:
-                    raise NumericalError(
-                        f"reduced Z_uu({k}) is not positive definite (Theorem 2.1.1)"
-                    )
-                lmin = float(np.linalg.eigvalsh(Zr)[0])
-                tau = 1.5 * max(0.0, -lmin) + regularization * max(1.0, float(np.abs(Zuu).max()))
-                Zuu_eff = Zuu + tau * eye_u
-                c = _chol(Zr + tau * np.eye(nr))
-                regularized = True
-                if c is None:
-                    raise NumericalError(f"convexification of Z_uu({k}) failed")
-            else:
-                Zuu_eff = Zuu
-            # du = Vr ur + V0 w, ur = -(Ctil_x dx + ctil)
-            ZV = Zuu_eff @ Vr
-            rhs = np.empty((nr, n1))
-            rhs[:, :nx] = V0.T @ (Zux - ZV @ Ctil_x)
-            rhs[:, nx] = V0.T @ (zu - ZV @ ctil)
-            sol = _cho_solve(c, rhs)
-            K = -Vr @ Ctil_x - V0 @ sol[:, :nx]
-            kff = -Vr @ ctil - V0 @ sol[:, nx]
-        else:
-            reduced_pd = True
-            Zuu_eff = Zuu
-            K = -Vr @ Ctil_x
-            kff = -Vr @ ctil
-        Kmu = -Vr.T @ (Zuu_eff @ K + Zux)
-        kmu = -Vr.T @ (Zuu_eff @ kff + zu)
-        Snew = Zxx + Zux.T @ K + Ctil_x.T @ Kmu
-        snew = zx + Zux.T @ kff + Ctil_x.T @ kmu
-        st = StageFactor(
-            K=K, kff=kff, Kmu=Kmu, kmu=kmu, S=0.5 * (Snew + Snew.T), s=snew, Chat=Chat,
-            chat=chat, Ar=Ar, Bq=Bq, idx_c=idx_c, idx_b=idx_b, p2=p2, Ctil_u=Vr.T,
-            Ctil_x=Ctil_x, V0=V0, Zuu=Zuu, tau=tau, reduced_pd=reduced_pd,
+            Chat_a = np.empty((p2, n1))
+            Chat_a[:, :nx] = Chat
+            Chat_a[:, nx] = chat if affine else 0.0
+            parts.append(Chat_a @ Ga[k])
+        if idx_b.size:
+            parts.append(Cba[k, idx_b])
+        E = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=0)
+        st, Om, incons = _constrained_stage(
+            k, Z, E, p1, p2, idx_c, idx_b, nx, nu, thr_rel, convexify, regularization
         )
-        stages[k] = st
-        S, s = st.S, st.s
+        omegas[k] = Om
+        worst_incons = max(worst_incons, incons)
+        regularized = regularized or st.tau > 0.0
+        constrained[k] = st
+        Kall[k] = st.K
+        kall[k] = st.kff
+        Zall[k] = st.Zuu
+        tau_all[k] = st.tau
+        pd_all[k] = st.reduced_pd
+        Snew = Sall[k]
+        Snew[:nx, :nx] = st.S
+        Snew[:nx, nx] = st.s
+        Snew[nx, :nx] = st.s
+        Snew[nx, nx] = 0.0
+        Sa = Snew
+        Chat, chat = st.Chat, st.chat
     return Factorization(
-        stages=stages, S_N=S_N, s_N=s_N, Chat_N=Chat_N, chat_N=chat_N, B_N=B_N,
+        K=Kall, kff=kall, Sa=Sall, Zuu=Zall, tau=tau_all, reduced_pd=pd_all,
+        constrained=constrained, omegas=omegas, S_N=S_N, s_N=s_N, Chat_N=Chat_N, chat_N=chat_N, B_N=B_N,
         idx_b_N=idx_b_N, data=data, inconsistent=worst_incons, regularized=regularized,
     )
+
+
+def _constrained_stage(
+    k: int,
+    Z: np.ndarray,
+    E: np.ndarray,
+    p1: int,
+    p2: int,
+    idx_c: np.ndarray,
+    idx_b: np.ndarray,
+    nx: int,
+    nu: int,
+    thr_rel: float,
+    convexify: bool,
+    regularization: float,
+) -> tuple[StageFactor, np.ndarray, float]:
+    """One stage of (2.21)-(2.27) with working rows: SVD back-propagation, null-space solve.
+
+    ``E`` holds the working rows in the augmented columns [x | affine | u]: the mixed
+    constraints at k, the rows :math:`\\hat C_x(k+1)[f_x, d, f_u] + [0, \\hat c, 0]`
+    received from k+1 and the state constraints at k (2.21), (2.23).  Returns the stage
+    factor, the augmented multiplier map ``Om`` (p, nx+1) with ω = Om [δx; 1] (the
+    working-row multipliers before the μ̂(k) term) and the residual of dependent rows.
+    """
+    n1 = nx + 1
+    Eu = E[:, n1:]
+    Exa = E[:, :n1]
+    row_scale = max(1.0, float(np.max(np.abs(Eu))), float(np.max(np.abs(E[:, :nx]))))
+    thr = thr_rel * row_scale
+    U, sig, Vt, info = _gesdd(Eu, full_matrices=1)
+    if info != 0:
+        raise NumericalError(f"SVD of the working rows at stage {k} failed (LAPACK info {info})")
+    r = int(np.count_nonzero(sig > thr))
+    p = E.shape[0]
+    Ur = U[:, :r]
+    Vr = Vt[:r].T
+    Ar = Ur / sig[:r]
+    Ctil_a = Ar.T @ Exa  # [C~_x | c~] (2.24)
+    if r < p:
+        U0 = U[:, r:]
+        Chat_raw = U0.T @ Exa
+        Chat_new, chat_new, Bw, incons = _orthonormal_rows(
+            Chat_raw[:, :nx], Chat_raw[:, nx], thr
+        )
+        Bq = U0 @ Bw if Bw.size else np.zeros((p, 0))
+    else:
+        Chat_new, chat_new, incons = np.zeros((0, nx)), _EMPTY, 0.0
+        Bq = np.zeros((p, 0))
+    Zuu = Z[n1:, n1:]
+    Zuu = 0.5 * (Zuu + Zuu.T)
+    Zua = Z[n1:, :n1]  # [Z_ux | z_u]
+    tau = 0.0
+    nr = nu - r
+    if nr:
+        V0 = Vt[r:].T
+        Zr = V0.T @ Zuu @ V0
+        c = _chol(Zr)
+        reduced_pd = c is not None
+        if c is None:
+            if not convexify:
+                raise NumericalError(
+                    f"reduced Z_uu({k}) is not positive definite (Theorem 2.1.1)"
+                )
+            lmin = float(np.linalg.eigvalsh(Zr)[0])
+            tau = 1.5 * max(0.0, -lmin) + regularization * max(1.0, float(np.abs(Zuu).max()))
+            Zuu_eff = Zuu + tau * np.eye(nu)
+            c = _chol(Zr + tau * np.eye(nr))
+            if c is None:
+                raise NumericalError(f"convexification of Z_uu({k}) failed")
+        else:
+            Zuu_eff = Zuu
+        # du = Vr ur + V0 w, ur = -(C~_x dx + c~)
+        sol = _cho_solve(c, V0.T @ (Zua - (Zuu_eff @ Vr) @ Ctil_a))
+        Ka = -Vr @ Ctil_a - V0 @ sol  # [K | kff]
+    else:
+        V0 = np.zeros((nu, 0))
+        reduced_pd = True
+        Zuu_eff = Zuu
+        Ka = -Vr @ Ctil_a
+    Ma = -Vr.T @ (Zuu_eff @ Ka + Zua)  # [K_mu | k_mu]: mu~ = Ma [dx; 1] (2.65)
+    Sa = Z[:nx, :n1] + Zua[:, :nx].T @ Ka + Ctil_a[:, :nx].T @ Ma  # [S | T] (2.26), (2.77)
+    S = Sa[:, :nx]
+    st = StageFactor(
+        K=Ka[:, :nx], kff=Ka[:, nx], Kmu=Ma[:, :nx], kmu=Ma[:, nx], S=0.5 * (S + S.T),
+        s=Sa[:, nx], Chat=Chat_new, chat=chat_new, Ar=Ar, Bq=Bq, idx_c=idx_c, idx_b=idx_b,
+        p2=p2, Ctil_u=Vr.T, Ctil_x=Ctil_a[:, :nx], V0=V0, Zuu=Zuu, tau=tau,
+        reduced_pd=reduced_pd,
+    )
+    return st, Ar @ Ma, incons
