@@ -258,8 +258,9 @@ def plot_trajectories(t: np.ndarray, xs: dict[str, np.ndarray], us: dict[str, np
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(5, 1, figsize=(7, 9), sharex=True)
-    labels = ["angle $x_1$ [rad]", "angular rate $x_2$ [rad/s]", "cart position $x_3$",
-              "cart velocity $x_4$", "force $u$"]
+    labels = ["angle $x_1$ [rad]", "angular rate $x_2$ [rad/s]",
+              "cart position $x_3$ [model units]", "cart velocity $x_4$ [model units]",
+              "force $u$ [normalised]"]
     styles = styles or {}
     for name, x in xs.items():
         st = styles.get(name, {})

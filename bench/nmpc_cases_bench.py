@@ -1,0 +1,140 @@
+"""Benchmark of the chapter 2-3 NMPC case studies: solve time per MPC step.
+
+Each row is one (case, solver) closed loop; ``median_s``/``p95_s`` are over the MPC
+steps of the loop (per-step medians over repeated identical runs, the protocol of
+:func:`cases.nmpc_common.step_times`), the first (off-line) solve excluded.  ``ok``
+records the verification: both chapter-2 solvers give the same closed loop (and the
+case's constraint holds); the SciPy SLSQP reference is timed on the same problems as
+a peer.  The DC/DC rows state the per-step time against the 150 µs / 300 µs sampling
+budgets of 3.1.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+
+def _row(case: str, library: str, secs: np.ndarray | None, ok: bool, note: str) -> dict[str, Any]:
+    if secs is None or len(secs) == 0:
+        return {"case": case, "library": library, "median_s": None, "p95_s": None, "ok": ok,
+                "note": note}
+    return {"case": case, "library": library, "median_s": float(np.median(secs)),
+            "p95_s": float(np.percentile(secs, 95)), "ok": ok, "note": note}
+
+
+def _pendulum(quick: bool) -> list[dict[str, Any]]:
+    from cases import inverted_pendulum as ip
+    from cases.nmpc_common import step_times
+
+    s = ip.PendulumSetup(steps=30 if quick else 150)
+    ocp = ip.make_ocp(s)
+    reps = 1 if quick else 3
+    out, runs = {}, {}
+    for kind in ("sqp", "inpa"):
+        runs[kind] = ip.simulate(s, kind, ocp)
+        out[kind] = step_times(lambda kind=kind: ip.simulate(s, kind, ocp).log, reps)
+    same = abs(runs["sqp"].cost - runs["inpa"].cost) <= 1e-4 * runs["sqp"].cost
+    upright = bool(np.all(np.abs(runs["inpa"].x[:, 0] - np.pi) < np.pi / 2))
+    rows = []
+    for kind, lib in (("inpa", "robustsets InPASQP"), ("sqp", "robustsets ActiveSetSQP")):
+        secs, its = out[kind]
+        rows.append(_row(f"pendulum rho=1.4 delay=60ms N=20 ({s.steps} steps)", lib, secs[1:],
+                         same and upright,
+                         f"mean iterations {np.mean(its[1:]):.2f}; total {np.sum(secs):.3f} s"))
+    return rows
+
+
+def _ship(quick: bool) -> list[dict[str, Any]]:
+    from cases import ship_steering as ss
+    from cases.nmpc_common import step_times
+
+    rows = []
+    for ts in ("0.1min", "0.1s"):
+        s = ss.ShipSetup(time_step=ts, N=70 if quick else 140, steps=4 if quick else 20)
+        ocp = ss.make_ocp(s)
+        res, runs = {}, {}
+        for kind in ("sqp", "inpa"):
+            runs[kind] = ss.simulate(s, kind, ocp)
+            res[kind] = step_times(lambda kind=kind, s=s, ocp=ocp: ss.simulate(s, kind, ocp).log,
+                                   1 if quick else 2)
+        same = abs(runs["sqp"].cost - runs["inpa"].cost) <= 1e-5 * max(runs["sqp"].cost, 1e-9)
+        for kind, lib in (("inpa", "robustsets InPASQP"), ("sqp", "robustsets ActiveSetSQP")):
+            secs, its = res[kind]
+            rows.append(_row(f"ship steering T={ts} N={s.N} ({s.steps} steps)", lib, secs[1:],
+                             same, f"mean iterations {np.mean(its[1:]):.2f}"))
+    return rows
+
+
+def _dcdc(quick: bool) -> list[dict[str, Any]]:
+    from cases import dcdc_converter as dc
+
+    rows = []
+    for sampling in ("150us", "300us"):
+        s = replace(dc.SCENARIOS["3.7"], sampling=sampling,
+                    duration=6e-3 if quick else 20e-3,
+                    load_steps=((0.0, 6.4), (2e-3 if quick else 5e-3, 1.6)))
+        for kind, lib in (("inpa", "robustsets InPASQP"), ("sqp", "robustsets ActiveSetSQP")):
+            run = dc.simulate(s, kind)
+            secs = np.array(run.log.seconds[1:])
+            ok = bool(np.max(run.peak[run.steady_state()]) <= 75.0 + 1e-6)
+            budget = dc.SAMPLING[sampling]
+            rows.append(_row(f"dcdc overload Ts={sampling} N=10", lib, secs, ok,
+                             f"budget {budget*1e6:.0f} us: median/budget = "
+                             f"{np.median(secs)/budget:.1f}x; over budget in "
+                             f"{np.mean(secs > budget)*100:.0f}% of steps; "
+                             f"mean iterations {np.mean(run.log.iterations[1:]):.2f}"))
+    return rows
+
+
+def _model_ship(quick: bool) -> list[dict[str, Any]]:
+    from cases import model_ship as ms
+    from cases.nmpc_common import SLSQPReference
+
+    rows = []
+    dur = 1.0 if quick else 5.0
+    for c in ("nlmpc", "lmpc"):
+        s = ms.ModelShipSetup(controller=c, duration=dur)
+        ocp = ms.make_ocp(s)
+        lp = ms.simulate(s, "inpa", ocp)
+        ok = bool(np.all(np.abs(lp.delta) <= ms.DELTA_MAX + 1e-9) and all(lp.log.converged))
+        case = f"model ship {c} N=7 Ts=10ms ({len(lp.delta)} steps)"
+        rows.append(_row(case, "robustsets InPASQP",
+                         np.array(lp.log.seconds[1:]), ok,
+                         f"budget 10 ms; mean iterations {np.mean(lp.log.iterations[1:]):.2f}"))
+        # peer: SLSQP on the same sequence of states
+        ref = SLSQPReference(ocp, tol=1e-12)
+        secs, agree = [], True
+        for k in range(1, min(len(lp.delta), 50)):
+            xk = ms.to_mpc_state(lp.x[k])
+            t0 = time.perf_counter()
+            r = ref.step(xk)
+            secs.append(time.perf_counter() - t0)
+            agree &= abs(float(r.u[0, 0]) - float(lp.delta[k])) < 1e-3
+        rows.append(_row(case, "scipy SLSQP",
+                         np.array(secs), bool(agree), "same states as the InPASQP loop; "
+                         "u0 agreement within 1e-3 rad"))
+    return rows
+
+
+def run(quick: bool = False) -> list[dict[str, Any]]:
+    """All rows of this benchmark (``quick``: short loops, single repeats)."""
+    rows: list[dict[str, Any]] = []
+    for part in (_pendulum, _ship, _dcdc, _model_ship):
+        try:
+            rows.extend(part(quick))
+        except Exception as exc:  # a failing case is reported, not hidden
+            rows.append({"case": part.__name__.strip("_"), "library": "robustsets",
+                         "median_s": None, "p95_s": None, "ok": False,
+                         "note": f"{type(exc).__name__}: {exc}"})
+    return rows
+
+
+if __name__ == "__main__":
+    import sys
+
+    for r in run(quick="--quick" in sys.argv):
+        print(r)
