@@ -177,6 +177,14 @@ def _bench_results(root: Path) -> str:
     return "\n".join(parts)
 
 
+def _readme_commands(root: Path) -> list[str]:
+    """The set-up commands of README.md (its ``bash`` blocks that create a venv)."""
+    readme = root / "README.md"
+    text = readme.read_text(encoding="utf-8") if readme.exists() else ""
+    blocks = re.findall(r"```bash\n(.*?)\n```", text, flags=re.S)
+    return [b.strip() for b in blocks if "venv" in b]
+
+
 def _generate(app: Sphinx) -> None:
     src = Path(app.srcdir)
     root = src.parent
@@ -186,6 +194,13 @@ def _generate(app: Sphinx) -> None:
     _write_if_changed(gen / "problem_schema.md", schema_markdown())
     _write_if_changed(gen / "cli_reference.md", _cli_reference())
     _write_if_changed(gen / "benchmarks.md", _bench_results(root))
+    cmds = _readme_commands(root)
+    if len(cmds) < 2:
+        logger.warning("README.md should hold the two set-up commands (bash blocks with a "
+                       "venv); found %d", len(cmds))
+        cmds = (cmds + ["(see README.md)", "(see README.md)"])[:2]
+    for name, cmd in zip(("setup_demo", "setup_dev"), cmds[:2], strict=True):
+        _write_if_changed(gen / f"{name}.md", f"```bash\n{cmd}\n```\n")
 
 
 class _DocstringReporter(pylogging.Filter):
