@@ -171,8 +171,11 @@ def _bench_results(root: Path) -> str:
     parts = []
     for f in res:
         text = f.read_text(encoding="utf-8")
-        # demote headings so that the included file nests under this page's title
-        text = re.sub(r"^(#+) ", lambda m: "#" + m.group(1) + " ", text, flags=re.M)
+        # shift headings so that the file's top level becomes a section of this page
+        levels = [len(m) for m in re.findall(r"^(#+) ", text, flags=re.M)]
+        shift = 2 - min(levels) if levels else 0
+        text = re.sub(r"^(#+) ", lambda m, d=shift: "#" * max(1, len(m.group(1)) + d) + " ",
+                      text, flags=re.M)
         parts.append(f"<!-- from bench/results/{f.name} -->\n{text}\n")
     return "\n".join(parts)
 
