@@ -37,6 +37,7 @@ Methods
       ``FM_MAX_ROWS_TWO`` rows: ``"fourier-motzkin"`` (one or two pairings, no LPs
       beyond pruning).
     - otherwise ``"lp"``.
+
     The rule is measured in ``bench/algebra_bench.py`` (``projection-auto-rule`` rows):
     for H-data in 4-D and 6-D with 80–1100 rows projected to 2-D the LP method takes
     milliseconds while Fourier–Motzkin grows by orders of magnitude with each eliminated

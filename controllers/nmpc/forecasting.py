@@ -34,7 +34,9 @@ class ForecastingMPC:
     compensate
         Apply the local compensation (default True); False gives (2.91) alone.
 
-    Usage::
+    Examples
+    --------
+    ::
 
         fmpc = ForecastingMPC(ocp)
         u = fmpc.start(x0)                 # solves P(x0), forecasts x̂(1), precomputes
