@@ -192,7 +192,8 @@ def simulate(setup: ShipSetup | None = None, solver: str = "inpa",
     """
     setup = setup or ShipSetup()
     ocp = ocp or make_ocp(setup)
-    opt = make_solver(solver, ocp, tol=setup.tol)
+    # max_iter 300: one step of the full N = 140 loop needed more than the default 100
+    opt = make_solver(solver, ocp, tol=setup.tol, max_iter=300)
     log = SolveLog()
     x = np.empty((setup.steps + 1, 5))
     u = np.empty((setup.steps, 2))
