@@ -36,6 +36,7 @@ Cost: O(N (n + m)^3) time, O(N (n + m)^2) memory.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.linalg.lapack import dgesdd as _dgesdd
@@ -304,6 +305,9 @@ _EMPTY = np.zeros(0)
 _EMPTY_IDX = np.zeros(0, dtype=np.intp)
 
 
+_SVD_CACHE: dict[tuple[bytes, tuple[int, ...], float], tuple[Any, ...]] = {}
+
+
 def _gesdd(a: np.ndarray, full_matrices: int = 1) -> tuple[np.ndarray, ...]:
     return _dgesdd(a, full_matrices=full_matrices)  # type: ignore[no-any-return]
 
@@ -539,8 +543,9 @@ def factorize(
         Chat, chat = st.Chat, st.chat
     return Factorization(
         K=Kall, kff=kall, Sa=Sall, Zuu=Zall, tau=tau_all, reduced_pd=pd_all,
-        constrained=constrained, omegas=omegas, S_N=S_N, s_N=s_N, Chat_N=Chat_N, chat_N=chat_N, B_N=B_N,
-        idx_b_N=idx_b_N, data=data, inconsistent=worst_incons, regularized=regularized,
+        constrained=constrained, omegas=omegas, S_N=S_N, s_N=s_N, Chat_N=Chat_N,
+        chat_N=chat_N, B_N=B_N, idx_b_N=idx_b_N, data=data, inconsistent=worst_incons,
+        regularized=regularized,
     )
 
 
@@ -569,16 +574,27 @@ def _constrained_stage(
     n1 = nx + 1
     Eu = E[:, n1:]
     Exa = E[:, :n1]
-    row_scale = max(1.0, float(np.max(np.abs(Eu))), float(np.max(np.abs(E[:, :nx]))))
+    a = np.abs(E)
+    a[:, nx] = 0.0
+    row_scale = max(1.0, float(a.max()))
     thr = thr_rel * row_scale
-    U, sig, Vt, info = _gesdd(Eu, full_matrices=1)
-    if info != 0:
-        raise NumericalError(f"SVD of the working rows at stage {k} failed (LAPACK info {info})")
-    r = int(np.count_nonzero(sig > thr))
+    # the SVD depends on C_u-type rows only; those of simple bounds repeat along the
+    # horizon and over the iterations, so its derived quantities are cached
+    key = (Eu.tobytes(), Eu.shape, thr)
+    hit = _SVD_CACHE.get(key)
+    if hit is None:
+        U, sig, Vt, info = _gesdd(Eu, full_matrices=1)
+        if info != 0:
+            raise NumericalError(
+                f"SVD of the working rows at stage {k} failed (LAPACK info {info})"
+            )
+        r = int(np.count_nonzero(sig > thr))
+        hit = (U, Vt, r, Vt[:r].T, U[:, :r] / sig[:r])
+        if len(_SVD_CACHE) > 4096:
+            _SVD_CACHE.clear()
+        _SVD_CACHE[key] = hit
+    U, Vt, r, Vr, Ar = hit
     p = E.shape[0]
-    Ur = U[:, :r]
-    Vr = Vt[:r].T
-    Ar = Ur / sig[:r]
     Ctil_a = Ar.T @ Exa  # [C~_x | c~] (2.24)
     if r < p:
         U0 = U[:, r:]

@@ -164,6 +164,21 @@ class ActiveSetSQP:
         unconverged result (default True: never a silently wrong control).
     lp_trust_region
         Box half-width of the LP (A.1) direction.
+    multi_add
+        Add every non-working constraint whose ratio (2.78) is within ``block_tol`` of
+        the step length α at once (default True); False: only the first one (2.2.1).
+    multi_drop
+        After a full step, drop every working constraint with a negative multiplier at
+        once (default True); False: only the most negative one (2.2.1).
+    block_tol
+        Relative tolerance deciding which ratios are "reached" at α.
+
+    Anti-cycling: the working sets met during a solve are remembered; when a change
+    leads back to one of them, the rest of the solve changes one constraint per
+    iteration by Bland's rule (the first blocking constraint / the first negative
+    multiplier in stage order).  ``result.extra`` reports the trace
+    ``(alpha_blocking, alpha, added, dropped)`` per iteration, the number of
+    working-set changes and whether the rule was engaged.
 
     Notes
     -----
@@ -185,6 +200,11 @@ class ActiveSetSQP:
         regularization: float = 1e-8,
         raise_on_failure: bool = True,
         lp_trust_region: float = 1.0,
+        multi_add: bool = True,
+        multi_drop: bool = True,
+        block_tol: float = 1e-8,
+        strategy: str = "exchange",
+        exchange_limit: int = 25,
     ):
         if not isinstance(ocp, OptimalControlProblem):
             raise InvalidInputError(
@@ -207,6 +227,17 @@ class ActiveSetSQP:
         self.regularization = float(regularization)
         self.raise_on_failure = raise_on_failure
         self.lp_trust_region = float(lp_trust_region)
+        self.multi_add = bool(multi_add)
+        self.multi_drop = bool(multi_drop)
+        self.block_tol = float(block_tol)
+        if strategy not in ("exchange", "primal"):
+            raise InvalidInputError(f"strategy must be 'exchange' or 'primal', got {strategy!r}")
+        self.strategy = strategy
+        if isinstance(exchange_limit, bool) or not isinstance(exchange_limit, int) or (
+                exchange_limit < 0):
+            raise InvalidInputError(
+                f"exchange_limit must be a non-negative int, got {exchange_limit!r}")
+        self.exchange_limit = exchange_limit
         self.last_result: NMPCResult | None = None
         self._last_iterate: Iterate | None = None
 
@@ -301,20 +332,217 @@ class ActiveSetSQP:
 
     # ------------------------------------------------------------------ engine
     def _merit(self, it: Iterate, x0: np.ndarray, rho: float) -> tuple[float, float]:
+        """ℓ1 exact penalty J + ρ (|x(0) - x0|_1 + |defects|_1 + |max(C, 0)|_1 + ...)."""
         ocp = self.ocp
         F, Lv, Cv = ocp.model.stage_values(it.x[:-1], it.u)
         Phi = ocp.model.terminal_values(it.x[-1:])[0]
         J = float(np.sum(Lv) + Phi)
         viol = float(np.sum(np.abs(it.x[0] - x0)) + np.sum(np.abs(F - it.x[1:])))
         if ocp.nc:
-            viol += float(np.sum(np.abs(Cv[it.Wc])) + np.sum(np.maximum(Cv[~it.Wc], 0.0)))
+            viol += float(np.sum(np.maximum(Cv, 0.0)))
         if ocp.ncs:
             Cb = ocp.model.state_values(it.x[1:])
-            Wb = it.Wb[1:]
-            viol += float(np.sum(np.abs(Cb[Wb])) + np.sum(np.maximum(Cb[~Wb], 0.0)))
+            viol += float(np.sum(np.maximum(Cb, 0.0)))
         if not np.isfinite(J + viol):
             return np.inf, np.inf
         return J + rho * viol, viol
+
+    def _qp_data(self, lin: Linearization, it: Iterate) -> EQPData:
+        """QP data (2.75)/(2.79) whose gradient omits the inequality multipliers.
+
+        H_u and the x-stationarity terms are taken without C_u^T μ, C_x^T μ and
+        C̄_x^T μ̄, so the multipliers returned by the recursion are the QP's own (total)
+        multipliers of the working set, whatever the working set is; λ stays an
+        increment.  The Hessians keep the current multipliers.
+        """
+        data = build_eqp(lin, it)
+        hu = lin.Hu
+        hx = lin.hx
+        if self.ocp.nc and it.mu.any():
+            hu = hu - np.einsum("kij,ki->kj", lin.Cu, it.mu)
+            hx = hx.copy()
+            hx[1 : self.ocp.N] -= np.einsum("kij,ki->kj", lin.Cx[1:], it.mu[1:])
+        if self.ocp.ncs and it.mub[1:].any():
+            hx = hx.copy() if hx is lin.hx else hx
+            hx[1:] -= np.einsum("kij,ki->kj", lin.Cbx[1:], it.mub[1:])
+        data.hu = hu
+        data.hx = hx
+        return data
+
+    def _qp(
+        self, lin: Linearization, it: Iterate, x0: np.ndarray, budget: int
+    ) -> dict[str, Any]:
+        """Primal active-set solution of the QP (2.75)/(2.79) at one linearisation.
+
+        Each working set is solved by the recursion (2.76)/(2.79); the QP point moves
+        from 0 towards that solution up to the first blocking constraints (2.78),
+        which join the working set (all that are reached at the same step length when
+        ``multi_add``); at the solution of a working set the constraints with negative
+        multipliers leave it (all of them when ``multi_drop``, else the most negative).
+        A working set met twice switches to Bland's rule (one change per solve,
+        smallest stage index first), which makes the loop finite.  Ends when no
+        multiplier is negative (the QP is solved), when ``budget`` solves are used, or
+        when the working set's linearisation is inconsistent (Appendix A).
+        """
+        ocp = self.ocp
+        pol = self.tol_policy
+        tol = self.tol
+        N = ocp.N
+        Wc, Wb = it.Wc.copy(), it.Wb.copy()
+        work = Iterate(it.x, it.u, it.lam, it.mu, it.mub, Wc, Wb)
+        base = self._qp_data(lin, it)
+        pdx = np.zeros((N + 1, ocp.nx))
+        pdu = np.zeros((N, ocp.nu))
+        Cp = lin.C.copy()
+        Cbp = lin.Cb.copy()
+        dx0 = x0 - it.x[0]
+        seen: set[bytes] = {Wc.tobytes() + Wb.tobytes()}
+        bland = False
+        solves = 0
+        adds = drops = 0
+        force_project = False
+        # phase 1: primal-dual active-set exchanges (every violated constraint in, every
+        # negative multiplier out, at once); stops at a KKT point of the QP, or falls back
+        # to the primal method below when a working set repeats or the phase is too long
+        if self.strategy == "exchange":
+            feas = max(tol, pol.feasibility)
+            while solves < min(budget - 1, self.exchange_limit):
+                base.Wc, base.Wb = Wc, Wb
+                try:
+                    fac = self._factorize(base, force_project)
+                except NumericalError:
+                    break
+                solves += 1
+                force_project = force_project or fac.info.get("projected", 0.0) > 0.0
+                sol = fac.forward(dx0)
+                if sol.initial_violation > tol or fac.inconsistent > tol:
+                    break
+                nWc, nWb = Wc.copy(), Wb.copy()
+                n_in = n_out = 0
+                if ocp.nc:
+                    cval = lin.C + np.einsum("kij,kj->ki", lin.Cx, sol.dx[:-1]) + np.einsum(
+                        "kij,kj->ki", lin.Cu, sol.du)
+                    vin = (~Wc) & (cval > feas)
+                    vout = Wc & (sol.dmu < -tol)
+                    nWc |= vin
+                    nWc &= ~vout
+                    n_in += int(vin.sum())
+                    n_out += int(vout.sum())
+                if ocp.ncs:
+                    bval = lin.Cb + np.einsum("kij,kj->ki", lin.Cbx, sol.dx)
+                    vin = (~Wb) & (bval > feas)
+                    vout = Wb & (sol.dmub < -tol)
+                    vin[0] = vout[0] = False
+                    nWb |= vin
+                    nWb &= ~vout
+                    n_in += int(vin.sum())
+                    n_out += int(vout.sum())
+                if not (n_in or n_out):
+                    return {"status": "optimal", "solves": solves, "work": work, "sol": sol,
+                            "fac": fac, "adds": adds, "drops": drops, "bland": bland}
+                key = nWc.tobytes() + nWb.tobytes()
+                if key in seen:
+                    break
+                seen.add(key)
+                adds += n_in
+                drops += n_out
+                Wc[...] = nWc
+                Wb[...] = nWb
+            # the primal phase restarts from the QP point 0 with the constraints that are
+            # active there (a feasible start; violated ones stay in)
+            if ocp.nc:
+                Wc &= lin.C >= -feas
+            if ocp.ncs:
+                Wb &= lin.Cb >= -feas
+            seen = {Wc.tobytes() + Wb.tobytes()}
+        sol = None
+        while True:
+            if solves >= budget and sol is not None:
+                return {"status": "budget", "solves": solves, "work": work, "sol": sol,
+                        "fac": fac, "adds": adds, "drops": drops, "bland": bland,
+                        "point": (pdx, pdu)}
+            base.Wc, base.Wb = Wc, Wb
+            try:
+                fac = self._factorize(base, force_project)
+            except NumericalError as exc:
+                return {"status": "numerical_error", "message": str(exc), "solves": solves,
+                        "work": work}
+            solves += 1
+            force_project = force_project or fac.info.get("projected", 0.0) > 0.0
+            sol = fac.forward(dx0)
+            if sol.initial_violation > tol or fac.inconsistent > tol:
+                return {"status": "degenerate", "solves": solves, "work": work, "fac": fac,
+                        "adds": adds, "drops": drops, "bland": bland}
+            ddx = sol.dx - pdx
+            ddu = sol.du - pdu
+            alpha_b = 1.0
+            ratio_c = ratio_b = None
+            dC = dB = None
+            if ocp.nc:
+                dC = np.einsum("kij,kj->ki", lin.Cx, ddx[:-1]) + np.einsum(
+                    "kij,kj->ki", lin.Cu, ddu
+                )
+                cand = (~Wc) & (dC > pol.zero)
+                if cand.any():
+                    ratio_c = np.where(cand, -Cp / np.where(cand, dC, 1.0), np.inf)
+                    alpha_b = min(alpha_b, max(float(ratio_c.min()), 0.0))
+            if ocp.ncs:
+                dB = np.einsum("kij,kj->ki", lin.Cbx, ddx)
+                cand = (~Wb) & (dB > pol.zero)
+                cand[0] = False
+                if cand.any():
+                    ratio_b = np.where(cand, -Cbp / np.where(cand, dB, 1.0), np.inf)
+                    alpha_b = min(alpha_b, max(float(ratio_b.min()), 0.0))
+            changed = False
+            if alpha_b < 1.0:
+                pdx += alpha_b * ddx
+                pdu += alpha_b * ddu
+                if dC is not None:
+                    Cp += alpha_b * dC
+                if dB is not None:
+                    Cbp += alpha_b * dB
+                reach = alpha_b + self.block_tol * max(1.0, alpha_b)
+                add_c = (ratio_c <= reach) if ratio_c is not None else None
+                add_b = (ratio_b <= reach) if ratio_b is not None else None
+                if bland or not self.multi_add:
+                    add_c, add_b = _first_only(add_c, add_b, ratio_c, ratio_b, bland)
+                if add_c is not None and add_c.any():
+                    Wc |= add_c
+                    adds += int(add_c.sum())
+                    changed = True
+                if add_b is not None and add_b.any():
+                    Wb |= add_b
+                    adds += int(add_b.sum())
+                    changed = True
+            else:
+                pdx, pdu = sol.dx, sol.du
+                if dC is not None:
+                    Cp += dC
+                if dB is not None:
+                    Cbp += dB
+                neg_c = Wc & (sol.dmu < -tol) if ocp.nc else None
+                neg_b = Wb & (sol.dmub < -tol) if ocp.ncs else None
+                if neg_b is not None:
+                    neg_b[0] = False
+                if bland or not self.multi_drop:
+                    neg_c, neg_b = _first_only(neg_c, neg_b, sol.dmu if ocp.nc else None,
+                                               sol.dmub if ocp.ncs else None, bland)
+                if neg_c is not None and neg_c.any():
+                    Wc &= ~neg_c
+                    drops += int(neg_c.sum())
+                    changed = True
+                if neg_b is not None and neg_b.any():
+                    Wb &= ~neg_b
+                    drops += int(neg_b.sum())
+                    changed = True
+                if not changed:
+                    return {"status": "optimal", "solves": solves, "work": work, "sol": sol,
+                            "fac": fac, "adds": adds, "drops": drops, "bland": bland}
+            if changed:
+                key = Wc.tobytes() + Wb.tobytes()
+                if key in seen:
+                    bland = True
+                seen.add(key)
 
     def _run(self, x0: np.ndarray, it: Iterate) -> NMPCResult:
         ocp = self.ocp
@@ -330,7 +558,10 @@ class ActiveSetSQP:
         cached: Linearization | None = None
         fac: Factorization | None = None
         iterations = 0
-        for k_iter in range(self.max_iter + 1):
+        outer = 0
+        trace: list[tuple[int, int, int, float]] = []
+        any_bland = False
+        while True:
             t0 = time.perf_counter()
             if cached is not None:
                 lin, cached = cached, None
@@ -356,25 +587,22 @@ class ActiveSetSQP:
             if res_now <= tol:
                 status, message = "converged", f"||Lambda|| = {res_now:.3e} <= tol = {tol:.1e}"
                 break
-            if k_iter == self.max_iter:
-                message = f"{self.max_iter} iterations, ||Lambda|| = {res_now:.3e} > tol"
+            if iterations >= self.max_iter:
+                message = f"{self.max_iter} QP solves, ||Lambda|| = {res_now:.3e} > tol"
                 break
-            iterations += 1
+            outer += 1
             t0 = time.perf_counter()
-            try:
-                fac = self._factorize(build_eqp(lin, it))
-            except NumericalError as exc:
-                status, message = "numerical_error", str(exc)
-                break
+            qp = self._qp(lin, it, x0, self.max_iter - iterations)
             timing["factorize"] += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            dx0 = x0 - it.x[0]
-            sol = fac.forward(dx0)
-            timing["forward"] += time.perf_counter() - t0
-            degenerate = sol.initial_violation > tol or fac.inconsistent > tol
-            if degenerate:
+            iterations += qp["solves"]
+            any_bland = any_bland or bool(qp.get("bland", False))
+            if qp["status"] == "numerical_error":
+                status, message = "numerical_error", qp["message"]
+                break
+            work: Iterate = qp["work"]
+            if qp["status"] == "degenerate":
                 # Appendix A: LP (A.1) for a feasible descent direction
-                step = lp_direction(ocp, lin, it, x0, self.lp_trust_region, pol)
+                step = lp_direction(ocp, lin, work, x0, self.lp_trust_region, pol)
                 if step is None:
                     status = "infeasible_linearization"
                     message = ("the working set's linearisation is inconsistent "
@@ -383,60 +611,44 @@ class ActiveSetSQP:
                 dx, du, keep_c, keep_b = step
                 it.x = it.x + dx
                 it.u = it.u + du
-                drop_c = it.Wc & ~keep_c
-                drop_b = it.Wb & ~keep_b
-                it.mu[drop_c] = 0.0
-                it.mub[drop_b] = 0.0
-                it.Wc &= keep_c
-                it.Wb &= keep_b
+                it.Wc = work.Wc & keep_c
+                it.Wb = work.Wb & keep_b
+                it.mu = np.where(it.Wc, it.mu, 0.0)
+                it.mub = np.where(it.Wb, it.mub, 0.0)
+                trace.append((qp["solves"], qp["adds"], qp["drops"], -1.0))
                 continue
-            dx, du = sol.dx, sol.du
-            # blocking constraints (2.78) among non-working constraints
-            alpha_b = 1.0
-            block: tuple[str, int, int] | None = None
-            if ocp.nc:
-                dC = np.einsum("kij,kj->ki", lin.Cx, dx[:-1]) + np.einsum("kij,kj->ki", lin.Cu, du)
-                cand = (~it.Wc) & (dC > pol.zero)
-                if cand.any():
-                    a = np.where(cand, -lin.C / np.where(cand, dC, 1.0), np.inf)
-                    j = int(np.argmin(a))
-                    if a.flat[j] < alpha_b:
-                        alpha_b = max(float(a.flat[j]), 0.0)
-                        block = ("c", *np.unravel_index(j, a.shape))
-            if ocp.ncs:
-                dB = np.einsum("kij,kj->ki", lin.Cbx, dx)
-                cand = (~it.Wb) & (dB > pol.zero)
-                cand[0] = False
-                if cand.any():
-                    a = np.where(cand, -lin.Cb / np.where(cand, dB, 1.0), np.inf)
-                    j = int(np.argmin(a))
-                    if a.flat[j] < alpha_b:
-                        alpha_b = max(float(a.flat[j]), 0.0)
-                        block = ("b", *np.unravel_index(j, a.shape))
-            # line search on the l1 merit function
+            fac = qp["fac"]
+            sol = qp["sol"]
+            if qp["status"] == "budget":
+                pdx, pdu = qp["point"]
+                sol = _Step(pdx, pdu, sol.dlam, sol.dmu, sol.dmub)
+            step_dir = _Step(sol.dx, sol.du, sol.dlam, sol.dmu - it.mu, sol.dmub - it.mub)
+            it = Iterate(it.x, it.u, it.lam, it.mu, it.mub, work.Wc, work.Wb)
+            # line search on the l1 merit function along the QP step
             t0 = time.perf_counter()
-            alpha = alpha_b
+            alpha = 1.0
+            dx, du = step_dir.dx, step_dir.du
             new_mult = max(
                 float(np.max(np.abs(it.lam + sol.dlam))),
-                float(np.max(np.abs(it.mu + sol.dmu))) if ocp.nc else 0.0,
-                float(np.max(np.abs(it.mub + sol.dmub))) if ocp.ncs else 0.0,
+                float(np.max(np.abs(sol.dmu))) if ocp.nc else 0.0,
+                float(np.max(np.abs(sol.dmub))) if ocp.ncs else 0.0,
             )
             rho = max(rho, 1.5 * new_mult + 1.0)
             accepted = True
             trial: Iterate | None = None
-            if self.line_search and alpha > 0.0:
+            if self.line_search:
                 phi0, viol0 = self._merit(it, x0, rho)
                 grad = (float(np.sum(lin.Lx * dx[:-1]) + np.sum(lin.Lu * du))
                         + float(lin.Phix @ dx[-1]))
                 D = grad - rho * viol0
                 accepted = False
                 for ls in range(30):
-                    trial = self._advance(it, sol, alpha)
+                    trial = self._advance(it, step_dir, alpha)
                     phi, _ = self._merit(trial, x0, rho)
                     if np.isfinite(phi) and phi <= phi0 + 1e-4 * alpha * min(D, 0.0):
                         accepted = True
                         break
-                    if ls == 0 and alpha == 1.0:
+                    if ls == 0:
                         # accept a full step that reduces ||Lambda|| (Maratos safeguard)
                         tl = ocp.linearize(trial.x, trial.u, trial.lam, trial.mu, trial.mub)
                         rt = kkt_residual(kkt_components(tl, trial.x, x0, trial.mu, trial.mub))
@@ -448,44 +660,17 @@ class ActiveSetSQP:
                     if alpha < 1e-12:
                         break
             else:
-                trial = self._advance(it, sol, alpha)
+                trial = self._advance(it, step_dir, alpha)
             timing["line_search"] += time.perf_counter() - t0
+            trace.append((qp["solves"], qp["adds"], qp["drops"], alpha))
             if not accepted or trial is None:
                 status = "line_search_failed"
                 message = f"no step decreased the merit function (||Lambda|| = {res_now:.3e})"
                 break
             it = trial
-            if block is not None and alpha == alpha_b:
-                kind, kk, jj = block
-                cached = None  # working set changed
-                if kind == "c":
-                    it.Wc[kk, jj] = True
-                    it.mu[kk, jj] = 0.0
-                else:
-                    it.Wb[kk, jj] = True
-                    it.mub[kk, jj] = 0.0
-            elif alpha == 1.0:
-                # drop the most negative multiplier of the working set
-                worst, where = -tol, None
-                if ocp.nc and it.Wc.any():
-                    m = np.where(it.Wc, it.mu, np.inf)
-                    j = int(np.argmin(m))
-                    if m.flat[j] < worst:
-                        worst, where = float(m.flat[j]), ("c", *np.unravel_index(j, m.shape))
-                if ocp.ncs and it.Wb.any():
-                    m = np.where(it.Wb, it.mub, np.inf)
-                    j = int(np.argmin(m))
-                    if m.flat[j] < worst:
-                        worst, where = float(m.flat[j]), ("b", *np.unravel_index(j, m.shape))
-                if where is not None:
-                    kind, kk, jj = where
-                    cached = None
-                    if kind == "c":
-                        it.Wc[kk, jj] = False
-                        it.mu[kk, jj] = 0.0
-                    else:
-                        it.Wb[kk, jj] = False
-                        it.mub[kk, jj] = 0.0
+            if alpha == 1.0:
+                # the QP's zero multipliers leave the working set exactly
+                it.mu = np.where(it.Wc, it.mu, 0.0) if ocp.nc else it.mu
         timing["total"] = time.perf_counter() - t_start
         if status != "converged" or lin is None:
             lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub)
@@ -494,6 +679,10 @@ class ActiveSetSQP:
             status=status, message=message, timing=timing, history=history,
             method=self.method, gains=fac.gains if fac is not None else None,
         )
+        res.extra["sqp_iterations"] = outer
+        res.extra["trace"] = trace
+        res.extra["working_set_changes"] = int(sum(t[1] + t[2] for t in trace))
+        res.extra["anti_cycling"] = any_bland
         self.last_result = res
         if res.converged:
             self._last_iterate = it
@@ -506,17 +695,19 @@ class ActiveSetSQP:
             self._last_iterate = it
         return res
 
-    def _factorize(self, data: EQPData) -> Factorization:
+    def _factorize(self, data: EQPData, force_project: bool = False) -> Factorization:
         mode, pol, reg = self.convexify, self.tol_policy, self.regularization
-        if mode in ("auto", "none"):
+        if mode in ("auto", "none") and not force_project:
             try:
                 return factorize(data, pol, convexify=False, regularization=reg)
             except NumericalError:
                 if mode == "none":
                     raise
-        if mode == "reduced":
+        if mode == "reduced" and not force_project:
             return factorize(data, pol, convexify=True, regularization=reg)
-        return factorize(project_hessians(data, reg), pol, convexify=True, regularization=reg)
+        fac = factorize(project_hessians(data, reg), pol, convexify=True, regularization=reg)
+        fac.info["projected"] = 1.0
+        return fac
 
     @staticmethod
     def _advance(it: Iterate, sol: Any, alpha: float) -> Iterate:
@@ -525,3 +716,52 @@ class ActiveSetSQP:
             mu=it.mu + alpha * sol.dmu, mub=it.mub + alpha * sol.dmub, Wc=it.Wc.copy(),
             Wb=it.Wb.copy(),
         )
+
+
+@dataclass
+class _Step:
+    """Primal-dual direction (the fields of a StepSolution used by the line search)."""
+
+    dx: np.ndarray
+    du: np.ndarray
+    dlam: np.ndarray
+    dmu: np.ndarray
+    dmub: np.ndarray
+
+
+def _first_only(
+    a: np.ndarray | None,
+    b: np.ndarray | None,
+    va: np.ndarray | None,
+    vb: np.ndarray | None,
+    bland: bool,
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Keep one entry of the masks ``a`` (mixed) and ``b`` (state constraints).
+
+    ``bland``: the first in the stage-major order (mixed before state constraints at
+    equal stage), Bland's anti-cycling rule; otherwise the one with the smallest value
+    of ``va``/``vb`` (smallest ratio, or most negative multiplier: the classic rule).
+    """
+    best: tuple[float, str, int] | None = None
+    for tag, m, v in (("a", a, va), ("b", b, vb)):
+        if m is None or v is None or not m.any():
+            continue
+        flat = np.flatnonzero(m)
+        if bland:
+            j = int(flat[0])
+            k = j // m.shape[1]
+            score = float(k) + (0.0 if tag == "a" else 0.5)
+        else:
+            vals = v.ravel()[flat]
+            j = int(flat[int(np.argmin(vals))])
+            score = float(v.flat[j])
+        if best is None or score < best[0]:
+            best = (score, tag, j)
+    oa = np.zeros_like(a) if a is not None else None
+    ob = np.zeros_like(b) if b is not None else None
+    if best is not None:
+        if best[1] == "a" and oa is not None:
+            oa.flat[best[2]] = True
+        elif ob is not None:
+            ob.flat[best[2]] = True
+    return oa, ob
