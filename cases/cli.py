@@ -9,6 +9,7 @@ Commands
 ``roa``       region of attraction of the optimization-free controller (chapter 4)
 ``figures``   regenerate dissertation figures by number
 ``demo``      the fin-stabilizer design and closed loop, with its figures
+``verify``    Monte-Carlo verification of the optimization-free controller of a problem file
 
 Conventions
 -----------
@@ -698,11 +699,59 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default ./robustsets-demo)")
     d.add_argument("--quick", action="store_true", help="coarser, faster computations")
     d.add_argument("--force", action="store_true", help="overwrite existing outputs")
+
+    v = sub.add_parser(
+        "verify", parents=[common], formatter_class=_Formatter,
+        help="Monte-Carlo verification of the chapter-4 controller",
+        description="Design the optimization-free robust controller of the problem file "
+                    "PROBLEM ('problem': 'verify'), run its closed loop for many sampled "
+                    "disturbance sequences (vectorised batches, or a Dask cluster), print "
+                    "violations, worst margin and time to the terminal set, and write the "
+                    "report (with the failing disturbance sequences for replay) as JSON.",
+        epilog="example:\n  robustsets verify fin_verify.json --out report.json --dask\n\n"
+               "exit codes: 0 no violation, 1 violations found (or the computation "
+               "failed), 2 bad usage or input")
+    v.add_argument("problem", metavar="PROBLEM", help="problem file (JSON)")
+    v.add_argument("--out", metavar="JSON",
+                   help="report file (default: ./<PROBLEM stem>_verify.json)")
+    v.add_argument("--trials", type=int, help="override the file's number of trials")
+    v.add_argument("--dask", metavar="ADDRESS", nargs="?", const="local",
+                   help="run on dask.distributed: a scheduler address, or a local cluster")
+    v.add_argument("--force", action="store_true", help="overwrite an existing report")
     return parser
 
 
+def _cmd_verify(args: argparse.Namespace, stream: TextIO) -> int:
+    from cases.problems import load_problem
+    from controllers.verification import verify_problem
+
+    pb = load_problem(args.problem, expect="verify")
+    out = Path(args.out) if args.out else Path(f"{Path(args.problem).stem}_verify.json")
+    _check_writable([out], args.force)
+    values, options = dict(pb.values), dict(pb.options)
+    if args.trials is not None:
+        if args.trials < 1:
+            raise UsageError(f"--trials must be at least 1; got {args.trials}")
+        values["trials"] = args.trials
+    if args.dask is not None:
+        options["backend"] = "dask"
+        options["scheduler"] = None if args.dask == "local" else args.dask
+    stream.write(f"verify: {pb.title or Path(args.problem).name}\n")
+    rep = verify_problem(values, options, source=pb.path.name)
+    _print_diagnostics(rep.summary(), stream)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    rep.save(out)
+    stream.write(f"wrote {out}\n")
+    if not rep.passed:
+        sys.stderr.write(f"robustsets verify: {rep.violations} of {rep.trials} trials "
+                         f"violate the constraints (worst margin {rep.worst_margin:.3g}); "
+                         f"failing sequences saved in {out}\n")
+        return EXIT_FAILED
+    return EXIT_OK
+
+
 _COMMANDS: dict[str, Callable[[argparse.Namespace, TextIO], int]] = {
-    "plot": _cmd_plot, "figures": _cmd_figures, "demo": _cmd_demo,
+    "plot": _cmd_plot, "figures": _cmd_figures, "demo": _cmd_demo, "verify": _cmd_verify,
     **{k: _cmd_problem for k in _PROBLEM_HELP},
 }
 

@@ -220,6 +220,35 @@ PROBLEM_KINDS: dict[str, ProblemKind] = {
         ),
         _check_roa,
     ),
+    # "verify": Monte-Carlo verification (controllers.verification, issue 10); the
+    # options object may hold "generator" (bangbang, uniform, filtered, sinusoid) and
+    # the keywords max_failures, backend, scheduler of verify().
+    "verify": ProblemKind(
+        "verify",
+        "Monte-Carlo verification of the optimization-free robust controller (chapter 4): "
+        "closed loops under sampled disturbances, violations and time to the target set",
+        "controllers.verification.verify(OptimizationFreeController(A, B, K, W, Omega, N), "
+        "(A, B, E), generator(Wd), trials, steps, x0=x0, seed=seed, **options)",
+        (
+            FieldSpec("A", "matrix", ("n", "n"), doc="state matrix"),
+            FieldSpec("B", "matrix", ("n", "m"), doc="input matrix"),
+            FieldSpec("K", "matrix", ("m", "n"), doc="stabilising gain, u = K x"),
+            FieldSpec("W", "set", ("n",), doc="disturbance set in the state space (E Wd)"),
+            FieldSpec("Omega", "set", ("m+n",), doc="constraint set of (u, x), u first"),
+            FieldSpec("N", "int", positive=True, doc="horizon"),
+            FieldSpec("x0", "matrix", ("t", "n"), doc="initial state(s), one per row "
+                                                      "(one row: common to all trials)"),
+            FieldSpec("E", "matrix", ("n", "p"), required=False,
+                      doc="disturbance input matrix (default identity)"),
+            FieldSpec("Wd", "set", ("p",), required=False,
+                      doc="set the generator samples w from (default W; needed with E)"),
+            FieldSpec("trials", "int", positive=True, doc="number of closed loops"),
+            FieldSpec("steps", "int", positive=True, doc="steps per closed loop"),
+            FieldSpec("seed", "int", required=False, default=0, doc="master seed"),
+            FieldSpec("batch_size", "int", required=False, positive=True, default=10000,
+                      doc="trials per vectorised batch"),
+        ),
+    ),
 }
 
 

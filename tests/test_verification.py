@@ -168,3 +168,63 @@ def test_dask_own_cluster_with_processes_by_address(fin, x0) -> None:
         remote = verify(fin, None, UniformInW(W_SCALAR), 300, 30, x0=x0, E=BW_FIN, seed=2,
                         batch_size=100, backend="dask", scheduler=cluster.scheduler_address)
     assert np.array_equal(local.margins, remote.margins)
+
+
+# ------------------------------------------------------------------ robustsets verify
+def _verify_file(tmp_path: Path, **changes) -> Path:
+    bw = BW_FIN[:, 0]
+    data = {"problem": "verify", "title": "fin stabilizer",
+            "A": A_FIN.tolist(), "B": B_FIN.tolist(), "K": K_FIN.tolist(),
+            "W": {"vrep": [(0.2 * bw).tolist(), (-0.2 * bw).tolist()]},
+            "Omega": {"hrep": {"A": fin_omega().A.tolist(), "b": fin_omega().b.tolist()}},
+            "N": N_FIN, "x0": [[0.2, 0.0]], "E": BW_FIN.tolist(),
+            "Wd": {"box": {"lower": [-0.2], "upper": [0.2]}},
+            "trials": 300, "steps": 60, "seed": 1, "batch_size": 100}
+    data.update(changes)
+    f = tmp_path / "verify.json"
+    f.write_text(json.dumps(data))
+    return f
+
+
+def test_cli_verify_passes_and_writes_the_report(tmp_path, capsys, monkeypatch) -> None:
+    from cases.cli import main
+    monkeypatch.chdir(tmp_path)
+    f = _verify_file(tmp_path)
+    assert main(["verify", str(f), "--out", "rep.json"]) == 0
+    out = capsys.readouterr().out
+    assert "violating trials" in out and "wrote rep.json" in out
+    rep = load_report(tmp_path / "rep.json")
+    assert rep.passed and rep.trials == 300
+    assert main(["verify", str(f), "--out", "rep.json"]) == 2      # exists, no --force
+    assert "--force" in capsys.readouterr().err
+
+
+def test_cli_verify_failures_exit_1_and_replay(tmp_path, capsys, monkeypatch, fin) -> None:
+    from cases.cli import main
+    monkeypatch.chdir(tmp_path)
+    f = _verify_file(tmp_path, Wd={"box": {"lower": [-0.6], "upper": [0.6]}},
+                     options={"generator": "bangbang", "max_failures": 2})
+    assert main(["verify", str(f), "--out", "bad.json", "--trials", "50"]) == 1
+    assert "violate the constraints" in capsys.readouterr().err
+    rep = load_report(tmp_path / "bad.json")
+    assert rep.trials == 50 and len(rep.failures) == 2
+    res = replay(rep.failures[0], fin, E=BW_FIN)
+    assert res.min_margin == pytest.approx(rep.failures[0].margin, abs=1e-9)
+
+
+@pytest.mark.parametrize("changes,fragment", [
+    ({"options": {"generator": "gauss"}}, r"options\.generator"),
+    ({"options": {"bogus": 1}}, r"options\.bogus"),
+    ({"x0": [[0.2, 0.0, 1.0]]}, r"field 'x0'"),
+    ({"trials": 0}, r"field 'trials'"),
+    ({"Wd": None}, r"field 'Wd'"),
+])
+def test_cli_verify_bad_files(tmp_path, capsys, monkeypatch, changes, fragment) -> None:
+    import re
+
+    from cases.cli import main
+    monkeypatch.chdir(tmp_path)
+    f = _verify_file(tmp_path, **changes)
+    assert main(["verify", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(fragment, err), err

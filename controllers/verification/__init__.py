@@ -20,6 +20,7 @@ from .core import (
     replay,
     verify,
 )
+from .problem import GENERATORS, verify_problem
 
 __all__ = ["verify", "VerificationReport", "Failure", "replay", "load_report", "batch_seeds",
-           "BACKENDS"]
+           "BACKENDS", "verify_problem", "GENERATORS"]
