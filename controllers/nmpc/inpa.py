@@ -33,6 +33,63 @@ class InPASQP(ActiveSetSQP):
 
     method = "inpa-sqp"
 
+    #: apply the shifted neighboring-extremal correction before the first QP of a step
+    ne_warm_start: bool = True
+
     def _prepare(self, x0: np.ndarray, it: Iterate) -> Iterate:
         """Keep the predicted trajectory: the perturbation x0 - x(0) enters (2.79)."""
+        return it
+
+    def _prepare_step(self, x0: np.ndarray, it: Iterate, shift: bool) -> Iterate:
+        """Shifted previous solution plus its neighboring-extremal correction (2.84)-(2.86).
+
+        The gains K*(k) (2.47) of the previous solve's last recursion, shifted by one
+        stage like the solution (the last gain repeated), give the first-order
+        correction δu(k) = K*(k)δx(k), δx(k+1) = f_xδx + f_uδu from δx(0) = x0 - x̂
+        (Theorem 2.1.2) without a new linearisation or factorisation.  It is applied
+        with the largest length α <= 1 that keeps the linearised non-working
+        constraints feasible (the first segment of the path algorithm of 2.1.5); the
+        remaining (1 - α)δx(0) is left to the iteration (2.79).  Cost O(N n^2) plus one
+        evaluation of the constraint values.
+        """
+        fac = self._last_fac
+        ocp = self.ocp
+        if not (self.ne_warm_start and shift and fac is not None and fac.N == ocp.N):
+            return it
+        dx0 = x0 - it.x[0]
+        data = fac.data
+
+        def sh(a: np.ndarray) -> np.ndarray:
+            return np.concatenate([a[1:], a[-1:]], axis=0)
+
+        K, fx, fu = sh(fac.K), sh(data.fx), sh(data.fu)
+        N, nx, nu = ocp.N, ocp.nx, ocp.nu
+        dx = np.empty((N + 1, nx))
+        du = np.empty((N, nu))
+        dx[0] = dx0
+        for k in range(N):
+            du[k] = K[k] @ dx[k]
+            dx[k + 1] = fx[k] @ dx[k] + fu[k] @ du[k]
+        if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(du))):
+            return it
+        alpha = 1.0
+        zero = self.tol_policy.zero
+        if ocp.nc:
+            _, _, Cv = ocp.model.stage_values(it.x[:-1], it.u)
+            dC = np.einsum("kij,kj->ki", sh(data.Cx), dx[:-1]) + np.einsum(
+                "kij,kj->ki", sh(data.Cu), du)
+            cand = (~it.Wc) & (dC > zero) & (Cv <= 0.0)
+            if cand.any():
+                alpha = min(alpha, float(np.min(-Cv[cand] / dC[cand])))
+        if ocp.ncs:
+            Cb = ocp.model.state_values(it.x)
+            dB = np.einsum("kij,kj->ki", sh(data.Cbx), dx)
+            cand = (~it.Wb) & (dB > zero) & (Cb <= 0.0)
+            cand[0] = False
+            if cand.any():
+                alpha = min(alpha, float(np.min(-Cb[cand] / dB[cand])))
+        alpha = max(alpha, 0.0)
+        if alpha > 0.0:
+            it.x = it.x + alpha * dx
+            it.u = it.u + alpha * du
         return it

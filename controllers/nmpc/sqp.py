@@ -240,6 +240,7 @@ class ActiveSetSQP:
         self.exchange_limit = exchange_limit
         self.last_result: NMPCResult | None = None
         self._last_iterate: Iterate | None = None
+        self._last_fac: Factorization | None = None
 
     # ------------------------------------------------------------------ public API
     def solve(
@@ -284,7 +285,7 @@ class ActiveSetSQP:
             return self.solve(x0)
         it = self._last_iterate.shifted(self.ocp) if shift else self._last_iterate.copy()
         predicted = it.x[0].copy()
-        it = self._prepare(x0, it)
+        it = self._prepare_step(x0, it, shift)
         res = self._run(x0, it)
         res.predicted_x0 = predicted
         res.dx0 = x0 - predicted
@@ -294,6 +295,7 @@ class ActiveSetSQP:
         """Forget the stored solution (the next :meth:`step` solves from scratch)."""
         self.last_result = None
         self._last_iterate = None
+        self._last_fac = None
 
     # ------------------------------------------------------------------ guesses
     def _iterate_from_result(self, res: NMPCResult) -> Iterate:
@@ -320,6 +322,10 @@ class ActiveSetSQP:
         lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub)
         it.lam = adjoint_costates(lin, it.mu, it.mub)
         return it
+
+    def _prepare_step(self, x0: np.ndarray, it: Iterate, shift: bool) -> Iterate:
+        """Initial iterate of an MPC step from the (shifted) previous solution."""
+        return self._prepare(x0, it)
 
     def _prepare(self, x0: np.ndarray, it: Iterate) -> Iterate:
         """SQP baseline: roll the (shifted) inputs out from x0, i.e. x(0) = x0, (2.3) holds."""
@@ -684,6 +690,7 @@ class ActiveSetSQP:
         res.extra["working_set_changes"] = int(sum(t[1] + t[2] for t in trace))
         res.extra["anti_cycling"] = any_bland
         self.last_result = res
+        self._last_fac = fac if res.converged else None
         if res.converged:
             self._last_iterate = it
         if not res.converged and self.raise_on_failure:
