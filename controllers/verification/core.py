@@ -553,7 +553,7 @@ def _run_dask(sys_: _System, batches: list[_Batch], scheduler: Any
         raise InvalidInputError(f"verify: scheduler must be a distributed.Client, an "
                                 f"address or None; got {type(scheduler).__name__}")
     try:
-        [sys_future] = client.scatter([sys_], broadcast=True)
+        [sys_future] = client.scatter([sys_], broadcast=True, hash=False)
         futures = [client.submit(_run_batch_task, sys_future, bt, pure=False)
                    for bt in batches]
         return client.gather(futures)
