@@ -295,7 +295,7 @@ def _run_batch(sys_: _System, bt: _Batch, record: bool = False
     def check_target(k: int) -> None:
         if s.T_H is None:
             return
-        inside = np.all(ein("rn,nt->rt", s.T_H, X) <= s.T_h[:, None], axis=0)
+        inside = np.all(ein("rn,nt->rt", s.T_H, X) <= np.asarray(s.T_h)[:, None], axis=0)
         new = inside & (reach < 0)
         reach[new] = k
 
@@ -309,7 +309,7 @@ def _run_batch(sys_: _System, bt: _Batch, record: bool = False
         bad = (Z > mcol).any(axis=0)
         nviol += bad
         first[bad & (first < 0)] = k
-        w = gen(k, X.T) if gen is not None else Wseq[:, k, :]
+        w = gen(k, X.T) if gen is not None else np.asarray(Wseq)[:, k, :]
         if rec is not None:
             rec[:, k] = w
         X = ein("ij,jt->it", s.A, X) + ein("im,mt->it", s.B, U) + ein("ip,tp->it", s.E, w)
@@ -616,7 +616,7 @@ def _verify_loop(design: Any, plant: Any, disturbance: Any, trials: int, steps: 
                     fails.append(Failure(j, b, i, int(np.argmax(bad)), worst[j], X0[i].copy(),
                                          res.w.copy()))
             if TH is not None:
-                inside = np.all(res.x @ TH.T <= Th[None, :], axis=1)
+                inside = np.all(res.x @ TH.T <= np.asarray(Th)[None, :], axis=1)
                 if inside.any():
                     reach[j] = int(np.argmax(inside))
     fails.sort(key=lambda f: (f.margin, f.trial))
