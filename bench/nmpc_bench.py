@@ -70,30 +70,39 @@ def ship_ocp(N: int = 140, dt: float = 0.1) -> OptimalControlProblem:
     )
 
 
+def offline_solution(ocp: OptimalControlProblem, x0: np.ndarray, tol: float) -> Any:
+    """The k = 0 solution, computed off-line as in 2.2.4 (untimed, large iteration cap)."""
+    return ActiveSetSQP(ocp, tol=tol, max_iter=5000).solve(x0)
+
+
 def mpc_loop(ocp: OptimalControlProblem, cls: type, x0: np.ndarray, plant: Callable,
-             steps: int, noise: float, tol: float, seed: int = 0) -> dict[str, Any]:
+             steps: int, noise: float, tol: float, seed: int = 0,
+             initial: Any = None) -> dict[str, Any]:
+    """Closed loop: both methods start from the same off-line solution ``initial``."""
     solver = cls(ocp, tol=tol, max_iter=200, raise_on_failure=False)
     rng = np.random.default_rng(seed)
     x = x0.copy()
-    res = solver.solve(x)
-    times, its, kkts, fails, us = [], [], [], 0, []
+    res = solver.solve(x, warm_start=initial) if initial is not None else solver.solve(x)
+    times, its, sqp_its, kkts, fails, us = [], [], [], [], 0, []
     for _ in range(steps):
         x = plant(x, res.u[0]) + noise * rng.standard_normal(x.size)
         t = time.perf_counter()
         res = solver.step(x)
         times.append(time.perf_counter() - t)
         its.append(res.iterations)
+        sqp_its.append(res.extra.get("sqp_iterations", res.iterations))
         kkts.append(res.kkt_residual)
         us.append(res.u[0].copy())
         fails += not res.converged
-    return {"times": np.array(times), "iters": np.array(its), "kkt": np.array(kkts),
-            "fails": fails, "u": np.array(us)}
+    return {"times": np.array(times), "iters": np.array(its), "sqp_iters": np.array(sqp_its),
+            "kkt": np.array(kkts), "fails": fails, "u": np.array(us)}
 
 
 def _row(name: str, r: dict[str, Any]) -> str:
     t = r["times"] * 1e3
     return (f"| {name} | {np.median(t):.2f} | {np.percentile(t, 95):.2f} | "
-            f"{r['iters'].mean():.2f} | {r['kkt'].max():.1e} | {r['fails']} |")
+            f"{r['iters'].mean():.2f} | {r['sqp_iters'].mean():.2f} | {r['kkt'].max():.1e} | "
+            f"{r['fails']} |")
 
 
 def bench_pendulum(N: int, steps: int = 40) -> dict[str, Any]:
@@ -103,7 +112,8 @@ def bench_pendulum(N: int, steps: int = 40) -> dict[str, Any]:
         return integrate(lambda xx, uu: pendulum_ode(xx, 0.9 * uu), x, u, DT, "rk4", 4)
 
     x0 = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
-    out = {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 0.02, 1e-6) for c in
+    init = offline_solution(ocp, x0, 1e-6)
+    out = {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 0.02, 1e-6, initial=init) for c in
            (InPASQP, ActiveSetSQP)}
     out["ocp"] = ocp
     return out
@@ -116,27 +126,39 @@ def bench_ship(N: int = 140, steps: int = 20) -> dict[str, Any]:
         return integrate(ship_ode, x, u, 0.1, "euler", 1)
 
     x0 = np.array([3.0, 0.0, np.pi / 3, 0.0, 0.25])
-    return {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 1e-3, 1e-6) for c in
-            (InPASQP, ActiveSetSQP)}
+    t = time.perf_counter()
+    init = offline_solution(ocp, x0, 1e-6)
+    offline_s = time.perf_counter() - t
+    out: dict[str, Any] = {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 1e-3, 1e-6,
+                                                 initial=init) for c in (InPASQP, ActiveSetSQP)}
+    out["offline"] = {"seconds": offline_s, "iterations": init.iterations,
+                      "sqp_iterations": init.extra.get("sqp_iterations")}
+    return out
 
 
 def bench_scaling(Ns: tuple[int, ...] = (10, 30, 100, 300, 1000)) -> dict[str, Any]:
+    """Time per QP solve (one recursion) and per SQP iteration (with the linearisation and
+    line search) of a warm re-solve, best of 3, pendulum, ActiveSetSQP."""
     base = pendulum_ocp(10)
-    per_it = []
+    per_it, per_sqp = [], []
     for N in Ns:
         ocp = base.with_horizon(N)
-        s = ActiveSetSQP(ocp, tol=1e-8, max_iter=200, raise_on_failure=False)
+        s = ActiveSetSQP(ocp, tol=1e-8, max_iter=400, raise_on_failure=False)
         x0 = np.array([np.pi - 0.2, 0.0, 0.1, 0.0])
         r = s.solve(x0)
-        best = np.inf
+        best = best_sqp = np.inf
         for _ in range(3):
             t = time.perf_counter()
             r2 = s.solve(x0 + 0.01, warm_start=r)
             el = time.perf_counter() - t
             best = min(best, el / max(r2.iterations, 1))
+            best_sqp = min(best_sqp, el / max(r2.extra.get("sqp_iterations", 1), 1))
         per_it.append(best)
+        per_sqp.append(best_sqp)
     slope = float(np.polyfit(np.log(Ns), np.log(per_it), 1)[0])
-    return {"N": Ns, "per_iteration": per_it, "exponent": slope}
+    slope_sqp = float(np.polyfit(np.log(Ns), np.log(per_sqp), 1)[0])
+    return {"N": Ns, "per_iteration": per_it, "per_sqp_iteration": per_sqp,
+            "exponent": slope, "exponent_sqp": slope_sqp}
 
 
 def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
@@ -226,14 +248,60 @@ def cases() -> list[tuple[str, Callable[[], Any]]]:
     ]
 
 
+def _loop_rows(case: str, r: dict[str, Any]) -> list[dict[str, Any]]:
+    rows = []
+    for m in ("InPASQP", "ActiveSetSQP"):
+        rr = r[m]
+        rows.append({
+            "case": case, "library": f"controllers.{m}",
+            "median_s": float(np.median(rr["times"])), "p95_s": float(np.percentile(rr["times"],
+                                                                                       95)),
+            "ok": rr["fails"] == 0,
+            "note": (f"QP solves/step {rr['iters'].mean():.2f}, SQP iterations/step "
+                     f"{rr['sqp_iters'].mean():.2f}, max ||Lambda|| {rr['kkt'].max():.1e}, "
+                     f"not converged {rr['fails']}"),
+        })
+    return rows
+
+
+def run(quick: bool = False) -> list[dict[str, Any]]:
+    """Benchmark rows for ``python -m bench`` (see the module docstring)."""
+    steps = 15 if quick else 40
+    rows: list[dict[str, Any]] = []
+    for N in (20, 50):
+        rows += _loop_rows(f"pendulum MPC step N={N}", bench_pendulum(N, steps))
+        casadi = bench_casadi(N, steps)
+        if isinstance(casadi, str):
+            rows.append({"case": f"pendulum MPC step N={N}", "library": "casadi",
+                         "median_s": None, "p95_s": None, "ok": False, "note": casadi})
+        else:
+            for m, rr in casadi.items():
+                rows.append({"case": f"pendulum MPC step N={N}", "library": m,
+                             "median_s": float(np.median(rr["times"])),
+                             "p95_s": float(np.percentile(rr["times"], 95)), "ok": True,
+                             "note": f"iterations/step {np.nanmean(rr['iters']):.2f}"})
+    rows += _loop_rows("ship MPC step N=140", bench_ship(140, 10 if quick else 20))
+    sc = bench_scaling((10, 30, 100) if quick else (10, 30, 100, 300, 1000))
+    for N, t, t2 in zip(sc["N"], sc["per_iteration"], sc["per_sqp_iteration"], strict=True):
+        rows.append({"case": f"pendulum time per QP solve N={N}", "library": "controllers",
+                     "median_s": float(t), "p95_s": None, "ok": True,
+                     "note": (f"{t / N * 1e6:.1f} us/stage per QP solve, {t2 * 1e3:.2f} ms per "
+                              f"SQP iteration; exponent {sc['exponent']:.2f} "
+                              f"(SQP iteration {sc['exponent_sqp']:.2f})")})
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     quick = "--quick" in argv
     steps = 15 if quick else 40
     print("## InPA-SQP vs active-set SQP (same formulation, tol 1e-6 on ||Lambda||)\n")
-    print("| case / method | median ms/step | p95 ms/step | mean iters | max ||Lambda|| | "
-          "not converged |")
-    print("|---|---|---|---|---|---|")
+    print("Both methods start from the same off-line k = 0 solution; SQP gets the shifted "
+          "solution rolled out from the measured state, InPA-SQP the shifted solution plus "
+          "its NE correction.\n")
+    print("| case / method | median ms/step | p95 ms/step | mean QP solves | mean SQP its | "
+          "max ||Lambda|| | not converged |")
+    print("|---|---|---|---|---|---|---|")
     speed = {}
     for N in (20, 50):
         r = bench_pendulum(N, steps)
@@ -243,25 +311,31 @@ def main(argv: list[str] | None = None) -> None:
                                     / np.median(r["InPASQP"]["times"]))
         casadi = bench_casadi(N, steps)
         if isinstance(casadi, str):
-            print(f"| pendulum N={N} CasADi | {casadi} | | | | |")
+            print(f"| pendulum N={N} CasADi | {casadi} | | | | | |")
         else:
             for m, rr in casadi.items():
                 t = rr["times"] * 1e3
                 print(f"| pendulum N={N} {m} | {np.median(t):.2f} | {np.percentile(t, 95):.2f} | "
-                      f"{np.nanmean(rr['iters']):.2f} | n/a | |")
+                      f"{np.nanmean(rr['iters']):.2f} | | n/a | |")
+        sys.stdout.flush()
     r = bench_ship(140, 10 if quick else 20)
     for m in ("InPASQP", "ActiveSetSQP"):
         print(_row(f"ship N=140 {m}", r[m]))
+    off = r["offline"]
+    print(f"\nship k = 0 off-line solve: {off['seconds']:.1f} s, {off['iterations']} QP solves, "
+          f"{off['sqp_iterations']} SQP iterations (untimed in the table)")
     speed["ship N=140"] = np.median(r["ActiveSetSQP"]["times"]) / np.median(r["InPASQP"]["times"])
     print("\n| case | speed-up InPA-SQP over SQP (median) |\n|---|---|")
     for k, v in speed.items():
         print(f"| {k} | {v:.2f}x |")
-    sc = bench_scaling()
-    print("\n## Time per iteration vs N (pendulum, ActiveSetSQP)\n")
-    print("| N | ms/iteration |\n|---|---|")
-    for N, t in zip(sc["N"], sc["per_iteration"], strict=True):
-        print(f"| {N} | {t * 1e3:.2f} |")
-    print(f"\nfitted log-log exponent: {sc['exponent']:.2f}")
+    sys.stdout.flush()
+    sc = bench_scaling((10, 30, 100) if quick else (10, 30, 100, 300, 1000))
+    print("\n## Time per iteration vs N (pendulum, ActiveSetSQP, warm re-solve, best of 3)\n")
+    print("| N | ms/QP solve | us/stage per QP solve | ms/SQP iteration |\n|---|---|---|---|")
+    for N, t, t2 in zip(sc["N"], sc["per_iteration"], sc["per_sqp_iteration"], strict=True):
+        print(f"| {N} | {t * 1e3:.2f} | {t / N * 1e6:.1f} | {t2 * 1e3:.2f} |")
+    print(f"\nfitted log-log exponent: {sc['exponent']:.2f} per QP solve, "
+          f"{sc['exponent_sqp']:.2f} per SQP iteration")
 
 
 if __name__ == "__main__":

@@ -144,7 +144,9 @@ class Factorization:
         self.Zuu = Zuu
         self.tau = tau
         self.reduced_pd = reduced_pd
-        self.constrained = constrained
+        self._full = constrained
+        self._fast: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
+        self._constrained: dict[int, StageFactor] | None = None
         self.omegas = omegas
         self.S_N = S_N
         self.s_N = s_N
@@ -158,6 +160,26 @@ class Factorization:
         self.info: dict[str, float] = {}
         self._stages: list[StageFactor] | None = None
         self._closed: dict[bool, np.ndarray] = {}
+
+    @property
+    def constrained(self) -> dict[int, StageFactor]:
+        """StageFactor of every stage with working or back-propagated rows."""
+        if self._constrained is None:
+            out = dict(self._full)
+            nx = self.K.shape[2]
+            for k, (idx_c, E, w, zuu) in self._fast.items():
+                e = float(E[0, nx + 1])
+                Exa = E[:, : nx + 1] / e
+                Ma = -w  # Vr = [1], Ar = [1/e]
+                out[k] = StageFactor(
+                    K=self.K[k], kff=self.kff[k], Kmu=Ma[:, :nx], kmu=Ma[:, nx],
+                    S=self.Sa[k, :nx, :nx], s=self.Sa[k, :nx, nx], Chat=np.zeros((0, nx)),
+                    chat=_EMPTY, Ar=np.array([[1.0 / e]]), Bq=np.zeros((1, 0)), idx_c=idx_c,
+                    idx_b=_EMPTY_IDX, p2=0, Ctil_u=np.ones((1, 1)), Ctil_x=Exa[:, :nx],
+                    V0=np.zeros((1, 0)), Zuu=np.array([[zuu]]), tau=0.0, reduced_pd=True,
+                )
+            self._constrained = out
+        return self._constrained
 
     @property
     def N(self) -> int:
@@ -193,7 +215,7 @@ class Factorization:
         """:math:`\\hat C_x(0)`; empty (0 rows) when the working set is regular (Thm 2.1.1)."""
         if self.N == 0:
             return self.Chat_N
-        st = self.constrained.get(0)
+        st = self._full.get(0)
         return st.Chat if st is not None else np.zeros((0, self.K.shape[2]))
 
     @property
@@ -259,14 +281,21 @@ class Factorization:
         dmu = np.zeros((N, nc))
         dmub = np.zeros((N + 1, ncs))
         viol = 0.0
-        st0 = self.constrained.get(0)
+        st0 = self._full.get(0)
         if st0 is not None and st0.Chat.shape[0]:
             r0 = st0.Chat @ dx0 + (st0.chat if affine else 0.0)
             viol = float(np.max(np.abs(r0)))
         muhat = _EMPTY
         prev = -2
-        for k in sorted(self.constrained):
-            st = self.constrained[k]
+        for k in sorted(self.omegas):
+            Om = self.omegas[k]
+            st = self._full.get(k)
+            if st is None:  # fully determined single-input stage: no rows to or from k+1
+                om = Om @ xa[k] if affine else Om[:, :nx] @ dx[k]
+                dmu[k, self._fast[k][0]] = om
+                muhat = _EMPTY
+                prev = k
+                continue
             if prev != k - 1:
                 muhat = _EMPTY
             xk = dx[k]
@@ -275,18 +304,14 @@ class Factorization:
             if muhat.shape[0]:
                 dlam[k] += st.Chat.T @ muhat
             p1 = st.idx_c.shape[0]
-            Om = self.omegas.get(k)
-            if Om is not None:
-                om = Om @ xa[k] if affine else Om[:, :nx] @ xk
-                if muhat.shape[0]:
-                    om = om + st.Bq @ muhat
-                if p1:
-                    dmu[k, st.idx_c] = om[:p1]
-                muhat = om[p1 : p1 + st.p2]
-                if st.idx_b.shape[0]:
-                    dmub[k, st.idx_b] = om[p1 + st.p2 :]
-            else:
-                muhat = _EMPTY
+            om = Om @ xa[k] if affine else Om[:, :nx] @ xk
+            if muhat.shape[0]:
+                om = om + st.Bq @ muhat
+            if p1:
+                dmu[k, st.idx_c] = om[:p1]
+            muhat = om[p1 : p1 + st.p2]
+            if st.idx_b.shape[0]:
+                dmub[k, st.idx_b] = om[p1 + st.p2 :]
             prev = k
         if prev != N - 1:
             muhat = _EMPTY
@@ -442,6 +467,7 @@ def factorize(
     pd_all = np.ones(N, bool)
     constrained: dict[int, StageFactor] = {}
     omegas: dict[int, np.ndarray] = {}
+    fast: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
     regularized = False
     eye_u = np.eye(nu)
     Sa = np.zeros((n1, n1))
@@ -511,6 +537,31 @@ def factorize(
         idx_c = np.flatnonzero(data.Wc[k]) if has_c else _EMPTY_IDX
         idx_b = np.flatnonzero(data.Wb[k]) if has_b else _EMPTY_IDX
         p1 = idx_c.size
+        if nu == 1 and p1 == 1 and not p2 and not idx_b.size:
+            # one working row fixes the single input: δu = Ka [δx; 1] independent of S,
+            # the value function is the quadratic form of Z on that affine map, and the
+            # multiplier of the row is -(Z_uu Ka + Z_ua)/e ((2.26), (2.65) with P(k) = I)
+            E = Ca[k, idx_c]
+            e = float(E[0, n1])
+            row_scale = max(1.0, abs(e), float(np.abs(E[0, :nx]).max()) if nx else 0.0)
+            if abs(e) > thr_rel * row_scale:
+                Ka = E[:, :n1] / (-e)  # (1, n1)
+                Zau = Z[:n1, n1:]
+                zuu = float(Z[n1, n1])
+                w = Z[n1:, :n1] + zuu * Ka  # Z_ua + Z_uu Ka
+                Snew = Sall[k]
+                np.add(Z[:n1, :n1], Zau * Ka, out=Snew)
+                Snew += Ka.T * w
+                Snew += Snew.T
+                Snew *= 0.5
+                Kall[k] = Ka[:, :nx]
+                kall[k] = Ka[:, nx]
+                Zall[k, 0, 0] = zuu
+                omegas[k] = w / (-e)
+                fast[k] = (idx_c, E, w.copy(), zuu)
+                Sa = Snew
+                Chat, chat = np.zeros((0, nx)), _EMPTY
+                continue
         parts = []
         if p1:
             parts.append(Ca[k, idx_c])
@@ -541,12 +592,14 @@ def factorize(
         Snew[nx, nx] = 0.0
         Sa = Snew
         Chat, chat = st.Chat, st.chat
-    return Factorization(
+    fac = Factorization(
         K=Kall, kff=kall, Sa=Sall, Zuu=Zall, tau=tau_all, reduced_pd=pd_all,
         constrained=constrained, omegas=omegas, S_N=S_N, s_N=s_N, Chat_N=Chat_N,
         chat_N=chat_N, B_N=B_N, idx_b_N=idx_b_N, data=data, inconsistent=worst_incons,
         regularized=regularized,
     )
+    fac._fast = fast
+    return fac
 
 
 def _constrained_stage(

@@ -96,3 +96,27 @@ def test_sqp_step_on_pendulum_matches_dense():
     lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub)
     data = build_eqp(lin, it)
     _compare(data, x0 + 0.01 - it.x[0])
+
+
+@pytest.mark.parametrize("affine", [False, True])
+def test_single_input_bound_stages_match_dense(affine):
+    """nu = 1 stages fixed by one working row (the input-bound fast path) next to free
+    stages and a back-propagated state row: same solution and multipliers as the dense
+    KKT system, and the lazily built StageFactors agree with the stacked arrays."""
+    rng = np.random.default_rng(7)
+    N, nx, nu, nc, ncs = 9, 3, 1, 2, 1
+    Wc = np.zeros((N, nc), bool)
+    Wc[[0, 2, 3, 6], 0] = True
+    Wc[4, 1] = True
+    Wb = np.zeros((N + 1, ncs), bool)
+    Wb[8] = True  # stage 7 receives a row: general path beside the fast ones
+    data = random_eqp(rng, N, nx, nu, nc, ncs, Wc, Wb, affine=affine)
+    fac = _compare(data, rng.standard_normal(nx), affine)
+    assert {0, 2, 3, 4, 6} <= set(fac._fast)
+    for k, st in enumerate(fac.stages):
+        np.testing.assert_allclose(st.K, fac.K[k])
+        if k in fac._fast:
+            np.testing.assert_allclose(st.Ctil_u @ st.Ctil_u.T, np.eye(1))
+            # the row is met exactly by the gain: C_u K + C_x = 0
+            j = st.idx_c[0]
+            np.testing.assert_allclose(data.Cu[k, j] @ st.K + data.Cx[k, j], 0.0, atol=1e-12)
