@@ -42,6 +42,7 @@ Figures: 3.3 (mode boundary and peak-current curves) and simulated versions of 3
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -293,13 +294,13 @@ def simulate(setup: DCDCSetup | None = None, solver: str = "inpa") -> DCDCRun:
         t = k * setup.Ts
         R = setup.load(t)
         xk = np.array([ih - 25.0, vh - p["Vref"]])
-        res = log.call(lambda xk=xk, k=k: opt.solve(xk) if k == 0 else opt.step(xk))
+        res = log.call(functools.partial(opt.solve if k == 0 else opt.step, xk))
         beta = float(np.clip(u0 + res.u[0, 0], 0.0, 1.0))
         for name, val in (("t", t), ("i", i), ("v", v), ("ih", ih), ("vh", vh),
                           ("beta", beta), ("R", R)):
             rec[name][k] = val
         rec["peak"][k] = float(peak_current(beta, v))
-        rec["blim"][k] = float(min(1.0, beta_ccm_limit(vh, setup.ipk)))
+        rec["blim"][k] = min(1.0, float(beta_ccm_limit(vh, setup.ipk)))
         for j in range(nsub):
             Rj = setup.load(t + j * h)
             e = v - vh

@@ -47,8 +47,9 @@ below).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import scipy.linalg
@@ -56,6 +57,7 @@ import scipy.linalg
 import robustsets as rs
 from robustsets._validation import as_matrix
 from robustsets.errors import InvalidInputError, UnstableSystemError
+from robustsets.invariance import MRIAResult
 
 __all__ = [
     "A_PRINTED", "B_PRINTED", "BW_PRINTED", "K_PRINTED", "ALPHA_SAT", "ALPHA_STALL",
@@ -258,8 +260,9 @@ class FinStabilizer:
 
     def replace(self, **changes: Any) -> FinStabilizer:
         """A new case with the :meth:`from_dissertation` options changed."""
-        opts = dict(reading=self.reading, gain=self.gain, disturbance=self.disturbance,
-                    rate_bound=self.rate_bound, lqr_Q=self.lqr_Q, lqr_R=self.lqr_R, N=self.N)
+        opts: dict[str, Any] = dict(
+            reading=self.reading, gain=self.gain, disturbance=self.disturbance,
+            rate_bound=self.rate_bound, lqr_Q=self.lqr_Q, lqr_R=self.lqr_R, N=self.N)
         opts.update(changes)
         if opts["disturbance"] == "ch4":
             opts["rate_bound"] = changes.get("rate_bound")
@@ -432,6 +435,20 @@ def clear_cache() -> None:
     _CACHE.clear()
 
 
+_D = TypeVar("_D")
+
+
+def with_diagnostics(result: rs.Polytope | tuple[rs.Polytope, _D]) -> tuple[rs.Polytope, _D]:
+    """``(set, diagnostics)`` of a ``robustsets`` call made with ``return_diagnostics=True``.
+
+    ``rs.mrpi`` / ``rs.max_rpi`` / ``rs.mria`` return the bare set otherwise; this narrows
+    the union of their return type (and rejects the bare set).  O(1).
+    """
+    if isinstance(result, rs.Polytope):
+        raise InvalidInputError("expected (set, diagnostics): call with return_diagnostics=True")
+    return result
+
+
 def _area(P: rs.Polytope) -> float:
     return float(P.volume())
 
@@ -519,7 +536,8 @@ def chapter4_design(case: FinStabilizer | None = None, *, quick: bool = False
         t: dict[str, float] = {}
         diag: dict[str, Any] = {}
         t0 = perf_counter()
-        F_K, dm = rs.mrpi(case.A_K, case.W, epsilon=MRPI_EPSILON, return_diagnostics=True)
+        F_K, dm = with_diagnostics(rs.mrpi(case.A_K, case.W, epsilon=MRPI_EPSILON,
+                                           return_diagnostics=True))
         t["mrpi_s"] = perf_counter() - t0
         diag["mrpi"] = {"s": dm.s, "alpha": dm.alpha, "error_bound": dm.error_bound,
                         "iterations": dm.iterations}
@@ -690,7 +708,7 @@ MRIA_TOL = 1e-4
 MRIA_TOL_QUICK = 1e-3
 
 
-def mria_function() -> Any:
+def mria_function() -> Callable[..., rs.Polytope | tuple[rs.Polytope, MRIAResult]] | None:
     """``robustsets.mria`` (falling back to its defining module while the public
     re-export is not yet in place); None when it is not available."""
     f = getattr(rs, "mria", None)
@@ -768,8 +786,8 @@ def chapter5_mria(*, rate_bounds: tuple[float | None, ...] = (None, 0.1),
             case = FinStabilizer.from_dissertation(reading, gain, "ch5", r)
             BM = None if M == "zero" else case.B @ Mv
             t0 = perf_counter()
-            G, d = mria(case.A_K, case.Bw, case.W_scalar, case.V, BM=BM, tol=tol_,
-                           return_diagnostics=True)
+            G, d = with_diagnostics(mria(case.A_K, case.Bw, case.W_scalar, case.V, BM=BM,
+                                         tol=tol_, return_diagnostics=True))
             key = _rate_key(r)
             lifted[key] = G
             projected[key] = G.project([0, 1])

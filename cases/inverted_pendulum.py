@@ -47,6 +47,7 @@ Figures: 2.3 (trajectories, SQP vs InPA-SQP) and 2.4 (cumulative computation tim
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -230,10 +231,9 @@ def simulate(setup: PendulumSetup | None = None, solver: str = "inpa",
     u_prev = 0.0
     for k in range(setup.steps):
         if k == 0:
-            res = log.call(lambda: opt.solve(x[0]))
+            res = log.call(functools.partial(opt.solve, x[0]))
         else:
-            xk = x[k]
-            res = log.call(lambda xk=xk: opt.step(xk))
+            res = log.call(functools.partial(opt.step, x[k]))
         u[k] = float(res.u[0, 0])
         x[k + 1] = plant_step(x[k], u_prev, u[k], setup)
         u_prev = u[k]
@@ -312,6 +312,11 @@ def _quick(setup: PendulumSetup, quick: bool) -> PendulumSetup:
     return replace(setup, steps=15) if quick else setup
 
 
+def _loop_log(setup: PendulumSetup, solver: str, ocp: OptimalControlProblem) -> SolveLog:
+    """The :class:`SolveLog` of one closed loop (the unit timed by :func:`step_times`)."""
+    return simulate(setup, solver, ocp).log
+
+
 @register("2.3", "Inverted pendulum: MPC with SQP and InPA-SQP")
 def fig_2_3(out_dir: Path, *, quick: bool = False) -> FigureOutput:
     """Generator of Fig. 2.3 (closed-loop trajectories of both solvers)."""
@@ -321,7 +326,8 @@ def fig_2_3(out_dir: Path, *, quick: bool = False) -> FigureOutput:
     names = {"sqp": "SQP (active set)", "inpa": "InPA-SQP"}
     xs = {names[k]: r.x for k, r in runs.items()}
     us = {names[k]: r.u for k, r in runs.items()}
-    styles = {names["sqp"]: {"ls": "-"}, names["inpa"]: {"ls": ":", "lw": 2.0}}
+    styles: dict[str, dict[str, Any]] = {names["sqp"]: {"ls": "-"},
+                                         names["inpa"]: {"ls": ":", "lw": 2.0}}
     fig = plot_trajectories(t, xs, us, setup.u_max, styles)
     headline = {
         "cost_sqp": runs["sqp"].cost, "cost_inpa": runs["inpa"].cost,
@@ -345,7 +351,7 @@ def fig_2_4(out_dir: Path, *, quick: bool = False) -> FigureOutput:
     repeats = 1 if quick else 5
     times, iters = {}, {}
     for kind, label in (("sqp", "SQP (active set)"), ("inpa", "InPA-SQP")):
-        med, it = step_times(lambda k=kind: simulate(setup, k, ocp).log, repeats)
+        med, it = step_times(functools.partial(_loop_log, setup, kind, ocp), repeats)
         times[label], iters[label] = med, it
     steps = np.arange(setup.steps)
     cum = {k: np.cumsum(v) for k, v in times.items()}

@@ -259,7 +259,7 @@ def simulate(setup: ModelShipSetup | None = None, solver: str = "inpa",
     for k in range(K):
         y = to_mpc_state(x[max(k - d, 0)])
         x_est = comp.predict(y) if comp is not None else y
-        res = log.call(lambda k=k, xe=x_est: opt.solve(xe) if k == 0 else opt.step(xe))
+        res = log.call(functools.partial(opt.solve if k == 0 else opt.step, x_est))
         delta[k] = float(res.u[0, 0])
         if comp is not None:
             comp.record(np.array([delta[k]]))

@@ -115,6 +115,8 @@ class ShipSetup:
                 f"ShipSetup: time_step must be one of {sorted(TIME_STEPS)}, got {self.time_step!r}")
         if self.eps <= 0:
             raise InvalidInputError(f"ShipSetup: eps must be positive, got {self.eps}")
+        if self.steps < 1:
+            raise InvalidInputError(f"ShipSetup: steps must be >= 1, got {self.steps}")
 
     @property
     def T(self) -> float:
@@ -198,20 +200,22 @@ def simulate(setup: ShipSetup | None = None, solver: str = "inpa",
     x = np.empty((setup.steps + 1, 5))
     u = np.empty((setup.steps, 2))
     x[0] = setup.x0
-    first = None
+    first: np.ndarray | None = None
     plan0 = offline_plan(setup)
     for k in range(setup.steps):
         xk = x[k]
         if k == 0:
             ws = warm_start_result(ocp, xk, plan0)
-            res = log.call(lambda xk=xk, ws=ws: opt.solve(xk, warm_start=ws))
+            res = log.call(functools.partial(opt.solve, xk, warm_start=ws))
         else:
-            res = log.call(lambda xk=xk: opt.step(xk))
+            res = log.call(functools.partial(opt.step, xk))
         if first is None:
             first = res.x.copy()
         u[k] = res.u[0]
         x[k + 1] = integrate(ship_ode, x[k], u[k], setup.T, "rk4", setup.plant_substeps)
     t = np.arange(setup.steps + 1) * setup.T
+    if first is None:  # unreachable: ShipSetup requires steps >= 1
+        raise InvalidInputError("simulate: the closed loop made no step")
     return ShipRun(t, x, u, log, closed_loop_cost(u, setup), solver, first)
 
 
@@ -290,6 +294,11 @@ def plot_step_times(panels: list[dict[str, Any]]):
     return fig
 
 
+def _loop_log(setup: ShipSetup, solver: str, ocp: OptimalControlProblem) -> SolveLog:
+    """The :class:`SolveLog` of one closed loop (the unit timed by :func:`step_times`)."""
+    return simulate(setup, solver, ocp).log
+
+
 def _setups(quick: bool) -> list[ShipSetup]:
     base = [ShipSetup(time_step="0.1min"), ShipSetup(time_step="0.1s")]
     return [replace(s, steps=4) for s in base] if quick else base
@@ -333,13 +342,15 @@ def fig_2_5(out_dir: Path, *, quick: bool = False) -> FigureOutput:
 def fig_2_6(out_dir: Path, *, quick: bool = False) -> FigureOutput:
     """Generator of Fig. 2.6 (times measured with the bench protocol, median of repeats)."""
     repeats = 1 if quick else 3
-    panels, data, headline = [], {}, {}
+    panels: list[dict[str, Any]] = []
+    data: dict[str, Any] = {}
+    headline: dict[str, Any] = {}
     for s in _setups(quick):
         ocp = make_ocp(s)
         secs, its = {}, {}
         for kind in ("sqp", "inpa"):
             secs[_LABELS[kind]], its[_LABELS[kind]] = step_times(
-                lambda kind=kind, s=s, ocp=ocp: simulate(s, kind, ocp).log, repeats)
+                functools.partial(_loop_log, s, kind, ocp), repeats)
         panels.append({"title": f"T = {s.time_step}", "seconds": secs})
         m_sqp = float(np.mean(secs[_LABELS["sqp"]][1:]))
         m_inpa = float(np.mean(secs[_LABELS["inpa"]][1:]))

@@ -207,19 +207,29 @@ def check_terminal_set(Xf: Polytope, AK: np.ndarray, W_N: Polytope, rows: np.nda
             f"{lhs[j]:.6g} > {f[j]:.6g}")
 
 
+def set_of(result: Polytope | tuple[Polytope, Any]) -> Polytope:
+    """The set of a ``robustsets`` routine's result, with or without its diagnostics.
+
+    ``rs.max_rpi``, ``rs.mrpi`` and ``rs.mria`` return ``S`` or ``(S, diagnostics)``
+    depending on ``return_diagnostics`` (which callers may pass through their option
+    dictionaries); this narrows either form to the Polytope ``S``.  O(1).
+    """
+    if isinstance(result, tuple):
+        result = result[0]
+    if not isinstance(result, Polytope):
+        raise InvalidInputError(f"expected a Polytope result; got {type(result).__name__}")
+    return result
+
+
 def default_terminal_set(AK: np.ndarray, X_N: Polytope, W_N: Polytope | None,
                          tol: Tolerance, **kwargs: Any) -> Polytope:
     """Maximal RPI set of x+ = A_K x + w, w ∈ W_N, inside X_N (``rs.max_rpi``), as in 4.4.
 
     ``W_N = None`` gives the maximal positively invariant set of x+ = A_K x.
     """
-    try:
-        from robustsets import max_rpi  # type: ignore[attr-defined]
-    except ImportError:  # pragma: no cover - depends on the invariant-set layer
-        raise InvalidInputError(
-            "terminal_set=None needs robustsets.max_rpi, which is not available in this "
-            "installation; pass terminal_set explicitly") from None
-    Xf = max_rpi(AK, X_N, W=W_N, **kwargs)
+    from robustsets import max_rpi
+
+    Xf = set_of(max_rpi(AK, X_N, W=W_N, **kwargs))
     if Xf.is_empty:
         raise InfeasibleError("the maximal RPI terminal set is empty: the disturbance is too "
                               "large for the tightened constraints Ω_N")

@@ -299,14 +299,15 @@ class OptimizationFreeController:
             lower = np.r_[np.full(Nm, -np.inf), -np.inf]
             upper = np.r_[np.full(Nm, np.inf), cap]
         res = LinearProgram(A, b, lower=lower, upper=upper, tol=self.tol).minimize(cost)
-        if res.status != "optimal":
+        if res.status != "optimal" or res.x is None:
             raise InfeasibleError(
                 f"reset: C(x0) is infeasible for x0 = {x0}: the state lies outside the "
                 "region of attraction R (Thm 4.2.2)")
-        c = res.x[:Nm].copy()
-        if self.objective == "margin" and res.x[Nm] < -self.tol.feasibility:
+        z = res.x
+        c = z[:Nm].copy()
+        if self.objective == "margin" and z[Nm] < -self.tol.feasibility:
             raise InfeasibleError(
-                f"reset: C(x0) is infeasible for x0 = {x0} (best margin {res.x[Nm]:.3g}); "
+                f"reset: C(x0) is infeasible for x0 = {x0} (best margin {z[Nm]:.3g}); "
                 "the state lies outside the region of attraction R (Thm 4.2.2)")
         return self._plan_from(x0, c.reshape(self.N, self.m))
 
@@ -515,7 +516,7 @@ class OptimizationFreeController:
         t0 = time.perf_counter()
         for k in range(steps):
             if k < N:
-                if shared:
+                if C0 is not None:                                  # shared plan
                     ck = C0[k][:, None]                             # (m, 1)
                     Z = ein("rn,nt->rt", GK, Xt) + (Gu @ ck)
                 else:
@@ -531,12 +532,16 @@ class OptimizationFreeController:
                 S = ein("rn,nt->rt", self.Hx, Xt) - hcol
                 if k < N:
                     Hc_k = self.Hc[:, : Nm - k * m]
-                    if shared:
+                    if C0 is not None:
                         S += (Hc_k @ C0[k:].reshape(-1))[:, None]
                     else:
                         S += ein("rc,ct->rt", Hc_k, Ct[k:].reshape(Nm - k * m, T))
                 infeasible += int(np.count_nonzero((S > hmarg).any(axis=0)))
-            w = gen(k, Xt.T) if gen is not None else Wseq[:, k, :]
+            if gen is not None:
+                w = gen(k, Xt.T)
+            else:
+                assert Wseq is not None  # the array branch above set it (mypy narrowing)
+                w = Wseq[:, k, :]
             Wx = ein("np,tp->nt", Em, w)
             if check_disturbance:
                 ex = (ein("rn,nt->rt", Hw, Wx) - hwc).max(axis=0)
@@ -565,7 +570,13 @@ class OptimizationFreeController:
 
 
 # ---------------------------------------------------------------------- step factories
-def _numpy_step(K, AK, Hw, hw, off, N, wtol, check, report):
+# (step(x) -> u, state() -> (steps taken, started, last state))
+_StepPair = tuple[Callable[[Any], np.ndarray], Callable[[], tuple[int, bool, np.ndarray]]]
+
+
+def _numpy_step(K: np.ndarray, AK: np.ndarray, Hw: np.ndarray, hw: np.ndarray,
+                off: np.ndarray, N: int, wtol: float, check: bool,
+                report: Callable[[int, Any, float], None]) -> _StepPair:
     """Online step on preallocated NumPy buffers (any n, m)."""
     m, n = K.shape
     M = np.vstack([K, AK])                 # [u; x_pred] = M x + off_k
@@ -574,7 +585,7 @@ def _numpy_step(K, AK, Hw, hw, off, N, wtol, check, report):
     hwx = np.empty(Hw.shape[0])
     pred = np.zeros(n)
     last = np.zeros(n)
-    st = [0, False]
+    st = [0, 0]                            # [steps taken, started (0/1)]
 
     def step(x: Any) -> np.ndarray:
         xa = np.asarray(x, dtype=float)
@@ -593,16 +604,18 @@ def _numpy_step(K, AK, Hw, hw, off, N, wtol, check, report):
         pred[:] = y[m:]
         last[:] = xa
         st[0] = k + 1
-        st[1] = True
+        st[1] = 1
         return y[:m].copy()
 
     def state() -> tuple[int, bool, np.ndarray]:
-        return st[0], st[1], last.copy()
+        return st[0], bool(st[1]), last.copy()
 
     return step, state
 
 
-def _python_step(K, AK, Hw, hw, off, N, wtol, check, report):
+def _python_step(K: np.ndarray, AK: np.ndarray, Hw: np.ndarray, hw: np.ndarray,
+                 off: np.ndarray, N: int, wtol: float, check: bool,
+                 report: Callable[[int, Any, float], None]) -> _StepPair:
     """Online step as unrolled float arithmetic generated for this (small) system.
 
     The generated function holds the matrices as literal constants and the plan state

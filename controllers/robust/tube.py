@@ -49,6 +49,7 @@ from .constraints import (
     halfspaces,
     mixed_constraints,
     require_schur,
+    set_of,
     system_matrices,
 )
 from .robust_mpc import _psd_factor, riccati_terminal_weight
@@ -66,7 +67,10 @@ class _NominalProblem:
     """min Σ y_iᵀQy_i + v_iᵀRv_i + y_NᵀPy_N  s.t.  y+ = A y + B v, G_u v_i + G_x y_i <= ḡ,
     F y_N <= f, Hy y_0 <= h0 − Hθ θ   (θ: the measurement), as a cvxpy DPP problem."""
 
-    def __init__(self, A, B, Gu, Gx, gbar, F, f, N, Q, R, P, Hy, Htheta, h0, solver, eps):
+    def __init__(self, A: np.ndarray, B: np.ndarray, Gu: np.ndarray, Gx: np.ndarray,
+                 gbar: np.ndarray, F: np.ndarray, f: np.ndarray, N: int, Q: np.ndarray,
+                 R: np.ndarray, P: np.ndarray, Hy: np.ndarray, Htheta: np.ndarray,
+                 h0: np.ndarray, solver: str, eps: float) -> None:
         import cvxpy as cp
         n, m = B.shape
         self.theta = cp.Parameter(Htheta.shape[1], name="theta")
@@ -182,7 +186,7 @@ class TubeMPC:
         self.Omega = Omega
         if Z is None:
             from robustsets import mrpi
-            Z = mrpi(self.AK, W, epsilon=mrpi_epsilon)
+            Z = set_of(mrpi(self.AK, W, epsilon=mrpi_epsilon))
         if not isinstance(Z, Polytope) or Z.dim != n:
             raise InvalidInputError(f"Z must be a Polytope in R^{n}")
         Hz, hz = halfspaces(Z, t)
@@ -312,13 +316,10 @@ class MRIATubeMPC:
         self.omega = mixed_constraints(Omega, n, m, t)
         self.Omega = Omega
         if Gamma is None:
-            try:
-                from robustsets import mria  # type: ignore[attr-defined]
-            except ImportError:  # pragma: no cover - depends on the invariant-set layer
-                raise InvalidInputError("Gamma=None needs robustsets.mria, which is not "
-                                        "available; pass Gamma explicitly") from None
-            Gamma = mria(self.AL, self.C, W, V, F=self.F, G=self.G, BM=self.B @ self.M,
-                         **(mria_options or {}))
+            from robustsets import mria
+
+            Gamma = set_of(mria(self.AL, self.C, W, V, F=self.F, G=self.G,
+                                BM=self.B @ self.M, **(mria_options or {})))
         if not isinstance(Gamma, Polytope) or Gamma.dim != n + p:
             raise InvalidInputError(f"Gamma must be a Polytope in R^{n + p} (x, w_prev)")
         self.Gamma = Gamma
