@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import sympy as sp
@@ -197,11 +197,11 @@ def _generate(
         ss = ", ".join([":"] + [str(i) for i in src])
         lines.append(f"    _o{oi}[{sl}] = _o{oi}[{ss}]")
     lines.append("    return (" + "".join(f"_o{oi}, " for oi in range(len(outputs))) + ")")
-    src = "\n".join(lines)
+    code = "\n".join(lines)
     namespace: dict[str, Any] = {"numpy": np}
-    exec(compile(src, f"<nmpc-generated {fname}>", "exec"), namespace)  # noqa: S102
+    exec(compile(code, f"<nmpc-generated {fname}>", "exec"), namespace)  # noqa: S102
     fun = namespace[fname]
-    fun.source = src
+    fun.source = code
     return fun
 
 
@@ -435,7 +435,7 @@ class CompiledModel:
                 om = (h * b[i]) * a
                 for l in range(i + 1, s):
                     if A[l][i]:
-                        om = om + (h * A[l][i]) * ybar[l]
+                        om = om + (h * A[l][i]) * cast(np.ndarray, ybar[l])
                 y, Dy, gx = tape[sub * s + i]
                 omegas[i] = om
                 ybar[i] = np.einsum("kij,ki->kj", gx, om)
@@ -578,7 +578,9 @@ class CallableModel:
         self.d = derivatives
 
     def _c(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return np.asarray(self.C(x, u), float).reshape(self.nc) if self.nc else np.zeros(0)
+        if not self.nc or self.C is None:
+            return np.zeros(0)
+        return np.asarray(self.C(x, u), dtype=float).reshape(self.nc)
 
     def stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
         """See :meth:`CompiledModel.stage_values`."""
@@ -635,7 +637,8 @@ class CallableModel:
         K = X.shape[0]
         if not self.ncs:
             return np.zeros((K, 0))
-        return np.array([np.asarray(self.Cbar(X[k]), float).reshape(self.ncs) for k in range(K)])
+        Cbar = cast(Callable[..., Any], self.Cbar)  # not None when ncs > 0
+        return np.array([np.asarray(Cbar(X[k]), dtype=float).reshape(self.ncs) for k in range(K)])
 
     def state_full(self, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
         """See :meth:`CompiledModel.state_full`."""

@@ -175,7 +175,8 @@ def ne_path(
         )
         ne = neighboring_extremal(ocp, res_like, rem, tol_policy=pol)
         lin = ne.factorization.data
-        alpha, change = 1.0, None
+        alpha = 1.0
+        change: tuple[str, int, int, str] | None = None
         # (2.72): active constraints whose multiplier would reach zero
         for kind, W, mu, dmu in (("c", cur.Wc, cur.mu, ne.dmu), ("b", cur.Wb, cur.mub,
                                                                    ne.dmubar)):
@@ -185,7 +186,8 @@ def ne_path(
                 j = int(np.argmin(a))
                 if 0.0 <= a.flat[j] < alpha:
                     alpha = float(a.flat[j])
-                    change = (kind, *np.unravel_index(j, a.shape), "drop")
+                    kk, jj = (int(i) for i in np.unravel_index(j, a.shape))
+                    change = (kind, kk, jj, "drop")
         # (2.73): inactive constraints that would reach zero
         for kind, W, C, dC in (("c", cur.Wc, lin.c, ne.dC), ("b", cur.Wb, lin.cb, ne.dCbar)):
             C = ocp.constraint_values(cur.x, cur.u)[0 if kind == "c" else 1]
@@ -197,7 +199,8 @@ def ne_path(
                 j = int(np.argmin(a))
                 if max(a.flat[j], 0.0) < alpha:
                     alpha = max(float(a.flat[j]), 0.0)
-                    change = (kind, *np.unravel_index(j, a.shape), "add")
+                    kk, jj = (int(i) for i in np.unravel_index(j, a.shape))
+                    change = (kind, kk, jj, "add")
         # step 3: apply the NE correction of the piece
         cur.x = cur.x + alpha * ne.dx
         cur.u = cur.u + alpha * ne.du

@@ -425,8 +425,8 @@ def factorize(
         Ha[:, nx, :nx] = data.hx[:N]
         Ha[:, n1:, nx] = data.hu
         Ha[:, nx, n1:] = data.hu
-    any_c = data.Wc.any(axis=1) if data.Wc.size else np.zeros(N, bool)
-    any_b = data.Wb.any(axis=1) if data.Wb.size else np.zeros(N + 1, bool)
+    any_c = np.asarray(data.Wc.any(axis=1)) if data.Wc.size else np.zeros(N, bool)
+    any_b = np.asarray(data.Wb.any(axis=1)) if data.Wb.size else np.zeros(N + 1, bool)
     nc = data.Cx.shape[1]
     ncs = data.Cbx.shape[1]
     # augmented constraint rows [C_x | c | C_u] and [Cbar_x | cbar | 0]

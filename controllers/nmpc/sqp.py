@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -43,7 +43,7 @@ from .kkt import kkt_components, kkt_residual
 from .lp import lp_direction
 from .multipliers import adjoint_costates
 from .problem import Linearization, OptimalControlProblem
-from .recursion import EQPData, Factorization, factorize
+from .recursion import EQPData, Factorization, StepSolution, factorize
 from .result import NMPCResult
 
 __all__ = ["ActiveSetSQP", "Iterate", "build_eqp", "project_hessians"]
@@ -461,7 +461,7 @@ class ActiveSetSQP:
             if ocp.ncs:
                 Wb &= lin.Cb >= -feas
             seen = {Wc.tobytes() + Wb.tobytes()}
-        sol = None
+        sol = cast(StepSolution, None)  # set by the first solve below
         while True:
             if solves >= budget and sol is not None:
                 return {"status": "budget", "solves": solves, "work": work, "sol": sol,
