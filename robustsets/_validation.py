@@ -34,7 +34,8 @@ def as_matrix(name: str, value: Any, *, rows: int | None = None, cols: int | Non
         arr = arr.reshape(0, cols)
     if arr.ndim != 2:
         want = f"({'m' if rows is None else rows}, {'n' if cols is None else cols})"
-        raise InvalidInputError(f"{name} must be a 2-D array of shape {want}; got shape {arr.shape}")
+        raise InvalidInputError(
+            f"{name} must be a 2-D array of shape {want}; got shape {arr.shape}")
     if rows is not None and arr.shape[0] != rows:
         raise DimensionMismatchError(f"{name} must have {rows} rows; got shape {arr.shape}")
     if cols is not None and arr.shape[1] != cols:

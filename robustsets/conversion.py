@@ -94,44 +94,67 @@ class Canonical:
                          z, np.zeros(0), z, z, np.zeros(n), np.zeros((n, 0)))
 
 
-def normalize_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance
+def normalize_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance,
+                   ref: np.ndarray | float | None = None
                    ) -> tuple[np.ndarray, np.ndarray, bool]:
     """Scale rows of ``A x <= b`` to unit norm and drop zero rows.
+
+    A row is zero when its norm is at most ``tol.zero · ref_i``; ``ref`` gives the norms
+    the rows had before a projection (rows that became orthogonal to a subspace).
+    Without ``ref`` only exactly zero rows are dropped: the data's own scale is kept,
+    so rows of norm 1e-9 beside rows of norm 1e9 are not mistaken for zero.
 
     Returns ``(A, b, infeasible)``; ``infeasible`` is True when a zero row demands
     ``0 <= b_i`` with ``b_i < 0`` (beyond the feasibility tolerance).  O(m n).
     """
     norms = np.linalg.norm(A, axis=1)
-    zero = norms <= tol.zero * max(1.0, float(np.max(norms, initial=0.0)))
+    zero = norms <= (0.0 if ref is None else tol.zero * np.asarray(ref, dtype=float))
     infeasible = bool(np.any(b[zero] < -tol.feasibility * (1.0 + np.abs(b[zero]))))
     keep = ~zero
     return A[keep] / norms[keep, None], b[keep] / norms[keep], infeasible
 
 
 def unique_points(X: np.ndarray, tol: Tolerance) -> np.ndarray:
-    """Merge points closer than ``tol.redundancy`` (relative to the data's scale).  O(k log k)."""
+    """Merge points that agree to ``1e3 · tol.redundancy`` of each coordinate's spread.
+
+    The grid is per coordinate (its spread among the points), so a slab 1e-8 thick keeps
+    both of its sides while Qhull's near-copies of one degenerate vertex merge.
+    O(k log k · n).
+    """
     if X.shape[0] <= 1:
         return X
-    scale = max(1.0, float(np.max(np.abs(X))))
+    spread = np.ptp(X, axis=0)
+    scale = np.where(spread > 0, spread, np.maximum(1.0, np.abs(X).max(axis=0)))
     key = np.round(X / (scale * max(tol.redundancy, 1e-15) * 1e3))
     _, idx = np.unique(key, axis=0, return_index=True)
     return X[np.sort(idx)]
+
+
+def _column_scale(X: np.ndarray) -> np.ndarray:
+    """Per-coordinate spread of the rows of X (1 where a coordinate is constant)."""
+    spread = np.ptp(X, axis=0) if X.shape[0] else np.ones(X.shape[1])
+    return np.where(spread > 0, spread, 1.0)
 
 
 def affine_hull(X: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Affine hull of the rows of ``X``: ``(origin, basis, normals)``.
 
     ``aff(X) = origin + range(basis)``, ``basis`` (n, r) orthonormal, ``normals`` (n, n − r)
-    orthonormal with ``normalsᵀ (x − origin) = 0`` on the hull.  Rank is decided by
-    ``σ_i > tol.rank · max(1, σ_max)``.  O(k n²) (one SVD).
+    orthonormal with ``normalsᵀ (x − origin) = 0`` on the hull.  The coordinates are
+    first scaled to unit spread (so a box of widths 1e-5 and 1e5 is not mistaken for a
+    segment), then the rank is decided by ``σ_i > tol.rank · σ_max``.  O(k n²).
     """
     n = X.shape[1]
     origin = X.mean(axis=0)
     if X.shape[0] == 1:
         return origin, np.zeros((n, 0)), np.eye(n)
-    _, s, vt = np.linalg.svd(X - origin, full_matrices=True)
-    r = int(np.sum(s > tol.rank * max(1.0, float(s[0]) if s.size else 0.0)))
-    return origin, vt[:r].T, vt[r:].T
+    scale = _column_scale(X)
+    _, s, vt = np.linalg.svd((X - origin) / scale, full_matrices=False)
+    r = int(np.sum(s > tol.rank * float(s[0]))) if s.size and s[0] > 0 else 0
+    if r == 0:
+        return origin, np.zeros((n, 0)), np.eye(n)
+    q, _ = np.linalg.qr(np.hstack([scale[:, None] * vt[:r].T, np.eye(n)]))
+    return origin, q[:, :r], q[:, r:n]
 
 
 def _orthonormal_null(E: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
@@ -186,12 +209,13 @@ def canonical_from_points(X: np.ndarray, tol: Tolerance) -> Canonical:
         bsub = np.array([Y[hi, 0], -Y[lo, 0]])
         V = X[[lo, hi]]
     else:
+        t = _column_scale(Y)
         try:
-            hull = ConvexHull(Y)
+            hull = ConvexHull(Y / t)
         except QhullError:
             return _canonical_from_points_cdd(X, origin, basis, E, e, tol)
         eq = np.unique(hull.equations + 0.0, axis=0)
-        Asub, bsub = eq[:, :-1], -eq[:, -1]
+        Asub, bsub, _ = normalize_rows(eq[:, :-1] / t, -eq[:, -1], tol)
         Asub, bsub = _merge_rows(Asub, bsub, tol)
         V = X[np.sort(hull.vertices)]
     A = Asub @ basis.T
@@ -234,20 +258,26 @@ def _canonical_from_points_cdd(X, origin, basis, E, e, tol) -> Canonical:
     return Canonical(n, False, A, b, E, e, V, np.zeros((0, n)), origin, basis)
 
 
-def _chebyshev(A: np.ndarray, b: np.ndarray, tol: Tolerance, cap: float = 1.0
-               ) -> tuple[np.ndarray | None, float]:
-    """Largest ball (radius capped at ``cap``) in ``{y : A y <= b}``, rows unit norm.
+def _relative_interior(A: np.ndarray, b: np.ndarray, tol: Tolerance,
+                       weight: np.ndarray | None = None) -> tuple[np.ndarray | None, float]:
+    """Most interior point in the relative-slack sense; one LP.
 
-    Returns ``(center, radius)``; ``center`` is None when the set is empty.  One LP.
+    Solves ``max t  s.t.  A y + t w <= b,  t <= 1`` (rows unit norm).  The weights
+    ``w_i`` (default ``1 + |b_i|``; after an equality is eliminated, the magnitudes of
+    the terms that were subtracted) are the scale of the feasibility tolerance, so the answer is
+    consistent with :meth:`Polytope.contains`: ``t < −tol.feasibility`` means empty,
+    ``t > tol.feasibility`` full-dimensional, anything between flat (implicit
+    equalities).  Returns ``(point, t)``; the point is None when empty.
     """
     m, r = A.shape
     if m == 0:
-        return np.zeros(r), cap
-    lp = LinearProgram(np.hstack([A, np.ones((m, 1))]), b,
-                       lower=np.r_[np.full(r, -np.inf), -cap],
-                       upper=np.r_[np.full(r, np.inf), cap], tol=tol)
+        return np.zeros(r), 1.0
+    w = 1.0 + np.abs(b) if weight is None else weight
+    lp = LinearProgram(np.hstack([A, w[:, None]]), b,
+                       lower=np.r_[np.full(r, -np.inf), -np.inf],
+                       upper=np.r_[np.full(r, np.inf), 1.0], tol=tol)
     res = lp.maximize(np.r_[np.zeros(r), 1.0])
-    if res.status != "optimal" or res.value < -tol.feasibility * (1 + float(np.max(np.abs(b)))):
+    if res.status != "optimal" or res.value < -tol.feasibility:
         return None, -np.inf
     return res.x[:r], float(res.value)
 
@@ -274,25 +304,35 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
         else:
             rows, Z, xp = np.zeros((0, n)), np.eye(n), np.zeros(n)
         r = Z.shape[1]
+        shift = A @ xp
+        # tolerance scale of each row: the magnitudes that were subtracted, not the
+        # (possibly cancelled) difference
+        weight = 1.0 + np.abs(b) + np.abs(shift)
         Ar = A @ Z
-        br = b - A @ xp
-        Ar, br, bad = normalize_rows(Ar, br, tol)
-        if bad:
+        br = b - shift
+        norms = np.linalg.norm(Ar, axis=1)
+        flat = norms <= tol.zero
+        if np.any(br[flat] < -tol.feasibility * weight[flat]):
             return Canonical.empty_set(n)
+        Ar, br, weight = Ar[~flat] / norms[~flat, None], br[~flat] / norms[~flat], \
+            weight[~flat] / norms[~flat]
         E = rows
         if r == 0:
             return Canonical(n, False, np.zeros((0, n)), np.zeros(0), E, E @ xp, xp[None, :],
                              np.zeros((0, n)), xp, Z)
-        center, radius = _chebyshev(Ar, br, tol)
+        center, depth = _relative_interior(Ar, br, tol, weight)
         if center is None:
             return Canonical.empty_set(n)
-        if radius > tol.feasibility * (1.0 + float(np.max(np.abs(br), initial=0.0))):
+        if depth > tol.feasibility:
             break
         # zero radius: find implicit equalities and repeat in the smaller space
         lin = _implicit_equalities(Ar, br)
         if not lin:
-            raise NumericalError("halfspace conversion: the set has no interior but no "
-                                 "implicit equality was found (nearly degenerate data)")
+            if depth > 0.0:  # thinner than the tolerance, yet with an interior: keep it
+                break
+            raise NumericalError(
+                f"halfspace conversion: the set has no interior (relative depth {depth:.2e})"
+                " but no implicit equality was found (nearly degenerate data)")
         Aeq = np.vstack([Aeq, (Ar[lin] @ Z.T)])
         beq = np.r_[beq, br[lin] + Ar[lin] @ (Z.T @ xp)]
     # full-dimensional in y-coordinates, interior point `center`
@@ -304,7 +344,7 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
         Asub, bsub, Y, Ry = _cdd_facets_generators(Ar, br, tol)
     Afull = Asub @ Z.T
     bfull = bsub + Afull @ xp
-    Afull, bfull, _ = normalize_rows(Afull, bfull, tol)
+    Afull, bfull, _ = normalize_rows(Afull, bfull, tol, ref=1.0)
     V = xp + Y @ Z.T
     R = Ry @ Z.T
     if R.shape[0]:
@@ -342,17 +382,25 @@ def _bounded_facets_vertices(A, b, center, tol):
     if A.shape[0] <= r:
         return None
     slack = b - A @ center
+    # equilibrate: scale each axis by the distance from the center to the boundary
+    # along it (ray shooting), so thin or badly scaled sets give a well-shaped dual
+    with np.errstate(divide="ignore"):
+        reach = np.where(np.abs(A) > 0, slack[:, None] / np.abs(A), np.inf)
+    ext = np.where(A > 0, reach, np.inf).min(axis=0) + np.where(A < 0, reach, np.inf).min(axis=0)
+    S = np.where(np.isfinite(ext) & (ext > 0), ext / 2.0, 1.0)
+    AS = A * S
     try:
-        hull = ConvexHull(A / slack[:, None])
+        hull = ConvexHull(AS / slack[:, None])
     except QhullError:
         return None
     eq = hull.equations
     # origin strictly inside the dual hull <=> bounded; the margin is relative to the
-    # dual points' scale, itself ~1/slack
-    if np.max(eq[:, -1]) >= -tol.rank * max(1.0, float(np.max(1.0 / slack))):
+    # dual points' scale
+    dual_scale = float(np.max(np.linalg.norm(AS, axis=1) / slack))
+    if np.max(eq[:, -1]) >= -tol.rank * max(1.0, dual_scale):
         return None
     facets = np.sort(hull.vertices)
-    Y = unique_points(center - eq[:, :-1] / eq[:, -1:], tol)
+    Y = unique_points(center + S * (-eq[:, :-1] / eq[:, -1:]), tol)
     Asub, bsub = _merge_rows(A[facets], b[facets], tol)
     return Asub, bsub, Y
 

@@ -35,6 +35,12 @@ _INF = highspy.kHighsInf
 _MS = highspy.HighsModelStatus
 
 
+def _infinite_bound(h) -> float:
+    """HiGHS's ``infinite_bound`` option: data at or above it is read as infinite."""
+    value = h.getOptionValue("infinite_bound")
+    return float(value[1] if isinstance(value, tuple) else value)
+
+
 @dataclass(frozen=True)
 class LPResult:
     """Outcome of one LP ``min c·x``.
@@ -99,6 +105,14 @@ class LinearProgram:
         self._h = _HighsClass()
         self._h.setOptionValue("output_flag", False)
         self._h.setOptionValue("log_to_console", False)
+        big = _infinite_bound(self._h)
+        finite = np.concatenate([b, beq, self.lower[np.isfinite(self.lower)],
+                                 self.upper[np.isfinite(self.upper)], A.reshape(-1),
+                                 Aeq.reshape(-1)])
+        if finite.size and float(np.max(np.abs(finite))) >= big:
+            raise NumericalError(
+                f"LP data has magnitude {float(np.max(np.abs(finite))):.3e}, beyond the LP "
+                f"solver's range ({big:.0e} counts as infinite); rescale the problem")
         self._idx = np.arange(n, dtype=np.int32)
         lp = highspy.HighsLp()
         lp.num_col_ = n
@@ -136,6 +150,8 @@ class LinearProgram:
             return LPResult("infeasible", None, np.inf)
         if status == _MS.kUnbounded:
             return LPResult("unbounded", None, -np.inf)
+        if status == _MS.kModelEmpty:  # no rows: optimise over the bounds alone
+            return self._bounds_only(c)
         if status == _MS.kUnboundedOrInfeasible:
             # decide with a zero objective: feasible means the original was unbounded
             self._h.changeColsCost(self.n, self._idx, np.zeros(self.n))
@@ -154,6 +170,16 @@ class LinearProgram:
         if res.status == "unbounded":
             return LPResult("unbounded", None, np.inf)
         return LPResult("optimal", res.x, -res.value)
+
+    def _bounds_only(self, c: np.ndarray) -> LPResult:
+        if np.any(self.lower > self.upper):
+            return LPResult("infeasible", None, np.inf)
+        x = np.where(c > 0, self.lower, self.upper)
+        x = np.where(c == 0, np.where(np.isfinite(self.lower), self.lower,
+                                      np.where(np.isfinite(self.upper), self.upper, 0.0)), x)
+        if not np.all(np.isfinite(x)):
+            return LPResult("unbounded", None, -np.inf)
+        return LPResult("optimal", x, float(c @ x))
 
     def _empty_dim_result(self) -> LPResult:
         feasible = bool(np.all(self.b >= -self.tol.lp_residual) and

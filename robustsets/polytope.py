@@ -24,7 +24,13 @@ from .conversion import (
     canonical_from_points,
     normalize_rows,
 )
-from .errors import DimensionMismatchError, EmptySetError, InvalidInputError, UnboundedSetError
+from .errors import (
+    DimensionMismatchError,
+    EmptySetError,
+    InvalidInputError,
+    NumericalError,
+    UnboundedSetError,
+)
 from .lp import LinearProgram
 from .tolerance import Tolerance, resolve
 
@@ -56,6 +62,15 @@ class Polytope:
         self._canon = canon
         self._lp: LinearProgram | None = None
         self._tol = resolve(tol)
+
+    def __getstate__(self) -> dict:
+        # the cached HiGHS model cannot be pickled; it is rebuilt on demand
+        return {k: getattr(self, k) for k in ("_n", "_hraw", "_vraw", "_canon", "_tol")}
+
+    def __setstate__(self, state: dict) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+        self._lp = None
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -110,7 +125,7 @@ class Polytope:
     @classmethod
     def empty(cls, n: int) -> Polytope:
         """The empty subset of R^n."""
-        if int(n) < 1:
+        if not isinstance(n, (int, np.integer)) or int(n) < 1:
             raise InvalidInputError(f"empty: n must be a positive integer; got {n}")
         return cls(int(n), canon=Canonical.empty_set(int(n)))
 
@@ -123,6 +138,8 @@ class Polytope:
     @classmethod
     def full(cls, n: int) -> Polytope:
         """The whole space R^n (an unbounded polyhedron with no constraints)."""
+        if not isinstance(n, (int, np.integer)) or int(n) < 1:
+            raise InvalidInputError(f"full: n must be a positive integer; got {n!r}")
         n = int(n)
         return cls(n, hraw=(np.zeros((0, n)), np.zeros(0), np.zeros((0, n)), np.zeros(0)))
 
@@ -257,13 +274,17 @@ class Polytope:
 
     # ------------------------------------------------------------------ queries
     def _solver(self) -> LinearProgram:
+        """The reused LP model of P's H-data, rows scaled to unit norm (badly scaled rows
+        otherwise cost the LP its accuracy)."""
         if self._lp is None:
-            A, b = self._h_inequalities()
-            if self._hraw is not None and self._hraw[2].shape[0]:
+            if self._hraw is not None:
                 A, b, Aeq, beq = self._hraw
-                self._lp = LinearProgram(A, b, Aeq, beq, tol=self._tol, n=self._n)
             else:
-                self._lp = LinearProgram(A, b, tol=self._tol, n=self._n)
+                c = self._canonical()
+                A, b, Aeq, beq = c.A, c.b, c.E, c.e
+            A, b, _ = normalize_rows(A, b, self._tol)
+            Aeq, beq, _ = normalize_rows(Aeq, beq, self._tol)
+            self._lp = LinearProgram(A, b, Aeq, beq, tol=self._tol, n=self._n)
         return self._lp
 
     def support(self, d: Any) -> float | np.ndarray:
@@ -350,17 +371,26 @@ class Polytope:
     def volume(self) -> float:
         """n-dimensional Lebesgue measure; 0 for lower-dimensional or empty sets.
 
-        Computed by Qhull from the vertices (exact up to floating point).  Raises
-        UnboundedSetError for unbounded polyhedra.
+        Parallelotopes ``{x : l <= N x <= u}`` (boxes among them; 2n facets in opposite
+        pairs) in closed form, ``prod(u − l) / |det N|``, O(n³); other polytopes by Qhull
+        from the vertices (exact up to floating point).  Raises UnboundedSetError for
+        unbounded polyhedra, NumericalError when Qhull fails.
         """
         if self.is_empty or not self.is_fulldim:
             return 0.0
         self._require_bounded("volume")
-        V = self._canonical().V
+        c = self._canonical()
         if self._n == 1:
-            return float(np.ptp(V[:, 0]))
-        from scipy.spatial import ConvexHull
-        return float(ConvexHull(V).volume)
+            return float(np.ptp(c.V[:, 0]))
+        par = _parallelotope_volume(c.A, c.b, self._tol)
+        if par is not None:
+            return par
+        from scipy.spatial import ConvexHull, QhullError
+        try:
+            return float(ConvexHull(c.V).volume)
+        except QhullError as exc:
+            raise NumericalError(f"volume: Qhull failed on the {c.V.shape[0]} vertices "
+                                 f"({str(exc).splitlines()[0]})") from None
 
     def chebyshev_center(self) -> tuple[np.ndarray, float]:
         """Center and radius of the largest Euclidean ball inside P.
@@ -496,6 +526,27 @@ class Polytope:
         if self._vraw is not None:
             return f"Polytope(dim={self._n}, V-rep with {self._vraw.shape[0]} points)"
         return f"Polytope(dim={self._n}, H-rep with {self._hraw[0].shape[0]} inequalities)"  # type: ignore[index]
+
+
+def _parallelotope_volume(A: np.ndarray, b: np.ndarray, tol: Tolerance) -> float | None:
+    """Volume of ``{x : A x <= b}`` when its 2n unit rows come in opposite pairs, else None."""
+    n = A.shape[1]
+    if A.shape[0] != 2 * n:
+        return None
+    G = A @ A.T
+    partner = np.argmin(G, axis=1)
+    if not np.allclose(G[np.arange(2 * n), partner], -1.0, atol=tol.redundancy * 1e3):
+        return None
+    first = np.flatnonzero(np.arange(2 * n) < partner)
+    if first.size != n or not np.array_equal(np.sort(np.r_[first, partner[first]]),
+                                             np.arange(2 * n)):
+        return None
+    N = A[first]
+    det = abs(float(np.linalg.det(N)))
+    if det <= tol.rank:
+        return None
+    widths = b[first] + b[partner[first]]
+    return float(np.prod(widths) / det)
 
 
 def _ensure_dim(op: str, name: str, M: np.ndarray, n: int) -> None:

@@ -152,9 +152,7 @@ CASES: list[Case] = [
     Case("box inf", lambda: rs.Polytope.box([0.0, -np.inf], [1.0, 1.0]),
          InvalidInputError, r"lower"),
     Case("empty(0)", lambda: rs.Polytope.empty(0), InvalidInputError, r"\bn\b"),
-    Case("full(-1)", lambda: rs.Polytope.full(-1), InvalidInputError, r"\bn\b",
-         xfail="Polytope.full(-1) lets numpy's 'ValueError: negative dimensions are not "
-               "allowed' escape (polytope.py:127) instead of InvalidInputError naming n"),
+    Case("full(-1)", lambda: rs.Polytope.full(-1), InvalidInputError, r"\bn\b"),
     Case("point NaN", lambda: rs.Polytope.point([np.nan, 0.0]), InvalidInputError, r"\bx\b"),
     # --- queries
     Case("support length", lambda: P2.support([1.0, 0.0, 0.0]), DimensionMismatchError,

@@ -137,20 +137,17 @@ def test_polytope_from_dict(value: Any) -> None:
 
 
 # found by the fuzzer (with magnitudes up to 1e300), kept as explicit regressions
-@pytest.mark.xfail(strict=True, reason=(
-    "Polytope.box([1e8], [1e8]).is_empty is True: a degenerate box (one point) far from "
-    "the origin is silently declared empty (1e3, 1e6 fine; Polytope.point([1e8]) fine)"))
 def test_degenerate_box_far_from_origin_is_not_empty() -> None:
     P = parse_set({"box": {"lower": [1e8], "upper": [1e8]}}, where="W", path="f.json")
     assert not P.is_empty
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Polytope.box([0, 0, 1e300], [0, 0, 1e300]).is_empty raises SolverError 'HiGHS stopped "
-    "with model status kModelEmpty' (lp.py:144); the point should be non-empty, or the "
-    "data rejected up front as out of range (parse_set accepts it)"))
 def test_huge_degenerate_box_is_handled() -> None:
     P = _expect_clean(lambda: parse_set({"box": {"lower": [0, 0, 1e300],
                                                  "upper": [0, 0, 1e300]}}, path="f.json"))
     if P is not None:
-        assert not P.is_empty
+        # either a valid point or an honest refusal naming the magnitude
+        try:
+            assert not P.is_empty
+        except rs.errors.NumericalError as exc:
+            assert "magnitude" in str(exc)

@@ -78,18 +78,9 @@ def test_row_scaling_from_1e_minus6_to_1e6_keeps_the_set(n: int, seed: int) -> N
     trusted_or_flagged(lambda: Q, verify)
 
 
-_ROWSCALE_BUG = (
-    "from_hrep(D A/s, D b) with rows scaled by D = 10^U(-6,6) and columns by 1/s, "
-    "s = 10^U(-3,3) (seeds 11: n=3, 12: n=5 of this test) returns vertices that violate "
-    "the unit-scaled inequalities by 0.13 (n=3: 10 vertices instead of 9) and 0.30 (n=5: "
-    "37 instead of 19) without NumericalError: the facet check in conversion.py "
-    "(_facet_check) measures slack on the raw rows, so rows scaled by 1e-6 hide "
-    "violations; the same rows unscaled (D = 1) convert correctly")
 
 
-@pytest.mark.parametrize("n,seed", [(2, 10), pytest.param(3, 11, marks=pytest.mark.xfail(
-    strict=True, reason=_ROWSCALE_BUG)), pytest.param(5, 12, marks=pytest.mark.xfail(
-        strict=True, reason=_ROWSCALE_BUG))])
+@pytest.mark.parametrize("n,seed", [(2, 10), (3, 11), (5, 12)])
 def test_badly_scaled_coordinates_and_rows(n: int, seed: int) -> None:
     """P' = S P for S = diag(1e-3..1e3), given by rows A S^-1 scaled by 1e-6..1e6."""
     rng = np.random.default_rng(seed)
@@ -117,23 +108,12 @@ def test_box_with_moderate_spread(s: list[float]) -> None:
     assert_support_close(P, cube_vertices(s_), 1e-12 * max(s), np.random.default_rng(0))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Polytope.box([-1e-5, -1e5], [1e-5, 1e5]) — an exact box of area 4 — raises "
-    "NumericalError 'halfspace conversion: the set has no interior but no implicit "
-    "equality was found' on .volume()/.is_empty (conversion.py:303); the rank test is "
-    "relative to the largest coordinate, so a box with aspect ratio 1e10 is declared "
-    "flat, and the message states no measured residual"))
 def test_box_with_extreme_spread() -> None:
     s = np.array([1e-5, 1e5])
     P = rs.Polytope.box(-s, s)
     assert P.volume() == pytest.approx(4.0, rel=1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "diag([1e-5, 1, 1e5]) @ box(-1, 1) (3-D) silently returns a 2-dimensional set "
-    "(affine_dim 2, 4 inequalities, volume 0.0 instead of 8.0) — a wrong set without "
-    "NumericalError or warning; the vertex route's relative rank test (affine_hull, "
-    "tol.rank * s_max) drops the 1e-5 axis"))
 def test_image_of_cube_under_badly_scaled_diagonal_is_not_silently_flat() -> None:
     s = np.array([1e-5, 1.0, 1e5])
     cube = rs.Polytope.box(-np.ones(3), np.ones(3))
@@ -194,13 +174,7 @@ def test_nearly_coincident_vertices(eps: float, n: int) -> None:
     trusted_or_flagged(lambda: rs.Polytope.from_vrep(pts), verify)
 
 
-@pytest.mark.parametrize("t", [1e-3, 1e-7, pytest.param(1e-8, marks=pytest.mark.xfail(
-    strict=True, reason=(
-        "from_vrep([[-t,-1],[t,-1],[t,1],[-t,1]]) with t = 1e-8 collapses the slab to the "
-        "diagonal segment (-1e-8,-1)-(1e-8,1) (Aeq = [-1, 1e-8]) and then contains([0, "
-        "0.999]) is False although the point lies in conv(V): points 1e-8 off the hull are "
-        "merged by the rank tolerance but rejected by the feasibility tolerance 1e-9"))),
-    1e-11, 1e-14])
+@pytest.mark.parametrize("t", [1e-3, 1e-7, 1e-8, 1e-11, 1e-14])
 def test_thin_slab_from_points(t: float) -> None:
     V = np.array([[-t, -1.0], [t, -1.0], [t, 1.0], [-t, 1.0]])
 
@@ -224,11 +198,6 @@ def test_thin_slab_box(t: float) -> None:
     assert P.volume() == pytest.approx(4 * t, abs=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Polytope.box([-1e-8, -1], [1e-8, 1]).affine_dim raises NumericalError 'facet-to-vertex "
-    "conversion: a facet touches fewer than 2 vertices' (conversion.py:164) while widths "
-    "1e-7 and 1e-11 work: the slab between the equality tolerance and the rank tolerance "
-    "falls between the two rules"))
 def test_thin_slab_box_between_tolerances() -> None:
     P = rs.Polytope.box([-1e-8, -1.0], [1e-8, 1.0])
     assert P.volume() == pytest.approx(4e-8, abs=1e-6)
@@ -250,11 +219,7 @@ def test_cube_and_cross_polytope_in_high_dimension(n: int) -> None:
     assert X <= C
 
 
-@pytest.mark.parametrize("n", [5, pytest.param(8, marks=pytest.mark.xfail(strict=True, reason=(
-    "volume() of Q diag(s) @ box(-1, 1) in 8-D (Q a random rotation, s = 10^U(-2,2), "
-    "rng seed 108) lets scipy's QhullError 'QH6271 qhull topology error (qh_check_dupridge)' "
-    "escape from polytope.py:363 (ConvexHull(V).volume) instead of a NumericalError; the "
-    "support function of the same set is right")))])
+@pytest.mark.parametrize("n", [5, 8])
 def test_rotated_scaled_cube(n: int) -> None:
     rng = np.random.default_rng(100 + n)
     Qm, _ = np.linalg.qr(rng.standard_normal((n, n)))

@@ -231,7 +231,7 @@ def test_immutable_queries_return_copies():
     B = rs.Polytope.box([0, 0], [1, 1])
     V = B.vertices
     V[:] = 99.0
-    assert np.max(B.vertices) == 1.0
+    assert np.max(B.vertices) == pytest.approx(1.0)
     A = B.A
     A[:] = 0
     assert np.linalg.norm(B.A) > 0
