@@ -138,12 +138,16 @@ def bench_ship(N: int = 140, steps: int = 20) -> dict[str, Any]:
 
 def bench_scaling(Ns: tuple[int, ...] = (10, 30, 100, 300, 1000)) -> dict[str, Any]:
     """Time per QP solve (one recursion) and per SQP iteration (with the linearisation and
-    line search) of a warm re-solve, best of 3, pendulum, ActiveSetSQP."""
+    line search) of a warm re-solve from a perturbed state, best of 3, pendulum, InPASQP.
+
+    (ActiveSetSQP's warm start rolls the old inputs out from the perturbed state; over
+    long horizons the unstable pendulum's rollout diverges and the re-solve is a
+    different, much harder problem, which is not what this table measures.)"""
     base = pendulum_ocp(10)
     per_it, per_sqp = [], []
     for N in Ns:
         ocp = base.with_horizon(N)
-        s = ActiveSetSQP(ocp, tol=1e-8, max_iter=400, raise_on_failure=False)
+        s = InPASQP(ocp, tol=1e-8, max_iter=400, raise_on_failure=False)
         x0 = np.array([np.pi - 0.2, 0.0, 0.1, 0.0])
         r = s.solve(x0)
         best = best_sqp = np.inf
@@ -330,7 +334,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {k} | {v:.2f}x |")
     sys.stdout.flush()
     sc = bench_scaling((10, 30, 100) if quick else (10, 30, 100, 300, 1000))
-    print("\n## Time per iteration vs N (pendulum, ActiveSetSQP, warm re-solve, best of 3)\n")
+    print("\n## Time per iteration vs N (pendulum, InPASQP, warm re-solve, best of 3)\n")
     print("| N | ms/QP solve | us/stage per QP solve | ms/SQP iteration |\n|---|---|---|---|")
     for N, t, t2 in zip(sc["N"], sc["per_iteration"], sc["per_sqp_iteration"], strict=True):
         print(f"| {N} | {t * 1e3:.2f} | {t / N * 1e6:.1f} | {t2 * 1e3:.2f} |")

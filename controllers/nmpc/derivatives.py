@@ -439,18 +439,20 @@ class CompiledModel:
                 y, Dy, gx = tape[sub * s + i]
                 omegas[i] = om
                 ybar[i] = np.einsum("kij,ki->kj", gx, om)
-            for i in range(s):
-                y, Dy, gx = tape[sub * s + i]
-                hxx, hxu, huu = self._ode_hess(y, U, omegas[i])
-                Hl = np.empty((K, J, J))
-                Hl[:, :nx, :nx] = hxx
-                Hl[:, :nx, nx:] = hxu
-                Hl[:, nx:, :nx] = np.swapaxes(hxu, 1, 2)
-                Hl[:, nx:, nx:] = huu
-                Dz = np.zeros((K, J, J))
-                Dz[:, :nx, :] = Dy
-                Dz[:, nx:, nx:] = np.eye(nu)
-                Hzz += np.swapaxes(Dz, 1, 2) @ Hl @ Dz
+            # all RK stages of the sub-step in one kernel call and one batched product
+            Ys = np.concatenate([tape[sub * s + i][0] for i in range(s)], axis=0)
+            Us = np.concatenate([U] * s, axis=0)
+            Ws = np.concatenate([cast(np.ndarray, omegas[i]) for i in range(s)], axis=0)
+            hxx, hxu, huu = self._ode_hess(Ys, Us, Ws)
+            Hl = np.empty((s * K, J, J))
+            Hl[:, :nx, :nx] = hxx
+            Hl[:, :nx, nx:] = hxu
+            Hl[:, nx:, :nx] = np.swapaxes(hxu, 1, 2)
+            Hl[:, nx:, nx:] = huu
+            Dz = np.zeros((s * K, J, J))
+            Dz[:, :nx, :] = np.concatenate([tape[sub * s + i][1] for i in range(s)], axis=0)
+            Dz[:, nx:, nx:] = np.eye(nu)
+            Hzz += (np.swapaxes(Dz, 1, 2) @ Hl @ Dz).reshape(s, K, J, J).sum(axis=0)
             a = a + sum(ybar)  # type: ignore[arg-type]
         Lv, Cv, Lx, Lu, Cx, Cu, Cxx, Cxu, Cuu = self._cost_full(X, U, MU)
         Hxx = Hzz[:, :nx, :nx] + Cxx

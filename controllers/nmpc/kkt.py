@@ -48,5 +48,15 @@ def kkt_components(
 
 
 def kkt_residual(components: dict[str, float]) -> float:
-    """‖Λ‖_∞: the largest of the components of :func:`kkt_components`."""
+    """‖Λ‖_∞: the largest of the components of :func:`kkt_components`.
+
+    Scaling: none.  The stopping test of every method (ActiveSetSQP, InPASQP, the same
+    ``tol``) is this absolute max-norm in the units of the problem: H_u in cost per
+    input unit, the state residuals in state units.  (2.83) holds only the H_u and
+    x0 - x(0) entries because the thesis keeps λ = H_x and the dynamics exact; an
+    infeasible or shifted iterate also carries λ, dynamics and constraint residuals,
+    so they are included.  A problem with large cost weights (the ship's Φ = 2000|p|²)
+    therefore starts with ‖Λ‖ in the thousands; the same absolute tolerance is still
+    reached because the final iterations converge quadratically.
+    """
     return max(components.values())

@@ -1,26 +1,37 @@
 """Active-set SQP in closed form (section 2.2.1) and the shared iteration engine.
 
-Each iteration linearises the problem along the current iterate (one vectorised pass),
-solves the equality-constrained QP (2.75) of the working set by the recursion
-(2.76)-(2.77) (module :mod:`~controllers.nmpc.recursion`), and then
+Each SQP iteration linearises the problem along the current iterate (one vectorised
+pass) and solves the QP (2.75) of that linearisation by an active-set loop whose every
+working set is one equality-constrained QP solved by the recursion (2.76)-(2.77)
+(module :mod:`~controllers.nmpc.recursion`):
 
-1. takes the largest step ``alpha <= 1`` that keeps the linearised non-working
-   constraints feasible (2.78); the blocking constraint joins the working set;
-2. after a full step, drops the working constraint with the most negative multiplier
-   (section 2.2.1, last paragraph);
-3. stops when ‖Λ‖ (2.83, :mod:`~controllers.nmpc.kkt`) is below ``tol``.
+1. exchange phase: at the solution of the working set, every violated linearised
+   constraint joins and every negative multiplier leaves at once (a primal-dual
+   active-set step); it ends at a KKT point of the QP, or when a working set repeats
+   or ``exchange_limit`` solves are used;
+2. primal phase (the method of 2.2.1): from the QP point 0 move towards the working
+   set's solution up to the blocking constraints (2.78) -- all that are reached at the
+   same step length join --, and at a full step drop the negative multipliers (all
+   of them, or the most negative one); a repeated working set switches to Bland's
+   rule (one change per solve, first stage first), which makes the loop finite.
+
+The QP solution is then taken with an ℓ1 merit line search (a full step is also
+accepted when it reduces ‖Λ‖, the Maratos safeguard); the loop stops when ‖Λ‖
+(2.83, :mod:`~controllers.nmpc.kkt`, absolute max-norm, the same ``tol`` for every
+method) is below ``tol``.  ``iterations`` counts QP solves (recursions),
+``result.extra["sqp_iterations"]`` the linearisations.
 
 The iterate holds x, u and the multipliers; the QP carries the defects of the dynamics
 and of the working constraints, so steps from infeasible points (e.g. the InPA-SQP
-start with δx0 = x0 - x(0) ≠ 0, (2.79)) are the same recursion.  Steps are safeguarded
-by an ℓ1 merit line search; a full step is also accepted when it reduces ‖Λ‖
-(avoids the Maratos effect).  A working set whose linearisation is inconsistent
-(:math:`\\hat C_x(0)\\delta x_0 \\neq -\\hat c(0)`, Appendix A) is handled by the LP (A.1).
+start with δx0 = x0 - x(0) ≠ 0, (2.79)) are the same recursion.  A working set whose
+linearisation is inconsistent (:math:`\\hat C_x(0)\\delta x_0 \\neq -\\hat c(0)`,
+Appendix A) is handled by the LP (A.1).
 
-:class:`ActiveSetSQP` starts from a trajectory that satisfies the dynamics from the
-measured state (the thesis's SQP baseline, "x0 - x(0) = 0, H_u ≠ 0");
-:class:`~controllers.nmpc.InPASQP` starts from the predicted trajectory and lets the
-first step carry the neighboring-extremal correction.
+:class:`ActiveSetSQP` starts an MPC step from the shifted previous solution rolled out
+from the measured state (the thesis's SQP baseline, "x0 - x(0) = 0, H_u ≠ 0", with the
+shifted working set and multipliers); :class:`~controllers.nmpc.InPASQP` starts from
+the shifted solution plus its neighboring-extremal correction and lets the first step
+carry the rest of δx0.
 """
 
 from __future__ import annotations
