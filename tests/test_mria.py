@@ -179,18 +179,18 @@ def test_rate_bound_shrinks_the_x_projection(rate_bounded):
 
 def test_mria_with_filter_model_and_bm():
     """A 2-D disturbance with F ≠ I, G ≠ I and BM ≠ 0 (halfspace-intersection path)."""
-    A_L = np.array([[0.5, 0.2], [0.0, 0.4]])
-    C = np.eye(2)
+    A_L = np.array([[0.5]])
+    C = np.array([[1.0, 0.5]])
     W = rs.Polytope.box([-1.0, -1.0], [1.0, 1.0])
     V = rs.Polytope.box([-0.3], [0.3])
     F = np.array([[0.8, 0.1], [0.0, 0.7]])
     Gm = np.array([[1.0], [0.5]])
-    BM = np.array([[0.1, 0.0], [0.0, -0.1]])
+    BM = np.array([[0.1, -0.1]])
     G, res = mria(A_L, C, W, V, F, Gm, BM, tol=1e-5, keep_history=False,
                   return_diagnostics=True)
     assert res.converged and res.fixed_point_residual < 1e-5
     R = mria_step(A_L, C, W, V, G, F, Gm, BM)
-    assert rs.hausdorff_distance(R, G) < 1e-5
+    assert max_vertex_distance(R, G) < 1e-5 and max_vertex_distance(G, R) < 1e-5
 
 
 def test_errors():
