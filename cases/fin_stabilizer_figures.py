@@ -191,28 +191,27 @@ def plot_fig_4_6(sets: dict[str, Any], *, x0: Any) -> Any:
 
 
 def _draw_polytope_3d(ax: Any, V: np.ndarray, color: str, alpha: float, label: str) -> None:
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
     from scipy.spatial import ConvexHull
 
     hull = ConvexHull(V)
-    faces = []
-    # merge coplanar triangles for cleaner edges: draw each triangle without edges and the
-    # hull edges once
-    for simplex in hull.simplices:
-        faces.append(V[simplex])
-    coll = Poly3DCollection(faces, facecolor=color, alpha=alpha, edgecolor="none")
-    ax.add_collection3d(coll)
-    # edges between non-coplanar facets
-    eq = hull.equations
-    edges: dict[tuple[int, int], list[int]] = {}
-    for f, simplex in enumerate(hull.simplices):
-        for i in range(3):
-            e = tuple(sorted((simplex[i], simplex[(i + 1) % 3])))
-            edges.setdefault(e, []).append(f)
-    for (i, j), fs in edges.items():
-        if len(fs) == 2 and np.allclose(eq[fs[0]], eq[fs[1]], atol=1e-9):
-            continue
-        ax.plot(*V[[i, j]].T, color=color, lw=0.35, alpha=0.6)
+    # draw each hull triangle without edges, and the edges between non-coplanar facets
+    # once (coplanar triangles merge visually into one facet)
+    ax.add_collection3d(Poly3DCollection(V[hull.simplices], facecolor=color, alpha=alpha,
+                                         edgecolor="none"))
+    # scipy's ConvexHull: neighbors[f, i] is the facet opposite vertex i of simplex f,
+    # i.e. across the edge made of the other two vertices; keep each edge once (f < g)
+    simp, nb, eq = hull.simplices, hull.neighbors, hull.equations
+    segments = []
+    for i in range(3):
+        f = np.arange(simp.shape[0])
+        g = nb[:, i]
+        keep = (f < g) & ~np.all(np.isclose(eq[f], eq[g], rtol=1e-5, atol=1e-9), axis=1)
+        ends = simp[keep][:, [j for j in range(3) if j != i]]           # (k, 2)
+        segments.append(V[ends])                                         # (k, 2, 3)
+    if segments:
+        ax.add_collection3d(Line3DCollection(np.concatenate(segments), colors=color,
+                                             linewidths=0.35, alpha=0.6))
     ax.plot([], [], color=color, lw=4, alpha=0.6, label=label)
 
 

@@ -139,8 +139,18 @@ def make_ocp(setup: PendulumSetup | None = None) -> OptimalControlProblem:
 
     ``min sum_k (x_k - x_up)^T Q (x_k - x_up) + R u_k^2 + (x_N - x_up)^T P (x_N - x_up)``
     subject to the RK4-discretised model and ``|u_k| <= u_max``.
+
+    Cached on the fields the problem depends on (dt, N, u_max, Q, R, substeps; not the
+    plant's rho, delay, x0, steps): the problem is compiled once and the returned object
+    is shared, as between the solvers of :func:`compare_solvers`; treat it as read-only.
     """
     setup = setup or PendulumSetup()
+    return _build_ocp(PendulumSetup(dt=setup.dt, N=setup.N, u_max=setup.u_max, Q=tuple(setup.Q),
+                                    R=setup.R, substeps=setup.substeps))
+
+
+@functools.lru_cache(maxsize=16)
+def _build_ocp(setup: PendulumSetup) -> OptimalControlProblem:
     Q = np.diag(setup.Q)
     P = terminal_weight(setup)
     R = setup.R

@@ -182,9 +182,23 @@ def linearized(setup: ModelShipSetup) -> tuple[np.ndarray, np.ndarray]:
 
 def make_ocp(setup: ModelShipSetup | None = None, N: int | None = None
              ) -> OptimalControlProblem:
-    """The MPC problem (3.29) for NLMPC (RK4 of (3.28)) or LMPC (its linearisation)."""
+    """The MPC problem (3.29) for NLMPC (RK4 of (3.28)) or LMPC (its linearisation).
+
+    Cached on the fields the problem depends on (controller, N, Ts, R, alpha, Q, surge,
+    kinematics; not x0, duration, delay, ...): the problem is compiled once (about a
+    second of symbolic differentiation) and the returned object is shared, as between
+    the solvers of one closed loop; treat it as read-only.
+    """
     setup = setup or ModelShipSetup()
-    N = setup.N if N is None else N
+    N = setup.N if N is None else int(N)
+    return _build_ocp(ModelShipSetup(
+        controller=setup.controller, N=N, Ts=setup.Ts, R=setup.rudder_weight,
+        alpha=setup.alpha, Q=tuple(setup.Q), surge=setup.surge, kinematics=setup.kinematics))
+
+
+@functools.lru_cache(maxsize=16)
+def _build_ocp(setup: ModelShipSetup) -> OptimalControlProblem:
+    N = setup.N
     A, B = linearized(setup)
     Q = np.diag(setup.Q)
     R = setup.rudder_weight

@@ -56,11 +56,16 @@ def test_default_is_reading_b_chapter_4():
 
 
 def _riccati_by_iteration(A, B, Q, R, iters=20000):
-    # independent check: value iteration of the Riccati difference equation
+    # independent check: value iteration of the Riccati difference equation.  The map is
+    # deterministic, so once an iterate repeats exactly (here after < 200 steps) all later
+    # ones equal it: stopping there gives the same P as running all `iters` steps.
     P = Q.copy()
     for _ in range(iters):
         G = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
-        P = Q + A.T @ P @ (A - B @ G)
+        P_next = Q + A.T @ P @ (A - B @ G)
+        if np.array_equal(P_next, P):
+            break
+        P = P_next
     return -np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
 
 
