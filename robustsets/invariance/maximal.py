@@ -12,7 +12,7 @@ set.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -59,8 +59,8 @@ def _finitely_determined(A: np.ndarray, H: np.ndarray, h: np.ndarray,
     margin = h.copy()
     if W is not None:
         from .mrpi import mrpi
-        F = mrpi(A, W, max(tol.convergence, 1e-6), tol=tol)
-        margin = h - F.support(H)
+        F = cast(Polytope, mrpi(A, W, max(tol.convergence, 1e-6), tol=tol))
+        margin = h - np.asarray(F.support(H))
     return bool(np.all(margin > tol.feasibility * np.maximum(1.0, np.abs(h))))
 
 
@@ -134,11 +134,11 @@ def max_rpi(A: Any, X: Polytope, W: Polytope | None = None, *, max_iter: int = 1
             lp = LinearProgram(R, r, tol=t)
             keep = []
             for i in range(m):
-                res = lp.maximize(G[i])
-                if res.status == "infeasible":
+                lpres = lp.maximize(G[i])
+                if lpres.status == "infeasible":
                     empty = True
                     break
-                if not res.value <= g[i] + t.feasibility * max(1.0, abs(g[i])):
+                if not lpres.value <= g[i] + t.feasibility * max(1.0, abs(g[i])):
                     keep.append(i)
             bar.update(k + 1, f"new rows={len(keep)}")
             if empty:

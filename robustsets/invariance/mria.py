@@ -74,10 +74,10 @@ class LiftedSystem:
         # T(z, v) = Mz z + Mv v
         self.Mz = np.block([[A_L, BM + C @ F], [np.zeros((p, n)), F]])
         self.Mv = np.vstack([C @ G, G])
-        Hw, hw, _ = normalize_rows(*W.hrep()[:2], self.tol)
-        Hv, hv, _ = normalize_rows(*V.hrep()[:2], self.tol)
-        Ew, ew = W.hrep()[2:]
-        Ev, ev = V.hrep()[2:]
+        Aw, bw, Ew, ew = W.hrep()
+        Av, bv, Ev, ev = V.hrep()
+        Hw, hw, _ = normalize_rows(Aw, bw, self.tol)
+        Hv, hv, _ = normalize_rows(Av, bv, self.tol)
         d = n + p
         # rows of Θ that do not depend on Γ: v ∈ V and the coupling F w_prev + G v ∈ W
         self._fixed_A = np.vstack([
@@ -142,11 +142,12 @@ class LiftedSystem:
                            lower=np.r_[np.full(dim, -np.inf), 0.0],
                            upper=np.r_[np.full(dim, np.inf), 1e6], tol=self.tol)
         res = lp.maximize(np.r_[np.zeros(dim), 1.0])
-        if res.status != "optimal" or res.x[dim] <= 1e3 * self.tol.feasibility * (
+        xc = res.x
+        if xc is None or xc[dim] <= 1e3 * self.tol.feasibility * (
                 1.0 + float(np.max(np.abs(bth)))):
             raise NumericalPath  # Θ flat or empty: let the general path decide
         try:
-            hs = HalfspaceIntersection(np.hstack([Ath, -bth[:, None]]), res.x[:dim])
+            hs = HalfspaceIntersection(np.hstack([Ath, -bth[:, None]]), xc[:dim])
         except QhullError:
             raise NumericalPath from None
         Y = hs.intersections

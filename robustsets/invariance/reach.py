@@ -13,7 +13,7 @@ projection is :meth:`Polytope.project` (Fourier–Motzkin / LP / vertex, chosen 
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -83,7 +83,7 @@ def pre_set(S: Polytope, A: Any, B: Any = None, U: Polytope | None = None,
         h = h - W.support(H)
     if B is None:
         return Polytope.from_hrep(H @ A, h, tol=t)
-    Hu, hu = constraint_rows(U, t)
+    Hu, hu = constraint_rows(cast(Polytope, U), t)  # _system: B and U come together
     lifted = Polytope.from_hrep(
         np.vstack([np.hstack([H @ A, H @ B]), np.hstack([np.zeros((Hu.shape[0], n)), Hu])]),
         np.r_[h, hu], tol=t)
