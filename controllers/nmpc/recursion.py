@@ -458,18 +458,18 @@ def factorize(
         incons = 0.0
     Chat_N, chat_N = Chat, chat
     worst_incons = incons
-    # stacked outputs
-    Kall = np.empty((N, nu, nx))
-    kall = np.empty((N, nu))
+    # stacked outputs; KA holds the augmented gains [K*(k) | k(k)] (2.47), (2.76)
+    KA = np.empty((N, nu, n1))
     Sall = np.empty((N, n1, n1))
     Zall = np.empty((N, nu, nu))
     tau_all = np.zeros(N)
     pd_all = np.ones(N, bool)
     constrained: dict[int, StageFactor] = {}
     omegas: dict[int, np.ndarray] = {}
-    fast: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
+    fast: dict[int, tuple[Any, np.ndarray, np.ndarray, float]] = {}
     regularized = False
     eye_u = np.eye(nu)
+    _EMPTY_X = np.zeros((0, nx))
     Sa = np.zeros((n1, n1))
     Sa[:nx, :nx] = S_N
     Sa[:nx, nx] = s_N
@@ -477,18 +477,48 @@ def factorize(
     mm = np.matmul
     T = np.empty((n1, nz))
     Z = np.empty((nz, nz))
+    # fixed views of the work buffers and per-stage views (list indexing is cheaper
+    # than array indexing in the loop)
+    Zaa = Z[:n1, :n1]
+    zrow = Z[n1, :n1]
+    zcol = Z[:n1, n1 : n1 + 1]
+    O = np.empty((n1, n1))
+    Zitem = Z.item
+    Ga_l, GaT_l, Ha_l = list(Ga), list(GaT), list(Ha)
+    S_l, KA_l = list(Sall), list(KA)
+    anyc_l = any_c.tolist()
+    anyb_l = any_b.tolist()
+    zuu_l = [0.0] * N
+    add, mul, sub = np.add, np.multiply, np.subtract
+    # single-input stages whose one working mixed row fixes δu (decided here for all
+    # stages at once; used when no rows come from k+1 and no state row is working at k)
+    fast_l = [False] * N
+    if nu == 1 and nc and any_c.any():
+        cnt = data.Wc.sum(axis=1)
+        j1 = np.argmax(data.Wc, axis=1)
+        E1 = Ca[np.arange(N), j1]  # (N, nz)
+        e1 = E1[:, n1]
+        rs1 = np.maximum(np.maximum(1.0, np.abs(e1)), np.abs(E1[:, :nx]).max(axis=1))
+        ok = (cnt == 1) & (np.abs(e1) > thr_rel * rs1)
+        if ok.any():
+            fast_l = ok.tolist()
+            KA[ok, 0, :] = E1[ok, :n1] / (-e1[ok, None])
+            W1 = np.empty((N, 1, n1))
+            W1_l = list(W1)
+            j1_l = j1.tolist()
     for k in range(N - 1, -1, -1):
-        mm(Sa, Ga[k], out=T)
-        mm(GaT[k], T, out=Z)
-        Z += Ha[k]  # rows/columns [x | affine | u] (2.25)
-        has_c = bool(any_c[k])
-        has_b = k > 0 and bool(any_b[k])
+        mm(Sa, Ga_l[k], out=T)
+        mm(GaT_l[k], T, out=Z)
+        Z += Ha_l[k]  # rows/columns [x | affine | u] (2.25)
+        has_c = anyc_l[k]
+        has_b = k > 0 and anyb_l[k]
         p2 = Chat.shape[0]
         if not (has_c or has_b or p2):
             # unconstrained stage: K0 = Z_uu^{-1}; [S | T] = Schur complement (2.26)/(2.77)
+            Snew = S_l[k]
             if nu == 1:
-                z = float(Z[n1, n1])
-                Zall[k, 0, 0] = z
+                z = Zitem(n1, n1)
+                zuu_l[k] = z
                 if not z > 0.0:
                     if not convexify:
                         raise NumericalError(
@@ -499,11 +529,10 @@ def factorize(
                     pd_all[k] = False
                     regularized = True
                     z += tau
-                g = Z[n1, :n1] / z  # (n1,) = -[K | kff]
-                Kall[k, 0] = -g[:nx]
-                kall[k, 0] = -g[nx]
-                Snew = Sall[k]
-                np.subtract(Z[:n1, :n1], np.multiply.outer(Z[:n1, n1], g), out=Snew)
+                ka = KA_l[k][0]
+                np.divide(zrow, -z, out=ka)  # [K | kff] = -Z_uu^{-1} [Z_ux | z_u]
+                mul(zcol, ka, out=O)
+                add(Zaa, O, out=Snew)
             else:
                 Zuu = Z[n1:, n1:]
                 Zall[k] = Zuu
@@ -525,43 +554,38 @@ def factorize(
                     if c is None:
                         raise NumericalError(f"convexification of Z_uu({k}) failed")
                 sol = _cho_solve(c, Z[n1:, :n1])  # (nu, n1) = -[K | kff]
-                Kall[k] = -sol[:, :nx]
-                kall[k] = -sol[:, nx]
-                Snew = Sall[k]
-                np.subtract(Z[:n1, :n1], Z[:n1, n1:] @ sol, out=Snew)
+                np.negative(sol, out=KA_l[k])
+                sub(Zaa, Z[:n1, n1:] @ sol, out=Snew)
             Snew += Snew.T
             Snew *= 0.5
             Sa = Snew
+            continue
+        if fast_l[k] and not p2 and not has_b:
+            # one working row e_k [δx; 1; δu] = 0 fixes the single input:
+            # δu = Ka [δx; 1] independent of S (precomputed), the value function is the
+            # quadratic form of Z on that affine map, and the multiplier of the row is
+            # -(Z_uu Ka + Z_ua)/e ((2.26), (2.65) with P(k) = I)
+            Ka = KA_l[k]
+            zuu = Zitem(n1, n1)
+            w = W1_l[k]
+            mul(Ka, zuu, out=w)
+            w += zrow  # Z_ua + Z_uu Ka
+            Snew = S_l[k]
+            mul(zcol, Ka, out=O)
+            add(Zaa, O, out=Snew)
+            mul(Ka.T, w, out=O)
+            Snew += O
+            Snew += Snew.T
+            Snew *= 0.5
+            zuu_l[k] = zuu
+            fast[k] = (j1_l[k], E1, w, zuu)
+            Sa = Snew
+            Chat, chat = _EMPTY_X, _EMPTY
             continue
         # ---- stage with working rows and/or rows back-propagated from k+1
         idx_c = np.flatnonzero(data.Wc[k]) if has_c else _EMPTY_IDX
         idx_b = np.flatnonzero(data.Wb[k]) if has_b else _EMPTY_IDX
         p1 = idx_c.size
-        if nu == 1 and p1 == 1 and not p2 and not idx_b.size:
-            # one working row fixes the single input: δu = Ka [δx; 1] independent of S,
-            # the value function is the quadratic form of Z on that affine map, and the
-            # multiplier of the row is -(Z_uu Ka + Z_ua)/e ((2.26), (2.65) with P(k) = I)
-            E = Ca[k, idx_c]
-            e = float(E[0, n1])
-            row_scale = max(1.0, abs(e), float(np.abs(E[0, :nx]).max()) if nx else 0.0)
-            if abs(e) > thr_rel * row_scale:
-                Ka = E[:, :n1] / (-e)  # (1, n1)
-                Zau = Z[:n1, n1:]
-                zuu = float(Z[n1, n1])
-                w = Z[n1:, :n1] + zuu * Ka  # Z_ua + Z_uu Ka
-                Snew = Sall[k]
-                np.add(Z[:n1, :n1], Zau * Ka, out=Snew)
-                Snew += Ka.T * w
-                Snew += Snew.T
-                Snew *= 0.5
-                Kall[k] = Ka[:, :nx]
-                kall[k] = Ka[:, nx]
-                Zall[k, 0, 0] = zuu
-                omegas[k] = w / (-e)
-                fast[k] = (idx_c, E, w.copy(), zuu)
-                Sa = Snew
-                Chat, chat = np.zeros((0, nx)), _EMPTY
-                continue
         parts = []
         if p1:
             parts.append(Ca[k, idx_c])
@@ -580,9 +604,10 @@ def factorize(
         worst_incons = max(worst_incons, incons)
         regularized = regularized or st.tau > 0.0
         constrained[k] = st
-        Kall[k] = st.K
-        kall[k] = st.kff
+        KA[k, :, :nx] = st.K
+        KA[k, :, nx] = st.kff
         Zall[k] = st.Zuu
+        zuu_l[k] = float(st.Zuu[0, 0]) if nu == 1 else 0.0
         tau_all[k] = st.tau
         pd_all[k] = st.reduced_pd
         Snew = Sall[k]
@@ -592,8 +617,17 @@ def factorize(
         Snew[nx, nx] = 0.0
         Sa = Snew
         Chat, chat = st.Chat, st.chat
+    if nu == 1:
+        Zall[:, 0, 0] = zuu_l
+    if fast:
+        fk = np.fromiter(fast, dtype=np.intp, count=len(fast))
+        Om1 = W1[fk] / (-e1[fk, None, None])  # (F, 1, n1)
+        for i, k in enumerate(fk.tolist()):
+            j, _, w, zuu = fast[k]
+            omegas[k] = Om1[i]
+            fast[k] = (np.array([j], dtype=np.intp), E1[k : k + 1], w, zuu)
     fac = Factorization(
-        K=Kall, kff=kall, Sa=Sall, Zuu=Zall, tau=tau_all, reduced_pd=pd_all,
+        K=KA[:, :, :nx], kff=KA[:, :, nx], Sa=Sall, Zuu=Zall, tau=tau_all, reduced_pd=pd_all,
         constrained=constrained, omegas=omegas, S_N=S_N, s_N=s_N, Chat_N=Chat_N,
         chat_N=chat_N, B_N=B_N, idx_b_N=idx_b_N, data=data, inconsistent=worst_incons,
         regularized=regularized,
