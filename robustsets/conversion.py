@@ -41,6 +41,7 @@ that changed the set is a numerical failure, not a result.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, cast
 
 import cdd
 import numpy as np
@@ -92,6 +93,11 @@ class Canonical:
         z = np.zeros((0, n))
         return Canonical(n, True, np.zeros((1, n)) if n else z, np.array([-1.0]),
                          z, np.zeros(0), z, z, np.zeros(n), np.zeros((n, 0)))
+
+
+def _cdd_matrix(array: np.ndarray, **kwargs: Any) -> cdd.Matrix:
+    """``cdd.matrix_from_array`` for a 2-D numpy array (cddlib accepts them directly)."""
+    return cdd.matrix_from_array(cast(Any, array), **kwargs)
 
 
 def normalize_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance,
@@ -244,7 +250,7 @@ def _canonical_from_points_cdd(X, origin, basis, E, e, tol) -> Canonical:
     """cddlib fallback for V → H in hull coordinates."""
     n, r = X.shape[1], basis.shape[1]
     Y = (X - origin) @ basis
-    mat = cdd.matrix_from_array(np.hstack([np.ones((Y.shape[0], 1)), Y]),
+    mat = _cdd_matrix(np.hstack([np.ones((Y.shape[0], 1)), Y]),
                                 rep_type=cdd.RepType.GENERATOR)
     poly = cdd.polyhedron_from_matrix(mat)
     H = np.array(cdd.copy_inequalities(poly).array, dtype=float).reshape(-1, r + 1)
@@ -277,7 +283,7 @@ def _relative_interior(A: np.ndarray, b: np.ndarray, tol: Tolerance,
                        lower=np.r_[np.full(r, -np.inf), -np.inf],
                        upper=np.r_[np.full(r, np.inf), 1.0], tol=tol)
     res = lp.maximize(np.r_[np.zeros(r), 1.0])
-    if res.status != "optimal" or res.value < -tol.feasibility:
+    if res.x is None or res.value < -tol.feasibility:
         return None, -np.inf
     return res.x[:r], float(res.value)
 
@@ -356,7 +362,7 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
 def _implicit_equalities(A: np.ndarray, b: np.ndarray) -> list[int]:
     if A.shape[0] == 0:
         return []
-    mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
+    mat = _cdd_matrix(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
     lin, _ = cdd.matrix_canonicalize_linearity(mat)
     return sorted(int(i) for i in lin)
 
@@ -430,7 +436,7 @@ def _cdd_facets_generators(A, b, tol):
     r = A.shape[1]
     if A.shape[0] == 0:  # the whole space: one point and a line per axis
         return A, b, np.zeros((1, r)), np.vstack([np.eye(r), -np.eye(r)])
-    mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
+    mat = _cdd_matrix(np.hstack([b[:, None], -A]), rep_type=cdd.RepType.INEQUALITY)
     cdd.matrix_canonicalize(mat)
     H = np.array(mat.array, dtype=float).reshape(-1, r + 1)
     Asub, bsub, _ = normalize_rows(-H[:, 1:], H[:, 0], tol)

@@ -412,6 +412,8 @@ class Polytope:
         res = lp.maximize(np.r_[np.zeros(r), 1.0])
         if res.status == "unbounded":
             return c.origin.copy(), float("inf")
+        if res.x is None:
+            raise NumericalError("chebyshev_center: the LP found no ball in a non-empty set")
         y = res.x[:r]
         return c.origin + c.basis @ y, float(res.x[r])
 
