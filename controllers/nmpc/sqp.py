@@ -149,7 +149,9 @@ class ActiveSetSQP:
     tol
         Stopping tolerance on ‖Λ‖_∞ (2.83); default ``tol_policy.kkt``.
     max_iter
-        Iteration cap (QP solves per call).
+        Iteration cap: QP solves (recursions) per call, summed over the SQP
+        iterations.  A warm MPC step needs a few; a cold start of a problem with many
+        switching bounds (the ship at N = 140: about 1000) needs many more.
     tol_policy
         :class:`~robustsets.tolerance.Tolerance` (rank decisions, feasibility).
     line_search
@@ -176,20 +178,26 @@ class ActiveSetSQP:
     lp_trust_region
         Box half-width of the LP (A.1) direction.
     multi_add
-        Add every non-working constraint whose ratio (2.78) is within ``block_tol`` of
-        the step length α at once (default True); False: only the first one (2.2.1).
+        Primal phase: add every non-working constraint whose ratio (2.78) is within
+        ``block_tol`` of the step length at once (default True); False: only the first.
     multi_drop
-        After a full step, drop every working constraint with a negative multiplier at
-        once (default True); False: only the most negative one (2.2.1).
+        Primal phase: at a full step drop every working constraint with a negative
+        multiplier at once (default True); False: only the most negative one (2.2.1).
     block_tol
-        Relative tolerance deciding which ratios are "reached" at α.
+        Relative tolerance deciding which ratios are "reached" at the same step length.
+    strategy
+        ``"exchange"`` (default): start each QP with primal-dual exchanges (every
+        violated constraint in, every negative multiplier out, per solve), then the
+        primal phase; ``"primal"``: the primal phase only (the method of 2.2.1).
+    exchange_limit
+        Solves spent in the exchange phase of one QP before the primal phase takes over.
 
-    Anti-cycling: the working sets met during a solve are remembered; when a change
-    leads back to one of them, the rest of the solve changes one constraint per
-    iteration by Bland's rule (the first blocking constraint / the first negative
-    multiplier in stage order).  ``result.extra`` reports the trace
-    ``(alpha_blocking, alpha, added, dropped)`` per iteration, the number of
-    working-set changes and whether the rule was engaged.
+    Anti-cycling: a working set met twice within one QP ends the exchange phase, and in
+    the primal phase switches the rest of that QP to Bland's rule (one change per
+    solve, the first blocking constraint / negative multiplier in stage order), so the
+    loop is finite for the (convexified, strictly convex) QP.  ``result.extra`` holds
+    ``sqp_iterations``, the per-SQP-iteration ``trace`` ``(QP solves, added, dropped,
+    step length)``, ``working_set_changes`` and ``anti_cycling`` (the rule engaged).
 
     Notes
     -----
@@ -215,7 +223,7 @@ class ActiveSetSQP:
         multi_drop: bool = True,
         block_tol: float = 1e-8,
         strategy: str = "exchange",
-        exchange_limit: int = 25,
+        exchange_limit: int = 100,
     ):
         if not isinstance(ocp, OptimalControlProblem):
             raise InvalidInputError(
@@ -435,25 +443,27 @@ class ActiveSetSQP:
                 if sol.initial_violation > tol or fac.inconsistent > tol:
                     break
                 nWc, nWb = Wc.copy(), Wb.copy()
-                n_in = n_out = 0
+                vin_c = vout_c = vin_b = vout_b = None
                 if ocp.nc:
                     cval = lin.C + np.einsum("kij,kj->ki", lin.Cx, sol.dx[:-1]) + np.einsum(
                         "kij,kj->ki", lin.Cu, sol.du)
-                    vin = (~Wc) & (cval > feas)
-                    vout = Wc & (sol.dmu < -tol)
-                    nWc |= vin
-                    nWc &= ~vout
-                    n_in += int(vin.sum())
-                    n_out += int(vout.sum())
+                    vin_c = (~Wc) & (cval > feas)
+                    vout_c = Wc & (sol.dmu < -tol)
                 if ocp.ncs:
                     bval = lin.Cb + np.einsum("kij,kj->ki", lin.Cbx, sol.dx)
-                    vin = (~Wb) & (bval > feas)
-                    vout = Wb & (sol.dmub < -tol)
-                    vin[0] = vout[0] = False
-                    nWb |= vin
-                    nWb &= ~vout
-                    n_in += int(vin.sum())
-                    n_out += int(vout.sum())
+                    vin_b = (~Wb) & (bval > feas)
+                    vout_b = Wb & (sol.dmub < -tol)
+                    vin_b[0] = vout_b[0] = False
+                n_in = sum(int(v.sum()) for v in (vin_c, vin_b) if v is not None)
+                n_out = sum(int(v.sum()) for v in (vout_c, vout_b) if v is not None)
+                if vin_c is not None:
+                    nWc |= vin_c
+                if vout_c is not None:
+                    nWc &= ~vout_c
+                if vin_b is not None:
+                    nWb |= vin_b
+                if vout_b is not None:
+                    nWb &= ~vout_b
                 if not (n_in or n_out):
                     return {"status": "optimal", "solves": solves, "work": work, "sol": sol,
                             "fac": fac, "adds": adds, "drops": drops, "bland": bland}
