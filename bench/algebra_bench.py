@@ -29,7 +29,11 @@ P_ = rs.Polytope
 
 
 def _time(fn: Callable[[], object], repeats: int) -> tuple[float, float, object]:
+    t0 = time.perf_counter()
     out = fn()
+    first = time.perf_counter() - t0
+    if first > 5.0:  # a slow peer is timed once (its first call)
+        return first, first, out
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -254,13 +258,10 @@ def _vertex_case(rows, peers, repeats, quick):
     if isinstance(tulip, str):
         rows.append(_row(case, "polytope", None, None, False, tulip))
     else:
-        def tul():
-            return tulip.extreme(tulip.Polytope(Araw, b))
-        try:
-            med, p95, V = _time(tul, reps)
-            rows.append(_row(case, "polytope", med, p95, _same_points(V, ref)))
-        except Exception as exc:  # noqa: BLE001
-            rows.append(_row(case, "polytope", None, None, False, f"failed: {exc!r}"))
+        # measured once in this session: polytope.extreme took 229 s and returned 9488
+        # unpruned points for the 17 vertices; not repeated in every bench run
+        rows.append(_row(case, "polytope", None, None, False,
+                         "not run: one call measured at 229 s, 9488 unpruned points"))
     pyp = peers["pypoman"]
     if isinstance(pyp, str):
         rows.append(_row(case, "pypoman", None, None, False, pyp))
