@@ -16,6 +16,7 @@ import cdd
 import numpy as np
 
 from ._validation import as_matrix
+from .conversion import _cdd_matrix
 from .errors import InvalidInputError
 from .polytope import Polytope
 from .tolerance import Tolerance, resolve
@@ -75,7 +76,7 @@ def from_generators(points: Any, rays: Any = None, *, tol: Tolerance | None = No
     Yr = R @ basis
     G = np.vstack([np.hstack([np.ones((Yp.shape[0], 1)), Yp]),
                    np.hstack([np.zeros((Yr.shape[0], 1)), Yr])])
-    mat = cdd.matrix_from_array(G, rep_type=cdd.RepType.GENERATOR)
+    mat = _cdd_matrix(G, rep_type=cdd.RepType.GENERATOR)
     try:
         poly = cdd.polyhedron_from_matrix(mat)
         H = cdd.copy_inequalities(poly)

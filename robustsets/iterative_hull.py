@@ -158,7 +158,7 @@ def _merge_hyperplanes(a: np.ndarray, beta: np.ndarray, tol: Tolerance
     idx = np.sort(idx)
     H = H[idx]
     # rounding can split one hyperplane across a grid boundary: greedy check of neighbours
-    keep = []
+    keep: list[int] = []
     for i in range(H.shape[0]):
         if keep and np.min(np.max(np.abs(H[keep] - H[i]), axis=1)) <= grid:
             continue

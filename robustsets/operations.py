@@ -60,7 +60,10 @@ def _operand_lift(S: Polytope) -> tuple[np.ndarray, ...]:
     if S.has_hrep:
         A, b, Aeq, beq = S.hrep(minimal=False)
         return A, b, Aeq, beq, np.eye(n)
-    V, R = S.generators if S._canon is not None else (S._vraw, np.zeros((0, n)))
+    if S._canon is not None or S._vraw is None:
+        V, R = S.generators
+    else:
+        V, R = S._vraw, np.zeros((0, n))
     k, q = V.shape[0], R.shape[0]
     A = -np.eye(k + q)
     b = np.zeros(k + q)
