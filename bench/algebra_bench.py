@@ -87,7 +87,7 @@ def _peers():
 
 
 def _fastest_peer(rows, case):
-    peer = [r for r in rows if r["case"] == case and r["library"] != "robustsets"
+    peer = [r for r in rows if r["case"] == case and not r["library"].startswith("robustsets")
             and r["ok"] and r["median_s"] is not None]
     return min(peer, key=lambda r: r["median_s"]) if peer else None
 
@@ -142,8 +142,8 @@ def _projection_cases(rows, peers, repeats, quick):
             except Exception as exc:  # noqa: BLE001
                 rows.append(_row(case, "polytope", None, None, False, f"failed: {exc!r}"))
             rows.append(_row(case, "polytope[fm]", None, None, False,
-                             "not run: Fourier–Motzkin exhausts memory on these inputs "
-                             "(measured on the 6-D case)"))
+                             "not run: tulip's Fourier–Motzkin was reported (issue 3) to "
+                             "exhaust memory on the 6-D case; not re-measured here"))
         pyp = peers["pypoman"]
         if isinstance(pyp, str):
             rows.append(_row(case, "pypoman", None, None, False, pyp))
