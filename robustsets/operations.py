@@ -12,7 +12,7 @@ import numpy as np
 
 from ._validation import as_matrix, as_vector, check_dims
 from .conversion import normalize_rows
-from .errors import EmptySetError, InvalidInputError, UnboundedSetError
+from .errors import EmptySetError, InvalidInputError, SolverError, UnboundedSetError
 from .polytope import Polytope
 from .tolerance import Tolerance, resolve
 
@@ -392,16 +392,19 @@ def convex_hull(*sets: Polytope) -> Polytope:
 
 
 def distances_to(X: Any, Q: Polytope) -> np.ndarray:
-    """Euclidean distances ``d(x_j, Q)`` for the rows of X (k, n), as one QP.
+    """Euclidean distances ``d(x_j, Q)`` for the rows of X (k, n), as one QP plus a polish.
 
     The projections of all points outside Q are found together by Clarabel on the
     separable problem ``min Σ_j ½‖y_j − x_j‖²  s.t.  y_j ∈ Q`` (block diagonal, so each
-    y_j is the projection of x_j).  Points inside Q cost nothing.
+    y_j is the projection of x_j), solved to ``tol.feasibility``.  Each projection is
+    then polished on its active set ``𝒜``: ``y = x − M⁺(M x − c)`` with
+    ``M = [A_𝒜; E]``, kept when it lies in Q and its multipliers are non-negative (the
+    KKT conditions hold, so it is the exact projection).  Points inside Q cost nothing.
+    Cost: one sparse QP of k·n variables and k·m constraints, plus k small least squares.
     """
     _check_poly("distances_to", "Q", Q)
     X = as_matrix("X", X, cols=Q.dim)
-    self_empty = Q.is_empty
-    if self_empty:
+    if Q.is_empty:
         raise EmptySetError("distances_to: Q is empty")
     out = np.zeros(X.shape[0])
     inside = np.asarray(Q.contains(X), dtype=bool) if X.shape[0] else np.zeros(0, bool)
@@ -410,6 +413,7 @@ def distances_to(X: Any, Q: Polytope) -> np.ndarray:
         return out
     import clarabel
     import scipy.sparse as sp
+    tol = Q.tol
     A, b, E, e = Q.hrep()
     k, n = idx.size, Q.dim
     blocks = [sp.kron(sp.eye(k), sp.csc_matrix(E))] if E.shape[0] else []
@@ -421,11 +425,27 @@ def distances_to(X: Any, Q: Polytope) -> np.ndarray:
         clarabel.NonnegativeConeT(A.shape[0] * k)]
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = tol.feasibility
     solver = clarabel.DefaultSolver(sp.eye(k * n, format="csc"), -X[idx].reshape(-1), Acon,
                                     np.concatenate(rhs), cones, settings)
     sol = solver.solve()
+    if str(sol.status) not in ("Solved", "AlmostSolved"):
+        raise SolverError(f"distances_to: the projection QP stopped with status {sol.status}")
     Y = np.array(sol.x).reshape(k, n)
-    out[idx] = np.linalg.norm(Y - X[idx], axis=1)
+    Xo = X[idx]
+    scale = 1.0 + np.abs(b)
+    for j in range(k):
+        act = A @ Y[j] - b >= -tol.lp_residual * scale
+        M = np.vstack([A[act], E])
+        c = np.r_[b[act], e]
+        if M.shape[0] == 0:
+            continue
+        lam, *_ = np.linalg.lstsq(M @ M.T, M @ Xo[j] - c, rcond=None)
+        y = Xo[j] - M.T @ lam
+        n_act = int(act.sum())
+        if np.all(lam[:n_act] >= -tol.feasibility) and Q.contains(y):
+            Y[j] = y
+    out[idx] = np.linalg.norm(Y - Xo, axis=1)
     return out
 
 
