@@ -44,7 +44,14 @@ class NMPCResult:
     objective
         J of (2.2) at exit.
     timing
-        Seconds spent: ``total``, ``evaluate``, ``factorize``, ``forward``, ``line_search``.
+        Seconds spent: ``total``, ``evaluate`` (linearisations), ``factorize`` (the QP
+        active-set loops: backward and forward runs and ratio tests), ``line_search``;
+        ``forward`` is kept for compatibility and stays 0 (forward runs are inside the
+        QP loop).
+    iterations, extra
+        ``iterations`` counts QP solves; ``extra["sqp_iterations"]`` the linearisations,
+        ``extra["trace"]`` one ``(QP solves, added, dropped, step length)`` per SQP
+        iteration, ``extra["working_set_changes"]``, ``extra["anti_cycling"]``.
     history
         KKT residual at the start of each iteration.
     x0

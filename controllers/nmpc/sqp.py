@@ -268,6 +268,7 @@ class ActiveSetSQP:
         warm_start: NMPCResult | None = None,
         *,
         u_init: Any = None,
+        max_iter: int | None = None,
     ) -> NMPCResult:
         """Solve P(x0) (2.1).
 
@@ -279,18 +280,27 @@ class ActiveSetSQP:
             A previous result of the same problem (not shifted).
         u_init
             Initial input sequence (N, nu) for a cold start (default zeros).
+        max_iter
+            QP-solve cap for this call only (default: the solver's ``max_iter``); e.g. a
+            larger one for the off-line k = 0 solve of an MPC loop.
 
         Returns
         -------
         NMPCResult
         """
         x0 = self.ocp.check_state(x0, "x0")
+        cap = self.max_iter
+        if max_iter is not None:
+            if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 0:
+                raise InvalidInputError(
+                    f"max_iter must be a non-negative int, got {max_iter!r}")
+            cap = max_iter
         if warm_start is not None:
             it = self._iterate_from_result(warm_start)
             it = self._prepare(x0, it)
         else:
             it = self._cold_iterate(x0, u_init)
-        return self._run(x0, it)
+        return self._run(x0, it, cap)
 
     def step(self, x_measured: Any, *, shift: bool = True) -> NMPCResult:
         """One MPC step (2.84)-(2.86): warm start from the previous solution.
@@ -571,12 +581,13 @@ class ActiveSetSQP:
                     bland = True
                 seen.add(key)
 
-    def _run(self, x0: np.ndarray, it: Iterate) -> NMPCResult:
+    def _run(self, x0: np.ndarray, it: Iterate, cap: int | None = None) -> NMPCResult:
         ocp = self.ocp
         tol = self.tol
         pol = self.tol_policy
         timing = {"evaluate": 0.0, "factorize": 0.0, "forward": 0.0, "line_search": 0.0}
         t_start = time.perf_counter()
+        max_iter = self.max_iter if cap is None else cap
         history: list[float] = []
         rho = 1.0
         status = "max_iterations"
@@ -614,12 +625,12 @@ class ActiveSetSQP:
             if res_now <= tol:
                 status, message = "converged", f"||Lambda|| = {res_now:.3e} <= tol = {tol:.1e}"
                 break
-            if iterations >= self.max_iter:
-                message = f"{self.max_iter} QP solves, ||Lambda|| = {res_now:.3e} > tol"
+            if iterations >= max_iter:
+                message = f"{max_iter} QP solves, ||Lambda|| = {res_now:.3e} > tol"
                 break
             outer += 1
             t0 = time.perf_counter()
-            qp = self._qp(lin, it, x0, self.max_iter - iterations)
+            qp = self._qp(lin, it, x0, max_iter - iterations)
             timing["factorize"] += time.perf_counter() - t0
             iterations += qp["solves"]
             any_bland = any_bland or bool(qp.get("bland", False))

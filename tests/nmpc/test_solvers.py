@@ -113,3 +113,13 @@ def test_iteration_cap(pend):
     assert info.value.last_iterate.status == "max_iterations"
     res = ActiveSetSQP(pend, tol=1e-12, max_iter=1, raise_on_failure=False).solve(PEND_X0)
     assert not res.converged and res.status == "max_iterations" and res.iterations == 1
+
+
+def test_per_call_iteration_cap(pend):
+    s = ActiveSetSQP(pend, tol=1e-9, max_iter=1, raise_on_failure=False)
+    assert s.solve(PEND_X0).status == "max_iterations"
+    res = s.solve(PEND_X0, max_iter=200)
+    assert res.converged and res.iterations > 1
+    assert s.max_iter == 1  # the solver's own cap is unchanged
+    with pytest.raises(InvalidInputError, match="max_iter"):
+        s.solve(PEND_X0, max_iter=-3)
