@@ -406,21 +406,36 @@ class CompiledModel:
         Dx[:, :, :nx] = np.eye(nx)
         xk = X
         tape: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (y, Dy, g_x)
+        ns = len(b)
+        Us = np.concatenate([U] * ns, axis=0)
         for _ in range(self._substeps):
+            # stage points by the cheap value kernel, then all Jacobians in one call
             ks: list[np.ndarray] = []
+            ys: list[np.ndarray] = []
+            if ns == 1:  # explicit Euler: one point, values and Jacobians together
+                g0, GX, GU = self._ode_first(xk, U)
+                ks.append(g0)
+                ys.append(xk)
+            else:
+                for i in range(ns):
+                    y = xk
+                    for j in range(i):
+                        if A[i][j]:
+                            y = y + (h * A[i][j]) * ks[j]
+                    ys.append(y)
+                    ks.append(self._ode_values(y, U)[0])
+                _, GX, GU = self._ode_first(np.concatenate(ys, axis=0), Us)
             Dks: list[np.ndarray] = []
-            for i in range(len(b)):
-                y, Dy = xk, Dx
+            for i in range(ns):
+                Dy = Dx
                 for j in range(i):
                     if A[i][j]:
-                        y = y + (h * A[i][j]) * ks[j]
                         Dy = Dy + (h * A[i][j]) * Dks[j]
-                g, gx, gu = self._ode_first(y, U)
+                gx = GX[i * K : (i + 1) * K]
                 Dk = gx @ Dy
-                Dk[:, :, nx:] += gu
-                ks.append(g)
+                Dk[:, :, nx:] += GU[i * K : (i + 1) * K]
                 Dks.append(Dk)
-                tape.append((y, Dy, gx))
+                tape.append((ys[i], Dy, gx))
             for bi, ki, Dki in zip(b, ks, Dks, strict=True):
                 xk = xk + (h * bi) * ki
                 Dx = Dx + (h * bi) * Dki
