@@ -368,6 +368,11 @@ class ActiveSetSQP:
     # ------------------------------------------------------------------ engine
     def _merit(self, it: Iterate, x0: np.ndarray, rho: float) -> tuple[float, float]:
         """ℓ1 exact penalty J + ρ (|x(0) - x0|_1 + |defects|_1 + |max(C, 0)|_1 + ...)."""
+        J, viol = self._merit_parts(it, x0)
+        return J + rho * viol, viol
+
+    def _merit_parts(self, it: Iterate, x0: np.ndarray) -> tuple[float, float]:
+        """(J, ℓ1 violation) of the merit function; depends on x and u only."""
         ocp = self.ocp
         F, Lv, Cv = ocp.model.stage_values(it.x[:-1], it.u)
         Phi = ocp.model.terminal_values(it.x[-1:])[0]
@@ -380,7 +385,7 @@ class ActiveSetSQP:
             viol += float(np.sum(np.maximum(Cb, 0.0)))
         if not np.isfinite(J + viol):
             return np.inf, np.inf
-        return J + rho * viol, viol
+        return J, viol
 
     def _qp_data(self, lin: Linearization, it: Iterate) -> EQPData:
         """QP data (2.75)/(2.79) whose gradient omits the inequality multipliers.
@@ -599,6 +604,8 @@ class ActiveSetSQP:
         outer = 0
         trace: list[tuple[int, int, int, float]] = []
         any_bland = False
+        merit_at: np.ndarray | None = None  # x of the iterate whose merit parts are known
+        merit_parts = (np.inf, np.inf)
         while True:
             t0 = time.perf_counter()
             if cached is not None:
@@ -675,14 +682,20 @@ class ActiveSetSQP:
             accepted = True
             trial: Iterate | None = None
             if self.line_search:
-                phi0, viol0 = self._merit(it, x0, rho)
+                if merit_at is it.x:
+                    J0, viol0 = merit_parts
+                else:
+                    J0, viol0 = self._merit_parts(it, x0)
+                phi0 = J0 + rho * viol0
                 grad = (float(np.sum(lin.Lx * dx[:-1]) + np.sum(lin.Lu * du))
                         + float(lin.Phix @ dx[-1]))
                 D = grad - rho * viol0
                 accepted = False
                 for ls in range(30):
                     trial = self._advance(it, step_dir, alpha)
-                    phi, _ = self._merit(trial, x0, rho)
+                    merit_parts = self._merit_parts(trial, x0)
+                    merit_at = trial.x
+                    phi = merit_parts[0] + rho * merit_parts[1]
                     if np.isfinite(phi) and phi <= phi0 + 1e-4 * alpha * min(D, 0.0):
                         accepted = True
                         break
