@@ -447,6 +447,10 @@ def _cdd_facets_generators(A, b, tol):
     is_vertex = G[:, 0] > 0.5
     Y = G[is_vertex, 1:] / G[is_vertex, :1]
     Ry = G[~is_vertex, 1:]
+    if Y.shape[0] == 0 and G.shape[0]:
+        # cddlib lists no point for a homogeneous system (a cone with apex 0, possibly
+        # with lines); the apex is the point generator
+        Y = np.zeros((1, r))
     if lines:
         Ry = np.vstack([Ry, -G[lines, 1:]])
     return Asub, bsub, Y, Ry

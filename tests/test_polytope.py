@@ -244,3 +244,13 @@ def test_import_does_not_load_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_pointed_cone_keeps_its_apex():
+    # cddlib lists no point for a homogeneous system; the apex must still be a generator
+    Q = rs.Polytope.from_hrep(-np.eye(2), np.zeros(2))
+    pts, rays = Q.generators
+    np.testing.assert_allclose(pts, [[0.0, 0.0]])
+    assert same_point_sets(rays, np.eye(2))
+    assert Q.support([-1.0, -1.0]) == pytest.approx(0.0)
+    assert Q.support([1.0, 0.0]) == np.inf
