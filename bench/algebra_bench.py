@@ -17,29 +17,13 @@ of repeated runs on fresh objects (no cached conversions).
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 import numpy as np
 from scipy.spatial import ConvexHull
 
 import robustsets as rs
+from bench._timing import time_call
 
 P_ = rs.Polytope
-
-
-def _time(fn: Callable[[], object], repeats: int) -> tuple[float, float, object]:
-    t0 = time.perf_counter()
-    out = fn()
-    first = time.perf_counter() - t0
-    if first > 5.0:  # a slow peer is timed once (its first call)
-        return first, first, out
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)), float(np.percentile(ts, 95)), out
 
 
 def _same_points(X, Y, tol: float = 1e-6) -> bool:
@@ -113,7 +97,7 @@ def _projection_cases(rows, peers, repeats, quick):
         def ours(A=A, b=b):
             S = P_.from_hrep(A, b).project([0, 1])
             return S.vertices, S.A.shape[0]
-        med, p95, (V, f) = _time(ours, repeats)
+        med, p95, (V, f) = time_call(ours, repeats)
         rows.append(_row(case, "robustsets", med, p95,
                          _same_points(V, ref) and f == ref.shape[0],
                          f"auto -> {rs.projection.choose_method(P_.from_hrep(A, b), [0, 1])}, "
@@ -126,7 +110,7 @@ def _projection_cases(rows, peers, repeats, quick):
 
             def alt(A=A, b=b, meth=meth):
                 return P_.from_hrep(A, b).project([0, 1], method=meth).vertices
-            med, p95, V = _time(alt, 1 if quick else 3)
+            med, p95, V = time_call(alt, 1 if quick else 3)
             rows.append(_row(case, f"robustsets[{meth}]", med, p95, _same_points(V, ref)))
         tulip = peers["polytope"]
         if isinstance(tulip, str):
@@ -136,7 +120,7 @@ def _projection_cases(rows, peers, repeats, quick):
                 Pt = tulip.Polytope(A, b)
                 return tulip.extreme(tulip.projection(Pt, [1, 2], solver="iterhull"))
             try:
-                med, p95, V = _time(tul, repeats)
+                med, p95, V = time_call(tul, repeats)
                 rows.append(_row(case, "polytope", med, p95, _same_points(V, ref),
                                  "solver='iterhull'"))
             except Exception as exc:  # noqa: BLE001
@@ -154,7 +138,7 @@ def _projection_cases(rows, peers, repeats, quick):
             def pp(A=A, b=b, E=E):
                 return np.array(pyp.project_polytope((E, np.zeros(2)), (A, b), method="cdd"))
             try:
-                med, p95, V = _time(pp, repeats)
+                med, p95, V = time_call(pp, repeats)
                 minimal = _same_points(V, ref)
                 ok_set = _covers(V, ref)
                 rows.append(_row(case, "pypoman", med, p95, minimal,
@@ -176,14 +160,14 @@ def _minkowski_case(rows, peers, repeats):
     def ours():
         R = P_.from_vrep(X) + P_.from_vrep(Y)
         return R.vertices
-    med, p95, V = _time(ours, repeats)
+    med, p95, V = time_call(ours, repeats)
     rows.append(_row(case, "robustsets", med, p95, _same_points(V, ref),
                      "pairwise sums + Qhull, facets and vertices"))
 
     def brute():
         Z = (X[:, None] + Y[None]).reshape(-1, 3)
         return Z[ConvexHull(Z).vertices]
-    med, p95, _ = _time(brute, repeats)
+    med, p95, _ = time_call(brute, repeats)
     rows.append(_row(case, "scipy (brute force)", med, p95, True,
                      "reference: vertices only, no facet list"))
     for name in ("polytope", "pypoman"):
@@ -211,7 +195,7 @@ def _pontryagin_case(rows, peers, repeats):
     def ours():
         D = P_.from_hrep(A, b) - P_.box(lo, hi)
         return D, D.A  # minimal form computed too
-    med, p95, (D, _) = _time(ours, repeats)
+    med, p95, (D, _) = time_call(ours, repeats)
     # check: (D + Q) ⊆ P through supports, and the definition at sampled points
     ok = bool(np.all(D.support(A) + Q.support(A) <= b + 1e-9))
     Xs = rng.uniform(-1.5, 1.5, (2000, n))
@@ -251,7 +235,7 @@ def _vertex_case(rows, peers, repeats, quick):
 
     def ours():
         return P_.from_hrep(Araw, b).vertices
-    med, p95, V = _time(ours, reps)
+    med, p95, V = time_call(ours, reps)
     rows.append(_row(case, "robustsets", med, p95, _same_points(V, ref),
                      "lead's conversion (Qhull halfspace intersection + facet incidence)"))
     tulip = peers["polytope"]
@@ -268,7 +252,7 @@ def _vertex_case(rows, peers, repeats, quick):
     else:
         def pp():
             return np.array(pyp.compute_polytope_vertices(Araw, b))
-        med, p95, V = _time(pp, reps)
+        med, p95, V = time_call(pp, reps)
         rows.append(_row(case, "pypoman", med, p95, _same_points(V, ref), "cddlib"))
     _cvx_row(rows, peers, case)
     _ratio_note(rows, case)
@@ -286,7 +270,7 @@ def _auto_rule_rows(rows, repeats):
         for meth in ("fourier-motzkin", "lp"):
             def f(A=A, b=b, meth=meth, k=k):
                 return P_.from_hrep(A, b).project(range(k), method=meth)
-            med, p95, S = _time(f, max(1, repeats // 2))
+            med, p95, S = time_call(f, max(1, repeats // 2))
             pick = rs.projection.choose_method(P_.from_hrep(A, b), range(k))
             rows.append(_row(case, f"robustsets[{meth}]", med, p95, S.equals(ref),
                              f"auto picks {pick}"))

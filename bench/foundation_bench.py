@@ -9,22 +9,10 @@ compared with robustsets' for equality (same vertex set / same facet count).
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 import numpy as np
 
 import robustsets as rs
-
-
-def _time(fn: Callable[[], object], repeats: int) -> tuple[float, float, object]:
-    out = fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)), float(np.percentile(ts, 95)), out
+from bench._timing import time_call
 
 
 def _same_vertices(X: np.ndarray, Y: np.ndarray, tol: float = 1e-6) -> bool:
@@ -63,7 +51,7 @@ def run(quick: bool = False) -> list[dict]:
         m = A.shape[0]
         # ---- vertex enumeration from H
         case = f"vertex enumeration, {label} ({m} facets)"
-        med, p95, P = _time(lambda: rs.Polytope.from_hrep(A, b).vertices, repeats)
+        med, p95, P = time_call(lambda: rs.Polytope.from_hrep(A, b).vertices, repeats)
         rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95,
                          ok=_same_vertices(P, V), note=f"{len(V)} vertices"))
 
@@ -72,18 +60,18 @@ def run(quick: bool = False) -> list[dict]:
                                         rep_type=cdd.RepType.INEQUALITY)
             g = np.array(cdd.copy_generators(cdd.polyhedron_from_matrix(mat)).array)
             return g[:, 1:]
-        med, p95, G = _time(cdd_vertices, repeats)
+        med, p95, G = time_call(cdd_vertices, repeats)
         rows.append(dict(case=case, library="cddlib (pycddlib)", median_s=med, p95_s=p95,
                          ok=_same_vertices(G, V), note=""))
         if tulip is not None:
-            med, p95, G = _time(lambda: tulip.extreme(tulip.Polytope(A, b)), repeats)
+            med, p95, G = time_call(lambda: tulip.extreme(tulip.Polytope(A, b)), repeats)
             rows.append(dict(case=case, library="polytope (tulip)", median_s=med, p95_s=p95,
                              ok=_same_vertices(G, V), note=""))
         else:
             rows.append(dict(case=case, library="polytope (tulip)", median_s=None, p95_s=None,
                              ok=False, note=tulip_note))
         if pypoman is not None:
-            med, p95, G = _time(lambda: np.array(pypoman.compute_polytope_vertices(A, b)),
+            med, p95, G = time_call(lambda: np.array(pypoman.compute_polytope_vertices(A, b)),
                                 repeats)
             rows.append(dict(case=case, library="pypoman", median_s=med, p95_s=p95,
                              ok=_same_vertices(G, V), note=""))
@@ -92,15 +80,15 @@ def run(quick: bool = False) -> list[dict]:
                              ok=False, note=pypoman_note))
         # ---- facet enumeration from V
         case = f"facet enumeration, {label}"
-        med, p95, H = _time(lambda: rs.Polytope.from_vrep(X).A, repeats)
+        med, p95, H = time_call(lambda: rs.Polytope.from_vrep(X).A, repeats)
         rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95,
                          ok=H.shape[0] == m, note=f"{m} facets"))
         if tulip is not None:
-            med, p95, T = _time(lambda: tulip.qhull(X), repeats)
+            med, p95, T = time_call(lambda: tulip.qhull(X), repeats)
             rows.append(dict(case=case, library="polytope (tulip)", median_s=med, p95_s=p95,
                              ok=T.A.shape[0] == m, note=f"{T.A.shape[0]} rows"))
         if pypoman is not None:
-            med, p95, T = _time(lambda: pypoman.compute_polytope_halfspaces(X), repeats)
+            med, p95, T = time_call(lambda: pypoman.compute_polytope_halfspaces(X), repeats)
             rows.append(dict(case=case, library="pypoman", median_s=med, p95_s=p95,
                              ok=T[0].shape[0] == m, note=f"{T[0].shape[0]} rows"))
         # ---- redundancy removal: the facets plus as many redundant rows
@@ -109,11 +97,11 @@ def run(quick: bool = False) -> list[dict]:
         br = np.r_[b, b + 0.5 + np.abs(A + 0.05 * rng.normal(size=A.shape)).sum(1)]
         Ar, br = Ar, br
         case = f"redundancy removal, {label} ({2 * m} rows)"
-        med, p95, H = _time(lambda: rs.Polytope.from_hrep(Ar, br).A, repeats)
+        med, p95, H = time_call(lambda: rs.Polytope.from_hrep(Ar, br).A, repeats)
         rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95,
                          ok=H.shape[0] == m, note=f"{H.shape[0]} rows kept"))
         if tulip is not None:
-            med, p95, T = _time(lambda: tulip.reduce(tulip.Polytope(Ar, br)), repeats)
+            med, p95, T = time_call(lambda: tulip.reduce(tulip.Polytope(Ar, br)), repeats)
             rows.append(dict(case=case, library="polytope (tulip)", median_s=med, p95_s=p95,
                              ok=T.A.shape[0] == m, note=f"{T.A.shape[0]} rows kept"))
 
@@ -122,7 +110,7 @@ def run(quick: bool = False) -> list[dict]:
                                         rep_type=cdd.RepType.INEQUALITY)
             cdd.matrix_canonicalize(mat)
             return np.array(mat.array)
-        med, p95, T = _time(cdd_reduce, repeats)
+        med, p95, T = time_call(cdd_reduce, repeats)
         rows.append(dict(case=case, library="cddlib (pycddlib)", median_s=med, p95_s=p95,
                          ok=T.shape[0] == m, note=f"{T.shape[0]} rows kept"))
     return rows

@@ -19,12 +19,10 @@ lead's vertex Minkowski sum) shows what the specialised sums buy.
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-
 import numpy as np
 
 import robustsets as rs
+from bench._timing import time_call
 from robustsets.invariance import max_rpi, mria, mria_step, mrpi, mrpi_bounds
 
 AD = np.array([[0.99, 0.095], [-0.08, 0.90]])
@@ -33,16 +31,6 @@ BW = np.array([0.004, 0.095])
 K = np.array([[-6.31, -3.66]])
 AK = AD + (-BD) @ K
 CX = np.array([0.0, 4.22 / 7.7167])
-
-
-def _time(fn: Callable[[], object], repeats: int) -> tuple[float, float, object]:
-    out = fn()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t0)
-    return float(np.median(ts)), float(np.percentile(ts, 95)), out
 
 
 def _w(bound: float) -> rs.Polytope:
@@ -101,7 +89,7 @@ def run(quick: bool = False) -> list[dict]:
     W = _w(0.2)
     for eps in (1e-3, 1e-5):
         case = f"mrpi fin eps={eps:g}"
-        med, p95, (F, res) = _time(lambda e=eps: mrpi(AK, W, e, return_diagnostics=True),
+        med, p95, (F, res) = time_call(lambda e=eps: mrpi(AK, W, e, return_diagnostics=True),
                                    repeats)
         ok = _mrpi_ok(F, W, eps)
         rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95, ok=ok,
@@ -109,7 +97,7 @@ def run(quick: bool = False) -> list[dict]:
                               f"certified error {res.error_bound:.2e}, "
                               f"{F.vertices.shape[0]} vertices; inside X_t: "
                               f"{F <= rs.Polytope.box([-0.02, -0.06], [0.02, 0.06])}"))
-        med, p95, Fn = _time(lambda r=res: _naive_mrpi(W, r.s, r.alpha), max(1, repeats // 3))
+        med, p95, Fn = time_call(lambda r=res: _naive_mrpi(W, r.s, r.alpha), max(1, repeats // 3))
         rows.append(dict(case=case, library="robustsets naive '+' loop", median_s=med,
                          p95_s=p95, ok=bool(Fn.equals(F, tol=rs.Tolerance(equality=1e-8)))
                          if res.block == 1 else bool(Fn <= F),
@@ -117,7 +105,7 @@ def run(quick: bool = False) -> list[dict]:
         rows += _peer_rows(case)
     XN = _xn(W)
     case = "max_rpi fin X_f"
-    med, p95, (O, res) = _time(lambda: max_rpi(AK, XN, W, return_diagnostics=True), repeats)
+    med, p95, (O, res) = time_call(lambda: max_rpi(AK, XN, W, return_diagnostics=True), repeats)
     rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95,
                      ok=bool(res.verified and O <= XN),
                      note=f"determination index k*={res.determination_index}, "
@@ -130,7 +118,7 @@ def run(quick: bool = False) -> list[dict]:
     V01 = rs.Polytope.box([-0.1], [0.1])
     Bw = BW[:, None]
     reps = 1 if quick else 3
-    med, p95, G = _time(lambda: mria(AK, Bw, W1, V01, tol=1e-6, keep_history=False), reps)
+    med, p95, G = time_call(lambda: mria(AK, Bw, W1, V01, tol=1e-6, keep_history=False), reps)
     _, res = mria(AK, Bw, W1, V01, tol=1e-6, keep_history=False, return_diagnostics=True)
     Ginf = mria(AK, Bw, W1, rs.Polytope.box([-2.0], [2.0]), tol=1e-6, keep_history=False)
     a01, ainf = G.project([0, 1]).volume(), Ginf.project([0, 1]).volume()
