@@ -15,10 +15,13 @@ class InPASQP(ActiveSetSQP):
     Same parameters, iteration and stopping rule as
     :class:`~controllers.nmpc.ActiveSetSQP`; the difference is the start.  A warm
     start keeps the previous (shifted) optimal trajectory, whose first state is the
-    prediction x̂, so that H_u ≈ 0 and δx0 = x0 - x̂ ≠ 0 (Remark 2.2.2).  The first
-    iteration is then (2.79): the neighboring-extremal correction δu = K*(k)δx(k) of
-    Theorem 2.1.2 combined with the SQP descent term; blocking constraints are handled
-    as in the path algorithm of 2.1.5 (2.72)-(2.73) and the active-set rules of 2.2.1.
+    prediction x̂, so that H_u ≈ 0 and δx0 = x0 - x̂ ≠ 0 (Remark 2.2.2).  In
+    :meth:`step` the shifted trajectory is first moved by the neighboring-extremal
+    correction of the previous solve's gains (Theorem 2.1.2, no new factorisation),
+    as far as the linearised non-working constraints allow (2.1.5); the working set
+    and multipliers are the shifted previous ones.  The iterations are then (2.79):
+    the NE correction of the remaining δx0 combined with the SQP descent term, with
+    the active-set rules of :class:`~controllers.nmpc.ActiveSetSQP`.
 
     MPC loop (2.84)-(2.86)::
 
