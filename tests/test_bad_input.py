@@ -258,13 +258,8 @@ CASES: list[Case] = [
     Case("OFC N float", lambda: ofc(N=2.5), InvalidInputError, r"\bN\b"),
     Case("OFC Omega dims", lambda: ofc(Omega=P2), DimensionMismatchError, r"Omega"),
     Case("OFC W dims", lambda: ofc(W=Q3), DimensionMismatchError, r"\bW\b"),
-    Case("OFC W unbounded", lambda: ofc(W=HALF), UnboundedSetError, r"\bW\b",
-         xfail="OptimizationFreeController(W=half-plane) raises InvalidInputError "
-               "'W must be bounded' instead of UnboundedSetError (controllers/robust/"
-               "constraints.py)"),
-    Case("OFC W empty", lambda: ofc(W=E2), EmptySetError, r"\bW\b",
-         xfail="OptimizationFreeController(W=empty) raises InvalidInputError 'W is empty' "
-               "instead of EmptySetError (controllers/robust/constraints.py)"),
+    Case("OFC W unbounded", lambda: ofc(W=HALF), UnboundedSetError, r"\bW\b"),
+    Case("OFC W empty", lambda: ofc(W=E2), EmptySetError, r"\bW\b"),
     Case("OFC W too large", lambda: ofc(W=rs.Polytope.box([-3.0, -3.0], [3.0, 3.0])),
          InfeasibleError, r"empty|tighten|reduce W"),
     Case("OFC objective", lambda: ofc(objective="l2"), InvalidInputError, r"objective"),
@@ -297,9 +292,7 @@ CASES: list[Case] = [
     Case("Sinusoid period", lambda: __import__("controllers.robust").robust.Sinusoid(
         period=0.0), InvalidInputError, r"period"),
     Case("Sinusoid NaN amplitude", lambda: __import__("controllers.robust").robust.Sinusoid(
-        amplitude=float("nan")), InvalidInputError, r"amplitude",
-         xfail="Sinusoid(amplitude=nan) is accepted and then produces NaN disturbances "
-               "(controllers/robust/disturbances.py validates period and dt only)"),
+        amplitude=float("nan")), InvalidInputError, r"amplitude"),
     Case("Filtered a", lambda: __import__("controllers.robust").robust.Filtered(W2, a=1.0),
          InvalidInputError, r"\ba\b"),
     Case("FromArray shape", lambda: __import__("controllers.robust").robust.FromArray(

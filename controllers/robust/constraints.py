@@ -28,6 +28,7 @@ from robustsets.errors import (
     EmptySetError,
     InfeasibleError,
     InvalidInputError,
+    UnboundedSetError,
     UnstableSystemError,
 )
 from robustsets.tolerance import Tolerance
@@ -165,7 +166,7 @@ def tightening_offsets(rows: np.ndarray, AK: np.ndarray, W: Polytope, count: int
     for j in range(count):
         h = np.asarray(W.support(D), dtype=float).reshape(r) if r else np.zeros(0)
         if np.any(~np.isfinite(h)):
-            raise InvalidInputError("W must be bounded (a polytope): its support function is "
+            raise UnboundedSetError("W must be bounded (a polytope): its support function is "
                                     "infinite in a constraint direction")
         off[j + 1] = off[j] + h
         D = D @ AK  # rows of a (A_K^{j+1}) = ((A_K^{j+1})ᵀ a)ᵀ
@@ -326,9 +327,9 @@ def tightened_design(A: Any, B: Any, K: Any, W: Any, Omega: Any, N: Any,
     if W.dim != n:
         raise DimensionMismatchError(f"W must have dimension n = {n}; got {W.dim}")
     if W.is_empty:
-        raise InvalidInputError("W is empty")
+        raise EmptySetError("W is empty: the disturbance set must contain at least one point")
     if not W.is_bounded:
-        raise InvalidInputError("W must be bounded (a polytope)")
+        raise UnboundedSetError("W must be bounded (a polytope)")
     AK = A + B @ K
     rho = require_schur("A_K = A + B K", AK, tol)
     omega = mixed_constraints(Omega, n, m, tol)

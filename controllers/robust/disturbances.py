@@ -137,6 +137,10 @@ class Sinusoid(Disturbance):
     def __init__(self, amplitude: float = 0.2, period: float = 7.0, dt: float = 0.1,
                  phase: float = 0.0, direction: Any = None, random_phase: bool = False):
         super().__init__()
+        for name, value in (("amplitude", amplitude), ("period", period), ("dt", dt),
+                            ("phase", phase)):
+            if not np.isfinite(float(value)):
+                raise InvalidInputError(f"Sinusoid: {name} must be finite; got {value!r}")
         if not (period > 0 and dt > 0):
             raise InvalidInputError(f"period and dt must be positive; got {period}, {dt}")
         self.amplitude, self.period, self.dt = float(amplitude), float(period), float(dt)
