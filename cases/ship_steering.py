@@ -206,7 +206,9 @@ def simulate(setup: ShipSetup | None = None, solver: str = "inpa",
         xk = x[k]
         if k == 0:
             ws = warm_start_result(ocp, xk, plan0)
-            res = log.call(functools.partial(opt.solve, xk, warm_start=ws))
+            # the first problem starts far from its solution (about 935 QP solves from
+            # cold); later steps are warm started and need a handful
+            res = log.call(functools.partial(opt.solve, xk, warm_start=ws, max_iter=2000))
         else:
             res = log.call(functools.partial(opt.step, xk))
         if first is None:

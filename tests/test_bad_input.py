@@ -303,10 +303,7 @@ CASES: list[Case] = [
     Case("OCP dynamics wrong size", lambda: _ocp(dynamics=lambda x, u: np.ones(3)),
          InvalidInputError, r"dynamics"),
     Case("OCP dynamics not callable", lambda: _ocp(dynamics=3.0), InvalidInputError,
-         r"dynamics",
-         xfail="OptimalControlProblem(dynamics=3.0) says 'the model could not be traced "
-               "symbolically (TypeError: 'float' object is not callable)' without naming "
-               "the argument dynamics; a callable check up front is missing"),
+         r"dynamics"),
     Case("InPASQP not an ocp", lambda: _sqp("InPASQP", ocp="ocp"), InvalidInputError, r"ocp"),
     Case("InPASQP tol", lambda: _sqp("InPASQP", tol=-1.0), InvalidInputError, r"tol"),
     Case("ActiveSetSQP max_iter", lambda: _sqp("ActiveSetSQP", max_iter=-1),

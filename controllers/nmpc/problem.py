@@ -182,6 +182,15 @@ class OptimalControlProblem:
                     f"OptimalControlProblem: {name} must be a positive int, got {v!r}"
                 )
         self.nx, self.nu, self.N = int(nx), int(nu), int(N)
+        for name, fn, required in (("dynamics", dynamics, True),
+                                   ("stage_cost", stage_cost, True),
+                                   ("terminal_cost", terminal_cost, True),
+                                   ("constraints", constraints, False),
+                                   ("state_constraints", state_constraints, False)):
+            if (fn is not None or required) and not callable(fn):
+                raise InvalidInputError(
+                    f"OptimalControlProblem: {name} must be a callable; got "
+                    f"{type(fn).__name__}")
         self.dynamics = dynamics
         self.stage_cost = stage_cost
         self.terminal_cost = terminal_cost
