@@ -224,10 +224,7 @@ CASES: list[Case] = [
                                                 P2, max_iter=2),
          NotConvergedError, r"max_iter|iteration"),
     Case("max_rpi unstable, not finitely determined", lambda: rs.max_rpi(A_UNSTABLE, P2),
-         NotConvergedError, r"max_iter|finitely determined",
-         xfail="max_rpi(diag(1.2, 0.5), box) with the default max_iter raises SolverError "
-               "'HiGHS stopped with model status kModelEmpty' from lp.py instead of "
-               "NotConvergedError (max_iter=50 gives the right NotConvergedError)"),
+         NotConvergedError, r"max_iter|finitely determined"),
     Case("mria unstable", lambda: rs.mria(A_UNSTABLE, np.eye(2), W2, W2),
          UnstableSystemError, r"A_L"),
     Case("mria C shape", lambda: rs.mria(A_STABLE, np.ones((3, 2)), W2, W2),

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._validation import as_square
 from ..conversion import normalize_rows
-from ..errors import InvalidInputError, NotConvergedError
+from ..errors import InvalidInputError, NotConvergedError, NumericalError
 from ..lp import LinearProgram
 from ..polytope import Polytope
 from ..tolerance import Tolerance, resolve
@@ -131,15 +131,27 @@ def max_rpi(A: Any, X: Polytope, W: Polytope | None = None, *, max_iter: int = 1
             taus.append(tau.copy())
             G, g = H @ Pk, h - tau
             R, r = np.vstack(rows), np.concatenate(rhs)
-            lp = LinearProgram(R, r, tol=t)
             keep = []
-            for i in range(m):
-                lpres = lp.maximize(G[i])
-                if lpres.status == "infeasible":
-                    empty = True
-                    break
-                if not lpres.value <= g[i] + t.feasibility * max(1.0, abs(g[i])):
-                    keep.append(i)
+            try:
+                lp = LinearProgram(R, r, tol=t)
+                for i in range(m):
+                    lpres = lp.maximize(G[i])
+                    if lpres.status == "infeasible":
+                        empty = True
+                        break
+                    if not lpres.value <= g[i] + t.feasibility * max(1.0, abs(g[i])):
+                        keep.append(i)
+            except NumericalError as exc:
+                # the rows H A^k grew past what the LP can represent: A is not Schur
+                # along the constraints and the recursion cannot terminate
+                O_last = Polytope.from_hrep(R, r, tol=t)
+                diag = MaxRPIResult(O_last, None, k, False, f"stopped at step {k}: {exc}",
+                                    np.array(taus), tuple(counts))
+                raise NotConvergedError(
+                    f"max_rpi: the constraint rows grew without bound by step {k} (ρ(A) = "
+                    f"{spectral_radius(A):.4g}); O_∞ is not finitely determined — A must be "
+                    "Schur (or (H, A) have no unstable observable mode)",
+                    last_iterate=O_last, diagnostics=diag) from None
             bar.update(k + 1, f"new rows={len(keep)}")
             if empty:
                 break
