@@ -194,8 +194,9 @@ def simulate(setup: ShipSetup | None = None, solver: str = "inpa",
     """
     setup = setup or ShipSetup()
     ocp = ocp or make_ocp(setup)
-    # max_iter 300: one step of the full N = 140 loop needed more than the default 100
-    opt = make_solver(solver, ocp, tol=setup.tol, max_iter=300)
+    # per-step cap on QP solves: one step of the full N = 140, 100-step loop (0.1 min)
+    # needs 495 with the active-set SQP (measured); the others need a handful
+    opt = make_solver(solver, ocp, tol=setup.tol, max_iter=1000)
     log = SolveLog()
     x = np.empty((setup.steps + 1, 5))
     u = np.empty((setup.steps, 2))
