@@ -247,13 +247,6 @@ def test_minkowski_sum_and_pontryagin_difference_in_4d_and_6d() -> None:
 
 
 # ------------------------------------------------------------------ invariant sets, scaled
-@pytest.mark.xfail(strict=True, reason=(
-    "rs.mrpi(S A0 S^-1, S W0) with A0 = [[0.6, 0.3], [-0.2, 0.5]], W0 = box(±0.1), "
-    "S = diag(1e-3, 1e3), epsilon=1e-4 returns a set that does not contain F_inf: "
-    "h_F(e1) = -7.2e-5 and h_F(-e1) = 3.1e-4 while h_Finf(±e1) = 3.35e-4 (series "
-    "Σ h_W(A^iᵀ d)); diagnostics say subspace_dim=1 and converged=True — the Krylov "
-    "subspace rank test (invariance/_common.krylov_basis) is not scale-invariant, so the "
-    "outer-approximation guarantee fails silently"))
 def test_mrpi_of_a_badly_scaled_system_matches_the_scaled_unscaled_set() -> None:
     """F for (S A S^-1, S W) lies within ε of S F0 (both approximate S F_∞), and is RPI."""
     A0 = np.array([[0.6, 0.3], [-0.2, 0.5]])

@@ -69,7 +69,7 @@ def krylov_basis(A: np.ndarray, S: np.ndarray, tol: Tolerance) -> tuple[np.ndarr
 
     m is the least number of terms ``S, AS, ..., A^{m-1}S`` that span the whole Krylov
     space (m <= n; 0 when S = {0}).  Rank by ``tol.rank`` relative to the largest singular
-    value.  O(n^3).
+    value of the coordinate-equilibrated Krylov matrix.  O(n^3).
     """
     n = A.shape[0]
     if S.shape[1] == 0:
@@ -80,10 +80,15 @@ def krylov_basis(A: np.ndarray, S: np.ndarray, tol: Tolerance) -> tuple[np.ndarr
     m = 0
     for k in range(n + 1):
         M = np.hstack(blocks)
-        U, s, _ = np.linalg.svd(M, full_matrices=False)
+        # equilibrate the coordinates first, so that a system in badly scaled units
+        # (x1 in 1e-3, x2 in 1e3) keeps both directions
+        d = np.linalg.norm(M, axis=1)
+        d = np.where(d > 0, d, 1.0)
+        U, s, _ = np.linalg.svd(M / d[:, None], full_matrices=False)
         r = int(np.sum(s > tol.rank * 1e3 * max(1.0, float(s[0]) if s.size else 0.0)))
         if r == rank_prev:
             break
-        rank_prev, Q, m = r, U[:, :r], k + 1
+        Qr, _ = np.linalg.qr(d[:, None] * U[:, :r]) if r else (np.zeros((n, 0)), None)
+        rank_prev, Q, m = r, Qr, k + 1
         blocks.append(A @ blocks[-1])
     return Q, m

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from ..conversion import affine_hull
 from ..tolerance import Tolerance
 
 __all__ = ["hull_points", "hull_facets", "minkowski_vertices", "zonotope_vertices_2d",
@@ -20,16 +21,12 @@ __all__ = ["hull_points", "hull_facets", "minkowski_vertices", "zonotope_vertice
 def affine_frame(X: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
     """``(origin, basis)`` of the affine hull of the rows of X (basis (n, r) orthonormal).
 
-    Rank by ``σ_i > tol.rank · max(1, σ_max) · 1e3`` (a little looser than the
-    conversion's test, so that sets that are flat to rounding are treated as flat).
+    :func:`robustsets.conversion.affine_hull` (coordinates equilibrated by spread, so
+    badly scaled units keep their dimension) with the rank threshold ``1e3 · tol.rank``
+    (a little looser than the conversion's, so sets flat to rounding are treated as flat).
     """
-    origin = X.mean(axis=0)
-    if X.shape[0] == 1:
-        return origin, np.zeros((X.shape[1], 0))
-    _, s, vt = np.linalg.svd(X - origin, full_matrices=False)
-    scale = max(1.0, float(np.max(np.abs(X))))
-    r = int(np.sum(s > tol.rank * 1e3 * scale * max(1.0, float(s[0]) / scale)))
-    return origin, vt[:r].T
+    origin, basis, _ = affine_hull(X, tol.replace(rank=tol.rank * 1e3))
+    return origin, basis
 
 
 def _merge_close(Y: np.ndarray, rel: float) -> np.ndarray:

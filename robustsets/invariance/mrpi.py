@@ -19,7 +19,13 @@ from ..polytope import Polytope
 from ..tolerance import Tolerance, resolve
 from ._common import check_positive, check_set, krylov_basis, matrix_powers, require_schur
 from ._progress import ProgressBar
-from ._vertex_ops import hull_facets, hull_points, minkowski_vertices, series_vertices
+from ._vertex_ops import (
+    affine_frame,
+    hull_facets,
+    hull_points,
+    minkowski_vertices,
+    series_vertices,
+)
 from .results import MRPIResult
 
 __all__ = ["mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series"]
@@ -201,9 +207,7 @@ def mrpi(A: Any, W: Polytope, epsilon: float = 1e-4, *, max_s: int = 100000,
     max_s = int(check_positive("mrpi", "max_s", max_s, integer=True))
     # direction space of W_0 and the reachable (Krylov) subspace K
     if V0.shape[0] > 1:
-        U, sv, _ = np.linalg.svd(V0.T, full_matrices=False)
-        d = int(np.sum(sv > t.rank * 1e3 * max(1.0, float(sv[0]))))
-        S0 = U[:, :d]
+        _, S0 = affine_frame(V0, t)
     else:
         S0 = np.zeros((n, 0))
     Q, m = krylov_basis(A, S0, t)
