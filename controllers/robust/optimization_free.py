@@ -650,13 +650,28 @@ def _python_step(K: np.ndarray, AK: np.ndarray, Hw: np.ndarray, hw: np.ndarray,
         for j in range(n):
             src.append(f"            w{j} = {xs[j]} - {ps[j]}")
         ws = [f"w{j}" for j in range(n)]
-        terms = [f"{dot(Hw[i], ws)} - ({float(hw[i])!r})" for i in range(Hw.shape[0])]
-        if len(terms) == 1:
-            src.append(f"            _ex = {terms[0]}")
-        else:
-            src.append(f"            _ex = max({', '.join(terms)})")
-        src.append(f"            if not _ex <= {float(wtol)!r}:")
-        src.append(f"                _report(_k, _tuple(({', '.join(ws)},)), _ex)")
+        # opposite row pairs (the two halves of an equality of a flat W) become one
+        # |a·w − c| term; the common path is a chain of comparisons, max() only on a miss
+        terms: list[str] = []
+        used: set[int] = set()
+        for i in range(Hw.shape[0]):
+            if i in used:
+                continue
+            pair = next((j for j in range(i + 1, Hw.shape[0]) if j not in used
+                         and np.array_equal(Hw[j], -Hw[i]) and hw[j] == -hw[i]), None)
+            if pair is None:
+                terms.append(f"{dot(Hw[i], ws)} - ({float(hw[i])!r})")
+            else:
+                used.add(pair)
+                terms.append(f"abs({dot(Hw[i], ws)} - ({float(hw[i])!r}))")
+        es = [f"_e{i}" for i in range(len(terms))]
+        for e, term in zip(es, terms, strict=True):
+            src.append(f"            {e} = {term}")
+        tol_lit = repr(float(wtol))
+        miss = " or ".join(f"not {e} <= {tol_lit}" for e in es)
+        src.append(f"            if {miss}:")
+        ex = es[0] if len(es) == 1 else f"max({', '.join(es)})"
+        src.append(f"                _report(_k, _tuple(({', '.join(ws)},)), {ex})")
     src.append("        _o = _off[_k if _k < _N else _N]")
     us = []
     for i in range(m):
