@@ -33,6 +33,8 @@ Methods
 ``"auto"``
     - V-data known (P given by points, or already converted): ``"vertex"`` — projecting
       points costs nothing and the hull is in the small target space.
+    - H-data of a bounded set in at most ``VERTEX_MAX_DIM`` = 4 dimensions:
+      ``"vertex"`` (one conversion; measured faster than LP and FM there).
     - H-data only, one eliminated coordinate, or two with at most
       ``FM_MAX_ROWS_TWO`` rows: ``"fourier-motzkin"`` (one or two pairings, no LPs
       beyond pruning).
@@ -66,6 +68,10 @@ __all__ = ["project", "METHODS", "fourier_motzkin", "FM_MAX_ROWS_TWO"]
 METHODS = ("auto", "vertex", "fourier-motzkin", "lp")
 
 #: auto rule: Fourier–Motzkin for two eliminated coordinates up to this many rows
+#: H-data in at most this many dimensions is projected through its vertices (Qhull is
+#: cheap there): measured on hulls of 30 random points projected to 2-D, 3-D: vertex
+#: 2.4 ms vs 3.5–4.7 ms, 4-D (104 rows): 4.5 ms vs 7.9 ms, 5-D (208 rows): 17 ms vs 8 ms.
+VERTEX_MAX_DIM = 4
 FM_MAX_ROWS_TWO = 60
 
 
@@ -88,6 +94,8 @@ def choose_method(P: Polytope, dims: Any) -> str:
     """The method ``"auto"`` picks for ``project(P, dims)`` (see the module docstring)."""
     d = _check_dims(P, dims)
     if P.has_vrep:
+        return "vertex"
+    if P.dim <= VERTEX_MAX_DIM and P.is_bounded:  # converts once (cheap in low dimension)
         return "vertex"
     m = P.hrep(minimal=False)[0].shape[0]
     elim = P.dim - d.size

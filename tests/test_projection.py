@@ -61,9 +61,13 @@ def test_auto_rule_and_choices(rng):
     P = P_.from_vrep(X)
     assert choose_method(P, [0, 1]) == "vertex"
     H = h_only(P)
-    assert choose_method(H, [0, 1, 2]) == "fourier-motzkin"
-    assert choose_method(H, [0]) == "lp"
+    assert choose_method(H, [0, 1]) == "vertex"  # bounded H-data in <= 4 dimensions
     assert project(H, [0, 1]).equals(P_.from_vrep(X[:, :2]))
+    X5 = rng.standard_normal((20, 5))
+    H5 = h_only(P_.from_vrep(X5))
+    assert choose_method(H5, [0, 1, 2, 3]) == "fourier-motzkin"
+    assert choose_method(H5, [0]) == "lp"
+    assert project(H5, [0, 1]).equals(P_.from_vrep(X5[:, :2]))
 
 
 @pytest.mark.parametrize("method", METHODS)
