@@ -7,7 +7,8 @@
 * At ``builder-inited`` the pages generated from the sources are written into
   ``docs/_generated/``: the problem-file field tables (from :mod:`cases.problems`), the
   ``--help`` of every command (from :func:`cases.cli.build_parser`) and the benchmark
-  table (``bench/results/*.md`` when present).
+  table (``bench/results/*.md`` of a fresh run, else the committed reference run in
+  ``bench/reference/``).
 
 No network, no Jupyter kernel.
 """
@@ -162,7 +163,12 @@ def _cli_reference() -> str:
 
 
 def _bench_results(root: Path) -> str:
+    # a fresh run (bench/results, not tracked) wins over the committed reference run
     res = sorted((root / "bench" / "results").glob("*.md"))
+    where = "bench/results"
+    if not res:
+        res = sorted((root / "bench" / "reference").glob("*.md"))
+        where = "bench/reference"
     if not res:
         return ("```{note}\nNo benchmark results were present when these pages were built. "
                 "Run `python -m bench` (optionally after `pip install \".[bench]\"` for the "
@@ -176,7 +182,7 @@ def _bench_results(root: Path) -> str:
         shift = 2 - min(levels) if levels else 0
         text = re.sub(r"^(#+) ", lambda m, d=shift: "#" * max(1, len(m.group(1)) + d) + " ",
                       text, flags=re.M)
-        parts.append(f"<!-- from bench/results/{f.name} -->\n{text}\n")
+        parts.append(f"<!-- from {where}/{f.name} -->\n{text}\n")
     return "\n".join(parts)
 
 
