@@ -131,7 +131,7 @@ def unique_points(X: np.ndarray, tol: Tolerance) -> np.ndarray:
         return X
     spread = np.ptp(X, axis=0)
     scale = np.where(spread > 0, spread, np.maximum(1.0, np.abs(X).max(axis=0)))
-    key = np.round(X / (scale * max(tol.redundancy, 1e-15) * 1e3))
+    key = np.round(X / (scale * max(tol.redundancy, tol.zero) * 1e3))
     _, idx = np.unique(key, axis=0, return_index=True)
     return X[np.sort(idx)]
 

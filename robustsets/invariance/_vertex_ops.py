@@ -67,7 +67,7 @@ def hull_points(X: np.ndarray, tol: Tolerance, merge: float = 0.0) -> np.ndarray
             return X[np.sort(ConvexHull(Y).vertices)]
         except QhullError:
             if attempt == 0:
-                keep = _unique_idx(Y, 1e-9)
+                keep = _unique_idx(Y, tol.rank)
                 X, Y = X[keep], Y[keep]
     return X
 
@@ -92,7 +92,7 @@ def hull_facets(Y: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
     A, b = eq[:, :-1], -eq[:, -1]
     nrm = np.linalg.norm(A, axis=1)
     A, b = A / nrm[:, None], b / nrm
-    key = np.round(np.hstack([A, b[:, None]]) / max(tol.redundancy * 1e3, 1e-12))
+    key = np.round(np.hstack([A, b[:, None]]) / max(tol.redundancy * 1e3, tol.zero))
     _, idx = np.unique(key, axis=0, return_index=True)
     idx = np.sort(idx)
     return A[idx], b[idx]

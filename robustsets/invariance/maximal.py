@@ -59,7 +59,7 @@ def _finitely_determined(A: np.ndarray, H: np.ndarray, h: np.ndarray,
     margin = h.copy()
     if W is not None:
         from .mrpi import mrpi
-        F = cast(Polytope, mrpi(A, W, max(tol.convergence, 1e-6), tol=tol))
+        F = cast(Polytope, mrpi(A, W, tol.convergence, tol=tol))
         margin = h - np.asarray(F.support(H))
     return bool(np.all(margin > tol.feasibility * np.maximum(1.0, np.abs(h))))
 
