@@ -39,12 +39,17 @@ __all__ = ["RobustMPC", "SOLVERS"]
 SOLVERS = ("clarabel", "osqp", "osqp-direct")
 
 
-def _psd_factor(name: str, M: np.ndarray) -> np.ndarray:
-    """L with Lᵀ L = M for a symmetric positive semidefinite M (eigen-decomposition)."""
-    if not np.allclose(M, M.T, atol=1e-12 * max(1.0, float(np.max(np.abs(M))))):
+def _psd_factor(name: str, M: np.ndarray, tol: Tolerance | None = None) -> np.ndarray:
+    """L with Lᵀ L = M for a symmetric positive semidefinite M (eigen-decomposition).
+
+    Symmetry is tested to ``tol.zero`` and the smallest eigenvalue against
+    ``−tol.rank``, both relative to the largest entry of M; O(n³).
+    """
+    t = resolve(tol)
+    if not np.allclose(M, M.T, atol=t.zero * max(1.0, float(np.max(np.abs(M))))):
         raise InvalidInputError(f"{name} must be symmetric")
     lam, V = np.linalg.eigh(0.5 * (M + M.T))
-    if np.min(lam) < -1e-10 * max(1.0, float(np.max(np.abs(lam)))):
+    if np.min(lam) < -t.rank * max(1.0, float(np.max(np.abs(lam)))):
         raise InvalidInputError(f"{name} must be positive semidefinite; smallest eigenvalue "
                                 f"{np.min(lam):.3g}")
     return (V * np.sqrt(np.clip(lam, 0.0, None))).T
@@ -108,13 +113,13 @@ class RobustMPC:
         self.bounds = d.bounds
         self.Q = np.eye(self.n) if Q is None else as_square("Q", Q, self.n)
         self.R = np.eye(self.m) if R is None else as_square("R", R, self.m)
-        _psd_factor("Q", self.Q)
-        _psd_factor("R", self.R)
+        _psd_factor("Q", self.Q, self.tol)
+        _psd_factor("R", self.R, self.tol)
         if np.min(np.linalg.eigvalsh(0.5 * (self.R + self.R.T))) <= 0:
             raise InvalidInputError("R must be positive definite")
         self.P = (riccati_terminal_weight(self.A, self.B, self.Q, self.R) if P is None
                   else as_square("P", P, self.n))
-        _psd_factor("P", self.P)
+        _psd_factor("P", self.P, self.tol)
         self.solver = solver
         if formulation not in ("condensed", "sparse"):
             raise InvalidInputError(f"formulation must be 'condensed' or 'sparse'; got "
@@ -189,7 +194,7 @@ class RobustMPC:
         x0 = cp.Parameter(n, name="x0")
         if self.formulation == "condensed":
             Uf = cp.Variable(N * m, name="u")
-            L = _psd_factor("H", self.H)
+            L = _psd_factor("H", self.H, self.tol)
             cost = cp.sum_squares(L @ Uf) + 2 * (self.Fq @ x0) @ Uf
             cons = [self.Acon @ Uf <= self.bcon - self.Dcon @ x0]
             self._U = Uf
@@ -197,8 +202,8 @@ class RobustMPC:
             om = self.design.omega
             X = cp.Variable((N + 1, n), name="x")
             U = cp.Variable((N, m), name="u")
-            Lq, Lr = _psd_factor("Q", self.Q), _psd_factor("R", self.R)
-            Lp = _psd_factor("P", self.P)
+            Lq, Lr = _psd_factor("Q", self.Q, self.tol), _psd_factor("R", self.R, self.tol)
+            Lp = _psd_factor("P", self.P, self.tol)
             cost = (cp.sum_squares(X[:N] @ Lq.T) + cp.sum_squares(U @ Lr.T)
                     + cp.sum_squares(Lp @ X[N]))
             cons = [X[0] == x0,

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from ..conversion import affine_hull
-from ..tolerance import Tolerance
+from ..tolerance import Tolerance, resolve
 
 __all__ = ["hull_points", "hull_facets", "minkowski_vertices", "zonotope_vertices_2d",
            "zonotope_generators", "series_vertices", "affine_frame"]
@@ -104,7 +104,8 @@ def minkowski_vertices(VP: np.ndarray, VQ: np.ndarray, tol: Tolerance) -> np.nda
     return hull_points(S, tol)
 
 
-def zonotope_vertices_2d(G: np.ndarray, c: np.ndarray | None = None) -> np.ndarray:
+def zonotope_vertices_2d(G: np.ndarray, c: np.ndarray | None = None,
+                         tol: Tolerance | None = None) -> np.ndarray:
     """Vertices of the planar zonotope ``c + Σ_j [-1, 1] g_j`` (rows of G), in order.
 
     Generators are turned into the upper half plane, sorted by angle, and the boundary
@@ -119,8 +120,8 @@ def zonotope_vertices_2d(G: np.ndarray, c: np.ndarray | None = None) -> np.ndarr
     ang = np.arctan2(G[:, 1], G[:, 0])
     order = np.argsort(ang)
     G, ang = G[order], ang[order]
-    # merge parallel generators (equal angles to rounding)
-    groups = np.r_[0, np.cumsum(np.diff(ang) > 1e-13)]
+    # merge parallel generators: angles equal to the policy's zero threshold
+    groups = np.r_[0, np.cumsum(np.diff(ang) > resolve(tol).zero)]
     Gm = np.zeros((groups[-1] + 1, 2))
     np.add.at(Gm, groups, G)
     start = c - Gm.sum(axis=0)
@@ -185,10 +186,10 @@ def series_vertices(powers: np.ndarray, VW: np.ndarray, tol: Tolerance,
         centers = np.einsum("sij,j->i", powers, c)
         allG = np.einsum("sij,kj->ski", powers, G).reshape(-1, n)
         if n == 2:
-            return zonotope_vertices_2d(allG, centers)
+            return zonotope_vertices_2d(allG, centers, tol)
         if frame is not None and frame[1].shape[1] == 2:
             o, B = frame
-            Y = zonotope_vertices_2d(allG @ B, (centers - o) @ B)
+            Y = zonotope_vertices_2d(allG @ B, (centers - o) @ B, tol)
             return o + Y @ B.T
     V = VW @ powers[0].T
     for i in range(1, s):

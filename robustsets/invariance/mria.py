@@ -286,7 +286,7 @@ def _simplex_distance(P: np.ndarray, T: np.ndarray) -> np.ndarray:
     return np.where(inside, out, edge)
 
 
-def _max_distance(P: np.ndarray, H: _Hull) -> float:
+def _max_distance(P: np.ndarray, H: _Hull, tol: Tolerance) -> float:
     """``max_{p ∈ rows of P} d(p, conv H.Z)`` exactly.
 
     For p outside, the nearest point of the polytope lies on a facet visible from p, so
@@ -303,7 +303,7 @@ def _max_distance(P: np.ndarray, H: _Hull) -> float:
         return 0.0
     Po, lbo, io = P[outside], lb[outside], i[outside]
     foot = Po - lbo[:, None] * H.A[io]
-    exact = np.all(foot @ H.A.T - H.b <= 1e-12 * (1.0 + np.abs(H.b)), axis=1)
+    exact = np.all(foot @ H.A.T - H.b <= tol.zero * (1.0 + np.abs(H.b)), axis=1)
     best = float(np.max(lbo[exact], initial=0.0))
     rest = np.flatnonzero(~exact)
     rest = rest[lbo[rest] > 0]
@@ -435,7 +435,7 @@ def mria(A_L: Any, C: Any, W: Polytope, V: Polytope, F: Any = None, G: Any = Non
                 lb = float(np.max(Z1 @ f0.A.T - f0.b))
                 if lb >= tol:
                     return lb, False
-            return max(_max_distance(Z1, f0), _max_distance(Z0, f1)), True
+            return max(_max_distance(Z1, f0, t), _max_distance(Z0, f1, t)), True
         return hausdorff_distance(G0, G1), True
 
     with ProgressBar(max_iter, progress, "mria") as bar:
