@@ -145,7 +145,10 @@ class Factorization:
         self.tau = tau
         self.reduced_pd = reduced_pd
         self._full = constrained
-        self._fast: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
+        # fully determined stages (see :func:`factorize`): k -> (row indices, rows
+        # [C_x | c | C_u], Z_uu Ka + Z_ua, Z_uu); stacked (stages, row indices, ω maps)
+        self._fast: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, Any]] = {}
+        self._fast_arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._constrained: dict[int, StageFactor] | None = None
         self.omegas = omegas
         self.S_N = S_N
@@ -167,16 +170,20 @@ class Factorization:
         if self._constrained is None:
             out = dict(self._full)
             nx = self.K.shape[2]
+            nu = self.K.shape[1]
+            n1 = nx + 1
             for k, (idx_c, E, w, zuu) in self._fast.items():
-                e = float(E[0, nx + 1])
-                Exa = E[:, : nx + 1] / e
-                Ma = -w  # Vr = [1], Ar = [1/e]
+                Eu = E[:, n1:]
+                Ar = np.linalg.solve(Eu.T, np.eye(nu))  # C~_u = I: mu = C_u^{-T} mu~
+                Ctil_a = np.linalg.solve(Eu, E[:, :n1])
+                Ma = -w
                 out[k] = StageFactor(
                     K=self.K[k], kff=self.kff[k], Kmu=Ma[:, :nx], kmu=Ma[:, nx],
                     S=self.Sa[k, :nx, :nx], s=self.Sa[k, :nx, nx], Chat=np.zeros((0, nx)),
-                    chat=_EMPTY, Ar=np.array([[1.0 / e]]), Bq=np.zeros((1, 0)), idx_c=idx_c,
-                    idx_b=_EMPTY_IDX, p2=0, Ctil_u=np.ones((1, 1)), Ctil_x=Exa[:, :nx],
-                    V0=np.zeros((1, 0)), Zuu=np.array([[zuu]]), tau=0.0, reduced_pd=True,
+                    chat=_EMPTY, Ar=Ar, Bq=np.zeros((nu, 0)), idx_c=idx_c,
+                    idx_b=_EMPTY_IDX, p2=0, Ctil_u=np.eye(nu), Ctil_x=Ctil_a[:, :nx],
+                    V0=np.zeros((nu, 0)), Zuu=np.atleast_2d(np.asarray(zuu, dtype=float)),
+                    tau=0.0, reduced_pd=True,
                 )
             self._constrained = out
         return self._constrained
@@ -287,15 +294,17 @@ class Factorization:
             viol = float(np.max(np.abs(r0)))
         muhat = _EMPTY
         prev = -2
+        fa = self._fast_arrays
+        if fa is not None:  # fully determined stages: no rows to or from k+1
+            fk, fidx, Omf = fa
+            if affine:
+                om_f = np.einsum("kij,kj->ki", Omf, xa[fk])
+            else:
+                om_f = np.einsum("kij,kj->ki", Omf[:, :, :nx], dx[fk])
+            dmu[fk[:, None], fidx] = om_f
         for k in sorted(self.omegas):
             Om = self.omegas[k]
-            st = self._full.get(k)
-            if st is None:  # fully determined single-input stage: no rows to or from k+1
-                om = Om @ xa[k] if affine else Om[:, :nx] @ dx[k]
-                dmu[k, self._fast[k][0]] = om
-                muhat = _EMPTY
-                prev = k
-                continue
+            st = self._full[k]
             if prev != k - 1:
                 muhat = _EMPTY
             xk = dx[k]
@@ -366,6 +375,111 @@ def _orthonormal_rows(
     return Yq, chat, B, float(np.max(np.abs(resid))) if resid.size else 0.0
 
 
+class _Prepared:
+    """Working-set independent stage blocks of one QP (reused by every solve of it)."""
+
+    __slots__ = ("affine", "Ga", "Ga_l", "GaT_l", "Ha_l", "Ca", "Cba")
+
+    def __init__(self, data: EQPData, affine: bool):
+        N = data.fx.shape[0]
+        nx = data.fx.shape[1]
+        nu = data.fu.shape[2]
+        n1 = nx + 1
+        nz = n1 + nu
+        # Batched stage blocks in the augmented variables z = [δx; 1; δu]:
+        #   Ga_k = [[f_x, d, f_u], [0, 1, 0]]                       (n1, nz)
+        #   Ha_k = [[H_xx, h_x, H_xu], [h_x^T, 0, H_u^T], [H_ux, H_u, H_uu]]   (nz, nz)
+        # and the augmented cost-to-go Sa = [[S, T], [T^T, *]], so that (2.25) is the
+        # single product Z = Ha + Ga^T Sa Ga and (2.26)/(2.77) its Schur complement on
+        # the u block.
+        Ga = np.zeros((N, n1, nz))
+        Ga[:, :nx, :nx] = data.fx
+        if affine:
+            Ga[:, :nx, nx] = data.d
+        Ga[:, :nx, n1:] = data.fu
+        Ga[:, nx, nx] = 1.0
+        GaT = np.ascontiguousarray(np.swapaxes(Ga, 1, 2))
+        Ha = np.zeros((N, nz, nz))
+        Ha[:, :nx, :nx] = data.Hxx
+        Ha[:, :nx, n1:] = data.Hxu
+        Ha[:, n1:, :nx] = np.swapaxes(data.Hxu, 1, 2)
+        Ha[:, n1:, n1:] = data.Huu
+        if affine:
+            Ha[:, :nx, nx] = data.hx[:N]
+            Ha[:, nx, :nx] = data.hx[:N]
+            Ha[:, n1:, nx] = data.hu
+            Ha[:, nx, n1:] = data.hu
+        nc = data.Cx.shape[1]
+        ncs = data.Cbx.shape[1]
+        # augmented constraint rows [C_x | c | C_u] and [Cbar_x | cbar | 0]
+        Ca = np.zeros((N, nc, nz))
+        Cba = np.zeros((N, ncs, nz))
+        if nc:
+            Ca[:, :, :nx] = data.Cx
+            if affine:
+                Ca[:, :, nx] = data.c
+            Ca[:, :, n1:] = data.Cu
+        if ncs:
+            Cba[:, :, :nx] = data.Cbx[:N]
+            if affine:
+                Cba[:, :, nx] = data.cb[:N]
+        self.affine = affine
+        self.Ga = Ga
+        # per-stage views (list indexing is cheaper than array indexing in the loop)
+        self.Ga_l, self.GaT_l, self.Ha_l = list(Ga), list(GaT), list(Ha)
+        self.Ca, self.Cba = Ca, Cba
+
+
+def _prepared(data: EQPData, affine: bool, reuse: bool) -> _Prepared:
+    if not reuse:
+        return _Prepared(data, affine)
+    cache = data.__dict__.setdefault("_prepared", {})
+    prep = cache.get(affine)
+    if prep is None:
+        prep = cache[affine] = _Prepared(data, affine)
+    return prep
+
+
+def _determined_stages(
+    Wc: np.ndarray, Ca: np.ndarray, nx: int, nu: int, thr_rel: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Stages whose working mixed rows fix δu alone: exactly nu rows with a nonsingular
+    C_u block, rank decided as in :func:`_constrained_stage` (σ_min(C_u) > tol.rank *
+    row scale).  Returns (mask (N,), stages F, row indices (F, nu), rows (F, nu, nz),
+    gains -C_u^{-1}[C_x | c] (F, nu, nx+1)) for the stages F of the mask."""
+    n1 = nx + 1
+    cand = np.flatnonzero(Wc.sum(axis=1) == nu)
+    if nu == 1:
+        idx = np.argmax(Wc[cand], axis=1)[:, None]
+    else:
+        idx = np.argsort(~Wc[cand], axis=1, kind="stable")[:, :nu]  # the nu working rows
+    E = Ca[cand[:, None], idx]  # (F, nu, nz)
+    Eu = E[:, :, n1:]
+    a = np.abs(E)
+    a[:, :, nx] = 0.0
+    scale = np.maximum(1.0, a.max(axis=(1, 2)))
+    if nu == 1:
+        smin = a[:, 0, n1]
+    elif nu == 2:
+        # 2x2: sigma_max^2 + sigma_min^2 = |Eu|_F^2, sigma_max sigma_min = |det Eu|
+        fro = np.einsum("kij,kij->k", Eu, Eu)
+        det = np.abs(Eu[:, 0, 0] * Eu[:, 1, 1] - Eu[:, 0, 1] * Eu[:, 1, 0])
+        smax = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * det * det, 0.0))))
+        smin = np.divide(det, smax, out=np.zeros_like(det), where=smax > 0)
+    else:
+        smin = np.linalg.svd(Eu, compute_uv=False)[:, -1]
+    ok = smin > thr_rel * scale
+    if not ok.all():
+        cand, idx, E, Eu = cand[ok], idx[ok], E[ok], Eu[ok]
+    if nu == 1:
+        KA = E[:, :, :n1] / (-Eu)
+    else:
+        KA = -np.linalg.solve(Eu, E[:, :, :n1])
+    mask = np.zeros(Wc.shape[0], bool)
+    mask[cand] = True
+    return mask, cand, idx, E, KA
+
+
 def factorize(
     data: EQPData,
     tol: Tolerance,
@@ -373,6 +487,7 @@ def factorize(
     convexify: bool = True,
     regularization: float = 1e-8,
     affine: bool = True,
+    reuse: bool = False,
 ) -> Factorization:
     """Backward run of the recursion (2.20)-(2.27) / (2.77) for one working set.
 
@@ -392,55 +507,36 @@ def factorize(
         Relative floor of the convexification shift.
     affine
         Include the affine terms h, d, c (False: the homogeneous NE problem).
+    reuse
+        Keep the working-set independent stage blocks on ``data`` and reuse them in
+        later calls with the same ``data`` (the solves of one active-set loop differ
+        only in ``Wc``/``Wb``).  Only valid while the arrays of ``data`` other than the
+        working sets are not changed in place.
 
     Returns
     -------
     Factorization
         Cost: O(N (n + m)^3).
+
+    Notes
+    -----
+    A stage whose working mixed rows are exactly ``nu`` rows with a nonsingular
+    :math:`C_u` block and that receives no rows from k+1 nor has working state rows
+    (input bounds, the common case) is fully determined: δu = -C_u^{-1}(C_x δx + c)
+    independent of S(k+1), and S(k), T(k) are the quadratic form of Z(k) on that map.
+    These stages are recognised for the whole horizon at once; the result is the same
+    as the SVD path of (2.21)-(2.27) with the basis :math:`\\tilde C_u = I`.
     """
     N = data.fx.shape[0]
     nx = data.fx.shape[1]
     nu = data.fu.shape[2]
     n1 = nx + 1
-    nz = n1 + nu
-    # Batched stage blocks in the augmented variables z = [δx; 1; δu]:
-    #   Ga_k = [[f_x, d, f_u], [0, 1, 0]]                       (n1, nz)
-    #   Ha_k = [[H_xx, h_x, H_xu], [h_x^T, 0, H_u^T], [H_ux, H_u, H_uu]]   (nz, nz)
-    # and the augmented cost-to-go Sa = [[S, T], [T^T, *]], so that (2.25) is the single
-    # product Z = Ha + Ga^T Sa Ga and (2.26)/(2.77) its Schur complement on the u block.
-    Ga = np.zeros((N, n1, nz))
-    Ga[:, :nx, :nx] = data.fx
-    if affine:
-        Ga[:, :nx, nx] = data.d
-    Ga[:, :nx, n1:] = data.fu
-    Ga[:, nx, nx] = 1.0
-    GaT = np.ascontiguousarray(np.swapaxes(Ga, 1, 2))
-    Ha = np.zeros((N, nz, nz))
-    Ha[:, :nx, :nx] = data.Hxx
-    Ha[:, :nx, n1:] = data.Hxu
-    Ha[:, n1:, :nx] = np.swapaxes(data.Hxu, 1, 2)
-    Ha[:, n1:, n1:] = data.Huu
-    if affine:
-        Ha[:, :nx, nx] = data.hx[:N]
-        Ha[:, nx, :nx] = data.hx[:N]
-        Ha[:, n1:, nx] = data.hu
-        Ha[:, nx, n1:] = data.hu
+    prep = _prepared(data, affine, reuse)
+    Ga_l, GaT_l, Ha_l = prep.Ga_l, prep.GaT_l, prep.Ha_l
+    Ga, Ca, Cba = prep.Ga, prep.Ca, prep.Cba
     any_c = np.asarray(data.Wc.any(axis=1)) if data.Wc.size else np.zeros(N, bool)
     any_b = np.asarray(data.Wb.any(axis=1)) if data.Wb.size else np.zeros(N + 1, bool)
     nc = data.Cx.shape[1]
-    ncs = data.Cbx.shape[1]
-    # augmented constraint rows [C_x | c | C_u] and [Cbar_x | cbar | 0]
-    Ca = np.zeros((N, nc, nz))
-    Cba = np.zeros((N, ncs, nz))
-    if nc and any_c.any():
-        Ca[:, :, :nx] = data.Cx
-        if affine:
-            Ca[:, :, nx] = data.c
-        Ca[:, :, n1:] = data.Cu
-    if ncs and any_b[:N].any():
-        Cba[:, :, :nx] = data.Cbx[:N]
-        if affine:
-            Cba[:, :, nx] = data.cb[:N]
     # terminal (2.20)
     S_N = np.array(data.S_N, dtype=float)
     s_N = np.array(data.hx[N], dtype=float) if affine else np.zeros(nx)
@@ -466,7 +562,7 @@ def factorize(
     pd_all = np.ones(N, bool)
     constrained: dict[int, StageFactor] = {}
     omegas: dict[int, np.ndarray] = {}
-    fast: dict[int, tuple[Any, np.ndarray, np.ndarray, float]] = {}
+    fast: dict[int, Any] = {}
     regularized = False
     eye_u = np.eye(nu)
     _EMPTY_X = np.zeros((0, nx))
@@ -475,37 +571,36 @@ def factorize(
     Sa[:nx, nx] = s_N
     Sa[nx, :nx] = s_N
     mm = np.matmul
+    nz = n1 + nu
     T = np.empty((n1, nz))
     Z = np.empty((nz, nz))
-    # fixed views of the work buffers and per-stage views (list indexing is cheaper
-    # than array indexing in the loop)
+    # fixed views of the work buffers
     Zaa = Z[:n1, :n1]
     zrow = Z[n1, :n1]
     zcol = Z[:n1, n1 : n1 + 1]
+    Zua = Z[n1:, :n1]
+    Zau = Z[:n1, n1:]
+    Zuu_v = Z[n1:, n1:]
     O = np.empty((n1, n1))
+    Sw = np.empty((n1, n1))
     Zitem = Z.item
-    Ga_l, GaT_l, Ha_l = list(Ga), list(GaT), list(Ha)
     S_l, KA_l = list(Sall), list(KA)
     anyc_l = any_c.tolist()
     anyb_l = any_b.tolist()
     zuu_l = [0.0] * N
     add, mul, sub = np.add, np.multiply, np.subtract
-    # single-input stages whose one working mixed row fixes δu (decided here for all
-    # stages at once; used when no rows come from k+1 and no state row is working at k)
+    # stages whose nu working mixed rows fix δu (decided here for all stages at once;
+    # used when no rows come from k+1 and no state row is working at k)
     fast_l = [False] * N
-    if nu == 1 and nc and any_c.any():
-        cnt = data.Wc.sum(axis=1)
-        j1 = np.argmax(data.Wc, axis=1)
-        E1 = Ca[np.arange(N), j1]  # (N, nz)
-        e1 = E1[:, n1]
-        rs1 = np.maximum(np.maximum(1.0, np.abs(e1)), np.abs(E1[:, :nx]).max(axis=1))
-        ok = (cnt == 1) & (np.abs(e1) > thr_rel * rs1)
-        if ok.any():
+    if nc and any_c.any():
+        ok, cand, idx_f, E_f, KA_f = _determined_stages(data.Wc, Ca, nx, nu, thr_rel)
+        if cand.size:
             fast_l = ok.tolist()
-            KA[ok, 0, :] = E1[ok, :n1] / (-e1[ok, None])
-            W1 = np.empty((N, 1, n1))
-            W1_l = list(W1)
-            j1_l = j1.tolist()
+            KA[cand] = KA_f
+            W_f = np.empty((N, nu, n1))
+            W_l = list(W_f)
+            pos = np.zeros(N, np.intp)
+            pos[cand] = np.arange(cand.size)
     for k in range(N - 1, -1, -1):
         mm(Sa, Ga_l[k], out=T)
         mm(GaT_l[k], T, out=Z)
@@ -532,9 +627,9 @@ def factorize(
                 ka = KA_l[k][0]
                 np.divide(zrow, -z, out=ka)  # [K | kff] = -Z_uu^{-1} [Z_ux | z_u]
                 mul(zcol, ka, out=O)
-                add(Zaa, O, out=Snew)
+                add(Zaa, O, out=Sw)
             else:
-                Zuu = Z[n1:, n1:]
+                Zuu = Zuu_v
                 Zall[k] = Zuu
                 c = _chol(Zuu)
                 if c is None:
@@ -553,32 +648,42 @@ def factorize(
                     regularized = True
                     if c is None:
                         raise NumericalError(f"convexification of Z_uu({k}) failed")
-                sol = _cho_solve(c, Z[n1:, :n1])  # (nu, n1) = -[K | kff]
+                sol = _cho_solve(c, Zua)  # (nu, n1) = -[K | kff]
                 np.negative(sol, out=KA_l[k])
-                sub(Zaa, Z[:n1, n1:] @ sol, out=Snew)
-            Snew += Snew.T
+                sub(Zaa, Zau @ sol, out=Sw)
+            add(Sw, Sw.T, out=Snew)  # symmetric part (a separate buffer: no overlap copy)
             Snew *= 0.5
             Sa = Snew
             continue
         if fast_l[k] and not p2 and not has_b:
-            # one working row e_k [δx; 1; δu] = 0 fixes the single input:
-            # δu = Ka [δx; 1] independent of S (precomputed), the value function is the
-            # quadratic form of Z on that affine map, and the multiplier of the row is
-            # -(Z_uu Ka + Z_ua)/e ((2.26), (2.65) with P(k) = I)
+            # the working rows E [δx; 1; δu] = 0 fix the input: δu = Ka [δx; 1]
+            # independent of S (precomputed), the value function is the quadratic form
+            # of Z on that affine map, and the multipliers of the rows are
+            # -C_u^{-T}(Z_uu Ka + Z_ua) ((2.26), (2.65) with C~_u = I)
             Ka = KA_l[k]
-            zuu = Zitem(n1, n1)
-            w = W1_l[k]
-            mul(Ka, zuu, out=w)
-            w += zrow  # Z_ua + Z_uu Ka
+            w = W_l[k]
             Snew = S_l[k]
-            mul(zcol, Ka, out=O)
-            add(Zaa, O, out=Snew)
-            mul(Ka.T, w, out=O)
-            Snew += O
-            Snew += Snew.T
+            if nu == 1:
+                zuu = Zitem(n1, n1)
+                zuu_l[k] = zuu
+                mul(Ka, zuu, out=w)
+                w += zrow  # Z_ua + Z_uu Ka
+                mul(zcol, Ka, out=O)
+                add(Zaa, O, out=Sw)
+                mul(Ka.T, w, out=O)
+                zs = zuu
+            else:
+                zs = 0.5 * (Zuu_v + Zuu_v.T)
+                Zall[k] = zs
+                mm(zs, Ka, out=w)
+                w += Zua
+                mm(Zau, Ka, out=O)
+                add(Zaa, O, out=Sw)
+                mm(Ka.T, w, out=O)
+            Sw += O
+            add(Sw, Sw.T, out=Snew)
             Snew *= 0.5
-            zuu_l[k] = zuu
-            fast[k] = (j1_l[k], E1, w, zuu)
+            fast[k] = zs
             Sa = Snew
             Chat, chat = _EMPTY_X, _EMPTY
             continue
@@ -619,20 +724,25 @@ def factorize(
         Chat, chat = st.Chat, st.chat
     if nu == 1:
         Zall[:, 0, 0] = zuu_l
-    if fast:
-        fk = np.fromiter(fast, dtype=np.intp, count=len(fast))
-        Om1 = W1[fk] / (-e1[fk, None, None])  # (F, 1, n1)
-        for i, k in enumerate(fk.tolist()):
-            j, _, w, zuu = fast[k]
-            omegas[k] = Om1[i]
-            fast[k] = (np.array([j], dtype=np.intp), E1[k : k + 1], w, zuu)
     fac = Factorization(
         K=KA[:, :, :nx], kff=KA[:, :, nx], Sa=Sall, Zuu=Zall, tau=tau_all, reduced_pd=pd_all,
         constrained=constrained, omegas=omegas, S_N=S_N, s_N=s_N, Chat_N=Chat_N,
         chat_N=chat_N, B_N=B_N, idx_b_N=idx_b_N, data=data, inconsistent=worst_incons,
         regularized=regularized,
     )
-    fac._fast = fast
+    if fast:
+        fk = np.fromiter(sorted(fast), dtype=np.intp, count=len(fast))
+        pf = pos[fk]
+        Ef = E_f[pf]
+        Wf = W_f[fk]
+        idx_f = idx_f[pf]
+        # ω = -C_u^{-T} (Z_uu Ka + Z_ua): multipliers of the working rows (F, nu, n1)
+        if nu == 1:
+            Omf = Wf / (-Ef[:, :, n1:])
+        else:
+            Omf = -np.linalg.solve(np.swapaxes(Ef[:, :, n1:], 1, 2), Wf)
+        fac._fast = {k: (idx_f[i], Ef[i], Wf[i], fast[k]) for i, k in enumerate(fk.tolist())}
+        fac._fast_arrays = (fk, idx_f, Omf)
     return fac
 
 

@@ -751,12 +751,12 @@ class ActiveSetSQP:
         mode, pol, reg = self.convexify, self.tol_policy, self.regularization
         if mode in ("auto", "none") and not force_project:
             try:
-                return factorize(data, pol, convexify=False, regularization=reg)
+                return factorize(data, pol, convexify=False, regularization=reg, reuse=True)
             except NumericalError:
                 if mode == "none":
                     raise
         if mode == "reduced" and not force_project:
-            return factorize(data, pol, convexify=True, regularization=reg)
+            return factorize(data, pol, convexify=True, regularization=reg, reuse=True)
         fac = factorize(project_hessians(data, reg), pol, convexify=True, regularization=reg)
         fac.info["projected"] = 1.0
         return fac
