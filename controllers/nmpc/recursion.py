@@ -378,7 +378,7 @@ def _orthonormal_rows(
 class _Prepared:
     """Working-set independent stage blocks of one QP (reused by every solve of it)."""
 
-    __slots__ = ("affine", "Ga", "Ga_l", "GaT_l", "Ha_l", "Ca", "Cba")
+    __slots__ = ("affine", "Ga", "Ha", "Ga_l", "GaT_l", "Ha_l", "Ca", "Cba")
 
     def __init__(self, data: EQPData, affine: bool):
         N = data.fx.shape[0]
@@ -425,6 +425,7 @@ class _Prepared:
                 Cba[:, :, nx] = data.cb[:N]
         self.affine = affine
         self.Ga = Ga
+        self.Ha = Ha
         # per-stage views (list indexing is cheaper than array indexing in the loop)
         self.Ga_l, self.GaT_l, self.Ha_l = list(Ga), list(GaT), list(Ha)
         self.Ca, self.Cba = Ca, Cba
@@ -533,7 +534,8 @@ def factorize(
     n1 = nx + 1
     prep = _prepared(data, affine, reuse)
     Ga_l, GaT_l, Ha_l = prep.Ga_l, prep.GaT_l, prep.Ha_l
-    Ga, Ca, Cba = prep.Ga, prep.Ca, prep.Cba
+    Ga, Ha, Ca, Cba = prep.Ga, prep.Ha, prep.Ca, prep.Cba
+    nz = n1 + nu
     any_c = np.asarray(data.Wc.any(axis=1)) if data.Wc.size else np.zeros(N, bool)
     any_b = np.asarray(data.Wb.any(axis=1)) if data.Wb.size else np.zeros(N + 1, bool)
     nc = data.Cx.shape[1]
@@ -570,8 +572,8 @@ def factorize(
     Sa[:nx, :nx] = S_N
     Sa[:nx, nx] = s_N
     Sa[nx, :nx] = s_N
+    Sa_N = Sa
     mm = np.matmul
-    nz = n1 + nu
     T = np.empty((n1, nz))
     Z = np.empty((nz, nz))
     # fixed views of the work buffers
@@ -597,17 +599,43 @@ def factorize(
         if cand.size:
             fast_l = ok.tolist()
             KA[cand] = KA_f
-            W_f = np.empty((N, nu, n1))
-            W_l = list(W_f)
             pos = np.zeros(N, np.intp)
             pos[cand] = np.arange(cand.size)
+            pos_l = pos.tolist()
+            P_f = np.zeros((cand.size, nz, n1))
+            P_f[:, :n1, :] = np.eye(n1)
+            P_f[:, n1:, :] = KA_f
+            Phi_f = Ga[cand] @ P_f  # closed-loop maps (F, n1, n1)
+            Ha_f = Ha[cand]
+            Q_f = np.swapaxes(P_f, 1, 2) @ Ha_f @ P_f
+            Phi_l = list(Phi_f)
+            PhiT_l = list(np.ascontiguousarray(np.swapaxes(Phi_f, 1, 2)))
+            Q_l = list(Q_f)
+            T1 = np.empty((n1, n1))
     for k in range(N - 1, -1, -1):
-        mm(Sa, Ga_l[k], out=T)
-        mm(GaT_l[k], T, out=Z)
-        Z += Ha_l[k]  # rows/columns [x | affine | u] (2.25)
         has_c = anyc_l[k]
         has_b = k > 0 and anyb_l[k]
         p2 = Chat.shape[0]
+        if fast_l[k] and not p2 and not has_b:
+            # the working rows E [δx; 1; δu] = 0 fix the input: δu = Ka [δx; 1]
+            # independent of S, so the value function is the quadratic form of Z on
+            # P = [I; Ka]: S(k) = P^T Ha P + Φ^T S(k+1) Φ with Φ = Ga P (both
+            # precomputed); Z_uu and the multipliers -C_u^{-T}(Z_uu Ka + Z_ua)
+            # ((2.26), (2.65) with C~_u = I) follow after the loop for all such stages
+            i = pos_l[k]
+            mm(Sa, Phi_l[i], out=T1)
+            mm(PhiT_l[i], T1, out=Sw)
+            Sw += Q_l[i]
+            Snew = S_l[k]
+            add(Sw, Sw.T, out=Snew)
+            Snew *= 0.5
+            fast[k] = None
+            Sa = Snew
+            Chat, chat = _EMPTY_X, _EMPTY
+            continue
+        mm(Sa, Ga_l[k], out=T)
+        mm(GaT_l[k], T, out=Z)
+        Z += Ha_l[k]  # rows/columns [x | affine | u] (2.25)
         if not (has_c or has_b or p2):
             # unconstrained stage: K0 = Z_uu^{-1}; [S | T] = Schur complement (2.26)/(2.77)
             Snew = S_l[k]
@@ -654,38 +682,6 @@ def factorize(
             add(Sw, Sw.T, out=Snew)  # symmetric part (a separate buffer: no overlap copy)
             Snew *= 0.5
             Sa = Snew
-            continue
-        if fast_l[k] and not p2 and not has_b:
-            # the working rows E [δx; 1; δu] = 0 fix the input: δu = Ka [δx; 1]
-            # independent of S (precomputed), the value function is the quadratic form
-            # of Z on that affine map, and the multipliers of the rows are
-            # -C_u^{-T}(Z_uu Ka + Z_ua) ((2.26), (2.65) with C~_u = I)
-            Ka = KA_l[k]
-            w = W_l[k]
-            Snew = S_l[k]
-            if nu == 1:
-                zuu = Zitem(n1, n1)
-                zuu_l[k] = zuu
-                mul(Ka, zuu, out=w)
-                w += zrow  # Z_ua + Z_uu Ka
-                mul(zcol, Ka, out=O)
-                add(Zaa, O, out=Sw)
-                mul(Ka.T, w, out=O)
-                zs = zuu
-            else:
-                zs = 0.5 * (Zuu_v + Zuu_v.T)
-                Zall[k] = zs
-                mm(zs, Ka, out=w)
-                w += Zua
-                mm(Zau, Ka, out=O)
-                add(Zaa, O, out=Sw)
-                mm(Ka.T, w, out=O)
-            Sw += O
-            add(Sw, Sw.T, out=Snew)
-            Snew *= 0.5
-            fast[k] = zs
-            Sa = Snew
-            Chat, chat = _EMPTY_X, _EMPTY
             continue
         # ---- stage with working rows and/or rows back-propagated from k+1
         idx_c = np.flatnonzero(data.Wc[k]) if has_c else _EMPTY_IDX
@@ -734,14 +730,27 @@ def factorize(
         fk = np.fromiter(sorted(fast), dtype=np.intp, count=len(fast))
         pf = pos[fk]
         Ef = E_f[pf]
-        Wf = W_f[fk]
         idx_f = idx_f[pf]
+        # S(k+1) of each such stage, Z_uu = H_uu + G_u^T S G_u and
+        # W = Z_uu Ka + Z_ua = Ha[u, :] P + G_u^T S Φ
+        nxt = fk + 1
+        Snext = np.empty((fk.size, n1, n1))
+        inner = nxt < N
+        Snext[inner] = Sall[nxt[inner]]
+        if not inner.all():
+            Snext[~inner] = Sa_N
+        Gu = Ga[fk][:, :, n1:]
+        GuT_S = np.swapaxes(Gu, 1, 2) @ Snext
+        Zuu_f = Ha_f[pf][:, n1:, n1:] + GuT_S @ Gu
+        Zuu_f = 0.5 * (Zuu_f + np.swapaxes(Zuu_f, 1, 2))
+        Zall[fk] = Zuu_f
+        Wf = Ha_f[pf][:, n1:, :] @ P_f[pf] + GuT_S @ Phi_f[pf]
         # ω = -C_u^{-T} (Z_uu Ka + Z_ua): multipliers of the working rows (F, nu, n1)
         if nu == 1:
             Omf = Wf / (-Ef[:, :, n1:])
         else:
             Omf = -np.linalg.solve(np.swapaxes(Ef[:, :, n1:], 1, 2), Wf)
-        fac._fast = {k: (idx_f[i], Ef[i], Wf[i], fast[k]) for i, k in enumerate(fk.tolist())}
+        fac._fast = {k: (idx_f[i], Ef[i], Wf[i], Zuu_f[i]) for i, k in enumerate(fk.tolist())}
         fac._fast_arrays = (fk, idx_f, Omf)
     return fac
 
