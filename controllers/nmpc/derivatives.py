@@ -162,33 +162,60 @@ def _generate(
 
     ``outputs`` are ``(shape, flat expressions, symmetric)``; each output is returned as
     an array of shape ``(K,) + shape``; for symmetric square outputs only the upper
-    triangle is computed.
+    triangle is computed.  Constant entries come from one precomputed template per
+    output (a single broadcast copy), zero entries are never written, and the
+    generated function takes an optional ``out=`` array for its first output.
     """
     flat: list[sp.Expr] = []
     where: list[tuple[int, tuple[int, ...]]] = []
     mirror: list[tuple[int, tuple[int, ...], tuple[int, ...]]] = []
+    templates: dict[int, np.ndarray] = {}
     for oi, (shape, exprs, symmetric) in enumerate(outputs):
         exprs = list(exprs)
         for fi, idx in enumerate(np.ndindex(*shape) if shape else [()]):
             e = exprs[fi]
             if symmetric and idx[0] > idx[1]:
-                mirror.append((oi, idx, (idx[1], idx[0])))
+                src = (idx[1], idx[0])
+                if not exprs[int(np.ravel_multi_index(src, shape))].is_number:
+                    mirror.append((oi, idx, src))
                 continue
             if e == 0:
+                continue
+            if e.is_number:
+                tpl = templates.setdefault(oi, np.zeros(shape))
+                tpl[idx] = float(e)
+                if symmetric:
+                    tpl[idx[::-1]] = float(e)
                 continue
             flat.append(e)
             where.append((oi, idx))
     repl, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_t"), order="none")
     pr = _Printer()
-    lines = [f"def {fname}({', '.join(a for a, _ in args)}):"]
+    lines = [f"def {fname}({', '.join(a for a, _ in args)}, out=None):"]
     lines.append(f"    _K = {args[0][0]}.shape[0]")
     for aname, syms in args:
         for j, s in enumerate(syms):
             lines.append(f"    {s.name} = {aname}[:, {j}]")
     for s, e in repl:
         lines.append(f"    {s.name} = {pr.doprint(e)}")
-    for oi, (shape, _, _) in enumerate(outputs):
-        lines.append(f"    _o{oi} = numpy.zeros((_K,) + {tuple(shape)!r})")
+    namespace: dict[str, Any] = {"numpy": np}
+    for oi, (shape, _e, _) in enumerate(outputs):
+        full = (_K_TOKEN,) + tuple(str(s) for s in shape)
+        shp = "(" + ", ".join(full) + ("," if len(full) == 1 else "") + ")"
+        n_written = sum(1 for (o, _) in where if o == oi)
+        n_entries = int(np.prod(shape)) if shape else 1
+        if oi in templates:
+            namespace[f"_c{oi}"] = templates[oi]
+            init = f"numpy.empty({shp})" if oi else f"(numpy.empty({shp}) if out is None else out)"
+            lines.append(f"    _o{oi} = {init}")
+            lines.append(f"    _o{oi}[...] = _c{oi}")
+        elif oi == 0:
+            lines.append(f"    _o0 = numpy.zeros({shp}) if out is None else out")
+            if n_written < n_entries:
+                lines.append("    if out is not None:")
+                lines.append("        _o0[...] = 0.0")
+        else:
+            lines.append(f"    _o{oi} = numpy.zeros({shp})")
     for (oi, idx), e in zip(where, reduced, strict=True):
         sl = ", ".join([":"] + [str(i) for i in idx])
         lines.append(f"    _o{oi}[{sl}] = {pr.doprint(e)}")
@@ -198,11 +225,13 @@ def _generate(
         lines.append(f"    _o{oi}[{sl}] = _o{oi}[{ss}]")
     lines.append("    return (" + "".join(f"_o{oi}, " for oi in range(len(outputs))) + ")")
     code = "\n".join(lines)
-    namespace: dict[str, Any] = {"numpy": np}
     exec(compile(code, f"<nmpc-generated {fname}>", "exec"), namespace)  # noqa: S102
     fun = namespace[fname]
     fun.source = code
     return fun
+
+
+_K_TOKEN = "_K"
 
 
 def _generate_point(
@@ -292,8 +321,6 @@ class CompiledModel:
             # t.f holds the ODE right-hand side g(x, u)
             W = lam
             G = sum((wi * gi for wi, gi in zip(W, t.f, strict=True)), sp.Integer(0))
-            Gx = [sp.diff(G, s) for s in xs]
-            Gu = [sp.diff(G, s) for s in us]
             self._ode_first = _generate(
                 "ode_first",
                 stage_args,
@@ -301,24 +328,25 @@ class CompiledModel:
                  ((nx, nu), _jac(t.f, us), False)],
             )
             self._ode_values = _generate("ode_values", stage_args, [((nx,), t.f, False)])
-            self._ode_hess = _generate(
-                "ode_hess",
-                stage_args + [("LAM", W)],
-                [
-                    ((nx, nx), [sp.diff(g, s) for g in Gx for s in xs], True),
-                    ((nx, nu), [sp.diff(g, s) for g in Gx for s in us], False),
-                    ((nu, nu), [sp.diff(g, s) for g in Gu for s in us], True),
-                ],
+            zs = xs + us
+            Gz = [sp.diff(G, s) for s in zs]
+            self._ode_jac = _generate(
+                "ode_jac", stage_args,
+                [((nx, nx), _jac(t.f, xs), False), ((nx, nu), _jac(t.f, us), False)],
+            )
+            # Hessian of ω^T g in z = (x, u), one symmetric (nx+nu)^2 output
+            self._ode_hess_z = _generate(
+                "ode_hess_z", stage_args + [("LAM", W)],
+                [((nx + nu, nx + nu), [sp.diff(g, s) for g in Gz for s in zs], True)],
             )
             Hc = t.L + sum((mi * ci for mi, ci in zip(mu, t.C, strict=True)), sp.Integer(0))
-            Hcx = [sp.diff(Hc, s) for s in xs]
-            Hcu = [sp.diff(Hc, s) for s in us]
+            Hcz = [sp.diff(Hc, s) for s in zs]
             self._cost_values = _generate(
                 "cost_values", stage_args, [((), [t.L], False), ((nc,), t.C, False)]
             )
-            self._cost_full = _generate(
-                "cost_full",
-                stage_args + [("MU", mu)],
+            self._cost_first = _generate(
+                "cost_first",
+                stage_args,
                 [
                     ((), [t.L], False),
                     ((nc,), t.C, False),
@@ -326,11 +354,13 @@ class CompiledModel:
                     ((nu,), [sp.diff(t.L, s) for s in us], False),
                     ((nc, nx), _jac(t.C, xs), False),
                     ((nc, nu), _jac(t.C, us), False),
-                    ((nx, nx), [sp.diff(h, s) for h in Hcx for s in xs], True),
-                    ((nx, nu), [sp.diff(h, s) for h in Hcx for s in us], False),
-                    ((nu, nu), [sp.diff(h, s) for h in Hcu for s in us], True),
                 ],
             )
+            self._cost_hess_z = _generate(
+                "cost_hess_z", stage_args + [("MU", mu)],
+                [((nx + nu, nx + nu), [sp.diff(h, s) for h in Hcz for s in zs], True)],
+            )
+            self._rk_cache: dict[str, Any] = {}
             self._ode_point = _generate_point("ode_point", [("x", xs), ("u", us)], t.f)
             self._stage_values = self._rk_stage_values
             self._stage_full = self._rk_stage_full
@@ -368,25 +398,66 @@ class CompiledModel:
             xk = xk + h * sum(bi * ki for bi, ki in zip(b, ks, strict=True))
         return list(xk)
 
-    def _rk_values(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+    def _rk_sweep(self, X: np.ndarray, U: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
+        """Stage points y_i of every sub-step, stacked (s*K, nx) per sub-step, and x+.
+
+        The last call's inputs and results are kept: a linearisation at the point of the
+        preceding merit evaluation reuses them (the same numbers, not recomputed)."""
+        c = self._rk_cache
+        Xc = c.get("X")
+        if (Xc is not None and Xc.shape == X.shape and c["U"].shape == U.shape
+                and np.array_equal(Xc, X) and np.array_equal(c["U"], U)):
+            return c["Ys"], c["xk"].copy()
         A, b = self._tableau
         h = self._h
+        K, nx = X.shape[0], self.nx
+        s = len(b)
+        hb = np.array(b) * h
         xk = X
+        Ys_all: list[np.ndarray] = []
         for _ in range(self._substeps):
-            ks: list[np.ndarray] = []
-            for i in range(len(b)):
-                y = xk
+            Ys = np.empty((s * K, nx))
+            Ks = np.empty((s, K, nx))
+            for i in range(s):
+                y = Ys[i * K : (i + 1) * K]
+                first = True
                 for j in range(i):
                     if A[i][j]:
-                        y = y + (h * A[i][j]) * ks[j]
-                ks.append(self._ode_values(y, U)[0])
-            for bi, ki in zip(b, ks, strict=True):
-                xk = xk + (h * bi) * ki
-        return xk
+                        if first:
+                            np.multiply(Ks[j], h * A[i][j], out=y)
+                            first = False
+                        else:
+                            y += (h * A[i][j]) * Ks[j]
+                if first:
+                    y[...] = xk
+                else:
+                    y += xk
+                self._ode_values(y, U, out=Ks[i])
+            Ys_all.append(Ys)
+            xk = xk + np.tensordot(hb, Ks, axes=1)
+        c["X"], c["U"], c["Ys"], c["xk"] = X.copy(), U.copy(), Ys_all, xk
+        return Ys_all, xk.copy()
+
+    def _rk_values(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        return self._rk_sweep(X, U)[1]
 
     def _rk_stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
         Lv, Cv = self._cost_values(X, U)
         return self._rk_values(X, U), Lv, Cv
+
+    def _rk_workspace(self, K: int) -> dict[str, np.ndarray]:
+        ws = self._rk_cache.get(("ws", K))
+        if ws is None:
+            nx, nu = self.nx, self.nu
+            J = nx + nu
+            s = len(self._tableau[1])
+            Dx0 = np.zeros((K, nx, J))
+            Dx0[:, :, :nx] = np.eye(nx)
+            Dz = np.zeros((s * K, J, J))
+            Dz[:, nx:, nx:] = np.eye(nu)
+            ws = {"Dx0": Dx0, "Dz": Dz}
+            self._rk_cache[("ws", K)] = ws  # type: ignore[index]
+        return ws
 
     def _rk_stage_full(
         self, X: np.ndarray, U: np.ndarray, LAM: np.ndarray, MU: np.ndarray
@@ -396,87 +467,71 @@ class CompiledModel:
         For an explicit RK step y_i = x + h Σ_j A_ij k_j, k_i = g(y_i, u),
         x+ = x + h Σ b_i k_i, the Hessian of λᵀx+ is Σ_i D_iᵀ ∇²(ω_iᵀ g)(y_i, u) D_i with
         D_i the Jacobian of (y_i, u) and ω_i the adjoint of k_i.  Cost per stage:
-        2·s·substeps kernel evaluations (s = number of RK stages).
+        2·s·substeps kernel evaluations (s = number of RK stages); every RK stage of a
+        sub-step is one kernel call on the stacked points and one batched product.
         """
         A, b = self._tableau
         h = self._h
         K, nx, nu = X.shape[0], self.nx, self.nu
         J = nx + nu
-        Dx = np.zeros((K, nx, J))
-        Dx[:, :, :nx] = np.eye(nx)
-        xk = X
-        tape: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (y, Dy, g_x)
-        ns = len(b)
-        Us = np.concatenate([U] * ns, axis=0)
-        for _ in range(self._substeps):
-            # stage points by the cheap value kernel, then all Jacobians in one call
-            ks: list[np.ndarray] = []
-            ys: list[np.ndarray] = []
-            if ns == 1:  # explicit Euler: one point, values and Jacobians together
-                g0, GX, GU = self._ode_first(xk, U)
-                ks.append(g0)
-                ys.append(xk)
-            else:
-                for i in range(ns):
-                    y = xk
-                    for j in range(i):
-                        if A[i][j]:
-                            y = y + (h * A[i][j]) * ks[j]
-                    ys.append(y)
-                    ks.append(self._ode_values(y, U)[0])
-                _, GX, GU = self._ode_first(np.concatenate(ys, axis=0), Us)
-            Dks: list[np.ndarray] = []
-            for i in range(ns):
-                Dy = Dx
+        s = len(b)
+        hb = np.array(b) * h
+        ws = self._rk_workspace(K)
+        Us = np.concatenate([U] * s, axis=0) if s > 1 else U
+        Ys_all, xk = self._rk_sweep(X, U)
+        Dx = ws["Dx0"]
+        tape: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # (Ys, Dz, GX) per sub-step
+        mm = np.matmul
+        for sub in range(self._substeps):
+            Ys = Ys_all[sub]
+            GX, GU = self._ode_jac(Ys, Us)
+            Dz = ws["Dz"].copy() if self._substeps > 1 else ws["Dz"]
+            DK = np.empty((s, K, nx, J))
+            for i in range(s):
+                Dy = Dz[i * K : (i + 1) * K, :nx, :]
+                first = True
                 for j in range(i):
                     if A[i][j]:
-                        Dy = Dy + (h * A[i][j]) * Dks[j]
-                gx = GX[i * K : (i + 1) * K]
-                Dk = gx @ Dy
-                Dk[:, :, nx:] += GU[i * K : (i + 1) * K]
-                Dks.append(Dk)
-                tape.append((ys[i], Dy, gx))
-            for bi, ki, Dki in zip(b, ks, Dks, strict=True):
-                xk = xk + (h * bi) * ki
-                Dx = Dx + (h * bi) * Dki
+                        if first:
+                            np.multiply(DK[j], h * A[i][j], out=Dy)
+                            first = False
+                        else:
+                            Dy += (h * A[i][j]) * DK[j]
+                if first:
+                    Dy[...] = Dx
+                else:
+                    Dy += Dx
+                mm(GX[i * K : (i + 1) * K], Dy, out=DK[i])
+                DK[i, :, :, nx:] += GU[i * K : (i + 1) * K]
+            tape.append((Ys, Dz, GX))
+            Dx = Dx + np.tensordot(hb, DK, axes=1)
         # reverse sweep for the adjoints ω of each k
-        s = len(b)
         a = LAM
-        Hzz = np.zeros((K, J, J))
+        Hzz: np.ndarray | None = None
         for sub in range(self._substeps - 1, -1, -1):
-            ybar: list[np.ndarray | None] = [None] * s
-            omegas: list[np.ndarray | None] = [None] * s
+            Ys, Dz, GX = tape[sub]
+            Om = np.empty((s * K, nx))
+            YB = np.empty((s, K, nx))
             for i in range(s - 1, -1, -1):
-                om = (h * b[i]) * a
+                om = Om[i * K : (i + 1) * K]
+                np.multiply(a, hb[i], out=om)
                 for l in range(i + 1, s):
                     if A[l][i]:
-                        om = om + (h * A[l][i]) * cast(np.ndarray, ybar[l])
-                y, Dy, gx = tape[sub * s + i]
-                omegas[i] = om
-                ybar[i] = np.einsum("kij,ki->kj", gx, om)
+                        om += (h * A[l][i]) * YB[l]
+                np.einsum("kij,ki->kj", GX[i * K : (i + 1) * K], om, out=YB[i])
             # all RK stages of the sub-step in one kernel call and one batched product
-            Ys = np.concatenate([tape[sub * s + i][0] for i in range(s)], axis=0)
-            Us = np.concatenate([U] * s, axis=0)
-            Ws = np.concatenate([cast(np.ndarray, omegas[i]) for i in range(s)], axis=0)
-            hxx, hxu, huu = self._ode_hess(Ys, Us, Ws)
-            Hl = np.empty((s * K, J, J))
-            Hl[:, :nx, :nx] = hxx
-            Hl[:, :nx, nx:] = hxu
-            Hl[:, nx:, :nx] = np.swapaxes(hxu, 1, 2)
-            Hl[:, nx:, nx:] = huu
-            Dz = np.zeros((s * K, J, J))
-            Dz[:, :nx, :] = np.concatenate([tape[sub * s + i][1] for i in range(s)], axis=0)
-            Dz[:, nx:, nx:] = np.eye(nu)
-            Hzz += (np.swapaxes(Dz, 1, 2) @ Hl @ Dz).reshape(s, K, J, J).sum(axis=0)
-            a = a + sum(ybar)  # type: ignore[arg-type]
-        Lv, Cv, Lx, Lu, Cx, Cu, Cxx, Cxu, Cuu = self._cost_full(X, U, MU)
-        Hxx = Hzz[:, :nx, :nx] + Cxx
-        Hxu = Hzz[:, :nx, nx:] + Cxu
-        Huu = Hzz[:, nx:, nx:] + Cuu
-        Hxx = 0.5 * (Hxx + np.swapaxes(Hxx, 1, 2))
-        Huu = 0.5 * (Huu + np.swapaxes(Huu, 1, 2))
+            (Hl,) = self._ode_hess_z(Ys, Us, Om)
+            Hs = mm(np.swapaxes(Dz, 1, 2), mm(Hl, Dz))
+            Hs = Hs.reshape(s, K, J, J).sum(axis=0) if s > 1 else Hs
+            Hzz = Hs if Hzz is None else Hzz + Hs
+            a = a + YB.sum(axis=0)
+        Lv, Cv, Lx, Lu, Cx, Cu = self._cost_first(X, U)
+        (Hc,) = self._cost_hess_z(X, U, MU)
+        H = Hc + Hzz
+        H += np.swapaxes(H, 1, 2).copy()
+        H *= 0.5
         return (xk, Lv, Cv, Dx[:, :, :nx].copy(), Dx[:, :, nx:].copy(), Lx, Lu, Cx, Cu,
-                Hxx, Hxu, Huu)
+                H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, nx:])
 
     # -- public evaluation API (same for CallableModel) --------------------------------
     def stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
