@@ -462,6 +462,10 @@ class CompiledModel:
     def _rk_stage_full(
         self, X: np.ndarray, U: np.ndarray, LAM: np.ndarray, MU: np.ndarray
     ) -> tuple[np.ndarray, ...]:
+        *first, tape = self._rk_stage_first(X, U)
+        return (*first, *self._rk_stage_second(tape, LAM, MU))
+
+    def _rk_stage_first(self, X: np.ndarray, U: np.ndarray) -> tuple[Any, ...]:
         """Exact Jacobians (forward mode) and λ-weighted Hessians (second-order adjoint).
 
         For an explicit RK step y_i = x + h Σ_j A_ij k_j, k_i = g(y_i, u),
@@ -485,7 +489,7 @@ class CompiledModel:
         for sub in range(self._substeps):
             Ys = Ys_all[sub]
             GX, GU = self._ode_jac(Ys, Us)
-            Dz = ws["Dz"].copy() if self._substeps > 1 else ws["Dz"]
+            Dz = ws["Dz"].copy()  # kept on the tape for the second-order pass
             DK = np.empty((s, K, nx, J))
             for i in range(s):
                 Dy = Dz[i * K : (i + 1) * K, :nx, :]
@@ -505,6 +509,22 @@ class CompiledModel:
                 DK[i, :, :, nx:] += GU[i * K : (i + 1) * K]
             tape.append((Ys, Dz, GX))
             Dx = Dx + np.tensordot(hb, DK, axes=1)
+        Lv, Cv, Lx, Lu, Cx, Cu = self._cost_first(X, U)
+        return (xk, Lv, Cv, Dx[:, :, :nx].copy(), Dx[:, :, nx:].copy(), Lx, Lu, Cx, Cu,
+                (X, U, Us, tape))
+
+    def _rk_stage_second(
+        self, tape_in: tuple[Any, ...], LAM: np.ndarray, MU: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """(Hxx, Hxu, Huu) from the tape of :meth:`_rk_stage_first` (reverse sweep)."""
+        X, U, Us, tape = tape_in
+        A, b = self._tableau
+        h = self._h
+        K, nx, nu = X.shape[0], self.nx, self.nu
+        J = nx + nu
+        s = len(b)
+        hb = np.array(b) * h
+        mm = np.matmul
         # reverse sweep for the adjoints ω of each k
         a = LAM
         Hzz: np.ndarray | None = None
@@ -525,13 +545,11 @@ class CompiledModel:
             Hs = Hs.reshape(s, K, J, J).sum(axis=0) if s > 1 else Hs
             Hzz = Hs if Hzz is None else Hzz + Hs
             a = a + YB.sum(axis=0)
-        Lv, Cv, Lx, Lu, Cx, Cu = self._cost_first(X, U)
         (Hc,) = self._cost_hess_z(X, U, MU)
         H = Hc + Hzz
         H += np.swapaxes(H, 1, 2).copy()
         H *= 0.5
-        return (xk, Lv, Cv, Dx[:, :, :nx].copy(), Dx[:, :, nx:].copy(), Lx, Lu, Cx, Cu,
-                H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, nx:])
+        return H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, nx:]
 
     # -- public evaluation API (same for CallableModel) --------------------------------
     def stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -543,6 +561,27 @@ class CompiledModel:
     ) -> tuple[np.ndarray, ...]:
         """``(F, L, C, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu)`` of H = L + λᵀf + μᵀC (2.7)."""
         return self._stage_full(X, U, LAM, MU)
+
+    def stage_first(
+        self, X: np.ndarray, U: np.ndarray, LAM: np.ndarray, MU: np.ndarray
+    ) -> tuple[Any, ...]:
+        """``(F, L, C, fx, fu, Lx, Lu, Cx, Cu, hessians)``: the first-order part of
+        :meth:`stage_full`; ``hessians()`` returns ``(Hxx, Hxu, Huu)`` when called (for an
+        RK discretisation the reverse sweep runs only then)."""
+        if self.integrator is not None:
+            # private copies: the second-order pass may run after the caller's arrays
+            # have been reused
+            X, U, LAM, MU = X.copy(), U.copy(), LAM.copy(), MU.copy()
+            *first, tape = self._rk_stage_first(X, U)
+            return (*first, lambda: self._rk_stage_second(tape, LAM, MU))
+        r = self._stage_full(X, U, LAM, MU)
+        return (*r[:9], lambda: r[9:])
+
+    def stage_constraints(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """C(x_k, u_k) only, shape ``(K, nc)`` (no integration of the dynamics)."""
+        if self.integrator is not None:
+            return self._cost_values(X, U)[1]
+        return self._stage_values(X, U)[2]
 
     def state_values(self, X: np.ndarray) -> np.ndarray:
         """C̄(x_k), shape ``(K, ncs)``."""
@@ -703,6 +742,18 @@ class CallableModel:
                     Hxu[k] += np.reshape(b, (nx, nu))
                     Huu[k] += np.reshape(c, (nu, nu))
         return F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu
+
+    def stage_first(
+        self, X: np.ndarray, U: np.ndarray, LAM: np.ndarray, MU: np.ndarray
+    ) -> tuple[Any, ...]:
+        """See :meth:`CompiledModel.stage_first`."""
+        r = self.stage_full(X, U, LAM, MU)
+        return (*r[:9], lambda: r[9:])
+
+    def stage_constraints(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """See :meth:`CompiledModel.stage_constraints`."""
+        return np.array([self._c(X[k], U[k]) for k in range(X.shape[0])]).reshape(
+            X.shape[0], self.nc)
 
     def state_values(self, X: np.ndarray) -> np.ndarray:
         """See :meth:`CompiledModel.state_values`."""

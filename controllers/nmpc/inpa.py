@@ -65,20 +65,24 @@ class InPASQP(ActiveSetSQP):
         def sh(a: np.ndarray) -> np.ndarray:
             return np.concatenate([a[1:], a[-1:]], axis=0)
 
-        K, fx, fu = sh(fac.K), sh(data.fx), sh(data.fu)
-        N, nx, nu = ocp.N, ocp.nx, ocp.nu
+        K = sh(fac.K)
+        N, nx = ocp.N, ocp.nx
+        # closed-loop maps f_x + f_u K*(k) of the shifted stages: one product per stage
+        M = np.empty((N, nx, nx))
+        M[:-1] = fac.closed_loop_maps()[1:]
+        M[-1] = M[-2] if N > 1 else data.fx[-1] + data.fu[-1] @ fac.K[-1]
         dx = np.empty((N + 1, nx))
-        du = np.empty((N, nu))
         dx[0] = dx0
+        mv = np.matmul
         for k in range(N):
-            du[k] = K[k] @ dx[k]
-            dx[k + 1] = fx[k] @ dx[k] + fu[k] @ du[k]
+            mv(M[k], dx[k], out=dx[k + 1])
+        du = np.einsum("kij,kj->ki", K, dx[:-1])
         if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(du))):
             return it
         alpha = 1.0
         zero = self.tol_policy.zero
         if ocp.nc:
-            _, _, Cv = ocp.model.stage_values(it.x[:-1], it.u)
+            Cv = ocp.model.stage_constraints(it.x[:-1], it.u)
             dC = np.einsum("kij,kj->ki", sh(data.Cx), dx[:-1]) + np.einsum(
                 "kij,kj->ki", sh(data.Cu), du)
             cand = (~it.Wc) & (dC > zero) & (Cv <= 0.0)

@@ -106,6 +106,18 @@ class Linearization:
     objective: float
     extra: dict[str, Any] = field(default_factory=dict)
 
+    def __getattr__(self, name: str) -> Any:
+        # Hxx/Hxu/Huu of a linearisation built with second_order=False: computed on
+        # first access (a KKT test needs only the first-order part)
+        if name in ("Hxx", "Hxu", "Huu"):
+            d = self.__dict__
+            thunk = d.get("_hessians")
+            if thunk is not None:
+                d["Hxx"], d["Hxu"], d["Huu"] = thunk()
+                del d["_hessians"]
+                return d[name]
+        raise AttributeError(name)
+
 
 @dataclass(frozen=True)
 class DerivativeCheck:
@@ -333,6 +345,8 @@ class OptimalControlProblem:
         lam: np.ndarray,
         mu: np.ndarray,
         mubar: np.ndarray,
+        *,
+        second_order: bool = True,
     ) -> Linearization:
         """All values, Jacobians and Hamiltonian Hessians along a trajectory.
 
@@ -344,6 +358,10 @@ class OptimalControlProblem:
             Co-states λ(k), (N+1, nx); λ(k+1) multiplies f at stage k.
         mu, mubar
             Multipliers of C (N, nc) and C̄ (N+1, ncs); zero for inactive constraints.
+        second_order
+            When False, the stage Hessians ``Hxx``/``Hxu``/``Huu`` are computed on their
+            first access (the same values); a stopping test that needs only ``Hu``,
+            ``hx`` and the residuals then skips the second-order pass.
 
         Returns
         -------
@@ -351,11 +369,16 @@ class OptimalControlProblem:
             Cost: one vectorised evaluation of each generated kernel, O(N).
         """
         N, m = self.N, self.model
-        F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu = m.stage_full(x[:-1], u, lam[1:], mu)
+        F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, hess = m.stage_first(x[:-1], u, lam[1:], mu)
         Cb, Cbx, Gxx = m.state_full(x, mubar)
         Phi, Phix, Phixx = m.terminal_full(x[-1:])
-        Hxx = Hxx.copy()
-        Hxx[1:] += Gxx[1:N]
+
+        def hessians() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            Hxx, Hxu, Huu = hess()
+            Hxx = Hxx.copy()
+            Hxx[1:] += Gxx[1:N]
+            return Hxx, Hxu, Huu
+
         Sxx_N = Phixx[0] + Gxx[N]
         # H_u(k) = L_u + f_u^T lam(k+1) + C_u^T mu(k)
         Hu = Lu + np.einsum("kij,ki->kj", fu, lam[1:])
@@ -369,11 +392,20 @@ class OptimalControlProblem:
         if self.ncs:
             hx[1:] += np.einsum("kij,ki->kj", Cbx[1:], mubar[1:])
         hx[0] = 0.0  # lambda(0) = H_x(0) defines lambda(0); no condition on it
-        return Linearization(
+        if second_order:
+            Hxx, Hxu, Huu = hessians()
+        else:
+            Hxx = Hxu = Huu = None
+        lin = Linearization(
             F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Hxx=Hxx, Hxu=Hxu,
             Huu=Huu, Cb=Cb, Cbx=Cbx, Phi=float(Phi[0]), Phix=Phix[0], Sxx_N=Sxx_N, Hu=Hu,
             hx=hx, defect=F - x[1:], objective=float(np.sum(Lv) + Phi[0]),
         )
+        if not second_order:
+            d = lin.__dict__
+            del d["Hxx"], d["Hxu"], d["Huu"]
+            d["_hessians"] = hessians
+        return lin
 
     # ------------------------------------------------------------------ checking
     def check_derivatives(

@@ -230,6 +230,11 @@ class Factorization:
         """Feedback gains K*(k) of (2.47), shape (N, nu, nx)."""
         return self.K.copy()
 
+    def closed_loop_maps(self) -> np.ndarray:
+        """:math:`f_x(k) + f_u(k) K^*(k)` for every stage, shape (N, nx, nx) (a view)."""
+        nx = self.K.shape[2]
+        return self._closed_loop(False)[:, :nx, :nx]
+
     def _closed_loop(self, affine: bool) -> np.ndarray:
         """Augmented closed-loop maps [[f_x + f_u K, f_u k + d], [0, 1]], (N, nx+1, nx+1)."""
         M = self._closed.get(affine)

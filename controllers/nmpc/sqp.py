@@ -611,7 +611,7 @@ class ActiveSetSQP:
             if cached is not None:
                 lin, cached = cached, None
             else:
-                lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub)
+                lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub, second_order=False)
             timing["evaluate"] += time.perf_counter() - t0
             # violated non-working constraints join the working set
             if ocp.nc:
@@ -701,7 +701,8 @@ class ActiveSetSQP:
                         break
                     if ls == 0:
                         # accept a full step that reduces ||Lambda|| (Maratos safeguard)
-                        tl = ocp.linearize(trial.x, trial.u, trial.lam, trial.mu, trial.mub)
+                        tl = ocp.linearize(trial.x, trial.u, trial.lam, trial.mu, trial.mub,
+                                           second_order=False)
                         rt = kkt_residual(kkt_components(tl, trial.x, x0, trial.mu, trial.mub))
                         if np.isfinite(rt) and rt < 0.9 * res_now:
                             cached = tl
@@ -724,7 +725,7 @@ class ActiveSetSQP:
                 it.mu = np.where(it.Wc, it.mu, 0.0) if ocp.nc else it.mu
         timing["total"] = time.perf_counter() - t_start
         if status != "converged" or lin is None:
-            lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub)
+            lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub, second_order=False)
         res = _result_from(
             ocp, it, lin, x0, iterations=iterations, converged=status == "converged",
             status=status, message=message, timing=timing, history=history,
