@@ -134,6 +134,10 @@ def _hull_equations(Y: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarr
         lo, hi = int(np.argmin(Y[:, 0])), int(np.argmax(Y[:, 0]))
         return (np.array([[1.0], [-1.0]]), np.array([Y[hi, 0], -Y[lo, 0]]),
                 np.array(sorted({lo, hi})))
+    if r == 2:
+        out = _hull_2d(Y, tol)
+        if out is not None:
+            return out
     try:
         hull = ConvexHull(Y)
     except QhullError:
@@ -142,6 +146,56 @@ def _hull_equations(Y: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarr
     a, beta = eq[:, :-1], -eq[:, -1]
     a, beta = _merge_hyperplanes(a, beta, tol)
     return a, beta, np.sort(hull.vertices)
+
+
+def _hull_2d(Y: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray,
+                                                     np.ndarray] | None:
+    """Facets and vertices of a polygon conv(Y) by Andrew's monotone chain.
+
+    A point within ``tol.redundancy · (1 + max |y|)`` of the chord of its neighbours is
+    not a vertex (Qhull's merging of nearly collinear edges); consecutive facets whose
+    ``(a, β)`` agree to ``tol.lp_residual`` are merged as in :func:`_merge_hyperplanes`.
+    Returns None for fewer than three hull vertices (degenerate input: Qhull decides).
+    Cost O(p log p) for p points, a Python loop over them.
+    """
+    scale = 1.0 + float(np.abs(Y).max())
+    thr = tol.redundancy * scale
+    order = np.lexsort((Y[:, 1], Y[:, 0])).tolist()
+    P = Y.tolist()
+
+    def chain(idx: list[int]) -> list[int]:
+        out: list[int] = []
+        for i in idx:
+            px, py = P[i]
+            while len(out) >= 2:
+                ox, oy = P[out[-2]]
+                ax, ay = P[out[-1]]
+                ex, ey = px - ox, py - oy
+                # distance of the middle point a to the right of the chord o -> p
+                # (a counter-clockwise chain keeps its vertices on the right)
+                right = ey * (ax - ox) - ex * (ay - oy)
+                if right <= thr * (ex * ex + ey * ey) ** 0.5:
+                    out.pop()
+                else:
+                    break
+            out.append(i)
+        return out
+
+    lower = chain(order)
+    upper = chain(order[::-1])
+    ring = lower[:-1] + upper[:-1]  # counter-clockwise
+    if len(ring) < 3:
+        return None
+    V = Y[ring]
+    E = np.roll(V, -1, axis=0) - V
+    a = np.column_stack([E[:, 1], -E[:, 0]])
+    a /= np.sqrt(np.einsum("ij,ij->i", a, a))[:, None]
+    beta = np.einsum("ij,ij->i", a, V)
+    H = np.hstack([a, (beta / scale)[:, None]])
+    dup = np.abs(H - np.roll(H, -1, axis=0)).max(axis=1) <= tol.lp_residual
+    if dup.any():
+        a, beta = a[~dup], beta[~dup]
+    return a, beta, np.sort(np.array(ring))
 
 
 def _merge_hyperplanes(a: np.ndarray, beta: np.ndarray, tol: Tolerance

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._simplex import DenseSimplex
 from .errors import NumericalError, SolverError
 from .tolerance import Tolerance, resolve
 
@@ -32,6 +33,11 @@ except ImportError:  # pragma: no cover - older or newer highspy layouts
 import highspy
 
 _INF = highspy.kHighsInf
+#: HiGHS's default ``infinite_bound`` option: data at or above it is read as infinite
+_INFINITE_BOUND = 1e20
+#: the dense simplex is used for systems with at most this many variables (measured:
+#: see the module docstring)
+FAST_MAX_N = 20
 _MS = highspy.HighsModelStatus
 
 
@@ -102,10 +108,7 @@ class LinearProgram:
         self.upper = np.full(n, np.inf) if upper is None else np.asarray(upper, float)
         self.tol = resolve(tol)
         self._scale = 1.0 + max(np.max(np.abs(b), initial=0.0), np.max(np.abs(beq), initial=0.0))
-        self._h = _HighsClass()
-        self._h.setOptionValue("output_flag", False)
-        self._h.setOptionValue("log_to_console", False)
-        big = _infinite_bound(self._h)
+        big = _INFINITE_BOUND
         finite = np.concatenate([b, beq, self.lower[np.isfinite(self.lower)],
                                  self.upper[np.isfinite(self.upper)], A.reshape(-1),
                                  Aeq.reshape(-1)])
@@ -114,36 +117,99 @@ class LinearProgram:
                 f"LP data has magnitude {float(np.max(np.abs(finite))):.3e}, beyond the LP "
                 f"solver's range ({big:.0e} counts as infinite); rescale the problem")
         self._idx = np.arange(n, dtype=np.int32)
-        lp = highspy.HighsLp()
-        lp.num_col_ = n
-        lp.num_row_ = A.shape[0] + Aeq.shape[0]
-        lp.col_cost_ = np.zeros(n)
-        lp.col_lower_ = np.where(np.isfinite(self.lower), self.lower, -_INF)
-        lp.col_upper_ = np.where(np.isfinite(self.upper), self.upper, _INF)
-        lp.row_lower_ = np.concatenate([np.full(A.shape[0], -_INF), beq])
-        lp.row_upper_ = np.concatenate([b, beq])
-        # dense column-wise storage built directly (scipy.sparse costs ~1 ms a model)
+        self._h = None  # HiGHS model, built at the first solve that needs it
+        self._fast: DenseSimplex | None = None
+        self._x0 = np.zeros(n)
+        self._N: np.ndarray | None = None
+        self.fast_solves = 0
+        self.highs_solves = 0
+        if 1 <= n <= FAST_MAX_N:
+            self._setup_fast()
+
+    def _setup_fast(self) -> None:
+        """The dense simplex on ``{z : G z <= h}`` with ``x = x0 + N z`` (bounds as rows,
+        equalities through an orthonormal basis ``N`` of their null space)."""
+        n, A, b = self.n, self.A, self.b
+        lo, up = np.isfinite(self.lower), np.isfinite(self.upper)
+        if lo.any() or up.any():
+            I = np.eye(n)
+            A = np.vstack([A, -I[lo], I[up]])
+            b = np.r_[b, -self.lower[lo], self.upper[up]]
+        if A.shape[0] < n:  # no vertex unless equalities cut the dimension down
+            if self.Aeq.shape[0] == 0:
+                return
+        if self.Aeq.shape[0]:
+            U, S, Vt = np.linalg.svd(self.Aeq)
+            r = int(np.sum(S > self.tol.rank * S[0])) if S.size and S[0] > 0 else 0
+            x0 = Vt[:r].T @ ((U[:, :r].T @ self.beq) / S[:r])
+            if float(np.max(np.abs(self.Aeq @ x0 - self.beq))) > \
+                    self.tol.lp_residual * self._scale or r == n:
+                return  # inconsistent or a single point: HiGHS decides
+            N = Vt[r:].T
+            self._x0, self._N = x0, N
+            G, h = A @ N, b - A @ x0
+        else:
+            G, h = A, b
+        if G.shape[0] < G.shape[1]:
+            return
+        self._fast = DenseSimplex(G, h, self.tol)
+
+    def _highs(self):
+        """The HiGHS model of the system (built once, on first use)."""
+        if self._h is not None:
+            return self._h
+        A, Aeq, n = self.A, self.Aeq, self.n
+        h = _HighsClass()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("log_to_console", False)
         M = np.vstack([A, Aeq])
         rows = M.shape[0]
-        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = np.arange(0, rows * n + 1, max(rows, 1), dtype=np.int32)[: n + 1] \
-            if rows else np.zeros(n + 1, dtype=np.int32)
-        lp.a_matrix_.index_ = np.tile(np.arange(rows, dtype=np.int32), n)
-        lp.a_matrix_.value_ = np.ascontiguousarray(M.T).reshape(-1)
-        lp.a_matrix_.num_col_ = n
-        lp.a_matrix_.num_row_ = lp.num_row_
-        self._h.passModel(lp)
+        start = (np.arange(0, rows * n + 1, rows, dtype=np.int32) if rows
+                 else np.zeros(n + 1, dtype=np.int32))
+        index = np.tile(np.arange(rows, dtype=np.int32), n)
+        value = np.ascontiguousarray(M.T).reshape(-1)
+        # the array overload copies the data in C (the HighsLp attribute setters cost
+        # ~1 ms for a 900 x 6 model)
+        h.passModel(n, rows, rows * n, int(highspy.MatrixFormat.kColwise),
+                    int(highspy.ObjSense.kMinimize), 0.0, np.zeros(n),
+                    np.where(np.isfinite(self.lower), self.lower, -_INF),
+                    np.where(np.isfinite(self.upper), self.upper, _INF),
+                    np.concatenate([np.full(A.shape[0], -_INF), self.beq]),
+                    np.concatenate([self.b, self.beq]), start, index, value,
+                    np.zeros(n, dtype=np.int32))
+        self._h = h
+        return h
+
+    def _solve_fast(self, c: np.ndarray) -> LPResult | None:
+        """``min c·x`` by the dense simplex; None when it cannot certify its answer."""
+        fast = self._fast
+        assert fast is not None
+        N = self._N
+        status, z, _ = fast.maximize(-(c if N is None else c @ N))
+        if status != "optimal" or z is None:
+            return None
+        x = z if N is None else self._x0 + N @ z
+        if self._violation(x) > self.tol.lp_residual * self._scale:
+            return None
+        self.fast_solves += 1
+        return LPResult("optimal", x, float(c @ x))
 
     def minimize(self, c: np.ndarray) -> LPResult:
         """Solve ``min c·x`` over the fixed constraints; see :class:`LPResult`."""
         c = np.asarray(c, dtype=float).reshape(self.n)
         if self.n == 0:
             return self._empty_dim_result()
-        self._h.changeColsCost(self.n, self._idx, c)
-        self._h.run()
-        status = self._h.getModelStatus()
+        if self._fast is not None and self._fast.usable:
+            res = self._solve_fast(c)
+            if res is not None:
+                return res
+        h = self._highs()
+        self.highs_solves += 1
+        h.changeColsCost(self.n, self._idx, c)
+        h.run()
+        status = h.getModelStatus()
         if status == _MS.kOptimal:
-            x = np.array(self._h.getSolution().col_value, dtype=float)
+            x = np.array(h.getSolution().col_value, dtype=float)
             self._check(x)
             return LPResult("optimal", x, float(c @ x))
         if status == _MS.kInfeasible:
@@ -154,9 +220,9 @@ class LinearProgram:
             return self._bounds_only(c)
         if status == _MS.kUnboundedOrInfeasible:
             # decide with a zero objective: feasible means the original was unbounded
-            self._h.changeColsCost(self.n, self._idx, np.zeros(self.n))
-            self._h.run()
-            if self._h.getModelStatus() == _MS.kOptimal:
+            h.changeColsCost(self.n, self._idx, np.zeros(self.n))
+            h.run()
+            if h.getModelStatus() == _MS.kOptimal:
                 return LPResult("unbounded", None, -np.inf)
             return LPResult("infeasible", None, np.inf)
         raise SolverError(f"HiGHS stopped with model status {status.name}; "
@@ -187,7 +253,9 @@ class LinearProgram:
         return LPResult("optimal", np.zeros(0), 0.0) if feasible else LPResult(
             "infeasible", None, np.inf)
 
-    def _check(self, x: np.ndarray) -> None:
+    def _violation(self, x: np.ndarray) -> float:
+        """Largest violation of the original constraints (inequalities, equalities,
+        bounds) at ``x``."""
         viol = 0.0
         if self.A.shape[0]:
             viol = max(viol, float(np.max(self.A @ x - self.b)))
@@ -195,6 +263,10 @@ class LinearProgram:
             viol = max(viol, float(np.max(np.abs(self.Aeq @ x - self.beq))))
         viol = max(viol, float(np.max(self.lower - x, initial=0.0)),
                    float(np.max(x - self.upper, initial=0.0)))
+        return viol
+
+    def _check(self, x: np.ndarray) -> None:
+        viol = self._violation(x)
         if viol > self.tol.lp_residual * self._scale:
             raise NumericalError(
                 f"LP solution violates its constraints by {viol:.3e} "
