@@ -436,6 +436,24 @@ class _Prepared:
         self.Ca, self.Cba = Ca, Cba
 
 
+#: fully determined stages use the Kronecker form from this many on (nu = 1)
+_KRON_MIN_STAGES = 8
+
+
+def _sym_kron(G: np.ndarray) -> np.ndarray:
+    """Rows R[k, (i, j), (a, b)] = (G_ai G_bj + G_bi G_aj)/2 of each stage, (K, m*m, n*n).
+
+    For a symmetric S, vec(G^T S G) = R vec(S); R is symmetric in (a, b), so the
+    antisymmetric (rounding) part of S does not propagate, and in (i, j), so the
+    product is symmetric without a symmetrisation step.  Cost O(K n^2 m^2).
+    """
+    K, n, m = G.shape
+    G2 = np.einsum("kai,kbj->kijab", G, G)
+    R = G2 + np.swapaxes(G2, 3, 4)
+    R *= 0.5
+    return R.reshape(K, m * m, n * n)
+
+
 def _prepared(data: EQPData, affine: bool, reuse: bool) -> _Prepared:
     if not reuse:
         return _Prepared(data, affine)
@@ -563,7 +581,12 @@ def factorize(
     worst_incons = incons
     # stacked outputs; KA holds the augmented gains [K*(k) | k(k)] (2.47), (2.76)
     KA = np.empty((N, nu, n1))
-    Sall = np.empty((N, n1, n1))
+    # [vec S(k); 1] of every stage in one buffer (the products by the Kronecker rows
+    # read and write it directly); Sall views its first n1^2 columns as (N, n1, n1)
+    nn = n1 * n1
+    SB = np.empty((N + 1, nn + 1))
+    SB[:, nn] = 1.0
+    Sall = SB[:N, :nn].reshape(N, n1, n1)
     Zall = np.empty((N, nu, nu))
     tau_all = np.zeros(N)
     pd_all = np.ones(N, bool)
@@ -573,12 +596,15 @@ def factorize(
     regularized = False
     eye_u = np.eye(nu)
     _EMPTY_X = np.zeros((0, nx))
-    Sa = np.zeros((n1, n1))
+    Sa = SB[N, :nn].reshape(n1, n1)
+    Sa[...] = 0.0
     Sa[:nx, :nx] = S_N
     Sa[:nx, nx] = s_N
     Sa[nx, :nx] = s_N
     Sa_N = Sa
-    mm = np.matmul
+    SB_l = list(SB)
+    SBf_l = list(SB[:, :nn])
+    mm = np.dot  # 2-D products into preallocated C-contiguous buffers
     T = np.empty((n1, nz))
     Z = np.empty((nz, nz))
     # fixed views of the work buffers
@@ -613,10 +639,19 @@ def factorize(
             Phi_f = Ga[cand] @ P_f  # closed-loop maps (F, n1, n1)
             Ha_f = Ha[cand]
             Q_f = np.swapaxes(P_f, 1, 2) @ Ha_f @ P_f
-            Phi_l = list(Phi_f)
-            PhiT_l = list(np.ascontiguousarray(np.swapaxes(Phi_f, 1, 2)))
-            Q_l = list(Q_f)
-            T1 = np.empty((n1, n1))
+            kron_fast = nu == 1 and cand.size >= _KRON_MIN_STAGES
+            if kron_fast:
+                # vec S(k) = R_Φ [vec S(k+1); 1] with R_Φ = [sym-kron(Φ) | vec Q] (its
+                # O(n^4) construction pays off for small n only)
+                RP = np.empty((cand.size, nn, nn + 1))
+                RP[:, :, :nn] = _sym_kron(Phi_f)
+                RP[:, :, nn] = (0.5 * (Q_f + np.swapaxes(Q_f, 1, 2))).reshape(cand.size, nn)
+                RP_l = list(RP)
+            else:
+                Phi_l = list(Phi_f)
+                PhiT_l = list(np.ascontiguousarray(np.swapaxes(Phi_f, 1, 2)))
+                Q_l = list(Q_f)
+                T1 = np.empty((n1, n1))
     for k in range(N - 1, -1, -1):
         has_c = anyc_l[k]
         has_b = k > 0 and anyb_l[k]
@@ -628,14 +663,17 @@ def factorize(
             # precomputed); Z_uu and the multipliers -C_u^{-T}(Z_uu Ka + Z_ua)
             # ((2.26), (2.65) with C~_u = I) follow after the loop for all such stages
             i = pos_l[k]
-            mm(Sa, Phi_l[i], out=T1)
-            mm(PhiT_l[i], T1, out=Sw)
-            Sw += Q_l[i]
-            Snew = S_l[k]
-            add(Sw, Sw.T, out=Snew)
-            Snew *= 0.5
+            if kron_fast:
+                mm(RP_l[i], SB_l[k + 1], out=SBf_l[k])
+                Sa = S_l[k]
+            else:
+                mm(Sa, Phi_l[i], out=T1)
+                mm(PhiT_l[i], T1, out=Sw)
+                Sw += Q_l[i]
+                Sa = S_l[k]
+                add(Sw, Sw.T, out=Sa)
+                Sa *= 0.5
             fast[k] = None
-            Sa = Snew
             Chat, chat = _EMPTY_X, _EMPTY
             continue
         mm(Sa, Ga_l[k], out=T)
