@@ -47,7 +47,7 @@ import cdd
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
-from .errors import NumericalError
+from .errors import NumericalError, RobustSetsError
 from .lp import LinearProgram
 from .tolerance import Tolerance
 
@@ -342,7 +342,11 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
         Aeq = np.vstack([Aeq, (Ar[lin] @ Z.T)])
         beq = np.r_[beq, br[lin] + Ar[lin] @ (Z.T @ xp)]
     # full-dimensional in y-coordinates, interior point `center`
-    bounded = _bounded_facets_vertices(Ar, br, center, tol)
+    bounded = _iterative_facets_vertices(Ar, br, center, tol)
+    if bounded is None:
+        bounded = _bounded_facets_vertices(Ar, br, center, tol)
+    elif bounded is _UNBOUNDED:
+        bounded = None
     if bounded is not None:
         Asub, bsub, Y = bounded
         Ry = np.zeros((0, r))
@@ -388,12 +392,7 @@ def _bounded_facets_vertices(A, b, center, tol):
     if A.shape[0] <= r:
         return None
     slack = b - A @ center
-    # equilibrate: scale each axis by the distance from the center to the boundary
-    # along it (ray shooting), so thin or badly scaled sets give a well-shaped dual
-    with np.errstate(divide="ignore"):
-        reach = np.where(np.abs(A) > 0, slack[:, None] / np.abs(A), np.inf)
-    ext = np.where(A > 0, reach, np.inf).min(axis=0) + np.where(A < 0, reach, np.inf).min(axis=0)
-    S = np.where(np.isfinite(ext) & (ext > 0), ext / 2.0, 1.0)
+    S = _axis_reach(A, slack)
     AS = A * S
     try:
         hull = ConvexHull(AS / slack[:, None])
@@ -409,6 +408,181 @@ def _bounded_facets_vertices(A, b, center, tol):
     Y = unique_points(center + S * (-eq[:, :-1] / eq[:, -1:]), tol)
     Asub, bsub = _merge_rows(A[facets], b[facets], tol)
     return Asub, bsub, Y
+
+
+def _axis_reach(A: np.ndarray, slack: np.ndarray) -> np.ndarray:
+    """Half the width of ``{y : A y <= b}`` along each axis through the interior point.
+
+    Ray shooting from the point whose slacks are ``slack``: the scale used to equilibrate
+    thin or badly scaled sets (1 along an axis the rays do not leave by).  O(m r).
+    """
+    with np.errstate(divide="ignore"):
+        reach = np.where(np.abs(A) > 0, slack[:, None] / np.abs(A), np.inf)
+    ext = np.where(A > 0, reach, np.inf).min(axis=0) + np.where(A < 0, reach, np.inf).min(axis=0)
+    return np.where(np.isfinite(ext) & (ext > 0), ext / 2.0, 1.0)
+
+
+#: Marker returned by :func:`_iterative_facets_vertices` when an LP proved the set unbounded.
+_UNBOUNDED: Any = object()
+
+#: Cost model of the H → V route choice (see :func:`_iterative_facets_vertices`), measured on
+#: the 2-core reference machine: one LP of the iterative route (with its snapping and
+#: bookkeeping, m ≈ 200, r = 6) costs as much as Qhull spends on this many simplices of a
+#: triangulated dual hull.
+_LP_COST_SIMPLICES = 270.0
+
+
+def _dual_simplices(d: np.ndarray | float, r: int) -> np.ndarray | float:
+    """Predicted simplices Qhull's triangulated dual hull spends on a vertex on ``d`` rows.
+
+    The dual facet of such a vertex has ``d`` points in dimension ``r − 1``; its
+    triangulation was measured (random polytopes, r = 4..8, d up to 550) to have about
+    ``(d − r + 1)^((r + 2)/5)`` simplices (1 for a simple vertex).
+    """
+    return np.maximum(np.asarray(d, dtype=float) - r + 1, 1.0) ** ((r + 2) / 5.0)
+
+
+def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
+                               tol: Tolerance, budget: bool = True) -> Any:
+    """Facets and vertices of the full-dimensional ``P = {y : A y <= b}`` by LPs.
+
+    Output-sensitive route for degenerate H-data (vertices lying on many rows), where the
+    triangulated dual hull of :func:`_bounded_facets_vertices` explodes (a 6-D polytope
+    with 17 vertices on ~70 of its 202 rows each gives Qhull 11 133 dual simplices).
+
+    Algorithm (the iterative hull of Lassez/Kerrigan with the identity map): LP vertices
+    ``v = argmax{u·y : y ∈ P}`` for ``r + 1`` directions ``u`` spanning ``R^r`` give a
+    simplex ``V' ⊆ P``; then, while a facet ``{w·y = β}`` of ``conv(V')`` (Qhull on the few
+    points found) is not a row of ``A y <= b``, one LP ``max w·y`` over P finds a vertex
+    beyond it.  A facet is *certified* when some row is tight (slack ≤ ``tol.lp_residual``
+    · (1 + max|b|)) at every vertex of the facet's simplex and has the facet's normal
+    (``1 − w·a_i <= tol.lp_residual``).  When every facet is certified,
+    ``conv(V') = ∩ {certified rows} ⊇ P ⊇ conv(V')``, so ``P = conv(V')`` with no further
+    LP.  Each LP optimum is snapped to the vertex its tight rows define (least squares,
+    rank r required), so the output points are exact vertices.  Within one round, facets
+    already beyond a vertex found in that round get no LP; every LP on a facet that
+    fails certification yields a new vertex, so the cost is about
+    ``#vertices + r`` LPs plus one small hull per round.
+
+    Route rule (``budget=True``): the route is tried only if ``r >= 4`` and a vertex on
+    all ``m`` rows would cost the dual hull more than one LP
+    (``_dual_simplices(m, r) >= _LP_COST_SIMPLICES``).  It then stops and returns None
+    (the dual hull takes over) as soon as its work — ``_LP_COST_SIMPLICES`` per LP plus
+    the simplices of its own hulls — exceeds the dual hull's predicted work on the
+    vertices found so far, ``Σ_v _dual_simplices(d_v, r)`` (``d_v`` = rows tight at v);
+    checked after the first vertex with an 8-fold margin (one sample) and after the
+    initial simplex and every LP thereafter.  Since the found vertices are a subset of all
+    vertices, a bail-out wastes at most about the dual hull's own cost: simple polytopes
+    (d_v = r; 200 random facets in 6-D have ~18 000 vertices) leave after one LP, while
+    the 17-vertex case above runs ~20 LPs instead of the 11 133-simplex hull.
+
+    Returns ``(A_facets, b_facets, V)``, ``_UNBOUNDED`` when an LP is unbounded, or None
+    (rule declined, budget exceeded, or the answer could not be certified: snapping
+    failed, a valid facet matched no row, Qhull or the LP solver failed) so that the
+    dual hull or cddlib decides.  Cost O((k + r) · LP(m, r) + rounds · hull(k)) for k
+    vertices.
+    """
+    m, r = A.shape
+    if budget and (r < 4 or float(_dual_simplices(m, r)) < _LP_COST_SIMPLICES):
+        return None
+    # equilibrated coordinates z = (y − center) / S (as for the dual hull): thin or badly
+    # scaled sets become round, so the tightness and rank tests below are meaningful
+    A_in, b_in = A, b
+    S = _axis_reach(A, b - A @ center)
+    A = A * S
+    norms = np.linalg.norm(A, axis=1)
+    A, b = A / norms[:, None], (b - A_in @ center) / norms
+    thr = tol.lp_residual * (1.0 + float(np.max(np.abs(b))))
+    try:
+        lp = LinearProgram(A, b, tol=tol)
+    except RobustSetsError:
+        return None
+    V: list[np.ndarray] = []
+    T: list[np.ndarray] = []
+    spent = 0.0
+    found = 0.0
+
+    def vertex(u: np.ndarray) -> int | None | Any:
+        """Index in V of the snapped LP vertex maximising u, _UNBOUNDED, or None."""
+        nonlocal spent, found
+        spent += _LP_COST_SIMPLICES
+        try:
+            res = lp.maximize(u)
+        except RobustSetsError:
+            return None
+        if res.status == "unbounded":
+            return _UNBOUNDED
+        if res.x is None:
+            return None
+        tight = b - A @ res.x <= thr
+        y, _, rank, _ = np.linalg.lstsq(A[tight], b[tight], rcond=tol.rank)
+        if rank < r:
+            return None
+        slack = b - A @ y
+        if float(np.min(slack)) < -thr:
+            return None
+        tight = slack <= thr
+        for j, t in enumerate(T):
+            if np.array_equal(t, tight):
+                return j
+        V.append(y)
+        T.append(tight)
+        found += float(_dual_simplices(int(tight.sum()), r))
+        return len(V) - 1
+
+    # initial simplex: each direction is normal (in equilibrated coordinates) to the
+    # affine hull of the vertices found so far
+    j = vertex(np.eye(r)[0])
+    if j is None or j is _UNBOUNDED:
+        return j
+    if budget and spent > 8.0 * found:
+        return None
+    for _ in range(r):
+        Z = np.array(V) - V[0]
+        _, s, vt = np.linalg.svd(Z, full_matrices=True)
+        k = int(np.sum(s > tol.rank * float(s[0]))) if s.size and s[0] > 0 else 0
+        u = vt[k]
+        for sign in (1.0, -1.0):
+            j = vertex(sign * u)
+            if j is None or j is _UNBOUNDED:
+                return j
+            if abs(float(u @ (V[j] - V[0]))) > thr:
+                break
+        else:
+            return None  # P is flat along u although it has an interior point
+    while True:
+        X = np.array(V)
+        t = _column_scale(X)
+        try:
+            hull = ConvexHull(X / t)
+        except QhullError:
+            return None
+        spent += hull.simplices.shape[0]
+        N = hull.equations[:, :-1] / t
+        norms = np.linalg.norm(N, axis=1)
+        N = N / norms[:, None]
+        off = -hull.equations[:, -1] / norms
+        TT = np.array(T)
+        match = TT[hull.simplices].all(axis=1) & (N @ A.T >= 1.0 - tol.lp_residual)
+        open_ = np.flatnonzero(~match.any(axis=1))
+        if open_.size == 0:
+            break
+        new: list[np.ndarray] = []
+        for f in open_:
+            if new and float(np.max(np.array(new) @ N[f])) > off[f] + thr:
+                continue  # already beyond a vertex found in this round
+            if budget and spent > found:
+                return None
+            n0 = len(V)
+            j = vertex(N[f])
+            if j is None or j is _UNBOUNDED:
+                return j
+            if len(V) == n0 or float(V[j] @ N[f]) <= off[f] + thr:
+                return None  # a valid facet of P that matched no row: not certified
+            new.append(V[j])
+    rows = np.unique(np.argmax(np.where(match, N @ A.T, -np.inf), axis=1))
+    Asub, bsub = _merge_rows(A_in[rows], b_in[rows], tol)
+    return Asub, bsub, unique_points(center + X * S, tol)
 
 
 def facets_by_incidence(A: np.ndarray, b: np.ndarray, V: np.ndarray, tol: Tolerance
