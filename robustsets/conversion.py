@@ -499,6 +499,7 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
         return None
     V: list[np.ndarray] = []
     T: list[np.ndarray] = []
+    seen: dict[bytes, int] = {}
     spent = 0.0
     found = 0.0
 
@@ -522,9 +523,10 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
         if float(np.min(slack)) < -thr:
             return None
         tight = slack <= thr
-        for j, t in enumerate(T):
-            if np.array_equal(t, tight):
-                return j
+        key = np.packbits(tight).tobytes()
+        if key in seen:
+            return seen[key]
+        seen[key] = len(V)
         V.append(y)
         T.append(tight)
         found += float(_dual_simplices(int(tight.sum()), r))
@@ -567,10 +569,10 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
         open_ = np.flatnonzero(~match.any(axis=1))
         if open_.size == 0:
             break
-        new: list[np.ndarray] = []
+        beyond = np.zeros(N.shape[0], dtype=bool)
         for f in open_:
-            if new and float(np.max(np.array(new) @ N[f])) > off[f] + thr:
-                continue  # already beyond a vertex found in this round
+            if beyond[f]:
+                continue  # a vertex found in this round already lies beyond it
             if budget and spent > found:
                 return None
             n0 = len(V)
@@ -579,7 +581,7 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
                 return j
             if len(V) == n0 or float(V[j] @ N[f]) <= off[f] + thr:
                 return None  # a valid facet of P that matched no row: not certified
-            new.append(V[j])
+            beyond |= N @ V[j] > off + thr
     rows = np.unique(np.argmax(np.where(match, N @ A.T, -np.inf), axis=1))
     Asub, bsub = _merge_rows(A_in[rows], b_in[rows], tol)
     return Asub, bsub, unique_points(center + X * S, tol)
