@@ -387,16 +387,29 @@ class CompiledModel:
 
     # -- explicit Runge-Kutta discretisation with exact derivatives ---------------------
     def _rk_point(self, x: np.ndarray, u: np.ndarray) -> list[float]:
+        """One RK step from one point in plain floats (the scalar ``math`` kernel; no
+        small-array NumPy calls in a sequential rollout)."""
         A, b = self._tableau
         h = self._h
-        xk = np.asarray(x, dtype=float)
+        g = self._ode_point
+        uu = [float(v) for v in np.asarray(u, dtype=float).ravel()]
+        xk = [float(v) for v in np.asarray(x, dtype=float).ravel()]
+        n = len(xk)
         for _ in range(self._substeps):
-            ks: list[np.ndarray] = []
+            ks: list[list[float]] = []
             for i in range(len(b)):
-                y = xk + h * sum((A[i][j] * ks[j] for j in range(i) if A[i][j]), np.zeros_like(xk))
-                ks.append(np.asarray(self._ode_point(y, u), dtype=float))
-            xk = xk + h * sum(bi * ki for bi, ki in zip(b, ks, strict=True))
-        return list(xk)
+                y = xk
+                for j in range(i):
+                    c = A[i][j]
+                    if c:
+                        hc = h * c
+                        kj = ks[j]
+                        y = [y[r] + hc * kj[r] for r in range(n)]
+                ks.append(g(y, uu))
+            for bi, ki in zip(b, ks, strict=True):
+                hb = h * bi
+                xk = [xk[r] + hb * ki[r] for r in range(n)]
+        return xk
 
     def _rk_sweep(self, X: np.ndarray, U: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
         """Stage points y_i of every sub-step, stacked (s*K, nx) per sub-step, and x+.
