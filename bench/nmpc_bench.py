@@ -13,7 +13,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -113,8 +113,8 @@ def bench_pendulum(N: int, steps: int = 40) -> dict[str, Any]:
 
     x0 = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
     init = offline_solution(ocp, x0, 1e-6)
-    out = {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 0.02, 1e-6, initial=init) for c in
-           (InPASQP, ActiveSetSQP)}
+    out: dict[str, Any] = {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 0.02, 1e-6,
+                                                 initial=init) for c in (InPASQP, ActiveSetSQP)}
     out["ocp"] = ocp
     return out
 
@@ -187,7 +187,7 @@ def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
     P = ca.SX.sym("p", 4)
     xs = [ca.SX.sym(f"x{k}", 4) for k in range(N + 1)]
     us = [ca.SX.sym(f"u{k}", 1) for k in range(N)]
-    J = 0
+    J: Any = 0
     g.append(xs[0] - P)
     for k in range(N):
         e = xs[k] - xr
@@ -205,14 +205,14 @@ def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
     nlp = {"x": ca.vertcat(*w), "f": J, "g": ca.vertcat(*g), "p": P}
     lbg = ubg = [0.0] * (4 * (N + 1))
     solvers = {
-        "CasADi IPOPT (warm)": ca.nlpsol("ip", "ipopt", nlp, {
+        "CasADi IPOPT (warm)": ca.nlpsol("ip", "ipopt", nlp, cast(Any, {
             "ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-6,
             "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
-            "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6}),
-        "CasADi sqpmethod+qrqp": ca.nlpsol("sq", "sqpmethod", nlp, {
+            "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})),
+        "CasADi sqpmethod+qrqp": ca.nlpsol("sq", "sqpmethod", nlp, cast(Any, {
             "qpsol": "qrqp", "print_time": 0, "print_header": False, "print_iteration": False,
             "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
-            "tol_pr": 1e-6, "tol_du": 1e-6}),
+            "tol_pr": 1e-6, "tol_du": 1e-6})),
     }
 
     def plant(x, u):
@@ -245,10 +245,12 @@ def cases() -> list[tuple[str, Callable[[], Any]]]:
     return [
         ("pendulum N=20", lambda: bench_pendulum(20)),
         ("pendulum N=50", lambda: bench_pendulum(50)),
+        ("pendulum N=100", lambda: bench_pendulum(100)),
         ("ship N=140", lambda: bench_ship(140)),
         ("per-iteration scaling", bench_scaling),
         ("casadi pendulum N=20", lambda: bench_casadi(20)),
         ("casadi pendulum N=50", lambda: bench_casadi(50)),
+        ("casadi pendulum N=100", lambda: bench_casadi(100)),
     ]
 
 
@@ -268,23 +270,49 @@ def _loop_rows(case: str, r: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+PENDULUM_N = (20, 50, 100)
+
+
+def _ratio_note(inpa: float, others: dict[str, float | None]) -> str:
+    """'InPA/X = t_InPA / t_X' for each peer (below 1: InPA-SQP is faster)."""
+    parts = []
+    for name, t in others.items():
+        if t:
+            parts.append(f"InPA/{name} {inpa / t:.2f} (speed-up {t / inpa:.2f}x)")
+    return "; ".join(parts)
+
+
+def pendulum_comparison(N: int, steps: int) -> tuple[dict[str, Any], dict[str, Any] | str]:
+    """Our two methods and the CasADi peers on the same closed-loop scenario at one N."""
+    return bench_pendulum(N, steps), bench_casadi(N, steps)
+
+
 def run(quick: bool = False) -> list[dict[str, Any]]:
     """Benchmark rows for ``python -m bench`` (see the module docstring)."""
     steps = 15 if quick else 40
     rows: list[dict[str, Any]] = []
-    for N in (20, 50):
-        rows += _loop_rows(f"pendulum MPC step N={N}", bench_pendulum(N, steps))
-        casadi = bench_casadi(N, steps)
+    for N in PENDULUM_N:
+        r, casadi = pendulum_comparison(N, steps)
+        case = f"pendulum MPC step N={N}"
+        loop = _loop_rows(case, r)
+        t_inpa = loop[0]["median_s"]
+        others: dict[str, float | None] = {"SQP": loop[1]["median_s"]}
+        peer_rows: list[dict[str, Any]] = []
         if isinstance(casadi, str):
-            rows.append({"case": f"pendulum MPC step N={N}", "library": "casadi",
-                         "median_s": None, "p95_s": None, "ok": False, "note": casadi})
+            peer_rows.append({"case": case, "library": "casadi", "median_s": None,
+                              "p95_s": None, "ok": False, "note": casadi})
         else:
             for m, rr in casadi.items():
-                rows.append({"case": f"pendulum MPC step N={N}", "library": m,
-                             "median_s": float(np.median(rr["times"])),
-                             "p95_s": float(np.percentile(rr["times"], 95)), "ok": True,
-                             "note": f"iterations/step {np.nanmean(rr['iters']):.2f}"})
-    rows += _loop_rows("ship MPC step N=140", bench_ship(140, 10 if quick else 20))
+                med = float(np.median(rr["times"]))
+                others["IPOPT" if "IPOPT" in m else "sqpmethod"] = med
+                peer_rows.append({"case": case, "library": m, "median_s": med,
+                                  "p95_s": float(np.percentile(rr["times"], 95)), "ok": True,
+                                  "note": f"iterations/step {np.nanmean(rr['iters']):.2f}"})
+        loop[0]["note"] += "; " + _ratio_note(t_inpa, others)
+        rows += loop + peer_rows
+    ship = _loop_rows("ship MPC step N=140", bench_ship(140, 10 if quick else 20))
+    ship[0]["note"] += "; " + _ratio_note(ship[0]["median_s"], {"SQP": ship[1]["median_s"]})
+    rows += ship
     sc = bench_scaling((10, 30, 100) if quick else (10, 30, 100, 300, 1000))
     for N, t, t2 in zip(sc["N"], sc["per_iteration"], sc["per_sqp_iteration"], strict=True):
         rows.append({"case": f"pendulum time per QP solve N={N}", "library": "controllers",
@@ -306,21 +334,23 @@ def main(argv: list[str] | None = None) -> None:
     print("| case / method | median ms/step | p95 ms/step | mean QP solves | mean SQP its | "
           "max ||Lambda|| | not converged |")
     print("|---|---|---|---|---|---|---|")
-    speed = {}
-    for N in (20, 50):
-        r = bench_pendulum(N, steps)
+    ratios: dict[str, dict[str, float | None]] = {}
+    for N in PENDULUM_N:
+        r, casadi = pendulum_comparison(N, steps)
         for m in ("InPASQP", "ActiveSetSQP"):
             print(_row(f"pendulum N={N} {m}", r[m]))
-        speed[f"pendulum N={N}"] = (np.median(r["ActiveSetSQP"]["times"])
-                                    / np.median(r["InPASQP"]["times"]))
-        casadi = bench_casadi(N, steps)
+        t_inpa = float(np.median(r["InPASQP"]["times"]))
+        others: dict[str, float | None] = {"SQP": float(np.median(r["ActiveSetSQP"]["times"])),
+                                           "IPOPT": None, "sqpmethod": None}
         if isinstance(casadi, str):
             print(f"| pendulum N={N} CasADi | {casadi} | | | | | |")
         else:
             for m, rr in casadi.items():
                 t = rr["times"] * 1e3
+                others["IPOPT" if "IPOPT" in m else "sqpmethod"] = float(np.median(rr["times"]))
                 print(f"| pendulum N={N} {m} | {np.median(t):.2f} | {np.percentile(t, 95):.2f} | "
                       f"{np.nanmean(rr['iters']):.2f} | | n/a | |")
+        ratios[f"pendulum N={N}"] = {k: (v / t_inpa if v else None) for k, v in others.items()}
         sys.stdout.flush()
     r = bench_ship(140, 10 if quick else 20)
     for m in ("InPASQP", "ActiveSetSQP"):
@@ -328,10 +358,18 @@ def main(argv: list[str] | None = None) -> None:
     off = r["offline"]
     print(f"\nship k = 0 off-line solve: {off['seconds']:.1f} s, {off['iterations']} QP solves, "
           f"{off['sqp_iterations']} SQP iterations (untimed in the table)")
-    speed["ship N=140"] = np.median(r["ActiveSetSQP"]["times"]) / np.median(r["InPASQP"]["times"])
-    print("\n| case | speed-up InPA-SQP over SQP (median) |\n|---|---|")
-    for k, v in speed.items():
-        print(f"| {k} | {v:.2f}x |")
+    ratios["ship N=140"] = {"SQP": float(np.median(r["ActiveSetSQP"]["times"])
+                                         / np.median(r["InPASQP"]["times"])),
+                            "IPOPT": None, "sqpmethod": None}
+    print("\n| case | speed-up over SQP (target >= 1.7 pendulum, >= 3.8 ship) | "
+          "over IPOPT warm (target > 1) | over sqpmethod+qrqp (target >= 0.5) |\n|---|---|---|---|")
+
+    def fmt(v: float | None) -> str:
+        return f"{v:.2f}x" if v else "n/a"
+
+    for k, v in ratios.items():
+        print(f"| {k} | {fmt(v['SQP'])} | {fmt(v['IPOPT'])} | {fmt(v['sqpmethod'])} |")
+    print("\n(speed-up = median time of the other method / median time of InPA-SQP)")
     sys.stdout.flush()
     sc = bench_scaling((10, 30, 100) if quick else (10, 30, 100, 300, 1000))
     print("\n## Time per iteration vs N (pendulum, InPASQP, warm re-solve, best of 3)\n")

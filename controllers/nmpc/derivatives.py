@@ -175,9 +175,9 @@ def _generate(
         for fi, idx in enumerate(np.ndindex(*shape) if shape else [()]):
             e = exprs[fi]
             if symmetric and idx[0] > idx[1]:
-                src = (idx[1], idx[0])
-                if not exprs[int(np.ravel_multi_index(src, shape))].is_number:
-                    mirror.append((oi, idx, src))
+                twin = (idx[1], idx[0])
+                if not exprs[int(np.ravel_multi_index(twin, shape))].is_number:
+                    mirror.append((oi, idx, twin))
                 continue
             if e == 0:
                 continue
@@ -360,7 +360,7 @@ class CompiledModel:
                 "cost_hess_z", stage_args + [("MU", mu)],
                 [((nx + nu, nx + nu), [sp.diff(h, s) for h in Hcz for s in zs], True)],
             )
-            self._rk_cache: dict[str, Any] = {}
+            self._rk_cache: dict[Any, Any] = {}
             self._ode_point = _generate_point("ode_point", [("x", xs), ("u", us)], t.f)
             self._stage_values = self._rk_stage_values
             self._stage_full = self._rk_stage_full
@@ -469,7 +469,7 @@ class CompiledModel:
             Dz = np.zeros((s * K, J, J))
             Dz[:, nx:, nx:] = np.eye(nu)
             ws = {"Dx0": Dx0, "Dz": Dz}
-            self._rk_cache[("ws", K)] = ws  # type: ignore[index]
+            self._rk_cache[("ws", K)] = ws
         return ws
 
     def _rk_stage_full(

@@ -119,6 +119,9 @@ class Linearization:
         raise AttributeError(name)
 
 
+_NOT_YET = np.zeros(0)
+
+
 @dataclass(frozen=True)
 class DerivativeCheck:
     """Result of :meth:`OptimalControlProblem.check_derivatives`.
@@ -395,7 +398,7 @@ class OptimalControlProblem:
         if second_order:
             Hxx, Hxu, Huu = hessians()
         else:
-            Hxx = Hxu = Huu = None
+            Hxx = Hxu = Huu = _NOT_YET  # removed below: computed on first access
         lin = Linearization(
             F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Hxx=Hxx, Hxu=Hxu,
             Huu=Huu, Cb=Cb, Cbx=Cbx, Phi=float(Phi[0]), Phix=Phix[0], Sxx_N=Sxx_N, Hu=Hu,
