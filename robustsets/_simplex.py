@@ -55,7 +55,7 @@ REFACTOR = 25
 DEGENERATE_SWITCH = 8
 #: optimal bases kept for warm starts: a new objective starts from the cached vertex
 #: with the best objective value (one (CACHE, n) product), not just the last one
-CACHE = 32
+CACHE = 64
 
 
 class DenseSimplex:
@@ -106,11 +106,13 @@ class DenseSimplex:
         self.Binv = np.zeros((self.n, self.n))
         self.x = np.zeros(self.n)
         self.iterations = 0
+        self.pivots = 0  # shadow-walk pivots (all calls)
         self._certified = False
         # certified optimal bases of earlier solves (ring buffer of CACHE entries)
         self._cB = np.zeros((CACHE, self.n), dtype=int)
         self._cX = np.zeros((CACHE, self.n))
         self._cBinv = np.zeros((CACHE, self.n, self.n))
+        self._cok = np.zeros(CACHE, dtype=bool)  # inverse recomputed and certified
         self._nc = 0
         self._next = 0
 
@@ -133,12 +135,117 @@ class DenseSimplex:
             status = self._start(c)
             if status != "ok":
                 return status, None, None
-        elif self._nc:
-            self._best_cached(c)
+        else:
+            if self._certified:  # the last certified basis may already be optimal
+                lam = c @ self.Binv
+                if float(lam.min()) >= -self.tol.feasibility * float(np.sqrt(c @ c)):
+                    return "optimal", self.x, lam
+            if self._nc:
+                self._best_cached(c)
         status = self._iterate(c, self.G, self.h)
         if status != "optimal":
             return status, None, None
         return self._certify(c)
+
+    def shadow(self, c1: np.ndarray, c2: np.ndarray) -> np.ndarray | None:
+        """Shadow-vertex walk: maximisers of ``c(θ)·x``, ``c(θ) = cos θ c1 + sin θ c2``,
+        for θ sweeping ``[0, 2π)``.
+
+        From the optimal basis at θ = 0 the multipliers are ``λ(θ) = cos θ p + sin θ q``
+        (``p = G_B^{-T} c1``, ``q = G_B^{-T} c2``); component i stays nonnegative until
+        ``θ = atan2(q_i, p_i) + π/2``.  At the first such breakpoint θ* that row is
+        released and the ratio test picks the entering row; the new basis keeps the old
+        multipliers at θ* (the released one was 0), so it is optimal at θ* again.  A
+        pivot with a positive step moves to the next vertex of the 2-D shadow
+        ``{(c1·x, c2·x)}``.  Returns the vertices visited (rows, in angular order, the
+        θ = 0 maximiser first), or None when the walk cannot finish (unbounded, pivot
+        cap, failed start).  The points are feasible vertices but the caller must
+        certify the facets (one warm LP per facet, from the bases cached here).
+
+        Cost: one pivot (O(m n + n²)) per basis on the path.
+        """
+        st, _, _ = self.maximize(c1)
+        if st != "optimal" or self.basis is None:
+            return None
+        G, h = self.G, self.h
+        B = self.basis.copy()
+        Binv = self.Binv.copy()
+        x = self.x.copy()
+        slack = h - G @ x
+        pts = [x]
+        theta = 0.0
+        two_pi = 2.0 * np.pi
+        eta = self.tol.rank  # angular tolerance of a breakpoint
+        rtol = self.tol.feasibility * float(np.sqrt(c1 @ c1 + c2 @ c2))
+        piv, ftol = self.tol.rank, self.ftol
+        since = 0
+        same = 0
+        C = np.vstack([c1, c2])
+        off = 0.5 * np.pi + eta
+        for _ in range(self.max_iter):
+            p, q = C @ Binv
+            ex = np.arctan2(q, p)
+            ex += off - theta
+            np.mod(ex, two_pi, out=ex)
+            ex += theta - eta
+            ex[np.hypot(p, q) <= rtol] = np.inf
+            j = int(ex.argmin())
+            th = float(ex[j])
+            if th >= two_pi:
+                self.basis, self.Binv, self.x = B, Binv, x
+                self._certified = False
+                return np.array(pts)
+            if th <= theta + eta:
+                same += 1
+                if same >= DEGENERATE_SWITCH:  # Bland's rule at a repeated breakpoint
+                    tied = np.flatnonzero(ex <= th + eta)
+                    j = int(tied[np.argmin(B[tied])])
+            else:
+                same = 0
+            theta = max(theta, th)
+            col = Binv[:, j]
+            Gd = G @ col
+            np.negative(Gd, out=Gd)
+            cand = (Gd > piv).nonzero()[0]
+            if cand.size == 0:
+                return None
+            gc = Gd[cand]
+            sc = np.maximum(slack[cand], 0.0)
+            tmax = float(((sc + ftol) / gc).min())
+            ties = cand[sc <= tmax * gc]
+            if same >= DEGENERATE_SWITCH:
+                r = int(ties.min())
+            elif ties.size == 1:
+                r = int(ties[0])
+            else:
+                r = int(ties[Gd[ties].argmax()])
+            t = max(float(slack[r]), 0.0) / float(Gd[r])
+            moved = t * float(Gd[r]) > ftol
+            if t:
+                x = x - t * col
+                slack -= t * Gd
+            slack[r] = 0.0
+            w = G[r] @ Binv
+            w[j] -= 1.0
+            Binv = Binv + col[:, None] * (w / Gd[r])
+            B = B.copy()
+            B[j] = r
+            self.pivots += 1
+            since += 1
+            if since >= REFACTOR:
+                since = 0
+                try:
+                    Binv = np.linalg.inv(G[B])
+                except np.linalg.LinAlgError:
+                    self.basis = None
+                    return None
+                x = Binv @ h[B]
+                slack = h - G @ x
+            if moved:
+                pts.append(x)
+                self._remember(B, x, Binv, False)
+        self.basis = None
+        return None
 
     @property
     def basis_rows(self) -> np.ndarray:
@@ -225,11 +332,11 @@ class DenseSimplex:
                 dn = float(np.sqrt(d @ d))
             d = d / dn
             Gd = G @ d
-            cand = np.flatnonzero(Gd > piv)
+            cand = (Gd > piv).nonzero()[0]
             if cand.size == 0:
                 d = -d
                 np.negative(Gd, out=Gd)
-                cand = np.flatnonzero(Gd > piv)
+                cand = (Gd > piv).nonzero()[0]
                 if cand.size == 0:
                     return None
             gc = Gd[cand]
@@ -297,7 +404,7 @@ class DenseSimplex:
             col = Binv[:, j]
             Gd = G @ col
             np.negative(Gd, out=Gd)  # G d with d = -Binv e_j
-            cand = np.flatnonzero(Gd > piv)
+            cand = (Gd > piv).nonzero()[0]
             if cand.size == 0:
                 self.iterations = it
                 self.basis, self.Binv, self.x = B, Binv, x
@@ -308,8 +415,10 @@ class DenseSimplex:
             ties = cand[sc <= tmax * gc]
             if bland:
                 r = int(ties.min())
+            elif ties.size == 1:
+                r = int(ties[0])
             else:
-                r = int(ties[np.argmax(Gd[ties])])
+                r = int(ties[Gd[ties].argmax()])
             t = max(float(slack[r]), 0.0) / float(Gd[r])
             if t * float(Gd[r]) <= ftol:
                 degenerate += 1
@@ -325,7 +434,7 @@ class DenseSimplex:
             # Sherman–Morrison: row j of G_B becomes G[r]
             w = G[r] @ Binv
             w[j] -= 1.0
-            Binv = Binv + np.outer(col, w) / Gd[r]
+            Binv = Binv + col[:, None] * (w / Gd[r])
             B = B.copy()
             B[j] = r
             since += 1
@@ -349,21 +458,31 @@ class DenseSimplex:
         """Warm start from the cached optimal vertex with the largest ``c·x``."""
         vals = self._cX[: self._nc] @ c
         k = int(np.argmax(vals))
-        if vals[k] > float(c @ self.x):
+        vmax = float(vals[k])
+        near = np.flatnonzero(vals >= vmax - self.ftol * max(1.0, abs(vmax)))
+        if near.size > 1:  # tied vertices: prefer a basis whose multipliers certify c
+            dtol = self.tol.feasibility * float(np.sqrt(c @ c))
+            lam_min = np.einsum("j,kjl->kl", c, self._cBinv[near]).min(axis=1)
+            good = near[lam_min >= -dtol]
+            if good.size:
+                k = int(good[0])
+        if vals[k] >= float(c @ self.x) - self.ftol * max(1.0, abs(vmax)):
             self.basis = self._cB[k].copy()
             self.x = self._cX[k].copy()
             self.Binv = self._cBinv[k].copy()
-            self._certified = True
+            self._certified = bool(self._cok[k])
 
-    def _remember(self) -> None:
-        """Cache the current (certified) basis unless its vertex is cached already."""
-        if self._nc and float(np.abs(self._cX[: self._nc] - self.x).sum(axis=1).min()) \
+    def _remember(self, B: np.ndarray, x: np.ndarray, Binv: np.ndarray,
+                  certified: bool) -> None:
+        """Cache a feasible basis unless its vertex is cached already."""
+        if self._nc and float(np.abs(self._cX[: self._nc] - x).sum(axis=1).min()) \
                 <= self.ftol:
             return
         k = self._next
-        self._cB[k] = self.basis
-        self._cX[k] = self.x
-        self._cBinv[k] = self.Binv
+        self._cB[k] = B
+        self._cX[k] = x
+        self._cBinv[k] = Binv
+        self._cok[k] = certified
         self._next = (k + 1) % CACHE
         self._nc = min(self._nc + 1, CACHE)
 
@@ -374,8 +493,8 @@ class DenseSimplex:
         when the basis changed since the last certified solve."""
         B = self.basis
         assert B is not None
-        GB = self.G[B]
         if not self._certified:
+            GB = self.G[B]
             try:
                 Binv = np.linalg.inv(GB)
             except np.linalg.LinAlgError:
@@ -387,16 +506,15 @@ class DenseSimplex:
                 return "failed", None, None
             x = Binv @ self.h[B]
             viol = float((self.G @ x - self.h).max())
+            # c - G_Bᵀ λ = c (I - G_B^{-1} G_B) for every c: bounded by this residual
+            inv_res = float(np.abs(Binv @ GB - np.eye(self.n)).max())
             self.Binv, self.x = Binv, x
-            if viol > self.ftol:
+            if viol > self.ftol or inv_res > self.tol.feasibility:
                 self.basis = None
                 return "failed", None, None
             self._certified = True
-            self._remember()
+            self._remember(B, x, Binv, True)
         lam = c @ self.Binv
-        cn = float(np.sqrt(c @ c))
-        dual_res = float(np.abs(lam @ GB - c).max())
-        if float(lam.min()) < -self.tol.feasibility * cn or \
-                dual_res > self.tol.feasibility * max(cn, 1.0):
+        if float(lam.min()) < -self.tol.feasibility * float(np.sqrt(c @ c)):
             return "failed", None, None
         return "optimal", self.x, lam

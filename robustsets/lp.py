@@ -117,6 +117,7 @@ class LinearProgram:
                 f"LP data has magnitude {float(np.max(np.abs(finite))):.3e}, beyond the LP "
                 f"solver's range ({big:.0e} counts as infinite); rescale the problem")
         self._idx = np.arange(n, dtype=np.int32)
+        self._bounded_vars = bool(np.isfinite(self.lower).any() or np.isfinite(self.upper).any())
         self._h = None  # HiGHS model, built at the first solve that needs it
         self._fast: DenseSimplex | None = None
         self._x0 = np.zeros(n)
@@ -180,29 +181,59 @@ class LinearProgram:
         self._h = h
         return h
 
-    def _solve_fast(self, c: np.ndarray) -> LPResult | None:
-        """``min c·x`` by the dense simplex; None when it cannot certify its answer."""
+    def shadow_vertices(self, c1: np.ndarray, c2: np.ndarray) -> np.ndarray | None:
+        """Vertices maximising ``(cos θ c1 + sin θ c2)·x`` as θ sweeps ``[0, 2π)``.
+
+        The shadow-vertex walk of the dense simplex (:meth:`DenseSimplex.shadow`): the
+        rows returned are feasible points (checked like every LP answer) whose images
+        ``(c1·x, c2·x)`` are the vertices of the 2-D image of the feasible set, in
+        angular order.  None when the dense simplex does not apply or cannot finish
+        (unbounded or infeasible system, pivot cap); callers then use LPs.  The facets
+        between the points are not certified here: one :meth:`maximize` per facet
+        normal does that (warm started from the bases this walk cached).
+        """
+        fast = self._fast
+        if fast is None or not fast.usable:
+            return None
+        c1 = np.asarray(c1, dtype=float).reshape(self.n)
+        c2 = np.asarray(c2, dtype=float).reshape(self.n)
+        N = self._N
+        Z = fast.shadow(c1 if N is None else c1 @ N, c2 if N is None else c2 @ N)
+        if Z is None:
+            return None
+        X = Z if N is None else self._x0 + Z @ N.T
+        lim = self.tol.lp_residual * self._scale
+        if any(self._violation(x) > lim for x in X):
+            return None
+        return X
+
+    def _fast_max(self, c: np.ndarray) -> np.ndarray | None:
+        """A maximiser of ``c·x`` by the dense simplex, or None when it cannot certify
+        one (the caller falls back to HiGHS)."""
         fast = self._fast
         assert fast is not None
         N = self._N
-        status, z, _ = fast.maximize(-(c if N is None else c @ N))
+        status, z, _ = fast.maximize(c if N is None else c @ N)
         if status != "optimal" or z is None:
             return None
         x = z if N is None else self._x0 + N @ z
         if self._violation(x) > self.tol.lp_residual * self._scale:
             return None
         self.fast_solves += 1
-        return LPResult("optimal", x, float(c @ x))
+        return x
 
     def minimize(self, c: np.ndarray) -> LPResult:
         """Solve ``min c·x`` over the fixed constraints; see :class:`LPResult`."""
         c = np.asarray(c, dtype=float).reshape(self.n)
+        if self._fast is not None and self._fast.usable:
+            x = self._fast_max(-c)
+            if x is not None:
+                return LPResult("optimal", x, float(c @ x))
+        return self._minimize_highs(c)
+
+    def _minimize_highs(self, c: np.ndarray) -> LPResult:
         if self.n == 0:
             return self._empty_dim_result()
-        if self._fast is not None and self._fast.usable:
-            res = self._solve_fast(c)
-            if res is not None:
-                return res
         h = self._highs()
         self.highs_solves += 1
         h.changeColsCost(self.n, self._idx, c)
@@ -230,7 +261,12 @@ class LinearProgram:
 
     def maximize(self, c: np.ndarray) -> LPResult:
         """Solve ``max c·x``; ``value`` is the maximum (``+inf`` when unbounded)."""
-        res = self.minimize(-np.asarray(c, dtype=float))
+        c = np.asarray(c, dtype=float).reshape(self.n)
+        if self._fast is not None and self._fast.usable:
+            x = self._fast_max(c)
+            if x is not None:
+                return LPResult("optimal", x, float(c @ x))
+        res = self._minimize_highs(-c)
         if res.status == "infeasible":
             return LPResult("infeasible", None, -np.inf)
         if res.status == "unbounded":
@@ -256,13 +292,12 @@ class LinearProgram:
     def _violation(self, x: np.ndarray) -> float:
         """Largest violation of the original constraints (inequalities, equalities,
         bounds) at ``x``."""
-        viol = 0.0
-        if self.A.shape[0]:
-            viol = max(viol, float(np.max(self.A @ x - self.b)))
+        viol = float((self.A @ x - self.b).max()) if self.A.shape[0] else 0.0
         if self.Aeq.shape[0]:
-            viol = max(viol, float(np.max(np.abs(self.Aeq @ x - self.beq))))
-        viol = max(viol, float(np.max(self.lower - x, initial=0.0)),
-                   float(np.max(x - self.upper, initial=0.0)))
+            viol = max(viol, float(np.abs(self.Aeq @ x - self.beq).max()))
+        if self._bounded_vars:
+            viol = max(viol, float(np.max(self.lower - x, initial=0.0)),
+                       float(np.max(x - self.upper, initial=0.0)))
         return viol
 
     def _check(self, x: np.ndarray) -> None:
