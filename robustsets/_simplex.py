@@ -149,20 +149,28 @@ class DenseSimplex:
 
     def shadow(self, c1: np.ndarray, c2: np.ndarray) -> np.ndarray | None:
         """Shadow-vertex walk: maximisers of ``c(θ)·x``, ``c(θ) = cos θ c1 + sin θ c2``,
-        for θ sweeping ``[0, 2π)``.
+        for θ sweeping ``[0, 2π)``, with a certificate for every θ.
 
         From the optimal basis at θ = 0 the multipliers are ``λ(θ) = cos θ p + sin θ q``
         (``p = G_B^{-T} c1``, ``q = G_B^{-T} c2``); component i stays nonnegative until
         ``θ = atan2(q_i, p_i) + π/2``.  At the first such breakpoint θ* that row is
         released and the ratio test picks the entering row; the new basis keeps the old
-        multipliers at θ* (the released one was 0), so it is optimal at θ* again.  A
-        pivot with a positive step moves to the next vertex of the 2-D shadow
-        ``{(c1·x, c2·x)}``.  Returns the vertices visited (rows, in angular order, the
-        θ = 0 maximiser first), or None when the walk cannot finish (unbounded, pivot
-        cap, failed start).  The points are feasible vertices but the caller must
-        certify the facets (one warm LP per facet, from the bases cached here).
+        multipliers at θ* (the released one was 0), so it is optimal at θ* again, and the
+        walk goes on until θ passes 2π.  Every basis ``B_k`` of the path is optimal on
+        its interval ``[θ_k, θ_{k+1}]``.
 
-        Cost: one pivot (O(m n + n²)) per basis on the path.
+        Certificate (after the walk, batched over the path): fresh inverses of all
+        ``G_{B_k}`` (condition number at most ``1/tol.rank``), their vertices ``x_k``
+        feasible to ``feasibility · (1 + max |h|)``, and ``λ_k(θ) >= −feasibility ·
+        ‖(c1, c2)‖`` at both ends of the interval (``λ_k(θ)`` is a sinusoid, so it is
+        then nonnegative on an interval shorter than π).  Hence
+        ``h(θ) = c(θ)·x_k`` on ``[θ_k, θ_{k+1}]`` and the 2-D image
+        ``{(c1·x, c2·x)}`` of the polyhedron is the convex hull of the ``(c1·x_k,
+        c2·x_k)``.
+
+        Returns the vertices ``x_k`` (rows, in angular order, with repetitions), or None
+        when the walk cannot finish or certify (unbounded, pivot cap, a failed check).
+        Cost: one pivot (O(m n + n²)) per basis on the path, plus one batched check.
         """
         st, _, _ = self.maximize(c1)
         if st != "optimal" or self.basis is None:
@@ -172,12 +180,18 @@ class DenseSimplex:
         Binv = self.Binv.copy()
         x = self.x.copy()
         slack = h - G @ x
-        pts = [x]
+        T = (slack <= self.ftol).nonzero()[0]
+        GT = G[T]
         theta = 0.0
         two_pi = 2.0 * np.pi
         eta = self.tol.rank  # angular tolerance of a breakpoint
-        rtol = self.tol.feasibility * float(np.sqrt(c1 @ c1 + c2 @ c2))
+        cscale = float(np.sqrt(c1 @ c1 + c2 @ c2))
+        rtol = self.tol.feasibility * cscale
         piv, ftol = self.tol.rank, self.ftol
+        bases: list[np.ndarray] = []
+        ends: list[float] = [0.0]
+        runs: list[int] = []  # for every basis: index of the first basis at its vertex
+        run = 0
         since = 0
         same = 0
         C = np.vstack([c1, c2])
@@ -191,10 +205,13 @@ class DenseSimplex:
             ex[np.hypot(p, q) <= rtol] = np.inf
             j = int(ex.argmin())
             th = float(ex[j])
+            bases.append(B)
+            runs.append(run)
             if th >= two_pi:
+                ends.append(two_pi)
                 self.basis, self.Binv, self.x = B, Binv, x
                 self._certified = False
-                return np.array(pts)
+                return self._certify_path(C, bases, ends, runs, cscale)
             if th <= theta + eta:
                 same += 1
                 if same >= DEGENERATE_SWITCH:  # Bland's rule at a repeated breakpoint
@@ -203,31 +220,46 @@ class DenseSimplex:
             else:
                 same = 0
             theta = max(theta, th)
+            ends.append(theta)
             col = Binv[:, j]
-            Gd = G @ col
-            np.negative(Gd, out=Gd)
-            cand = (Gd > piv).nonzero()[0]
-            if cand.size == 0:
-                return None
-            gc = Gd[cand]
-            sc = np.maximum(slack[cand], 0.0)
-            tmax = float(((sc + ftol) / gc).min())
-            ties = cand[sc <= tmax * gc]
-            if same >= DEGENERATE_SWITCH:
-                r = int(ties.min())
-            elif ties.size == 1:
-                r = int(ties[0])
+            # a tight row blocking the edge gives a degenerate pivot (step 0): found
+            # among the tight rows T alone, without the full ratio test
+            GdT = GT @ col
+            np.negative(GdT, out=GdT)
+            cT = (GdT > piv).nonzero()[0]
+            if cT.size:
+                k = int(cT.min()) if same >= DEGENERATE_SWITCH else int(cT[GdT[cT].argmax()])
+                r, gr = int(T[k]), float(GdT[k])
             else:
-                r = int(ties[Gd[ties].argmax()])
-            t = max(float(slack[r]), 0.0) / float(Gd[r])
-            moved = t * float(Gd[r]) > ftol
-            if t:
-                x = x - t * col
-                slack -= t * Gd
-            slack[r] = 0.0
+                Gd = G @ col
+                np.negative(Gd, out=Gd)
+                cand = (Gd > piv).nonzero()[0]
+                if cand.size == 0:
+                    return None
+                gc = Gd[cand]
+                sc = np.maximum(slack[cand], 0.0)
+                tmax = float(((sc + ftol) / gc).min())
+                # Harris: rows within the feasibility tolerance of the minimum ratio tie;
+                # the largest pivot element among them enters
+                ties = cand[sc <= tmax * gc]
+                if same >= DEGENERATE_SWITCH:
+                    r = int(ties.min())
+                elif ties.size == 1:
+                    r = int(ties[0])
+                else:
+                    r = int(ties[Gd[ties].argmax()])
+                gr = float(Gd[r])
+                t = max(float(slack[r]), 0.0) / gr
+                if t:
+                    x = x - t * col
+                    slack -= t * Gd
+                    run = len(bases)
+                slack[r] = 0.0
+                T = (slack <= ftol).nonzero()[0]
+                GT = G[T]
             w = G[r] @ Binv
             w[j] -= 1.0
-            Binv = Binv + col[:, None] * (w / Gd[r])
+            Binv = Binv + col[:, None] * (w / gr)
             B = B.copy()
             B[j] = r
             self.pivots += 1
@@ -241,11 +273,44 @@ class DenseSimplex:
                     return None
                 x = Binv @ h[B]
                 slack = h - G @ x
-            if moved:
-                pts.append(x)
-                self._remember(B, x, Binv, False)
+                T = (slack <= ftol).nonzero()[0]
+                GT = G[T]
+                run = len(bases)
         self.basis = None
         return None
+
+    def _certify_path(self, C: np.ndarray, bases: list[np.ndarray], ends: list[float],
+                      runs: list[int], cscale: float) -> np.ndarray | None:
+        """The batched certificate of :meth:`shadow`; the path's vertices or None.
+
+        Feasibility is evaluated at one vertex per run of degenerate pivots (``runs``);
+        another basis of the run is accepted when that vertex's violation plus its
+        distance to it stays within the tolerance (rows have unit norm)."""
+        Bs = np.array(bases)
+        GB = self.G[Bs]
+        try:
+            Binvs = np.linalg.inv(GB)
+        except np.linalg.LinAlgError:
+            return None
+        cond = np.abs(GB).sum(axis=1).max(axis=1) * np.abs(Binvs).sum(axis=1).max(axis=1)
+        if float(cond.max()) > 1.0 / self.tol.rank:
+            return None
+        X = np.einsum("kij,kj->ki", Binvs, self.h[Bs])
+        R = np.asarray(runs)
+        first, pos = np.unique(R, return_inverse=True)
+        viol = (self.G @ X[first].T - self.h[:, None]).max(axis=0)
+        dist = np.sqrt(np.einsum("ki,ki->k", X - X[R], X - X[R]))
+        if float((viol[pos] + dist).max()) > self.ftol:
+            return None
+        T = np.asarray(ends)
+        U = np.column_stack([np.cos(T), np.sin(T)]) @ C  # c(θ) at every interval end
+        lam0 = np.einsum("ki,kij->kj", U[:-1], Binvs)
+        lam1 = np.einsum("ki,kij->kj", U[1:], Binvs)
+        if min(float(lam0.min()), float(lam1.min())) < -self.tol.feasibility * cscale:
+            return None
+        if float(np.max(T[1:] - T[:-1])) >= np.pi:  # a sinusoid's positive arc is < π
+            return None
+        return X
 
     @property
     def basis_rows(self) -> np.ndarray:

@@ -254,11 +254,13 @@ def _inner_hull(oracle: HullOracle, origin: np.ndarray, basis: np.ndarray, X: np
 
 
 def _shadow_points(oracle: HullOracle, tol: Tolerance, eps_of) -> np.ndarray | None:
-    """Image points of the shadow-vertex walk for a 2-D image, or None.
+    """Image points of the certified shadow-vertex walk for a 2-D image, or None.
 
-    None when the walk does not apply (see :meth:`LinearProgram.shadow_vertices`) or
-    the points do not span a polygon of width above the LP accuracy ``ε`` (a flat
-    image goes through the affine-hull step instead)."""
+    The image is the convex hull of the returned points (the walk certifies the support
+    function in every direction, see :meth:`DenseSimplex.shadow`).  None when the walk
+    does not apply (see :meth:`LinearProgram.shadow_vertices`) or the points do not
+    span a polygon of width above the LP accuracy ``ε`` (a flat image goes through the
+    affine-hull step instead)."""
     L = oracle.L
     X = oracle.lp.shadow_vertices(L[0], L[1])
     if X is None:
@@ -278,13 +280,14 @@ def _bounded_image(oracle: HullOracle, k: int, tol: Tolerance, max_lps: int) -> 
     def eps_of(X: np.ndarray) -> float:
         return tol.lp_residual * (1.0 + float(np.max(np.abs(X))))
 
-    if k == 2:  # shadow walk: the polygon's vertices in one sweep, then one LP per facet
+    if k == 2:  # shadow walk: the polygon's vertices and their certificate in one sweep
         Z = _shadow_points(oracle, tol, eps_of)
         if Z is not None:
-            origin, basis = Z[0], np.eye(2)
-            a, beta, Y = _inner_hull(oracle, origin, basis, Z, tol, max_lps)
-            return Canonical(k, False, a, beta + a @ origin, np.zeros((0, 2)), np.zeros(0),
-                             origin + Y, np.zeros((0, 2)), origin, basis)
+            a, beta, v = _hull_2d(Z, tol)  # type: ignore[misc]
+            V = Z[v]
+            origin = V.mean(axis=0)
+            return Canonical(k, False, a, beta, np.zeros((0, 2)), np.zeros(0), V,
+                             np.zeros((0, 2)), origin, np.eye(2))
 
     origin, basis, E, X = _affine_hull(oracle, k, eps_of)
     r = basis.shape[1]
