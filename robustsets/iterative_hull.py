@@ -187,12 +187,13 @@ def _hull_2d(Y: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray,
     if len(ring) < 3:
         return None
     V = Y[ring]
-    E = np.roll(V, -1, axis=0) - V
+    nxt = np.r_[1:len(ring), 0]
+    E = V[nxt] - V
     a = np.column_stack([E[:, 1], -E[:, 0]])
     a /= np.sqrt(np.einsum("ij,ij->i", a, a))[:, None]
     beta = np.einsum("ij,ij->i", a, V)
     H = np.hstack([a, (beta / scale)[:, None]])
-    dup = np.abs(H - np.roll(H, -1, axis=0)).max(axis=1) <= tol.lp_residual
+    dup = np.abs(H - H[nxt]).max(axis=1) <= tol.lp_residual
     if dup.any():
         a, beta = a[~dup], beta[~dup]
     return a, beta, np.sort(np.array(ring))
@@ -253,8 +254,10 @@ def _inner_hull(oracle: HullOracle, origin: np.ndarray, basis: np.ndarray, X: np
         Y = np.vstack([Y, Yn[out]])
 
 
-def _shadow_points(oracle: HullOracle, tol: Tolerance, eps_of) -> np.ndarray | None:
-    """Image points of the certified shadow-vertex walk for a 2-D image, or None.
+def _shadow_points(oracle: HullOracle, tol: Tolerance, eps_of
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """Image points of the certified shadow-vertex walk for a 2-D image and their hull
+    ``(Z, a, β, vertex indices)``, or None.
 
     The image is the convex hull of the returned points (the walk certifies the support
     function in every direction, see :meth:`DenseSimplex.shadow`).  None when the walk
@@ -273,7 +276,7 @@ def _shadow_points(oracle: HullOracle, tol: Tolerance, eps_of) -> np.ndarray | N
     width = float(np.min(beta - np.min(Z[v] @ a.T, axis=0)))
     if width <= eps_of(Z):
         return None
-    return Z
+    return Z, a, beta, v
 
 
 def _bounded_image(oracle: HullOracle, k: int, tol: Tolerance, max_lps: int) -> Canonical:
@@ -281,9 +284,9 @@ def _bounded_image(oracle: HullOracle, k: int, tol: Tolerance, max_lps: int) -> 
         return tol.lp_residual * (1.0 + float(np.max(np.abs(X))))
 
     if k == 2:  # shadow walk: the polygon's vertices and their certificate in one sweep
-        Z = _shadow_points(oracle, tol, eps_of)
-        if Z is not None:
-            a, beta, v = _hull_2d(Z, tol)  # type: ignore[misc]
+        shadow = _shadow_points(oracle, tol, eps_of)
+        if shadow is not None:
+            Z, a, beta, v = shadow
             V = Z[v]
             origin = V.mean(axis=0)
             return Canonical(k, False, a, beta, np.zeros((0, 2)), np.zeros(0), V,

@@ -202,8 +202,13 @@ class LinearProgram:
         if Z is None:
             return None
         X = Z if N is None else self._x0 + Z @ N.T
-        lim = self.tol.lp_residual * self._scale
-        if any(self._violation(x) > lim for x in X):
+        viol = float((X @ self.A.T - self.b).max()) if self.A.shape[0] else 0.0
+        if self.Aeq.shape[0]:
+            viol = max(viol, float(np.abs(X @ self.Aeq.T - self.beq).max()))
+        if self._bounded_vars:
+            viol = max(viol, float(np.max(self.lower - X, initial=0.0)),
+                       float(np.max(X - self.upper, initial=0.0)))
+        if viol > self.tol.lp_residual * self._scale:
             return None
         return X
 

@@ -24,17 +24,26 @@ Methods
     removed after every elimination (see below).
 
 ``"lp"``
-    The iterative hull method (:mod:`robustsets.iterative_hull`): one reused HiGHS model
-    of P answers support-vector queries ``max c·x`` with ``c`` zero outside ``dims``;
-    each LP either certifies a facet of π(P) or adds a point outside the current inner
-    hull.  Cost ``O((f + v + k) · LP)`` — output-sensitive, independent of the number of
-    eliminated variables.  Unbounded P: the homogenised cone, truncated by a box.
+    The iterative hull method (:mod:`robustsets.iterative_hull`): one reused LP model
+    of P (:class:`~robustsets.lp.LinearProgram`, the dense warm-started simplex of
+    :mod:`robustsets._simplex` for small systems) answers support-vector queries
+    ``max c·x`` with ``c`` zero outside ``dims``; each LP either certifies a facet of
+    π(P) or adds a point outside the current inner hull.  Cost ``O((f + v + k) · LP)``
+    — output-sensitive, independent of the number of eliminated variables.  Two target
+    coordinates: one shadow-vertex walk of the simplex traces the polygon's vertices
+    with a certificate for every direction (no per-facet LP).  Unbounded P: the
+    homogenised cone, truncated by a box.
 
 ``"auto"``
     - V-data known (P given by points, or already converted): ``"vertex"`` — projecting
       points costs nothing and the hull is in the small target space.
+    - H-data only, two target coordinates (at least one eliminated): ``"lp"`` — the
+      shadow walk.  Measured (hulls of 30 random points, 2-core machine, one run):
+      3-D (30 rows) lp 1.7 ms vs vertex 2.1 ms; 4-D (66 rows) 1.7 vs 3.3 ms; 5-D
+      (266 rows) 2.1 vs 25 ms; 6-D (898 rows) about 3 ms vs 0.1–0.5 s.
     - H-data of a bounded set in at most ``VERTEX_MAX_DIM`` = 4 dimensions:
-      ``"vertex"`` (one conversion; measured faster than LP and FM there).
+      ``"vertex"`` (one conversion; measured faster than LP and FM there for targets
+      of three or more coordinates: 4-D → 3-D, 95 rows, vertex 4.2 ms vs lp 25 ms).
     - H-data only, one eliminated coordinate, or two with at most
       ``FM_MAX_ROWS_TWO`` rows: ``"fourier-motzkin"`` (one or two pairings, no LPs
       beyond pruning).
@@ -95,6 +104,8 @@ def choose_method(P: Polytope, dims: Any) -> str:
     d = _check_dims(P, dims)
     if P.has_vrep:
         return "vertex"
+    if d.size == 2 and P.dim > 2:  # shadow walk of the dense simplex
+        return "lp"
     if P.dim <= VERTEX_MAX_DIM and P.is_bounded:  # converts once (cheap in low dimension)
         return "vertex"
     m = P.hrep(minimal=False)[0].shape[0]

@@ -61,8 +61,10 @@ def test_auto_rule_and_choices(rng):
     P = P_.from_vrep(X)
     assert choose_method(P, [0, 1]) == "vertex"
     H = h_only(P)
-    assert choose_method(H, [0, 1]) == "vertex"  # bounded H-data in <= 4 dimensions
+    assert choose_method(H, [0, 1]) == "lp"  # H-data to 2-D: the shadow walk
+    assert choose_method(H, [0, 1, 2]) == "vertex"  # bounded H-data in <= 4 dimensions
     assert project(H, [0, 1]).equals(P_.from_vrep(X[:, :2]))
+    assert project(H, [0, 1, 3]).equals(P_.from_vrep(X[:, [0, 1, 3]]))
     X5 = rng.standard_normal((20, 5))
     H5 = h_only(P_.from_vrep(X5))
     assert choose_method(H5, [0, 1, 2, 3]) == "fourier-motzkin"
@@ -134,6 +136,40 @@ def test_fourier_motzkin_function_with_equalities():
     assert not empty
     S = P_.from_hrep(A2, b2, Aeq=E2, beq=e2)
     assert S.equals(P_.from_vrep([[0, 0], [1, 0], [0, 1.0]]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_shadow_projection_agrees_with_vertex_projection(seed):
+    # the lp route to 2-D (shadow walk) vs projected vertices, on shifted hulls (origin
+    # outside: phase 1), random coordinate pairs in either order, 3-6 dimensions
+    rng = np.random.default_rng(100 + seed)
+    n = 3 + seed % 4
+    X = rng.standard_normal((8 + 4 * n, n)) + 4.0 * rng.standard_normal(n)
+    P = h_only(P_.from_vrep(X))
+    dims = list(rng.permutation(n)[:2])
+    S = project(h_only(P), dims, method="lp")
+    T = project(h_only(P), dims, method="vertex")
+    assert S.equals(T) and S.equals(P_.from_vrep(X[:, dims]))
+    assert S.vertices.shape[0] == len(ConvexHull(X[:, dims]).vertices)
+    assert S.A.shape[0] == S.vertices.shape[0]
+    assert is_minimal(S)
+
+
+def test_shadow_projection_of_lower_dimensional_and_boxy_sets():
+    # a 2-D polygon lying in a plane of R^4 (equality constraints in the H-data)
+    rng = np.random.default_rng(9)
+    Y = rng.standard_normal((12, 2))
+    M = rng.standard_normal((4, 2))
+    X = Y @ M.T + 1.0
+    P = h_only(P_.from_vrep(X))
+    assert P.affine_dim == 2
+    for dims in ([0, 1], [2, 3], [3, 1]):
+        S = project(h_only(P), dims, method="lp")
+        assert S.equals(P_.from_vrep(X[:, dims]))
+    # a box: every vertex is degenerate in the projection direction
+    B = P_.box(-np.ones(5), 2 * np.ones(5))
+    S = project(h_only(B), [4, 0], method="lp")
+    assert S.equals(P_.box([-1, -1], [2, 2])) and S.A.shape[0] == 4
 
 
 @pytest.mark.slow
