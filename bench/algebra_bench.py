@@ -1,13 +1,15 @@
-"""Polytope-algebra benchmarks: projection, Minkowski sum, Pontryagin difference,
-vertex enumeration — robustsets against ``polytope`` (tulip-control), ``pypoman`` and
-``pycvxset`` where they install.
+"""Polytope-algebra benchmarks: projection, Minkowski sum, Pontryagin difference —
+robustsets against ``polytope`` (tulip-control), ``pypoman`` and ``pycvxset`` where they
+install.  (Vertex enumeration of 6-D polytopes with 200 facets lives in
+``bench/vertex_bench.py``.)
 
 Cases (seeded):
 (1) projection to 2-D of the hull of 30 random points in 4-D and of 40 in 6-D — every
-    library gets the same H-representation (the facets of the hull);
+    library gets the same H-representation (the facets of the hull); robustsets'
+    ``auto`` takes the shadow walk of its dense simplex (``method="lp"``), and the
+    note gives the ratio to the fastest correct peer;
 (2) Minkowski sum of two random 3-D polytopes with 20 vertices each;
-(3) Pontryagin difference of a 4-D polytope with 50 facets by a 4-D box;
-(4) vertex enumeration of 6-D polytopes with 200 facets.
+(3) Pontryagin difference of a 4-D polytope with 50 facets by a 4-D box.
 Every result is compared for set equality with an independent reference (Qhull of
 projected / pairwise-summed points; the definition for Pontryagin; cddlib for vertices).
 ``ok`` is True only for a correct *and minimal* result (e.g. pypoman's unpruned vertex
@@ -215,49 +217,6 @@ def _pontryagin_case(rows, peers, repeats):
     _cvx_row(rows, peers, case)
 
 
-def _vertex_case(rows, peers, repeats, quick):
-    rng = np.random.default_rng(14)
-    n = 6
-    # 200 random unit normals with b = 1 gave a polytope whose vertex enumeration
-    # (cddlib reference and peers) was killed for memory on the 2-core machine; the
-    # facets of the hull of random points (first k with >= 200 facets) are used instead
-    for k in range(12, 40):
-        X = rng.standard_normal((k, n))
-        hull = ConvexHull(X)
-        Hp = P_.from_vrep(X)
-        if Hp.A.shape[0] >= 200:
-            break
-    Araw, b = Hp.A, Hp.b
-    m = Araw.shape[0]
-    ref = X[hull.vertices]
-    case = f"vertex enumeration 6-D, {m} facets ({ref.shape[0]} vertices)"
-    reps = 1 if quick else max(2, repeats // 2)
-
-    def ours():
-        return P_.from_hrep(Araw, b).vertices
-    med, p95, V = time_call(ours, reps)
-    rows.append(_row(case, "robustsets", med, p95, _same_points(V, ref),
-                     "lead's conversion (Qhull halfspace intersection + facet incidence)"))
-    tulip = peers["polytope"]
-    if isinstance(tulip, str):
-        rows.append(_row(case, "polytope", None, None, False, tulip))
-    else:
-        # measured once in this session: polytope.extreme took 229 s and returned 9488
-        # unpruned points for the 17 vertices; not repeated in every bench run
-        rows.append(_row(case, "polytope", None, None, False,
-                         "not run: one call measured at 229 s, 9488 unpruned points"))
-    pyp = peers["pypoman"]
-    if isinstance(pyp, str):
-        rows.append(_row(case, "pypoman", None, None, False, pyp))
-    else:
-        def pp():
-            return np.array(pyp.compute_polytope_vertices(Araw, b))
-        med, p95, V = time_call(pp, reps)
-        rows.append(_row(case, "pypoman", med, p95, _same_points(V, ref), "cddlib"))
-    _cvx_row(rows, peers, case)
-    _ratio_note(rows, case)
-
-
 def _auto_rule_rows(rows, repeats):
     """Measurements behind projection's auto rule: FM vs LP by eliminated coordinates."""
     rng = np.random.default_rng(15)
@@ -284,7 +243,6 @@ def run(quick: bool = False) -> list[dict]:
     _projection_cases(rows, peers, repeats, quick)
     _minkowski_case(rows, peers, repeats)
     _pontryagin_case(rows, peers, repeats)
-    _vertex_case(rows, peers, repeats, quick)
     if not quick:
         _auto_rule_rows(rows, repeats)
     for name in ("pycvxset",):

@@ -135,7 +135,7 @@ def test_linear_program_uses_the_dense_simplex_with_equalities_and_bounds():
         lp = LinearProgram(A, b, Aeq, beq, lower=lo, upper=up)
         for _ in range(15):
             c = rng.standard_normal(n)
-            ref, val = reference(c, A, b, Aeq, beq, bounds=list(zip(lo, [None] * n)))
+            ref, val = reference(c, A, b, Aeq, beq, bounds=[(v, None) for v in lo])
             res = lp.maximize(c)
             assert res.status == ref
             if ref == "optimal":
