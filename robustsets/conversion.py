@@ -493,32 +493,43 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
     norms = np.linalg.norm(A, axis=1)
     A, b = A / norms[:, None], (b - A_in @ center) / norms
     thr = tol.lp_residual * (1.0 + float(np.max(np.abs(b))))
-    try:
-        lp = LinearProgram(A, b, tol=tol)
-    except RobustSetsError:
-        return None
+    lp: LinearProgram | None = None
     V: list[np.ndarray] = []
     T: list[np.ndarray] = []
     seen: dict[bytes, int] = {}
     spent = 0.0
     found = 0.0
 
-    def vertex(u: np.ndarray) -> int | None | Any:
-        """Index in V of the snapped LP vertex maximising u, _UNBOUNDED, or None."""
-        nonlocal spent, found
-        spent += _LP_COST_SIMPLICES
-        try:
-            res = lp.maximize(u)
-        except RobustSetsError:
+    def vertex(u: np.ndarray | None) -> int | None | Any:
+        """Index in V of the snapped LP vertex maximising u (u None: the vertex reached
+        from the interior point by ray shooting, no LP), _UNBOUNDED, or None."""
+        nonlocal spent, found, lp
+        if u is None:
+            x = _ray_vertex(A, b, thr, tol)
+            if x is None:
+                return None
+        else:
+            spent += _LP_COST_SIMPLICES
+            try:
+                if lp is None:
+                    lp = LinearProgram(A, b, tol=tol)
+                res = lp.maximize(u)
+            except RobustSetsError:
+                return None
+            if res.status == "unbounded":
+                return _UNBOUNDED
+            if res.x is None:
+                return None
+            x = res.x
+        tight = b - A @ x <= thr
+        # snap: least-squares point of the tight rows, one correction step from x with
+        # the (unit-row) Gram matrix; rank r required (eigenvalues ≥ (tol.rank·σ_max)²)
+        At = A[tight]
+        G = At.T @ At
+        w = np.linalg.eigvalsh(G)
+        if w[0] <= tol.rank**2 * w[-1]:
             return None
-        if res.status == "unbounded":
-            return _UNBOUNDED
-        if res.x is None:
-            return None
-        tight = b - A @ res.x <= thr
-        y, _, rank, _ = np.linalg.lstsq(A[tight], b[tight], rcond=tol.rank)
-        if rank < r:
-            return None
+        y = x + np.linalg.solve(G, At.T @ (b[tight] - At @ x))
         slack = b - A @ y
         if float(np.min(slack)) < -thr:
             return None
@@ -529,15 +540,15 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
         seen[key] = len(V)
         V.append(y)
         T.append(tight)
-        found += float(_dual_simplices(int(tight.sum()), r))
+        found += max(int(tight.sum()) - r + 1, 1) ** ((r + 2) / 5.0)  # _dual_simplices
         return len(V) - 1
 
     # initial simplex: each direction is normal (in equilibrated coordinates) to the
     # affine hull of the vertices found so far
-    j = vertex(np.eye(r)[0])
-    if j is None or j is _UNBOUNDED:
-        return j
-    if budget and spent > 8.0 * found:
+    j = vertex(None)
+    if j is None:
+        return None
+    if budget and _LP_COST_SIMPLICES > 8.0 * found:
         return None
     for _ in range(r):
         Z = np.array(V) - V[0]
@@ -585,6 +596,37 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
     rows = np.unique(np.argmax(np.where(match, N @ A.T, -np.inf), axis=1))
     Asub, bsub = _merge_rows(A_in[rows], b_in[rows], tol)
     return Asub, bsub, unique_points(center + X * S, tol)
+
+
+def _ray_vertex(A: np.ndarray, b: np.ndarray, thr: float, tol: Tolerance
+                ) -> np.ndarray | None:
+    """A vertex of ``{z : A z <= b}`` (b > 0, so 0 is interior) without an LP.
+
+    Ray shooting with a growing active set: move from 0 along a direction in the null
+    space of the rows already hit until a new row is hit (ratio test); each step raises
+    the rank of the active rows, so at most r steps of O(m r) reach a vertex.  Returns
+    None when a direction leaves the set both ways (unbounded; the caller decides).
+    """
+    m, r = A.shape
+    x = np.zeros(r)
+    d = np.eye(r)[0]
+    for _ in range(r):
+        for sign in (1.0, -1.0):
+            Ad = A @ (sign * d)
+            up = Ad > tol.zero
+            if up.any():
+                step = float(np.min((b[up] - A[up] @ x) / Ad[up]))
+                x = x + max(step, 0.0) * sign * d
+                break
+        else:
+            return None
+        At = A[b - A @ x <= thr]
+        _, s, vt = np.linalg.svd(At, full_matrices=True)
+        k = int(np.sum(s > tol.rank * float(s[0])))
+        if k >= r:
+            return x
+        d = vt[k]
+    return None
 
 
 def facets_by_incidence(A: np.ndarray, b: np.ndarray, V: np.ndarray, tol: Tolerance

@@ -200,7 +200,7 @@ def test_lower_dimensional_input_goes_through_reduced_coordinates():
 
 def test_rule_declines_simple_and_small_inputs_and_takes_degenerate_ones(monkeypatch):
     rng = np.random.default_rng(5)
-    # simple polytope with many rows: leaves after the first LP
+    # simple polytope with many rows: leaves after the first vertex (ray shooting, no LP)
     A, b = simple_polytope(rng, 60, 6)
     center, _ = cv._relative_interior(A, b, TOL)
     calls = []
@@ -211,7 +211,7 @@ def test_rule_declines_simple_and_small_inputs_and_takes_degenerate_ones(monkeyp
         return real(self, c)
     monkeypatch.setattr(cv.LinearProgram, "maximize", counting)
     assert cv._iterative_facets_vertices(A, b, center, TOL) is None
-    assert len(calls) == 1
+    assert not calls
     # few rows: never tried (no LP)
     A, b, _ = degenerate_polytope(rng, 8, 5)
     center, _ = cv._relative_interior(A, b, TOL)
