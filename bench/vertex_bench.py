@@ -188,9 +188,10 @@ def run(quick: bool = False) -> list[dict]:
     else:
         med, p95, V = time_call(lambda: np.array(pypoman.compute_polytope_vertices(A, b)),
                                 1 if quick else 3)
-        sets, exact = _match(V, ref)
+        Gp = np.asarray(V)
+        sets, exact = _match(Gp, ref)
         rows.append(_row(case, "pypoman", med, p95, sets,
-                         "cddlib" + ("" if exact else f"; {len(V)} points with float repeats")))
+                         "cddlib" + ("" if exact else f"; {len(Gp)} points with float repeats")))
     _ratio_notes(rows, case)
 
     # ---- (b) simple 6-D, 200 random facets
@@ -219,7 +220,8 @@ def run(quick: bool = False) -> list[dict]:
         else:
             sets, exact = _match(G, V)
             rows.append(_row(case, "robustsets", med, p95, sets,
-                             "dual-hull route; same vertex set as cddlib"))
+                             "dual-hull route; " + ("same vertex set as cddlib" if sets
+                                                    else "vertex sets differ from cddlib")))
             rows.append(_row(case, "pypoman", t_peer, t_peer, sets,
                              note + ("" if exact else f"; {len(G)} points with float repeats")))
     _ratio_notes(rows, case)
