@@ -32,6 +32,16 @@ facets) from that one Qhull hull; unbounded ones use cddlib's double description
 (vertices and rays) and its LP redundancy removal.  Qhull failures fall back
 to cddlib.
 
+Degenerate H-data (vertices on many more than r rows, e.g. the facets of the hull of a
+few random points in 6-D) make the triangulated dual hull explode (scipy's Qhull always
+triangulates: 17 vertices on 202 rows give 11 133 dual simplices).  Such sets go through
+an output-sensitive iterative hull instead — one LP per vertex, certified when every
+facet of the hull of the vertices found is a row of the data
+(``_iterative_facets_vertices``).  The route rule is a cost model: the number of dual
+simplices predicted from the rows tight at the vertices found so far, against one LP's
+worth of simplices per vertex; simple sets leave the iterative route after one LP-free
+vertex, and whatever it cannot certify goes to the dual hull.
+
 After each conversion the result is checked: every vertex satisfies every inequality,
 and every facet is tight at ``r`` affinely independent vertices.  A violation raises
 :class:`~robustsets.errors.NumericalError` with the measured residual — a conversion
@@ -132,8 +142,16 @@ def unique_points(X: np.ndarray, tol: Tolerance) -> np.ndarray:
     spread = np.ptp(X, axis=0)
     scale = np.where(spread > 0, spread, np.maximum(1.0, np.abs(X).max(axis=0)))
     key = np.round(X / (scale * max(tol.redundancy, tol.zero) * 1e3))
-    _, idx = np.unique(key, axis=0, return_index=True)
-    return X[np.sort(idx)]
+    # first occurrence of each distinct key row: a stable lexicographic sort and a
+    # comparison of neighbours (np.unique(axis=0) does the same through a slower
+    # structured-array sort)
+    order = np.lexsort(key.T[::-1])
+    ks = key[order]
+    first = np.ones(ks.shape[0], dtype=bool)
+    first[1:] = np.any(ks[1:] != ks[:-1], axis=1)
+    if first.all():
+        return X
+    return X[np.sort(order[first])]
 
 
 def _column_scale(X: np.ndarray) -> np.ndarray:
@@ -292,8 +310,10 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
                               beq: np.ndarray, tol: Tolerance) -> Canonical:
     """Canonical form of ``{x : A x <= b, Aeq x = beq}`` (H → V).  See the module docstring.
 
-    Cost: a few LPs of size m × n plus one Qhull halfspace intersection (bounded case) or
-    one cddlib double-description run (unbounded case).
+    Cost: a few LPs of size m × n plus one Qhull hull of the polar dual (bounded case),
+    or about one LP per vertex for degenerate data in r >= 4 dimensions (the iterative
+    route's rule, see ``_iterative_facets_vertices``), or one cddlib double-description
+    run (unbounded case).
     """
     n = A.shape[1]
     A, b, bad = normalize_rows(A, b, tol)
@@ -595,7 +615,12 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
             beyond |= N @ V[j] > off + thr
     rows = np.unique(np.argmax(np.where(match, N @ A.T, -np.inf), axis=1))
     Asub, bsub = _merge_rows(A_in[rows], b_in[rows], tol)
-    return Asub, bsub, unique_points(center + X * S, tol)
+    Y = unique_points(center + X * S, tol)
+    try:  # the caller's after-the-fact check, here so that a failure falls back
+        _facet_check(Asub, bsub, Y, np.zeros((0, r)), r, tol, "iterative vertex enumeration")
+    except NumericalError:
+        return None
+    return Asub, bsub, Y
 
 
 def _ray_vertex(A: np.ndarray, b: np.ndarray, thr: float, tol: Tolerance
