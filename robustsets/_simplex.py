@@ -47,7 +47,7 @@ import numpy as np
 
 from .tolerance import Tolerance
 
-__all__ = ["DenseSimplex", "REFACTOR", "DEGENERATE_SWITCH", "CACHE"]
+__all__ = ["DenseSimplex", "REFACTOR", "DEGENERATE_SWITCH", "CACHE", "WARM_CAP"]
 
 #: pivots between two recomputations of the explicit basis inverse
 REFACTOR = 25
@@ -56,6 +56,10 @@ DEGENERATE_SWITCH = 8
 #: optimal bases kept for warm starts: a new objective starts from the cached vertex
 #: with the best objective value (one (CACHE, n) product), not just the last one
 CACHE = 64
+#: pivot cap of a warm-started solve is WARM_CAP + 4 n (the first solve may take
+#: ``max_iter``): a warm start that needs more is far from its optimum, and HiGHS's
+#: dual simplex in C is then the faster way (the caller falls back)
+WARM_CAP = 20
 
 
 class DenseSimplex:
@@ -73,7 +77,8 @@ class DenseSimplex:
         ``‖c‖``) the dual tolerance on the multipliers; ``rank`` bounds the accepted
         condition number of a basis (``cond <= 1/rank``) and the pivot elements.
     max_iter
-        Pivot cap per solve (default ``50 + 2 (m + n)``).
+        Pivot cap of the first solve and of a shadow walk (default ``50 + 2 (m + n)``);
+        warm-started solves stop after ``WARM_CAP + 4 n`` pivots ("failed").
 
     Attributes
     ----------
@@ -102,6 +107,8 @@ class DenseSimplex:
         if self.m < self.n or self.n == 0:
             self.usable = False
         self.max_iter = int(max_iter if max_iter is not None else 50 + 2 * (self.m + self.n))
+        self.warm_cap = min(self.max_iter, WARM_CAP + 4 * self.n)
+        self._cold = True
         self.basis: np.ndarray | None = None
         self.Binv = np.zeros((self.n, self.n))
         self.x = np.zeros(self.n)
@@ -143,6 +150,7 @@ class DenseSimplex:
             if self._nc:
                 self._best_cached(c)
         status = self._iterate(c, self.G, self.h)
+        self._cold = False
         if status != "optimal":
             return status, None, None
         return self._certify(c)
@@ -322,6 +330,7 @@ class DenseSimplex:
     # ------------------------------------------------------------------ start
     def _start(self, c: np.ndarray) -> str:
         """Find a feasible basis: crash from the origin, or phase 1 then crash."""
+        self._cold = True
         G, h, n = self.G, self.h, self.n
         if float(np.min(h)) >= -self.ftol:
             basis = self._crash(G, h, np.zeros(n), c)
@@ -449,7 +458,8 @@ class DenseSimplex:
         bland = False
         degenerate = 0
         since = 0
-        for it in range(self.max_iter + 1):
+        cap = self.max_iter if self._cold else self.warm_cap
+        for it in range(cap + 1):
             lam = c @ Binv
             if bland:
                 neg = np.flatnonzero(lam < -dtol)
@@ -460,7 +470,7 @@ class DenseSimplex:
                 j = int(np.argmin(lam))
                 if lam[j] >= -dtol:
                     break
-            if it == self.max_iter:
+            if it == cap:
                 self.iterations = it
                 self.basis, self.Binv, self.x = B, Binv, x
                 return "failed"

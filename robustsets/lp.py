@@ -1,17 +1,44 @@
 """The one place that talks to LP solvers.
 
-Backend
--------
-HiGHS through ``highspy``, with one solver object per constraint system that is
-re-solved for each new objective.  Measured on the 2-core CI machine (4-D, 50 rows):
-``scipy.optimize.linprog(method="highs")`` costs about 1.5 ms a call, a reused HiGHS
-model about 0.23 ms (warm-started dual simplex), so every repeated LP in the toolbox
-(support functions in a batch, redundancy tests, containment) uses :class:`LinearProgram`.
+Backends
+--------
+*Dense simplex* (:mod:`robustsets._simplex`) for systems with at most
+:data:`FAST_MAX_N` variables (after the equalities are eliminated through an orthonormal
+null-space basis ``x = x0 + N z``; variable bounds become rows): a warm-started vertex
+simplex in numpy whose re-solve costs tens of microseconds.  HiGHS spends about 1 ms per
+re-solve of a 900 × 6 dense system even when its warm start needs 3–7 iterations
+(per-run overhead); in the 6-D projection case of the benchmarks a warm LP went from
+about 1 ms to 15–140 µs.  Rule measured on the 2-core machine (30 random objectives
+per system, first cold solve included, µs per LP, dense vs HiGHS): n = 2, m = 8: 86 vs
+445; n = 2, m = 200: 953 vs 659; n = 6, m = 1000: 958 vs 3461; n = 12, m = 48: 739 vs
+544; n = 20, m = 200: 2033 vs 2526; n = 20, m = 1000: 4668 vs 11905; n = 30, m = 1000:
+9521 vs 21384.  The dense path is used up to n = 20 (at worst ~1.4× slower on short
+systems with far-apart objectives, up to 3.6× faster on tall ones and far more on the
+warm sequences of the toolbox); beyond that HiGHS's sparse LU wins as n grows.
 
-Every solver status is mapped explicitly (optimal, infeasible, unbounded; anything else
-raises :class:`~robustsets.errors.SolverError`), and every returned point is re-checked
-against the constraints: a violation above ``Tolerance.lp_residual`` raises
-:class:`~robustsets.errors.NumericalError` with the measured residual.
+*HiGHS* through ``highspy``, one model per constraint system re-solved for each new
+objective, built on first use: it is the fallback whenever the dense simplex cannot
+certify its answer (iteration cap, near-singular basis, no vertex — a lineality space —
+suspected unboundedness or infeasibility, residual too large).  A system on which more
+than :data:`FAST_MISSES` solves (and a quarter of the successes) fell back is handed to
+HiGHS for good.
+
+Certificates
+------------
+An answer of the dense simplex is returned only with its certificate: a basis of n
+tight rows whose fresh inverse has condition number at most ``1/Tolerance.rank``,
+``G x <= h + Tolerance.feasibility · (1 + max |h|)`` (rows scaled to unit norm), and
+multipliers ``λ = G_B^{-T} c >= −Tolerance.feasibility · ‖c‖`` with
+``‖I − G_B^{-1} G_B‖_max <= Tolerance.feasibility`` (so ``c = G_Bᵀ λ`` to that accuracy).
+Every returned point, from either backend, is re-checked against the original
+constraints (inequalities, equalities, bounds): HiGHS's answers raise
+:class:`~robustsets.errors.NumericalError` above ``Tolerance.lp_residual`` with the
+measured residual, the dense simplex's answers fall back to HiGHS instead.  Every
+HiGHS status is mapped explicitly (optimal, infeasible, unbounded; anything else raises
+:class:`~robustsets.errors.SolverError`).
+
+:meth:`LinearProgram.shadow_vertices` exposes the dense simplex's shadow-vertex walk
+(2-D images of the feasible set, used by projection to 2-D).
 """
 
 from __future__ import annotations
@@ -38,6 +65,9 @@ _INFINITE_BOUND = 1e20
 #: the dense simplex is used for systems with at most this many variables (measured:
 #: see the module docstring)
 FAST_MAX_N = 20
+#: the dense simplex is dropped for a system once more than this many solves (and
+#: more than a quarter of its successes) had to fall back to HiGHS
+FAST_MISSES = 4
 _MS = highspy.HighsModelStatus
 
 
@@ -73,9 +103,12 @@ class LPResult:
 class LinearProgram:
     """Reusable LP ``min c·x  s.t.  A x <= b,  Aeq x = beq,  lower <= x <= upper``.
 
-    The constraint system is passed to HiGHS once; :meth:`minimize` and :meth:`maximize`
-    only change the objective, so consecutive solves are warm started.  Cost per solve is
-    that of a (warm) dual simplex on an m × n system, about 0.2–0.3 ms for small m, n.
+    The constraint system is fixed; :meth:`minimize` and :meth:`maximize` only change the
+    objective, so consecutive solves are warm started (module docstring: the dense
+    simplex for n <= FAST_MAX_N, HiGHS otherwise and as the fallback).  Cost per warm
+    solve: O(m n) per pivot, typically a few pivots (tens of µs) on the dense path;
+    about 0.2–1 ms with HiGHS.  ``fast_solves`` and ``highs_solves`` count the solves
+    answered by each backend.
 
     Parameters
     ----------
@@ -124,6 +157,7 @@ class LinearProgram:
         self._N: np.ndarray | None = None
         self.fast_solves = 0
         self.highs_solves = 0
+        self._fast_misses = 0
         if 1 <= n <= FAST_MAX_N:
             self._setup_fast()
 
@@ -220,6 +254,9 @@ class LinearProgram:
         N = self._N
         status, z, _ = fast.maximize(c if N is None else c @ N)
         if status != "optimal" or z is None:
+            self._fast_misses += 1
+            if self._fast_misses > max(FAST_MISSES, self.fast_solves // 4):
+                self._fast = None  # this system defeats the dense simplex: HiGHS from now
             return None
         x = z if N is None else self._x0 + N @ z
         if self._violation(x) > self.tol.lp_residual * self._scale:
