@@ -180,9 +180,14 @@ class DenseSimplex:
         when the walk cannot finish or certify (unbounded, pivot cap, a failed check).
         Cost: one pivot (O(m n + n²)) per basis on the path, plus one batched check.
         """
-        st, _, _ = self.maximize(c1)
-        if st != "optimal" or self.basis is None:
+        # the optimal basis at θ = 0 (its certificate is part of the path's, below)
+        if not self.usable:
             return None
+        if self.basis is None and self._start(c1) != "ok":
+            return None
+        if self._iterate(c1, self.G, self.h) != "optimal" or self.basis is None:
+            return None
+        self._cold = False
         G, h = self.G, self.h
         B = self.basis.copy()
         Binv = self.Binv.copy()
