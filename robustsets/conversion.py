@@ -427,7 +427,40 @@ def _bounded_facets_vertices(A, b, center, tol):
     facets = np.sort(hull.vertices)
     Y = unique_points(center + S * (-eq[:, :-1] / eq[:, -1:]), tol)
     Asub, bsub = _merge_rows(A[facets], b[facets], tol)
-    return Asub, bsub, Y
+    return (*_drop_weak_rows(Asub, bsub, Y, tol), Y)
+
+
+def _drop_weak_rows(A: np.ndarray, b: np.ndarray, V: np.ndarray, tol: Tolerance
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Drop rows of a bounded full-dimensional H-rep that touch only a lower face of conv(V).
+
+    Qhull can report a dual point lying (within its precision) on the dual hull as a
+    vertex: a weakly redundant row through a vertex of P (Fourier–Motzkin output has
+    such rows).  A row is dropped only if the vertices on it span less than a facet and
+    every vertex keeps r linearly independent tight rows among the rest (so the vertices,
+    and with them the set, are unchanged); otherwise the rows are returned as they are and
+    the caller's check reports the inconsistency.  O(m k r²), only on the rare failing rows.
+    """
+    r = A.shape[1]
+    scale = 1.0 + float(np.max(np.abs(b), initial=0.0))
+    tight = A @ V.T - b[:, None] >= -tol.lp_residual * scale
+    weak = np.flatnonzero(tight.sum(axis=1) < r)
+    if weak.size == 0:
+        return A, b
+    drop = []
+    for i in weak:
+        T = V[tight[i]]
+        if T.shape[0] <= 1:
+            drop.append(i)
+            continue
+        s = np.linalg.svd(T[1:] - T[0], compute_uv=False)
+        if int(np.sum(s > tol.rank * max(1.0, float(s[0])))) < r - 1:
+            drop.append(i)
+    keep = np.setdiff1d(np.arange(A.shape[0]), drop)
+    for j in range(V.shape[0]):
+        if np.linalg.matrix_rank(A[keep][tight[keep, j]], tol=tol.rank) < r:
+            return A, b
+    return A[keep], b[keep]
 
 
 def _axis_reach(A: np.ndarray, slack: np.ndarray) -> np.ndarray:
