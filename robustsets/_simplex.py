@@ -211,13 +211,12 @@ class DenseSimplex:
         off = 0.5 * np.pi + eta
         for _ in range(self.max_iter):
             p, q = C @ Binv
-            ex = np.arctan2(q, p)
+            ex = np.arctan2(q, p)  # exit angles, relative: θ_exit − θ + η in [0, 2π)
             ex += off - theta
             np.mod(ex, two_pi, out=ex)
-            ex += theta - eta
             ex[np.hypot(p, q) <= rtol] = np.inf
             j = int(ex.argmin())
-            th = float(ex[j])
+            th = float(ex[j]) + theta - eta
             bases.append(B)
             runs.append(run)
             if th >= two_pi:
@@ -228,7 +227,7 @@ class DenseSimplex:
             if th <= theta + eta:
                 same += 1
                 if same >= DEGENERATE_SWITCH:  # Bland's rule at a repeated breakpoint
-                    tied = np.flatnonzero(ex <= th + eta)
+                    tied = np.flatnonzero(ex <= th - theta + 2.0 * eta)
                     j = int(tied[np.argmin(B[tied])])
             else:
                 same = 0
@@ -237,12 +236,11 @@ class DenseSimplex:
             col = Binv[:, j]
             # a tight row blocking the edge gives a degenerate pivot (step 0): found
             # among the tight rows T alone, without the full ratio test
-            GdT = GT @ col
-            np.negative(GdT, out=GdT)
-            cT = (GdT > piv).nonzero()[0]
+            GdT = GT @ col  # = −G_T d
+            cT = (GdT < -piv).nonzero()[0]
             if cT.size:
-                k = int(cT.min()) if same >= DEGENERATE_SWITCH else int(cT[GdT[cT].argmax()])
-                r, gr = int(T[k]), float(GdT[k])
+                k = int(cT.min()) if same >= DEGENERATE_SWITCH else int(cT[GdT[cT].argmin()])
+                r, gr = int(T[k]), -float(GdT[k])
             else:
                 Gd = G @ col
                 np.negative(Gd, out=Gd)
