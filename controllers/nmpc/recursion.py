@@ -163,6 +163,7 @@ class Factorization:
         self.info: dict[str, float] = {}
         self._stages: list[StageFactor] | None = None
         self._closed: dict[bool, np.ndarray] = {}
+        self._closed_l: dict[bool, list[np.ndarray]] = {}
 
     @property
     def constrained(self) -> dict[int, StageFactor]:
@@ -277,9 +278,13 @@ class Factorization:
         xa = np.empty((N + 1, nx + 1))
         xa[0, :nx] = dx0
         xa[0, nx] = 1.0
-        mv = np.matmul
+        mv = np.dot
+        M_l = self._closed_l.get(affine)
+        if M_l is None:
+            M_l = self._closed_l[affine] = list(M)
+        xa_l = list(xa)
         for k in range(N):
-            mv(M[k], xa[k], out=xa[k + 1])
+            mv(M_l[k], xa_l[k], out=xa_l[k + 1])
         dx = xa[:, :nx]
         Sa = self.Sa
         if affine:

@@ -387,6 +387,21 @@ class ActiveSetSQP:
             return np.inf, np.inf
         return J, viol
 
+    def _merit_parts_from(
+        self, lin: Linearization, it: Iterate, x0: np.ndarray
+    ) -> tuple[float, float]:
+        """:meth:`_merit_parts` from the linearisation at the iterate (no evaluation)."""
+        ocp = self.ocp
+        J = lin.objective
+        viol = float(np.sum(np.abs(it.x[0] - x0)) + np.sum(np.abs(lin.defect)))
+        if ocp.nc:
+            viol += float(np.sum(np.maximum(lin.C, 0.0)))
+        if ocp.ncs:
+            viol += float(np.sum(np.maximum(lin.Cb[1:], 0.0)))
+        if not np.isfinite(J + viol):
+            return np.inf, np.inf
+        return J, viol
+
     def _qp_data(self, lin: Linearization, it: Iterate) -> EQPData:
         """QP data (2.75)/(2.79) whose gradient omits the inequality multipliers.
 
@@ -685,7 +700,7 @@ class ActiveSetSQP:
                 if merit_at is it.x:
                     J0, viol0 = merit_parts
                 else:
-                    J0, viol0 = self._merit_parts(it, x0)
+                    J0, viol0 = self._merit_parts_from(lin, it, x0)
                 phi0 = J0 + rho * viol0
                 grad = (float(np.sum(lin.Lx * dx[:-1]) + np.sum(lin.Lu * du))
                         + float(lin.Phix @ dx[-1]))
