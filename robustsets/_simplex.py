@@ -209,12 +209,15 @@ class DenseSimplex:
         same = 0
         C = np.vstack([c1, c2])
         off = 0.5 * np.pi + eta
+        PQ = C @ Binv  # multipliers of c1 and c2, updated with Binv
         for _ in range(self.max_iter):
-            p, q = C @ Binv
+            p, q = PQ[0], PQ[1]
             ex = np.arctan2(q, p)  # exit angles, relative: θ_exit − θ + η in [0, 2π)
             ex += off - theta
             np.mod(ex, two_pi, out=ex)
-            ex[np.hypot(p, q) <= rtol] = np.inf
+            R = np.hypot(p, q)
+            if float(R.min()) <= rtol:  # multipliers vanishing on the whole plane
+                ex[R <= rtol] = np.inf
             j = int(ex.argmin())
             th = float(ex[j]) + theta - eta
             bases.append(B)
@@ -270,7 +273,9 @@ class DenseSimplex:
                 GT = G[T]
             w = G[r] @ Binv
             w[j] -= 1.0
-            Binv = Binv + col[:, None] * (w / gr)
+            w /= gr
+            PQ = PQ + PQ[:, j, None] * w
+            Binv = Binv + col[:, None] * w
             B = B.copy()
             B[j] = r
             self.pivots += 1
@@ -286,6 +291,7 @@ class DenseSimplex:
                 slack = h - G @ x
                 T = (slack <= ftol).nonzero()[0]
                 GT = G[T]
+                PQ = C @ Binv
                 run = len(bases)
         self.basis = None
         return None
@@ -393,21 +399,22 @@ class DenseSimplex:
         The span of the tight rows is kept as orthonormal rows ``U`` (Gram–Schmidt).
         """
         N = G.shape[1]
-        U = np.zeros((0, N))
+        U = np.zeros((N, N))
         y = y.copy()
         slack = h - G @ y
         W: list[int] = []
-        piv = self.tol.rank
+        piv, ftol = self.tol.rank, self.ftol
         gn = float(np.sqrt(g @ g))
-        for _ in range(N):
-            d = g - (g @ U.T) @ U if W else g.copy()
+        for k in range(N):
+            Uk = U[:k]
+            d = g - (g @ Uk.T) @ Uk if k else g.copy()
             dn = float(np.sqrt(d @ d))
             if dn <= piv * max(gn, 1.0):
-                E = np.eye(N) - U.T @ U  # columns: projections of the unit vectors
-                k = int(np.argmax(np.einsum("ij,ij->j", E, E)))
-                d = E[:, k]
+                E = np.eye(N) - Uk.T @ Uk  # columns: projections of the unit vectors
+                i = int(np.einsum("ij,ij->j", E, E).argmax())
+                d = E[:, i]
                 dn = float(np.sqrt(d @ d))
-            d = d / dn
+            d /= dn
             Gd = G @ d
             cand = (Gd > piv).nonzero()[0]
             if cand.size == 0:
@@ -418,15 +425,17 @@ class DenseSimplex:
                     return None
             gc = Gd[cand]
             sc = np.maximum(slack[cand], 0.0)
-            tmax = float(((sc + self.ftol) / gc).min())
+            tmax = float(((sc + ftol) / gc).min())
             ties = cand[sc <= tmax * gc]
-            r = int(ties[np.argmax(Gd[ties])])
+            r = int(ties[0]) if ties.size == 1 else int(ties[Gd[ties].argmax()])
             t = max(float(slack[r]), 0.0) / float(Gd[r])
+            W.append(r)
+            if k == N - 1:
+                break
             y += t * d
             slack -= t * Gd
-            W.append(r)
-            u = G[r] - (G[r] @ U.T) @ U if U.shape[0] else G[r].copy()
-            U = np.vstack([U, u / np.sqrt(u @ u)])
+            u = G[r] - (G[r] @ Uk.T) @ Uk if k else G[r].copy()
+            U[k] = u / np.sqrt(u @ u)
         return np.array(W, dtype=int)
 
     def _set_basis(self, G: np.ndarray, h: np.ndarray, basis: np.ndarray) -> str:
