@@ -47,6 +47,8 @@ import numpy as np
 
 from .tolerance import Tolerance
 
+_MIN = np.minimum.reduce  # without the ndarray.min wrapper (hot loop)
+
 __all__ = ["DenseSimplex", "REFACTOR", "DEGENERATE_SWITCH", "CACHE", "WARM_CAP"]
 
 #: pivots between two recomputations of the explicit basis inverse
@@ -176,7 +178,7 @@ class DenseSimplex:
         ``{(c1·x, c2·x)}`` of the polyhedron is the convex hull of the ``(c1·x_k,
         c2·x_k)``.
 
-        Returns the vertices ``x_k`` (rows, in angular order, with repetitions), or None
+        Returns the distinct vertices ``x_k`` (rows, in angular order), or None
         when the walk cannot finish or certify (unbounded, pivot cap, a failed check).
         Cost: one pivot (O(m n + n²)) per basis on the path, plus one batched check.
         """
@@ -216,7 +218,7 @@ class DenseSimplex:
             ex += off - theta
             np.mod(ex, two_pi, out=ex)
             R = np.hypot(p, q)
-            if float(R.min()) <= rtol:  # multipliers vanishing on the whole plane
+            if _MIN(R) <= rtol:  # multipliers vanishing on the whole plane
                 ex[R <= rtol] = np.inf
             j = int(ex.argmin())
             th = float(ex[j]) + theta - eta
@@ -327,7 +329,7 @@ class DenseSimplex:
             return None
         if float(np.max(T[1:] - T[:-1])) >= np.pi:  # a sinusoid's positive arc is < π
             return None
-        return X
+        return X[first]
 
     @property
     def basis_rows(self) -> np.ndarray:
