@@ -363,6 +363,7 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
         beq = np.r_[beq, br[lin] + Ar[lin] @ (Z.T @ xp)]
     # full-dimensional in y-coordinates, interior point `center`
     bounded = _iterative_facets_vertices(Ar, br, center, tol)
+    from_dual = bounded is None
     if bounded is None:
         bounded = _bounded_facets_vertices(Ar, br, center, tol)
     elif bounded is _UNBOUNDED:
@@ -372,6 +373,28 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
         Ry = np.zeros((0, r))
     else:
         Asub, bsub, Y, Ry = _cdd_facets_generators(Ar, br, tol)
+    try:
+        return _lifted(n, Asub, bsub, Y, Ry, E, xp, Z, tol)
+    except NumericalError:
+        if bounded is None or not from_dual:
+            raise
+    # the dual hull's vertex list (its facets) and facet list (its vertices) disagree:
+    # Qhull can report near-coplanar dual points as hull vertices and so keep rows that
+    # touch only an edge.  Repair: the iterative route, seeded with the dual's points,
+    # certifies every facet of their hull by a row (and finds missing vertices by LPs)
+    repaired = _iterative_facets_vertices(Ar, br, center, tol, budget=False, seed=Y)
+    if repaired is None or repaired is _UNBOUNDED:
+        Asub, bsub, Y, Ry = _cdd_facets_generators(Ar, br, tol)
+    else:
+        Asub, bsub, Y = repaired
+    return _lifted(n, Asub, bsub, Y, Ry, E, xp, Z, tol)
+
+
+def _lifted(n: int, Asub: np.ndarray, bsub: np.ndarray, Y: np.ndarray, Ry: np.ndarray,
+            E: np.ndarray, xp: np.ndarray, Z: np.ndarray, tol: Tolerance) -> Canonical:
+    """Canonical form from facets/vertices/rays in the coordinates ``x = xp + Z y``,
+    checked (see :func:`_facet_check`)."""
+    r = Z.shape[1]
     Afull = Asub @ Z.T
     bfull = bsub + Afull @ xp
     Afull, bfull, _ = normalize_rows(Afull, bfull, tol, ref=1.0)
@@ -427,40 +450,7 @@ def _bounded_facets_vertices(A, b, center, tol):
     facets = np.sort(hull.vertices)
     Y = unique_points(center + S * (-eq[:, :-1] / eq[:, -1:]), tol)
     Asub, bsub = _merge_rows(A[facets], b[facets], tol)
-    return (*_drop_weak_rows(Asub, bsub, Y, tol), Y)
-
-
-def _drop_weak_rows(A: np.ndarray, b: np.ndarray, V: np.ndarray, tol: Tolerance
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Drop rows of a bounded full-dimensional H-rep that touch only a lower face of conv(V).
-
-    Qhull can report a dual point lying (within its precision) on the dual hull as a
-    vertex: a weakly redundant row through a vertex of P (Fourier–Motzkin output has
-    such rows).  A row is dropped only if the vertices on it span less than a facet and
-    every vertex keeps r linearly independent tight rows among the rest (so the vertices,
-    and with them the set, are unchanged); otherwise the rows are returned as they are and
-    the caller's check reports the inconsistency.  O(m k r²), only on the rare failing rows.
-    """
-    r = A.shape[1]
-    scale = 1.0 + float(np.max(np.abs(b), initial=0.0))
-    tight = A @ V.T - b[:, None] >= -tol.lp_residual * scale
-    weak = np.flatnonzero(tight.sum(axis=1) < r)
-    if weak.size == 0:
-        return A, b
-    drop = []
-    for i in weak:
-        T = V[tight[i]]
-        if T.shape[0] <= 1:
-            drop.append(i)
-            continue
-        s = np.linalg.svd(T[1:] - T[0], compute_uv=False)
-        if int(np.sum(s > tol.rank * max(1.0, float(s[0])))) < r - 1:
-            drop.append(i)
-    keep = np.setdiff1d(np.arange(A.shape[0]), drop)
-    for j in range(V.shape[0]):
-        if np.linalg.matrix_rank(A[keep][tight[keep, j]], tol=tol.rank) < r:
-            return A, b
-    return A[keep], b[keep]
+    return Asub, bsub, Y
 
 
 def _axis_reach(A: np.ndarray, slack: np.ndarray) -> np.ndarray:
@@ -496,7 +486,8 @@ def _dual_simplices(d: np.ndarray | float, r: int) -> np.ndarray | float:
 
 
 def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
-                               tol: Tolerance, budget: bool = True) -> Any:
+                               tol: Tolerance, budget: bool = True,
+                               seed: np.ndarray | None = None) -> Any:
     """Facets and vertices of the full-dimensional ``P = {y : A y <= b}`` by LPs.
 
     Output-sensitive route for degenerate H-data (vertices lying on many rows), where the
@@ -529,6 +520,11 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
     (d_v = r; 200 random facets in 6-D have ~18 000 vertices) leave after one LP, while
     the 17-vertex case above runs ~20 LPs instead of the 11 133-simplex hull.
 
+    ``seed`` (k, r): points of P to start from instead of the ray-shooting vertex (the
+    dual hull's vertices when its answer failed the after-the-fact check); each is
+    snapped to the vertex its tight rows define, and a seed point that is not a vertex
+    (tight rows of rank < r) makes the route decline.
+
     Returns ``(A_facets, b_facets, V)``, ``_UNBOUNDED`` when an LP is unbounded, or None
     (rule declined, budget exceeded, or the answer could not be certified: snapping
     failed, a valid facet matched no row, Qhull or the LP solver failed) so that the
@@ -553,12 +549,13 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
     spent = 0.0
     found = 0.0
 
-    def vertex(u: np.ndarray | None) -> int | None | Any:
-        """Index in V of the snapped LP vertex maximising u (u None: the vertex reached
-        from the interior point by ray shooting, no LP), _UNBOUNDED, or None."""
+    def vertex(u: np.ndarray | None, x0: np.ndarray | None = None) -> int | None | Any:
+        """Index in V of the snapped LP vertex maximising u (u None: the point x0, or the
+        vertex reached from the interior point by ray shooting; no LP), _UNBOUNDED, or
+        None."""
         nonlocal spent, found, lp
         if u is None:
-            x = _ray_vertex(A, b, thr, tol)
+            x = _ray_vertex(A, b, thr, tol) if x0 is None else x0
             if x is None:
                 return None
         else:
@@ -598,12 +595,16 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
 
     # initial simplex: each direction is normal (in equilibrated coordinates) to the
     # affine hull of the vertices found so far
-    j = vertex(None)
-    if j is None:
-        return None
-    if budget and _LP_COST_SIMPLICES > 8.0 * found:
-        return None
-    for _ in range(r):
+    if seed is not None:
+        for x0 in (seed - center) / S:
+            if vertex(None, x0) is None:
+                return None
+    else:
+        if vertex(None) is None:
+            return None
+        if budget and _LP_COST_SIMPLICES > 8.0 * found:
+            return None
+    for _ in range(r + 1 - len(V)):
         Z = np.array(V) - V[0]
         _, s, vt = np.linalg.svd(Z, full_matrices=True)
         k = int(np.sum(s > tol.rank * float(s[0]))) if s.size and s[0] > 0 else 0

@@ -250,7 +250,7 @@ def test_public_conversion_on_many_degenerate_polytopes_matches_cdd():
             assert same_rows(P.A, P.b, *cdd_facets(An, bn))
 
 
-def test_weakly_redundant_rows_reported_by_qhull_are_dropped():
+def test_weakly_redundant_rows_reported_by_qhull_are_not_facets():
     # Fourier–Motzkin output (found by hypothesis in test_projection_commutes_with_linear_
     # image): 25 rows, a pentagon; Qhull's dual hull reported three rows through a single
     # vertex as facets, and the conversion raised "a facet touches fewer than 2 vertices"
@@ -292,3 +292,28 @@ def test_weakly_redundant_rows_reported_by_qhull_are_dropped():
     assert same_sets(P.vertices, cdd_vertices(A, b))
     assert P.vertices.shape == (5, 2)
     assert same_rows(P.A, P.b, *cdd_facets(A, b))
+
+
+@pytest.mark.parametrize("seed,n,k", [(35696546, 3, 1), (40775, 4, 1)])
+def test_dual_hull_answers_that_fail_the_check_are_repaired(seed, n, k):
+    # hypothesis cases of test_projection_commutes_with_linear_image: Fourier–Motzkin
+    # projections whose H-data made the dual hull keep rows touching only an edge (the
+    # 3-D one: 8 vertices, 14 "facets", 10 true ones; cddlib's float run misses a vertex)
+    from robustsets.operations import linear_map
+    from robustsets.projection import project
+
+    def h_only(P):
+        A, b, E, e = P.hrep()
+        return rs.Polytope.from_hrep(A, b, Aeq=E, beq=e)
+    rng = np.random.default_rng(seed)
+    P = h_only(rs.Polytope.from_vrep(rng.standard_normal((n + 4, n))))
+    M = rng.standard_normal((n, n))
+    dims_ = sorted(rng.permutation(n)[:k])
+    left = project(h_only(linear_map(M, P)), dims_, method="fourier-motzkin")
+    right = linear_map(M[dims_], P)
+    assert left.equals(right)
+    # the 3-D intermediate set directly: the repaired answer is conv(vertices), minimal
+    Q = h_only(linear_map(M, P))
+    V = Q.vertices
+    R = rs.Polytope.from_vrep(V)
+    assert same_rows(Q.A, Q.b, R.A, R.b)
