@@ -211,9 +211,13 @@ class DenseSimplex:
         same = 0
         C = np.vstack([c1, c2])
         off = 0.5 * np.pi + eta
-        PQ = C @ Binv  # multipliers of c1 and c2, updated with Binv
+        n = self.n
+        K = np.empty((n + 2, n))  # [G_B^{-1}; multipliers of c1, c2], updated together
+        K[:n] = Binv
+        K[n:] = C @ Binv
+        Binv = K[:n]
         for _ in range(self.max_iter):
-            p, q = PQ[0], PQ[1]
+            p, q = K[n], K[n + 1]
             ex = np.arctan2(q, p)  # exit angles, relative: θ_exit − θ + η in [0, 2π)
             ex += off - theta
             np.mod(ex, two_pi, out=ex)
@@ -226,7 +230,7 @@ class DenseSimplex:
             runs.append(run)
             if th >= two_pi:
                 ends.append(two_pi)
-                self.basis, self.Binv, self.x = B, Binv, x
+                self.basis, self.Binv, self.x = B, Binv.copy(), x
                 self._certified = False
                 return self._certify_path(C, bases, ends, runs, cscale)
             if th <= theta + eta:
@@ -242,9 +246,10 @@ class DenseSimplex:
             # a tight row blocking the edge gives a degenerate pivot (step 0): found
             # among the tight rows T alone, without the full ratio test
             GdT = GT @ col  # = −G_T d
-            cT = (GdT < -piv).nonzero()[0]
-            if cT.size:
-                k = int(cT.min()) if same >= DEGENERATE_SWITCH else int(cT[GdT[cT].argmin()])
+            k = int(GdT.argmin())  # the largest pivot element among the tight rows
+            if GdT[k] < -piv:
+                if same >= DEGENERATE_SWITCH:
+                    k = int((GdT < -piv).nonzero()[0].min())
                 r, gr = int(T[k]), -float(GdT[k])
             else:
                 Gd = G @ col
@@ -276,8 +281,7 @@ class DenseSimplex:
             w = G[r] @ Binv
             w[j] -= 1.0
             w /= gr
-            PQ = PQ + PQ[:, j, None] * w
-            Binv = Binv + col[:, None] * w
+            K += K[:, j, None] * w  # Sherman–Morrison on G_B^{-1} and the multipliers
             B = B.copy()
             B[j] = r
             self.pivots += 1
@@ -285,15 +289,15 @@ class DenseSimplex:
             if since >= REFACTOR:
                 since = 0
                 try:
-                    Binv = np.linalg.inv(G[B])
+                    K[:n] = np.linalg.inv(G[B])
                 except np.linalg.LinAlgError:
                     self.basis = None
                     return None
+                K[n:] = C @ Binv
                 x = Binv @ h[B]
                 slack = h - G @ x
                 T = (slack <= ftol).nonzero()[0]
                 GT = G[T]
-                PQ = C @ Binv
                 run = len(bases)
         self.basis = None
         return None
