@@ -79,11 +79,19 @@ def _fastest_peer(rows, case):
 
 
 def _ratio_note(rows, case):
+    """Ratio to the fastest peer with a correct, minimal result; when no peer's result
+    was correct, to the fastest peer that ran, saying so."""
     ours = [r for r in rows if r["case"] == case and r["library"] == "robustsets"]
     best = _fastest_peer(rows, case)
+    flag = ""
+    if best is None:
+        ran = [r for r in rows if r["case"] == case and r["median_s"] is not None
+               and not r["library"].startswith("robustsets")]
+        best = min(ran, key=lambda r: r["median_s"]) if ran else None
+        flag = " (whose result was not correct and minimal)"
     if ours and best and ours[0]["median_s"]:
         ours[0]["note"] += (f"; {best['median_s'] / ours[0]['median_s']:.1f}x faster than "
-                            f"{best['library']}")
+                            f"{best['library']}{flag}")
 
 
 def _projection_cases(rows, peers, repeats, quick):
@@ -123,8 +131,10 @@ def _projection_cases(rows, peers, repeats, quick):
                 return tulip.extreme(tulip.projection(Pt, [1, 2], solver="iterhull"))
             try:
                 med, p95, V = time_call(tul, repeats)
-                rows.append(_row(case, "polytope", med, p95, _same_points(V, ref),
-                                 "solver='iterhull'"))
+                good = _same_points(V, ref)
+                rows.append(_row(case, "polytope", med, p95, good, "solver='iterhull'" + (
+                    "" if good else f"; last result wrong ({len(V)} points for "
+                    f"{len(ref)} vertices: tulip's iterhull draws random directions)")))
             except Exception as exc:  # noqa: BLE001
                 rows.append(_row(case, "polytope", None, None, False, f"failed: {exc!r}"))
             rows.append(_row(case, "polytope[fm]", None, None, False,
