@@ -91,17 +91,21 @@ def _check_dims(P: Polytope, dims: Any) -> np.ndarray:
         raise InvalidInputError("project: dims must be a sequence of coordinate indices") from None
     if d.size == 0:
         raise InvalidInputError("project: dims must not be empty")
-    if np.any(d < 0) or np.any(d >= P.dim):
+    dl = d.tolist()
+    if min(dl) < 0 or max(dl) >= P.dim:
         raise DimensionMismatchError(
             f"project: dims must lie in 0..{P.dim - 1} for a set of dimension {P.dim}; got {d}")
-    if np.unique(d).size != d.size:
+    if len(set(dl)) != len(dl):
         raise InvalidInputError(f"project: dims contains repeated indices: {d}")
     return d
 
 
 def choose_method(P: Polytope, dims: Any) -> str:
     """The method ``"auto"`` picks for ``project(P, dims)`` (see the module docstring)."""
-    d = _check_dims(P, dims)
+    return _choose(P, _check_dims(P, dims))
+
+
+def _choose(P: Polytope, d: np.ndarray) -> str:
     if P.has_vrep:
         return "vertex"
     if d.size == 2 and P.dim > 2:  # shadow walk of the dense simplex
@@ -135,7 +139,7 @@ def project(P: Polytope, dims: Any, method: str = "auto") -> Polytope:
     if method not in METHODS:
         raise InvalidInputError(f"project: method must be one of {METHODS}; got {method!r}")
     if method == "auto":
-        method = choose_method(P, d)
+        method = _choose(P, d)
     if P._canon is not None and P._canon.empty:
         return Polytope.empty(d.size)
     if method == "vertex":
