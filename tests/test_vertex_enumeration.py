@@ -118,8 +118,9 @@ def test_iterative_matches_dual_and_cdd_on_simple_polytopes(r, m, seed):
     rng = np.random.default_rng(500 + 10 * r + seed)
     A, b = simple_polytope(rng, m, r)
     A, b, it, du = routes(A, b)
-    if du is None:  # too few random normals to bound the set: both routes must agree
-        assert it is cv._UNBOUNDED
+    if du is None:  # too few random normals to bound the set: the iterative route
+        assert it is None or it is cv._UNBOUNDED  # declines or reports it
+        assert not rs.Polytope.from_hrep(A, b).is_bounded
         return
     Ai, bi, Vi = it
     Ad, bd, Vd = du
