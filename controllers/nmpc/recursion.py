@@ -30,6 +30,16 @@ re-orthonormalised.  Rank decisions use ``Tolerance.rank`` relative to the row s
 The stage KKT system (2.27) is solved by the null-space method with a Cholesky factor
 of the reduced Hessian :math:`V_0^T Z_{uu} V_0` -- no inverse of :math:`K_0` is formed.
 
+Stages whose working rows are exactly ``nu`` mixed rows with a nonsingular :math:`C_u`
+block (e.g. every input at one of its bounds, common in MPC) and that neither
+receive rows from k+1 nor hold a working state row are *fully determined*:
+:math:`\\delta u = -C_u^{-1}(C_x\\delta x + c)` does not depend on S(k+1).  They are
+recognised for the whole horizon at once (the rank decision is the same
+``Tolerance.rank`` test as in the SVD path), their gains come from one batched LU solve,
+and the backward run only propagates :math:`S(k) = P^T H_a P + \\Phi^T S(k+1)\\Phi`
+(:math:`P = [I; K_a]`, :math:`\\Phi = G_a P`); their Z_uu and multipliers follow after
+the loop.  The result is the SVD path's with the basis :math:`\\tilde C_u = I`.
+
 Cost: O(N (n + m)^3) time, O(N (n + m)^2) memory.
 """
 
