@@ -43,6 +43,8 @@ Complexity: crash O(n (m n + n³)); one pivot O(m n + n²).
 
 from __future__ import annotations
 
+from math import hypot as _hypot
+
 import numpy as np
 
 from .tolerance import Tolerance
@@ -221,10 +223,12 @@ class DenseSimplex:
             ex = np.arctan2(q, p)  # exit angles, relative: θ_exit − θ + η in [0, 2π)
             ex += off - theta
             np.mod(ex, two_pi, out=ex)
-            R = np.hypot(p, q)
-            if _MIN(R) <= rtol:  # multipliers vanishing on the whole plane
-                ex[R <= rtol] = np.inf
             j = int(ex.argmin())
+            if _hypot(float(p[j]), float(q[j])) <= rtol:
+                # a multiplier vanishing on the whole plane has no exit angle: mask all
+                R = np.hypot(p, q)
+                ex[R <= rtol] = np.inf
+                j = int(ex.argmin())
             th = float(ex[j]) + theta - eta
             bases.append(B)
             runs.append(run)
