@@ -323,8 +323,11 @@ class DenseSimplex:
         if float(cond.max()) > 1.0 / self.tol.rank:
             return None
         X = np.einsum("kij,kj->ki", Binvs, self.h[Bs])
-        R = np.asarray(runs)
-        first, pos = np.unique(R, return_inverse=True)
+        R = np.asarray(runs)  # non-decreasing: a run's bases are consecutive
+        new = np.empty(R.size, dtype=bool)
+        new[0] = True
+        np.not_equal(R[1:], R[:-1], out=new[1:])
+        first, pos = R[new], np.cumsum(new) - 1
         viol = (self.G @ X[first].T - self.h[:, None]).max(axis=0)
         dist = np.sqrt(np.einsum("ki,ki->k", X - X[R], X - X[R]))
         if float((viol[pos] + dist).max()) > self.ftol:
@@ -410,8 +413,7 @@ class DenseSimplex:
         """
         N = G.shape[1]
         U = np.zeros((N, N))
-        y = y.copy()
-        slack = h - G @ y
+        slack = h - G @ y  # only the slacks are walked (the point itself is not needed)
         W: list[int] = []
         piv, ftol = self.tol.rank, self.ftol
         gn = float(np.sqrt(g @ g))
@@ -427,8 +429,7 @@ class DenseSimplex:
             d /= dn
             Gd = G @ d
             cand = (Gd > piv).nonzero()[0]
-            if cand.size == 0:
-                d = -d
+            if cand.size == 0:  # blocked only in the reverse sense: walk that way
                 np.negative(Gd, out=Gd)
                 cand = (Gd > piv).nonzero()[0]
                 if cand.size == 0:
@@ -442,7 +443,6 @@ class DenseSimplex:
             W.append(r)
             if k == N - 1:
                 break
-            y += t * d
             slack -= t * Gd
             u = G[r] - (G[r] @ Uk.T) @ Uk if k else G[r].copy()
             U[k] = u / np.sqrt(u @ u)
