@@ -157,7 +157,8 @@ class Factorization:
         self._full = constrained
         # fully determined stages (see :func:`factorize`): k -> (row indices, rows
         # [C_x | c | C_u], Z_uu Ka + Z_ua, Z_uu); stacked (stages, row indices, ω maps)
-        self._fast: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, Any]] = {}
+        self._fast_d: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, Any]] | None = None
+        self._fast_src: tuple[np.ndarray, ...] | None = None
         self._fast_arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._constrained: dict[int, StageFactor] | None = None
         self.omegas = omegas
@@ -174,6 +175,20 @@ class Factorization:
         self._stages: list[StageFactor] | None = None
         self._closed: dict[bool, np.ndarray] = {}
         self._closed_l: dict[bool, list[np.ndarray]] = {}
+
+    @property
+    def _fast(self) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, Any]]:
+        """Fully determined stages: k -> (row indices, rows, Z_uu Ka + Z_ua, Z_uu) (lazy)."""
+        if self._fast_d is None:
+            src = self._fast_src
+            if src is None:
+                self._fast_d = {}
+            else:
+                fk, idx_f, Ef, Wf, Zuu_f = src
+                self._fast_d = {
+                    k: (idx_f[i], Ef[i], Wf[i], Zuu_f[i]) for i, k in enumerate(fk.tolist())
+                }
+        return self._fast_d
 
     @property
     def constrained(self) -> dict[int, StageFactor]:
@@ -398,7 +413,7 @@ def _orthonormal_rows(
 class _Prepared:
     """Working-set independent stage blocks of one QP (reused by every solve of it)."""
 
-    __slots__ = ("affine", "Ga", "Ha", "Ga_l", "GaT_l", "Ha_l", "Ca", "Cba")
+    __slots__ = ("affine", "Ga", "Ha", "Ga_l", "GaTh_l", "Ha_l", "Ca", "Cba")
 
     def __init__(self, data: EQPData, affine: bool):
         N = data.fx.shape[0]
@@ -418,7 +433,9 @@ class _Prepared:
             Ga[:, :nx, nx] = data.d
         Ga[:, :nx, n1:] = data.fu
         Ga[:, nx, nx] = 1.0
-        GaT = np.ascontiguousarray(np.swapaxes(Ga, 1, 2))
+        # Ga^T / 2: the backward run keeps 2 S(k) (see :func:`factorize`); the halving
+        # is exact, so Z = (Ga^T/2)(2S Ga) + Ha is bitwise Ga^T S Ga + Ha
+        GaTh = 0.5 * np.ascontiguousarray(np.swapaxes(Ga, 1, 2))
         Ha = np.zeros((N, nz, nz))
         Ha[:, :nx, :nx] = data.Hxx
         Ha[:, :nx, n1:] = data.Hxu
@@ -447,7 +464,7 @@ class _Prepared:
         self.Ga = Ga
         self.Ha = Ha
         # per-stage views (list indexing is cheaper than array indexing in the loop)
-        self.Ga_l, self.GaT_l, self.Ha_l = list(Ga), list(GaT), list(Ha)
+        self.Ga_l, self.GaTh_l, self.Ha_l = list(Ga), list(GaTh), list(Ha)
         self.Ca, self.Cba = Ca, Cba
 
 
@@ -571,7 +588,7 @@ def factorize(
     nu = data.fu.shape[2]
     n1 = nx + 1
     prep = _prepared(data, affine, reuse)
-    Ga_l, GaT_l, Ha_l = prep.Ga_l, prep.GaT_l, prep.Ha_l
+    Ga_l, GaTh_l, Ha_l = prep.Ga_l, prep.GaTh_l, prep.Ha_l
     Ga, Ha, Ca, Cba = prep.Ga, prep.Ha, prep.Ca, prep.Cba
     nz = n1 + nu
     any_c = np.asarray(data.Wc.any(axis=1)) if data.Wc.size else np.zeros(N, bool)
@@ -597,7 +614,11 @@ def factorize(
     # stacked outputs; KA holds the augmented gains [K*(k) | k(k)] (2.47), (2.76)
     KA = np.empty((N, nu, n1))
     # [vec S(k); 1] of every stage in one buffer (the products by the Kronecker rows
-    # read and write it directly); Sall views its first n1^2 columns as (N, n1, n1)
+    # read and write it directly); Sall views its first n1^2 columns as (N, n1, n1).
+    # During the loop the buffer holds 2 S(k): the symmetrisation S = (W + W^T)/2 of
+    # every stage then needs no multiplication (the factor 1/2 is in Ga^T/2, Φ^T/2 and
+    # the Kronecker rows, and one halving of the whole buffer follows the loop; scaling
+    # by powers of two is exact, so the result is bitwise that of the plain recursion)
     nn = n1 * n1
     SB = np.empty((N + 1, nn + 1))
     SB[:, nn] = 1.0
@@ -616,6 +637,7 @@ def factorize(
     Sa[:nx, :nx] = S_N
     Sa[:nx, nx] = s_N
     Sa[nx, :nx] = s_N
+    Sa *= 2.0
     Sa_N = Sa
     SB_l = list(SB)
     SBf_l = list(SB[:, :nn])
@@ -660,11 +682,11 @@ def factorize(
                 # O(n^4) construction pays off for small n only)
                 RP = np.empty((cand.size, nn, nn + 1))
                 RP[:, :, :nn] = _sym_kron(Phi_f)
-                RP[:, :, nn] = (0.5 * (Q_f + np.swapaxes(Q_f, 1, 2))).reshape(cand.size, nn)
+                RP[:, :, nn] = (Q_f + np.swapaxes(Q_f, 1, 2)).reshape(cand.size, nn)  # 2 Q
                 RP_l = list(RP)
             else:
                 Phi_l = list(Phi_f)
-                PhiT_l = list(np.ascontiguousarray(np.swapaxes(Phi_f, 1, 2)))
+                PhiT_l = list(0.5 * np.ascontiguousarray(np.swapaxes(Phi_f, 1, 2)))
                 Q_l = list(Q_f)
                 T1 = np.empty((n1, n1))
     for k in range(N - 1, -1, -1):
@@ -687,12 +709,11 @@ def factorize(
                 Sw += Q_l[i]
                 Sa = S_l[k]
                 add(Sw, Sw.T, out=Sa)
-                Sa *= 0.5
             fast[k] = None
             Chat, chat = _EMPTY_X, _EMPTY
             continue
         mm(Sa, Ga_l[k], out=T)
-        mm(GaT_l[k], T, out=Z)
+        mm(GaTh_l[k], T, out=Z)
         Z += Ha_l[k]  # rows/columns [x | affine | u] (2.25)
         if not (has_c or has_b or p2):
             # unconstrained stage: K0 = Z_uu^{-1}; [S | T] = Schur complement (2.26)/(2.77)
@@ -737,8 +758,7 @@ def factorize(
                 sol = _cho_solve(c, Zua)  # (nu, n1) = -[K | kff]
                 np.negative(sol, out=KA_l[k])
                 sub(Zaa, Zau @ sol, out=Sw)
-            add(Sw, Sw.T, out=Snew)  # symmetric part (a separate buffer: no overlap copy)
-            Snew *= 0.5
+            add(Sw, Sw.T, out=Snew)  # 2 x symmetric part (a separate buffer: no overlap copy)
             Sa = Snew
             continue
         # ---- stage with working rows and/or rows back-propagated from k+1
@@ -774,8 +794,10 @@ def factorize(
         Snew[:nx, nx] = st.s
         Snew[nx, :nx] = st.s
         Snew[nx, nx] = 0.0
+        Snew *= 2.0
         Sa = Snew
         Chat, chat = st.Chat, st.chat
+    SB[:, :nn] *= 0.5  # 2 S(k) -> S(k), all stages and the terminal block
     if nu == 1:
         Zall[:, 0, 0] = zuu_l
     fac = Factorization(
@@ -785,30 +807,31 @@ def factorize(
         regularized=regularized,
     )
     if fast:
-        fk = np.fromiter(sorted(fast), dtype=np.intp, count=len(fast))
-        pf = pos[fk]
-        Ef = E_f[pf]
-        idx_f = idx_f[pf]
-        # S(k+1) of each such stage, Z_uu = H_uu + G_u^T S G_u and
-        # W = Z_uu Ka + Z_ua = Ha[u, :] P + G_u^T S Φ
-        nxt = fk + 1
-        Snext = np.empty((fk.size, n1, n1))
-        inner = nxt < N
-        Snext[inner] = Sall[nxt[inner]]
-        if not inner.all():
-            Snext[~inner] = Sa_N
+        if len(fast) == cand.size:  # every determined stage took the fast path
+            fk = cand
+            Ef, Hu_f, P_p, Phi_p = E_f, Ha_f[:, n1:, :], P_f, Phi_f
+        else:
+            fk = np.fromiter(sorted(fast), dtype=np.intp, count=len(fast))
+            pf = pos[fk]
+            Ef = E_f[pf]
+            idx_f = idx_f[pf]
+            Hu_f, P_p, Phi_p = Ha_f[pf][:, n1:, :], P_f[pf], Phi_f[pf]
+        # S(k+1) of each such stage (row N of SB is the terminal block), Z_uu = H_uu +
+        # G_u^T S G_u and W = Z_uu Ka + Z_ua = Ha[u, :] P + G_u^T S Φ
+        Snext = SB[fk + 1, :nn].reshape(fk.size, n1, n1)
         Gu = Ga[fk][:, :, n1:]
         GuT_S = np.swapaxes(Gu, 1, 2) @ Snext
-        Zuu_f = Ha_f[pf][:, n1:, n1:] + GuT_S @ Gu
-        Zuu_f = 0.5 * (Zuu_f + np.swapaxes(Zuu_f, 1, 2))
+        Zuu_f = Hu_f[:, :, n1:] + GuT_S @ Gu
+        if nu > 1:  # (a 1 x 1 block is symmetric as it is)
+            Zuu_f = 0.5 * (Zuu_f + np.swapaxes(Zuu_f, 1, 2))
         Zall[fk] = Zuu_f
-        Wf = Ha_f[pf][:, n1:, :] @ P_f[pf] + GuT_S @ Phi_f[pf]
+        Wf = Hu_f @ P_p + GuT_S @ Phi_p
         # ω = -C_u^{-T} (Z_uu Ka + Z_ua): multipliers of the working rows (F, nu, n1)
         if nu == 1:
             Omf = Wf / (-Ef[:, :, n1:])
         else:
             Omf = -np.linalg.solve(np.swapaxes(Ef[:, :, n1:], 1, 2), Wf)
-        fac._fast = {k: (idx_f[i], Ef[i], Wf[i], Zuu_f[i]) for i, k in enumerate(fk.tolist())}
+        fac._fast_src = (fk, idx_f, Ef, Wf, Zuu_f)
         fac._fast_arrays = (fk, idx_f, Omf)
     return fac
 
