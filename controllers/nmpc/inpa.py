@@ -77,7 +77,7 @@ class InPASQP(ActiveSetSQP):
         for k in range(N):
             mv(M[k], dx[k], out=dx[k + 1])
         du = np.einsum("kij,kj->ki", K, dx[:-1])
-        if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(du))):
+        if not (np.isfinite(dx).all() and np.isfinite(du).all()):
             return it
         alpha = 1.0
         zero = self.tol_policy.zero
@@ -87,14 +87,14 @@ class InPASQP(ActiveSetSQP):
                 "kij,kj->ki", sh(data.Cu), du)
             cand = (~it.Wc) & (dC > zero) & (Cv <= 0.0)
             if cand.any():
-                alpha = min(alpha, float(np.min(-Cv[cand] / dC[cand])))
+                alpha = min(alpha, float((-Cv[cand] / dC[cand]).min()))
         if ocp.ncs:
             Cb = ocp.model.state_values(it.x)
             dB = np.einsum("kij,kj->ki", sh(data.Cbx), dx)
             cand = (~it.Wb) & (dB > zero) & (Cb <= 0.0)
             cand[0] = False
             if cand.any():
-                alpha = min(alpha, float(np.min(-Cb[cand] / dB[cand])))
+                alpha = min(alpha, float((-Cb[cand] / dB[cand]).min()))
         alpha = max(alpha, 0.0)
         if alpha > 0.0:
             it.x = it.x + alpha * dx

@@ -25,22 +25,22 @@ def kkt_components(
     ``complementarity``: max |μ_j C_j|.  Cost O(N (n + m + l)).
     """
     comp = {
-        "stationarity_u": float(np.max(np.abs(lin.Hu))) if lin.Hu.size else 0.0,
-        "stationarity_x": float(np.max(np.abs(lin.hx))) if lin.hx.size else 0.0,
-        "initial": float(np.max(np.abs(x[0] - x0))),
-        "dynamics": float(np.max(np.abs(lin.defect))) if lin.defect.size else 0.0,
+        "stationarity_u": float(np.abs(lin.Hu).max()) if lin.Hu.size else 0.0,
+        "stationarity_x": float(np.abs(lin.hx).max()) if lin.hx.size else 0.0,
+        "initial": float(np.abs(x[0] - x0).max()),
+        "dynamics": float(np.abs(lin.defect).max()) if lin.defect.size else 0.0,
     }
     primal = 0.0
     dual = 0.0
     compl = 0.0
     if lin.C.size:
-        primal = max(primal, float(np.max(lin.C)))
-        dual = max(dual, float(np.max(-mu)))
-        compl = max(compl, float(np.max(np.abs(mu * lin.C))))
+        primal = max(primal, float(lin.C.max()))
+        dual = max(dual, float((-mu).max()))
+        compl = max(compl, float(np.abs(mu * lin.C).max()))
     if lin.Cb.shape[1] and lin.Cb.shape[0] > 1:
-        primal = max(primal, float(np.max(lin.Cb[1:])))
-        dual = max(dual, float(np.max(-mubar[1:])))
-        compl = max(compl, float(np.max(np.abs(mubar[1:] * lin.Cb[1:]))))
+        primal = max(primal, float(lin.Cb[1:].max()))
+        dual = max(dual, float((-mubar[1:]).max()))
+        compl = max(compl, float(np.abs(mubar[1:] * lin.Cb[1:]).max()))
     comp["primal"] = max(primal, 0.0)
     comp["dual"] = max(dual, 0.0)
     comp["complementarity"] = compl

@@ -296,7 +296,7 @@ class OptimalControlProblem:
             raise DimensionMismatchError(
                 f"{name} must have shape ({self.nx},), got {arr.shape}"
             )
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             raise InvalidInputError(f"{name} contains NaN or inf: {arr}")
         return arr
 
@@ -310,7 +310,7 @@ class OptimalControlProblem:
             )
         if ua.shape != (self.N, self.nu):
             raise DimensionMismatchError(f"u must have shape {(self.N, self.nu)}, got {ua.shape}")
-        if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ua))):
+        if not (np.isfinite(xa).all() and np.isfinite(ua).all()):
             raise InvalidInputError("x or u contains NaN or inf")
         return xa, ua
 
@@ -329,7 +329,7 @@ class OptimalControlProblem:
     def objective(self, x: np.ndarray, u: np.ndarray) -> float:
         """J of (2.2) along (x, u) (the dynamics are not enforced). O(N)."""
         _, Lv, _ = self.model.stage_values(x[:-1], u)
-        return float(np.sum(Lv) + self.model.terminal_values(x[-1:])[0])
+        return float(Lv.sum() + self.model.terminal_values(x[-1:])[0])
 
     def constraint_values(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(C, Cbar)``: C(x_k, u_k) (N, nc) and C̄(x_k) (N+1, ncs); row 0 of C̄ is not imposed."""
@@ -402,7 +402,7 @@ class OptimalControlProblem:
         lin = Linearization(
             F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Hxx=Hxx, Hxu=Hxu,
             Huu=Huu, Cb=Cb, Cbx=Cbx, Phi=float(Phi[0]), Phix=Phix[0], Sxx_N=Sxx_N, Hu=Hu,
-            hx=hx, defect=F - x[1:], objective=float(np.sum(Lv) + Phi[0]),
+            hx=hx, defect=F - x[1:], objective=float(Lv.sum() + Phi[0]),
         )
         if not second_order:
             d = lin.__dict__

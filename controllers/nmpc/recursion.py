@@ -326,7 +326,7 @@ class Factorization:
         st0 = self._full.get(0)
         if st0 is not None and st0.Chat.shape[0]:
             r0 = st0.Chat @ dx0 + (st0.chat if affine else 0.0)
-            viol = float(np.max(np.abs(r0)))
+            viol = float(np.abs(r0).max())
         muhat = _EMPTY
         prev = -2
         fa = self._fast_arrays

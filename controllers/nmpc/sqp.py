@@ -343,7 +343,7 @@ class ActiveSetSQP:
             if u.shape != (N, nu):
                 raise InvalidInputError(f"u_init must have shape {(N, nu)}, got {u.shape}")
         x = ocp.simulate(x0, u)
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             raise NumericalError("the initial rollout diverged; pass a better u_init")
         it = Iterate(x, u, np.zeros((N + 1, nx)), np.zeros((N, ocp.nc)),
                      np.zeros((N + 1, ocp.ncs)), np.zeros((N, ocp.nc), bool),
@@ -359,7 +359,7 @@ class ActiveSetSQP:
     def _prepare(self, x0: np.ndarray, it: Iterate) -> Iterate:
         """SQP baseline: roll the (shifted) inputs out from x0, i.e. x(0) = x0, (2.3) holds."""
         x = self.ocp.simulate(x0, it.u)
-        if np.all(np.isfinite(x)):
+        if np.isfinite(x).all():
             it.x = x
         else:
             it.x[0] = x0
@@ -376,13 +376,13 @@ class ActiveSetSQP:
         ocp = self.ocp
         F, Lv, Cv = ocp.model.stage_values(it.x[:-1], it.u)
         Phi = ocp.model.terminal_values(it.x[-1:])[0]
-        J = float(np.sum(Lv) + Phi)
-        viol = float(np.sum(np.abs(it.x[0] - x0)) + np.sum(np.abs(F - it.x[1:])))
+        J = float(Lv.sum() + Phi)
+        viol = float(np.abs(it.x[0] - x0).sum() + np.abs(F - it.x[1:]).sum())
         if ocp.nc:
-            viol += float(np.sum(np.maximum(Cv, 0.0)))
+            viol += float(np.maximum(Cv, 0.0).sum())
         if ocp.ncs:
             Cb = ocp.model.state_values(it.x[1:])
-            viol += float(np.sum(np.maximum(Cb, 0.0)))
+            viol += float(np.maximum(Cb, 0.0).sum())
         if not np.isfinite(J + viol):
             return np.inf, np.inf
         return J, viol
@@ -393,11 +393,11 @@ class ActiveSetSQP:
         """:meth:`_merit_parts` from the linearisation at the iterate (no evaluation)."""
         ocp = self.ocp
         J = lin.objective
-        viol = float(np.sum(np.abs(it.x[0] - x0)) + np.sum(np.abs(lin.defect)))
+        viol = float(np.abs(it.x[0] - x0).sum() + np.abs(lin.defect).sum())
         if ocp.nc:
-            viol += float(np.sum(np.maximum(lin.C, 0.0)))
+            viol += float(np.maximum(lin.C, 0.0).sum())
         if ocp.ncs:
-            viol += float(np.sum(np.maximum(lin.Cb[1:], 0.0)))
+            viol += float(np.maximum(lin.Cb[1:], 0.0).sum())
         if not np.isfinite(J + viol):
             return np.inf, np.inf
         return J, viol
@@ -689,9 +689,9 @@ class ActiveSetSQP:
             alpha = 1.0
             dx, du = step_dir.dx, step_dir.du
             new_mult = max(
-                float(np.max(np.abs(it.lam + sol.dlam))),
-                float(np.max(np.abs(sol.dmu))) if ocp.nc else 0.0,
-                float(np.max(np.abs(sol.dmub))) if ocp.ncs else 0.0,
+                float(np.abs(it.lam + sol.dlam).max()),
+                float(np.abs(sol.dmu).max()) if ocp.nc else 0.0,
+                float(np.abs(sol.dmub).max()) if ocp.ncs else 0.0,
             )
             rho = max(rho, 1.5 * new_mult + 1.0)
             accepted = True
@@ -702,7 +702,7 @@ class ActiveSetSQP:
                 else:
                     J0, viol0 = self._merit_parts_from(lin, it, x0)
                 phi0 = J0 + rho * viol0
-                grad = (float(np.sum(lin.Lx * dx[:-1]) + np.sum(lin.Lu * du))
+                grad = (float((lin.Lx * dx[:-1]).sum() + (lin.Lu * du).sum())
                         + float(lin.Phix @ dx[-1]))
                 D = grad - rho * viol0
                 accepted = False
