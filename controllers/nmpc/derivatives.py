@@ -30,6 +30,8 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from robustsets.errors import InvalidInputError
 
+from ._fastnp import einsum
+
 __all__ = ["TracedModel", "CompiledModel", "CallableModel", "trace_model", "compile_model"]
 
 
@@ -551,7 +553,7 @@ class CompiledModel:
                 for l in range(i + 1, s):
                     if A[l][i]:
                         om += (h * A[l][i]) * YB[l]
-                np.einsum("kij,ki->kj", GX[i * K : (i + 1) * K], om, out=YB[i])
+                einsum("kij,ki->kj", GX[i * K : (i + 1) * K], om, out=YB[i])
             # all RK stages of the sub-step in one kernel call and one batched product
             (Hl,) = self._ode_hess_z(Ys, Us, Om)
             Hs = mm(np.swapaxes(Dz, 1, 2), mm(Hl, Dz))

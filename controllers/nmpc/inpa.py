@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._fastnp import einsum
 from .sqp import ActiveSetSQP, Iterate
 
 __all__ = ["InPASQP"]
@@ -76,21 +77,21 @@ class InPASQP(ActiveSetSQP):
         mv = np.matmul
         for k in range(N):
             mv(M[k], dx[k], out=dx[k + 1])
-        du = np.einsum("kij,kj->ki", K, dx[:-1])
+        du = einsum("kij,kj->ki", K, dx[:-1])
         if not (np.isfinite(dx).all() and np.isfinite(du).all()):
             return it
         alpha = 1.0
         zero = self.tol_policy.zero
         if ocp.nc:
             Cv = ocp.model.stage_constraints(it.x[:-1], it.u)
-            dC = np.einsum("kij,kj->ki", sh(data.Cx), dx[:-1]) + np.einsum(
+            dC = einsum("kij,kj->ki", sh(data.Cx), dx[:-1]) + einsum(
                 "kij,kj->ki", sh(data.Cu), du)
             cand = (~it.Wc) & (dC > zero) & (Cv <= 0.0)
             if cand.any():
                 alpha = min(alpha, float((-Cv[cand] / dC[cand]).min()))
         if ocp.ncs:
             Cb = ocp.model.state_values(it.x)
-            dB = np.einsum("kij,kj->ki", sh(data.Cbx), dx)
+            dB = einsum("kij,kj->ki", sh(data.Cbx), dx)
             cand = (~it.Wb) & (dB > zero) & (Cb <= 0.0)
             cand[0] = False
             if cand.any():

@@ -55,6 +55,8 @@ from scipy.linalg.lapack import dpotrf, dpotrs
 from robustsets.errors import NumericalError
 from robustsets.tolerance import Tolerance
 
+from ._fastnp import einsum
+
 __all__ = ["StageFactor", "Factorization", "StepSolution", "factorize", "EQPData"]
 
 
@@ -270,7 +272,7 @@ class Factorization:
             M = np.zeros((N, nx + 1, nx + 1))
             M[:, :nx, :nx] = data.fx + data.fu @ self.K
             if affine:
-                M[:, :nx, nx] = data.d + np.einsum("kij,kj->ki", data.fu, self.kff)
+                M[:, :nx, nx] = data.d + einsum("kij,kj->ki", data.fu, self.kff)
             M[:, nx, nx] = 1.0
             self._closed[affine] = M
         return M
@@ -313,11 +315,11 @@ class Factorization:
         dx = xa[:, :nx]
         Sa = self.Sa
         if affine:
-            du = np.einsum("kij,kj->ki", self.K, dx[:N]) + self.kff
-            dlam_body = np.einsum("kij,kj->ki", Sa[:, :nx, :], xa[:N])
+            du = einsum("kij,kj->ki", self.K, dx[:N]) + self.kff
+            dlam_body = einsum("kij,kj->ki", Sa[:, :nx, :], xa[:N])
         else:
-            du = np.einsum("kij,kj->ki", self.K, dx[:N])
-            dlam_body = np.einsum("kij,kj->ki", Sa[:, :nx, :nx], dx[:N])
+            du = einsum("kij,kj->ki", self.K, dx[:N])
+            dlam_body = einsum("kij,kj->ki", Sa[:, :nx, :nx], dx[:N])
         dlam = np.empty((N + 1, nx))
         dlam[:N] = dlam_body
         dmu = np.zeros((N, nc))
@@ -333,9 +335,9 @@ class Factorization:
         if fa is not None:  # fully determined stages: no rows to or from k+1
             fk, fidx, Omf = fa
             if affine:
-                om_f = np.einsum("kij,kj->ki", Omf, xa[fk])
+                om_f = einsum("kij,kj->ki", Omf, xa[fk])
             else:
-                om_f = np.einsum("kij,kj->ki", Omf[:, :, :nx], dx[fk])
+                om_f = einsum("kij,kj->ki", Omf[:, :, :nx], dx[fk])
             dmu[fk[:, None], fidx] = om_f
         for k in sorted(self.omegas):
             Om = self.omegas[k]
@@ -480,7 +482,7 @@ def _sym_kron(G: np.ndarray) -> np.ndarray:
     product is symmetric without a symmetrisation step.  Cost O(K n^2 m^2).
     """
     K, n, m = G.shape
-    G2 = np.einsum("kai,kbj->kijab", G, G)
+    G2 = einsum("kai,kbj->kijab", G, G)
     R = G2 + np.swapaxes(G2, 3, 4)
     R *= 0.5
     return R.reshape(K, m * m, n * n)
@@ -518,7 +520,7 @@ def _determined_stages(
         smin = a[:, 0, n1]
     elif nu == 2:
         # 2x2: sigma_max^2 + sigma_min^2 = |Eu|_F^2, sigma_max sigma_min = |det Eu|
-        fro = np.einsum("kij,kij->k", Eu, Eu)
+        fro = einsum("kij,kij->k", Eu, Eu)
         det = np.abs(Eu[:, 0, 0] * Eu[:, 1, 1] - Eu[:, 0, 1] * Eu[:, 1, 0])
         smax = np.sqrt(0.5 * (fro + np.sqrt(np.maximum(fro * fro - 4.0 * det * det, 0.0))))
         smin = np.divide(det, smax, out=np.zeros_like(det), where=smax > 0)
@@ -638,9 +640,6 @@ def factorize(
     Sa[:nx, nx] = s_N
     Sa[nx, :nx] = s_N
     Sa *= 2.0
-    Sa_N = Sa
-    SB_l = list(SB)
-    SBf_l = list(SB[:, :nn])
     mm = np.dot  # 2-D products into preallocated C-contiguous buffers
     T = np.empty((n1, nz))
     Z = np.empty((nz, nz))
@@ -684,6 +683,8 @@ def factorize(
                 RP[:, :, :nn] = _sym_kron(Phi_f)
                 RP[:, :, nn] = (Q_f + np.swapaxes(Q_f, 1, 2)).reshape(cand.size, nn)  # 2 Q
                 RP_l = list(RP)
+                SB_l = list(SB)
+                SBf_l = list(SB[:, :nn])
             else:
                 Phi_l = list(Phi_f)
                 PhiT_l = list(0.5 * np.ascontiguousarray(np.swapaxes(Phi_f, 1, 2)))

@@ -50,6 +50,7 @@ from robustsets.errors import (
 )
 from robustsets.tolerance import Tolerance, resolve
 
+from ._fastnp import einsum
 from .kkt import kkt_components, kkt_residual
 from .lp import lp_direction
 from .multipliers import adjoint_costates
@@ -414,12 +415,12 @@ class ActiveSetSQP:
         hu = lin.Hu
         hx = lin.hx
         if self.ocp.nc and it.mu.any():
-            hu = hu - np.einsum("kij,ki->kj", lin.Cu, it.mu)
+            hu = hu - einsum("kij,ki->kj", lin.Cu, it.mu)
             hx = hx.copy()
-            hx[1 : self.ocp.N] -= np.einsum("kij,ki->kj", lin.Cx[1:], it.mu[1:])
+            hx[1 : self.ocp.N] -= einsum("kij,ki->kj", lin.Cx[1:], it.mu[1:])
         if self.ocp.ncs and it.mub[1:].any():
             hx = hx.copy() if hx is lin.hx else hx
-            hx[1:] -= np.einsum("kij,ki->kj", lin.Cbx[1:], it.mub[1:])
+            hx[1:] -= einsum("kij,ki->kj", lin.Cbx[1:], it.mub[1:])
         data.hu = hu
         data.hx = hx
         return data
@@ -475,12 +476,12 @@ class ActiveSetSQP:
                 nWc, nWb = Wc.copy(), Wb.copy()
                 vin_c = vout_c = vin_b = vout_b = None
                 if ocp.nc:
-                    cval = lin.C + np.einsum("kij,kj->ki", lin.Cx, sol.dx[:-1]) + np.einsum(
+                    cval = lin.C + einsum("kij,kj->ki", lin.Cx, sol.dx[:-1]) + einsum(
                         "kij,kj->ki", lin.Cu, sol.du)
                     vin_c = (~Wc) & (cval > feas)
                     vout_c = Wc & (sol.dmu < -tol)
                 if ocp.ncs:
-                    bval = lin.Cb + np.einsum("kij,kj->ki", lin.Cbx, sol.dx)
+                    bval = lin.Cb + einsum("kij,kj->ki", lin.Cbx, sol.dx)
                     vin_b = (~Wb) & (bval > feas)
                     vout_b = Wb & (sol.dmub < -tol)
                     vin_b[0] = vout_b[0] = False
@@ -536,7 +537,7 @@ class ActiveSetSQP:
             ratio_c = ratio_b = None
             dC = dB = None
             if ocp.nc:
-                dC = np.einsum("kij,kj->ki", lin.Cx, ddx[:-1]) + np.einsum(
+                dC = einsum("kij,kj->ki", lin.Cx, ddx[:-1]) + einsum(
                     "kij,kj->ki", lin.Cu, ddu
                 )
                 cand = (~Wc) & (dC > pol.zero)
@@ -544,7 +545,7 @@ class ActiveSetSQP:
                     ratio_c = np.where(cand, -Cp / np.where(cand, dC, 1.0), np.inf)
                     alpha_b = min(alpha_b, max(float(ratio_c.min()), 0.0))
             if ocp.ncs:
-                dB = np.einsum("kij,kj->ki", lin.Cbx, ddx)
+                dB = einsum("kij,kj->ki", lin.Cbx, ddx)
                 cand = (~Wb) & (dB > pol.zero)
                 cand[0] = False
                 if cand.any():
