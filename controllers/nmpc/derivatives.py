@@ -35,6 +35,13 @@ from ._fastnp import einsum
 __all__ = ["TracedModel", "CompiledModel", "CallableModel", "trace_model", "compile_model"]
 
 
+def _weighted_sum(w: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """Σ_i w_i A[i] for a C-contiguous stack A: the single product ``np.tensordot(w, A,
+    axes=1)`` performs (the same ``dot`` of a (1, s) by an (s, M) matrix, so the same
+    numbers), without its Python-level axis bookkeeping."""
+    return np.dot(w.reshape(1, -1), A.reshape(A.shape[0], -1)).reshape(A.shape[1:])
+
+
 @dataclass(frozen=True)
 class TracedModel:
     """Symbolic form of a model: symbols and the expressions of f, L, C, Phi, Cbar."""
@@ -449,7 +456,7 @@ class CompiledModel:
                     y += xk
                 self._ode_values(y, U, out=Ks[i])
             Ys_all.append(Ys)
-            xk = xk + np.tensordot(hb, Ks, axes=1)
+            xk = xk + _weighted_sum(hb, Ks)
         c["X"], c["U"], c["Ys"], c["xk"] = X.copy(), U.copy(), Ys_all, xk
         return Ys_all, xk.copy()
 
@@ -523,7 +530,7 @@ class CompiledModel:
                 mm(GX[i * K : (i + 1) * K], Dy, out=DK[i])
                 DK[i, :, :, nx:] += GU[i * K : (i + 1) * K]
             tape.append((Ys, Dz, GX))
-            Dx = Dx + np.tensordot(hb, DK, axes=1)
+            Dx = Dx + _weighted_sum(hb, DK)
         Lv, Cv, Lx, Lu, Cx, Cu = self._cost_first(X, U)
         return (xk, Lv, Cv, Dx[:, :, :nx].copy(), Dx[:, :, nx:].copy(), Lx, Lu, Cx, Cu,
                 (X, U, Us, tape))
