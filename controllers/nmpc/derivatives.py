@@ -563,13 +563,13 @@ class CompiledModel:
                 einsum("kij,ki->kj", GX[i * K : (i + 1) * K], om, out=YB[i])
             # all RK stages of the sub-step in one kernel call and one batched product
             (Hl,) = self._ode_hess_z(Ys, Us, Om)
-            Hs = mm(np.swapaxes(Dz, 1, 2), mm(Hl, Dz))
+            Hs = mm(Dz.swapaxes(1, 2), mm(Hl, Dz))
             Hs = Hs.reshape(s, K, J, J).sum(axis=0) if s > 1 else Hs
             Hzz = Hs if Hzz is None else Hzz + Hs
             a = a + YB.sum(axis=0)
         (Hc,) = self._cost_hess_z(X, U, MU)
         H = Hc + Hzz
-        H += np.swapaxes(H, 1, 2).copy()
+        H += H.swapaxes(1, 2).copy()
         H *= 0.5
         return H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, nx:]
 

@@ -45,6 +45,7 @@ Cost: O(N (n + m)^3) time, O(N (n + m)^2) memory.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -376,6 +377,14 @@ _EMPTY = np.zeros(0)
 _EMPTY_IDX = np.zeros(0, dtype=np.intp)
 
 
+@functools.lru_cache(maxsize=32)
+def _eye(n: int) -> np.ndarray:
+    """Read-only identity of order n (shared; built once per size)."""
+    e = np.eye(n)
+    e.flags.writeable = False
+    return e
+
+
 _SVD_CACHE: dict[tuple[bytes, tuple[int, ...], float], tuple[Any, ...]] = {}
 
 
@@ -437,11 +446,11 @@ class _Prepared:
         Ga[:, nx, nx] = 1.0
         # Ga^T / 2: the backward run keeps 2 S(k) (see :func:`factorize`); the halving
         # is exact, so Z = (Ga^T/2)(2S Ga) + Ha is bitwise Ga^T S Ga + Ha
-        GaTh = 0.5 * np.ascontiguousarray(np.swapaxes(Ga, 1, 2))
+        GaTh = 0.5 * np.ascontiguousarray(Ga.swapaxes(1, 2))
         Ha = np.zeros((N, nz, nz))
         Ha[:, :nx, :nx] = data.Hxx
         Ha[:, :nx, n1:] = data.Hxu
-        Ha[:, n1:, :nx] = np.swapaxes(data.Hxu, 1, 2)
+        Ha[:, n1:, :nx] = data.Hxu.swapaxes(1, 2)
         Ha[:, n1:, n1:] = data.Huu
         if affine:
             Ha[:, :nx, nx] = data.hx[:N]
@@ -483,7 +492,7 @@ def _sym_kron(G: np.ndarray) -> np.ndarray:
     """
     K, n, m = G.shape
     G2 = einsum("kai,kbj->kijab", G, G)
-    R = G2 + np.swapaxes(G2, 3, 4)
+    R = G2 + G2.swapaxes(3, 4)
     R *= 0.5
     return R.reshape(K, m * m, n * n)
 
@@ -632,7 +641,7 @@ def factorize(
     omegas: dict[int, np.ndarray] = {}
     fast: dict[int, Any] = {}
     regularized = False
-    eye_u = np.eye(nu)
+    eye_u = _eye(nu)
     _EMPTY_X = np.zeros((0, nx))
     Sa = SB[N, :nn].reshape(n1, n1)
     Sa[...] = 0.0
@@ -670,24 +679,24 @@ def factorize(
             pos[cand] = np.arange(cand.size)
             pos_l = pos.tolist()
             P_f = np.zeros((cand.size, nz, n1))
-            P_f[:, :n1, :] = np.eye(n1)
+            P_f[:, :n1, :] = _eye(n1)
             P_f[:, n1:, :] = KA_f
             Phi_f = Ga[cand] @ P_f  # closed-loop maps (F, n1, n1)
             Ha_f = Ha[cand]
-            Q_f = np.swapaxes(P_f, 1, 2) @ Ha_f @ P_f
+            Q_f = P_f.swapaxes(1, 2) @ Ha_f @ P_f
             kron_fast = nu == 1 and cand.size >= _KRON_MIN_STAGES
             if kron_fast:
                 # vec S(k) = R_Φ [vec S(k+1); 1] with R_Φ = [sym-kron(Φ) | vec Q] (its
                 # O(n^4) construction pays off for small n only)
                 RP = np.empty((cand.size, nn, nn + 1))
                 RP[:, :, :nn] = _sym_kron(Phi_f)
-                RP[:, :, nn] = (Q_f + np.swapaxes(Q_f, 1, 2)).reshape(cand.size, nn)  # 2 Q
+                RP[:, :, nn] = (Q_f + Q_f.swapaxes(1, 2)).reshape(cand.size, nn)  # 2 Q
                 RP_l = list(RP)
                 SB_l = list(SB)
                 SBf_l = list(SB[:, :nn])
             else:
                 Phi_l = list(Phi_f)
-                PhiT_l = list(0.5 * np.ascontiguousarray(np.swapaxes(Phi_f, 1, 2)))
+                PhiT_l = list(0.5 * np.ascontiguousarray(Phi_f.swapaxes(1, 2)))
                 Q_l = list(Q_f)
                 T1 = np.empty((n1, n1))
     for k in range(N - 1, -1, -1):
@@ -821,17 +830,17 @@ def factorize(
         # G_u^T S G_u and W = Z_uu Ka + Z_ua = Ha[u, :] P + G_u^T S Φ
         Snext = SB[fk + 1, :nn].reshape(fk.size, n1, n1)
         Gu = Ga[fk][:, :, n1:]
-        GuT_S = np.swapaxes(Gu, 1, 2) @ Snext
+        GuT_S = Gu.swapaxes(1, 2) @ Snext
         Zuu_f = Hu_f[:, :, n1:] + GuT_S @ Gu
         if nu > 1:  # (a 1 x 1 block is symmetric as it is)
-            Zuu_f = 0.5 * (Zuu_f + np.swapaxes(Zuu_f, 1, 2))
+            Zuu_f = 0.5 * (Zuu_f + Zuu_f.swapaxes(1, 2))
         Zall[fk] = Zuu_f
         Wf = Hu_f @ P_p + GuT_S @ Phi_p
         # ω = -C_u^{-T} (Z_uu Ka + Z_ua): multipliers of the working rows (F, nu, n1)
         if nu == 1:
             Omf = Wf / (-Ef[:, :, n1:])
         else:
-            Omf = -np.linalg.solve(np.swapaxes(Ef[:, :, n1:], 1, 2), Wf)
+            Omf = -np.linalg.solve(Ef[:, :, n1:].swapaxes(1, 2), Wf)
         fac._fast_src = (fk, idx_f, Ef, Wf, Zuu_f)
         fac._fast_arrays = (fk, idx_f, Omf)
     return fac

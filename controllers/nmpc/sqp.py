@@ -114,11 +114,11 @@ def project_hessians(data: EQPData, regularization: float) -> EQPData:
     nx = data.Hxx.shape[1]
     H = np.concatenate(
         [np.concatenate([data.Hxx, data.Hxu], axis=2),
-         np.concatenate([np.swapaxes(data.Hxu, 1, 2), data.Huu], axis=2)], axis=1)
+         np.concatenate([data.Hxu.swapaxes(1, 2), data.Huu], axis=2)], axis=1)
     w, V = np.linalg.eigh(H)
     floor = regularization * np.maximum(1.0, np.abs(H).max(axis=(1, 2)))
     w = np.maximum(w, floor[:, None])
-    Hp = (V * w[:, None, :]) @ np.swapaxes(V, 1, 2)
+    Hp = (V * w[:, None, :]) @ V.swapaxes(1, 2)
     wN, VN = np.linalg.eigh(data.S_N)
     wN = np.maximum(wN, regularization * max(1.0, float(np.abs(data.S_N).max())))
     SN = (VN * wN) @ VN.T
