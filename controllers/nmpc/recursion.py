@@ -480,7 +480,7 @@ class _Prepared:
 
 
 #: fully determined stages use the Kronecker form from this many on (nu = 1)
-_KRON_MIN_STAGES = 8
+_KRON_MIN_STAGES = 16
 
 
 def _sym_kron(G: np.ndarray) -> np.ndarray:

@@ -102,6 +102,7 @@ def test_many_single_input_bound_stages_kronecker_form(monkeypatch, affine):
     data.fx *= 0.6  # contractive: a long random horizon is otherwise ill-conditioned
     data.Cu[:] = np.where(np.abs(data.Cu) < 0.5, 0.5, data.Cu)
     dx0 = rng.standard_normal(nx)
+    monkeypatch.setattr(recursion, "_KRON_MIN_STAGES", 8)  # the 14 stages take that form
     fac = _compare_to_general(monkeypatch, data, dx0, affine, expect_fast=14)
     with monkeypatch.context() as m:
         m.setattr(recursion, "_KRON_MIN_STAGES", 10**9)

@@ -1,0 +1,133 @@
+"""Call-overhead shortcuts of the NMPC hot paths against the computations they replace."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from nmpc_testlib import random_eqp
+
+from controllers.nmpc import recursion
+from controllers.nmpc._fastnp import einsum
+from controllers.nmpc.derivatives import _weighted_sum
+from controllers.nmpc.recursion import factorize
+from robustsets.tolerance import DEFAULT
+
+
+@pytest.mark.parametrize("shape", [(4, 20, 4), (4, 50, 4, 5), (3, 7, 2), (1, 5, 3), (4, 1, 4, 5),
+                                   (2, 1, 1), (4, 100, 5, 7)])
+def test_weighted_sum_is_tensordot(shape):
+    rng = np.random.default_rng(sum(shape))
+    A = rng.standard_normal(shape)
+    w = rng.standard_normal(shape[0])
+    out = _weighted_sum(w, A)
+    ref = np.tensordot(w, A, axes=1)
+    assert out.shape == ref.shape
+    assert np.array_equal(out, ref)  # the same single dot: bitwise equal
+
+
+@pytest.mark.parametrize("spec", ["kij,kj->ki", "kij,ki->kj", "kij,kij->k", "kai,kbj->kijab"])
+def test_einsum_alias_is_numpy_einsum(spec):
+    rng = np.random.default_rng(3)
+    K, n, m = 7, 4, 3
+    if spec == "kij,kj->ki":
+        ops = (rng.standard_normal((K, n, m)), rng.standard_normal((K, m)))
+    elif spec == "kij,ki->kj":
+        ops = (rng.standard_normal((K, n, m)), rng.standard_normal((K, n)))
+    elif spec == "kij,kij->k":
+        a = rng.standard_normal((K, n, m))
+        ops = (a, a)
+    else:
+        a = rng.standard_normal((K, n, m))
+        ops = (a, a)
+    assert np.array_equal(einsum(spec, *ops), np.einsum(spec, *ops))
+    # non-contiguous operands and out=
+    b = rng.standard_normal((K, m, n)).swapaxes(1, 2)
+    x = rng.standard_normal((K, m))
+    out = np.empty((K, n))
+    einsum("kij,kj->ki", b, x, out=out)
+    assert np.array_equal(out, np.einsum("kij,kj->ki", b, x))
+
+
+def test_shared_identity_is_read_only():
+    e = recursion._eye(5)
+    assert np.array_equal(e, np.eye(5)) and e is recursion._eye(5)
+    with pytest.raises(ValueError):
+        e[0, 0] = 2.0
+
+
+def _riccati(data, affine):
+    """Plain Riccati recursion (2.25)-(2.26)/(2.77) of an EQP without working rows."""
+    N, nx, _ = data.fx.shape
+    S = data.S_N.copy()
+    s = data.hx[N].copy() if affine else np.zeros(nx)
+    Ss, ss, Ks, ks = [None] * N, [None] * N, [None] * N, [None] * N
+    for k in range(N - 1, -1, -1):
+        A, B = data.fx[k], data.fu[k]
+        d = data.d[k] if affine else np.zeros(nx)
+        hx = data.hx[k] if affine else np.zeros(nx)
+        hu = data.hu[k] if affine else np.zeros(B.shape[1])
+        Zxx = data.Hxx[k] + A.T @ S @ A
+        Zxu = data.Hxu[k] + A.T @ S @ B
+        Zuu = data.Huu[k] + B.T @ S @ B
+        zx = hx + A.T @ (S @ d + s)
+        zu = hu + B.T @ (S @ d + s)
+        K = -np.linalg.solve(Zuu, Zxu.T)
+        kf = -np.linalg.solve(Zuu, zu)
+        S = Zxx + Zxu @ K
+        S = 0.5 * (S + S.T)
+        s = zx + Zxu @ kf
+        Ss[k], ss[k], Ks[k], ks[k] = S, s, K, kf
+    return np.array(Ss), np.array(ss), np.array(Ks), np.array(ks)
+
+
+@pytest.mark.parametrize("nu", [1, 2])
+@pytest.mark.parametrize("affine", [False, True])
+@pytest.mark.parametrize("seed", range(3))
+def test_backward_run_equals_plain_riccati(nu, affine, seed):
+    """The backward loop keeps 2 S(k) and halves once at the end: S(k), T(k) and the
+    gains equal a plain Riccati recursion."""
+    rng = np.random.default_rng(100 + seed)
+    N, nx = 15, 4
+    data = random_eqp(rng, N, nx, nu, 2, 1, affine=affine)
+    fac = factorize(data, DEFAULT, convexify=False, affine=affine)
+    S, s, K, kf = _riccati(data, affine)
+    sc = max(1.0, float(np.abs(S).max()))
+    np.testing.assert_allclose(fac.Sa[:, :nx, :nx], S, atol=1e-11 * sc, rtol=0)
+    np.testing.assert_allclose(fac.K, K, atol=1e-11 * max(1.0, np.abs(K).max()), rtol=0)
+    if affine:
+        np.testing.assert_allclose(fac.Sa[:, :nx, nx], s, atol=1e-11 * max(sc, np.abs(s).max()),
+                                   rtol=0)
+        np.testing.assert_allclose(fac.kff, kf, atol=1e-11 * max(1.0, np.abs(kf).max()), rtol=0)
+    # the terminal block is returned unscaled
+    np.testing.assert_array_equal(fac.S_N, data.S_N)
+
+
+@pytest.mark.parametrize("kron_min", [8, 10**9])
+def test_determined_stage_epilogue_all_and_some_candidates(monkeypatch, kron_min):
+    """Every candidate stage fast (the epilogue without re-indexing) or only some (rows
+    received from k+1 block a candidate): both equal the SVD path."""
+    monkeypatch.setattr(recursion, "_KRON_MIN_STAGES", kron_min)
+    rng = np.random.default_rng(7)
+    N, nx, nu, nc, ncs = 20, 3, 1, 2, 1
+    Wc = np.zeros((N, nc), bool)
+    Wc[::2, 0] = True
+    Wb = np.zeros((N + 1, ncs), bool)
+    for block in (False, True):
+        if block:
+            Wb[5, 0] = True  # a state row at 5 is back-propagated to stage 4
+        data = random_eqp(rng, N, nx, nu, nc, ncs, Wc.copy(), Wb.copy())
+        data.Cu[:] = np.where(np.abs(data.Cu) < 0.5, 0.5, data.Cu)
+        fac = factorize(data, DEFAULT, convexify=False)
+        cand = set(np.flatnonzero(Wc[:, 0]).tolist())
+        assert (set(fac._fast) == cand) != block
+        with monkeypatch.context() as m:
+            m.setattr(recursion, "_determined_stages", lambda Wc, Ca, nx, nu, thr: (
+                np.zeros(Wc.shape[0], bool), np.zeros(0, np.intp), np.zeros((0, nu), np.intp),
+                np.zeros((0, nu, nx + 1 + nu)), np.zeros((0, nu, nx + 1))))
+            ref = factorize(data, DEFAULT, convexify=False)
+        dx0 = rng.standard_normal(nx)
+        a, b = fac.forward(dx0), ref.forward(dx0)
+        pairs = ((fac.K, ref.K), (fac.Sa[:, :nx, :], ref.Sa[:, :nx, :]), (fac.Zuu, ref.Zuu),
+                 (a.dx, b.dx), (a.du, b.du), (a.dlam, b.dlam), (a.dmu, b.dmu), (a.dmub, b.dmub))
+        for x, y in pairs:
+            np.testing.assert_allclose(x, y, atol=1e-9 * max(1.0, np.abs(y).max()), rtol=0)
