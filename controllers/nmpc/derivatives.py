@@ -428,7 +428,7 @@ class CompiledModel:
         c = self._rk_cache
         Xc = c.get("X")
         if (Xc is not None and Xc.shape == X.shape and c["U"].shape == U.shape
-                and np.array_equal(Xc, X) and np.array_equal(c["U"], U)):
+                and bool((Xc == X).all()) and bool((c["U"] == U).all())):  # array_equal
             return c["Ys"], c["xk"].copy()
         A, b = self._tableau
         h = self._h
