@@ -130,9 +130,11 @@ def project_hessians(data: EQPData, regularization: float) -> EQPData:
 
 
 def _result_from(
-    ocp: OptimalControlProblem, it: Iterate, lin: Linearization, x0: np.ndarray, **kw: Any
+    ocp: OptimalControlProblem, it: Iterate, lin: Linearization, x0: np.ndarray,
+    comp: dict[str, float] | None = None, **kw: Any
 ) -> NMPCResult:
-    comp = kkt_components(lin, it.x, x0, it.mu, it.mub)
+    if comp is None:
+        comp = kkt_components(lin, it.x, x0, it.mu, it.mub)
     return NMPCResult(
         u=it.u.copy(), x=it.x.copy(), lam=it.lam.copy(), mu=it.mu.copy(), mubar=it.mub.copy(),
         active=it.Wc.copy(), active_state=it.Wb.copy(), kkt_residual=kkt_residual(comp),
@@ -740,10 +742,14 @@ class ActiveSetSQP:
                 # the QP's zero multipliers leave the working set exactly
                 it.mu = np.where(it.Wc, it.mu, 0.0) if ocp.nc else it.mu
         timing["total"] = time.perf_counter() - t_start
+        final_comp = None
         if status != "converged" or lin is None:
             lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub, second_order=False)
+        else:
+            final_comp = comp  # the stopping test's components at this very iterate
         res = _result_from(
-            ocp, it, lin, x0, iterations=iterations, converged=status == "converged",
+            ocp, it, lin, x0, final_comp, iterations=iterations,
+            converged=status == "converged",
             status=status, message=message, timing=timing, history=history,
             method=self.method, gains=fac.gains if fac is not None else None,
         )

@@ -131,3 +131,27 @@ def test_determined_stage_epilogue_all_and_some_candidates(monkeypatch, kron_min
                  (a.dx, b.dx), (a.du, b.du), (a.dlam, b.dlam), (a.dmu, b.dmu), (a.dmub, b.dmub))
         for x, y in pairs:
             np.testing.assert_allclose(x, y, atol=1e-9 * max(1.0, np.abs(y).max()), rtol=0)
+
+
+@pytest.mark.parametrize("method", ["inpa", "sqp"])
+def test_converged_result_reuses_the_stopping_components(method):
+    """A converged result carries the stopping test's KKT components: the same as a
+    fresh evaluation at the returned iterate."""
+    from nmpc_testlib import pendulum_ocp
+
+    from controllers.nmpc import ActiveSetSQP, InPASQP
+    from controllers.nmpc.kkt import kkt_components, kkt_residual
+
+    ocp = pendulum_ocp(N=10)
+    cls = InPASQP if method == "inpa" else ActiveSetSQP
+    s = cls(ocp, tol=1e-8)
+    x0 = np.array([np.pi - 0.4, 0.1, 0.1, 0.0])
+    results = [s.solve(x0)]
+    for _ in range(3):
+        results.append(s.step(results[-1].x[1] + np.array([0.01, -0.005, 0.0, 0.002])))
+    for res in results:
+        assert res.converged
+        lin = ocp.linearize(res.x, res.u, res.lam, res.mu, res.mubar, second_order=False)
+        ref = kkt_components(lin, res.x, res.x0, res.mu, res.mubar)
+        assert res.kkt_components == ref
+        assert res.kkt_residual == kkt_residual(ref) <= 1e-8
