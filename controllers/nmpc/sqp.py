@@ -487,8 +487,8 @@ class ActiveSetSQP:
                     vin_b = (~Wb) & (bval > feas)
                     vout_b = Wb & (sol.dmub < -tol)
                     vin_b[0] = vout_b[0] = False
-                n_in = sum(int(v.sum()) for v in (vin_c, vin_b) if v is not None)
-                n_out = sum(int(v.sum()) for v in (vout_c, vout_b) if v is not None)
+                n_in = sum(int(np.count_nonzero(v)) for v in (vin_c, vin_b) if v is not None)
+                n_out = sum(int(np.count_nonzero(v)) for v in (vout_c, vout_b) if v is not None)
                 if vin_c is not None:
                     nWc |= vin_c
                 if vout_c is not None:
@@ -568,11 +568,11 @@ class ActiveSetSQP:
                     add_c, add_b = _first_only(add_c, add_b, ratio_c, ratio_b, bland)
                 if add_c is not None and add_c.any():
                     Wc |= add_c
-                    adds += int(add_c.sum())
+                    adds += int(np.count_nonzero(add_c))
                     changed = True
                 if add_b is not None and add_b.any():
                     Wb |= add_b
-                    adds += int(add_b.sum())
+                    adds += int(np.count_nonzero(add_b))
                     changed = True
             else:
                 pdx, pdu = sol.dx, sol.du
@@ -589,11 +589,11 @@ class ActiveSetSQP:
                                                sol.dmub if ocp.ncs else None, bland)
                 if neg_c is not None and neg_c.any():
                     Wc &= ~neg_c
-                    drops += int(neg_c.sum())
+                    drops += int(np.count_nonzero(neg_c))
                     changed = True
                 if neg_b is not None and neg_b.any():
                     Wb &= ~neg_b
-                    drops += int(neg_b.sum())
+                    drops += int(np.count_nonzero(neg_b))
                     changed = True
                 if not changed:
                     return {"status": "optimal", "solves": solves, "work": work, "sol": sol,
