@@ -780,7 +780,14 @@ class ActiveSetSQP:
                     raise
         if mode == "reduced" and not force_project:
             return factorize(data, pol, convexify=True, regularization=reg, reuse=True)
-        fac = factorize(project_hessians(data, reg), pol, convexify=True, regularization=reg)
+        # the projection depends on the Hessians only, which are the same for every
+        # solve of one QP (``data`` differs between them in the working sets alone, the
+        # contract of ``reuse``): it is computed once per QP and kept on ``data``
+        proj = data.__dict__.get("_projected")
+        if proj is None:
+            proj = data.__dict__["_projected"] = project_hessians(data, reg)
+        proj.Wc, proj.Wb = data.Wc, data.Wb
+        fac = factorize(proj, pol, convexify=True, regularization=reg, reuse=True)
         fac.info["projected"] = 1.0
         return fac
 

@@ -155,3 +155,32 @@ def test_converged_result_reuses_the_stopping_components(method):
         ref = kkt_components(lin, res.x, res.x0, res.mu, res.mubar)
         assert res.kkt_components == ref
         assert res.kkt_residual == kkt_residual(ref) <= 1e-8
+
+
+def test_projected_hessians_cached_per_qp_equal_fresh_projection():
+    """Solves of one QP on projected Hessians reuse one projection: each equals the
+    factorisation of a freshly projected copy with that working set."""
+    from nmpc_testlib import pendulum_ocp
+
+    from controllers.nmpc import ActiveSetSQP
+    from controllers.nmpc.sqp import project_hessians
+
+    s = ActiveSetSQP(pendulum_ocp(N=8), convexify="project")
+    rng = np.random.default_rng(5)
+    N, nx, nu, nc, ncs = 8, 4, 1, 2, 1
+    data = random_eqp(rng, N, nx, nu, nc, ncs)
+    data.Hxx[2] -= 3.0 * np.eye(nx)  # indefinite stage Hessian
+    for _ in range(4):
+        Wc = rng.random((N, nc)) < 0.3
+        Wc[:, 1] &= ~Wc[:, 0]
+        data.Wc, data.Wb = Wc, np.zeros((N + 1, ncs), bool)
+        fac = s._factorize(data)
+        assert fac.info["projected"] == 1.0
+        ref = factorize(project_hessians(data, s.regularization), s.tol_policy,
+                        convexify=True, regularization=s.regularization)
+        dx0 = rng.standard_normal(nx)
+        a, b = fac.forward(dx0), ref.forward(dx0)
+        for x, y in ((fac.K, ref.K), (fac.Sa, ref.Sa), (a.dx, b.dx), (a.du, b.du),
+                     (a.dlam, b.dlam), (a.dmu, b.dmu)):
+            np.testing.assert_array_equal(x, y)
+    assert "_projected" in data.__dict__
