@@ -66,6 +66,23 @@ CACHE = 64
 WARM_CAP = 20
 
 
+def _blocking_row(Gd: np.ndarray, slack: np.ndarray, cand: np.ndarray, ftol: float,
+                  bland: bool) -> int:
+    """Blocking row of the ratio test along an edge with ``G d = Gd`` (Harris's two-pass
+    test): the rows ``cand`` (those with ``Gd > 0``) within ``ftol`` of the minimum ratio
+    ``slack / Gd`` tie, and the largest pivot element among them enters (a well-conditioned
+    basis) — or the smallest row index under Bland's rule.  O(|cand|)."""
+    gc = Gd[cand]
+    sc = np.maximum(slack[cand], 0.0)
+    tmax = float(((sc + ftol) / gc).min())
+    ties = cand[sc <= tmax * gc]
+    if bland:
+        return int(ties.min())
+    if ties.size == 1:
+        return int(ties[0])
+    return int(ties[Gd[ties].argmax()])
+
+
 class DenseSimplex:
     """Warm-started vertex simplex for ``max c·x  s.t.  G x <= h`` (module docstring).
 
@@ -261,18 +278,7 @@ class DenseSimplex:
                 cand = (Gd > piv).nonzero()[0]
                 if cand.size == 0:
                     return None
-                gc = Gd[cand]
-                sc = np.maximum(slack[cand], 0.0)
-                tmax = float(((sc + ftol) / gc).min())
-                # Harris: rows within the feasibility tolerance of the minimum ratio tie;
-                # the largest pivot element among them enters
-                ties = cand[sc <= tmax * gc]
-                if same >= DEGENERATE_SWITCH:
-                    r = int(ties.min())
-                elif ties.size == 1:
-                    r = int(ties[0])
-                else:
-                    r = int(ties[Gd[ties].argmax()])
+                r = _blocking_row(Gd, slack, cand, ftol, same >= DEGENERATE_SWITCH)
                 gr = float(Gd[r])
                 t = max(float(slack[r]), 0.0) / gr
                 if t:
@@ -434,11 +440,7 @@ class DenseSimplex:
                 cand = (Gd > piv).nonzero()[0]
                 if cand.size == 0:
                     return None
-            gc = Gd[cand]
-            sc = np.maximum(slack[cand], 0.0)
-            tmax = float(((sc + ftol) / gc).min())
-            ties = cand[sc <= tmax * gc]
-            r = int(ties[0]) if ties.size == 1 else int(ties[Gd[ties].argmax()])
+            r = _blocking_row(Gd, slack, cand, ftol, False)
             t = max(float(slack[r]), 0.0) / float(Gd[r])
             W.append(r)
             if k == N - 1:
@@ -506,16 +508,7 @@ class DenseSimplex:
                 self.iterations = it
                 self.basis, self.Binv, self.x = B, Binv, x
                 return "unbounded"
-            gc = Gd[cand]
-            sc = np.maximum(slack[cand], 0.0)
-            tmax = float(((sc + ftol) / gc).min())
-            ties = cand[sc <= tmax * gc]
-            if bland:
-                r = int(ties.min())
-            elif ties.size == 1:
-                r = int(ties[0])
-            else:
-                r = int(ties[Gd[ties].argmax()])
+            r = _blocking_row(Gd, slack, cand, ftol, bland)
             t = max(float(slack[r]), 0.0) / float(Gd[r])
             if t * float(Gd[r]) <= ftol:
                 degenerate += 1
