@@ -71,12 +71,6 @@ FAST_MISSES = 4
 _MS = highspy.HighsModelStatus
 
 
-def _infinite_bound(h) -> float:
-    """HiGHS's ``infinite_bound`` option: data at or above it is read as infinite."""
-    value = h.getOptionValue("infinite_bound")
-    return float(value[1] if isinstance(value, tuple) else value)
-
-
 @dataclass(frozen=True)
 class LPResult:
     """Outcome of one LP ``min c·x``.
@@ -170,9 +164,6 @@ class LinearProgram:
             I = np.eye(n)
             A = np.vstack([A, -I[lo], I[up]])
             b = np.r_[b, -self.lower[lo], self.upper[up]]
-        if A.shape[0] < n:  # no vertex unless equalities cut the dimension down
-            if self.Aeq.shape[0] == 0:
-                return
         if self.Aeq.shape[0]:
             U, S, Vt = np.linalg.svd(self.Aeq)
             r = int(np.sum(S > self.tol.rank * S[0])) if S.size and S[0] > 0 else 0
@@ -185,7 +176,7 @@ class LinearProgram:
             G, h = A @ N, b - A @ x0
         else:
             G, h = A, b
-        if G.shape[0] < G.shape[1]:
+        if G.shape[0] < G.shape[1]:  # fewer rows than free variables: no vertex
             return
         self._fast = DenseSimplex(G, h, self.tol)
 
@@ -221,10 +212,10 @@ class LinearProgram:
         The shadow-vertex walk of the dense simplex (:meth:`DenseSimplex.shadow`): the
         rows returned are feasible points (checked like every LP answer) whose images
         ``(c1·x, c2·x)`` are the vertices of the 2-D image of the feasible set, in
-        angular order.  None when the dense simplex does not apply or cannot finish
-        (unbounded or infeasible system, pivot cap); callers then use LPs.  The facets
-        between the points are not certified here: one :meth:`maximize` per facet
-        normal does that (warm started from the bases this walk cached).
+        angular order.  The walk certifies the support function in every direction, so
+        the 2-D image is the convex hull of the images of these points.  None when the
+        dense simplex does not apply or cannot finish or certify (unbounded or
+        infeasible system, pivot cap, failed check); callers then use LPs.
         """
         fast = self._fast
         if fast is None or not fast.usable:
@@ -236,13 +227,7 @@ class LinearProgram:
         if Z is None:
             return None
         X = Z if N is None else self._x0 + Z @ N.T
-        viol = float((X @ self.A.T - self.b).max()) if self.A.shape[0] else 0.0
-        if self.Aeq.shape[0]:
-            viol = max(viol, float(np.abs(X @ self.Aeq.T - self.beq).max()))
-        if self._bounded_vars:
-            viol = max(viol, float(np.max(self.lower - X, initial=0.0)),
-                       float(np.max(X - self.upper, initial=0.0)))
-        if viol > self.tol.lp_residual * self._scale:
+        if self._violation(X) > self.tol.lp_residual * self._scale:
             return None
         return X
 
@@ -333,10 +318,10 @@ class LinearProgram:
 
     def _violation(self, x: np.ndarray) -> float:
         """Largest violation of the original constraints (inequalities, equalities,
-        bounds) at ``x``."""
-        viol = float((self.A @ x - self.b).max()) if self.A.shape[0] else 0.0
+        bounds) at ``x``, a point (n,) or a batch of points (k, n)."""
+        viol = float((x @ self.A.T - self.b).max()) if self.A.shape[0] else 0.0
         if self.Aeq.shape[0]:
-            viol = max(viol, float(np.abs(self.Aeq @ x - self.beq).max()))
+            viol = max(viol, float(np.abs(x @ self.Aeq.T - self.beq).max()))
         if self._bounded_vars:
             viol = max(viol, float(np.max(self.lower - x, initial=0.0)),
                        float(np.max(x - self.upper, initial=0.0)))
