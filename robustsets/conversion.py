@@ -590,7 +590,7 @@ def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
         seen[key] = len(V)
         V.append(y)
         T.append(tight)
-        found += max(int(tight.sum()) - r + 1, 1) ** ((r + 2) / 5.0)  # _dual_simplices
+        found += float(_dual_simplices(int(tight.sum()), r))
         return len(V) - 1
 
     # initial simplex: each direction is normal (in equilibrated coordinates) to the
