@@ -42,6 +42,25 @@ def _weighted_sum(w: np.ndarray, A: np.ndarray) -> np.ndarray:
     return np.dot(w.reshape(1, -1), A.reshape(A.shape[0], -1)).reshape(A.shape[1:])
 
 
+def _stage_point(out: np.ndarray, base: np.ndarray, parts: np.ndarray, row: Any,
+                 h: float) -> None:
+    """``out = base + Σ_{j<i} h a_ij parts[j]`` for one RK stage i (``row`` = the first i
+    Butcher coefficients ``a_ij``), in place, skipping zero coefficients; used for the
+    stage points and, with the same operation order, for their tangents."""
+    first = True
+    for j, a in enumerate(row):
+        if a:
+            if first:
+                np.multiply(parts[j], h * a, out=out)
+                first = False
+            else:
+                out += (h * a) * parts[j]
+    if first:
+        out[...] = base
+    else:
+        out += base
+
+
 @dataclass(frozen=True)
 class TracedModel:
     """Symbolic form of a model: symbols and the expressions of f, L, C, Phi, Cbar."""
@@ -442,18 +461,7 @@ class CompiledModel:
             Ks = np.empty((s, K, nx))
             for i in range(s):
                 y = Ys[i * K : (i + 1) * K]
-                first = True
-                for j in range(i):
-                    if A[i][j]:
-                        if first:
-                            np.multiply(Ks[j], h * A[i][j], out=y)
-                            first = False
-                        else:
-                            y += (h * A[i][j]) * Ks[j]
-                if first:
-                    y[...] = xk
-                else:
-                    y += xk
+                _stage_point(y, xk, Ks, A[i][:i], h)
                 self._ode_values(y, U, out=Ks[i])
             Ys_all.append(Ys)
             xk = xk + _weighted_sum(hb, Ks)
@@ -515,18 +523,7 @@ class CompiledModel:
             DK = np.empty((s, K, nx, J))
             for i in range(s):
                 Dy = Dz[i * K : (i + 1) * K, :nx, :]
-                first = True
-                for j in range(i):
-                    if A[i][j]:
-                        if first:
-                            np.multiply(DK[j], h * A[i][j], out=Dy)
-                            first = False
-                        else:
-                            Dy += (h * A[i][j]) * DK[j]
-                if first:
-                    Dy[...] = Dx
-                else:
-                    Dy += Dx
+                _stage_point(Dy, Dx, DK, A[i][:i], h)
                 mm(GX[i * K : (i + 1) * K], Dy, out=DK[i])
                 DK[i, :, :, nx:] += GU[i * K : (i + 1) * K]
             tape.append((Ys, Dz, GX))
