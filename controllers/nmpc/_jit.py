@@ -1,0 +1,144 @@
+"""Optional compiled kernels for the NMPC engine (numba), and the switch that picks them.
+
+Policy
+------
+numba is an *optional* dependency (``pip install "robustsets[jit]"``; the ``dev`` extra
+includes it).  The solvers' NumPy code is the reference implementation and stays the
+fallback: every compiled kernel computes the same quantities with the same operation
+order where that is possible, and the tests compare the two paths on random and
+degenerate data.  A compiled kernel is used when
+
+* numba imports, and
+* the environment variable ``ROBUSTSETS_JIT`` is not ``0``/``false``/``off``, and
+* no :func:`disabled` block is active.
+
+Why: at the horizons of the dissertation's examples (N = 20-140) one SQP iteration is a
+few hundred small-array NumPy calls (about 1 us each, whatever the array size), so the
+fixed call overhead, not arithmetic, sets the time per MPC step.  Compiled loops over
+the stages remove that overhead; nothing else in the stack compiles Python loops.
+
+Compiled functions are cached on disk (numba ``cache=True``), so the JIT cost (seconds)
+is paid once per machine and kernel signature.  Generated per-model kernels are written
+as source files to :func:`cache_dir` first, because numba caches only functions that
+live in a file.
+
+Costs: :func:`enabled` O(1); :func:`module_from_source` O(len(source)) plus one import.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+__all__ = ["available", "enabled", "disabled", "numba", "cache_dir", "module_from_source"]
+
+_ENV = "ROBUSTSETS_JIT"
+_CACHE_ENV = "ROBUSTSETS_CACHE_DIR"
+_numba: ModuleType | None = None
+_probed = False
+_off_depth = 0
+
+
+def available() -> bool:
+    """True when numba can be imported (probed once, lazily: importing numba costs ~0.3 s)."""
+    global _numba, _probed
+    if not _probed:
+        _probed = True
+        nb: Any
+        try:
+            import numba as nb
+        except Exception:  # ImportError, or a numba/NumPy version mismatch at import
+            nb = None
+        _numba = nb
+    return _numba is not None
+
+
+def enabled() -> bool:
+    """True when compiled kernels should be used now (see the module policy)."""
+    if _off_depth:
+        return False
+    if os.environ.get(_ENV, "1").strip().lower() in {"0", "false", "off", "no"}:
+        return False
+    return available()
+
+
+@contextlib.contextmanager
+def disabled() -> Iterator[None]:
+    """Within this block every caller takes its NumPy path (used by the tests)."""
+    global _off_depth
+    _off_depth += 1
+    try:
+        yield
+    finally:
+        _off_depth -= 1
+
+
+def numba() -> Any:
+    """The numba module; raises ImportError when it is not installed."""
+    if not available():
+        raise ImportError("numba is not installed (pip install 'robustsets[jit]')")
+    return _numba
+
+
+def cache_dir() -> Path:
+    """Directory for generated kernel sources and their numba caches.
+
+    ``$ROBUSTSETS_CACHE_DIR`` when set, else ``$XDG_CACHE_HOME/robustsets`` or
+    ``~/.cache/robustsets``; when none of these is writable, a directory under the
+    system temporary directory.
+    """
+    env = os.environ.get(_CACHE_ENV)
+    if env:
+        cands = [Path(env)]
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        cands = [Path(base) / "robustsets"]
+    user = os.getuid() if hasattr(os, "getuid") else "user"
+    cands.append(Path(tempfile.gettempdir()) / f"robustsets-{user}")
+    for d in cands:
+        try:
+            (d / "jit").mkdir(parents=True, exist_ok=True)
+            if os.access(d / "jit", os.W_OK):
+                return d / "jit"
+        except OSError:
+            continue
+    raise OSError(f"no writable cache directory for compiled kernels (set {_CACHE_ENV})")
+
+
+_MODULES: dict[str, ModuleType] = {}
+
+
+def module_from_source(source: str, tag: str) -> ModuleType:
+    """Import ``source`` as a module stored in :func:`cache_dir` under a content hash.
+
+    The same source always maps to the same file (written atomically once), so numba's
+    on-disk cache of the functions in it survives between processes.  ``tag`` is a
+    readable prefix of the file name.
+    """
+    digest = hashlib.sha256(source.encode()).hexdigest()[:20]
+    name = f"_rs_{tag}_{digest}"
+    mod = _MODULES.get(name)
+    if mod is not None:
+        return mod
+    path = cache_dir() / f"{name}.py"
+    if not path.exists() or path.read_text() != source:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(source)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:  # pragma: no cover - importlib contract
+        raise ImportError(f"cannot load generated kernel module {path}")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    _MODULES[name] = mod
+    return mod
