@@ -39,6 +39,8 @@ class InPASQP(ActiveSetSQP):
 
     #: apply the shifted neighboring-extremal correction before the first QP of a step
     ne_warm_start: bool = True
+    #: include the co-state part δλ = S δx in that correction
+    ne_costates: bool = True
 
     def _prepare(self, x0: np.ndarray, it: Iterate) -> Iterate:
         """Keep the predicted trajectory: the perturbation x0 - x(0) enters (2.79)."""
@@ -49,9 +51,9 @@ class InPASQP(ActiveSetSQP):
 
         The gains K*(k) (2.47) of the previous solve's last recursion, shifted by one
         stage like the solution (the last gain repeated), give the first-order
-        correction δu(k) = K*(k)δx(k), δx(k+1) = f_xδx + f_uδu from δx(0) = x0 - x̂
-        (Theorem 2.1.2) without a new linearisation or factorisation.  It is applied
-        with the largest length α <= 1 that keeps the linearised non-working
+        correction δu(k) = K*(k)δx(k), δx(k+1) = f_xδx + f_uδu, δλ(k) = S(k)δx(k) from
+        δx(0) = x0 - x̂ (Theorem 2.1.2) without a new linearisation or factorisation.
+        It is applied with the largest length α <= 1 that keeps the linearised non-working
         constraints feasible (the first segment of the path algorithm of 2.1.5); the
         remaining (1 - α)δx(0) is left to the iteration (2.79).  Cost O(N n^2) plus one
         evaluation of the constraint values.
@@ -100,4 +102,13 @@ class InPASQP(ActiveSetSQP):
         if alpha > 0.0:
             it.x = it.x + alpha * dx
             it.u = it.u + alpha * du
+        if alpha > 0.0 and self.ne_costates:
+            # co-state part of the same correction, δλ(k) = S(k) δx(k) (2.26): the
+            # multiplier perturbation of Theorem 2.1.2 on the shifted stages (the last
+            # S repeated, as the gains); the constraint multipliers keep their values
+            S = np.empty((N + 1, nx, nx))
+            S[: N - 1] = fac.Sa[1:, :nx, :nx]
+            S[N - 1] = fac.S_N
+            S[N] = fac.S_N
+            it.lam = it.lam + alpha * einsum("kij,kj->ki", S, dx)
         return it

@@ -77,15 +77,58 @@ class Iterate:
         return Iterate(*(a.copy() for a in (self.x, self.u, self.lam, self.mu, self.mub,
                                              self.Wc, self.Wb)))
 
-    def shifted(self, ocp: OptimalControlProblem) -> Iterate:
-        """Shift by one stage; the last input and multipliers are repeated."""
+    def shifted(self, ocp: OptimalControlProblem, gain: np.ndarray | None = None,
+                tail: bool = True) -> Iterate:
+        """Shift by one stage for the next MPC problem (2.84)-(2.86).
+
+        Stages 1..N become 0..N-1.  The appended stage N-1 starts at the old x(N) with
+        the input u(N-1) + K (x(N) - x(N-1)) when the last stage's feedback gain
+        ``gain`` = K*(N-1) (2.47) is given (the first-order optimal input there if the
+        last stage's policy were stationary; with an input bound in the working set the
+        gain is zero along it), else u(N-1) repeated; the new x(N) is the model's step
+        from it.  Working sets and constraint multipliers of the last stage are
+        repeated.  The co-states of the two last stages are made consistent with (2.8)
+        at the new tail: λ(N) = Φ_x(x(N)) + C̄_x(N)^T μ̄(N) and
+        λ(N-1) = L_x + f_x^T λ(N) + C_x^T μ(N-1) + C̄_x^T μ̄(N-1); without that the old
+        terminal co-state Φ_x(old x(N)) would sit at an interior stage and leave an
+        O(1) stationarity residual there.  Cost: one stage and one terminal evaluation.
+        """
+        N = ocp.N
         u = np.vstack([self.u[1:], self.u[-1:]])
-        x = np.vstack([self.x[1:], ocp.model.dynamics_point(self.x[-1], u[-1])[None]])
+        if gain is not None and N >= 1:
+            prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
+            u[-1] = self.u[-1] + gain @ (self.x[-1] - prev)
+        if not tail:
+            x = np.vstack([self.x[1:], ocp.model.dynamics_point(self.x[-1], u[-1])[None]])
+            return Iterate(
+                x=x, u=u,
+                lam=np.vstack([self.lam[1:], self.lam[-1:]]),
+                mu=np.vstack([self.mu[1:], self.mu[-1:]]),
+                mub=np.vstack([self.mub[1:], self.mub[-1:]]),
+                Wc=np.vstack([self.Wc[1:], self.Wc[-1:]]),
+                Wb=np.vstack([self.Wb[1:], self.Wb[-1:]]),
+            )
+        mu = np.vstack([self.mu[1:], self.mu[-1:]])
+        mub = np.vstack([self.mub[1:], self.mub[-1:]])
+        m = ocp.model
+        xt = self.x[-1:].copy()
+        F, _L, _C, fx, _fu, Lx, _Lu, Cx, _Cu, _h = m.stage_first(
+            xt, u[-1:], np.zeros((1, ocp.nx)), mu[-1:])
+        x = np.vstack([self.x[1:], F])
+        lam = np.vstack([self.lam[1:], self.lam[-1:]])
+        _Phi, Phix, _Pxx = m.terminal_full(x[-1:])
+        lamN = Phix[0].copy()
+        lamT = Lx[0].copy()
+        if ocp.ncs:
+            Cbx = m.state_full(np.vstack([xt, x[-1:]]), mub[-2:])[1]
+            lamN += Cbx[1].T @ mub[-1]
+            lamT += Cbx[0].T @ mub[-2]
+        if ocp.nc:
+            lamT += Cx[0].T @ mu[-1]
+        lam[-1] = lamN
+        lam[-2] = lamT + fx[0].T @ lamN
         return Iterate(
-            x=x, u=u,
-            lam=np.vstack([self.lam[1:], self.lam[-1:]]),
-            mu=np.vstack([self.mu[1:], self.mu[-1:]]),
-            mub=np.vstack([self.mub[1:], self.mub[-1:]]),
+            x=x, u=u, lam=lam, mu=mu, mub=mub,
             Wc=np.vstack([self.Wc[1:], self.Wc[-1:]]),
             Wb=np.vstack([self.Wb[1:], self.Wb[-1:]]),
         )
@@ -209,6 +252,10 @@ class ActiveSetSQP:
     """
 
     method = "sqp"
+    #: MPC shift: append the last stage with its feedback gain (see Iterate.shifted)
+    shift_feedback: bool = True
+    #: MPC shift: make the tail co-states consistent with (2.8) (see Iterate.shifted)
+    shift_costates: bool = True
 
     def __init__(
         self,
@@ -315,7 +362,13 @@ class ActiveSetSQP:
         x0 = self.ocp.check_state(x_measured, "x_measured")
         if self._last_iterate is None:
             return self.solve(x0)
-        it = self._last_iterate.shifted(self.ocp) if shift else self._last_iterate.copy()
+        if shift:
+            fac = self._last_fac
+            gain = (fac.K[-1] if self.shift_feedback and fac is not None
+                    and fac.N == self.ocp.N else None)
+            it = self._last_iterate.shifted(self.ocp, gain, self.shift_costates)
+        else:
+            it = self._last_iterate.copy()
         predicted = it.x[0].copy()
         it = self._prepare_step(x0, it, shift)
         res = self._run(x0, it)
@@ -758,7 +811,12 @@ class ActiveSetSQP:
         res.extra["working_set_changes"] = int(sum(t[1] + t[2] for t in trace))
         res.extra["anti_cycling"] = any_bland
         self.last_result = res
-        self._last_fac = fac if res.converged else None
+        if not res.converged:
+            self._last_fac = None
+        elif fac is not None:
+            self._last_fac = fac
+        # (a step that converged at its warm start solved no QP: the previous gains stay,
+        # the best first-order information there is for the next shift)
         if res.converged:
             self._last_iterate = it
         if not res.converged and self.raise_on_failure:
