@@ -71,14 +71,16 @@ def dense_eqp_solve(data: EQPData, dx0: np.ndarray):
         g[iu(k)] = data.hu[k]
     H[ix(N), ix(N)] = data.S_N
     g[ix(N)] = data.hx[N]
-    rows, rhs, tags = [], [], []
+    rows: list[np.ndarray] = []
+    rhs: list[float] = []
+    tags: list[tuple[str, int, int]] = []  # (kind, stage or index, row)
     for i in range(nx):  # dx(0) = dx0
         r = np.zeros(nz)
         r[k0 := i] = 1.0
         del k0
         rows.append(r)
         rhs.append(dx0[i])
-        tags.append(("x0", i))
+        tags.append(("x0", i, 0))
     for k in range(N):  # dx(k+1) - fx dx - fu du = d
         for i in range(nx):
             r = np.zeros(nz)
@@ -94,14 +96,14 @@ def dense_eqp_solve(data: EQPData, dx0: np.ndarray):
             r[iu(k)] = data.Cu[k, j]
             rows.append(r)
             rhs.append(-data.c[k, j])
-            tags.append(("c", k, j))
+            tags.append(("c", k, int(j)))
     for k in range(1, N + 1):
         for j in np.flatnonzero(data.Wb[k]):
             r = np.zeros(nz)
             r[ix(k)] = data.Cbx[k, j]
             rows.append(r)
             rhs.append(-data.cb[k, j])
-            tags.append(("b", k, j))
+            tags.append(("b", k, int(j)))
     A = np.array(rows)
     b = np.array(rhs)
     m = A.shape[0]
