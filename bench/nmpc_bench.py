@@ -17,7 +17,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from controllers.nmpc import ActiveSetSQP, InPASQP, OptimalControlProblem, integrate, ops
+from controllers.nmpc import ActiveSetSQP, InPASQP, OptimalControlProblem, _jit, integrate, ops
 
 XR = np.array([np.pi, 0.0, 0.0, 0.0])
 Q = np.diag([10.0, 1.0, 1.0, 1.0])
@@ -263,7 +263,8 @@ def _loop_rows(case: str, r: dict[str, Any]) -> list[dict[str, Any]]:
             "median_s": float(np.median(rr["times"])), "p95_s": float(np.percentile(rr["times"],
                                                                                        95)),
             "ok": rr["fails"] == 0,
-            "note": (f"QP solves/step {rr['iters'].mean():.2f}, SQP iterations/step "
+            "note": (f"mean {rr['times'].mean() * 1e3:.2f} ms/step, "
+                     f"QP solves/step {rr['iters'].mean():.2f}, SQP iterations/step "
                      f"{rr['sqp_iters'].mean():.2f}, max ||Lambda|| {rr['kkt'].max():.1e}, "
                      f"not converged {rr['fails']}"),
         })
@@ -271,6 +272,20 @@ def _loop_rows(case: str, r: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 PENDULUM_N = (20, 50, 100)
+
+
+def _numpy_path_rows(case: str, N: int, steps: int) -> list[dict[str, Any]]:
+    """The same loops with the compiled kernels switched off (the NumPy reference path)."""
+    if not _jit.enabled():
+        return [{"case": case, "library": "controllers (compiled kernels)", "median_s": None,
+                 "p95_s": None, "ok": False,
+                 "note": "numba not installed or ROBUSTSETS_JIT=0: every row above is the "
+                         "NumPy path"}]
+    with _jit.disabled():
+        rows = _loop_rows(case, bench_pendulum(N, steps))
+    for row in rows:
+        row["library"] += " (NumPy path, ROBUSTSETS_JIT=0)"
+    return rows
 
 
 def _ratio_note(inpa: float, others: dict[str, float | None]) -> str:
@@ -309,7 +324,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
                                   "p95_s": float(np.percentile(rr["times"], 95)), "ok": True,
                                   "note": f"iterations/step {np.nanmean(rr['iters']):.2f}"})
         loop[0]["note"] += "; " + _ratio_note(t_inpa, others)
-        rows += loop + peer_rows
+        rows += loop + peer_rows + _numpy_path_rows(case, N, steps)
     ship = _loop_rows("ship MPC step N=140", bench_ship(140, 10 if quick else 20))
     ship[0]["note"] += "; " + _ratio_note(ship[0]["median_s"], {"SQP": ship[1]["median_s"]})
     rows += ship
@@ -328,6 +343,7 @@ def main(argv: list[str] | None = None) -> None:
     quick = "--quick" in argv
     steps = 15 if quick else 40
     print("## InPA-SQP vs active-set SQP (same formulation, tol 1e-6 on ||Lambda||)\n")
+    print(f"compiled kernels (numba): {'on' if _jit.enabled() else 'off'}\n")
     print("Both methods start from the same off-line k = 0 solution; SQP gets the shifted "
           "solution rolled out from the measured state, InPA-SQP the shifted solution plus "
           "its NE correction.\n")

@@ -44,7 +44,9 @@ def _pendulum(quick: bool) -> list[dict[str, Any]]:
         secs, its = out[kind]
         rows.append(_row(f"pendulum rho=1.4 delay=60ms N=20 ({s.steps} steps)", lib, secs[1:],
                          same and upright,
-                         f"mean iterations {np.mean(its[1:]):.2f}; total {np.sum(secs):.3f} s"))
+                         f"mean {np.mean(secs[1:]) * 1e3:.2f} ms/step (the thesis compares "
+                         f"averages); mean iterations {np.mean(its[1:]):.2f}; total "
+                         f"{np.sum(secs):.3f} s"))
     return rows
 
 
