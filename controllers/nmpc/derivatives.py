@@ -19,6 +19,7 @@ the same interface but loops over stages.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, cast
@@ -30,6 +31,8 @@ from sympy.printing.pycode import PythonCodePrinter
 
 from robustsets.errors import InvalidInputError
 
+from . import _jit
+from ._derivatives_jit import KernelPlan
 from ._fastnp import einsum
 
 __all__ = ["TracedModel", "CompiledModel", "CallableModel", "trace_model", "compile_model"]
@@ -198,14 +201,21 @@ def _generate(
     where: list[tuple[int, tuple[int, ...]]] = []
     mirror: list[tuple[int, tuple[int, ...], tuple[int, ...]]] = []
     templates: dict[int, np.ndarray] = {}
+    entries: list[dict[int, tuple[str, Any]]] = []  # the plan for the numba printer
     for oi, (shape, exprs, symmetric) in enumerate(outputs):
         exprs = list(exprs)
+        ent: dict[int, tuple[str, Any]] = {}
+        entries.append(ent)
         for fi, idx in enumerate(np.ndindex(*shape) if shape else [()]):
             e = exprs[fi]
             if symmetric and idx[0] > idx[1]:
                 twin = (idx[1], idx[0])
-                if not exprs[int(np.ravel_multi_index(twin, shape))].is_number:
+                tf = int(np.ravel_multi_index(twin, shape))
+                if not exprs[tf].is_number:
                     mirror.append((oi, idx, twin))
+                    ent[fi] = ("m", tf)
+                elif exprs[tf] != 0:
+                    ent[fi] = ("c", float(exprs[tf]))
                 continue
             if e == 0:
                 continue
@@ -214,7 +224,9 @@ def _generate(
                 tpl[idx] = float(e)
                 if symmetric:
                     tpl[idx[::-1]] = float(e)
+                ent[fi] = ("c", float(e))
                 continue
+            ent[fi] = ("e", len(flat))
             flat.append(e)
             where.append((oi, idx))
     repl, reduced = sp.cse(flat, symbols=sp.numbered_symbols("_t"), order="none")
@@ -256,6 +268,11 @@ def _generate(
     exec(compile(code, f"<nmpc-generated {fname}>", "exec"), namespace)  # noqa: S102
     fun = namespace[fname]
     fun.source = code
+    fun.plan = KernelPlan(
+        fname, tuple((a, tuple(syms)) for a, syms in args),
+        tuple(tuple(shape) for shape, _e, _s in outputs), tuple(entries),
+        tuple((sym, e) for sym, e in repl), tuple(reduced),
+    )
     return fun
 
 
@@ -287,17 +304,31 @@ def _jac(exprs: Sequence[sp.Expr], syms: Sequence[sp.Symbol]) -> list[sp.Expr]:
     return [sp.diff(e, s) for e in exprs for s in syms]
 
 
+JIT_AFTER = 500
+"""Default number of evaluations of a :class:`CompiledModel` that use the NumPy kernels
+before its compiled (numba) kernels are built; see :meth:`CompiledModel._compiled`."""
+
+
 class CompiledModel:
-    """Vectorised NumPy evaluation of a traced model and its exact derivatives.
+    """Vectorised evaluation of a traced model and its exact derivatives.
 
     All evaluation methods take stacked inputs: ``X`` of shape ``(K, nx)``, ``U`` of
     shape ``(K, nu)``, multipliers ``LAM`` ``(K, nx)``, ``MU`` ``(K, nc)``, ``MUB``
-    ``(K, ncs)``, and return arrays with leading dimension ``K``.  Cost: O(K) NumPy
-    operations per call, one per nonzero derivative entry (after CSE).
+    ``(K, ncs)``, and return arrays with leading dimension ``K``.
+
+    Two implementations compute the same numbers (to rounding, ~1e-16 relative): the
+    generated NumPy code (the reference and fallback; O(K) work in one NumPy operation
+    per nonzero derivative entry after CSE, so ~1 us of call overhead per entry), and,
+    when numba is installed and :func:`._jit.enabled` says so, the same expressions as
+    compiled loops over the K stages, with the Runge-Kutta chain of a continuous model
+    over the whole horizon in compiled code (a few us per call at N = 20).  The compiled
+    kernels are built after ``jit_after`` evaluations (default :data:`JIT_AFTER`; 0
+    compiles on the first evaluation); set the attribute to change it later.
     """
 
     def __init__(
-        self, traced: TracedModel, integrator: tuple[str, float, int] | None = None
+        self, traced: TracedModel, integrator: tuple[str, float, int] | None = None, *,
+        jit_after: int | None = None,
     ):
         t = traced
         self.traced = t
@@ -310,6 +341,11 @@ class CompiledModel:
         mub = [sp.Symbol(f"_b{i}", real=True) for i in range(ncs)]
         stage_args = [("X", xs), ("U", us)]
         self.integrator = integrator
+        self.jit_after = JIT_AFTER if jit_after is None else int(jit_after)
+        self._jit_calls = 0
+        self._jit_mod: Any = None  # compiled kernels (numba), built on first use
+        self._jit_failed = False
+        self._jit_cache: dict[str, np.ndarray] = {}
         if integrator is None:
             H = t.L + sum((li * fi for li, fi in zip(lam, t.f, strict=True)), sp.Integer(0))
             H = H + sum((mi * ci for mi, ci in zip(mu, t.C, strict=True)), sp.Integer(0))
@@ -570,15 +606,208 @@ class CompiledModel:
         H *= 0.5
         return H[:, :nx, :nx], H[:, :nx, nx:], H[:, nx:, nx:]
 
+    # -- compiled evaluation (numba; the NumPy code above is the reference) -----------
+    def _compiled(self) -> Any:
+        """The module of compiled kernels when the compiled path is on, else None.
+
+        The first :attr:`jit_after` evaluations of a model take the NumPy kernels (a model
+        evaluated only a few times never pays numba's compile time, about 2-5 s per model
+        without a disk cache, 0.2 s with one); then the module is built: the kernel
+        plans are printed as numba source (:mod:`._derivatives_jit`), imported from the
+        content-hashed cache file and compiled (or loaded from numba's disk cache) by
+        one evaluation of every kernel at K = 1.  If that fails (e.g. a sympy function
+        numba cannot compile), a RuntimeWarning is issued once and the model keeps its
+        NumPy path.
+        """
+        if self._jit_mod is not None:
+            return self._jit_mod if _jit.enabled() else None
+        if self._jit_failed:
+            return None
+        self._jit_calls += 1
+        if self._jit_calls <= self.jit_after or not _jit.enabled():
+            return None
+        from . import _derivatives_jit as gen
+
+        kernels = [self._state_values, self._state_full, self._terminal_values,
+                   self._terminal_full]
+        points = []
+        if self.integrator is None:
+            kernels += [self._stage_values, self._stage_full]
+        else:
+            kernels += [self._cost_values, self._cost_first]
+            points = [self._ode_values, self._ode_jac, self._ode_hess_z, self._cost_hess_z]
+        parts = [gen.module_header()]
+        parts += [gen.kernel_source(cast(Any, k).plan, point=False) for k in kernels]
+        parts += [gen.kernel_source(cast(Any, k).plan, point=True) for k in points]
+        if self.integrator is not None:
+            A, b = self._tableau
+            parts.append(gen.rk_source(A, b, self._h, self._substeps, self.nx, self.nu))
+        try:
+            mod = _jit.module_from_source("".join(parts), "model")
+            self._jit_warmup(mod)
+        except Exception as exc:  # numba typing/lowering errors have many classes
+            self._jit_failed = True
+            warnings.warn(
+                f"compiled model kernels unavailable ({type(exc).__name__}: {exc}); "
+                "using the NumPy kernels", RuntimeWarning, stacklevel=3,
+            )
+            return None
+        self._jit_mod = mod
+        return mod
+
+    def _jit_warmup(self, mod: Any) -> None:
+        """Compile (or load) every kernel once, on K = 1 zeros (one signature each)."""
+        nx, nu, nc = self.nx, self.nu, self.nc
+        X, U = np.zeros((1, nx)), np.zeros((1, nu))
+        with np.errstate(all="ignore"):
+            self._jit_state(mod, X, np.zeros((1, self.ncs)))
+            self._jit_terminal(mod, X, False)
+            self._jit_terminal(mod, X, True)
+            self._jit_state_values(mod, X)
+            if self.integrator is None:
+                self._jit_discrete(mod, X, U, None, None)
+                self._jit_discrete(mod, X, U, np.zeros((1, nx)), np.zeros((1, nc)))
+            else:
+                self._jit_rk_values(mod, X, U, None)
+                first = self._jit_rk_first(mod, X, U, None)
+                self._jit_rk_second(mod, X, U, first[-1], np.zeros((1, nx)), np.zeros((1, nc)))
+
+    @staticmethod
+    def _f64(a: np.ndarray) -> np.ndarray:
+        """``a`` as a writeable C-contiguous float64 array (no copy when it is one), so
+        that every kernel sees a single numba signature."""
+        if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
+            return a
+        return np.array(a, dtype=np.float64, order="C")
+
+    def _jit_discrete(self, mod: Any, X: np.ndarray, U: np.ndarray, LAM: np.ndarray | None,
+                      MU: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        K, nx, nu, nc = X.shape[0], self.nx, self.nu, self.nc
+        X, U = self._f64(X), self._f64(U)
+        F, Lv, Cv = np.empty((K, nx)), np.empty(K), np.empty((K, nc))
+        if LAM is None or MU is None:
+            mod.stage_values(X, U, F, Lv, Cv)
+            return F, Lv, Cv
+        out = (F, Lv, Cv, np.empty((K, nx, nx)), np.empty((K, nx, nu)), np.empty((K, nx)),
+               np.empty((K, nu)), np.empty((K, nc, nx)), np.empty((K, nc, nu)),
+               np.empty((K, nx, nx)), np.empty((K, nx, nu)), np.empty((K, nu, nu)))
+        mod.stage_full(X, U, self._f64(LAM), self._f64(MU), *out)
+        return out
+
+    def _jit_state_values(self, mod: Any, X: np.ndarray) -> np.ndarray:
+        out = np.empty((X.shape[0], self.ncs))
+        mod.state_values(self._f64(X), out)
+        return out
+
+    def _jit_state(self, mod: Any, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
+        K, nx, ncs = X.shape[0], self.nx, self.ncs
+        out = (np.empty((K, ncs)), np.empty((K, ncs, nx)), np.empty((K, nx, nx)))
+        mod.state_full(self._f64(X), self._f64(MUB), *out)
+        return out
+
+    def _jit_terminal(self, mod: Any, X: np.ndarray, full: bool) -> tuple[np.ndarray, ...]:
+        K, nx = X.shape[0], self.nx
+        X = self._f64(X)
+        if not full:
+            P = np.empty(K)
+            mod.terminal_values(X, P)
+            return (P,)
+        out = (np.empty(K), np.empty((K, nx)), np.empty((K, nx, nx)))
+        mod.terminal_full(X, *out)
+        return out
+
+    def _jit_sweep_cached(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        """Stage points and x+ of the last compiled sweep when it was at (X, U)."""
+        c = self._jit_cache
+        Xc = c.get("X")
+        if (Xc is not None and Xc.shape == X.shape and c["U"].shape == U.shape
+                and bool((Xc == X).all()) and bool((c["U"] == U).all())):
+            return c["Y"], c["XK"]
+        return None
+
+    def _jit_rk_values(self, mod: Any, X: np.ndarray, U: np.ndarray,
+                       hit: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, ...]:
+        K = X.shape[0]
+        X, U = self._f64(X), self._f64(U)
+        Lv, Cv = np.empty(K), np.empty((K, self.nc))
+        if hit is None:
+            Y = np.empty((self._substeps * len(self._tableau[1]) * K, self.nx))
+            XK = np.empty((K, self.nx))
+        else:
+            Y, XK = hit
+        mod.rk_values(X, U, Y, XK, hit is not None, Lv, Cv)
+        return XK, Lv, Cv, Y
+
+    def _jit_rk_first(self, mod: Any, X: np.ndarray, U: np.ndarray,
+                      hit: tuple[np.ndarray, ...] | None) -> tuple[Any, ...]:
+        K, nx, nu, nc = X.shape[0], self.nx, self.nu, self.nc
+        X, U = self._f64(X), self._f64(U)
+        rows = self._substeps * len(self._tableau[1]) * K
+        if hit is None:
+            Y, XK = np.empty((rows, nx)), np.empty((K, nx))
+        else:
+            Y, XK = hit
+        FX, FU = np.empty((K, nx, nx)), np.empty((K, nx, nu))
+        DY, GX = np.empty((rows, nx, nx + nu)), np.empty((rows, nx, nx))
+        Lv, Cv, Lx, Lu = np.empty(K), np.empty((K, nc)), np.empty((K, nx)), np.empty((K, nu))
+        Cx, Cu = np.empty((K, nc, nx)), np.empty((K, nc, nu))
+        mod.rk_first(X, U, Y, XK, hit is not None, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu)
+        return XK, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, (X, U, Y, XK, DY, GX)
+
+    def _jit_rk_second(self, mod: Any, X: np.ndarray, U: np.ndarray, tape: tuple[Any, ...],
+                       LAM: np.ndarray, MU: np.ndarray) -> tuple[np.ndarray, ...]:
+        K, nx, nu = X.shape[0], self.nx, self.nu
+        Xt, Ut, Y, _, DY, GX = tape
+        out = (np.empty((K, nx, nx)), np.empty((K, nx, nu)), np.empty((K, nu, nu)))
+        mod.rk_second(Xt, Ut, Y, DY, GX, self._f64(LAM), self._f64(MU), *out)
+        return out
+
+    def _jit_stage_values(self, mod: Any, X: np.ndarray, U: np.ndarray
+                          ) -> tuple[np.ndarray, ...]:
+        if self.integrator is None:
+            return self._jit_discrete(mod, X, U, None, None)
+        hit = self._jit_sweep_cached(X, U)
+        XK, Lv, Cv, Y = self._jit_rk_values(mod, X, U, hit)
+        if hit is None:
+            c = self._jit_cache
+            c["X"], c["U"], c["Y"], c["XK"] = X.copy(), U.copy(), Y, XK
+        return XK.copy(), Lv, Cv
+
+    def _jit_stage_first(self, mod: Any, X: np.ndarray, U: np.ndarray, LAM: np.ndarray,
+                         MU: np.ndarray) -> tuple[Any, ...]:
+        if self.integrator is None:
+            r = self._jit_discrete(mod, X, U, LAM, MU)
+            return (*r[:9], lambda: r[9:])
+        # private copies: the second-order pass may run after the caller's arrays have
+        # been reused
+        X, U = np.array(X, dtype=float), np.array(U, dtype=float)
+        LAM, MU = np.array(LAM, dtype=float), np.array(MU, dtype=float)
+        hit = self._jit_sweep_cached(X, U)
+        *first, tape = self._jit_rk_first(mod, X, U, hit)
+        if hit is None:
+            c = self._jit_cache
+            c["X"], c["U"], c["Y"], c["XK"] = X.copy(), U.copy(), tape[2], tape[3]
+        first[0] = first[0].copy()
+        return (*first, lambda: self._jit_rk_second(mod, X, U, tape, LAM, MU))
+
     # -- public evaluation API (same for CallableModel) --------------------------------
+    # Each method takes the compiled kernels when :func:`._jit.enabled` (the same values
+    # to rounding), else the vectorised NumPy kernels.
     def stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(F, L, C)``: f(x_k, u_k) ``(K, nx)``, L ``(K,)``, C ``(K, nc)``."""
+        mod = self._compiled()
+        if mod is not None:
+            return self._jit_stage_values(mod, X, U)
         return self._stage_values(X, U)
 
     def stage_full(
         self, X: np.ndarray, U: np.ndarray, LAM: np.ndarray, MU: np.ndarray
     ) -> tuple[np.ndarray, ...]:
         """``(F, L, C, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu)`` of H = L + λᵀf + μᵀC (2.7)."""
+        mod = self._compiled()
+        if mod is not None:
+            *first, hess = self._jit_stage_first(mod, X, U, LAM, MU)
+            return (*first, *hess())
         return self._stage_full(X, U, LAM, MU)
 
     def stage_first(
@@ -587,6 +816,9 @@ class CompiledModel:
         """``(F, L, C, fx, fu, Lx, Lu, Cx, Cu, hessians)``: the first-order part of
         :meth:`stage_full`; ``hessians()`` returns ``(Hxx, Hxu, Huu)`` when called (for an
         RK discretisation the reverse sweep runs only then)."""
+        mod = self._compiled()
+        if mod is not None:
+            return self._jit_stage_first(mod, X, U, LAM, MU)
         if self.integrator is not None:
             # private copies: the second-order pass may run after the caller's arrays
             # have been reused
@@ -598,24 +830,44 @@ class CompiledModel:
 
     def stage_constraints(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """C(x_k, u_k) only, shape ``(K, nc)`` (no integration of the dynamics)."""
+        mod = self._compiled()
         if self.integrator is not None:
+            if mod is not None:
+                K = X.shape[0]
+                Lv, Cv = np.empty(K), np.empty((K, self.nc))
+                mod.cost_values(self._f64(X), self._f64(U), Lv, Cv)
+                return Cv
             return self._cost_values(X, U)[1]
+        if mod is not None:
+            return self._jit_discrete(mod, X, U, None, None)[2]
         return self._stage_values(X, U)[2]
 
     def state_values(self, X: np.ndarray) -> np.ndarray:
         """C̄(x_k), shape ``(K, ncs)``."""
+        mod = self._compiled()
+        if mod is not None:
+            return self._jit_state_values(mod, X)
         return self._state_values(X)[0]
 
     def state_full(self, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(Cbar, Cbar_x, d²(μ̄ᵀC̄)/dx²)`` with shapes (K, ncs), (K, ncs, nx), (K, nx, nx)."""
+        mod = self._compiled()
+        if mod is not None:
+            return self._jit_state(mod, X, MUB)
         return self._state_full(X, MUB)
 
     def terminal_values(self, X: np.ndarray) -> np.ndarray:
         """Φ(x) for each row of X, shape ``(K,)``."""
+        mod = self._compiled()
+        if mod is not None:
+            return self._jit_terminal(mod, X, False)[0]
         return self._terminal_values(X)[0]
 
     def terminal_full(self, X: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(Phi, Phi_x, Phi_xx)`` with shapes (K,), (K, nx), (K, nx, nx)."""
+        mod = self._compiled()
+        if mod is not None:
+            return self._jit_terminal(mod, X, True)
         return self._terminal_full(X)
 
     def dynamics_point(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -633,15 +885,17 @@ _TABLEAUS: dict[str, tuple[tuple[tuple[float, ...], ...], tuple[float, ...]]] = 
 
 
 def compile_model(
-    traced: TracedModel, integrator: tuple[str, float, int] | None = None
+    traced: TracedModel, integrator: tuple[str, float, int] | None = None, *,
+    jit_after: int | None = None,
 ) -> CompiledModel:
     """Generate the vectorised derivative code of a traced model (done once).
 
     With ``integrator=(method, dt, substeps)`` the traced ``f`` is an ODE right-hand
     side and the discrete dynamics is its explicit Runge-Kutta step (``"euler"`` or
     ``"rk4"``) with exact derivatives by the chain rule (no symbolic nesting).
+    ``jit_after``: see :class:`CompiledModel` (default :data:`JIT_AFTER`).
     """
-    return CompiledModel(traced, integrator)
+    return CompiledModel(traced, integrator, jit_after=jit_after)
 
 
 _CALLABLE_KEYS = (
