@@ -84,51 +84,31 @@ class Iterate:
         Stages 1..N become 0..N-1.  The appended stage N-1 starts at the old x(N) with
         the input u(N-1) + K (x(N) - x(N-1)) when the last stage's feedback gain
         ``gain`` = K*(N-1) (2.47) is given (the first-order optimal input there if the
-        last stage's policy were stationary; with an input bound in the working set the
-        gain is zero along it), else u(N-1) repeated; the new x(N) is the model's step
-        from it.  Working sets and constraint multipliers of the last stage are
-        repeated.  The co-states of the two last stages are made consistent with (2.8)
-        at the new tail: λ(N) = Φ_x(x(N)) + C̄_x(N)^T μ̄(N) and
-        λ(N-1) = L_x + f_x^T λ(N) + C_x^T μ(N-1) + C̄_x^T μ̄(N-1); without that the old
-        terminal co-state Φ_x(old x(N)) would sit at an interior stage and leave an
-        O(1) stationarity residual there.  Cost: one stage and one terminal evaluation.
+        last stage's policy were stationary; along an input bound in the working set
+        the gain is zero), else u(N-1) repeated; the new x(N) is the model's step from
+        it.  Working sets and multipliers of the last stage are repeated.  With
+        ``tail`` the terminal co-state is the one of (2.8) at the new end point,
+        λ(N) = Φ_x(x(N)) + C̄_x(N)^T μ̄(N); λ(N-1) keeps the old terminal co-state,
+        which is exact when Φ is the cost-to-go (e.g. a Riccati terminal weight of a
+        linear-quadratic problem: the shifted solution is then optimal).  Cost O(N n)
+        plus one step of the model and one terminal evaluation.
         """
-        N = ocp.N
         u = np.vstack([self.u[1:], self.u[-1:]])
-        if gain is not None and N >= 1:
+        if gain is not None:
             prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
             u[-1] = self.u[-1] + gain @ (self.x[-1] - prev)
-        if not tail:
-            x = np.vstack([self.x[1:], ocp.model.dynamics_point(self.x[-1], u[-1])[None]])
-            return Iterate(
-                x=x, u=u,
-                lam=np.vstack([self.lam[1:], self.lam[-1:]]),
-                mu=np.vstack([self.mu[1:], self.mu[-1:]]),
-                mub=np.vstack([self.mub[1:], self.mub[-1:]]),
-                Wc=np.vstack([self.Wc[1:], self.Wc[-1:]]),
-                Wb=np.vstack([self.Wb[1:], self.Wb[-1:]]),
-            )
-        mu = np.vstack([self.mu[1:], self.mu[-1:]])
-        mub = np.vstack([self.mub[1:], self.mub[-1:]])
-        m = ocp.model
-        xt = self.x[-1:].copy()
-        F, _L, _C, fx, _fu, Lx, _Lu, Cx, _Cu, _h = m.stage_first(
-            xt, u[-1:], np.zeros((1, ocp.nx)), mu[-1:])
-        x = np.vstack([self.x[1:], F])
+        x = np.vstack([self.x[1:], ocp.model.dynamics_point(self.x[-1], u[-1])[None]])
         lam = np.vstack([self.lam[1:], self.lam[-1:]])
-        _Phi, Phix, _Pxx = m.terminal_full(x[-1:])
-        lamN = Phix[0].copy()
-        lamT = Lx[0].copy()
-        if ocp.ncs:
-            Cbx = m.state_full(np.vstack([xt, x[-1:]]), mub[-2:])[1]
-            lamN += Cbx[1].T @ mub[-1]
-            lamT += Cbx[0].T @ mub[-2]
-        if ocp.nc:
-            lamT += Cx[0].T @ mu[-1]
-        lam[-1] = lamN
-        lam[-2] = lamT + fx[0].T @ lamN
+        mub = np.vstack([self.mub[1:], self.mub[-1:]])
+        if tail:
+            lamN = ocp.model.terminal_full(x[-1:])[1][0]
+            if ocp.ncs:
+                lamN = lamN + ocp.model.state_full(x[-1:], mub[-1:])[1][0].T @ mub[-1]
+            lam[-1] = lamN
         return Iterate(
-            x=x, u=u, lam=lam, mu=mu, mub=mub,
+            x=x, u=u, lam=lam,
+            mu=np.vstack([self.mu[1:], self.mu[-1:]]),
+            mub=mub,
             Wc=np.vstack([self.Wc[1:], self.Wc[-1:]]),
             Wb=np.vstack([self.Wb[1:], self.Wb[-1:]]),
         )
@@ -254,7 +234,7 @@ class ActiveSetSQP:
     method = "sqp"
     #: MPC shift: append the last stage with its feedback gain (see Iterate.shifted)
     shift_feedback: bool = True
-    #: MPC shift: make the tail co-states consistent with (2.8) (see Iterate.shifted)
+    #: MPC shift: terminal co-state of (2.8) at the new end point (see Iterate.shifted)
     shift_costates: bool = True
 
     def __init__(

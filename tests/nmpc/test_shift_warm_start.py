@@ -86,26 +86,27 @@ def test_lq_sqp_baseline_needs_a_qp():
 
 def test_shift_tail_against_adjoint_run():
     """Constrained nonlinear problem (input bounds, a state constraint): the appended
-    input is u(N-1) + K*(N-1)(x(N) - x(N-1)), x(N) the model's step, and the two last
-    co-states are those of the backward run (2.8) on the shifted trajectory."""
+    input is u(N-1) + K*(N-1)(x(N) - x(N-1)), x(N) the model's step, λ(N) that of the
+    backward run (2.8) on the shifted trajectory, the other co-states shifted."""
     ocp = pendulum_ocp(N=12, umax=2.0, cart_max=0.35)
     x0 = np.array([np.pi - 0.4, 0.0, 0.2, 0.0])
     sqp = ActiveSetSQP(ocp, tol=1e-9)
     res = sqp.solve(x0)
     assert res.converged
     old = sqp._last_iterate
+    old.mub[-1] = 0.7  # a (fictitious) terminal state-constraint multiplier enters λ(N)
     gain = sqp._last_fac.K[-1]
     sh = old.shifted(ocp, gain)
     np.testing.assert_allclose(sh.u[-1], old.u[-1] + gain @ (old.x[-1] - old.x[-2]),
                                rtol=1e-14, atol=1e-14)
-    np.testing.assert_allclose(sh.x[-1], ocp.model.dynamics_point(old.x[-1], sh.u[-1]),
-                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(sh.x[-1], ocp.model.dynamics_point(old.x[-1], sh.u[-1]))
     np.testing.assert_array_equal(sh.x[:-1], old.x[1:])
-    np.testing.assert_array_equal(sh.lam[:-2], old.lam[1:-1])
+    np.testing.assert_array_equal(sh.lam[:-1], old.lam[1:])
     lin = ocp.linearize(sh.x, sh.u, sh.lam, sh.mu, sh.mub)
     ref = adjoint_costates(lin, sh.mu, sh.mub)
-    np.testing.assert_allclose(sh.lam[-2:], ref[-2:], rtol=1e-12, atol=1e-12)
-    # without the tail option the old behaviour: everything repeated
+    np.testing.assert_allclose(sh.lam[-1], ref[-1], rtol=1e-12, atol=1e-12)
+    assert abs(lin.hx[-1]).max() < 1e-12
+    # without the options: everything repeated, as a plain shift
     plain = old.shifted(ocp, None, tail=False)
     np.testing.assert_array_equal(plain.u[-1], old.u[-1])
     np.testing.assert_array_equal(plain.lam[-1], old.lam[-1])
