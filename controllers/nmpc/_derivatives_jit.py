@@ -86,8 +86,9 @@ def _body(plan: KernelPlan, rows: Sequence[str], out_rows: Sequence[str],
     """Statements computing every output entry of one stage.
 
     ``rows[a]`` is the row index expression of input ``a``; output ``oi`` is written at
-    row ``out_rows[oi]``.  Every entry is written (zeros explicitly), so outputs may come from
-    ``numpy.empty``.
+    row ``out_rows[oi]``.  Zero entries are never written (the same entries in every
+    call): outputs come from ``numpy.zeros``, and a scratch buffer that only this kernel
+    writes stays zero there.  (Fewer statements also compile faster.)
     """
     pr = _Printer()
     lines: list[str] = []
@@ -107,14 +108,14 @@ def _body(plan: KernelPlan, rows: Sequence[str], out_rows: Sequence[str],
         for f in order:
             idx = ", ".join([out_row] + [str(i) for i in _index(shape, f)])
             kind, val = ent.get(f, ("z", None))
+            if kind == "z":
+                continue
             if kind == "e":
                 rhs = pr.doprint(plan.reduced[val])
             elif kind == "c":
                 rhs = repr(float(val))
-            elif kind == "m":
-                rhs = f"_o{oi}[{', '.join([out_row] + [str(i) for i in _index(shape, val)])}]"
             else:
-                rhs = "0.0"
+                rhs = f"_o{oi}[{', '.join([out_row] + [str(i) for i in _index(shape, val)])}]"
             lines.append(f"{indent}_o{oi}[{idx}] = {rhs}")
     return lines
 
@@ -148,14 +149,14 @@ _NU = {nu}
 _J = {J}
 _S = {s}
 _NSUB = {substeps}
-_HA = np.array({HA!r}).reshape(_S, _S)  # h a_ij
-_HB = np.array({HB!r})  # h b_i
+_HA = {HA!r}  # h a_ij (tuples: compile-time constants, no global arrays)
+_HB = {HB!r}  # h b_i
 
 
 @_jit
 def rk_sweep(X, U, Y, XK):
     K = X.shape[0]
-    ks = np.empty((_S, _NX))
+    ks = np.zeros((_S, _NX))
     xk = np.empty(_NX)
     for k in range(K):
         for c in range(_NX):
@@ -168,7 +169,7 @@ def rk_sweep(X, U, Y, XK):
                     first = True
                     v = 0.0
                     for j in range(i):
-                        hij = _HA[i, j]
+                        hij = _HA[i][j]
                         if hij != 0.0:
                             if first:
                                 v = ks[j, c] * hij
@@ -202,7 +203,7 @@ def rk_first(X, U, Y, XK, have, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu):
         rk_sweep(X, U, Y, XK)
     dx = np.empty((_NX, _J))
     dk = np.empty((_S, _NX, _J))
-    gu = np.empty((1, _NX, _NU))
+    gu = np.zeros((1, _NX, _NU))
     for k in range(K):
         zr = k * 0  # a non-literal 0: one compiled signature of the point kernels
         for a in range(_NX):
@@ -217,7 +218,7 @@ def rk_first(X, U, Y, XK, have, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu):
                         first = True
                         v = 0.0
                         for j in range(i):
-                            hij = _HA[i, j]
+                            hij = _HA[i][j]
                             if hij != 0.0:
                                 if first:
                                     v = dk[j, a, c] * hij
@@ -256,12 +257,12 @@ def rk_second(X, U, Y, DY, GX, LAM, MU, HXX, HXU, HUU):
     lam = np.empty(_NX)
     om = np.empty((_S, _NX))
     yb = np.empty((_S, _NX))
-    hl = np.empty((_S, _J, _J))
+    hl = np.zeros((_S, _J, _J))
     dz = np.zeros((_J, _J))
     t = np.empty((_J, _J))
     hs = np.empty((_J, _J))
     hzz = np.empty((_J, _J))
-    hc = np.empty((1, _J, _J))
+    hc = np.zeros((1, _J, _J))
     for a in range(_NU):
         dz[_NX + a, _NX + a] = 1.0
     for k in range(K):
@@ -278,7 +279,7 @@ def rk_second(X, U, Y, DY, GX, LAM, MU, HXX, HXU, HUU):
                 for c in range(_NX):
                     v = lam[c] * _HB[i]
                     for ll in range(i + 1, _S):
-                        hli = _HA[ll, i]
+                        hli = _HA[ll][i]
                         if hli != 0.0:
                             v = v + hli * yb[ll, c]
                     om[i, c] = v
@@ -343,6 +344,6 @@ def rk_source(A: Sequence[Sequence[float]], b: Sequence[float], h: float, subste
     and ``h b_i`` computed in Python, as in the NumPy path.
     """
     s = len(b)
-    HA = [h * A[i][j] if j < i else 0.0 for i in range(s) for j in range(s)]
-    HB = [h * bi for bi in b]
+    HA = tuple(tuple(h * A[i][j] if j < i else 0.0 for j in range(s)) for i in range(s))
+    HB = tuple(h * bi for bi in b)
     return _RK_TEMPLATE.format(nx=nx, nu=nu, J=nx + nu, s=s, substeps=substeps, HA=HA, HB=HB)

@@ -684,24 +684,24 @@ class CompiledModel:
                       MU: np.ndarray | None) -> tuple[np.ndarray, ...]:
         K, nx, nu, nc = X.shape[0], self.nx, self.nu, self.nc
         X, U = self._f64(X), self._f64(U)
-        F, Lv, Cv = np.empty((K, nx)), np.empty(K), np.empty((K, nc))
+        F, Lv, Cv = np.zeros((K, nx)), np.zeros(K), np.zeros((K, nc))
         if LAM is None or MU is None:
             mod.stage_values(X, U, F, Lv, Cv)
             return F, Lv, Cv
-        out = (F, Lv, Cv, np.empty((K, nx, nx)), np.empty((K, nx, nu)), np.empty((K, nx)),
-               np.empty((K, nu)), np.empty((K, nc, nx)), np.empty((K, nc, nu)),
-               np.empty((K, nx, nx)), np.empty((K, nx, nu)), np.empty((K, nu, nu)))
+        out = (F, Lv, Cv, np.zeros((K, nx, nx)), np.zeros((K, nx, nu)), np.zeros((K, nx)),
+               np.zeros((K, nu)), np.zeros((K, nc, nx)), np.zeros((K, nc, nu)),
+               np.zeros((K, nx, nx)), np.zeros((K, nx, nu)), np.zeros((K, nu, nu)))
         mod.stage_full(X, U, self._f64(LAM), self._f64(MU), *out)
         return out
 
     def _jit_state_values(self, mod: Any, X: np.ndarray) -> np.ndarray:
-        out = np.empty((X.shape[0], self.ncs))
+        out = np.zeros((X.shape[0], self.ncs))
         mod.state_values(self._f64(X), out)
         return out
 
     def _jit_state(self, mod: Any, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
         K, nx, ncs = X.shape[0], self.nx, self.ncs
-        out = (np.empty((K, ncs)), np.empty((K, ncs, nx)), np.empty((K, nx, nx)))
+        out = (np.zeros((K, ncs)), np.zeros((K, ncs, nx)), np.zeros((K, nx, nx)))
         mod.state_full(self._f64(X), self._f64(MUB), *out)
         return out
 
@@ -709,10 +709,10 @@ class CompiledModel:
         K, nx = X.shape[0], self.nx
         X = self._f64(X)
         if not full:
-            P = np.empty(K)
+            P = np.zeros(K)
             mod.terminal_values(X, P)
             return (P,)
-        out = (np.empty(K), np.empty((K, nx)), np.empty((K, nx, nx)))
+        out = (np.zeros(K), np.zeros((K, nx)), np.zeros((K, nx, nx)))
         mod.terminal_full(X, *out)
         return out
 
@@ -729,10 +729,10 @@ class CompiledModel:
                        hit: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, ...]:
         K = X.shape[0]
         X, U = self._f64(X), self._f64(U)
-        Lv, Cv = np.empty(K), np.empty((K, self.nc))
+        Lv, Cv = np.zeros(K), np.zeros((K, self.nc))
         if hit is None:
-            Y = np.empty((self._substeps * len(self._tableau[1]) * K, self.nx))
-            XK = np.empty((K, self.nx))
+            Y = np.zeros((self._substeps * len(self._tableau[1]) * K, self.nx))
+            XK = np.zeros((K, self.nx))
         else:
             Y, XK = hit
         mod.rk_values(X, U, Y, XK, hit is not None, Lv, Cv)
@@ -744,13 +744,13 @@ class CompiledModel:
         X, U = self._f64(X), self._f64(U)
         rows = self._substeps * len(self._tableau[1]) * K
         if hit is None:
-            Y, XK = np.empty((rows, nx)), np.empty((K, nx))
+            Y, XK = np.zeros((rows, nx)), np.zeros((K, nx))
         else:
             Y, XK = hit
-        FX, FU = np.empty((K, nx, nx)), np.empty((K, nx, nu))
-        DY, GX = np.empty((rows, nx, nx + nu)), np.empty((rows, nx, nx))
-        Lv, Cv, Lx, Lu = np.empty(K), np.empty((K, nc)), np.empty((K, nx)), np.empty((K, nu))
-        Cx, Cu = np.empty((K, nc, nx)), np.empty((K, nc, nu))
+        FX, FU = np.zeros((K, nx, nx)), np.zeros((K, nx, nu))
+        DY, GX = np.zeros((rows, nx, nx + nu)), np.zeros((rows, nx, nx))
+        Lv, Cv, Lx, Lu = np.zeros(K), np.zeros((K, nc)), np.zeros((K, nx)), np.zeros((K, nu))
+        Cx, Cu = np.zeros((K, nc, nx)), np.zeros((K, nc, nu))
         mod.rk_first(X, U, Y, XK, hit is not None, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu)
         return XK, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, (X, U, Y, XK, DY, GX)
 
@@ -758,7 +758,7 @@ class CompiledModel:
                        LAM: np.ndarray, MU: np.ndarray) -> tuple[np.ndarray, ...]:
         K, nx, nu = X.shape[0], self.nx, self.nu
         Xt, Ut, Y, _, DY, GX = tape
-        out = (np.empty((K, nx, nx)), np.empty((K, nx, nu)), np.empty((K, nu, nu)))
+        out = (np.zeros((K, nx, nx)), np.zeros((K, nx, nu)), np.zeros((K, nu, nu)))
         mod.rk_second(Xt, Ut, Y, DY, GX, self._f64(LAM), self._f64(MU), *out)
         return out
 
@@ -834,7 +834,7 @@ class CompiledModel:
         if self.integrator is not None:
             if mod is not None:
                 K = X.shape[0]
-                Lv, Cv = np.empty(K), np.empty((K, self.nc))
+                Lv, Cv = np.zeros(K), np.zeros((K, self.nc))
                 mod.cost_values(self._f64(X), self._f64(U), Lv, Cv)
                 return Cv
             return self._cost_values(X, U)[1]

@@ -21,7 +21,9 @@ from nmpc_testlib import pendulum_ocp, ship_ocp
 from controllers.nmpc import ActiveSetSQP, InPASQP, OptimalControlProblem, _jit, integrate, ops
 from controllers.nmpc import derivatives as D
 
-pytestmark = pytest.mark.skipif(not _jit.available(), reason="numba is not installed")
+pytestmark = pytest.mark.skipif(
+    not _jit.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
+)
 
 
 def _close(a, b, name):
