@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from scipy.linalg.lapack import dgesdd as _dgesdd
@@ -56,6 +56,7 @@ from scipy.linalg.lapack import dpotrf, dpotrs
 from robustsets.errors import NumericalError
 from robustsets.tolerance import Tolerance
 
+from . import _jit
 from ._fastnp import einsum
 
 __all__ = ["StageFactor", "Factorization", "StepSolution", "factorize", "EQPData"]
@@ -158,12 +159,6 @@ class Factorization:
         self.tau = tau
         self.reduced_pd = reduced_pd
         self._full = constrained
-        # fully determined stages (see :func:`factorize`): k -> (row indices, rows
-        # [C_x | c | C_u], Z_uu Ka + Z_ua, Z_uu); stacked (stages, row indices, ω maps)
-        self._fast_d: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, Any]] | None = None
-        self._fast_src: tuple[np.ndarray, ...] | None = None
-        self._fast_arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._constrained: dict[int, StageFactor] | None = None
         self.omegas = omegas
         self.S_N = S_N
         self.s_N = s_N
@@ -175,29 +170,66 @@ class Factorization:
         self.inconsistent = inconsistent
         self.regularized = regularized
         self.info: dict[str, float] = {}
-        self._stages: list[StageFactor] | None = None
-        self._closed: dict[bool, np.ndarray] = {}
-        self._closed_l: dict[bool, list[np.ndarray]] = {}
+
+    # lazily set state (class-level defaults keep the constructor cheap)
+    # fully determined stages (see :func:`factorize`): k -> (row indices, rows
+    # [C_x | c | C_u], Z_uu Ka + Z_ua, Z_uu); stacked (stages, row indices, ω maps)
+    _fast_d: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, Any]] | None = None
+    _fast_src: tuple[Any, ...] | None = None
+    _fast_arrays: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    _constrained: dict[int, StageFactor] | None = None
+    _stages: list[StageFactor] | None = None
+    _closed: dict[bool, np.ndarray] | None = None
+    _closed_l: dict[bool, list[np.ndarray]] | None = None
+    # the backward run's buffers: [vec S(k) | 1] (N+1, (nx+1)^2 + 1) and [K | k]
+    # (N, nu, nx+1), read by the compiled forward run (set by :func:`factorize`)
+    _SB: np.ndarray | None = None
+    _KA: np.ndarray | None = None
+    # compiled path (:func:`_factorize_jit`): (kind (N,), R, rowidx, prepared blocks,
+    # tol.rank, number of determined stages) in the layout of :mod:`._recursion_kernels`;
+    # the determined stages' arrays and the StageFactors of the stages with working rows
+    # solved in the kernel (kind 2) are built from it on demand
+    _jit: tuple[Any, ...] | None = None
+    _merged: tuple[dict[int, np.ndarray], dict[int, StageFactor]] | None = None
+    _fwd: tuple[np.ndarray, ...] | None = None
 
     @property
     def _fast(self) -> dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, Any]]:
         """Fully determined stages: k -> (row indices, rows, Z_uu Ka + Z_ua, Z_uu) (lazy)."""
         if self._fast_d is None:
-            src = self._fast_src
+            src = self._fast_source()[0]
             if src is None:
                 self._fast_d = {}
             else:
                 fk, idx_f, Ef, Wf, Zuu_f = src
-                self._fast_d = {
-                    k: (idx_f[i], Ef[i], Wf[i], Zuu_f[i]) for i, k in enumerate(fk.tolist())
+                self._fast_d = {  # (Z_uu from self.Zuu when the source does not hold it)
+                    k: (idx_f[i], Ef[i], Wf[i], Zuu_f[i] if Zuu_f is not None else self.Zuu[k])
+                    for i, k in enumerate(fk.tolist())
                 }
         return self._fast_d
+
+    def _fast_source(self) -> tuple[tuple[Any, ...] | None, tuple[np.ndarray, ...] | None]:
+        """(``_fast_src``, ``_fast_arrays``): the determined stages' stacked data (taken
+        from the compiled run's per-stage arrays on first use)."""
+        jit = self._jit
+        if self._fast_src is None and jit is not None and jit[5]:
+            kind, R, rowidx = jit[0], jit[1], jit[2]
+            N, nu, nx = self.K.shape
+            n1 = nx + 1
+            nz = n1 + nu
+            fk = np.flatnonzero(kind == 1)
+            Rf = R[fk]
+            idx_f = rowidx[fk, :nu]
+            self._fast_src = (fk, idx_f, Rf[:, :, n1 : n1 + nz], Rf[:, :, n1 + nz : 2 * n1 + nz],
+                              None)
+            self._fast_arrays = (fk, idx_f, Rf[:, :, 2 * n1 + nz :])
+        return self._fast_src, self._fast_arrays
 
     @property
     def constrained(self) -> dict[int, StageFactor]:
         """StageFactor of every stage with working or back-propagated rows."""
         if self._constrained is None:
-            out = dict(self._full)
+            out = dict(self._merged_stages()[1])
             nx = self.K.shape[2]
             nu = self.K.shape[1]
             n1 = nx + 1
@@ -266,6 +298,8 @@ class Factorization:
 
     def _closed_loop(self, affine: bool) -> np.ndarray:
         """Augmented closed-loop maps [[f_x + f_u K, f_u k + d], [0, 1]], (N, nx+1, nx+1)."""
+        if self._closed is None:
+            self._closed = {}
         M = self._closed.get(affine)
         if M is None:
             data = self.data
@@ -300,6 +334,8 @@ class Factorization:
         """
         data = self.data
         N, nu, nx = self.K.shape
+        if self._SB is not None and _use_jit(N, nu):
+            return self._forward_jit(dx0, affine)
         nc = data.Cx.shape[1]
         ncs = data.Cbx.shape[1]
         M = self._closed_loop(affine)
@@ -307,6 +343,8 @@ class Factorization:
         xa[0, :nx] = dx0
         xa[0, nx] = 1.0
         mv = np.dot
+        if self._closed_l is None:
+            self._closed_l = {}
         M_l = self._closed_l.get(affine)
         if M_l is None:
             M_l = self._closed_l[affine] = list(M)
@@ -325,14 +363,8 @@ class Factorization:
         dlam[:N] = dlam_body
         dmu = np.zeros((N, nc))
         dmub = np.zeros((N + 1, ncs))
-        viol = 0.0
-        st0 = self._full.get(0)
-        if st0 is not None and st0.Chat.shape[0]:
-            r0 = st0.Chat @ dx0 + (st0.chat if affine else 0.0)
-            viol = float(np.abs(r0).max())
-        muhat = _EMPTY
-        prev = -2
-        fa = self._fast_arrays
+        viol = self._initial_violation(dx0, affine)
+        fa = self._fast_source()[1]
         if fa is not None:  # fully determined stages: no rows to or from k+1
             fk, fidx, Omf = fa
             if affine:
@@ -340,12 +372,45 @@ class Factorization:
             else:
                 om_f = einsum("kij,kj->ki", Omf[:, :, :nx], dx[fk])
             dmu[fk[:, None], fidx] = om_f
-        for k in sorted(self.omegas):
-            Om = self.omegas[k]
-            st = self._full[k]
+        muhat = self._constrained_multipliers(xa, dlam, dmu, dmub, affine)
+        lamN = self.S_N @ dx[N]
+        if affine:
+            lamN = lamN + self.s_N
+        if muhat.shape[0] and muhat.shape[0] == self.Chat_N.shape[0]:
+            lamN = lamN + self.Chat_N.T @ muhat
+            if self.idx_b_N.shape[0]:
+                dmub[N, self.idx_b_N] = self.B_N @ muhat
+        dlam[N] = lamN
+        return StepSolution(np.ascontiguousarray(dx), du, dlam, dmu, dmub, viol)
+
+    def _initial_violation(self, dx0: np.ndarray, affine: bool) -> float:
+        """|Ĉ_x(0) δx0 + ĉ(0)|_inf (0 when Ĉ_x(0) is empty)."""
+        st0 = self._full.get(0)
+        if st0 is not None and st0.Chat.shape[0]:
+            r0 = st0.Chat @ dx0 + (st0.chat if affine else 0.0)
+            return float(np.abs(r0).max())
+        return 0.0
+
+    def _constrained_multipliers(
+        self, xa: np.ndarray, dlam: np.ndarray, dmu: np.ndarray, dmub: np.ndarray,
+        affine: bool, merged: bool = True,
+    ) -> np.ndarray:
+        """Multipliers (2.65), (2.57) at the stages with working or back-propagated rows
+        (``xa`` = [δx | 1] per stage); adds Ĉ_x^T μ̂(k) to δλ(k).  Returns μ̂ passed to
+        the terminal stage (empty unless stage N-1 received rows).  ``merged=False``
+        leaves out the stages the compiled backward run solved (its forward kernel
+        handles them)."""
+        N = self.K.shape[0]
+        nx = self.K.shape[2]
+        omegas, full = self._merged_stages() if merged else (self.omegas, self._full)
+        muhat = _EMPTY
+        prev = -2
+        for k in sorted(omegas):
+            Om = omegas[k]
+            st = full[k]
             if prev != k - 1:
                 muhat = _EMPTY
-            xk = dx[k]
+            xk = xa[k, :nx]
             if muhat.shape[0] != st.Chat.shape[0]:
                 muhat = np.zeros(st.Chat.shape[0])
             if muhat.shape[0]:
@@ -362,19 +427,140 @@ class Factorization:
             prev = k
         if prev != N - 1:
             muhat = _EMPTY
-        lamN = self.S_N @ dx[N]
-        if affine:
-            lamN = lamN + self.s_N
-        if muhat.shape[0] and muhat.shape[0] == self.Chat_N.shape[0]:
-            lamN = lamN + self.Chat_N.T @ muhat
-            if self.idx_b_N.shape[0]:
-                dmub[N, self.idx_b_N] = self.B_N @ muhat
-        dlam[N] = lamN
-        return StepSolution(np.ascontiguousarray(dx), du, dlam, dmu, dmub, viol)
+        return muhat
+
+    def _forward_jit(self, dx0: np.ndarray, affine: bool) -> StepSolution:
+        """:meth:`forward` on the compiled stage loop (same results to rounding)."""
+        data = self.data
+        N, nu, nx = self.K.shape
+        x0 = np.ascontiguousarray(dx0, dtype=np.float64)
+        if x0.shape != (nx,):
+            x0 = np.empty(nx)
+            x0[...] = dx0
+        args = self._fwd
+        if args is None:  # read once, as the NumPy path caches its closed-loop maps
+            jit = self._jit
+            if jit is not None:
+                stage = jit[:3]
+            else:  # factorised by the NumPy path: its determined stages in the layout
+                n1 = nx + 1
+                nz = n1 + nu
+                kind = np.zeros(N, np.int8)
+                R = np.zeros((N, nu, 3 * n1 + nz))
+                rowidx = np.zeros((N, nu + 1), np.intp)
+                fa = self._fast_arrays
+                if fa is not None:
+                    fk, fidx, Omf = fa
+                    kind[fk] = 1
+                    R[fk, :, 2 * n1 + nz :] = Omf
+                    rowidx[fk, :nu] = fidx
+                    rowidx[fk, nu] = nu
+                stage = (kind, R, rowidx)
+            args = self._fwd = (self._KA, _f64(data.fx), _f64(data.fu), _f64(data.d), self._SB,
+                                _f64(self.S_N), _f64(self.s_N)) + stage
+        dx = np.empty((N + 1, nx))
+        du = np.empty((N, nu))
+        dlam = np.empty((N + 1, nx))
+        dmu = np.zeros((N, data.Cx.shape[1]))
+        dmub = np.zeros((N + 1, data.Cbx.shape[1]))
+        _kernels().forward(*args, affine, x0, dx, du, dlam, dmu)
+        viol = self._initial_violation(x0, affine) if self._full else 0.0
+        if self.omegas:
+            xa = np.empty((N + 1, nx + 1))
+            xa[:, :nx] = dx
+            xa[:, nx] = 1.0
+            muhat = self._constrained_multipliers(xa, dlam, dmu, dmub, affine, merged=False)
+            if muhat.shape[0] and muhat.shape[0] == self.Chat_N.shape[0]:
+                dlam[N] += self.Chat_N.T @ muhat
+                if self.idx_b_N.shape[0]:
+                    dmub[N, self.idx_b_N] = self.B_N @ muhat
+        return StepSolution(dx, du, dlam, dmu, dmub, viol)
+
+    def _merged_stages(self) -> tuple[dict[int, np.ndarray], dict[int, StageFactor]]:
+        """(ω maps, StageFactors) of every stage with working or received rows, including
+        the stages the compiled backward run solved without a StageFactor (built here by
+        the NumPy stage routine from the stored S(k+1); their K, k, S, T and Z_uu are
+        the compiled ones)."""
+        jit = self._jit
+        if jit is None:
+            return self.omegas, self._full
+        if self._merged is None:
+            kind, R, rowidx, prep, thr_rel = jit[:5]
+            N, nu, nx = self.K.shape
+            n1 = nx + 1
+            oO = 2 * n1 + prep.Ga.shape[2]
+            omegas = dict(self.omegas)
+            full = dict(self._full)
+            SB = cast(np.ndarray, self._SB)
+            for k in np.flatnonzero(kind == 2).tolist():
+                p = int(rowidx[k, nu])
+                idx_c = np.array(rowidx[k, :p], dtype=np.intp)
+                Sn = SB[k + 1, : n1 * n1].reshape(n1, n1)
+                Z = prep.Ga[k].T @ Sn @ prep.Ga[k] + prep.Ha[k]
+                st, _, _ = _constrained_stage(k, Z, prep.Ca[k, idx_c], p, 0, idx_c, _EMPTY_IDX,
+                                              nx, nu, thr_rel, True, 0.0)
+                st.K, st.kff, st.Zuu = self.K[k], self.kff[k], self.Zuu[k]
+                st.S, st.s = self.Sa[k, :nx, :nx], self.Sa[k, :nx, nx]
+                full[k] = st
+                omegas[k] = R[k, :p, oO:]
+            self._merged = (omegas, full)
+        return self._merged
 
 
 _EMPTY = np.zeros(0)
 _EMPTY_IDX = np.zeros(0, dtype=np.intp)
+
+_KERNELS: Any = None
+
+
+def _kernels() -> Any:
+    """The compiled stage loops (:mod:`._recursion_kernels`; imports numba on first use)."""
+    global _KERNELS
+    if _KERNELS is None:
+        from . import _recursion_kernels
+
+        _KERNELS = _recursion_kernels
+    return _KERNELS
+
+
+def _use_jit(N: int, nu: int) -> bool:
+    """True when the compiled path runs now (see :mod:`._jit`; N, nu >= 1)."""
+    return N > 0 and nu > 0 and _jit.enabled()
+
+
+def _f64(a: Any) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array (no copy when it is one already)."""
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _bool(a: Any) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.bool_)
+
+
+_NO_ROWS: dict[int, tuple[Any, ...]] = {}
+
+
+def _no_rows(nx: int) -> tuple[Any, ...]:
+    """:func:`_terminal_rows` without working state rows at N (shared empty arrays)."""
+    e = _NO_ROWS.get(nx)
+    if e is None:
+        e = _NO_ROWS[nx] = (_EMPTY_IDX, np.zeros((0, nx)), _EMPTY, np.zeros((0, 0)), 0.0)
+    return e
+
+
+_NO_FAST: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
+
+
+def _no_fast(nu: int, nz: int) -> tuple[np.ndarray, ...]:
+    """Empty candidate arrays (cand, idx, E, KA, W, Om) for the kernels' signatures."""
+    e = _NO_FAST.get((nu, nz))
+    if e is None:
+        n1 = nz - nu
+        e = _NO_FAST[(nu, nz)] = (
+            np.zeros(0, np.intp), np.zeros((0, nu), np.intp), np.zeros((0, nu, nz)),
+            np.zeros((0, nu, n1)), np.zeros((0, nu, n1)), np.zeros((0, nu, n1)),
+        )
+    return e
 
 
 @functools.lru_cache(maxsize=32)
@@ -424,14 +610,31 @@ def _orthonormal_rows(
 class _Prepared:
     """Working-set independent stage blocks of one QP (reused by every solve of it)."""
 
-    __slots__ = ("affine", "Ga", "Ha", "Ga_l", "GaTh_l", "Ha_l", "Ca", "Cba")
+    __slots__ = ("affine", "Ga", "Ha", "Ca", "Cba", "_lists")
 
-    def __init__(self, data: EQPData, affine: bool):
+    def __init__(self, data: EQPData, affine: bool, jit: bool | None = None):
         N = data.fx.shape[0]
         nx = data.fx.shape[1]
         nu = data.fu.shape[2]
         n1 = nx + 1
         nz = n1 + nu
+        nc = data.Cx.shape[1]
+        ncs = data.Cbx.shape[1]
+        self.affine = affine
+        self._lists: tuple[list[np.ndarray], ...] | None = None
+        if _use_jit(N, nu) if jit is None else jit:  # the same copies in one compiled loop
+            Ga = np.empty((N, n1, nz))
+            Ha = np.empty((N, nz, nz))
+            Ca = np.empty((N, nc, nz))
+            Cba = np.empty((N, ncs, nz))
+            f = _f64
+            _kernels().prepare(
+                f(data.fx), f(data.fu), f(data.d), f(data.Hxx), f(data.Hxu), f(data.Huu),
+                f(data.hx), f(data.hu), f(data.Cx), f(data.Cu), f(data.c), f(data.Cbx),
+                f(data.cb), bool(affine), Ga, Ha, Ca, Cba,
+            )
+            self.Ga, self.Ha, self.Ca, self.Cba = Ga, Ha, Ca, Cba
+            return
         # Batched stage blocks in the augmented variables z = [δx; 1; δu]:
         #   Ga_k = [[f_x, d, f_u], [0, 1, 0]]                       (n1, nz)
         #   Ha_k = [[H_xx, h_x, H_xu], [h_x^T, 0, H_u^T], [H_ux, H_u, H_uu]]   (nz, nz)
@@ -444,9 +647,6 @@ class _Prepared:
             Ga[:, :nx, nx] = data.d
         Ga[:, :nx, n1:] = data.fu
         Ga[:, nx, nx] = 1.0
-        # Ga^T / 2: the backward run keeps 2 S(k) (see :func:`factorize`); the halving
-        # is exact, so Z = (Ga^T/2)(2S Ga) + Ha is bitwise Ga^T S Ga + Ha
-        GaTh = 0.5 * np.ascontiguousarray(Ga.swapaxes(1, 2))
         Ha = np.zeros((N, nz, nz))
         Ha[:, :nx, :nx] = data.Hxx
         Ha[:, :nx, n1:] = data.Hxu
@@ -457,8 +657,6 @@ class _Prepared:
             Ha[:, nx, :nx] = data.hx[:N]
             Ha[:, n1:, nx] = data.hu
             Ha[:, nx, n1:] = data.hu
-        nc = data.Cx.shape[1]
-        ncs = data.Cbx.shape[1]
         # augmented constraint rows [C_x | c | C_u] and [Cbar_x | cbar | 0]
         Ca = np.zeros((N, nc, nz))
         Cba = np.zeros((N, ncs, nz))
@@ -471,12 +669,30 @@ class _Prepared:
             Cba[:, :, :nx] = data.Cbx[:N]
             if affine:
                 Cba[:, :, nx] = data.cb[:N]
-        self.affine = affine
         self.Ga = Ga
         self.Ha = Ha
-        # per-stage views (list indexing is cheaper than array indexing in the loop)
-        self.Ga_l, self.GaTh_l, self.Ha_l = list(Ga), list(GaTh), list(Ha)
         self.Ca, self.Cba = Ca, Cba
+
+    def _stage_lists(self) -> tuple[list[np.ndarray], ...]:
+        # per-stage views for the NumPy loop (list indexing is cheaper than array
+        # indexing); Ga^T / 2: that loop keeps 2 S(k) (see :func:`factorize`), and the
+        # halving is exact, so Z = (Ga^T/2)(2S Ga) + Ha is bitwise Ga^T S Ga + Ha
+        if self._lists is None:
+            GaTh = 0.5 * np.ascontiguousarray(self.Ga.swapaxes(1, 2))
+            self._lists = (list(self.Ga), list(GaTh), list(self.Ha))
+        return self._lists
+
+    @property
+    def Ga_l(self) -> list[np.ndarray]:
+        return self._stage_lists()[0]
+
+    @property
+    def GaTh_l(self) -> list[np.ndarray]:
+        return self._stage_lists()[1]
+
+    @property
+    def Ha_l(self) -> list[np.ndarray]:
+        return self._stage_lists()[2]
 
 
 #: fully determined stages use the Kronecker form from this many on (nu = 1)
@@ -497,13 +713,13 @@ def _sym_kron(G: np.ndarray) -> np.ndarray:
     return R.reshape(K, m * m, n * n)
 
 
-def _prepared(data: EQPData, affine: bool, reuse: bool) -> _Prepared:
+def _prepared(data: EQPData, affine: bool, reuse: bool, jit: bool | None = None) -> _Prepared:
     if not reuse:
-        return _Prepared(data, affine)
+        return _Prepared(data, affine, jit)
     cache = data.__dict__.setdefault("_prepared", {})
     prep = cache.get(affine)
     if prep is None:
-        prep = cache[affine] = _Prepared(data, affine)
+        prep = cache[affine] = _Prepared(data, affine, jit)
     return prep
 
 
@@ -545,6 +761,9 @@ def _determined_stages(
     mask = np.zeros(Wc.shape[0], bool)
     mask[cand] = True
     return mask, cand, idx, E, KA
+
+
+_DETERMINED_REFERENCE = _determined_stages
 
 
 def factorize(
@@ -597,10 +816,12 @@ def factorize(
     N = data.fx.shape[0]
     nx = data.fx.shape[1]
     nu = data.fu.shape[2]
+    if _use_jit(N, nu):
+        return _factorize_jit(data, tol, convexify, regularization, affine, reuse)
     n1 = nx + 1
     prep = _prepared(data, affine, reuse)
     Ga_l, GaTh_l, Ha_l = prep.Ga_l, prep.GaTh_l, prep.Ha_l
-    Ga, Ha, Ca, Cba = prep.Ga, prep.Ha, prep.Ca, prep.Cba
+    Ga, Ha, Ca = prep.Ga, prep.Ha, prep.Ca
     nz = n1 + nu
     any_c = np.asarray(data.Wc.any(axis=1)) if data.Wc.size else np.zeros(N, bool)
     any_b = np.asarray(data.Wb.any(axis=1)) if data.Wb.size else np.zeros(N + 1, bool)
@@ -608,18 +829,8 @@ def factorize(
     # terminal (2.20)
     S_N = np.array(data.S_N, dtype=float)
     s_N = np.array(data.hx[N], dtype=float) if affine else np.zeros(nx)
-    idx_b_N = np.flatnonzero(data.Wb[N]) if any_b[N] else _EMPTY_IDX
     thr_rel = tol.rank
-    if idx_b_N.size:
-        raw = data.Cbx[N, idx_b_N]
-        rv = data.cb[N, idx_b_N] if affine else np.zeros(idx_b_N.size)
-        thr = thr_rel * max(1.0, float(np.max(np.abs(raw))))
-        Chat, chat, B_N, incons = _orthonormal_rows(raw, rv, thr)
-    else:
-        Chat = np.zeros((0, nx))
-        chat = _EMPTY
-        B_N = np.zeros((0, 0))
-        incons = 0.0
+    idx_b_N, Chat, chat, B_N, incons = _terminal_rows(data, affine, bool(any_b[N]), thr_rel)
     Chat_N, chat_N = Chat, chat
     worst_incons = incons
     # stacked outputs; KA holds the augmented gains [K*(k) | k(k)] (2.47), (2.76)
@@ -772,20 +983,8 @@ def factorize(
             Sa = Snew
             continue
         # ---- stage with working rows and/or rows back-propagated from k+1
-        idx_c = np.flatnonzero(data.Wc[k]) if has_c else _EMPTY_IDX
-        idx_b = np.flatnonzero(data.Wb[k]) if has_b else _EMPTY_IDX
+        E, idx_c, idx_b = _stage_rows(data, prep, k, has_c, has_b, Chat, chat, affine)
         p1 = idx_c.size
-        parts = []
-        if p1:
-            parts.append(Ca[k, idx_c])
-        if p2:
-            Chat_a = np.empty((p2, n1))
-            Chat_a[:, :nx] = Chat
-            Chat_a[:, nx] = chat if affine else 0.0
-            parts.append(Chat_a @ Ga[k])
-        if idx_b.size:
-            parts.append(Cba[k, idx_b])
-        E = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=0)
         st, Om, incons = _constrained_stage(
             k, Z, E, p1, p2, idx_c, idx_b, nx, nu, thr_rel, convexify, regularization
         )
@@ -816,6 +1015,7 @@ def factorize(
         chat_N=chat_N, B_N=B_N, idx_b_N=idx_b_N, data=data, inconsistent=worst_incons,
         regularized=regularized,
     )
+    fac._SB, fac._KA = SB, KA
     if fast:
         if len(fast) == cand.size:  # every determined stage took the fast path
             fk = cand
@@ -844,6 +1044,180 @@ def factorize(
         fac._fast_src = (fk, idx_f, Ef, Wf, Zuu_f)
         fac._fast_arrays = (fk, idx_f, Omf)
     return fac
+
+
+def _terminal_rows(
+    data: EQPData, affine: bool, has_b: bool, thr_rel: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Working state rows at N (2.20): indices, orthonormal rows Ĉ_x(N), ĉ(N), the
+    multiplier map B_N and the residual of dependent rows."""
+    N = data.fx.shape[0]
+    nx = data.fx.shape[1]
+    idx_b_N = np.flatnonzero(data.Wb[N]) if has_b else _EMPTY_IDX
+    if idx_b_N.size:
+        raw = data.Cbx[N, idx_b_N]
+        rv = data.cb[N, idx_b_N] if affine else np.zeros(idx_b_N.size)
+        thr = thr_rel * max(1.0, float(np.max(np.abs(raw))))
+        Chat, chat, B_N, incons = _orthonormal_rows(raw, rv, thr)
+        return idx_b_N, Chat, chat, B_N, incons
+    return idx_b_N, np.zeros((0, nx)), _EMPTY, np.zeros((0, 0)), 0.0
+
+
+def _stage_rows(
+    data: EQPData, prep: _Prepared, k: int, has_c: bool, has_b: bool, Chat: np.ndarray,
+    chat: np.ndarray, affine: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Working rows E of stage k in the columns [x | affine | u] (mixed rows, rows
+    received from k+1, state rows; (2.21), (2.23)) and the row indices."""
+    nx = data.fx.shape[1]
+    n1 = nx + 1
+    idx_c = np.flatnonzero(data.Wc[k]) if has_c else _EMPTY_IDX
+    idx_b = np.flatnonzero(data.Wb[k]) if has_b else _EMPTY_IDX
+    p2 = Chat.shape[0]
+    parts = []
+    if idx_c.size:
+        parts.append(prep.Ca[k, idx_c])
+    if p2:
+        Chat_a = np.empty((p2, n1))
+        Chat_a[:, :nx] = Chat
+        Chat_a[:, nx] = chat if affine else 0.0
+        parts.append(Chat_a @ prep.Ga[k])
+    if idx_b.size:
+        parts.append(prep.Cba[k, idx_b])
+    E = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=0)
+    return E, idx_c, idx_b
+
+
+def _factorize_jit(
+    data: EQPData, tol: Tolerance, convexify: bool, regularization: float, affine: bool,
+    reuse: bool,
+) -> Factorization:
+    """:func:`factorize` on the compiled stage loops (same results to rounding).
+
+    One kernel call runs the backward recursion from a stage down to the first stage
+    with working rows that are not fully determining (or rows received from k+1); that
+    stage takes the NumPy path (:func:`_constrained_stage`) and the kernel resumes
+    below it.  The value function is stored as S(k) (not 2 S(k)).
+    """
+    kern = _kernels()
+    N = data.fx.shape[0]
+    nx = data.fx.shape[1]
+    nu = data.fu.shape[2]
+    n1 = nx + 1
+    nz = n1 + nu
+    nn = n1 * n1
+    prep = _prepared(data, affine, reuse, True)
+    Ga, Ha, Ca = prep.Ga, prep.Ha, prep.Ca
+    S_N = np.empty((nx, nx))
+    s_N = np.empty(nx)
+    SB = np.empty((N + 1, nn + 1))
+    KA = np.empty((N, nu, n1))
+    Zall = np.empty((N, nu, nu))
+    tau_all = np.empty(N)
+    pd_all = np.empty(N, np.bool_)
+    kind = np.empty(N, np.int8)
+    Wc = _bool(data.Wc)
+    Wb = _bool(data.Wb)
+    code = kern.setup(Wc, Wb, _f64(data.S_N), _f64(data.hx), bool(affine), S_N, s_N, SB,
+                      tau_all, pd_all, kind)
+    thr_rel = float(tol.rank)
+    if code & 1:
+        idx_b_N, Chat, chat, B_N, worst_incons = _terminal_rows(data, affine, True, thr_rel)
+    else:
+        idx_b_N, Chat, chat, B_N, worst_incons = _no_rows(nx)
+    Chat_N, chat_N = Chat, chat
+    R = np.empty((N, nu, 3 * n1 + nz))
+    rowidx = np.empty((N, nu + 1), np.intp)
+    if code > 1:  # working mixed rows: the fully determined stages (kind 5)
+        if nu <= 2 and _determined_stages is _DETERMINED_REFERENCE:
+            kern.determined(Wc, Ca, thr_rel, kind, rowidx, R)
+        else:  # nu > 2, or a replaced rule: its decisions, scattered to the stages
+            _, cand, idx_f, E_f, KA_f = _determined_stages(Wc, Ca, nx, nu, thr_rel)
+            kind[cand] = 5
+            rowidx[cand, :nu] = idx_f
+            R[cand, :, n1 : n1 + nz] = E_f
+            R[cand, :, :n1] = KA_f
+    info = np.zeros(4, np.int64)
+    Zbuf = np.empty((nz, nz))
+    Sall = SB[:N, :nn].reshape(N, n1, n1)
+    constrained: dict[int, StageFactor] = {}
+    omegas: dict[int, np.ndarray] = {}
+    regularized = False
+    conv = bool(convexify)
+    reg = float(regularization)
+    k = N - 1
+    while k >= 0:
+        if Chat.shape[0] == 0:
+            r = kern.backward(k, Ga, Ha, SB, KA, Zall, tau_all, pd_all, kind, Wc, Wb, Ca, R,
+                              rowidx, Zbuf, conv, reg, thr_rel, info)
+            if r == -1:
+                break
+            if r < -1:
+                what = "reduced Z_uu" if info[0] == 2 else "Z_uu"
+                raise NumericalError(f"{what}({-2 - r}) is not positive definite (Theorem 2.1.1)")
+            k = r
+            if info[2] == 1:  # nu > 1 stage without working rows, Z_uu not PD: convexify
+                regularized = True
+                _convexified_free_stage(k, Zbuf, nu, regularization, KA, tau_all, pd_all, Sall)
+                k -= 1
+                continue
+        else:
+            kern.stage_z(k, Ga, Ha, SB, Zbuf)
+        has_c = bool(Wc[k].any())
+        has_b = k > 0 and bool(Wb[k].any())
+        p2 = Chat.shape[0]
+        E, idx_c, idx_b = _stage_rows(data, prep, k, has_c, has_b, Chat, chat, affine)
+        st, Om, incons = _constrained_stage(
+            k, Zbuf, E, idx_c.size, p2, idx_c, idx_b, nx, nu, thr_rel, convexify, regularization
+        )
+        omegas[k] = Om
+        worst_incons = max(worst_incons, incons)
+        regularized = regularized or st.tau > 0.0
+        constrained[k] = st
+        KA[k, :, :nx] = st.K
+        KA[k, :, nx] = st.kff
+        Zall[k] = st.Zuu
+        tau_all[k] = st.tau
+        pd_all[k] = st.reduced_pd
+        kind[k] = 3
+        Snew = Sall[k]
+        Snew[:nx, :nx] = st.S
+        Snew[:nx, nx] = st.s
+        Snew[nx, :nx] = st.s
+        Snew[nx, nx] = 0.0
+        Chat, chat = st.Chat, st.chat
+        k -= 1
+    fac = Factorization(
+        K=KA[:, :, :nx], kff=KA[:, :, nx], Sa=Sall, Zuu=Zall, tau=tau_all, reduced_pd=pd_all,
+        constrained=constrained, omegas=omegas, S_N=S_N, s_N=s_N, Chat_N=Chat_N,
+        chat_N=chat_N, B_N=B_N, idx_b_N=idx_b_N, data=data, inconsistent=worst_incons,
+        regularized=regularized or bool(info[1]),
+    )
+    fac._SB, fac._KA = SB, KA
+    fac._jit = (kind, R, rowidx, prep, thr_rel, int(info[3]))
+    return fac
+
+
+def _convexified_free_stage(
+    k: int, Z: np.ndarray, nu: int, regularization: float, KA: np.ndarray,
+    tau_all: np.ndarray, pd_all: np.ndarray, Sall: np.ndarray,
+) -> None:
+    """A stage without working rows whose Z_uu (nu > 1) is not positive definite: the
+    shift of :func:`factorize` and the Schur complement (NumPy, as in its loop)."""
+    n1 = Z.shape[0] - nu
+    Zuu = Z[n1:, n1:]
+    Zs = 0.5 * (Zuu + Zuu.T)
+    lmin = float(np.linalg.eigvalsh(Zs)[0])
+    tau = 1.5 * max(0.0, -lmin) + regularization * max(1.0, float(np.abs(Zs).max()))
+    c = _chol(Zs + tau * _eye(nu))
+    tau_all[k] = tau
+    pd_all[k] = False
+    if c is None:
+        raise NumericalError(f"convexification of Z_uu({k}) failed")
+    sol = _cho_solve(c, Z[n1:, :n1])
+    np.negative(sol, out=KA[k])
+    Sw = Z[:n1, :n1] - Z[:n1, n1:] @ sol
+    np.multiply(Sw + Sw.T, 0.5, out=Sall[k])
 
 
 def _constrained_stage(

@@ -1,0 +1,769 @@
+"""Compiled (numba) stage loops of the backward-forward recursion (:mod:`.recursion`).
+
+Imported lazily by :mod:`.recursion` when :func:`._jit.enabled` is true; importing this
+module imports numba.  Every kernel mirrors a NumPy block of :mod:`.recursion` (the
+reference and fallback) with the same formulas; each entry is summed in index order
+(the loops over independent entries run innermost), so the results agree with the
+NumPy path to rounding (BLAS may sum in another order).  The kernels take
+preallocated float64 / bool / int8 / int64 C-contiguous arrays only (one compiled
+signature each) and allocate nothing that is returned.
+
+Per-stage layout shared with :mod:`.recursion`:
+
+* ``SB`` (N+1, (nx+1)^2 + 1): row k holds S_a(k) = [[S, T], [T^T, *]] row-major;
+* ``kind`` (N,) int8: 0 no working rows, 1 fully determined (taken), 2 working rows
+  solved here (fewer than nu, full rank), 3 generic (NumPy) stage, 5 a determined
+  candidate (set by :func:`determined`, replaced by 1 when taken);
+* ``R`` (N, nu, 3 (nx+1) + nz): per stage [Ka | E | W | Om] with Ka = -C_u^{-1}[C_x | c]
+  (candidates), E the working rows [C_x | c | C_u], W = Z_uu Ka + Z_ua and Om the
+  multiplier map of the working rows (ω = Om [δx; 1]);
+* ``rowidx`` (N, nu+1) int64: the working row indices of a kind-1/2 stage and, in the
+  last column, their number.
+
+Kernels
+-------
+``prepare``
+    The augmented stage blocks Ga, Ha, Ca, Cba of ``_Prepared``.
+``setup``
+    Initialises the per-stage outputs and the terminal block of ``SB``; counts the
+    working rows.
+``determined``
+    The fully determined stages of ``_determined_stages`` (nu <= 2).
+``backward``
+    The backward run (2.20)-(2.27) from a stage down to the first stage that needs
+    the generic (SVD) path.  Stores S(k) itself (not 2 S(k) as the NumPy loop).
+``stage_z``
+    Z(k) = Ha + Ga^T S(k+1) Ga of one stage, for the generic path.
+``forward``
+    The forward run (2.76): closed-loop state recursion, δu, δλ body, the multipliers
+    of the kind-1/2 stages, δλ(N).
+
+Costs: O(N (n + m)^3) for ``backward``, O(N (n + m)^2) for the others.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ._jit import numba as _numba
+
+_nb: Any = _numba()
+_njit = _nb.njit(cache=True, fastmath=False)
+_inline = _nb.njit(cache=True, fastmath=False, inline="always")
+
+__all__ = ["prepare", "setup", "determined", "backward", "stage_z", "forward"]
+
+
+@_inline
+def _pmax(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` (the first argument unless the second is greater)."""
+    return b if b > a else a
+
+
+@_njit
+def prepare(fx, fu, d, Hxx, Hxu, Huu, hx, hu, Cx, Cu, c, Cbx, cb, affine, Ga, Ha, Ca, Cba):
+    """Fill Ga (N, n1, nz), Ha (N, nz, nz), Ca (N, nc, nz), Cba (N, ncs, nz) (copies only)."""
+    N = fx.shape[0]
+    nx = fx.shape[1]
+    nu = fu.shape[2]
+    n1 = nx + 1
+    nz = n1 + nu
+    nc = Cx.shape[1]
+    ncs = Cbx.shape[1]
+    for k in range(N):
+        for i in range(n1):
+            for j in range(nz):
+                Ga[k, i, j] = 0.0
+        for i in range(nx):
+            for j in range(nx):
+                Ga[k, i, j] = fx[k, i, j]
+            Ga[k, i, nx] = d[k, i] if affine else 0.0
+            for j in range(nu):
+                Ga[k, i, n1 + j] = fu[k, i, j]
+        Ga[k, nx, nx] = 1.0
+        for i in range(nx):
+            for j in range(nx):
+                Ha[k, i, j] = Hxx[k, i, j]
+            for j in range(nu):
+                Ha[k, i, n1 + j] = Hxu[k, i, j]
+                Ha[k, n1 + j, i] = Hxu[k, i, j]
+            v = hx[k, i] if affine else 0.0
+            Ha[k, i, nx] = v
+            Ha[k, nx, i] = v
+        Ha[k, nx, nx] = 0.0
+        for i in range(nu):
+            for j in range(nu):
+                Ha[k, n1 + i, n1 + j] = Huu[k, i, j]
+            v = hu[k, i] if affine else 0.0
+            Ha[k, n1 + i, nx] = v
+            Ha[k, nx, n1 + i] = v
+        for r in range(nc):
+            for j in range(nx):
+                Ca[k, r, j] = Cx[k, r, j]
+            Ca[k, r, nx] = c[k, r] if affine else 0.0
+            for j in range(nu):
+                Ca[k, r, n1 + j] = Cu[k, r, j]
+        for r in range(ncs):
+            for j in range(nx):
+                Cba[k, r, j] = Cbx[k, r, j]
+            Cba[k, r, nx] = cb[k, r] if affine else 0.0
+            for j in range(nu):
+                Cba[k, r, n1 + j] = 0.0
+
+
+@_njit
+def setup(Wc, Wb, S_N_in, hx, affine, S_N, s_N, SB, tau, pd, kind):
+    """S_N, s_N (copies of S(N), h_x(N) or 0), SB[N] = [[S(N), s(N)], [s(N)^T, 0]],
+    tau = 0, pd = True, kind = 0.  Returns 2 (number of working mixed rows) + (any
+    working state row at N)."""
+    N = Wc.shape[0]
+    nx = S_N.shape[0]
+    n1 = nx + 1
+    for k in range(N):
+        tau[k] = 0.0
+        pd[k] = True
+        kind[k] = 0
+    cnt = 0
+    for k in range(N):
+        for r in range(Wc.shape[1]):
+            if Wc[k, r]:
+                cnt += 1
+    bN = 0
+    for r in range(Wb.shape[1]):
+        if Wb[N, r]:
+            bN = 1
+    for i in range(nx):
+        for j in range(nx):
+            S_N[i, j] = S_N_in[i, j]
+            SB[N, i * n1 + j] = S_N_in[i, j]
+        v = hx[N, i] if affine else 0.0
+        s_N[i] = v
+        SB[N, i * n1 + nx] = v
+        SB[N, nx * n1 + i] = v
+    SB[N, nx * n1 + nx] = 0.0
+    return 2 * cnt + bN
+
+
+@_inline
+def _lu_solve(A, B, X, trans):
+    """X = A^{-1} B (or A^{-T} B when ``trans``) by Gaussian elimination with partial
+    pivoting (as LAPACK getrf/getrs); A (n, n) and B (n, m) are not changed.
+    Returns False when a pivot is exactly zero."""
+    n = A.shape[0]
+    m = B.shape[1]
+    L = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            L[i, j] = A[j, i] if trans else A[i, j]
+    for i in range(n):
+        for j in range(m):
+            X[i, j] = B[i, j]
+    for col in range(n):
+        piv = col
+        big = abs(L[col, col])
+        for i in range(col + 1, n):
+            if abs(L[i, col]) > big:
+                big = abs(L[i, col])
+                piv = i
+        if L[piv, col] == 0.0:
+            return False
+        if piv != col:
+            for j in range(n):
+                t = L[col, j]
+                L[col, j] = L[piv, j]
+                L[piv, j] = t
+            for j in range(m):
+                t = X[col, j]
+                X[col, j] = X[piv, j]
+                X[piv, j] = t
+        for i in range(col + 1, n):
+            f = L[i, col] / L[col, col]
+            for j in range(col + 1, n):
+                L[i, j] -= f * L[col, j]
+            for j in range(m):
+                X[i, j] -= f * X[col, j]
+    for i in range(n - 1, -1, -1):
+        for j in range(m):
+            acc = X[i, j]
+            for p in range(i + 1, n):
+                acc -= L[i, p] * X[p, j]
+            X[i, j] = acc / L[i, i]
+    return True
+
+
+@_njit
+def determined(Wc, Ca, thr_rel, kind, rowidx, R):
+    """Fully determined stages (nu = 1, 2) as ``_determined_stages``: exactly nu working
+    mixed rows with σ_min(C_u) > thr_rel · max(1, max |[C_x | C_u]|).  Marks them
+    kind[k] = 5 and stores their row indices, rows E and gains Ka = -C_u^{-1} [C_x | c]
+    (layout in the module docstring).  Returns their number."""
+    N = Wc.shape[0]
+    nc = Wc.shape[1]
+    nz = Ca.shape[2]
+    nu = rowidx.shape[1] - 1
+    n1 = nz - nu
+    nx = n1 - 1
+    Eu = np.empty((nu, nu))
+    Ex = np.empty((nu, n1))
+    F = 0
+    for k in range(N):
+        cnt = 0
+        for r in range(nc):
+            if Wc[k, r]:
+                cnt += 1
+        if cnt != nu:
+            continue
+        j = 0
+        for r in range(nc):
+            if Wc[k, r]:
+                rowidx[k, j] = r
+                j += 1
+        amax = 0.0
+        nan = False
+        for i in range(nu):
+            for m in range(nz):
+                v = Ca[k, rowidx[k, i], m]
+                R[k, i, n1 + m] = v
+                if m != nx:
+                    a = abs(v)
+                    if a != a:
+                        nan = True
+                    elif a > amax:
+                        amax = a
+            for m in range(nu):
+                Eu[i, m] = R[k, i, n1 + n1 + m]
+            for m in range(n1):
+                Ex[i, m] = R[k, i, n1 + m]
+        scale = np.nan if nan else (amax if amax > 1.0 else 1.0)
+        if nu == 1:
+            smin = abs(Eu[0, 0])
+        else:
+            e00 = Eu[0, 0]
+            e01 = Eu[0, 1]
+            e10 = Eu[1, 0]
+            e11 = Eu[1, 1]
+            fro = e00 * e00 + e01 * e01 + e10 * e10 + e11 * e11
+            det = abs(e00 * e11 - e01 * e10)
+            disc = fro * fro - 4.0 * det * det
+            if disc < 0.0:  # np.maximum(disc, 0) (keeps a NaN)
+                disc = 0.0
+            smax = np.sqrt(0.5 * (fro + np.sqrt(disc)))
+            smin = det / smax if smax > 0 else 0.0
+        if not smin > thr_rel * scale:
+            continue
+        kind[k] = 5
+        F += 1
+        if nu == 1:
+            e = -Eu[0, 0]
+            for m in range(n1):
+                R[k, 0, m] = Ex[0, m] / e
+        else:
+            _lu_solve(Eu, Ex, R[k, :, :n1], False)
+            for i in range(nu):
+                for m in range(n1):
+                    R[k, i, m] = -R[k, i, m]
+    return F
+
+
+@_inline
+def _load_s(SB, k, S):
+    n1 = S.shape[0]
+    for i in range(n1):
+        for j in range(n1):
+            S[i, j] = SB[k, i * n1 + j]
+
+
+@_inline
+def _stage_z(Ga, Ha, k, S, T, Z):
+    """Z = Ga(k)^T (S Ga(k)) + Ha(k) (2.25), T = S Ga(k) (each entry summed in index
+    order; the loops run over independent entries innermost)."""
+    n1 = Ga.shape[1]
+    nz = Ga.shape[2]
+    for i in range(n1):
+        for j in range(nz):
+            T[i, j] = 0.0
+        for m in range(n1):
+            s = S[i, m]
+            for j in range(nz):
+                T[i, j] += s * Ga[k, m, j]
+    for i in range(nz):
+        for j in range(nz):
+            Z[i, j] = 0.0
+        for m in range(n1):
+            g = Ga[k, m, i]
+            for j in range(nz):
+                Z[i, j] += g * T[m, j]
+        for j in range(nz):
+            Z[i, j] += Ha[k, i, j]
+
+
+@_inline
+def _store_sym(SB, k, Sw):
+    """SB[k] <- (Sw + Sw^T)/2 (row-major n1 x n1)."""
+    n1 = Sw.shape[0]
+    for i in range(n1):
+        for j in range(n1):
+            SB[k, i * n1 + j] = 0.5 * (Sw[i, j] + Sw[j, i])
+
+
+@_inline
+def _cholesky(A, L):
+    """Lower Cholesky factor of A from its lower triangle (as LAPACK potrf); False when a
+    pivot is not positive (or NaN)."""
+    n = A.shape[0]
+    for j in range(n):
+        acc = A[j, j]
+        for p in range(j):
+            acc -= L[j, p] * L[j, p]
+        if not acc > 0.0:
+            return False
+        ljj = np.sqrt(acc)
+        L[j, j] = ljj
+        for i in range(j + 1, n):
+            acc = A[i, j]
+            for p in range(j):
+                acc -= L[i, p] * L[j, p]
+            L[i, j] = acc / ljj
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@_inline
+def _cho_solve(L, B, X):
+    """X = (L L^T)^{-1} B (as LAPACK potrs)."""
+    n = L.shape[0]
+    m = B.shape[1]
+    for c in range(m):
+        for u in range(n):
+            acc = B[u, c]
+            for q in range(u):
+                acc -= L[u, q] * X[q, c]
+            X[u, c] = acc / L[u, u]
+        for u in range(n - 1, -1, -1):
+            acc = X[u, c]
+            for q in range(u + 1, n):
+                acc -= L[q, u] * X[q, c]
+            X[u, c] = acc / L[u, u]
+
+
+@_inline
+def _matmul(A, B, C):
+    """C = A B, each entry summed in index order."""
+    n = A.shape[0]
+    q = A.shape[1]
+    m = B.shape[1]
+    for i in range(n):
+        for j in range(m):
+            C[i, j] = 0.0
+        for p in range(q):
+            a = A[i, p]
+            for j in range(m):
+                C[i, j] += a * B[p, j]
+
+
+@_njit
+def stage_z(k, Ga, Ha, SB, Z):
+    """Z(k) = Ha + Ga^T S(k+1) Ga of stage k into Z (nz, nz)."""
+    n1 = Ga.shape[1]
+    nz = Ga.shape[2]
+    S = np.empty((n1, n1))
+    T = np.empty((n1, nz))
+    _load_s(SB, k + 1, S)
+    _stage_z(Ga, Ha, k, S, T, Z)
+
+
+@_njit
+def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
+    """Stage k with p < nu working mixed rows of full rank and no other rows: the
+    null-space solution of :func:`recursion._constrained_stage` (SVD of C_u, Cholesky
+    of the reduced Hessian).  Returns 0 when done, 1 when the stage needs the NumPy
+    path (rank-deficient rows, non-finite rows, a reduced Hessian to convexify) and
+    2 when the reduced Hessian is not positive definite and ``convexify`` is off."""
+    nz = Z.shape[0]
+    nu = KA.shape[1]
+    n1 = nz - nu
+    nx = n1 - 1
+    p = 0
+    for r in range(Wc.shape[1]):
+        if Wc[k, r]:
+            p += 1
+    if p >= nu:
+        return 1
+    p = 0
+    for r in range(Wc.shape[1]):
+        if Wc[k, r]:
+            rowidx[k, p] = r
+            p += 1
+    E = np.empty((p, nz))
+    Eu = np.empty((p, nu))
+    amax = 0.0
+    for i in range(p):
+        for m in range(nz):
+            v = Ca[k, rowidx[k, i], m]
+            if not np.isfinite(v):
+                return 1
+            E[i, m] = v
+            if m != nx and abs(v) > amax:
+                amax = abs(v)
+        for m in range(nu):
+            Eu[i, m] = E[i, n1 + m]
+    thr = thr_rel * (amax if amax > 1.0 else 1.0)
+    U, sig, Vt = np.linalg.svd(Eu)
+    for i in range(p):
+        if not sig[i] > thr:
+            return 1  # dependent rows: Ĉ_x(k) is not empty
+    nr = nu - p
+    Ar = np.empty((p, p))  # U / σ
+    for i in range(p):
+        for j in range(p):
+            Ar[i, j] = U[i, j] / sig[j]
+    Vr = np.empty((nu, p))
+    V0 = np.empty((nu, nr))
+    for i in range(nu):
+        for j in range(p):
+            Vr[i, j] = Vt[j, i]
+        for j in range(nr):
+            V0[i, j] = Vt[p + j, i]
+    Ct = np.empty((p, n1))  # [C~_x | c~] = Ar^T [C_x | c] (2.24)
+    for i in range(p):
+        for m in range(n1):
+            Ct[i, m] = 0.0
+        for q in range(p):
+            a = Ar[q, i]
+            for m in range(n1):
+                Ct[i, m] += a * E[q, m]
+    Zs = np.empty((nu, nu))
+    Zua = np.empty((nu, n1))
+    for u in range(nu):
+        for v in range(nu):
+            Zs[u, v] = 0.5 * (Z[n1 + u, n1 + v] + Z[n1 + v, n1 + u])
+        for m in range(n1):
+            Zua[u, m] = Z[n1 + u, m]
+    V0T = np.empty((nr, nu))
+    for i in range(nr):
+        for u in range(nu):
+            V0T[i, u] = V0[u, i]
+    T1 = np.empty((nr, nu))
+    _matmul(V0T, Zs, T1)
+    Zr = np.empty((nr, nr))
+    _matmul(T1, V0, Zr)
+    L = np.empty((nr, nr))
+    if not _cholesky(Zr, L):
+        return 1 if convexify else 2
+    ZV = np.empty((nu, p))
+    _matmul(Zs, Vr, ZV)
+    ZVC = np.empty((nu, n1))
+    _matmul(ZV, Ct, ZVC)
+    for u in range(nu):
+        for m in range(n1):
+            ZVC[u, m] = Zua[u, m] - ZVC[u, m]
+    rhs = np.empty((nr, n1))
+    _matmul(V0T, ZVC, rhs)
+    sol = np.empty((nr, n1))
+    _cho_solve(L, rhs, sol)
+    VC = np.empty((nu, n1))
+    _matmul(Vr, Ct, VC)
+    V0s = np.empty((nu, n1))
+    _matmul(V0, sol, V0s)
+    Ka = np.empty((nu, n1))  # [K | kff] = -Vr C~ - V0 sol
+    for u in range(nu):
+        for m in range(n1):
+            Ka[u, m] = -VC[u, m] - V0s[u, m]
+    ZK = np.empty((nu, n1))
+    _matmul(Zs, Ka, ZK)
+    for u in range(nu):
+        for m in range(n1):
+            ZK[u, m] += Zua[u, m]
+    Ma = np.empty((p, n1))  # μ~ = Ma [δx; 1] (2.65)
+    for i in range(p):
+        for m in range(n1):
+            Ma[i, m] = 0.0
+        for u in range(nu):
+            a = -Vr[u, i]
+            for m in range(n1):
+                Ma[i, m] += a * ZK[u, m]
+    # [S | T] = Z[x, :] + Z_ux^T Ka + C~_x^T Ma (2.26), (2.77)
+    Sa = np.empty((nx, n1))
+    for i in range(nx):
+        for m in range(n1):
+            acc = 0.0
+            for u in range(nu):
+                acc += Zua[u, i] * Ka[u, m]
+            acc2 = 0.0
+            for q in range(p):
+                acc2 += Ct[q, i] * Ma[q, m]
+            Sa[i, m] = (Z[i, m] + acc) + acc2
+    for i in range(nx):
+        for j in range(nx):
+            SB[k, i * n1 + j] = 0.5 * (Sa[i, j] + Sa[j, i])
+        SB[k, i * n1 + nx] = Sa[i, nx]
+        SB[k, nx * n1 + i] = Sa[i, nx]
+    SB[k, nx * n1 + nx] = 0.0
+    for u in range(nu):
+        for m in range(n1):
+            KA[k, u, m] = Ka[u, m]
+        for v in range(nu):
+            Zall[k, u, v] = Zs[u, v]
+    oO = 2 * n1 + nz
+    for i in range(p):  # working-row multipliers ω = Ar Ma [δx; 1]
+        for m in range(n1):
+            acc = 0.0
+            for q in range(p):
+                acc += Ar[i, q] * Ma[q, m]
+            R[k, i, oO + m] = acc
+    rowidx[k, nu] = p
+    return 0
+
+
+@_njit
+def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbuf, convexify,
+             reg, thr_rel, info):
+    """Backward run from stage k0 (no rows from k0+1) down to the first stage that needs
+    the generic path.
+
+    Per stage k (S(k+1) read from SB[k+1], S(k) written to SB[k]):
+
+    * a determined candidate (kind 5) without working state rows (kind 1) propagates
+      S(k) = Φ^T S(k+1) Φ + P^T Ha P (P = [I; Ka], Φ = Ga P) and stores W and the ω
+      map -C_u^{-T} W in R;
+    * a stage without working rows (kind 0) takes the Schur complement of Z(k)
+      (2.26)/(2.77) (nu = 1: with the convexification shift);
+    * a stage with p < nu working mixed rows of full rank and no state rows (kind 2)
+      takes the null-space solution (:func:`_row_stage`).
+
+    Returns -1 when stage 0 is done; k >= 0 when stage k needs Python (Z(k) in Zbuf;
+    info[2] = 0: the generic path, 1: a nu > 1 Z_uu without rows that needs
+    convexification); -2 - k on a Z_uu(k) that is not positive definite without
+    ``convexify`` (info[0] = 1: Z_uu, 2: the reduced Z_uu).  info[1] is set to 1 when a
+    stage was convexified; info[3] counts the determined stages taken.
+    """
+    n1 = Ga.shape[1]
+    nz = Ga.shape[2]
+    nu = nz - n1
+    oE = n1
+    oW = n1 + nz
+    oO = 2 * n1 + nz
+    S = np.empty((n1, n1))
+    T = np.empty((n1, nz))
+    Z = np.empty((nz, nz))
+    Sw = np.empty((n1, n1))
+    Phi = np.empty((n1, n1))
+    HP = np.empty((nz, n1))
+    SP = np.empty((n1, n1))
+    GS = np.empty((nu, n1))
+    L = np.empty((nu, nu))
+    sol = np.empty((nu, n1))
+    Zuu = np.empty((nu, nu))
+    Eu = np.empty((nu, nu))
+    row = np.empty(n1)
+    for k in range(k0, -1, -1):
+        _load_s(SB, k + 1, S)
+        has_b = False
+        if k > 0:
+            for r in range(Wb.shape[1]):
+                if Wb[k, r]:
+                    has_b = True
+        if kind[k] == 5 and not has_b:
+            # fully determined: δu = Ka [δx; 1] with P = [I; Ka], Φ = Ga P
+            for u in range(nu):
+                for m in range(n1):
+                    KA[k, u, m] = R[k, u, m]
+            for i in range(n1):
+                for m in range(n1):
+                    Phi[i, m] = Ga[k, i, m]
+                for u in range(nu):
+                    g = Ga[k, i, n1 + u]
+                    for m in range(n1):
+                        Phi[i, m] += g * R[k, u, m]
+            for i in range(nz):
+                for m in range(n1):
+                    HP[i, m] = Ha[k, i, m]
+                for u in range(nu):
+                    h = Ha[k, i, n1 + u]
+                    for m in range(n1):
+                        HP[i, m] += h * R[k, u, m]
+            _matmul(S, Phi, SP)
+            for i in range(n1):  # Sw = Φ^T S Φ + P^T Ha P
+                for m in range(n1):
+                    Sw[i, m] = 0.0
+                for q in range(n1):
+                    f = Phi[q, i]
+                    for m in range(n1):
+                        Sw[i, m] += f * SP[q, m]
+                for m in range(n1):
+                    row[m] = HP[i, m]
+                for u in range(nu):
+                    a = R[k, u, i]
+                    for m in range(n1):
+                        row[m] += a * HP[n1 + u, m]
+                for m in range(n1):
+                    Sw[i, m] += row[m]
+            # Z_uu = H_uu + G_u^T S G_u and W = Ha[u, :] P + G_u^T S Φ at S = S(k+1)
+            for u in range(nu):
+                for m in range(n1):
+                    GS[u, m] = 0.0
+                for q in range(n1):
+                    g = Ga[k, q, n1 + u]
+                    for m in range(n1):
+                        GS[u, m] += g * S[q, m]
+            for u in range(nu):
+                for v in range(nu):
+                    acc = 0.0
+                    for q in range(n1):
+                        acc += GS[u, q] * Ga[k, q, n1 + v]
+                    Zuu[u, v] = Ha[k, n1 + u, n1 + v] + acc
+            for u in range(nu):
+                for v in range(nu):
+                    Zall[k, u, v] = 0.5 * (Zuu[u, v] + Zuu[v, u]) if nu > 1 else Zuu[u, v]
+            for u in range(nu):
+                for m in range(n1):
+                    row[m] = 0.0
+                for q in range(n1):
+                    g = GS[u, q]
+                    for m in range(n1):
+                        row[m] += g * Phi[q, m]
+                for m in range(n1):
+                    R[k, u, oW + m] = HP[n1 + u, m] + row[m]
+            if nu == 1:
+                e = -R[k, 0, oE + n1]
+                for m in range(n1):
+                    R[k, 0, oO + m] = R[k, 0, oW + m] / e
+            else:  # ω = -C_u^{-T} W
+                for u in range(nu):
+                    for v in range(nu):
+                        Eu[u, v] = R[k, u, oE + n1 + v]
+                _lu_solve(Eu, R[k, :, oW:oW + n1], R[k, :, oO:oO + n1], True)
+                for u in range(nu):
+                    for m in range(n1):
+                        R[k, u, oO + m] = -R[k, u, oO + m]
+            rowidx[k, nu] = nu
+            _store_sym(SB, k, Sw)
+            kind[k] = 1
+            info[3] += 1
+            continue
+        has_c = False
+        for r in range(Wc.shape[1]):
+            if Wc[k, r]:
+                has_c = True
+        if has_b or kind[k] == 5:
+            _stage_z(Ga, Ha, k, S, T, Zbuf)
+            info[2] = 0
+            return k
+        if has_c:
+            _stage_z(Ga, Ha, k, S, T, Zbuf)
+            st = 1
+            if nu > 1:
+                st = _row_stage(k, Wc, Ca, Zbuf, thr_rel, convexify, SB, KA, Zall, R, rowidx)
+            if st == 0:
+                kind[k] = 2
+                continue
+            if st == 2:
+                info[0] = 2
+                return -2 - k
+            info[2] = 0
+            return k
+        _stage_z(Ga, Ha, k, S, T, Z)
+        if nu == 1:
+            z = Z[n1, n1]
+            Zall[k, 0, 0] = z
+            if not z > 0.0:
+                if not convexify:
+                    info[0] = 1
+                    return -2 - k
+                t = 1.5 * _pmax(0.0, -z) + reg * _pmax(1.0, abs(z))
+                tau[k] = t
+                pd[k] = False
+                info[1] = 1
+                z += t
+            mz = -z
+            for m in range(n1):
+                KA[k, 0, m] = Z[n1, m] / mz
+            for i in range(n1):
+                zi = Z[i, n1]
+                for m in range(n1):
+                    Sw[i, m] = Z[i, m] + zi * KA[k, 0, m]
+        else:
+            for u in range(nu):
+                for v in range(nu):
+                    Zall[k, u, v] = Z[n1 + u, n1 + v]
+                    Zuu[u, v] = Z[n1 + u, n1 + v]
+            if not _cholesky(Zuu, L):
+                if not convexify:
+                    info[0] = 1
+                    return -2 - k
+                for i in range(nz):
+                    for m in range(nz):
+                        Zbuf[i, m] = Z[i, m]
+                info[2] = 1
+                return k
+            _cho_solve(L, Z[n1:, :n1], sol)  # Z_uu^{-1} [Z_ux | z_u]
+            for u in range(nu):
+                for m in range(n1):
+                    KA[k, u, m] = -sol[u, m]
+            for i in range(n1):
+                for m in range(n1):
+                    row[m] = 0.0
+                for u in range(nu):
+                    a = Z[i, n1 + u]
+                    for m in range(n1):
+                        row[m] += a * sol[u, m]
+                for m in range(n1):
+                    Sw[i, m] = Z[i, m] - row[m]
+        _store_sym(SB, k, Sw)
+    return -1
+
+
+@_njit
+def forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, affine, dx0, dx, du, dlam, dmu):
+    """Forward run (2.76)/(2.79): δx(k+1) = (f_x + f_u K) δx + (d + f_u k), δu = K δx + k,
+    δλ(k) = S δx + T (the Ĉ_x^T μ̂ terms are added by the caller), the multipliers
+    ω = Om [δx; 1] of the kind-1/2 stages, and δλ(N) = S(N) δx(N) + s(N)."""
+    N = KA.shape[0]
+    nu = KA.shape[1]
+    n1 = KA.shape[2]
+    nx = n1 - 1
+    oO = R.shape[2] - n1
+    for i in range(nx):
+        dx[0, i] = dx0[i]
+    for k in range(N):
+        for i in range(nx):
+            acc = 0.0
+            for j in range(nx):
+                g = 0.0
+                for u in range(nu):
+                    g += fu[k, i, u] * KA[k, u, j]
+                acc += (fx[k, i, j] + g) * dx[k, j]
+            if affine:
+                g = 0.0
+                for u in range(nu):
+                    g += fu[k, i, u] * KA[k, u, nx]
+                acc += d[k, i] + g
+            dx[k + 1, i] = acc
+        for u in range(nu):
+            acc = 0.0
+            for j in range(nx):
+                acc += KA[k, u, j] * dx[k, j]
+            du[k, u] = acc + KA[k, u, nx] if affine else acc
+        for i in range(nx):
+            acc = 0.0
+            for j in range(nx):
+                acc += SB[k, i * n1 + j] * dx[k, j]
+            if affine:
+                acc += SB[k, i * n1 + nx]
+            dlam[k, i] = acc
+        if kind[k] == 1 or kind[k] == 2:
+            for r in range(rowidx[k, nu]):
+                acc = 0.0
+                for j in range(nx):
+                    acc += R[k, r, oO + j] * dx[k, j]
+                if affine:
+                    acc += R[k, r, oO + nx]
+                dmu[k, rowidx[k, r]] = acc
+    for i in range(nx):
+        acc = 0.0
+        for j in range(nx):
+            acc += S_N[i, j] * dx[N, j]
+        dlam[N, i] = acc + s_N[i] if affine else acc
