@@ -673,6 +673,19 @@ class CompiledModel:
                 self._jit_rk_second(mod, X, U, first[-1], np.zeros((1, nx)), np.zeros((1, nc)))
 
     @staticmethod
+    def _stacked(*pairs: tuple[Any, int]) -> bool:
+        """True when every input is a real 2-D array ``(K, width)`` with one common K: the
+        compiled loops index rows and columns without bounds checks, so anything else
+        takes the NumPy path."""
+        K = -1
+        for a, width in pairs:
+            if (not isinstance(a, np.ndarray) or a.ndim != 2 or a.shape[1] != width
+                    or a.dtype.kind not in "fiub" or (K >= 0 and a.shape[0] != K)):
+                return False
+            K = a.shape[0]
+        return True
+
+    @staticmethod
     def _f64(a: np.ndarray) -> np.ndarray:
         """``a`` as a writeable C-contiguous float64 array (no copy when it is one), so
         that every kernel sees a single numba signature."""
@@ -792,11 +805,12 @@ class CompiledModel:
 
     # -- public evaluation API (same for CallableModel) --------------------------------
     # Each method takes the compiled kernels when :func:`._jit.enabled` (the same values
-    # to rounding), else the vectorised NumPy kernels.
+    # to rounding) and the inputs are stacked real arrays of the model's widths, else the
+    # vectorised NumPy kernels (which then broadcast or raise as they always did).
     def stage_values(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(F, L, C)``: f(x_k, u_k) ``(K, nx)``, L ``(K,)``, C ``(K, nc)``."""
         mod = self._compiled()
-        if mod is not None:
+        if mod is not None and self._stacked((X, self.nx), (U, self.nu)):
             return self._jit_stage_values(mod, X, U)
         return self._stage_values(X, U)
 
@@ -805,7 +819,8 @@ class CompiledModel:
     ) -> tuple[np.ndarray, ...]:
         """``(F, L, C, fx, fu, Lx, Lu, Cx, Cu, Hxx, Hxu, Huu)`` of H = L + λᵀf + μᵀC (2.7)."""
         mod = self._compiled()
-        if mod is not None:
+        if mod is not None and self._stacked((X, self.nx), (U, self.nu), (LAM, self.nx),
+                                             (MU, self.nc)):
             *first, hess = self._jit_stage_first(mod, X, U, LAM, MU)
             return (*first, *hess())
         return self._stage_full(X, U, LAM, MU)
@@ -817,7 +832,8 @@ class CompiledModel:
         :meth:`stage_full`; ``hessians()`` returns ``(Hxx, Hxu, Huu)`` when called (for an
         RK discretisation the reverse sweep runs only then)."""
         mod = self._compiled()
-        if mod is not None:
+        if mod is not None and self._stacked((X, self.nx), (U, self.nu), (LAM, self.nx),
+                                             (MU, self.nc)):
             return self._jit_stage_first(mod, X, U, LAM, MU)
         if self.integrator is not None:
             # private copies: the second-order pass may run after the caller's arrays
@@ -831,6 +847,8 @@ class CompiledModel:
     def stage_constraints(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
         """C(x_k, u_k) only, shape ``(K, nc)`` (no integration of the dynamics)."""
         mod = self._compiled()
+        if mod is not None and not self._stacked((X, self.nx), (U, self.nu)):
+            mod = None
         if self.integrator is not None:
             if mod is not None:
                 K = X.shape[0]
@@ -845,28 +863,28 @@ class CompiledModel:
     def state_values(self, X: np.ndarray) -> np.ndarray:
         """C̄(x_k), shape ``(K, ncs)``."""
         mod = self._compiled()
-        if mod is not None:
+        if mod is not None and self._stacked((X, self.nx)):
             return self._jit_state_values(mod, X)
         return self._state_values(X)[0]
 
     def state_full(self, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(Cbar, Cbar_x, d²(μ̄ᵀC̄)/dx²)`` with shapes (K, ncs), (K, ncs, nx), (K, nx, nx)."""
         mod = self._compiled()
-        if mod is not None:
+        if mod is not None and self._stacked((X, self.nx), (MUB, self.ncs)):
             return self._jit_state(mod, X, MUB)
         return self._state_full(X, MUB)
 
     def terminal_values(self, X: np.ndarray) -> np.ndarray:
         """Φ(x) for each row of X, shape ``(K,)``."""
         mod = self._compiled()
-        if mod is not None:
+        if mod is not None and self._stacked((X, self.nx)):
             return self._jit_terminal(mod, X, False)[0]
         return self._terminal_values(X)[0]
 
     def terminal_full(self, X: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(Phi, Phi_x, Phi_xx)`` with shapes (K,), (K, nx), (K, nx, nx)."""
         mod = self._compiled()
-        if mod is not None:
+        if mod is not None and self._stacked((X, self.nx)):
             return self._jit_terminal(mod, X, True)
         return self._terminal_full(X)
 

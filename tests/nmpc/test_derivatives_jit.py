@@ -315,3 +315,30 @@ def test_ship_closed_loop_same_iterations_and_inputs():
         u_np, it_np = _mpc_run(ocp, InPASQP, x0, plant, 4, 2)
     assert it_jit == it_np
     np.testing.assert_allclose(u_jit, u_np, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["pendulum-rk4", "discrete"])
+def test_unusual_shapes_behave_as_on_the_numpy_path(name):
+    """Inputs the compiled loops cannot index safely (a broadcast row, too few columns)
+    take the NumPy kernels: the same broadcast result or the same exception."""
+    ocp = _ocp(name)
+    m = ocp.model
+    X, U, LAM, MU, Xs, MUB = _data(ocp, 9, K=4)
+    got = m.stage_values(X, U[:1])
+    with _jit.disabled():
+        ref = m.stage_values(X, U[:1])
+    for a, b in zip(got, ref, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+    def outcome(fn):
+        try:
+            fn()
+        except Exception as exc:  # the NumPy path's own exception, whatever it is
+            return type(exc)
+        return None
+
+    for fn in (lambda: m.stage_values(X[:, :-1], U), lambda: m.terminal_full(Xs[:, :-1]),
+               lambda: m.stage_first(X, U, LAM[:, :-1], MU)):
+        kind = outcome(fn)
+        with _jit.disabled():
+            assert kind == outcome(fn)
