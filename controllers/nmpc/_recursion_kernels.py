@@ -310,14 +310,14 @@ def _store_sym(SB, k, Sw):
 
 @_inline
 def _cholesky(A, L):
-    """Lower Cholesky factor of A from its lower triangle (as LAPACK potrf); False when a
-    pivot is not positive (or NaN)."""
+    """Lower Cholesky factor of A from its lower triangle; False when a pivot is <= 0.
+    (As the OpenBLAS potrf behind scipy's ``dpotrf``: a NaN pivot does not stop it.)"""
     n = A.shape[0]
     for j in range(n):
         acc = A[j, j]
         for p in range(j):
             acc -= L[j, p] * L[j, p]
-        if not acc > 0.0:
+        if acc <= 0.0:
             return False
         ljj = np.sqrt(acc)
         L[j, j] = ljj
