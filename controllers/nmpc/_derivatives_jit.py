@@ -8,7 +8,7 @@ a loop over the stacked stages (one function per kernel, writing into preallocat
 outputs), and, for an explicit Runge-Kutta discretisation, the drivers that chain the
 ODE kernels over a whole horizon in compiled code:
 
-* ``rk_values`` -- stage points and x+ (the merit rollout) plus L and C;
+* ``rk_sweep`` / ``rk_values`` -- stage points and x+ (the merit rollout), plus L and C;
 * ``rk_first`` -- the same plus the forward-mode Jacobians of x+ (the tape of stage
   Jacobians is kept for the second pass) and the first derivatives of L and C;
 * ``rk_second`` -- the reverse (second-order adjoint) sweep giving the Hessian of
@@ -21,9 +21,16 @@ last bits of library functions (``math`` vs NumPy ufuncs) and of BLAS sums, abou
 and ``cache=True``; the source is imported through :func:`._jit.module_from_source`,
 whose content-hash file name lets numba's disk cache survive between processes.
 
-Cost: source generation O(number of plan entries); compilation is numba's (measured in
-the report of the session that introduced it: about 1-3 s per model when cold, about
-0.1 s from the disk cache).
+The drivers are generated per model (dimensions and the tableau ``h a_ij``, ``h b_i``
+as constants).  Passing the kernels to one shared driver module as numba first-class
+functions was tried: it compiles the drivers once per machine, but a first-class
+function built from a dispatcher is lowered through a process-specific address, so the
+per-model entry functions could not be cached (recompiled in every process, ~1.5 s).
+
+Cost: source generation O(number of plan entries).  Compilation (numba 0.68, this
+machine): ~5 s for the RK4 pendulum and ~4 s for the Euler ship without a disk cache
+(mostly numba's front end: ~0.1-0.2 s per function plus the size of the drivers; LLVM
+optimisation level makes no difference), ~0.05 s when loaded from the disk cache.
 """
 
 from __future__ import annotations
@@ -258,13 +265,10 @@ def rk_second(X, U, Y, DY, GX, LAM, MU, HXX, HXU, HUU):
     om = np.empty((_S, _NX))
     yb = np.empty((_S, _NX))
     hl = np.zeros((_S, _J, _J))
-    dz = np.zeros((_J, _J))
     t = np.empty((_J, _J))
     hs = np.empty((_J, _J))
     hzz = np.empty((_J, _J))
     hc = np.zeros((1, _J, _J))
-    for a in range(_NU):
-        dz[_NX + a, _NX + a] = 1.0
     for k in range(K):
         zr = k * 0
         for c in range(_NX):
@@ -292,24 +296,28 @@ def rk_second(X, U, Y, DY, GX, LAM, MU, HXX, HXU, HUU):
             for i in range(_S):
                 row = (sub * _S + i) * K + k
                 pt_ode_hess_z(Y, row, U, k, om, i, hl, i)
-                for a in range(_NX):
-                    for c in range(_J):
-                        dz[a, c] = DY[row, a, c]
+                # D_i = [[DY], [0 I]]: t = Hl D_i, hs += D_i^T t (upper triangle; the
+                # rows of the identity block add single terms, the zero block nothing)
                 for a in range(_J):
                     for c in range(_J):
                         v = 0.0
-                        for b in range(_J):
-                            v += hl[i, a, b] * dz[b, c]
+                        for b in range(_NX):
+                            v += hl[i, a, b] * DY[row, b, c]
+                        if c >= _NX:
+                            v += hl[i, a, c]
                         t[a, c] = v
                 for a in range(_J):
-                    for c in range(_J):
+                    for c in range(a, _J):
                         v = 0.0
-                        for b in range(_J):
-                            v += dz[b, a] * t[b, c]
+                        for b in range(_NX):
+                            v += DY[row, b, a] * t[b, c]
+                        if a >= _NX:
+                            v += t[a, c]
                         hs[a, c] = hs[a, c] + v if i else v
             for a in range(_J):
-                for c in range(_J):
+                for c in range(a, _J):
                     hzz[a, c] = hzz[a, c] + hs[a, c]
+                    hzz[c, a] = hzz[a, c]
             for c in range(_NX):
                 v = 0.0
                 for i in range(_S):

@@ -12,6 +12,11 @@ subexpression elimination the expressions are printed as NumPy code that evaluat
 ``(K, ...)`` arrays), plus a scalar ``math`` version of the dynamics for sequential
 simulation.  Nothing symbolic happens after construction.
 
+When numba is available (see :mod:`._jit`), a model that is evaluated often (more than
+``jit_after`` times, default :data:`JIT_AFTER`) switches to the same expressions
+compiled as loops over the stages, with the Runge-Kutta chain of a continuous model in
+compiled code as well (:mod:`._derivatives_jit`); the NumPy code stays the reference.
+
 :class:`CallableModel` is the alternative for user-supplied derivative callables; it has
 the same interface but loops over stages.
 """
@@ -611,8 +616,8 @@ class CompiledModel:
         """The module of compiled kernels when the compiled path is on, else None.
 
         The first :attr:`jit_after` evaluations of a model take the NumPy kernels (a model
-        evaluated only a few times never pays numba's compile time, about 2-5 s per model
-        without a disk cache, 0.2 s with one); then the module is built: the kernel
+        evaluated only a few times never pays numba's compile time, about 4-5 s per model
+        without a disk cache, ~0.05 s with one); then the module is built: the kernel
         plans are printed as numba source (:mod:`._derivatives_jit`), imported from the
         content-hashed cache file and compiled (or loaded from numba's disk cache) by
         one evaluation of every kernel at K = 1.  If that fails (e.g. a sympy function
