@@ -51,7 +51,7 @@ from ._jit import numba as _numba
 
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
-_inline = _nb.njit(cache=True, fastmath=False, inline="always")
+_inline = _njit  # helpers: plain compiled functions (numba-level inlining costs compile time)
 
 __all__ = ["prepare", "setup", "determined", "backward", "stage_z", "forward"]
 
