@@ -40,6 +40,17 @@ and the backward run only propagates :math:`S(k) = P^T H_a P + \\Phi^T S(k+1)\\P
 (:math:`P = [I; K_a]`, :math:`\\Phi = G_a P`); their Z_uu and multipliers follow after
 the loop.  The result is the SVD path's with the basis :math:`\\tilde C_u = I`.
 
+Compiled path: when numba is available and enabled (:mod:`._jit`), the backward and
+forward runs go through the stage loops of :mod:`._recursion_kernels` (imported on
+first use).  One kernel call runs the backward recursion down from a stage through
+every stage it can take -- no working rows, fully determined, or fewer working mixed
+rows than inputs of full rank (null-space solution) -- and stops at the first stage that
+needs the SVD back-propagation (rows from k+1, working state rows, dependent or more
+rows than inputs) or a convexification with nu > 1; that stage takes the NumPy code
+below and the kernel resumes under it.  The results agree with the NumPy path (the
+reference and fallback) to rounding, and every error is raised with the same message.
+The StageFactors of the stages solved in the kernel are built on demand.
+
 Cost: O(N (n + m)^3) time, O(N (n + m)^2) memory.
 """
 
@@ -318,7 +329,8 @@ class Factorization:
         The state recursion runs on the precomputed closed-loop maps (one small
         matrix-vector product per stage); δu and δλ(k) = S(k)δx(k) + T(k) + Ĉ_x^T μ̂(k)
         are then evaluated for all stages at once, and the multipliers (2.65), (2.57)
-        only at the stages with working or back-propagated rows.
+        only at the stages with working or back-propagated rows.  On the compiled path
+        (:mod:`._jit`) one kernel call does all of it except the stages of the SVD path.
 
         Parameters
         ----------
@@ -545,21 +557,6 @@ def _no_rows(nx: int) -> tuple[Any, ...]:
     e = _NO_ROWS.get(nx)
     if e is None:
         e = _NO_ROWS[nx] = (_EMPTY_IDX, np.zeros((0, nx)), _EMPTY, np.zeros((0, 0)), 0.0)
-    return e
-
-
-_NO_FAST: dict[tuple[int, int], tuple[np.ndarray, ...]] = {}
-
-
-def _no_fast(nu: int, nz: int) -> tuple[np.ndarray, ...]:
-    """Empty candidate arrays (cand, idx, E, KA, W, Om) for the kernels' signatures."""
-    e = _NO_FAST.get((nu, nz))
-    if e is None:
-        n1 = nz - nu
-        e = _NO_FAST[(nu, nz)] = (
-            np.zeros(0, np.intp), np.zeros((0, nu), np.intp), np.zeros((0, nu, nz)),
-            np.zeros((0, nu, n1)), np.zeros((0, nu, n1)), np.zeros((0, nu, n1)),
-        )
     return e
 
 
@@ -812,6 +809,9 @@ def factorize(
     independent of S(k+1), and S(k), T(k) are the quadratic form of Z(k) on that map.
     These stages are recognised for the whole horizon at once; the result is the same
     as the SVD path of (2.21)-(2.27) with the basis :math:`\\tilde C_u = I`.
+
+    With numba enabled (:mod:`._jit`) the stage loops run compiled
+    (:func:`_factorize_jit`); the results agree with this NumPy code to rounding.
     """
     N = data.fx.shape[0]
     nx = data.fx.shape[1]
