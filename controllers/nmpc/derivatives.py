@@ -13,7 +13,7 @@ subexpression elimination the expressions are printed as NumPy code that evaluat
 simulation.  Nothing symbolic happens after construction.
 
 When numba is available (see :mod:`._jit`), a model that is evaluated often (more than
-``jit_after`` times, default :data:`JIT_AFTER`) switches to the same expressions
+``jit_after`` times, see :class:`CompiledModel`) switches to the same expressions
 compiled as loops over the stages, with the Runge-Kutta chain of a continuous model in
 compiled code as well (:mod:`._derivatives_jit`); the NumPy code stays the reference.
 
@@ -23,10 +23,12 @@ the same interface but loops over stages.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
@@ -310,8 +312,9 @@ def _jac(exprs: Sequence[sp.Expr], syms: Sequence[sp.Symbol]) -> list[sp.Expr]:
 
 
 JIT_AFTER = 500
-"""Default number of evaluations of a :class:`CompiledModel` that use the NumPy kernels
-before its compiled (numba) kernels are built; see :meth:`CompiledModel._compiled`."""
+"""Number of evaluations of a :class:`CompiledModel` that use the NumPy kernels before its
+compiled (numba) kernels are built, when they were never built on this machine (no
+disk cache); with a disk cache they are loaded at the first evaluation."""
 
 
 class CompiledModel:
@@ -326,9 +329,14 @@ class CompiledModel:
     per nonzero derivative entry after CSE, so ~1 us of call overhead per entry), and,
     when numba is installed and :func:`._jit.enabled` says so, the same expressions as
     compiled loops over the K stages, with the Runge-Kutta chain of a continuous model
-    over the whole horizon in compiled code (a few us per call at N = 20).  The compiled
-    kernels are built after ``jit_after`` evaluations (default :data:`JIT_AFTER`; 0
-    compiles on the first evaluation); set the attribute to change it later.
+    over the whole horizon in compiled code (a few us per call at N = 20).
+
+    When the compiled kernels are built: ``jit_after`` (an attribute, may be changed
+    later) is the number of evaluations that use the NumPy kernels first; 0 compiles on
+    the first evaluation.  The default ``None`` means: at the first evaluation when this
+    model's kernels were compiled on this machine before (numba's disk cache is there:
+    loading costs ~0.05 s), else after :data:`JIT_AFTER` evaluations (compiling costs
+    4-5 s, which a model evaluated only a few times should not pay).
     """
 
     def __init__(
@@ -346,8 +354,9 @@ class CompiledModel:
         mub = [sp.Symbol(f"_b{i}", real=True) for i in range(ncs)]
         stage_args = [("X", xs), ("U", us)]
         self.integrator = integrator
-        self.jit_after = JIT_AFTER if jit_after is None else int(jit_after)
+        self.jit_after: int | None = None if jit_after is None else int(jit_after)
         self._jit_calls = 0
+        self._jit_threshold = JIT_AFTER  # for jit_after=None, fixed at the first evaluation
         self._jit_mod: Any = None  # compiled kernels (numba), built on first use
         self._jit_failed = False
         self._jit_cache: dict[str, np.ndarray] = {}
@@ -615,9 +624,8 @@ class CompiledModel:
     def _compiled(self) -> Any:
         """The module of compiled kernels when the compiled path is on, else None.
 
-        The first :attr:`jit_after` evaluations of a model take the NumPy kernels (a model
-        evaluated only a few times never pays numba's compile time, about 4-5 s per model
-        without a disk cache, ~0.05 s with one); then the module is built: the kernel
+        The first ``jit_after`` evaluations of a model take the NumPy kernels (see the
+        class docstring for the default rule); then the module is built: the kernel
         plans are printed as numba source (:mod:`._derivatives_jit`), imported from the
         content-hashed cache file and compiled (or loaded from numba's disk cache) by
         one evaluation of every kernel at K = 1.  If that fails (e.g. a sympy function
@@ -628,8 +636,11 @@ class CompiledModel:
             return self._jit_mod if _jit.enabled() else None
         if self._jit_failed:
             return None
+        if self._jit_calls == 0 and self.jit_after is None and self._jit_marker_exists():
+            self._jit_threshold = 0  # compiled here before: load from the disk cache
         self._jit_calls += 1
-        if self._jit_calls <= self.jit_after or not _jit.enabled():
+        after = self._jit_threshold if self.jit_after is None else self.jit_after
+        if self._jit_calls <= after or not _jit.enabled():
             return None
         from . import _derivatives_jit as gen
 
@@ -658,7 +669,38 @@ class CompiledModel:
             )
             return None
         self._jit_mod = mod
+        self._jit_marker_write()
         return mod
+
+    def _jit_marker(self) -> Path:
+        """Marker file saying "this model's kernels were compiled on this machine": named
+        by a hash of the generated NumPy sources (which determine the numba source), the
+        discretisation and the code generator, so it costs no numba import or printing."""
+        key = hashlib.sha256()
+        key.update(_generator_digest().encode())
+        key.update(repr(self.integrator).encode())
+        for fun in (self._state_values, self._state_full, self._terminal_values,
+                    self._terminal_full, *self._jit_kernel_sources()):
+            key.update(cast(Any, fun).source.encode())
+        return _jit.cache_dir() / f"_rs_compiled_{key.hexdigest()[:20]}"
+
+    def _jit_kernel_sources(self) -> tuple[Any, ...]:
+        if self.integrator is None:
+            return (self._stage_values, self._stage_full)
+        return (self._ode_values, self._ode_jac, self._ode_hess_z, self._cost_hess_z,
+                self._cost_values, self._cost_first)
+
+    def _jit_marker_exists(self) -> bool:
+        try:
+            return self._jit_marker().exists()
+        except OSError:  # no writable cache directory: nothing was compiled before
+            return False
+
+    def _jit_marker_write(self) -> None:
+        try:
+            self._jit_marker().touch()
+        except OSError:
+            pass
 
     def _jit_warmup(self, mod: Any) -> None:
         """Compile (or load) every kernel once, on K = 1 zeros (one signature each)."""
@@ -907,6 +949,19 @@ _TABLEAUS: dict[str, tuple[tuple[tuple[float, ...], ...], tuple[float, ...]]] = 
 }
 
 
+_GEN_DIGEST: list[str] = []
+
+
+def _generator_digest() -> str:
+    """Hash of the numba code generator's source (read once per process)."""
+    if not _GEN_DIGEST:
+        from . import _derivatives_jit
+
+        text = Path(_derivatives_jit.__file__).read_bytes()
+        _GEN_DIGEST.append(hashlib.sha256(text).hexdigest()[:20])
+    return _GEN_DIGEST[0]
+
+
 def compile_model(
     traced: TracedModel, integrator: tuple[str, float, int] | None = None, *,
     jit_after: int | None = None,
@@ -916,7 +971,7 @@ def compile_model(
     With ``integrator=(method, dt, substeps)`` the traced ``f`` is an ODE right-hand
     side and the discrete dynamics is its explicit Runge-Kutta step (``"euler"`` or
     ``"rk4"``) with exact derivatives by the chain rule (no symbolic nesting).
-    ``jit_after``: see :class:`CompiledModel` (default :data:`JIT_AFTER`).
+    ``jit_after``: when the compiled kernels are built, see :class:`CompiledModel`.
     """
     return CompiledModel(traced, integrator, jit_after=jit_after)
 

@@ -10,6 +10,7 @@ closed MPC loop must take the same iterations and inputs on both paths.
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import warnings
@@ -214,7 +215,7 @@ def test_division_by_zero_gives_inf_like_numpy():
 def test_jit_after_counts_evaluations():
     ocp = _discrete_ocp(N=3)
     m = ocp.model
-    assert m.jit_after == D.JIT_AFTER
+    assert m.jit_after is None and D.JIT_AFTER > 0
     m.jit_after = 3
     X, U, *_ = _data(ocp, 0)
     for _ in range(3):
@@ -258,7 +259,7 @@ def test_environment_switch_off_selects_numpy(monkeypatch):
     np.testing.assert_array_equal(m.stage_values(X, U)[0], m._stage_values(X, U)[0])
 
 
-def test_importing_and_short_use_do_not_import_numba():
+def test_importing_and_short_use_do_not_import_numba(tmp_path):
     code = (
         "import sys, numpy as np\n"
         "from controllers.nmpc import OptimalControlProblem\n"
@@ -268,8 +269,9 @@ def test_importing_and_short_use_do_not_import_numba():
         "    np.zeros((4, 0)))\n"
         "print('numba' in sys.modules)\n"
     )
+    env = {**os.environ, "ROBUSTSETS_CACHE_DIR": str(tmp_path)}  # no marker of a compile
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True)
+                         check=True, env=env)
     assert out.stdout.strip() == "False"
 
 
@@ -342,3 +344,26 @@ def test_unusual_shapes_behave_as_on_the_numpy_path(name):
         kind = outcome(fn)
         with _jit.disabled():
             assert kind == outcome(fn)
+
+
+def test_default_rule_compiles_at_once_when_compiled_before(tmp_path, monkeypatch):
+    """jit_after=None: JIT_AFTER NumPy evaluations on a machine that never compiled the
+    model (then a marker is written), the compiled kernels from the first evaluation
+    when the marker says they are in numba's disk cache."""
+    monkeypatch.setenv("ROBUSTSETS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(D, "JIT_AFTER", 2)
+    X, U, *_ = _data(_ocp("discrete"), 0)
+    first = _discrete_ocp(N=3).model
+    assert not first._jit_marker_exists()
+    for _ in range(2):
+        first.stage_values(X, U)
+    assert first._jit_mod is None
+    first.stage_values(X, U)
+    assert first._jit_mod is not None and first._jit_marker_exists()
+    again = _discrete_ocp(N=4).model  # same model, new object
+    again.stage_values(X, U)
+    assert again._jit_mod is not None
+    other = _rk4_substeps_ocp(N=2).model  # another model: no marker
+    assert not other._jit_marker_exists()
+    other.stage_values(np.zeros((2, 2)), np.zeros((2, 2)))
+    assert other._jit_mod is None
