@@ -607,7 +607,7 @@ def _orthonormal_rows(
 class _Prepared:
     """Working-set independent stage blocks of one QP (reused by every solve of it)."""
 
-    __slots__ = ("affine", "Ga", "Ha", "Ca", "Cba", "_lists")
+    __slots__ = ("affine", "Ga", "Ha", "Ca", "Cba", "_lists", "fwd")
 
     def __init__(self, data: EQPData, affine: bool, jit: bool | None = None):
         N = data.fx.shape[0]
@@ -619,16 +619,19 @@ class _Prepared:
         ncs = data.Cbx.shape[1]
         self.affine = affine
         self._lists: tuple[list[np.ndarray], ...] | None = None
+        # (f_x, f_u, d) as C-contiguous float64 for the compiled forward run
+        self.fwd: tuple[np.ndarray, ...] | None = None
         if _use_jit(N, nu) if jit is None else jit:  # the same copies in one compiled loop
             Ga = np.empty((N, n1, nz))
             Ha = np.empty((N, nz, nz))
             Ca = np.empty((N, nc, nz))
             Cba = np.empty((N, ncs, nz))
             f = _f64
+            self.fwd = fwd = (f(data.fx), f(data.fu), f(data.d))
             _kernels().prepare(
-                f(data.fx), f(data.fu), f(data.d), f(data.Hxx), f(data.Hxu), f(data.Huu),
-                f(data.hx), f(data.hu), f(data.Cx), f(data.Cu), f(data.c), f(data.Cbx),
-                f(data.cb), bool(affine), Ga, Ha, Ca, Cba,
+                *fwd, f(data.Hxx), f(data.Hxu), f(data.Huu), f(data.hx), f(data.hu),
+                f(data.Cx), f(data.Cu), f(data.c), f(data.Cbx), f(data.cb), bool(affine),
+                Ga, Ha, Ca, Cba,
             )
             self.Ga, self.Ha, self.Ca, self.Cba = Ga, Ha, Ca, Cba
             return
@@ -1195,6 +1198,12 @@ def _factorize_jit(
     )
     fac._SB, fac._KA = SB, KA
     fac._jit = (kind, R, rowidx, prep, thr_rel, int(info[3]))
+    fwd = prep.fwd
+    if fwd is None:  # prepared blocks built by the NumPy path
+        fwd = prep.fwd = (_f64(data.fx), _f64(data.fu), _f64(data.d))
+    # the forward kernel's arguments (read now, as the NumPy path reads ``data`` at its
+    # first forward run; ``reuse`` requires these arrays to stay unchanged)
+    fac._fwd = (KA, *fwd, SB, S_N, s_N, kind, R, rowidx)
     return fac
 
 
