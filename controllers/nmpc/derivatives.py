@@ -359,7 +359,7 @@ class CompiledModel:
         self._jit_threshold = JIT_AFTER  # for jit_after=None, fixed at the first evaluation
         self._jit_mod: Any = None  # compiled kernels (numba), built on first use
         self._jit_failed = False
-        self._jit_cache: dict[str, np.ndarray] = {}
+        self._jit_cache: dict[str, Any] = {}
         if integrator is None:
             H = t.L + sum((li * fi for li, fi in zip(lam, t.f, strict=True)), sp.Integer(0))
             H = H + sum((mi * ci for mi, ci in zip(mu, t.C, strict=True)), sp.Integer(0))
@@ -777,13 +777,21 @@ class CompiledModel:
         return out
 
     def _jit_sweep_cached(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...] | None:
-        """Stage points and x+ of the last compiled sweep when it was at (X, U)."""
+        """Stage points and x+ of the last compiled sweep when it was at (X, U).
+
+        The point is compared by its float64 bytes (a tenth of the time of ``==``); where
+        that differs from ``==`` (signed zeros, NaN) the sweep is recomputed or reused
+        with the same numbers either way."""
         c = self._jit_cache
-        Xc = c.get("X")
-        if (Xc is not None and Xc.shape == X.shape and c["U"].shape == U.shape
-                and bool((Xc == X).all()) and bool((c["U"] == U).all())):
+        key = c.get("key")
+        if key is not None and key == self._jit_key(X, U):
             return c["Y"], c["XK"]
         return None
+
+    @staticmethod
+    def _jit_key(X: np.ndarray, U: np.ndarray) -> tuple[Any, ...]:
+        return (X.shape, U.shape, np.asarray(X, dtype=np.float64).tobytes(),
+                np.asarray(U, dtype=np.float64).tobytes())
 
     def _jit_rk_values(self, mod: Any, X: np.ndarray, U: np.ndarray,
                        hit: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, ...]:
@@ -830,7 +838,7 @@ class CompiledModel:
         XK, Lv, Cv, Y = self._jit_rk_values(mod, X, U, hit)
         if hit is None:
             c = self._jit_cache
-            c["X"], c["U"], c["Y"], c["XK"] = X.copy(), U.copy(), Y, XK
+            c["key"], c["Y"], c["XK"] = self._jit_key(X, U), Y, XK
         return XK.copy(), Lv, Cv
 
     def _jit_stage_first(self, mod: Any, X: np.ndarray, U: np.ndarray, LAM: np.ndarray,
@@ -846,7 +854,7 @@ class CompiledModel:
         *first, tape = self._jit_rk_first(mod, X, U, hit)
         if hit is None:
             c = self._jit_cache
-            c["X"], c["U"], c["Y"], c["XK"] = X.copy(), U.copy(), tape[2], tape[3]
+            c["key"], c["Y"], c["XK"] = self._jit_key(X, U), tape[2], tape[3]
         first[0] = first[0].copy()
         return (*first, lambda: self._jit_rk_second(mod, X, U, tape, LAM, MU))
 
