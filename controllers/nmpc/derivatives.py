@@ -721,15 +721,17 @@ class CompiledModel:
 
     @staticmethod
     def _stacked(*pairs: tuple[Any, int]) -> bool:
-        """True when every input is a real 2-D array ``(K, width)`` with one common K: the
-        compiled loops index rows and columns without bounds checks, so anything else
+        """True when every input is a float64 2-D array ``(K, width)`` with one common K:
+        the compiled loops index rows and columns without bounds checks, so anything else
         takes the NumPy path."""
         K = -1
         for a, width in pairs:
-            if (not isinstance(a, np.ndarray) or a.ndim != 2 or a.shape[1] != width
-                    or a.dtype.kind not in "fiub" or (K >= 0 and a.shape[0] != K)):
+            if type(a) is not np.ndarray or a.dtype.char != "d":
                 return False
-            K = a.shape[0]
+            sh = a.shape
+            if len(sh) != 2 or sh[1] != width or (K >= 0 and sh[0] != K):
+                return False
+            K = sh[0]
         return True
 
     @staticmethod
