@@ -919,14 +919,14 @@ class CompiledModel:
 
     def state_values(self, X: np.ndarray) -> np.ndarray:
         """C̄(x_k), shape ``(K, ncs)``."""
-        mod = self._compiled()
+        mod = self._compiled() if self.ncs else None  # ncs = 0: NumPy's zeros are faster
         if mod is not None and self._stacked((X, self.nx)):
             return self._jit_state_values(mod, X)
         return self._state_values(X)[0]
 
     def state_full(self, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
         """``(Cbar, Cbar_x, d²(μ̄ᵀC̄)/dx²)`` with shapes (K, ncs), (K, ncs, nx), (K, nx, nx)."""
-        mod = self._compiled()
+        mod = self._compiled() if self.ncs else None
         if mod is not None and self._stacked((X, self.nx), (MUB, self.ncs)):
             return self._jit_state(mod, X, MUB)
         return self._state_full(X, MUB)
