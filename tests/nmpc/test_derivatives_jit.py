@@ -3,8 +3,9 @@
 Every evaluation method of ``CompiledModel`` is run on the compiled path (``jit_after``
 = 0) and, on the same data, with ``_jit.disabled()``; the results must agree to ~1e-12
 relative (the printed expressions are the same, only the last bits of library functions
-and sums may differ).  Models cover RK4 with sub-steps, Euler, discrete-time dynamics,
-nu = 1 and nu > 1, input and state constraints and the ship's smooth |u|^{3/2}; a
+and sums may differ).  Models cover RK4 and Euler with and without sub-steps, discrete-time
+dynamics, nu = 1 and nu > 1, with and without input and state constraints and the ship's
+smooth |u|^{3/2}; a
 closed MPC loop must take the same iterations and inputs on both paths.
 """
 
@@ -63,11 +64,24 @@ def _rk4_substeps_ocp(N=7):
     )
 
 
+def _euler_substeps_ocp(N=5):
+    """Continuous, Euler with 2 sub-steps, nu = 1, no input constraints, one C̄."""
+    return OptimalControlProblem.from_continuous(
+        2, 1, N,
+        lambda x, u: np.array([x[1], -x[0] ** 3 + ops.cos(u[0]) * x[1]]),
+        stage_cost=lambda x, u: x @ x + u[0] ** 4,
+        terminal_cost=lambda x: x[0] ** 2,
+        state_constraints=lambda x: np.array([x[0] ** 2 + x[1] ** 2 - 4.0]),
+        dt=0.1, method="euler", substeps=2,
+    )
+
+
 MODELS = {
     "pendulum-rk4": lambda: pendulum_ocp(N=12),
     "ship-euler": lambda: ship_ocp(N=30),
     "discrete": _discrete_ocp,
     "rk4-3substeps": _rk4_substeps_ocp,
+    "euler-2substeps-nc0": _euler_substeps_ocp,
 }
 _CACHE: dict[str, OptimalControlProblem] = {}
 
