@@ -732,6 +732,9 @@ def _determined_stages(
     gains -C_u^{-1}[C_x | c] (F, nu, nx+1)) for the stages F of the mask."""
     n1 = nx + 1
     cand = np.flatnonzero(Wc.sum(axis=1) == nu)
+    if cand.size == 0:  # (also when there are fewer constraints than inputs)
+        return (np.zeros(Wc.shape[0], bool), cand, np.zeros((0, nu), np.intp),
+                np.zeros((0, nu, Ca.shape[2])), np.zeros((0, nu, n1)))
     if nu == 1:
         idx = np.argmax(Wc[cand], axis=1)[:, None]
     else:

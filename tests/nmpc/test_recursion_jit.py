@@ -347,3 +347,20 @@ def test_import_does_not_load_numba():
         "assert 'controllers.nmpc._recursion_kernels' not in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_fewer_constraints_than_inputs():
+    """nc < nu with working rows: no stage can be fully determined.  (The NumPy rule used
+    to index a 2 x 2 block of an empty (0, 1, nz) row set and raise IndexError.)"""
+    rng = np.random.default_rng(474)
+    N, nx, nu, nc = 5, 3, 2, 1
+    Wc = np.zeros((N, nc), bool)
+    Wc[[0, 1, 3]] = True
+    data = random_eqp(rng, N, nx, nu, nc, 1, Wc, None)
+    with _jit.disabled():
+        _, cand, idx, E, KA = recursion._determined_stages(
+            data.Wc, np.zeros((N, nc, nx + 1 + nu)), nx, nu, DEFAULT.rank)
+    assert cand.size == 0 and idx.shape == (0, nu) and E.shape == (0, nu, nx + 1 + nu)
+    fac, ref = _both(data)
+    _compare(fac, ref, rng, nx)
+    assert not fac._fast and {0, 1, 3} <= set(fac.constrained)
