@@ -399,12 +399,6 @@ class CompiledModel:
             # t.f holds the ODE right-hand side g(x, u)
             W = lam
             G = sum((wi * gi for wi, gi in zip(W, t.f, strict=True)), sp.Integer(0))
-            self._ode_first = _generate(
-                "ode_first",
-                stage_args,
-                [((nx,), t.f, False), ((nx, nx), _jac(t.f, xs), False),
-                 ((nx, nu), _jac(t.f, us), False)],
-            )
             self._ode_values = _generate("ode_values", stage_args, [((nx,), t.f, False)])
             zs = xs + us
             Gz = [sp.diff(G, s) for s in zs]
