@@ -994,23 +994,11 @@ def factorize(
         st, Om, incons = _constrained_stage(
             k, Z, E, p1, p2, idx_c, idx_b, nx, nu, thr_rel, convexify, regularization
         )
-        omegas[k] = Om
         worst_incons = max(worst_incons, incons)
         regularized = regularized or st.tau > 0.0
-        constrained[k] = st
-        KA[k, :, :nx] = st.K
-        KA[k, :, nx] = st.kff
-        Zall[k] = st.Zuu
         zuu_l[k] = float(st.Zuu[0, 0]) if nu == 1 else 0.0
-        tau_all[k] = st.tau
-        pd_all[k] = st.reduced_pd
-        Snew = Sall[k]
-        Snew[:nx, :nx] = st.S
-        Snew[:nx, nx] = st.s
-        Snew[nx, :nx] = st.s
-        Snew[nx, nx] = 0.0
-        Snew *= 2.0
-        Sa = Snew
+        Sa = Sall[k]
+        _record_stage(k, st, Om, omegas, constrained, KA, Zall, tau_all, pd_all, Sa, 2.0)
         Chat, chat = st.Chat, st.chat
     SB[:, :nn] *= 0.5  # 2 S(k) -> S(k), all stages and the terminal block
     if nu == 1:
@@ -1176,21 +1164,10 @@ def _factorize_jit(
         st, Om, incons = _constrained_stage(
             k, Zbuf, E, idx_c.size, p2, idx_c, idx_b, nx, nu, thr_rel, convexify, regularization
         )
-        omegas[k] = Om
         worst_incons = max(worst_incons, incons)
         regularized = regularized or st.tau > 0.0
-        constrained[k] = st
-        KA[k, :, :nx] = st.K
-        KA[k, :, nx] = st.kff
-        Zall[k] = st.Zuu
-        tau_all[k] = st.tau
-        pd_all[k] = st.reduced_pd
+        _record_stage(k, st, Om, omegas, constrained, KA, Zall, tau_all, pd_all, Sall[k], 1.0)
         kind[k] = 3
-        Snew = Sall[k]
-        Snew[:nx, :nx] = st.S
-        Snew[:nx, nx] = st.s
-        Snew[nx, :nx] = st.s
-        Snew[nx, nx] = 0.0
         Chat, chat = st.Chat, st.chat
         k -= 1
     fac = Factorization(
@@ -1230,6 +1207,39 @@ def _convexified_free_stage(
     np.negative(sol, out=KA[k])
     Sw = Z[:n1, :n1] - Z[:n1, n1:] @ sol
     np.multiply(Sw + Sw.T, 0.5, out=Sall[k])
+
+
+def _record_stage(
+    k: int,
+    st: StageFactor,
+    Om: np.ndarray,
+    omegas: dict[int, np.ndarray],
+    constrained: dict[int, StageFactor],
+    KA: np.ndarray,
+    Zall: np.ndarray,
+    tau_all: np.ndarray,
+    pd_all: np.ndarray,
+    Sk: np.ndarray,
+    scale: float,
+) -> None:
+    """Store a stage solved by :func:`_constrained_stage` in the stacked outputs of the
+    backward run: its multiplier map, factor, [K | k] (2.47)/(2.76), Z_uu, shift, and
+    ``scale`` [S, T; T^T, 0] (2.26)/(2.77) into the cost-to-go block ``Sk`` (the NumPy
+    run keeps 2 S(k), the compiled one S(k)).  Cost O((n + m)^2)."""
+    nx = st.K.shape[1]
+    omegas[k] = Om
+    constrained[k] = st
+    KA[k, :, :nx] = st.K
+    KA[k, :, nx] = st.kff
+    Zall[k] = st.Zuu
+    tau_all[k] = st.tau
+    pd_all[k] = st.reduced_pd
+    Sk[:nx, :nx] = st.S
+    Sk[:nx, nx] = st.s
+    Sk[nx, :nx] = st.s
+    Sk[nx, nx] = 0.0
+    if scale != 1.0:
+        Sk *= scale
 
 
 def _constrained_stage(
