@@ -395,6 +395,7 @@ class CompiledModel:
                 raise InvalidInputError(f"integrator method must be one of {sorted(_TABLEAUS)}")
             self._tableau = _TABLEAUS[method]
             self._h = float(dt) / int(substeps)
+            self._hb = np.array(self._tableau[1]) * self._h  # h b_i of the RK step
             self._substeps = int(substeps)
             # t.f holds the ODE right-hand side g(x, u)
             W = lam
@@ -496,8 +497,7 @@ class CompiledModel:
         A, b = self._tableau
         h = self._h
         K, nx = X.shape[0], self.nx
-        s = len(b)
-        hb = np.array(b) * h
+        s, hb = len(b), self._hb
         xk = X
         Ys_all: list[np.ndarray] = []
         for _ in range(self._substeps):
@@ -551,9 +551,7 @@ class CompiledModel:
         A, b = self._tableau
         h = self._h
         K, nx, nu = X.shape[0], self.nx, self.nu
-        J = nx + nu
-        s = len(b)
-        hb = np.array(b) * h
+        J, s, hb = nx + nu, len(b), self._hb
         ws = self._rk_workspace(K)
         Us = np.concatenate([U] * s, axis=0) if s > 1 else U
         Ys_all, xk = self._rk_sweep(X, U)
@@ -584,9 +582,7 @@ class CompiledModel:
         A, b = self._tableau
         h = self._h
         K, nx, nu = X.shape[0], self.nx, self.nu
-        J = nx + nu
-        s = len(b)
-        hb = np.array(b) * h
+        J, s, hb = nx + nu, len(b), self._hb
         mm = np.matmul
         # reverse sweep for the adjoints ω of each k
         a = LAM
