@@ -219,7 +219,9 @@ def rk_first(X, U, Y, XK, have, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu):
         for sub in range(_NSUB):
             for i in range(_S):
                 row = (sub * _S + i) * K + k
-                # D y_i = D x + sum_j h a_ij D k_j (the same order as the values)
+                # D y_i = D x + sum_j h a_ij D k_j (the same order as the values).  Kept
+                # apart from the twin loop of rk_sweep on purpose: one shared helper on flat
+                # views compiled ~0.1 s slower per model (measured, pendulum RK4)
                 for a in range(_NX):
                     for c in range(_J):
                         first = True

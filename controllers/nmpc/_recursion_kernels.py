@@ -276,25 +276,45 @@ def _load_s(SB, k, S):
 
 
 @_inline
+def _matmul(A, B, C):
+    """C = A B, each entry summed in index order (the loop over the entries of a row
+    runs innermost).  Every caller passes C-contiguous float64 operands (whole buffers
+    or ``X[k]``): one compiled signature."""
+    n = A.shape[0]
+    q = A.shape[1]
+    m = B.shape[1]
+    for i in range(n):
+        for j in range(m):
+            C[i, j] = 0.0
+        for p in range(q):
+            a = A[i, p]
+            for j in range(m):
+                C[i, j] += a * B[p, j]
+
+
+@_inline
+def _matmul_tn(A, B, C):
+    """C = A^T B, each entry summed in index order (as :func:`_matmul`)."""
+    n = A.shape[1]
+    q = A.shape[0]
+    m = B.shape[1]
+    for i in range(n):
+        for j in range(m):
+            C[i, j] = 0.0
+        for p in range(q):
+            a = A[p, i]
+            for j in range(m):
+                C[i, j] += a * B[p, j]
+
+
+@_inline
 def _stage_z(Ga, Ha, k, S, T, Z):
     """Z = Ga(k)^T (S Ga(k)) + Ha(k) (2.25), T = S Ga(k) (each entry summed in index
     order; the loops run over independent entries innermost)."""
-    n1 = Ga.shape[1]
     nz = Ga.shape[2]
-    for i in range(n1):
-        for j in range(nz):
-            T[i, j] = 0.0
-        for m in range(n1):
-            s = S[i, m]
-            for j in range(nz):
-                T[i, j] += s * Ga[k, m, j]
+    _matmul(S, Ga[k], T)
+    _matmul_tn(Ga[k], T, Z)
     for i in range(nz):
-        for j in range(nz):
-            Z[i, j] = 0.0
-        for m in range(n1):
-            g = Ga[k, m, i]
-            for j in range(nz):
-                Z[i, j] += g * T[m, j]
         for j in range(nz):
             Z[i, j] += Ha[k, i, j]
 
@@ -349,21 +369,6 @@ def _cho_solve(L, B, X):
             X[u, c] = acc / L[u, u]
 
 
-@_inline
-def _matmul(A, B, C):
-    """C = A B, each entry summed in index order."""
-    n = A.shape[0]
-    q = A.shape[1]
-    m = B.shape[1]
-    for i in range(n):
-        for j in range(m):
-            C[i, j] = 0.0
-        for p in range(q):
-            a = A[i, p]
-            for j in range(m):
-                C[i, j] += a * B[p, j]
-
-
 @_njit
 def stage_z(k, Ga, Ha, SB, Z):
     """Z(k) = Ha + Ga^T S(k+1) Ga of stage k into Z (nz, nz)."""
@@ -397,7 +402,7 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
         if Wc[k, r]:
             rowidx[k, p] = r
             p += 1
-    E = np.empty((p, nz))
+    Ex = np.empty((p, n1))  # the working rows [C_x | c | C_u] = [Ex | Eu]
     Eu = np.empty((p, nu))
     amax = 0.0
     for i in range(p):
@@ -405,11 +410,12 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
             v = Ca[k, rowidx[k, i], m]
             if not np.isfinite(v):
                 return 1
-            E[i, m] = v
+            if m < n1:
+                Ex[i, m] = v
+            else:
+                Eu[i, m - n1] = v
             if m != nx and abs(v) > amax:
                 amax = abs(v)
-        for m in range(nu):
-            Eu[i, m] = E[i, n1 + m]
     thr = thr_rel * (amax if amax > 1.0 else 1.0)
     U, sig, Vt = np.linalg.svd(Eu)
     for i in range(p):
@@ -428,13 +434,7 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
         for j in range(nr):
             V0[i, j] = Vt[p + j, i]
     Ct = np.empty((p, n1))  # [C~_x | c~] = Ar^T [C_x | c] (2.24)
-    for i in range(p):
-        for m in range(n1):
-            Ct[i, m] = 0.0
-        for q in range(p):
-            a = Ar[q, i]
-            for m in range(n1):
-                Ct[i, m] += a * E[q, m]
+    _matmul_tn(Ar, Ex, Ct)
     Zs = np.empty((nu, nu))
     Zua = np.empty((nu, n1))
     for u in range(nu):
@@ -442,12 +442,8 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
             Zs[u, v] = 0.5 * (Z[n1 + u, n1 + v] + Z[n1 + v, n1 + u])
         for m in range(n1):
             Zua[u, m] = Z[n1 + u, m]
-    V0T = np.empty((nr, nu))
-    for i in range(nr):
-        for u in range(nu):
-            V0T[i, u] = V0[u, i]
     T1 = np.empty((nr, nu))
-    _matmul(V0T, Zs, T1)
+    _matmul_tn(V0, Zs, T1)
     Zr = np.empty((nr, nr))
     _matmul(T1, V0, Zr)
     L = np.empty((nr, nr))
@@ -461,7 +457,7 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
         for m in range(n1):
             ZVC[u, m] = Zua[u, m] - ZVC[u, m]
     rhs = np.empty((nr, n1))
-    _matmul(V0T, ZVC, rhs)
+    _matmul_tn(V0, ZVC, rhs)
     sol = np.empty((nr, n1))
     _cho_solve(L, rhs, sol)
     VC = np.empty((nu, n1))
@@ -477,25 +473,20 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
     for u in range(nu):
         for m in range(n1):
             ZK[u, m] += Zua[u, m]
-    Ma = np.empty((p, n1))  # μ~ = Ma [δx; 1] (2.65)
+    Ma = np.empty((p, n1))  # μ~ = Ma [δx; 1] = -Vr^T ZK [δx; 1] (2.65)
+    _matmul_tn(Vr, ZK, Ma)
     for i in range(p):
         for m in range(n1):
-            Ma[i, m] = 0.0
-        for u in range(nu):
-            a = -Vr[u, i]
-            for m in range(n1):
-                Ma[i, m] += a * ZK[u, m]
-    # [S | T] = Z[x, :] + Z_ux^T Ka + C~_x^T Ma (2.26), (2.77)
+            Ma[i, m] = -Ma[i, m]
+    # [S | T] = Z[x, :] + Z_ux^T Ka + C~_x^T Ma (2.26), (2.77); rows x of the n1 rows
+    ZKa = np.empty((n1, n1))
+    _matmul_tn(Zua, Ka, ZKa)
+    CMa = np.empty((n1, n1))
+    _matmul_tn(Ct, Ma, CMa)
     Sa = np.empty((nx, n1))
     for i in range(nx):
         for m in range(n1):
-            acc = 0.0
-            for u in range(nu):
-                acc += Zua[u, i] * Ka[u, m]
-            acc2 = 0.0
-            for q in range(p):
-                acc2 += Ct[q, i] * Ma[q, m]
-            Sa[i, m] = (Z[i, m] + acc) + acc2
+            Sa[i, m] = (Z[i, m] + ZKa[i, m]) + CMa[i, m]
     for i in range(nx):
         for j in range(nx):
             SB[k, i * n1 + j] = 0.5 * (Sa[i, j] + Sa[j, i])
@@ -508,12 +499,11 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
         for v in range(nu):
             Zall[k, u, v] = Zs[u, v]
     oO = 2 * n1 + nz
-    for i in range(p):  # working-row multipliers ω = Ar Ma [δx; 1]
+    Om = np.empty((p, n1))  # working-row multipliers ω = Ar Ma [δx; 1]
+    _matmul(Ar, Ma, Om)
+    for i in range(p):
         for m in range(n1):
-            acc = 0.0
-            for q in range(p):
-                acc += Ar[i, q] * Ma[q, m]
-            R[k, i, oO + m] = acc
+            R[k, i, oO + m] = Om[i, m]
     rowidx[k, nu] = p
     return 0
 
@@ -553,12 +543,15 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
     Phi = np.empty((n1, n1))
     HP = np.empty((nz, n1))
     SP = np.empty((n1, n1))
+    Gu = np.empty((n1, nu))
     GS = np.empty((nu, n1))
+    GP = np.empty((nu, n1))
+    Zau = np.empty((n1, nu))
+    ZS = np.empty((n1, n1))
     L = np.empty((nu, nu))
     sol = np.empty((nu, n1))
     Zuu = np.empty((nu, nu))
     Eu = np.empty((nu, nu))
-    row = np.empty(n1)
     for k in range(k0, -1, -1):
         _load_s(SB, k + 1, S)
         has_b = False
@@ -567,7 +560,10 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
                 if Wb[k, r]:
                     has_b = True
         if kind[k] == 5 and not has_b:
-            # fully determined: δu = Ka [δx; 1] with P = [I; Ka], Φ = Ga P
+            # fully determined: δu = Ka [δx; 1] with P = [I; Ka], Φ = Ga P.  The
+            # products with P are summed in place from the identity block (the order of
+            # the NumPy path's Ga P); _matmul with an explicit P gives the same bits but
+            # multiplies out the identity block (+0.15 us per determined stage)
             for u in range(nu):
                 for m in range(n1):
                     KA[k, u, m] = R[k, u, m]
@@ -586,47 +582,29 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
                     for m in range(n1):
                         HP[i, m] += h * R[k, u, m]
             _matmul(S, Phi, SP)
-            for i in range(n1):  # Sw = Φ^T S Φ + P^T Ha P
+            _matmul_tn(Phi, SP, Sw)  # Sw = Φ^T S Φ + P^T Ha P
+            for i in range(n1):
                 for m in range(n1):
-                    Sw[i, m] = 0.0
-                for q in range(n1):
-                    f = Phi[q, i]
-                    for m in range(n1):
-                        Sw[i, m] += f * SP[q, m]
-                for m in range(n1):
-                    row[m] = HP[i, m]
-                for u in range(nu):
-                    a = R[k, u, i]
-                    for m in range(n1):
-                        row[m] += a * HP[n1 + u, m]
-                for m in range(n1):
-                    Sw[i, m] += row[m]
+                    v = HP[i, m]
+                    for u in range(nu):
+                        v += R[k, u, i] * HP[n1 + u, m]
+                    Sw[i, m] += v
             # Z_uu = H_uu + G_u^T S G_u and W = Ha[u, :] P + G_u^T S Φ at S = S(k+1)
-            for u in range(nu):
-                for m in range(n1):
-                    GS[u, m] = 0.0
-                for q in range(n1):
-                    g = Ga[k, q, n1 + u]
-                    for m in range(n1):
-                        GS[u, m] += g * S[q, m]
+            for i in range(n1):
+                for u in range(nu):
+                    Gu[i, u] = Ga[k, i, n1 + u]
+            _matmul_tn(Gu, S, GS)
+            _matmul(GS, Gu, Zuu)
             for u in range(nu):
                 for v in range(nu):
-                    acc = 0.0
-                    for q in range(n1):
-                        acc += GS[u, q] * Ga[k, q, n1 + v]
-                    Zuu[u, v] = Ha[k, n1 + u, n1 + v] + acc
+                    Zuu[u, v] += Ha[k, n1 + u, n1 + v]
             for u in range(nu):
                 for v in range(nu):
                     Zall[k, u, v] = 0.5 * (Zuu[u, v] + Zuu[v, u]) if nu > 1 else Zuu[u, v]
+            _matmul(GS, Phi, GP)
             for u in range(nu):
                 for m in range(n1):
-                    row[m] = 0.0
-                for q in range(n1):
-                    g = GS[u, q]
-                    for m in range(n1):
-                        row[m] += g * Phi[q, m]
-                for m in range(n1):
-                    R[k, u, oW + m] = HP[n1 + u, m] + row[m]
+                    R[k, u, oW + m] = HP[n1 + u, m] + GP[u, m]
             if nu == 1:
                 e = -R[k, 0, oE + n1]
                 for m in range(n1):
@@ -704,14 +682,12 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
                 for m in range(n1):
                     KA[k, u, m] = -sol[u, m]
             for i in range(n1):
-                for m in range(n1):
-                    row[m] = 0.0
                 for u in range(nu):
-                    a = Z[i, n1 + u]
-                    for m in range(n1):
-                        row[m] += a * sol[u, m]
+                    Zau[i, u] = Z[i, n1 + u]
+            _matmul(Zau, sol, ZS)
+            for i in range(n1):
                 for m in range(n1):
-                    Sw[i, m] = Z[i, m] - row[m]
+                    Sw[i, m] = Z[i, m] - ZS[i, m]
         _store_sym(SB, k, Sw)
     return -1
 
