@@ -294,7 +294,9 @@ def _matmul(A, B, C):
 
 @_inline
 def _matmul_tn(A, B, C):
-    """C = A^T B, each entry summed in index order (as :func:`_matmul`)."""
+    """C = A^T B, each entry summed in index order (as :func:`_matmul`).  Its own loop
+    rather than ``_matmul(A.T, B, C)``: the transposed view is non-contiguous and would
+    compile a second specialisation of :func:`_matmul`."""
     n = A.shape[1]
     q = A.shape[0]
     m = B.shape[1]
