@@ -26,6 +26,7 @@ from .invariance import (
     pre_set,
     reach_set,
     rpi_template,
+    rpi_zonotope,
 )
 from .io import load, save
 from .operations import convex_hull, hausdorff_distance
@@ -48,6 +49,7 @@ __all__ = [
     "errors", "__version__",
     "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series", "max_rpi",
     "pre_set", "reach_set", "n_step_controllable_set", "rpi_template",
+    "rpi_zonotope",
     "mria", "Correspondence", "correspondence_fixed_point",
     "from_generators", "support_sum", "matrix_powers", "save", "load", "plot_sets",
 ]

@@ -8,6 +8,7 @@ Public names (re-exported by :mod:`robustsets`):
 * :func:`mrpi` (a Polytope or a Zonotope), :func:`mrpi_inner`, :func:`mrpi_bounds`,
   :func:`minkowski_series`
 * :func:`rpi_template`, :func:`modal_template`: a fixed-complexity RPI polytope by one LP
+* :func:`rpi_zonotope`, :func:`modal_generators`: a fixed-complexity RPI zonotope by one LP
 * :func:`mria`, :func:`mria_step`, :class:`LiftedSystem` (chapter 5)
 * :class:`Correspondence` (g of (5.16)), :func:`correspondence_fixed_point`
 * results: :class:`MRPIResult` (and the others in :mod:`.results`)
@@ -34,6 +35,7 @@ from .results import (
     TemplateRPIResult,
 )
 from .template import modal_template, rpi_template
+from .zonotope_rpi_lp import ZonotopeRPIResult, modal_generators, rpi_zonotope
 
 __all__ = [
     "max_rpi", "pre_set", "reach_set", "n_step_controllable_set",
@@ -41,4 +43,5 @@ __all__ = [
     "mria", "mria_step", "LiftedSystem", "Correspondence", "correspondence_fixed_point",
     "MRPIResult", "MaxRPIResult", "MRIAResult", "FixedPointResult", "NStepResult",
     "TemplateRPIResult", "rpi_template", "modal_template",
+    "ZonotopeRPIResult", "rpi_zonotope", "modal_generators",
 ]

@@ -293,9 +293,12 @@ def mrpi(A: Any, W: Any, epsilon: float = 1e-4, *, representation: str = "auto",
         otherwise the polytope route (so 2-state results, the fin stabilizer's among
         them, are the exact polytopes of earlier releases).
     order : float, optional
-        Zonotope route only: reduce the result to at most ``order · n`` generators and
-        re-scale it so that it stays RPI (it still contains F_∞; its ε-closeness is then
-        not certified and the result's status is ``"approximation"``).
+        Zonotope route only (``>= 1``): return an RPI zonotope of at most
+        ``order · n`` generators instead, the smaller of a re-scaled reduction of F and
+        the containment LP of :func:`~robustsets.invariance.rpi_zonotope` (works on
+        lightly damped loops, e.g. order 3 on the chain of masses).  It still contains
+        F_∞, but the ε-bound no longer holds: status ``"approximation"``,
+        ``error_bound = inf``, the message names the route.
     max_iter : int
         Cap on s; NotConvergedError (with the α(s) history) beyond it.
     tolerance : Tolerance, optional

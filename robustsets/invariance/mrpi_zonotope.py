@@ -89,8 +89,9 @@ def mrpi_zonotope(A: np.ndarray, W: Zonotope, eps: float, *, max_iter: int,
     max_iter : int
         Cap on s.
     order : float or None
-        Reduce the result to at most ``order · n`` generators (then re-scaled to stay
-        RPI); None keeps the exact ``(1 − α)^{-1} F_s``.
+        Replace the result by an RPI zonotope of at most ``order · n`` generators
+        (Notes: facet scaling or the containment LP); None keeps the exact
+        ``(1 − α)^{-1} F_s``.
     rho : float
         Spectral radius of A (for messages).
     tolerance : Tolerance
@@ -106,8 +107,8 @@ def mrpi_zonotope(A: np.ndarray, W: Zonotope, eps: float, *, max_iter: int,
     Raises
     ------
     NotConvergedError
-        No admissible s <= max_iter, or (with ``order``) the reduced set cannot be made
-        RPI by scaling.
+        No admissible s <= max_iter, or (with ``order``) neither reduction route gives
+        an RPI zonotope of that order.
     InvalidInputError
         W has too many generators for its facet normals to be listed.
 
@@ -128,14 +129,27 @@ def mrpi_zonotope(A: np.ndarray, W: Zonotope, eps: float, *, max_iter: int,
     is RPI and satisfies ``F_∞ ⊆ F ⊆ F_∞ ⊕ ε B_∞`` (Raković et al. 2005, Thm 2 and
     its corollary, applied to W_0').  F has ``s · p'`` generators.
 
-    *Reduction* (``order``): ``F' = reduce(F, order) ⊇ F`` (Girard; if A does not
-    contract it on every facet, the PCA reduction), then the least
-    ``λ >= 1`` with ``A (λ F'_0) ⊕ W_0 ⊆ λ F'_0`` on the facets ``(a_i, b_i)`` of
-    ``F'_0 = F' − c``: ``λ = max_i h_{W_0}(a_i) / (b_i − h_{F'_0}(Aᵀ a_i))``.  The result
-    ``c + λ F'_0`` is RPI and contains F_∞; its distance to F_∞ is not certified
-    (``error_bound = inf``, status ``"approximation"``).  The scaling exists only when
-    ``h_{F'_0}(Aᵀ a_i) < b_i`` on every facet (A contracts F'); otherwise
-    NotConvergedError asks for a larger order.
+    *Reduction* (``order``): two routes to an RPI zonotope of at most ``order · n``
+    generators; the one with the smaller bounding box is returned.
+
+    1. Facet scaling: ``F' = reduce(F, order) ⊇ F`` (Girard; if A does not contract it
+       on every facet, the PCA reduction), then the least ``λ >= 1`` with
+       ``A (λ F'_0) ⊕ W_0 ⊆ λ F'_0`` on the facets ``(a_i, b_i)`` of ``F'_0 = F' − c``:
+       ``λ = max_i h_{W_0}(a_i) / (b_i − h_{F'_0}(Aᵀ a_i))``.  It exists only when
+       ``h_{F'_0}(Aᵀ a_i) < b_i`` on every facet (A contracts F'), and needs the facets
+       of F' (low dimension only).  It fails on lightly damped loops (the chain of
+       masses under LQR at every order tried, 1–4).
+    2. Head and LP tail, :func:`~robustsets.invariance.zonotope_rpi_lp.rpi_zonotope`
+       with ``head="auto"``: ``Z = c ⊕ F_j(W_0) ⊕ T``, T an RPI zonotope of
+       ``A^j W_0`` from the containment LP on the modal polygon template (A
+       diagonalisable; ``order`` at least the minimal template's ``p_min / n``, about
+       1.2–1.8 on the chain).  Any dimension; certified ``Z ⊆ F_∞ ⊕ r B_∞`` with r
+       the tail's ∞-radius.
+
+    Both results are RPI and contain F_∞, but the requested ε-bound no longer holds in
+    general: ``error_bound`` is r for route 2 (status ``"converged"`` only if
+    ``r <= ε``, else ``"approximation"``) and inf for route 1; the message names the
+    route.  If neither route succeeds, NotConvergedError gives both reasons.
 
     Cost: per s one product ``a_i ↦ (A^s)ᵀ a_i`` for the q facet normals of W_0'
     (O(q r p')) and one for the n rows of the error bound (O(n r p')); the set itself
@@ -143,6 +157,9 @@ def mrpi_zonotope(A: np.ndarray, W: Zonotope, eps: float, *, max_iter: int,
     """
     tol = tolerance
     n = A.shape[0]
+    if order is not None and not order >= 1.0:
+        raise InvalidInputError(f"mrpi: order must be >= 1 (at most order·n generators); "
+                                f"got {order!r}")
     c_w = W.center
     c_inf = np.linalg.solve(np.eye(n) - A, c_w)
     from .._zonotope_geometry import merge_parallel
@@ -220,17 +237,56 @@ def mrpi_zonotope(A: np.ndarray, W: Zonotope, eps: float, *, max_iter: int,
         msg += f" (flat W enlarged by {inflation:.3e}·B_inf in its reachable subspace)"
     status = "converged"
     if order is not None:
-        F = _reduce_rpi(A, F, G, order, tol)
-        total = float("inf")
-        status = "approximation"
-        msg = (f"{msg}; reduced to {F.num_generators} generators and re-scaled to stay "
-               "RPI (distance to F_inf not certified)")
+        F, how, total = _reduced_rpi(A, F, Zonotope(c_w, G, tolerance=tol), order, tol)
+        status = "converged" if total <= eps else "approximation"
+        bound = ("distance to F_inf not certified, error_bound = inf" if total == np.inf
+                 else f"certified distance to F_inf {total:.3e}")
+        msg = (f"{msg}; replaced by an RPI zonotope of {F.num_generators} generators "
+               f"(order {order:g}, {how}): RPI and contains F_inf, "
+               + ("within ε" if total <= eps else "but the ε-bound no longer holds")
+               + f" ({bound})")
     res = MRPIResult(set=F, inner=inner, s=s, alpha=a, block=1, epsilon=eps,
                      error_bound=total, center=c_inf, subspace_dim=r, iterations=len(alphas),
                      converged=True, status=status, message=msg,
                      alpha_history=np.array(alphas), bound_history=np.array(bounds),
                      representation="zonotope")
     return F, res
+
+
+def _box_size(Z: Zonotope) -> float:
+    """``Σ_j h_{Z−c}(e_j)``: the sum of the bounding-box half-widths (O(n p))."""
+    return float(np.abs(Z.generators).sum())
+
+
+def _reduced_rpi(A: np.ndarray, F: Zonotope, W: Zonotope, order: float,
+                 tol: Tolerance) -> tuple[Zonotope, str, float]:
+    """The smaller (by bounding-box width) of the two order-``order`` RPI routes.
+
+    Facet scaling of the reduced F (:func:`_reduce_rpi`, distance to F_∞ not
+    certified) and head + LP tail
+    (:func:`~robustsets.invariance.zonotope_rpi_lp.rpi_zonotope` with ``head="auto"``,
+    certified distance); each may fail (A does not contract the reduction; the modal
+    template needs a larger order; A not diagonalisable).  Returns the set, a note
+    naming the route and the certified distance to F_∞ (inf if none).
+    """
+    from .zonotope_rpi_lp import rpi_zonotope
+    found: list[tuple[Zonotope, str, float]] = []
+    reasons: list[str] = []
+    try:
+        found.append((_reduce_rpi(A, F, W.generators, order, tol),
+                      "facet scaling of the reduced F", float("inf")))
+    except (NotConvergedError, InvalidInputError) as exc:
+        reasons.append(str(exc))
+    try:
+        Z, res = rpi_zonotope(A, W, order=order, head="auto", tolerance=tol,
+                              return_diagnostics=True)
+        found.append((Z, f"F_{res.head} and a containment-LP tail", res.error_bound))
+    except (NotConvergedError, InvalidInputError) as exc:
+        reasons.append(str(exc))
+    if not found:
+        raise NotConvergedError(
+            f"mrpi: no RPI zonotope of order {order:g} was found: " + "; ".join(reasons))
+    return min(found, key=lambda z: _box_size(z[0]))
 
 
 def _reduce_rpi(A: np.ndarray, F: Zonotope, G: np.ndarray, order: float,

@@ -53,7 +53,9 @@ class MRPIResult:
         Whether the stopping rule was met.
     status : str
         ``"converged"`` (certified ε-approximation) or ``"approximation"``
-        (order-reduced: RPI and outer, error not certified; ``error_bound`` is inf).
+        (order-reduced: RPI and outer, the ε-bound does not hold; ``error_bound`` is
+        the certified distance to F_inf of the head-and-tail route, or inf for the
+        facet-scaling route).
     message : str
         One line on what happened.
     """

@@ -1,0 +1,618 @@
+r"""A fixed-complexity RPI zonotope by one linear program (any dimension).
+
+For ``x+ = A x + w``, ``w ∈ W = c_W ⊕ G_W B_∞`` (a zonotope with q generators) and a
+*template* ``G ∈ R^{n×p}`` (its columns are generator directions), look for scalings
+``s ∈ R^p, s >= 0`` such that
+
+    Z(s) = c ⊕ G diag(s) B_∞,    c = (I − A)^{-1} c_W,    A Z(s) ⊕ W ⊆ Z(s).
+
+The centres match (``A c + c_W = c``), so the containment is one of centred zonotopes,
+``[A G diag(s), G_W] B_∞ ⊆ G diag(s) B_∞``.  Its linear sufficient condition
+(Sadraddini & Tedrake 2019, *Linear encodings for polytope containment problems*, CDC,
+Thm 3 with equal centres): ``X B_∞ ⊆ Y B_∞`` if ``X = Y Γ`` for some Γ with every row
+``‖Γ_i‖_1 <= 1``.  With ``Y = G diag(s)`` and ``T = diag(s) Γ`` this is
+
+    G T = [A G diag(s), G_W],     Σ_j |T_ij| <= s_i   (i = 1..p),
+
+linear in (s, T): one LP.  It minimises ``Σ_k h_Z(d_k) = Σ_i s_i Σ_k |d_kᵀ g_i|`` for
+chosen directions d_k (default ±e_j: the bounding-box width).
+
+*When is it feasible?*  Only when the template is contractive for A in this ℓ1 sense
+(``Σ_j |T_ij| < s_i`` must leave room for W).  Reductions of the mRPI approximation do
+not have to be: on lightly damped loops (the chain of masses under LQR, |λ| ≈ 0.945,
+rotation angles 0.06–0.3 rad per step) the Girard and PCA reductions of F at orders 1–3
+give infeasible LPs.  The *modal polygon template* (:func:`modal_generators`) always
+works for a diagonalisable Schur A: in real modal coordinates ``A = V Λ V^{-1}`` acts as
+λ on a real eigenvector and as ``ρ R(θ)`` on the plane of a complex pair; on that plane
+the template holds the m generators ``cos(πj/m) v_re + sin(πj/m) v_im`` (a regular
+2m-gon).  Rotating a generator by θ lands between two neighbours, ``R(θ) g_j = a g_j +
+b g_{j+1}`` with ``a, b >= 0`` and ``a + b = cos(π/(2m) − φ)/cos(π/(2m))``,
+``φ = θ mod π/m`` (law of sines), so the plane is contracted in the ℓ1 sense iff
+
+    κ(ρ, θ, m) = ρ cos(π/(2m) − φ) / cos(π/(2m)) < 1,
+
+which holds for m large enough whenever ρ < 1.  With W spanned by the template the LP
+is then feasible (take T block diagonal).  The LP's answer is not just the best uniform
+scaling: it weighs every generator separately and may set some scalings to zero.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Literal, overload
+
+import numpy as np
+
+from ..errors import InvalidInputError, NotConvergedError
+from ..lp import LinearProgram
+from ..tolerance import Tolerance, resolve
+from ..validation import as_matrix, as_square, tolerance_argument
+from ..zonotope import Zonotope
+from ._common import require_schur
+from .template import MAX_LP_ENTRIES
+
+__all__ = ["rpi_zonotope", "modal_generators", "ZonotopeRPIResult", "polygon_factor"]
+
+#: largest number of generators per complex pair in the modal template
+MAX_POLYGON = 64
+
+
+@dataclass(frozen=True)
+class ZonotopeRPIResult:
+    """Diagnostics of :func:`rpi_zonotope`.
+
+    Attributes
+    ----------
+    set : the RPI zonotope ``Z = c ⊕ F_j ⊕ λ G_s B_∞`` (head F_j, LP tail).
+    template : the tail template G (n, p) of the LP that produced Z (unit columns).
+    scalings : s (p,), the LP's scalings (times λ); zero for dropped template columns.
+    scale : λ >= 1, the exact re-scaling applied after the LP (see ``Notes`` of
+        :func:`rpi_zonotope`); 1 up to rounding when the LP answer is exact.
+    row_sums : (p',) ``λ Σ_j |Γ_A,ij| + Σ_j |Γ_W,ij|`` over the kept generators; all
+        <= λ is the containment certificate.
+    residual : ``max |G_s [Γ_A, Γ_W] − [A G_s, G_W]|`` of the corrected certificate.
+    objective : ``Σ_k h_{Z − c}(d_k)`` over the objective directions.
+    head : j, the number of exact terms ``A^t W`` (t < j) in front of the tail.
+    error_bound : r with ``Z ⊆ F_∞ ⊕ r B_∞`` (the tail's ∞-radius; certified).
+    lp_variables, lp_rows : size of the LP solved.
+    candidates : number of templates tried (the smallest answer is kept).
+    iterations : int
+        Number of LPs solved.
+    converged : bool
+        Whether an RPI zonotope was found (always True: failures raise).
+    status : str
+        ``"approximation"``: a certified RPI outer set of F_∞ whose distance to F_∞ is
+        not bounded.
+    message : str
+        One line on what happened.
+    """
+
+    set: Zonotope
+    template: np.ndarray = field(repr=False)
+    scalings: np.ndarray = field(repr=False)
+    scale: float = 1.0
+    row_sums: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    residual: float = 0.0
+    objective: float = 0.0
+    head: int = 0
+    error_bound: float = 0.0
+    lp_variables: int = 0
+    lp_rows: int = 0
+    candidates: int = 1
+    iterations: int = 1
+    converged: bool = True
+    status: str = "approximation"
+    message: str = ""
+
+
+def polygon_factor(rho: float, theta: float, m: int) -> float:
+    r"""ℓ1 contraction factor of ``ρ R(θ)`` on the regular 2m-gon zonotope.
+
+    Parameters
+    ----------
+    rho : float
+        Modulus of the complex eigenvalue, ``0 <= ρ < 1``.
+    theta : float
+        Its argument (radians).
+    m : int
+        Number of generators of the polygon (at angles ``πj/m``), ``m >= 2``.
+
+    Returns
+    -------
+    float
+        ``κ = ρ cos(π/(2m) − φ) / cos(π/(2m))``, ``φ = |θ| mod π/m``: the row sums of
+        the exact representation ``ρ R(θ) g_j = a g_j + b g_{j+1}`` (module docstring).
+        O(1).
+    """
+    half = math.pi / (2 * m)
+    phi = abs(theta) % (math.pi / m)
+    return rho * math.cos(half - phi) / math.cos(half)
+
+
+def _modal_blocks(A: np.ndarray, t: Tolerance) -> list[tuple[np.ndarray, float, float | None]]:
+    """Real modal blocks ``(V_block, ρ, θ or None)`` of a diagonalisable A."""
+    n = A.shape[0]
+    lam, Vc = np.linalg.eig(A)
+    cond = np.linalg.cond(Vc)
+    if not np.isfinite(cond) or cond > 1.0 / (t.rank * 1e3):
+        raise InvalidInputError(
+            f"modal_generators: A is not diagonalisable to working accuracy (eigenvector "
+            f"condition number {cond:.3g}); pass template= to rpi_zonotope")
+    used = np.zeros(n, dtype=bool)
+    out: list[tuple[np.ndarray, float, float | None]] = []
+    for j in range(n):
+        if used[j]:
+            continue
+        used[j] = True
+        if abs(lam[j].imag) <= t.zero * max(1.0, abs(lam[j])) * 1e3:
+            out.append((np.real(Vc[:, [j]]), float(abs(lam[j])), None))
+            continue
+        k = int(np.argmin(np.where(used, np.inf, np.abs(lam - np.conj(lam[j])))))
+        used[k] = True
+        out.append((np.column_stack([np.real(Vc[:, j]), np.imag(Vc[:, j])]),
+                    float(abs(lam[j])), float(abs(np.angle(lam[j])))))
+    return out
+
+
+def _polygon_counts(blocks: list[tuple[np.ndarray, float, float | None]], extra: int
+                    ) -> list[int]:
+    """Generators per block: 1 per real mode, the least m with κ < 1 per complex pair,
+    then ``extra`` more given one at a time to the pair with the largest κ."""
+    counts: list[int] = []
+    for _, rho, theta in blocks:
+        if theta is None:
+            counts.append(1)
+            continue
+        m = 2
+        while polygon_factor(rho, theta, m) >= 1.0 and m < MAX_POLYGON:
+            m += 1
+        counts.append(m)
+    pairs = [i for i, b in enumerate(blocks) if b[2] is not None]
+    for _ in range(extra):
+        open_pairs = [i for i in pairs if counts[i] < MAX_POLYGON]
+        if not open_pairs:
+            break
+        worst = max(open_pairs, key=lambda i: polygon_factor(blocks[i][1],
+                                                             float(blocks[i][2] or 0.0),
+                                                             counts[i]))
+        counts[worst] += 1
+    return counts
+
+
+def _assemble(blocks: list[tuple[np.ndarray, float, float | None]], counts: list[int]
+              ) -> np.ndarray:
+    cols: list[np.ndarray] = []
+    for (V, _, theta), m in zip(blocks, counts, strict=True):
+        if theta is None:
+            cols.append(V[:, 0])
+            continue
+        for ang in math.pi * np.arange(m) / m:
+            cols.append(math.cos(ang) * V[:, 0] + math.sin(ang) * V[:, 1])
+    G = np.column_stack(cols)
+    return G / np.linalg.norm(G, axis=0)
+
+
+def modal_generators(A: Any, order: float | None = None, *,
+                     tolerance: Tolerance | None = None) -> np.ndarray:
+    r"""Modal polygon template: generator directions in which a Schur A is ℓ1-contractive.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+        Schur matrix, diagonalisable.
+    order : float, optional
+        Fill the template up to ``floor(order · n)`` generators, each extra one going to
+        the complex pair with the largest contraction factor κ (a larger polygon there);
+        default: the minimal template.
+    tolerance : Tolerance, optional
+        Tolerance policy (conditioning of the eigenvectors).
+
+    Returns
+    -------
+    ndarray, shape (n, p)
+        Unit columns: the real eigenvector of each real mode, and for a complex pair
+        ``λ = ρ e^{iθ}`` with eigenvector ``v`` the m directions
+        ``cos(πj/m) Re v + sin(πj/m) Im v``, ``j < m``, m the least with
+        ``κ(ρ, θ, m) < 1`` (:func:`polygon_factor`).
+
+    Raises
+    ------
+    InvalidInputError
+        A not diagonalisable to working accuracy, or ``order`` below what the minimal
+        template needs (``p_min / n``).
+
+    Notes
+    -----
+    For every such template the LP of :func:`rpi_zonotope` is feasible (module
+    docstring).  O(n³) for the eigendecomposition plus O(n p).
+    """
+    t = resolve(tolerance)
+    A = as_square("A", A)
+    n = A.shape[0]
+    blocks = _modal_blocks(A, t)
+    counts = _polygon_counts(blocks, 0)
+    p0 = sum(counts)
+    extra = 0
+    if order is not None:
+        budget = int(math.floor(_check_order(order) * n))
+        if budget < p0:
+            raise InvalidInputError(
+                f"modal_generators: order {order} allows {budget} generators, but the "
+                f"modal template needs {p0} (order >= {p0 / n:.3g}) for A to contract it")
+        extra = budget - p0
+    return _assemble(blocks, _polygon_counts(blocks, extra))
+
+
+def _check_order(order: Any) -> float:
+    try:
+        o = float(order)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"order must be a number >= 1; got {order!r}") from None
+    if isinstance(order, bool) or not math.isfinite(o) or o < 1.0:
+        raise InvalidInputError(f"order must be a number >= 1; got {order!r}")
+    return o
+
+
+def _directions(directions: Any, n: int) -> np.ndarray:
+    if directions is None:
+        return np.eye(n)
+    D = as_matrix("directions", directions, cols=n, allow_empty_rows=False)
+    return D
+
+
+def _lp_entries(n: int, p: int, q: int) -> int:
+    """Entries of the dense LP matrix of :func:`_lp_scalings`."""
+    return (n * (p + q) + p) * (p + 2 * p * (p + q))
+
+
+def _lp_scalings(A: np.ndarray, G: np.ndarray, GW: np.ndarray, weights: np.ndarray,
+                 t: Tolerance) -> tuple[np.ndarray | None, np.ndarray | None, str, int, int]:
+    """Solve the module's LP for (s, T); ``(s, T, status, variables, rows)``.
+
+    The row sums are bounded by ``(1 − lp_residual) s_i`` (a margin for the certificate).
+
+    Variables ``[s (p), T⁺ (p·k), T⁻ (p·k)]``, ``k = p + q``, ``T = T⁺ − T⁻``, all >= 0;
+    T's entry (i, j) at offset ``i k + j``.
+    """
+    n, p = G.shape
+    q = GW.shape[1]
+    k = p + q
+    nT = p * k
+    nv = p + 2 * nT
+    rows = n * k + p
+    if _lp_entries(n, p, q) > MAX_LP_ENTRIES * 4:
+        raise InvalidInputError(
+            f"rpi_zonotope: a template of {p} generators in R^{n} with {q} disturbance "
+            f"generators gives an LP of {rows} x {nv} entries (limit {4 * MAX_LP_ENTRIES});"
+            " use a smaller order")
+    Aeq = np.zeros((n * k, nv))
+    beq = np.zeros(n * k)
+    AG = A @ G
+    for j in range(k):
+        blk = slice(j * n, (j + 1) * n)
+        idx = np.arange(p) * k + j
+        Aeq[blk, p + idx] = G
+        Aeq[blk, p + nT + idx] = -G
+        if j < p:
+            Aeq[blk, j] = -AG[:, j]
+        else:
+            beq[blk] = GW[:, j - p]
+    # row sums <= (1 − lp_residual) s_i: the margin keeps a_i < 1 in the certificate
+    # even when the solver's answer violates its rows by up to the accepted residual
+    Aub = np.zeros((p, nv))
+    for i in range(p):
+        Aub[i, i] = -(1.0 - t.lp_residual)
+        Aub[i, p + i * k: p + (i + 1) * k] = 1.0
+        Aub[i, p + nT + i * k: p + nT + (i + 1) * k] = 1.0
+    lp = LinearProgram(Aub, np.zeros(p), Aeq, beq, lower=np.zeros(nv), tolerance=t)
+    # a small price on |T| picks, among optimal s, a certificate without spurious mass
+    cost = np.r_[weights, np.full(2 * nT, t.feasibility * float(np.max(weights)))]
+    res = lp.minimize(cost)
+    if res.status != "optimal" or res.x is None:
+        return None, None, res.status, nv, rows
+    x = res.x
+    T = (x[p:p + nT] - x[p + nT:]).reshape(p, k)
+    return x[:p], T, "optimal", nv, rows
+
+
+def _certify(A: np.ndarray, Gs: np.ndarray, GW: np.ndarray, T: np.ndarray, s: np.ndarray,
+             t: Tolerance) -> tuple[float, np.ndarray, float]:
+    """Exact certificate of ``A (λ Z_0) ⊕ W_0 ⊆ λ Z_0``, ``Z_0 = G_s B_∞``.
+
+    ``Γ = diag(s)^{-1} T`` is corrected by the least-squares solution of
+    ``G_s ΔΓ = [A G_s, G_W] − G_s Γ`` (the LP's equality residual); with row sums
+    ``a_i = Σ_j |Γ_A,ij|`` and ``w_i = Σ_j |Γ_W,ij|`` the containment holds for every
+    ``λ >= w_i / (1 − a_i)`` (then ``λ a_i + w_i <= λ``).  Returns (λ, row sums, residual).
+    """
+    p = Gs.shape[1]
+    Gam = T / s[:, None]
+    target = np.hstack([A @ Gs, GW])
+    E = target - Gs @ Gam
+    Gam = Gam + np.linalg.lstsq(Gs, E, rcond=None)[0]
+    residual = float(np.max(np.abs(Gs @ Gam - target), initial=0.0))
+    a = np.abs(Gam[:, :p]).sum(axis=1)
+    w = np.abs(Gam[:, p:]).sum(axis=1)
+    scale_ref = float(np.max(np.abs(target), initial=1.0))
+    if residual > t.lp_residual * max(1.0, scale_ref) or np.any(a >= 1.0):
+        return math.inf, a + w, residual
+    lam = max(1.0, float(np.max(w / (1.0 - a))))
+    return lam, lam * a + w, residual
+
+
+def _solve_template(A: np.ndarray, G: np.ndarray, GW: np.ndarray, D: np.ndarray,
+                    t: Tolerance) -> tuple[Any, ...] | None:
+    """One template: LP, drop zero scalings, certify.  None when infeasible."""
+    G = G / np.linalg.norm(G, axis=0)
+    wscale = float(np.max(np.abs(GW)))
+    GWn = GW / wscale
+    weights = np.abs(D @ G).sum(axis=0)
+    weights = np.maximum(weights, t.zero)
+    s, T, status, nv, rows = _lp_scalings(A, G, GWn, weights, t)
+    if s is None or T is None:
+        return None
+    keep = s > t.zero * max(1.0, float(np.max(s)))
+    if not np.any(keep):
+        return None
+    p = G.shape[1]
+    Tk = T[keep][:, np.r_[np.flatnonzero(keep), p + np.arange(GW.shape[1])]]
+    Gs = G[:, keep] * s[keep]
+    lam, sums, residual = _certify(A, Gs, GWn, Tk, s[keep], t)
+    if not math.isfinite(lam):
+        return None
+    scal = np.zeros(p)
+    scal[keep] = lam * s[keep] * wscale
+    Gz = lam * Gs * wscale
+    objective = float(np.abs(D @ Gz).sum())
+    return Gz, G, scal, lam, sums, residual, objective, nv, rows
+
+
+def _candidates(A: np.ndarray, GW: np.ndarray, order: float | None, t: Tolerance
+                ) -> list[np.ndarray]:
+    """Default templates: the modal polygon template filled to the budget, and (when the
+    budget allows) the minimal modal template plus W's generators, plus half of each."""
+    n = A.shape[0]
+    blocks = _modal_blocks(A, t)
+    p0 = sum(_polygon_counts(blocks, 0))
+    if order is None:
+        return [_assemble(blocks, _polygon_counts(blocks, 0))]
+    budget = int(math.floor(order * n))
+    if budget < p0:
+        raise InvalidInputError(
+            f"rpi_zonotope: order {order} allows {budget} generators, but the modal "
+            f"template needs {p0} (order >= {p0 / n:.3g}) for A to contract it; raise "
+            "order or pass template=")
+    extra = budget - p0
+    out = [_assemble(blocks, _polygon_counts(blocks, extra))]
+    GWu = GW[:, np.linalg.norm(GW, axis=0) > t.zero]
+    if extra > 0 and GWu.shape[1] > 0:
+        nw = min(extra, GWu.shape[1])
+        out.append(np.hstack([_assemble(blocks, _polygon_counts(blocks, extra - nw)),
+                              GWu[:, :nw]]))
+        half = min(extra // 2, GWu.shape[1])
+        if 0 < half < nw:
+            out.append(np.hstack([_assemble(blocks, _polygon_counts(blocks, extra - half)),
+                                  GWu[:, :half]]))
+    return out
+
+
+def _best_tail(A: np.ndarray, GT: np.ndarray, G: np.ndarray | None, budget: float | None,
+               D: np.ndarray, t: Tolerance) -> tuple[Any, ...]:
+    """The tail set: the LP on the given template G, or the smallest answer over the
+    default templates within ``budget`` generators (``budget / n`` is their order)."""
+    n = A.shape[0]
+    cands = [G] if G is not None else _candidates(
+        A, GT, None if budget is None else budget / n, t)
+    best = None
+    for Gc in cands:
+        got = _solve_template(A, Gc, GT, D, t)
+        if got is not None and (best is None or got[6] < best[6]):
+            best = got
+    return best, len(cands)
+
+
+def _head_options(A: np.ndarray, q: int, order: float | None, head: Any, t: Tolerance
+                  ) -> list[tuple[int, float | None]]:
+    """(j, tail budget) pairs to try: the given head, or for ``head="auto"`` the split of
+    ``floor(order·n)`` between j blocks of W's generators and a tail of order 2, 3, 4."""
+    n = A.shape[0]
+    if not (isinstance(head, str) and head == "auto"):
+        if isinstance(head, bool) or not isinstance(head, (int, np.integer)) or head < 0:
+            raise InvalidInputError(f"rpi_zonotope: head must be an integer >= 0 or 'auto'; "
+                                    f"got {head!r}")
+        if order is None:
+            return [(int(head), None)]
+        budget = math.floor(order * n) - int(head) * q
+        if budget < 1:
+            raise InvalidInputError(
+                f"rpi_zonotope: head = {head} uses {int(head) * q} generators, order·n = "
+                f"{math.floor(order * n)} leaves none for the tail")
+        return [(int(head), float(budget))]
+    if order is None:
+        raise InvalidInputError("rpi_zonotope: head='auto' needs order=")
+    budget = math.floor(order * n)
+    p0 = sum(_polygon_counts(_modal_blocks(A, t), 0))
+    out: list[tuple[int, float | None]] = []
+    for kt in (p0 / n, *TAIL_ORDERS):
+        b = min(budget, max(p0, math.floor(kt * n)))
+        j = (budget - b) // q
+        b = budget - j * q if j == 0 else b
+        small = _lp_entries(n, b, q) <= MAX_LP_ENTRIES * 4
+        if (j, b) not in out and b >= p0 and small:
+            out.append((j, float(b)))
+    if not out:
+        raise InvalidInputError(
+            f"rpi_zonotope: order {order} allows {budget} generators, but the modal "
+            f"template needs {p0} (order >= {p0 / n:.3g}) for A to contract it; raise order")
+    return out
+
+
+#: tail orders tried by ``head="auto"`` besides the minimal modal template (larger tails
+#: give LPs of p + 2p(p+q) columns; on the chain of masses the smallest tail and the
+#: longest head won at every order measured, 4 to 48)
+TAIL_ORDERS = (2, 3, 4)
+
+
+@overload
+def rpi_zonotope(A: Any, W: Zonotope, template: Any = ..., *, order: float | None = ...,
+                 head: int | str = ..., directions: Any = ...,
+                 tolerance: Tolerance | None = ...,
+                 return_diagnostics: Literal[False] = ...) -> Zonotope: ...
+
+
+@overload
+def rpi_zonotope(A: Any, W: Zonotope, template: Any = ..., *, order: float | None = ...,
+                 head: int | str = ..., directions: Any = ...,
+                 tolerance: Tolerance | None = ...,
+                 return_diagnostics: Literal[True]) -> tuple[Zonotope, ZonotopeRPIResult]:
+    ...
+
+
+def rpi_zonotope(A: Any, W: Zonotope, template: Any = None, *, order: float | None = None,
+                 head: int | str = 0, directions: Any = None,
+                 tolerance: Tolerance | None = None, return_diagnostics: bool = False
+                 ) -> Zonotope | tuple[Zonotope, ZonotopeRPIResult]:
+    r"""RPI zonotope ``c ⊕ F_j ⊕ G diag(s) B_∞`` of fixed complexity by linear programming.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+        Schur matrix of ``x+ = A x + w``.
+    W : Zonotope
+        Disturbance set ``c_W ⊕ G_W B_∞`` in R^n (q generators).
+    template : (n, p) array_like, optional
+        Generator directions of the tail (columns, non-zero).  Default: the modal
+        polygon templates of :func:`modal_generators` within the tail's budget (the
+        filled modal template, and the modal template with the tail disturbance's
+        generators appended); the smallest certified answer is kept.
+    order : float, optional
+        Generator budget ``floor(order · n)`` (``>= 1``) of head and tail together;
+        None: the minimal modal template, or the given template.
+    head : int or "auto"
+        j, the number of exact terms ``F_j = ⊕_{t<j} A^t W_0`` kept in front of the LP
+        tail (default 0: the LP set alone).  ``"auto"`` (needs ``order``) tries the
+        splits of the budget with the minimal modal tail and tails of order 2, 3 and 4,
+        and keeps the smallest.
+    directions : (r, n) array_like, optional
+        Objective directions d_k: the LP minimises ``Σ_k h_{Z−c}(d_k)`` and the
+        candidates are compared by it (default the unit vectors: the sum of the
+        bounding-box half-widths).
+    tolerance : Tolerance, optional
+        Tolerance policy.
+    return_diagnostics : bool
+        Also return a :class:`ZonotopeRPIResult`.
+
+    Returns
+    -------
+    Zonotope or tuple
+        ``Z`` with ``A Z ⊕ W ⊆ Z`` (certified, see Notes) and ``F_∞ ⊆ Z ⊆ F_∞ ⊕ r B_∞``
+        with r the ``error_bound`` of the diagnostics; or ``(Z, result)``.
+
+    Raises
+    ------
+    UnstableSystemError
+        ρ(A) >= 1.
+    InvalidInputError
+        Bad shapes, ``order < 1``, a zero template column, a bad ``head``, an order
+        below what the minimal modal template needs, A not diagonalisable (default
+        template only), an LP above the size limit.
+    NotConvergedError
+        The LP is infeasible for every template tried (the template is not contractive
+        for A, or does not span the tail disturbance).
+
+    Notes
+    -----
+    *Head and tail.*  With ``W_0 = G_W B_∞``, ``F_j = ⊕_{t<j} A^t W_0`` and a tail T
+    with ``A T ⊕ A^j W_0 ⊆ T``, the set ``Z = c ⊕ F_j ⊕ T`` is RPI:
+    ``A F_j ⊕ W_0 = F_j ⊕ A^j W_0``, so ``A (Z − c) ⊕ W_0 = F_j ⊕ A^j W_0 ⊕ A T ⊆
+    F_j ⊕ T``.  F_j ⊆ F_∞ gives ``Z ⊆ F_∞ ⊕ T`` and so the certified Hausdorff bound
+    ``r = max_i h_T(e_i)`` (the tail's ∞-radius), which shrinks like ρ(A)^j.  The tail
+    is the LP set of the module docstring for the disturbance ``A^j W_0``.  On lightly
+    damped loops the tail is far from tight (its modal-plane structure cannot follow the
+    coupling of the planes), so the head is what makes the set small; ``Z`` has
+    ``j q + p`` generators.
+
+    *LP.*  ``p + 2 p (p + q)`` non-negative variables, ``n (p + q)`` equalities, p
+    inequalities (row sums ``<= (1 − lp_residual) s_i``), dense, solved by HiGHS through
+    :class:`~robustsets.lp.LinearProgram`.  Measured (chain of masses, 2-core
+    machine): 1–30 ms at n <= 4, 0.1–0.3 s at n = 8, 0.4–1.5 s at n = 12 (tail order
+    2–4) per template.
+
+    *Certificate.*  Columns with ``s_i = 0`` are dropped (``G_s = G diag(s)`` on the
+    rest); ``Γ = diag(s)^{-1} T`` is corrected by least squares so that
+    ``G_s [Γ_A, Γ_W] = [A G_s, G_T]`` holds to rounding (``residual``, about 1e-15
+    relative), and the least ``λ >= 1`` with ``λ ‖Γ_A,i‖_1 + ‖Γ_W,i‖_1 <= λ`` for every
+    row is applied (``λ = max_i ‖Γ_W,i‖_1 / (1 − ‖Γ_A,i‖_1)``, 1 up to rounding since
+    the LP keeps a margin): then ``A (λ G_s) B_∞ ⊕ G_T B_∞ = λ G_s [Γ_A, Γ_W/λ] B_∞ ⊆
+    λ G_s B_∞``.  Cost: the LPs above plus O(n p²) for the certificate and
+    O(j n² q) for the head.
+    """
+    t = resolve(tolerance_argument("rpi_zonotope", tolerance))
+    A = as_square("A", A)
+    n = A.shape[0]
+    if not isinstance(W, Zonotope):
+        raise InvalidInputError(f"rpi_zonotope: W must be a Zonotope; got {type(W).__name__}")
+    if W.dim != n:
+        raise InvalidInputError(f"rpi_zonotope: W has dimension {W.dim}, A is {n} x {n}")
+    require_schur("rpi_zonotope", "A", A)
+    o = None if order is None else _check_order(order)
+    D = _directions(directions, n)
+    GW = W.generators[:, np.linalg.norm(W.generators, axis=0) > t.zero]
+    c = np.linalg.solve(np.eye(n) - A, W.center)
+    if GW.shape[1] == 0:
+        Z = Zonotope(c, np.zeros((n, 0)), tolerance=t)
+        out = ZonotopeRPIResult(set=Z, template=np.zeros((n, 0)), scalings=np.zeros(0),
+                                iterations=0, status="converged",
+                                message="W is a point; F_inf = {(I - A)^-1 c_W} exactly")
+        return (Z, out) if return_diagnostics else Z
+    q = GW.shape[1]
+    G = None
+    if template is not None:
+        G = as_matrix("template", template, rows=n)
+        if G.shape[1] == 0 or np.any(np.linalg.norm(G, axis=0) <= t.zero):
+            raise InvalidInputError("rpi_zonotope: template has a zero column (or none)")
+    options = _head_options(A, q, o, head, t)
+    if G is not None and o is not None:
+        for j, b in options:
+            if b is not None and G.shape[1] > b:
+                raise InvalidInputError(
+                    f"rpi_zonotope: template has {G.shape[1]} columns, more than the "
+                    f"{int(b)} that order {o:g} leaves for the tail (head = {j})")
+    best = None
+    tried = 0
+    powers = {0: GW}
+    for j, b in options:
+        if j not in powers:
+            powers[j] = np.linalg.matrix_power(A, j) @ GW
+        GT = powers[j]
+        if float(np.max(np.abs(GT))) <= t.zero:
+            continue
+        got, count = _best_tail(A, GT, G, b, D, t)
+        tried += count
+        if got is None:
+            continue
+        Hd = np.hstack([np.linalg.matrix_power(A, i) @ GW for i in range(j)]) if j \
+            else np.zeros((n, 0))
+        total = float(np.abs(D @ Hd).sum()) + got[6]
+        if best is None or total < best[0]:
+            best = (total, j, Hd, got)
+    if best is None:
+        raise NotConvergedError(
+            f"rpi_zonotope: the containment LP is infeasible for the {tried} template(s) "
+            "tried: no RPI zonotope with these generator directions was found (A must "
+            "contract the template in the ℓ1 sense of Sadraddini & Tedrake; try the "
+            "default modal template or a larger order)")
+    total, j, Hd, (Gz, Gt, scal, lam, sums, residual, _, nv, rows) = best
+    Z = Zonotope(c, np.hstack([Hd, Gz]), tolerance=t)
+    if not return_diagnostics:
+        return Z
+    r = float(np.max(np.abs(Gz).sum(axis=1)))
+    out = ZonotopeRPIResult(
+        set=Z, template=Gt, scalings=scal, scale=lam, row_sums=sums, residual=residual,
+        objective=total, head=j, error_bound=r, lp_variables=nv, lp_rows=rows,
+        candidates=tried, iterations=tried, converged=True, status="approximation",
+        message=(f"RPI zonotope F_{j} ⊕ T with {Z.num_generators} generators (tail: "
+                 f"{Gz.shape[1]} of {Gt.shape[1]} template generators, containment LP, "
+                 f"{tried} LP(s)); certificate residual {residual:.1e}, scale {lam:.6g};"
+                 f" F_inf ⊆ Z ⊆ F_inf ⊕ {r:.3e}·B_inf"))
+    return Z, out
