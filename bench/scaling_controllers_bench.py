@@ -9,6 +9,10 @@ first mass displaced by 0.5.  For each n:
   adversarial disturbances (violations must be 0) and the online step time;
 * ``TubeMPC`` design with the zonotope mRPI tube (``representation="zonotope"``,
   ε = 0.01), then 300-step closed loops under the same two disturbances;
+* ``TubeMPC`` with a reduced tube (``tube_order=k``, :data:`REDUCED_TUBE_ORDER`; the
+  tube ``F_j ⊕ T`` of ``rs.mrpi(..., order=k)``, an exact head and a containment-LP
+  tail) at n <= 12: generators, design time, the same closed loops and the QP step, to
+  compare with the full-tube row of the same n;
 * the exact-polytope route as the baseline row where it finishes in reasonable time,
   else a row with ``ok=False`` and the reason: for the optimization-free controller W as
   a V-polytope (its 2^n corners; support functions are maxima over the vertices), for
@@ -37,6 +41,12 @@ POLYTOPE_TUBE_MAX_N = 2
 TUBE_EPSILON = 1e-2
 #: library label of the tube baseline rows
 TUBE_BASELINE = "robustsets, explicit polytope mRPI tube (baseline)"
+#: tube_order of the reduced-tube rows, per n: the smallest order (of 2, 3, 4, 6, 8, 12,
+#: 16, 20, 24, 32) whose tube left the constraints non-empty and the terminal set
+#: computable (measured on this machine, W the box 0.01, |u| <= 1)
+REDUCED_TUBE_ORDER = {2: 3, 4: 4, 6: 8, 8: 20, 10: 24, 12: 32}
+#: library label of the reduced-tube rows
+REDUCED_TUBE = "robustsets zonotope tube, reduced (tube_order)"
 #: a design slower than this stops the sweep for larger n
 SWEEP_LIMIT_S = 90.0
 
@@ -71,13 +81,33 @@ def _ofc(chain: Any, W: Any) -> tuple[float, Any]:
     return time.perf_counter() - t0, ctrl
 
 
-def _tube(chain: Any, representation: str) -> tuple[float, Any]:
+def _tube(chain: Any, representation: str, order: float | None = None
+          ) -> tuple[float, Any]:
     from controllers import TubeMPC
     t0 = time.perf_counter()
     W = chain.W if representation == "zonotope" else chain.W_polytope
     ctrl = TubeMPC(chain.A, chain.B, chain.K, W, chain.Omega, N=10,
-                   mrpi_epsilon=TUBE_EPSILON, representation=representation)
+                   mrpi_epsilon=TUBE_EPSILON, representation=representation,
+                   tube_order=order)
     return time.perf_counter() - t0, ctrl
+
+
+def _reduced_tube_row(chain: Any, case: str, n: int) -> dict:
+    """The reduced-tube row of one n (tube_order = REDUCED_TUBE_ORDER[n])."""
+    order = REDUCED_TUBE_ORDER[n]
+    try:
+        secs, ctrl = _tube(chain, "zonotope", order)
+    except Exception as exc:  # a failed design is a result, not a crash
+        return _row(case, REDUCED_TUBE, None, False, f"tube_order={order}: failed: {exc}",
+                    n=n)
+    viol, margin, step = _closed_loops(ctrl, chain, tube=True)
+    tight = float(np.max(1.0 - ctrl.gbar / ctrl.omega.g))
+    return _row(case, REDUCED_TUBE, secs, viol == 0,
+                f"tube_order={order}: {ctrl.Z.generators.shape[1]} generators (<= "
+                f"{order * n}); largest tightening {tight:.2f} of a bound; closed loops "
+                f"2x{STEPS} steps: {viol} violations, min margin {margin:.3g}; QP step "
+                f"{step * 1e3:.1f} ms", n=n, online_step_s=step,
+                generators=int(ctrl.Z.generators.shape[1]))
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -135,6 +165,8 @@ def run(quick: bool = False) -> list[dict]:
             rows.append(_row(case, "robustsets zonotope tube", None, False,
                              "skipped: the design at the previous n failed or took > "
                              f"{SWEEP_LIMIT_S:.0f} s", n=n))
+        if n in REDUCED_TUBE_ORDER:
+            rows.append(_reduced_tube_row(chain, case, n))
         if n <= POLYTOPE_TUBE_MAX_N:
             secs, ctrl = _tube(chain, "polytope")
             rows.append(_row(case, TUBE_BASELINE, secs, True,

@@ -188,9 +188,19 @@ class TubeMPC:
         Representation of the default tube (passed to ``rs.mrpi``); ``"zonotope"`` is the
         one that scales to 10-state plants.
     tube_order : float, optional
-        Zonotope route: reduce the default tube to at most ``tube_order · n`` generators
-        (``rs.mrpi(..., order=)``; it stays RPI and contains F_∞, but is larger than the
-        ε-approximation).  Fewer generators mean fewer QP variables per step.
+        Zonotope route: a default tube of at most ``tube_order · n`` generators
+        (``rs.mrpi(..., order=)``: the smaller of a re-scaled reduction and
+        ``F_j ⊕ T``, j exact terms plus an RPI tail from the containment LP of
+        :func:`robustsets.invariance.rpi_zonotope`).  It is RPI and contains F_∞ but is
+        larger than the ε-approximation, so the constraints are tightened more; fewer
+        generators mean fewer QP variables per step.  Measured on the chain of masses
+        (W the box 0.01, ``|u| <= 1``): feasible from order 4 at n = 4 (16 generators,
+        ``|u|`` tightened by 0.85), 8 at n = 6 (48 generators), about 20 at n = 8
+        (160), 24 at n = 10 (240) and 32 at n = 12 (384); the full ε = 0.01 tube has
+        292 / 504 / 664 / 900 / 1116 generators there.  The QP step falls less than
+        in proportion (16.5 ms to 9.2 ms at n = 8, interleaved timing), and the larger
+        tube shrinks the region of attraction.  A tube too large for Ω raises
+        InfeasibleError naming the order.
     solver : {"clarabel", "osqp"}
         QP solver behind cvxpy.
     eps : float
@@ -267,8 +277,12 @@ class TubeMPC:
         GK = self.omega.closed_loop(self.K)
         self.gbar = self.omega.g - np.asarray(Z.support(GK), dtype=float)
         if np.any(self.gbar < -t.feasibility):
+            hint = "" if given or tube_order is None else (
+                f" (the order-{tube_order:g} tube with {Z.num_generators} generators "
+                f"tightens a row by {float(np.max(-self.gbar / self.omega.g)) + 1:.3g} "
+                "times its bound; raise tube_order or leave it None)")
             raise InfeasibleError("the tightened constraints Ω ⊖ [K; I] Z are empty: the "
-                                  "tube Z is too large for Ω")
+                                  "tube Z is too large for Ω" + hint)
         self.terminal_set = _nominal_terminal(self.AK, GK, self.gbar, terminal_set, t,
                                               terminal_options)
         self.Q, self.R, self.P = check_weights(Q, R, P, self.A, self.B, t)

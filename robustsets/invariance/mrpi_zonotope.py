@@ -239,12 +239,12 @@ def mrpi_zonotope(A: np.ndarray, W: Zonotope, eps: float, *, max_iter: int,
     if order is not None:
         F, how, total = _reduced_rpi(A, F, Zonotope(c_w, G, tolerance=tol), order, tol)
         status = "converged" if total <= eps else "approximation"
-        bound = ("distance to F_inf not certified, error_bound = inf" if total == np.inf
-                 else f"certified distance to F_inf {total:.3e}")
-        msg = (f"{msg}; replaced by an RPI zonotope of {F.num_generators} generators "
+        how_far = ("distance to F_inf not certified, error_bound = inf"
+                   if total == np.inf else f"certified distance to F_inf {total:.3e}")
+        msg = (f"{msg}; then replaced by an RPI zonotope of {F.num_generators} generators "
                f"(order {order:g}, {how}): RPI and contains F_inf, "
                + ("within ε" if total <= eps else "but the ε-bound no longer holds")
-               + f" ({bound})")
+               + f" ({how_far})")
     res = MRPIResult(set=F, inner=inner, s=s, alpha=a, block=1, epsilon=eps,
                      error_bound=total, center=c_inf, subspace_dim=r, iterations=len(alphas),
                      converged=True, status=status, message=msg,

@@ -32,8 +32,16 @@ b g_{j+1}`` with ``a, b >= 0`` and ``a + b = cos(π/(2m) − φ)/cos(π/(2m))``,
     κ(ρ, θ, m) = ρ cos(π/(2m) − φ) / cos(π/(2m)) < 1,
 
 which holds for m large enough whenever ρ < 1.  With W spanned by the template the LP
-is then feasible (take T block diagonal).  The LP's answer is not just the best uniform
-scaling: it weighs every generator separately and may set some scalings to zero.
+is then feasible (take T block diagonal).
+
+*How tight?*  A modal template is a Minkowski sum of planar sets, one per mode, and
+cannot follow the coupling of the modes in F_∞: on the chain of masses the sum of the
+modal projections of F_∞ (the best such set, RPI or not) already tightens ``|u| <= 1``
+by 0.61 / 0.82 / 1.15 / 1.67 at n = 4 / 6 / 8 / 12, against 0.41 / 0.51 / 0.56 / 0.63
+for F_∞ itself.  The remedy is a *head* of exact terms: ``Z = c ⊕ F_j ⊕ T`` with the LP
+set T for the disturbance ``A^j W`` (see :func:`rpi_zonotope`), whose tail shrinks
+like ρ^j; on the chain a long head with the smallest modal tail is the best split at
+every budget measured.
 """
 
 from __future__ import annotations
@@ -370,7 +378,7 @@ def _solve_template(A: np.ndarray, G: np.ndarray, GW: np.ndarray, D: np.ndarray,
 def _candidates(A: np.ndarray, GW: np.ndarray, order: float | None, t: Tolerance
                 ) -> list[np.ndarray]:
     """Default templates: the modal polygon template filled to the budget, and (when the
-    budget allows) the minimal modal template plus W's generators, plus half of each."""
+    budget allows) the modal template with W's generators in part of the budget."""
     n = A.shape[0]
     blocks = _modal_blocks(A, t)
     p0 = sum(_polygon_counts(blocks, 0))
@@ -389,10 +397,6 @@ def _candidates(A: np.ndarray, GW: np.ndarray, order: float | None, t: Tolerance
         nw = min(extra, GWu.shape[1])
         out.append(np.hstack([_assemble(blocks, _polygon_counts(blocks, extra - nw)),
                               GWu[:, :nw]]))
-        half = min(extra // 2, GWu.shape[1])
-        if 0 < half < nw:
-            out.append(np.hstack([_assemble(blocks, _polygon_counts(blocks, extra - half)),
-                                  GWu[:, :half]]))
     return out
 
 
