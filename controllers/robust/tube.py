@@ -277,7 +277,7 @@ class TubeMPC:
         GK = self.omega.closed_loop(self.K)
         self.gbar = self.omega.g - np.asarray(Z.support(GK), dtype=float)
         if np.any(self.gbar < -t.feasibility):
-            hint = "" if given or tube_order is None else (
+            hint = "" if given or tube_order is None or not isinstance(Z, Zonotope) else (
                 f" (the order-{tube_order:g} tube with {Z.num_generators} generators "
                 f"tightens a row by {float(np.max(-self.gbar / self.omega.g)) + 1:.3g} "
                 "times its bound; raise tube_order or leave it None)")
