@@ -24,8 +24,8 @@ from controllers.robust import Adversarial, LinearPlant, UniformInW
 from controllers.robust.tube import _zonotope_tube_certified
 from robustsets.errors import InvalidInputError, NotConvergedError
 from robustsets.invariance import modal_generators, rpi_zonotope
+from robustsets.invariance.modal_zonotope import polygon_factor
 from robustsets.invariance.mrpi_zonotope import tail_bound
-from robustsets.invariance.zonotope_rpi_lp import polygon_factor
 from robustsets.tolerance import DEFAULT
 
 STEPS = 300

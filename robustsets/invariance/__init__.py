@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from .correspondence import Correspondence, correspondence_fixed_point
 from .maximal import max_rpi
+from .modal_zonotope import modal_generators
 from .mria import LiftedSystem, mria, mria_step
 from .mrpi import minkowski_series, mrpi, mrpi_bounds, mrpi_inner
 from .reach import n_step_controllable_set, pre_set, reach_set
@@ -35,7 +36,7 @@ from .results import (
     TemplateRPIResult,
 )
 from .template import modal_template, rpi_template
-from .zonotope_rpi_lp import ZonotopeRPIResult, modal_generators, rpi_zonotope
+from .zonotope_rpi_lp import ZonotopeRPIResult, rpi_zonotope
 
 __all__ = [
     "max_rpi", "pre_set", "reach_set", "n_step_controllable_set",
