@@ -41,9 +41,9 @@ POLYTOPE_TUBE_MAX_N = 2
 TUBE_EPSILON = 1e-2
 #: library label of the tube baseline rows
 TUBE_BASELINE = "robustsets, explicit polytope mRPI tube (baseline)"
-#: tube_order of the reduced-tube rows, per n: the smallest order (of 2, 3, 4, 6, 8, 12,
-#: 16, 20, 24, 32) whose tube left the constraints non-empty and the terminal set
-#: computable (measured on this machine, W the box 0.01, |u| <= 1)
+#: tube_order of the reduced-tube rows, per n: the smallest order tried (2, 3, 4, 6, 8,
+#: 16, 20, 24, 32) whose tube leaves the tightened constraints non-empty (W the box 0.01,
+#: |u| <= 1); at n = 10 one step above it (order 20 leaves 0.3 % of an input bound)
 REDUCED_TUBE_ORDER = {2: 3, 4: 4, 6: 8, 8: 20, 10: 24, 12: 32}
 #: library label of the reduced-tube rows
 REDUCED_TUBE = "robustsets zonotope tube, reduced (tube_order)"

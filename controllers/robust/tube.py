@@ -198,8 +198,9 @@ class TubeMPC:
         ``|u|`` tightened by 0.85), 8 at n = 6 (48 generators), about 20 at n = 8
         (160), 24 at n = 10 (240) and 32 at n = 12 (384); the full ε = 0.01 tube has
         292 / 504 / 664 / 900 / 1116 generators there.  The QP step falls less than
-        in proportion (16.5 ms to 9.2 ms at n = 8, interleaved timing), and the larger
-        tube shrinks the region of attraction.  A tube too large for Ω raises
+        in proportion to the generators (interleaved timings on a loaded 2-core
+        machine: 1.7–3.4 times faster at n = 4–12, e.g. 30 ms to 17 ms at n = 8), and
+        the larger tube shrinks the region of attraction.  A tube too large for Ω raises
         InfeasibleError naming the order.
     solver : {"clarabel", "osqp"}
         QP solver behind cvxpy.
