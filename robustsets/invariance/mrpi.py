@@ -295,10 +295,13 @@ def mrpi(A: Any, W: Any, epsilon: float = 1e-4, *, representation: str = "auto",
     order : float, optional
         Zonotope route only (``>= 1``): return an RPI zonotope of at most
         ``order · n`` generators instead, the smaller of a re-scaled reduction of F and
-        the containment LP of :func:`~robustsets.invariance.rpi_zonotope` (works on
-        lightly damped loops, e.g. order 3 on the chain of masses).  It still contains
-        F_∞, but the ε-bound no longer holds: status ``"approximation"``,
-        ``error_bound = inf``, the message names the route.
+        ``F_j ⊕ T`` (j exact terms and a tail from the containment LP of
+        :func:`~robustsets.invariance.rpi_zonotope`; it works on lightly damped loops,
+        from order about 2 on the chain of masses, where the re-scaling fails).  It
+        still contains F_∞, but the ε-bound no longer holds: status
+        ``"approximation"`` (``"converged"`` only if the certified distance is <= ε),
+        ``error_bound`` the certified distance to F_∞ (inf for the re-scaled
+        reduction), the message names the route.
     max_iter : int
         Cap on s; NotConvergedError (with the α(s) history) beyond it.
     tolerance : Tolerance, optional
