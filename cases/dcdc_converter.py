@@ -718,7 +718,8 @@ def _scenario_figure(number: str, out_dir: Path, quick: bool) -> FigureOutput:
                         load_steps=tuple((min(t0, 2e-3), r) for t0, r in setup.load_steps))
     run = simulate(setup)
     t_ms = run.t * 1e3
-    title = f"DC/DC converter, {setup.name} (simulated, Ts = {setup.sampling})"
+    title = (f"DC/DC converter, {setup.name} (simulated, "
+             f"$T_s$ = {setup.Ts * 1e6:.0f} µs)")
     fig = plot_waveforms(t_ms, run.v, run.i, run.i_hat, run.peak, run.beta, run.beta_limit,
                          run.R, setup.ipk, title)
     ss = run.steady_state()
@@ -737,9 +738,9 @@ def _scenario_figure(number: str, out_dir: Path, quick: bool) -> FigureOutput:
     return save_figure(fig, number, title, out_dir, data, headline)
 
 
-@register("3.5", "DC/DC converter: load step 12.8 -> 6.4 Ohm (simulated)")
+@register("3.5", "DC/DC converter: load step 12.8 → 6.4 Ω (simulated)")
 def fig_3_5(out_dir: Path, *, quick: bool = False) -> FigureOutput:
-    """Generator of the simulated Fig. 3.5 (load step 12.8 -> 6.4 Ω).
+    """Generator of the simulated Fig. 3.5 (load step 12.8 → 6.4 Ω).
 
     Parameters
     ----------

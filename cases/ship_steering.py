@@ -80,6 +80,8 @@ SHIP_PARAMETERS: dict[str, float] = {
 }
 #: the two readings of the sampling period, in minutes
 TIME_STEPS: dict[str, float] = {"0.1min": 0.1, "0.1s": 0.1 / 60.0}
+#: how the figures write the two readings
+TIME_STEP_LABELS: dict[str, str] = {"0.1min": "0.1 min", "0.1s": "0.1 s"}
 
 
 def ship_ode(x: Any, u: Any, p: dict[str, float] | None = None) -> Any:
@@ -468,7 +470,7 @@ def fig_2_5(out_dir: Path, *, quick: bool = False) -> FigureOutput:
         runs = compare_solvers(s)
         key = s.time_step
         panels.append({
-            "title": f"T = {key} (horizon {s.N * s.T:.3g} min)",
+            "title": f"T = {TIME_STEP_LABELS[key]} (horizon {s.N * s.T:.3g} min)",
             "t": runs["inpa"].t,
             "paths": {_LABELS[k]: r.x[:, :2] for k, r in runs.items()},
             "thrust": {_LABELS[k]: r.u[:, 1] for k, r in runs.items()},
@@ -520,7 +522,7 @@ def fig_2_6(out_dir: Path, *, quick: bool = False) -> FigureOutput:
         for kind in ("sqp", "inpa"):
             secs[_LABELS[kind]], its[_LABELS[kind]] = step_times(
                 functools.partial(_loop_log, s, kind, ocp), repeats)
-        panels.append({"title": f"T = {s.time_step}", "seconds": secs})
+        panels.append({"title": f"T = {TIME_STEP_LABELS[s.time_step]}", "seconds": secs})
         m_sqp = float(np.mean(secs[_LABELS["sqp"]][1:]))
         m_inpa = float(np.mean(secs[_LABELS["inpa"]][1:]))
         data[s.time_step] = {"seconds_median": secs, "iterations": its}
