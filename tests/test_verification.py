@@ -115,6 +115,30 @@ def test_given_sequences_and_per_trial_controllers(fin, x0) -> None:
     assert np.array_equal(loop.reach_step, rep.reach_step)
 
 
+def test_progress_bar_goes_to_stderr_and_changes_nothing(fin, x0, capsys) -> None:
+    w = np.random.default_rng(1).uniform(-0.2, 0.2, size=(12, 20, 1))
+    quiet = verify(fin, None, w, 12, 20, x0=x0, E=BW_FIN, batch_size=4)
+    shown = verify(fin, None, w, 12, 20, x0=x0, E=BW_FIN, batch_size=4, progress=True)
+    out, err = capsys.readouterr()
+    assert out == "" and "verify (batches)" in err and "3/3" in err
+    assert np.array_equal(shown.margins, quiet.margins)
+
+    class Wrapped:                           # the per-trial path counts trials
+        def __init__(self, inner):
+            self.inner, self.Omega, self.A, self.B = inner, inner.Omega, inner.A, inner.B
+
+        def reset(self, x):
+            return self.inner.reset(x)
+
+        def __call__(self, x):
+            return self.inner(x)
+
+    verify(Wrapped(fin), (A_FIN, B_FIN, BW_FIN), w, 12, 20, x0=x0, batch_size=4,
+           progress=True)
+    err = capsys.readouterr().err
+    assert "verify (trials)" in err and "12/12" in err and "0 failing" in err
+
+
 @pytest.mark.parametrize("kwargs,exc,match", [
     ({"trials": 0}, InvalidInputError, "trials"),
     ({"backend": "spark"}, InvalidInputError, "backend"),

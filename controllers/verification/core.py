@@ -42,6 +42,7 @@ from robustsets.errors import (
     InfeasibleError,
     InvalidInputError,
 )
+from robustsets.invariance._progress import ProgressBar
 from robustsets.tolerance import Tolerance, resolve
 from robustsets.validation import as_matrix, as_points, as_square, tolerance_argument
 
@@ -505,7 +506,8 @@ def verify(design: Any, plant: Any = None, disturbance: Any = None, trials: int 
         A constraint row counts as violated when its excess exceeds
         ``tolerance.feasibility · max(1, |g_j|)`` (as ``simulate_batch``).
     progress : bool, default False
-        Accepted for the signature's sake; no progress output is written.
+        Draw a progress bar on stderr: per batch on the vectorised path (local or dask,
+        counted as batches finish), per trial on the trial-by-trial path.
     tol : Tolerance, optional
         Deprecated spelling of ``tolerance``.
 
@@ -556,8 +558,9 @@ def verify(design: Any, plant: Any = None, disturbance: Any = None, trials: int 
         if backend != "local":
             raise InvalidInputError("verify: backend='dask' needs the vectorised path (an "
                                     "OptimizationFreeController on a linear plant)")
-        rep = _verify_loop(design, plant, disturbance, trials, steps, x0, seeds, batch_size,
-                           target, E, max_failures, t)
+        with ProgressBar(trials, progress, "verify (trials)") as bar:
+            rep = _verify_loop(design, plant, disturbance, trials, steps, x0, seeds,
+                               batch_size, target, E, max_failures, t, bar)
         rep.seed = int(seed)
         rep.seconds = time.perf_counter() - t_start
         return rep
@@ -585,10 +588,14 @@ def verify(design: Any, plant: Any = None, disturbance: Any = None, trials: int 
                    _portable(disturbance) if isinstance(disturbance, Disturbance)
                    else disturbance, steps, max_failures)
     batches = _make_batches(design, x0, trials, batch_size, seeds)
-    if backend == "local":
-        outs = [_run_batch_task(sys_, bt) for bt in batches]
-    else:
-        outs = _run_dask(sys_, batches, scheduler)
+    with ProgressBar(len(batches), progress, "verify (batches)") as bar:
+        if backend == "local":
+            outs = []
+            for i, bt in enumerate(batches):
+                outs.append(_run_batch_task(sys_, bt))
+                bar.update(i + 1)
+        else:
+            outs = _run_dask(sys_, batches, scheduler, bar)
     rep = _assemble(outs, trials, steps, int(seed), batch_size, backend, target is not None,
                     max_failures)
     rep.seconds = time.perf_counter() - t_start
@@ -639,10 +646,10 @@ def _assemble(outs: list[tuple[dict[str, np.ndarray], list[Failure]]], trials: i
                               fails[:max_failures], 0.0, has_target)
 
 
-def _run_dask(sys_: _System, batches: list[_Batch], scheduler: Any
+def _run_dask(sys_: _System, batches: list[_Batch], scheduler: Any, bar: ProgressBar
               ) -> list[tuple[dict[str, np.ndarray], list[Failure]]]:
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise InvalidInputError("verify: backend='dask' needs dask.distributed; install "
                                 "the extra: pip install 'robustsets[dask]'") from None
@@ -662,6 +669,8 @@ def _run_dask(sys_: _System, batches: list[_Batch], scheduler: Any
         [sys_future] = client.scatter([sys_], broadcast=True, hash=False)
         futures = [client.submit(_run_batch_task, sys_future, bt, pure=False)
                    for bt in batches]
+        for done, _ in enumerate(as_completed(futures), start=1):
+            bar.update(done)
         return client.gather(futures)
     finally:
         if own_cluster is not None:
@@ -674,7 +683,7 @@ def _run_dask(sys_: _System, batches: list[_Batch], scheduler: Any
 # ----------------------------------------------------------------------------- per trial
 def _verify_loop(design: Any, plant: Any, disturbance: Any, trials: int, steps: int, x0: Any,
                  seeds: list[np.random.SeedSequence], batch_size: int, target: Any, E: Any,
-                 max_failures: int, t: Tolerance) -> VerificationReport:
+                 max_failures: int, t: Tolerance, bar: ProgressBar) -> VerificationReport:
     """Trial-by-trial verification through ``simulate`` (any controller)."""
     Omega = getattr(design, "Omega", None)
     if not isinstance(Omega, Polytope):
@@ -725,6 +734,7 @@ def _verify_loop(design: Any, plant: Any, disturbance: Any, trials: int, steps: 
                 inside = np.all(res.x @ TH.T <= np.asarray(Th)[None, :], axis=1)
                 if inside.any():
                     reach[j] = int(np.argmax(inside))
+            bar.update(j + 1, f"{int(np.count_nonzero(nviol[:j + 1]))} failing")
     fails.sort(key=lambda f: (f.margin, f.trial))
     return VerificationReport(trials, steps, 0, batch_size, "local", worst, nviol, reach,
                               fails, 0.0, target is not None)
