@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from cases.figures import FigureOutput, register, save_figure
+from robustsets.tolerance import resolve
 
 __all__ = [
     "plot_fig_4_2", "plot_fig_4_3", "plot_fig_4_4_4_5", "plot_fig_4_6", "plot_fig_5_2",
@@ -260,12 +261,15 @@ def _draw_polytope_3d(ax: Any, V: np.ndarray, color: str, alpha: float, label: s
                                          edgecolor="none"))
     # scipy's ConvexHull: neighbors[f, i] is the facet opposite vertex i of simplex f,
     # i.e. across the edge made of the other two vertices; keep each edge once (f < g)
+    # two triangles lie in one facet when their unit-normal equations agree within the
+    # policy's set-equality margin (the same edges as a 1e-10 or 1e-5 threshold on fig 5.2)
     simp, nb, eq = hull.simplices, hull.neighbors, hull.equations
+    margin = resolve(None).equality * np.maximum(1.0, np.abs(eq))
     segments = []
     for i in range(3):
         f = np.arange(simp.shape[0])
         g = nb[:, i]
-        keep = (f < g) & ~np.all(np.isclose(eq[f], eq[g], rtol=1e-5, atol=1e-9), axis=1)
+        keep = (f < g) & ~np.all(np.abs(eq[f] - eq[g]) <= margin[f], axis=1)
         ends = simp[keep][:, [j for j in range(3) if j != i]]           # (k, 2)
         segments.append(V[ends])                                         # (k, 2, 3)
     if segments:
