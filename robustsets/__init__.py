@@ -1,7 +1,8 @@
 """robustsets — polytopic set computation for robust constrained control.
 
-The ground floor of the toolbox: the :class:`Polytope` and :class:`Zonotope` value types
-(sharing the :class:`ConvexSet` protocol), set operations,
+The ground floor of the toolbox: the :class:`Polytope`, :class:`Zonotope` and
+:class:`ProjectedPolytope` value types (sharing the :class:`ConvexSet` protocol), set
+operations,
 projection, invariant sets, plotting and I/O.  It imports neither ``controllers`` nor
 ``cases``, and importing it does not import matplotlib.
 """
@@ -31,6 +32,7 @@ from .io import load, save
 from .operations import convex_hull, hausdorff_distance
 from .plotting import plot_sets
 from .polytope import Polytope
+from .projected import ProjectedPolytope
 from .sets import ConvexSet
 from .support import matrix_powers, support_sum
 from .tolerance import DEFAULT as DEFAULT_TOLERANCE
@@ -43,7 +45,7 @@ except _PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
 
 __all__ = [
-    "Polytope", "Zonotope", "ConvexSet", "convex_hull", "hausdorff_distance",
+    "Polytope", "Zonotope", "ProjectedPolytope", "ConvexSet", "convex_hull", "hausdorff_distance",
     "Tolerance", "DEFAULT_TOLERANCE",
     "errors", "__version__",
     "mrpi", "mrpi_inner", "mrpi_bounds", "minkowski_series", "max_rpi",

@@ -1,4 +1,7 @@
-"""JSON-ready dictionaries and files for :class:`~robustsets.polytope.Polytope`.
+"""JSON-ready dictionaries and files for :class:`~robustsets.polytope.Polytope` (and the
+dispatch to the dictionaries of :class:`~robustsets.zonotope.Zonotope` and
+:class:`~robustsets.projected.ProjectedPolytope`, whose ``lifted`` field is a Polytope
+dictionary of this schema).
 
 Schema (version 1)
 ------------------
@@ -29,7 +32,7 @@ import numpy as np
 from .errors import FileFormatError
 from .polytope import Polytope
 
-__all__ = ["SCHEMA_VERSION", "to_dict", "from_dict", "save", "load"]
+__all__ = ["SCHEMA_VERSION", "to_dict", "from_dict", "projected_from_dict", "save", "load"]
 
 SCHEMA_VERSION = 1
 
@@ -60,8 +63,9 @@ def to_dict(P: Polytope) -> dict:
     -----
     O(size of the data).
     """
+    from .projected import ProjectedPolytope
     from .zonotope import Zonotope
-    if isinstance(P, Zonotope):
+    if isinstance(P, (Zonotope, ProjectedPolytope)):
         return P.to_dict()
     if not isinstance(P, Polytope):
         raise FileFormatError(f"to_dict: expected a Polytope; got {type(P).__name__}")
@@ -194,6 +198,53 @@ def from_dict(d: Any, *, _where: str = "") -> Polytope:
     return Polytope.from_vrep(points)
 
 
+def projected_from_dict(d: Any, where: str = "") -> Any:
+    """Read the dictionary of :meth:`ProjectedPolytope.to_dict` (``where`` prefixes messages).
+
+    Parameters
+    ----------
+    d : dict
+        ``{"type": "ProjectedPolytope", "schema_version": 1, "dim": n, "keep": [...],
+        "lifted": {Polytope dictionary}}``.
+    where : str
+        Prefix of error messages (e.g. the file name).
+
+    Returns
+    -------
+    ProjectedPolytope
+        The stored set (its lifted polyhedron read by :func:`from_dict`).
+
+    Raises
+    ------
+    FileFormatError
+        A field is missing or malformed (the message names it).
+    """
+    from .errors import RobustSetsError
+    from .projected import SCHEMA_VERSION as PROJ_VERSION
+    from .projected import ProjectedPolytope
+    if not isinstance(d, dict):
+        raise FileFormatError(f"{where}expected a JSON object (dict); got {type(d).__name__}")
+    if _field(d, "type", where) != "ProjectedPolytope":
+        raise FileFormatError(f"{where}field 'type' must be 'ProjectedPolytope'; "
+                              f"got {d['type']!r}")
+    version = _field(d, "schema_version", where)
+    if version != PROJ_VERSION:
+        raise FileFormatError(f"{where}field 'schema_version' is {version!r}; this version "
+                              f"of robustsets reads schema {PROJ_VERSION}")
+    n = _field(d, "dim", where)
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise FileFormatError(f"{where}field 'dim' must be a positive integer; got {n!r}")
+    keep = _field(d, "keep", where)
+    if not isinstance(keep, list) or len(keep) != n or not all(
+            isinstance(i, int) and not isinstance(i, bool) for i in keep):
+        raise FileFormatError(f"{where}field 'keep' must be a list of {n} integers")
+    L = from_dict(_field(d, "lifted", where), _where=where + "lifted: ")
+    try:
+        return ProjectedPolytope(L, keep)
+    except RobustSetsError as exc:
+        raise FileFormatError(f"{where}field 'keep': {exc}") from None
+
+
 def save(P: Polytope, path: str | os.PathLike) -> None:
     """Write ``to_dict(P)`` as JSON to ``path`` (floats round-trip exactly).
 
@@ -234,4 +285,6 @@ def load(path: str | os.PathLike) -> Polytope:
     if isinstance(data, dict) and data.get("type") == "Zonotope":
         from .zonotope import zonotope_from_dict
         return zonotope_from_dict(data, f"{os.fspath(path)}: ")  # type: ignore[return-value]
+    if isinstance(data, dict) and data.get("type") == "ProjectedPolytope":
+        return projected_from_dict(data, f"{os.fspath(path)}: ")  # type: ignore[no-any-return]
     return from_dict(data, _where=f"{os.fspath(path)}: ")

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..polytope import Polytope
+from ..projected import ProjectedPolytope
 
 __all__ = ["MRPIResult", "MaxRPIResult", "MRIAResult", "FixedPointResult", "NStepResult",
            "TemplateRPIResult"]
@@ -185,8 +186,8 @@ class NStepResult:
 
     Attributes
     ----------
-    set : K_N.
-    sets : (K_0, K_1, ..., K_N) (K_0 the target).
+    set : K_N (a Polytope, or a ProjectedPolytope for ``representation="implicit"``).
+    sets : (K_0, K_1, ..., K_N) (K_0 = target ∩ X, a Polytope).
     iterations : int
         Number of steps taken.
     converged : bool
@@ -198,8 +199,8 @@ class NStepResult:
         One line on what happened.
     """
 
-    set: Polytope
-    sets: tuple[Polytope, ...]
+    set: Polytope | ProjectedPolytope
+    sets: tuple[Polytope | ProjectedPolytope, ...]
     iterations: int
     converged: bool
     status: str
