@@ -24,11 +24,11 @@ Solvers (all built once at construction, warm started):
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
-from robustsets import Polytope
+from robustsets import Polytope, ProjectedPolytope
 from robustsets.errors import InfeasibleError, SolverError
 from robustsets.tolerance import Tolerance, resolve
 from robustsets.validation import as_vector, check_choice, tolerance_argument
@@ -157,20 +157,42 @@ class RobustMPC:
         self.Fq = SuS.T @ Qbar @ SxS
         self._Sx, self._Su = Sx, Su
 
-    def region_of_attraction(self) -> Polytope:
+    @overload
+    def region_of_attraction(self, representation: Literal["polytope"] = ...) -> Polytope: ...
+
+    @overload
+    def region_of_attraction(self, representation: str) -> Polytope | ProjectedPolytope: ...
+
+    def region_of_attraction(self, representation: str = "polytope"
+                             ) -> Polytope | ProjectedPolytope:
         """{x : the QP is feasible}, from this problem's own (x, u) constraints.
+
+        Parameters
+        ----------
+        representation : {"polytope", "implicit"}
+            The explicit Polytope (default) or the QP's own feasible set kept implicit,
+            ``{x : ∃U, Dcon x + Acon U <= bcon}`` as a
+            :class:`~robustsets.ProjectedPolytope` in ``(x, u_0, ..., u_{N−1})``.
 
         Returns
         -------
-        Polytope
-            R (cached; projections, low dimension only).
+        Polytope or ProjectedPolytope
+            R (the Polytope is cached; projections, low dimension only).
 
         Notes
         -----
-        Backward recursion R_N = X_f, R_i = proj_x{(x, u) : (u, x) ∈ Ω_i, A x + B u ∈
-        R_{i+1}} in the input parametrisation of this QP (not the correction form of the
-        optimization-free controller); equal to that controller's R (4.4).
+        ``"polytope"``: backward recursion R_N = X_f, R_i = proj_x{(x, u) : (u, x) ∈ Ω_i,
+        A x + B u ∈ R_{i+1}} in the input parametrisation of this QP (not the correction
+        form of the optimization-free controller); equal to that controller's R (4.4).
+        ``"implicit"``: no projection, O(1) (the condensed rows are those of the QP);
+        membership and support are then one LP each in n + N m variables, so it scales
+        to plants whose explicit R has thousands of facets.
         """
+        check_choice("representation", representation, ("polytope", "implicit"),
+                     where="RobustMPC.region_of_attraction")
+        if representation == "implicit":
+            return ProjectedPolytope.from_rows(self.Dcon, self.Acon, self.bcon,
+                                               tolerance=self.tolerance)
         if self._region is None:
             om = self.design.omega
             sets = backward_region(self.terminal_set, om.Gx, om.Gu, self.bounds[: self.N],
