@@ -135,6 +135,28 @@ def test_intersection_and_preimage_stay_implicit_and_exact():
     assert S <= P and not S <= Q
 
 
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 10_000))
+def test_support_is_sublinear(seed):
+    """h_S(a d) = a h_S(d) for a >= 0 and h_S(d1 + d2) <= h_S(d1) + h_S(d2)."""
+    L, _, keep = _random_lifted(seed)
+    S = rs.ProjectedPolytope(L, keep)
+    rng = np.random.default_rng(seed)
+    d1, d2 = rng.normal(size=(2, len(keep)))
+    a = float(rng.uniform(0.1, 10.0))
+    assert np.isclose(S.support(a * d1), a * S.support(d1), rtol=1e-9, atol=1e-9)
+    assert S.support(d1 + d2) <= S.support(d1) + S.support(d2) + 1e-9
+
+
+def test_pontryagin_difference_by_an_implicit_set():
+    """X ⊖ S needs only h_S: the implicit set gives the explicit set's difference."""
+    K = rs.n_step_controllable_set(A3, B3, X3, U3, T3, 2, W3, method="lifted",
+                                   representation="implicit")
+    big = rs.Polytope.box(-10.0 * np.ones(3), 10.0 * np.ones(3))
+    tight = rs.Tolerance(equality=1e-7)
+    assert (big - K).equals(big - K.to_polytope(), tolerance=tight)
+
+
 def test_empty_and_unbounded_sets():
     E = rs.ProjectedPolytope(rs.Polytope.empty(3), [0, 2])
     assert E.is_empty and E.support([1.0, 0.0]) == -np.inf
@@ -164,6 +186,12 @@ def _compare(Ki: rs.ProjectedPolytope, Ke: rs.Polytope, seed: int) -> None:
     got = Ki.contains(Y)
     assert np.all(~got[v > 1e-6]) and np.all(got[v < -1e-6])
     assert np.all(Ki.contains(Ke.vertices))
+    # boundary points: the support vectors of the implicit set lie on the explicit one's
+    # boundary, and are accepted by both
+    Sv = np.atleast_2d(Ki.support_vector(D))
+    assert np.all(Ki.contains(Sv))
+    assert np.all(Ke.contains(Sv, tolerance=rs.Tolerance(feasibility=1e-7)))
+    assert np.allclose(np.sum(D * Sv, axis=1), Ke.support(D), atol=1e-7)
 
 
 @pytest.mark.parametrize("method,W", [("lifted", W2), ("lifted", None), ("recursive", None)])
