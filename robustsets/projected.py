@@ -112,6 +112,16 @@ class ProjectedPolytope:
         self._box: tuple[np.ndarray, np.ndarray] | None = None
         self._dual: tuple[LinearProgram, np.ndarray, np.ndarray] | None = None
 
+    def __getstate__(self) -> dict:
+        # the cached membership LP holds a solver model that cannot be pickled
+        return {"L": self._L, "keep": self._keep, "tol": self._tol, "box": self._box}
+
+    def __setstate__(self, state: dict) -> None:
+        self._L, self._keep, self._tol = state["L"], state["keep"], state["tol"]
+        self._aux = np.setdiff1d(np.arange(self._L.dim), self._keep)
+        self._box = state["box"]
+        self._dual = None
+
     @classmethod
     def from_rows(cls, F: Any, G: Any, g: Any, *, tolerance: Tolerance | None = None
                   ) -> ProjectedPolytope:
@@ -140,8 +150,14 @@ class ProjectedPolytope:
         """
         F = as_matrix("F", F)
         r, n = F.shape
-        G = np.asarray(G, dtype=float)
-        G = np.zeros((r, 0)) if G.size == 0 else as_matrix("G", G, rows=r)
+        try:
+            G0: np.ndarray | None = np.asarray(G, dtype=float)
+        except (TypeError, ValueError):
+            G0 = None
+        if G0 is not None and G0.size == 0 and (G0.ndim == 1 or G0.shape[0] == r):
+            G = np.zeros((r, 0))
+        else:
+            G = as_matrix("G", G, rows=r)
         g = as_vector("g", g, size=r)
         L = Polytope.from_hrep(np.hstack([F, G]), g, tolerance=tolerance)
         return cls(L, range(n), tolerance=tolerance)

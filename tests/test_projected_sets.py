@@ -235,6 +235,32 @@ def test_recursive_implicit_equals_lifted_without_disturbance():
     assert np.all(Kw.support(D) <= Kl.support(D) + 1e-9)
 
 
+def test_zero_steps_pickling_and_from_rows():
+    import pickle
+    for method in ("recursive", "lifted"):
+        K0 = rs.n_step_controllable_set(A2, B2, X2, U2, W2, 0, method=method,
+                                        representation="implicit")
+        assert isinstance(K0, rs.ProjectedPolytope) and K0.lifted_dim == 2
+        assert K0.to_polytope().equals(W2)
+    K = rs.n_step_controllable_set(A3, B3, X3, U3, T3, 2, W3, method="lifted",
+                                   representation="implicit")
+    x = K.interior_point()
+    assert K.contains(x)  # builds the membership LP, which pickling must leave out
+    K2 = pickle.loads(pickle.dumps(K))
+    assert K2.contains(x) and K2.keep == K.keep
+    # from_rows: {x : ∃z, F x + G z <= g}, and with no z at all
+    F = np.vstack([np.eye(2), -np.eye(2)])
+    S = rs.ProjectedPolytope.from_rows(F, np.zeros((4, 0)), np.ones(4))
+    assert S.lifted_dim == 2 and S.to_polytope().equals(rs.Polytope.box([-1, -1], [1, 1]))
+    # {x : ∃z, |x_i − z| <= 1, |z| <= 1}: the box [−2, 2]² cut by |x1 − x2| <= 2
+    S = rs.ProjectedPolytope.from_rows(np.vstack([F, np.zeros((2, 2))]),
+                                       np.r_[-np.ones(2), np.ones(2), 1.0, -1.0][:, None],
+                                       np.ones(6))
+    assert np.allclose(S.support(np.array([[1.0, 0], [1, 1], [1, -1]])), [2.0, 4.0, 2.0])
+    with pytest.raises(DimensionMismatchError):
+        rs.ProjectedPolytope.from_rows(F, np.zeros((3, 1)), np.ones(4))
+
+
 def test_implicit_recursion_stops_when_empty():
     T = rs.Polytope.box([6.0, -0.1], [7.0, 0.1])   # outside X: K_0 = ∅
     K, res = rs.n_step_controllable_set(A2, B2, X2, U2, T, 3, representation="implicit",

@@ -178,7 +178,7 @@ def pre_set(S: Polytope | ProjectedPolytope, A: Any, B: Any = None,
             return P
         if P.is_empty:
             return Polytope.empty(n)
-        return P.to_polytope(method=method if B is not None else "auto")
+        return P.to_polytope(method=method)
     check_set("pre_set", "S", S, n, bounded=False, nonempty=False)
     if representation == "implicit":
         return _pre_lifted(S, A, B, U, W, t)
@@ -447,6 +447,10 @@ def n_step_controllable_set(A: Any, B: Any, X: Polytope, U: Polytope, target: Po
         raise InvalidInputError(f"n_step_controllable_set: {_CLOSED_LOOP_ROBUST}")
     implicit = representation == "implicit"
     K0 = target & X
+    if implicit and N == 0:
+        K0i = ProjectedPolytope(K0, range(n), tolerance=t)
+        res = NStepResult(K0i, (K0i,), 0, False, "steps", "0 steps (implicit)")
+        return (K0i, res) if return_diagnostics else K0i
     if method == "lifted":
         KN: Polytope | ProjectedPolytope = K0
         if N:
