@@ -25,11 +25,11 @@ import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
-from robustsets import Polytope, Zonotope
+from robustsets import Polytope, ProjectedPolytope, Zonotope
 from robustsets.errors import (
     DimensionMismatchError,
     DisturbanceOutOfBoundsError,
@@ -349,21 +349,42 @@ class OptimizationFreeController:
         return Polytope.from_hrep(np.hstack([self.Hx, self.Hc]), self.h,
                                   tolerance=self.tolerance)
 
-    def region_of_attraction(self) -> Polytope:
-        """R = {x : C(x) feasible} of Thm 4.2.2, as a Polytope (computed once, cached).
+    @overload
+    def region_of_attraction(self, representation: Literal["polytope"] = ...) -> Polytope: ...
+
+    @overload
+    def region_of_attraction(self, representation: str) -> Polytope | ProjectedPolytope: ...
+
+    def region_of_attraction(self, representation: str = "polytope"
+                             ) -> Polytope | ProjectedPolytope:
+        """R = {x : C(x) feasible} of Thm 4.2.2 (the Polytope is computed once, cached).
+
+        Parameters
+        ----------
+        representation : {"polytope", "implicit"}
+            The explicit Polytope (default), or the lifted polyhedron of C(x) kept
+            implicit: ``{x : ∃c, H_x x + H_c c <= h}`` as a
+            :class:`~robustsets.ProjectedPolytope` in ``(x, c_0, ..., c_{N−1})``.
 
         Returns
         -------
-        Polytope
+        Polytope or ProjectedPolytope
             R, the projection onto x of the lifted polyhedron of C(x).
 
         Notes
         -----
-        Computed by the exact backward recursion R_N = X_f, R_i = proj_x{(x, c) :
+        ``"polytope"``: the exact backward recursion R_N = X_f, R_i = proj_x{(x, c) :
         ((K x + c, x) ∈ Ω_i, A_K x + B c ∈ R_{i+1}} (N projections from R^{n+m});
         projections are exponential in n, so this is for low-dimensional plants (the
         controller itself never needs R: its reset LP decides x0 ∈ R).
+        ``"implicit"``: no projection, O(1) (the rows of the reset LP); membership and
+        support are one LP each in n + N m variables, at any plant size.
         """
+        check_choice("representation", representation, ("polytope", "implicit"),
+                     where="OptimizationFreeController.region_of_attraction")
+        if representation == "implicit":
+            return ProjectedPolytope.from_rows(self.Hx, self.Hc, self.h,
+                                               tolerance=self.tolerance)
         if self._region is None:
             stage = np.broadcast_to(self.omega.Gu, (self.omega.rows, self.m))
             sets = backward_region(self.terminal_set, self._GK, np.asarray(stage),

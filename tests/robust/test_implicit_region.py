@@ -1,6 +1,7 @@
-"""RobustMPC.region_of_attraction(representation="implicit"): the QP's own feasible set as
-a ProjectedPolytope, against the explicit backward recursion (support functions) and
-against the QP itself (membership vs. a feasible solve)."""
+"""region_of_attraction(representation="implicit") of RobustMPC and of the
+optimization-free controller: the QP's / the reset LP's own feasible set as a
+ProjectedPolytope, against the explicit backward recursion (support functions) and
+against the controllers themselves (membership vs. a feasible solve / reset)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from robust_testlib import fin_system
 
 import robustsets as rs
 from cases.chain_of_masses import chain_of_masses
-from controllers import RobustMPC
+from controllers import OptimizationFreeController, RobustMPC
 from robustsets.errors import InfeasibleError, InvalidInputError
 
 
@@ -48,3 +49,23 @@ def test_chain_membership_agrees_with_the_qp():
         mpc.solve(inside)
         with pytest.raises(InfeasibleError):
             mpc.solve(outside)
+
+
+def test_optimization_free_implicit_region():
+    data = fin_system()
+    ctrl = OptimizationFreeController(**data)
+    R = ctrl.region_of_attraction()
+    Ri = ctrl.region_of_attraction(representation="implicit")
+    assert isinstance(Ri, rs.ProjectedPolytope)
+    D = np.random.default_rng(3).normal(size=(40, 2))
+    assert np.allclose(Ri.support(D), R.support(D), atol=1e-7)
+    # membership against the reset LP (another LP formulation of C(x0) ≠ ∅)
+    ctr = Ri.interior_point()
+    for s in np.atleast_2d(Ri.support_vector(D[:6])):
+        inside, outside = ctr + 0.8 * (s - ctr), ctr + 1.2 * (s - ctr)
+        assert Ri.contains(inside) and not Ri.contains(outside)
+        ctrl.solve_plan(inside)
+        with pytest.raises(InfeasibleError):
+            ctrl.solve_plan(outside)
+    with pytest.raises(InvalidInputError, match="representation"):
+        ctrl.region_of_attraction(representation="lazy")
