@@ -423,28 +423,17 @@ class ProjectedPolytope:
         return self._L.interior_point()[self._keep]
 
     def __le__(self, other: Any) -> bool:
-        """``S <= Q``: containment in a Polytope Q, one support LP per row of Q.
-
-        Parameters
-        ----------
-        other : Polytope
-            The set Q (same dimension).
-
-        Returns
-        -------
-        bool
-            Whether ``h_S(a_i) <= b_i`` (within the feasibility margin) for every row
-            ``a_i·x <= b_i`` of Q's stored description (equalities as two rows).
-        """
+        """``S <= Q`` for a Polytope Q: ``h_S(a_i) <= b_i`` (feasibility margin) on every
+        row of Q's stored inequalities (equalities as two rows), one support LP each."""
         if not isinstance(other, Polytope):
             return NotImplemented
         check_dims("ProjectedPolytope <= Polytope", ("S", self.dim), ("Q", other.dim))
         if self.is_empty:
             return True
-        A, b, E, e = other.hrep(minimal=False)
-        A, b, _ = normalize_rows(np.vstack([A, E, -E]), np.r_[b, e, -e], self._tol)
         if other.is_empty:
             return False
+        A, b, E, e = other.hrep(minimal=False)
+        A, b, _ = normalize_rows(np.vstack([A, E, -E]), np.r_[b, e, -e], self._tol)
         if A.shape[0] == 0:
             return True
         h = np.asarray(self.support(A), dtype=float)
@@ -578,8 +567,7 @@ class ProjectedPolytope:
         Raises
         ------
         InvalidInputError
-            For a set of dimension above 3 (project it first:
-            ``ProjectedPolytope(S.lifted, [S.keep[i], S.keep[j]])``).
+            Dimension above 3 (draw ``ProjectedPolytope(S.lifted, [S.keep[i], S.keep[j]])``).
 
         Notes
         -----
