@@ -219,6 +219,31 @@ def test_n_step_implicit_matches_explicit_n3(method, W):
     _compare(Ki, Ke, 11)
 
 
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10_000), st.integers(1, 3), st.booleans())
+def test_random_planar_systems_implicit_vs_explicit(seed, N, robust):
+    """Random 2-state systems: the implicit open-loop set (with or without W) and the
+    implicit nominal recursion agree with the explicit projections."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(2, 2))
+    A = 1.1 * A / max(1.0, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    B = rng.normal(size=(2, 1))
+    X = rs.Polytope.box(-rng.uniform(2, 4, 2), rng.uniform(2, 4, 2))
+    U = rs.Polytope.box([-1.0], [1.0])
+    T = rs.Polytope.box(-rng.uniform(0.5, 1, 2), rng.uniform(0.5, 1, 2))
+    W = rs.Zonotope.from_box(-0.02 * np.ones(2), 0.02 * np.ones(2)) if robust else None
+    D = rng.normal(size=(20, 2))
+    cases = [("lifted", W)] + ([("recursive", None)] if not robust else [])
+    for method, Wm in cases:
+        Ke = rs.n_step_controllable_set(A, B, X, U, T, N, Wm, method=method,
+                                        stop_early=False)
+        Ki = rs.n_step_controllable_set(A, B, X, U, T, N, Wm, method=method,
+                                        representation="implicit")
+        assert Ki.is_empty == Ke.is_empty
+        if not Ke.is_empty:
+            assert np.allclose(Ki.support(D), Ke.support(D), atol=1e-7)
+
+
 def test_recursive_implicit_equals_lifted_without_disturbance():
     """Two different lifted polyhedra (nested recursion, open-loop stack) of one set."""
     Kr, res = rs.n_step_controllable_set(A3, B3, X3, U3, T3, 4, representation="implicit",
