@@ -58,7 +58,11 @@ __all__ = ["pre_set", "reach_set", "n_step_controllable_set", "REPRESENTATIONS",
 
 #: the values of ``representation=`` (module docstring)
 REPRESENTATIONS = ("polytope", "implicit", "auto")
-#: ``representation="auto"`` keeps the explicit Polytope up to this state dimension
+#: ``representation="auto"`` keeps the explicit Polytope up to this state dimension.
+#: Measured (2-core machine, robust open-loop sets, ``bench/nstep_bench.py``): n = 2
+#: (chain, N = 2-10) 4-23 ms explicit, 32-48 facets; n = 3 (triple integrator, N = 2, 5)
+#: 0.13 s, 76-158 facets; n = 4 (chain, N = 2) 8-35 s, 2647 facets — against about a
+#: millisecond to stack the implicit set in every case.
 AUTO_EXPLICIT_MAX_DIM = 2
 
 _CLOSED_LOOP_ROBUST = (
