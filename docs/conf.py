@@ -25,7 +25,7 @@ import robustsets  # noqa: E402
 
 project = "robustsets"
 author = "the robustsets developers"
-copyright = "2024, the robustsets developers"  # noqa: A001
+copyright = "2024, the robustsets developers"
 version = release = robustsets.__version__
 
 extensions = [
