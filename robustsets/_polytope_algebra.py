@@ -263,7 +263,7 @@ class PolytopeAlgebra:
             Naming the malformed field.
         """
         from . import io
-        return io.from_dict(d)
+        return io.polytope_from_dict(d)
 
 
 def _me(obj: PolytopeAlgebra) -> Polytope:

@@ -25,14 +25,19 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import FileFormatError
 from .polytope import Polytope
 
-__all__ = ["SCHEMA_VERSION", "to_dict", "from_dict", "projected_from_dict", "save", "load"]
+if TYPE_CHECKING:
+    from .projected import ProjectedPolytope
+    from .zonotope import Zonotope
+
+__all__ = ["SCHEMA_VERSION", "to_dict", "from_dict", "polytope_from_dict",
+           "projected_from_dict", "save", "load"]
 
 SCHEMA_VERSION = 1
 
@@ -128,20 +133,22 @@ def _vector(value: Any, name: str, size: int, where: str) -> np.ndarray:
     return v
 
 
-def from_dict(d: Any, *, _where: str = "") -> Polytope:
-    """Inverse of :func:`to_dict`.
+def from_dict(d: Any, *, _where: str = "") -> Polytope | Zonotope | ProjectedPolytope:
+    """Inverse of :func:`to_dict`: the set a dictionary describes, by its ``type`` field.
 
     Parameters
     ----------
     d : dict
-        The dictionary.
+        The dictionary: ``"type"`` is ``"Polytope"`` (the schema above), ``"Zonotope"``
+        (:meth:`Zonotope.to_dict`) or ``"ProjectedPolytope"``
+        (:meth:`ProjectedPolytope.to_dict`).
     _where : str, optional
         Prefix of error messages (the file name).
 
     Returns
     -------
-    Polytope
-        The set.
+    Polytope, Zonotope or ProjectedPolytope
+        The set (:meth:`Polytope.from_dict` accepts Polytope dictionaries only).
 
     Raises
     ------
@@ -152,8 +159,37 @@ def from_dict(d: Any, *, _where: str = "") -> Polytope:
     -----
     H-data is preferred when both are stored (no conversion at load); the stored points
     are attached as well when there are no rays, so vertex-based queries stay cheap.
+    O(size of the data).
     """
-    where = _where
+    kind = d.get("type") if isinstance(d, dict) else None
+    if kind == "Zonotope":
+        from .zonotope import zonotope_from_dict
+        return zonotope_from_dict(d, _where)
+    if kind == "ProjectedPolytope":
+        return projected_from_dict(d, _where)
+    return polytope_from_dict(d, _where)
+
+
+def polytope_from_dict(d: Any, where: str = "") -> Polytope:
+    """Read a Polytope dictionary (schema in the module docstring).
+
+    Parameters
+    ----------
+    d : dict
+        ``{"type": "Polytope", "schema_version": 1, "dim": n, ...}``.
+    where : str
+        Prefix of error messages (e.g. the file name).
+
+    Returns
+    -------
+    Polytope
+        The set, with the stored representations attached (no conversion).
+
+    Raises
+    ------
+    FileFormatError
+        Naming the malformed field (a dictionary of another set type included).
+    """
     if not isinstance(d, dict):
         raise FileFormatError(f"{where}expected a JSON object (dict); got {type(d).__name__}")
     if _field(d, "type", where) != "Polytope":
@@ -198,7 +234,7 @@ def from_dict(d: Any, *, _where: str = "") -> Polytope:
     return Polytope.from_vrep(points)
 
 
-def projected_from_dict(d: Any, where: str = "") -> Any:
+def projected_from_dict(d: Any, where: str = "") -> ProjectedPolytope:
     """Read the dictionary of :meth:`ProjectedPolytope.to_dict` (``where`` prefixes messages).
 
     Parameters
@@ -238,7 +274,7 @@ def projected_from_dict(d: Any, where: str = "") -> Any:
     if not isinstance(keep, list) or len(keep) != n or not all(
             isinstance(i, int) and not isinstance(i, bool) for i in keep):
         raise FileFormatError(f"{where}field 'keep' must be a list of {n} integers")
-    L = from_dict(_field(d, "lifted", where), _where=where + "lifted: ")
+    L = polytope_from_dict(_field(d, "lifted", where), where + "lifted: ")
     try:
         return ProjectedPolytope(L, keep)
     except RobustSetsError as exc:
@@ -259,8 +295,9 @@ def save(P: Polytope, path: str | os.PathLike) -> None:
         json.dump(to_dict(P), fh)
 
 
-def load(path: str | os.PathLike) -> Polytope:
-    """Read a set written by :func:`save` (a Polytope, or a Zonotope by its ``type``).
+def load(path: str | os.PathLike) -> Polytope | Zonotope | ProjectedPolytope:
+    """Read a set written by :func:`save` (a Polytope, a Zonotope or a ProjectedPolytope,
+    by its ``type``).
 
     Parameters
     ----------
@@ -269,7 +306,7 @@ def load(path: str | os.PathLike) -> Polytope:
 
     Returns
     -------
-    Polytope
+    Polytope, Zonotope or ProjectedPolytope
         The set.
 
     Raises
@@ -282,9 +319,4 @@ def load(path: str | os.PathLike) -> Polytope:
             data = json.load(fh)
     except json.JSONDecodeError as exc:
         raise FileFormatError(f"{os.fspath(path)}: not valid JSON ({exc})") from None
-    if isinstance(data, dict) and data.get("type") == "Zonotope":
-        from .zonotope import zonotope_from_dict
-        return zonotope_from_dict(data, f"{os.fspath(path)}: ")  # type: ignore[return-value]
-    if isinstance(data, dict) and data.get("type") == "ProjectedPolytope":
-        return projected_from_dict(data, f"{os.fspath(path)}: ")  # type: ignore[no-any-return]
     return from_dict(data, _where=f"{os.fspath(path)}: ")

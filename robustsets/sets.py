@@ -3,9 +3,10 @@
 :class:`ConvexSet` is a runtime-checkable :class:`typing.Protocol`.  Code that needs only
 support functions and membership (constraint tightening, invariance checks, tubes) is
 written against it, so it accepts a :class:`~robustsets.polytope.Polytope`, a
-:class:`~robustsets.zonotope.Zonotope` or any user type with these members::
+:class:`~robustsets.zonotope.Zonotope`, a :class:`~robustsets.projected.ProjectedPolytope`
+or any user type with these members::
 
-    isinstance(W, rs.ConvexSet)   # True for Polytope and Zonotope
+    isinstance(W, rs.ConvexSet)   # True for Polytope, Zonotope and ProjectedPolytope
 """
 
 from __future__ import annotations

@@ -102,3 +102,20 @@ def test_malformed_file_names_file(tmp_path):
         io.load(wrong)
     with pytest.raises(FileFormatError, match="object"):
         P_.from_dict([1, 2])
+
+
+def test_from_dict_reads_back_every_set_type(tmp_path):
+    """The ConvexSet protocol's promise: io.from_dict(S.to_dict()) is S, for each type."""
+    P = rs.Polytope.box([-1.0, -2.0], [1.0, 2.0])
+    Z = rs.Zonotope([0.5, 0.0], [[1.0, 0.2, 0.0], [0.0, 0.3, 0.4]])
+    S = rs.ProjectedPolytope(rs.Polytope.box([-1.0, -1.0, -3.0], [1.0, 1.0, 3.0]), [0, 2])
+    d = np.random.default_rng(0).standard_normal((25, 2))
+    for i, X in enumerate((P, Z, S)):
+        back = io.from_dict(json.loads(json.dumps(X.to_dict())))
+        assert type(back) is type(X)
+        assert np.allclose(back.support(d), X.support(d), atol=1e-12)
+        path = tmp_path / f"set{i}.json"
+        path.write_text(json.dumps(X.to_dict()))
+        assert type(rs.load(path)) is type(X)
+    with pytest.raises(FileFormatError, match="type"):    # the classmethod reads Polytopes
+        rs.Polytope.from_dict(Z.to_dict())
