@@ -37,7 +37,7 @@ Readings of the data (see ``docs/data_readings.md``, 'DC/DC converter'):
   applies β over the whole sampling interval (no computation delay).
 
 Figures: 3.3 (mode boundary and peak-current curves) and simulated versions of 3.5
-(load step 12.8 -> 6.4 Ω), 3.6 (start-up at 6.4 Ω) and 3.7 (overload 1.6 Ω).
+(load step 12.8 → 6.4 Ω), 3.6 (start-up at 6.4 Ω) and 3.7 (overload 1.6 Ω).
 """
 
 from __future__ import annotations
@@ -557,10 +557,10 @@ def _steady(R: float) -> tuple[float, float]:
 
 #: the three scenarios of 3.1.4 (figure number -> setup)
 SCENARIOS: dict[str, DCDCSetup] = {
-    "3.5": DCDCSetup(name="load step 12.8 -> 6.4 Ohm", load_steps=((0.0, 12.8), (5e-3, 6.4)),
+    "3.5": DCDCSetup(name="load step 12.8 → 6.4 Ω", load_steps=((0.0, 12.8), (5e-3, 6.4)),
                      x_init=_steady(12.8)),
-    "3.6": DCDCSetup(name="start-up at 6.4 Ohm", load_steps=((0.0, 6.4),), x_init=(0.0, 0.0)),
-    "3.7": DCDCSetup(name="overload 6.4 -> 1.6 Ohm", load_steps=((0.0, 6.4), (5e-3, 1.6)),
+    "3.6": DCDCSetup(name="start-up at 6.4 Ω", load_steps=((0.0, 6.4),), x_init=(0.0, 0.0)),
+    "3.7": DCDCSetup(name="overload 6.4 → 1.6 Ω", load_steps=((0.0, 6.4), (5e-3, 1.6)),
                      x_init=_steady(6.4)),
 }
 
