@@ -37,7 +37,7 @@ Readings of the data (see ``docs/data_readings.md``, 'DC/DC converter'):
   applies β over the whole sampling interval (no computation delay).
 
 Figures: 3.3 (mode boundary and peak-current curves) and simulated versions of 3.5
-(load step 12.8 -> 6.4 Ω), 3.6 (start-up at 6.4 Ω) and 3.7 (overload 1.6 Ω).
+(load step 12.8 → 6.4 Ω), 3.6 (start-up at 6.4 Ω) and 3.7 (overload 1.6 Ω).
 """
 
 from __future__ import annotations
@@ -557,10 +557,10 @@ def _steady(R: float) -> tuple[float, float]:
 
 #: the three scenarios of 3.1.4 (figure number -> setup)
 SCENARIOS: dict[str, DCDCSetup] = {
-    "3.5": DCDCSetup(name="load step 12.8 -> 6.4 Ohm", load_steps=((0.0, 12.8), (5e-3, 6.4)),
+    "3.5": DCDCSetup(name="load step 12.8 → 6.4 Ω", load_steps=((0.0, 12.8), (5e-3, 6.4)),
                      x_init=_steady(12.8)),
-    "3.6": DCDCSetup(name="start-up at 6.4 Ohm", load_steps=((0.0, 6.4),), x_init=(0.0, 0.0)),
-    "3.7": DCDCSetup(name="overload 6.4 -> 1.6 Ohm", load_steps=((0.0, 6.4), (5e-3, 1.6)),
+    "3.6": DCDCSetup(name="start-up at 6.4 Ω", load_steps=((0.0, 6.4),), x_init=(0.0, 0.0)),
+    "3.7": DCDCSetup(name="overload 6.4 → 1.6 Ω", load_steps=((0.0, 6.4), (5e-3, 1.6)),
                      x_init=_steady(6.4)),
 }
 
@@ -718,7 +718,8 @@ def _scenario_figure(number: str, out_dir: Path, quick: bool) -> FigureOutput:
                         load_steps=tuple((min(t0, 2e-3), r) for t0, r in setup.load_steps))
     run = simulate(setup)
     t_ms = run.t * 1e3
-    title = f"DC/DC converter, {setup.name} (simulated, Ts = {setup.sampling})"
+    title = (f"DC/DC converter, {setup.name} (simulated, "
+             f"$T_s$ = {setup.Ts * 1e6:.0f} µs)")
     fig = plot_waveforms(t_ms, run.v, run.i, run.i_hat, run.peak, run.beta, run.beta_limit,
                          run.R, setup.ipk, title)
     ss = run.steady_state()
@@ -737,9 +738,9 @@ def _scenario_figure(number: str, out_dir: Path, quick: bool) -> FigureOutput:
     return save_figure(fig, number, title, out_dir, data, headline)
 
 
-@register("3.5", "DC/DC converter: load step 12.8 -> 6.4 Ohm (simulated)")
+@register("3.5", "DC/DC converter: load step 12.8 → 6.4 Ω (simulated)")
 def fig_3_5(out_dir: Path, *, quick: bool = False) -> FigureOutput:
-    """Generator of the simulated Fig. 3.5 (load step 12.8 -> 6.4 Ω).
+    """Generator of the simulated Fig. 3.5 (load step 12.8 → 6.4 Ω).
 
     Parameters
     ----------
