@@ -111,9 +111,10 @@ def test_chain_rpi_zonotope_is_rpi_by_support_functions(n, head):
     Z, res = rpi_zonotope(AK, c.W, order=order, head=head, return_diagnostics=True)
     assert Z.num_generators <= order * n
     assert _rpi_violation(AK, c.W, Z, np.random.default_rng(n)) <= 1e-12
-    # the certificate as reported: row sums within λ, a rounding-level residual
-    assert np.all(res.row_sums <= res.scale * (1 + 1e-12))
-    assert res.residual <= 1e-10
+    # the certificate as reported: non-negative row slack, a rounding-level residual,
+    # scalings no larger than the LP's
+    assert np.all(res.slack >= 0) and res.residual <= 1e-10
+    assert res.scale <= 1 + 1e-6
     assert res.status == "approximation" and math.isfinite(res.error_bound)
 
 

@@ -68,14 +68,15 @@ class ZonotopeRPIResult:
 
     Attributes
     ----------
-    set : the RPI zonotope ``Z = c ⊕ F_j ⊕ λ G_s B_∞`` (head F_j, LP tail).
+    set : the RPI zonotope ``Z = c ⊕ F_j ⊕ G diag(s) B_∞`` (head F_j, LP tail).
     template : the tail template G (n, p) of the LP that produced Z (unit columns).
-    scalings : s (p,), the LP's scalings (times λ); zero for dropped template columns.
-    scale : λ >= 1, the exact re-scaling applied after the LP (see ``Notes`` of
-        :func:`rpi_zonotope`); 1 up to rounding when the LP answer is exact.
-    row_sums : (p',) ``λ Σ_j |Γ_A,ij| + Σ_j |Γ_W,ij|`` over the kept generators; all
-        <= λ is the containment certificate.
-    residual : ``max |G_s [Γ_A, Γ_W] − [A G_s, G_W]|`` of the corrected certificate.
+    scalings : s (p,), the certified scalings; zero for dropped template columns.
+    scale : ``max_i s_i / s_i^LP``, the certified scalings against the LP's (<= 1 up
+        to the certificate's margin: the exact solve for the LP's representation is
+        never larger than the LP's answer).
+    slack : (p',) ``s − |Γ| s − |Ω| 1 >= 0`` over the kept generators, the
+        containment certificate row by row (see ``Notes`` of :func:`rpi_zonotope`).
+    residual : ``max |G [Γ, Ω] − [A G, G_T]|`` of the corrected representation.
     objective : ``Σ_k h_{Z − c}(d_k)`` over the objective directions.
     head : j, the number of exact terms ``A^t W`` (t < j) in front of the tail.
     error_bound : r with ``Z ⊆ F_∞ ⊕ r B_∞`` (the tail's ∞-radius; certified).
@@ -96,7 +97,7 @@ class ZonotopeRPIResult:
     template: np.ndarray = field(repr=False)
     scalings: np.ndarray = field(repr=False)
     scale: float = 1.0
-    row_sums: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    slack: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     residual: float = 0.0
     objective: float = 0.0
     head: int = 0
@@ -172,33 +173,44 @@ def _lp_scalings(A: np.ndarray, G: np.ndarray, GW: np.ndarray, weights: np.ndarr
     return x[:p], T, "optimal", nv, rows
 
 
-def _certify(A: np.ndarray, Gs: np.ndarray, GW: np.ndarray, T: np.ndarray, s: np.ndarray,
-             t: Tolerance) -> tuple[float, np.ndarray, float]:
-    """Exact certificate of ``A (λ Z_0) ⊕ W_0 ⊆ λ Z_0``, ``Z_0 = G_s B_∞``.
+def _certify(A: np.ndarray, G: np.ndarray, GW: np.ndarray, Gam: np.ndarray,
+             Om: np.ndarray, t: Tolerance) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Exact scalings for a fixed representation ``A G = G Γ``, ``G_W = G Ω``.
 
-    ``Γ = diag(s)^{-1} T`` is corrected by the least-squares solution of
-    ``G_s ΔΓ = [A G_s, G_W] − G_s Γ`` (the LP's equality residual); with row sums
-    ``a_i = Σ_j |Γ_A,ij|`` and ``w_i = Σ_j |Γ_W,ij|`` the containment holds for every
-    ``λ >= w_i / (1 − a_i)`` (then ``λ a_i + w_i <= λ``).  Returns (λ, row sums, residual).
+    ``[Γ, Ω]`` (from the LP) is first corrected by the least-squares solution of
+    ``G [ΔΓ, ΔΩ] = [A G, G_W] − G [Γ, Ω]`` (the LP's equality residual; G unit
+    columns).  With ``H = |Γ|`` and ``h = |Ω| 1`` the zonotope ``G diag(s) B_∞`` is RPI
+    for every ``s >= 0`` with ``H s + h <= s`` (row i of the containment certificate
+    of ``[A G diag(s), G_W]`` in ``G diag(s)``: ``Γ_s = diag(s)^{-1} Γ diag(s)``,
+    ``Ω_s = diag(s)^{-1} Ω``).  If ``ρ(H) < 1`` the least such s is
+    ``(I − H)^{-1} h``; ``s = (I − H)^{-1} (h + δ 1)``, ``δ = feasibility · max h``, keeps
+    every row strictly inside so that rounding cannot break it, and rows with
+    ``s_i <= 0`` are none (``(I − H)^{-1} >= 0``).  Returns ``(s, row slack, residual)``,
+    or None when the residual is above rounding level or ``ρ(H) >= 1``.
     """
-    p = Gs.shape[1]
-    Gam = T / s[:, None]
-    target = np.hstack([A @ Gs, GW])
-    E = target - Gs @ Gam
-    Gam = Gam + np.linalg.lstsq(Gs, E, rcond=None)[0]
-    residual = float(np.max(np.abs(Gs @ Gam - target), initial=0.0))
-    a = np.abs(Gam[:, :p]).sum(axis=1)
-    w = np.abs(Gam[:, p:]).sum(axis=1)
-    scale_ref = float(np.max(np.abs(target), initial=1.0))
-    if residual > t.lp_residual * max(1.0, scale_ref) or np.any(a >= 1.0):
-        return math.inf, a + w, residual
-    lam = max(1.0, float(np.max(w / (1.0 - a))))
-    return lam, lam * a + w, residual
+    target = np.hstack([A @ G, GW])
+    X = np.hstack([Gam, Om])
+    X = X + np.linalg.lstsq(G, target - G @ X, rcond=None)[0]
+    residual = float(np.max(np.abs(G @ X - target), initial=0.0))
+    if residual > t.zero * max(1.0, float(np.max(np.abs(target), initial=0.0))):
+        return None
+    p = G.shape[1]
+    H = np.abs(X[:, :p])
+    h = np.abs(X[:, p:]).sum(axis=1)
+    if p == 0 or float(np.max(np.abs(np.linalg.eigvals(H)))) >= 1.0:
+        return None
+    delta = t.feasibility * max(float(np.max(h)), t.zero)
+    scal = np.linalg.solve(np.eye(p) - H, h + delta)
+    slack = scal - H @ scal - h                        # >= 0 is the certificate
+    if np.any(scal <= 0) or np.any(slack < 0):
+        return None
+    return scal, slack, residual
 
 
 def _solve_template(A: np.ndarray, G: np.ndarray, GW: np.ndarray, D: np.ndarray,
                     t: Tolerance) -> tuple[Any, ...] | None:
-    """One template: LP, drop zero scalings, certify.  None when infeasible."""
+    """One template: LP, drop zero scalings, exact scalings for the LP's representation
+    (:func:`_certify`).  None when infeasible or not certified."""
     G = G / np.linalg.norm(G, axis=0)
     wscale = float(np.max(np.abs(GW)))
     GWn = GW / wscale
@@ -211,16 +223,18 @@ def _solve_template(A: np.ndarray, G: np.ndarray, GW: np.ndarray, D: np.ndarray,
     if not np.any(keep):
         return None
     p = G.shape[1]
-    Tk = T[keep][:, np.r_[np.flatnonzero(keep), p + np.arange(GW.shape[1])]]
-    Gs = G[:, keep] * s[keep]
-    lam, sums, residual = _certify(A, Gs, GWn, Tk, s[keep], t)
-    if not math.isfinite(lam):
+    idx = np.flatnonzero(keep)
+    Gam = T[np.ix_(idx, idx)] / s[idx][None, :]        # A g_j = Σ_i Γ_ij g_i
+    Om = T[idx][:, p:]                                 # G_W = G Ω
+    got = _certify(A, G[:, idx], GWn, Gam, Om, t)
+    if got is None:
         return None
+    sc, slack, residual = got
     scal = np.zeros(p)
-    scal[keep] = lam * s[keep] * wscale
-    Gz = lam * Gs * wscale
+    scal[idx] = sc * wscale
+    Gz = G[:, idx] * scal[idx]
     objective = float(np.abs(D @ Gz).sum())
-    return Gz, G, scal, lam, sums, residual, objective, nv, rows
+    return Gz, G, scal, float(np.max(sc / s[idx])), slack, residual, objective, nv, rows
 
 
 def _candidates(A: np.ndarray, GW: np.ndarray, order: float | None, t: Tolerance
@@ -391,13 +405,17 @@ def rpi_zonotope(A: Any, W: Zonotope, template: Any = None, *, order: float | No
     machine): 1–30 ms at n <= 4, 0.1–0.3 s at n = 8, 0.4–1.5 s at n = 12 (tail order
     2–4) per template.
 
-    *Certificate.*  Columns with ``s_i = 0`` are dropped (``G_s = G diag(s)`` on the
-    rest); ``Γ = diag(s)^{-1} T`` is corrected by least squares so that
-    ``G_s [Γ_A, Γ_W] = [A G_s, G_T]`` holds to rounding (``residual``, about 1e-15
-    relative), and the least ``λ >= 1`` with ``λ ‖Γ_A,i‖_1 + ‖Γ_W,i‖_1 <= λ`` for every
-    row is applied (``λ = max_i ‖Γ_W,i‖_1 / (1 − ‖Γ_A,i‖_1)``, 1 up to rounding since
-    the LP keeps a margin): then ``A (λ G_s) B_∞ ⊕ G_T B_∞ = λ G_s [Γ_A, Γ_W/λ] B_∞ ⊆
-    λ G_s B_∞``.  Cost: the LPs above plus O(n p²) for the certificate and
+    *Certificate.*  Columns with ``s_i = 0`` are dropped; the LP's ``T`` gives a
+    representation ``A G = G Γ``, ``G_T = G Ω`` (``Γ_ij = T_ij / s_j``), corrected by
+    least squares so that it holds to rounding (``residual``, accepted below
+    ``Tolerance.zero`` relative).  For a fixed representation the containment
+    certificate of ``[A G diag(s), G_T]`` in ``G diag(s)`` has rows
+    ``(|Γ| s + |Ω| 1)_i / s_i``, so every ``s`` with ``|Γ| s + |Ω| 1 <= s`` is RPI; when
+    ``ρ(|Γ|) < 1`` the scalings are re-computed exactly as
+    ``s = (I − |Γ|)^{-1} (|Ω| 1 + δ 1)`` (``δ = Tolerance.feasibility · max |Ω| 1``,
+    a margin against rounding; ``slack`` reports the rows).  This is never larger
+    than the LP's answer and does not divide LP errors by small scalings.  Cost: the
+    LPs above plus O(p³) for the certificate and
     O(j n² q) for the head.
     """
     t = resolve(tolerance_argument("rpi_zonotope", tolerance))
@@ -455,17 +473,18 @@ def rpi_zonotope(A: Any, W: Zonotope, template: Any = None, *, order: float | No
             "tried: no RPI zonotope with these generator directions was found (A must "
             "contract the template in the ℓ1 sense of Sadraddini & Tedrake; try the "
             "default modal template or a larger order)")
-    total, j, Hd, (Gz, Gt, scal, lam, sums, residual, _, nv, rows) = best
+    total, j, Hd, (Gz, Gt, scal, lam, slack, residual, _, nv, rows) = best
     Z = Zonotope(c, np.hstack([Hd, Gz]), tolerance=t)
     if not return_diagnostics:
         return Z
     r = float(np.max(np.abs(Gz).sum(axis=1)))
     out = ZonotopeRPIResult(
-        set=Z, template=Gt, scalings=scal, scale=lam, row_sums=sums, residual=residual,
+        set=Z, template=Gt, scalings=scal, scale=lam, slack=slack, residual=residual,
         objective=total, head=j, error_bound=r, lp_variables=nv, lp_rows=rows,
         candidates=tried, iterations=tried, converged=True, status="approximation",
         message=(f"RPI zonotope F_{j} ⊕ T with {Z.num_generators} generators (tail: "
                  f"{Gz.shape[1]} of {Gt.shape[1]} template generators, containment LP, "
-                 f"{tried} LP(s)); certificate residual {residual:.1e}, scale {lam:.6g};"
+                 f"{tried} LP(s)); certificate residual {residual:.1e}, min slack "
+                 f"{float(np.min(slack)):.1e};"
                  f" F_inf ⊆ Z ⊆ F_inf ⊕ {r:.3e}·B_inf"))
     return Z, out
