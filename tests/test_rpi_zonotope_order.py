@@ -157,17 +157,23 @@ def test_random_systems_rpi_and_contain_f_inf(seed):
     assert np.all(hz <= hf + (res.error_bound + tail) * l1 + 1e-12)
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), n=st.integers(2, 5),
-       rho=st.floats(0.3, 0.97))
-def test_property_rpi_for_random_schur_matrices(seed, n, rho):
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), n=st.integers(2, 6), rho=st.floats(0.3, 0.97),
+       q=st.integers(1, 7), log_scale=st.floats(-3, 1), head=st.sampled_from([0, "auto"]))
+def test_property_rpi_for_random_schur_matrices(seed, n, rho, q, log_scale, head):
+    """Random Schur A, W with 1..7 generators (flat ones too) of any size."""
     A = _random_schur(seed, n, rho)
-    W = rs.Zonotope.from_box(-0.1 * np.ones(n), 0.1 * np.ones(n))
+    rng = np.random.default_rng(seed)
+    W = rs.Zonotope(0.1 * rng.normal(size=n), 10 ** log_scale * rng.normal(size=(n, q)))
     try:
-        Z = rpi_zonotope(A, W, order=6, head="auto")
+        Z, res = rpi_zonotope(A, W, order=6, head=head, return_diagnostics=True)
     except InvalidInputError:  # ill-conditioned eigenvectors or a large minimal template
         return
-    assert _rpi_violation(A, W, Z, np.random.default_rng(seed)) <= 1e-12
+    D = rng.normal(size=(2000, n))
+    hz = np.asarray(Z.support(D)) - D @ Z.center
+    viol = np.asarray(Z.support(D @ A)) + np.asarray(W.support(D)) - np.asarray(Z.support(D))
+    assert np.all(viol <= 1e-12 * np.maximum(hz, 1.0))
+    assert np.all(res.slack >= 0)
 
 
 def test_f_inf_inside_for_chains_and_head_shrinks_the_bound():
