@@ -413,10 +413,10 @@ def rpi_zonotope(A: Any, W: Zonotope, template: Any = None, *, order: float | No
     ``(|Γ| s + |Ω| 1)_i / s_i``, so every ``s`` with ``|Γ| s + |Ω| 1 <= s`` is RPI; when
     ``ρ(|Γ|) < 1`` the scalings are re-computed exactly as
     ``s = (I − |Γ|)^{-1} (|Ω| 1 + δ 1)`` (``δ = Tolerance.feasibility · max |Ω| 1``,
-    a margin against rounding; ``slack`` reports the rows).  This is never larger
-    than the LP's answer and does not divide LP errors by small scalings.  Cost: the
-    LPs above plus O(p³) for the certificate and
-    O(j n² q) for the head.
+    a margin against rounding; ``slack`` reports the rows).  This is no larger than the
+    LP's answer up to the margins (``scale``) and does not divide LP errors by small
+    scalings.  Cost: the LPs above plus O(p³) for the certificate and O(j n² q) for
+    the head.
     """
     t = resolve(tolerance_argument("rpi_zonotope", tolerance))
     A = as_square("A", A)
