@@ -17,6 +17,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from bench._nmpc_warm import warm_kernels
 from cases.inverted_pendulum import BENCH_Q, X_UP, benchmark_ocp, pendulum_ode
 from controllers.nmpc import ActiveSetSQP, InPASQP, OptimalControlProblem, compiled, integrate, ops
 
@@ -64,7 +65,11 @@ def offline_solution(ocp: OptimalControlProblem, x0: np.ndarray, tol: float) -> 
 def mpc_loop(ocp: OptimalControlProblem, cls: type, x0: np.ndarray, plant: Callable,
              steps: int, noise: float, tol: float, seed: int = 0,
              initial: Any = None) -> dict[str, Any]:
-    """Closed loop: both methods start from the same off-line solution ``initial``."""
+    """Closed loop: both methods start from the same off-line solution ``initial``.
+
+    The model's kernels are built and the solver makes its first (untimed) solve before
+    the clock starts, so no compile falls inside a timed step."""
+    warm_kernels(ocp)
     solver = cls(ocp, tol=tol, max_iter=200, raise_on_failure=False)
     rng = np.random.default_rng(seed)
     x = x0.copy()
@@ -98,6 +103,7 @@ def bench_pendulum(N: int, steps: int = 40) -> dict[str, Any]:
         return integrate(lambda xx, uu: pendulum_ode(xx, 0.9 * uu), x, u, DT, "rk4", 4)
 
     x0 = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
+    warm_kernels(ocp)
     init = offline_solution(ocp, x0, 1e-6)
     out: dict[str, Any] = {c.__name__: mpc_loop(ocp, c, x0, plant, steps, 0.02, 1e-6,
                                                  initial=init) for c in (InPASQP, ActiveSetSQP)}
@@ -112,6 +118,7 @@ def bench_ship(N: int = 140, steps: int = 20) -> dict[str, Any]:
         return integrate(ship_ode, x, u, 0.1, "euler", 1)
 
     x0 = np.array([3.0, 0.0, np.pi / 3, 0.0, 0.25])
+    warm_kernels(ocp)
     t = time.perf_counter()
     init = offline_solution(ocp, x0, 1e-6)
     offline_s = time.perf_counter() - t
@@ -133,6 +140,7 @@ def bench_scaling(Ns: tuple[int, ...] = (10, 30, 100, 300, 1000)) -> dict[str, A
     per_it, per_sqp = [], []
     for N in Ns:
         ocp = base.with_horizon(N)
+        warm_kernels(ocp)
         s = InPASQP(ocp, tol=1e-8, max_iter=400, raise_on_failure=False)
         x0 = np.array([np.pi - 0.2, 0.0, 0.1, 0.0])
         r = s.solve(x0)
@@ -156,6 +164,10 @@ def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
         import casadi as ca
     except ImportError:
         return "casadi not installed (pip install casadi) -- skipped"
+    try:  # the case's model calls NumPy on SX values: keep CasADi's legacy result types
+        ca.GlobalOptions.setNumpyMode(-1)  # (silently; casadi >= 3.8 warns otherwise)
+    except AttributeError:
+        pass
     X = ca.SX.sym("x", 4)
     U = ca.SX.sym("u", 1)
     rhs = ca.vertcat(*pendulum_ode([X[i] for i in range(4)], [U[0]]))  # the case's model
@@ -189,12 +201,14 @@ def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
     lbg = ubg = [0.0] * (4 * (N + 1))
     solvers = {
         "CasADi IPOPT (warm)": ca.nlpsol("ip", "ipopt", nlp, cast(Any, {
-            "ipopt.print_level": 0, "print_time": 0, "ipopt.tol": 1e-6,
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-6,
             "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
             "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})),
         "CasADi sqpmethod+qrqp": ca.nlpsol("sq", "sqpmethod", nlp, cast(Any, {
-            "qpsol": "qrqp", "print_time": 0, "print_header": False, "print_iteration": False,
-            "qpsol_options": {"print_iter": False, "print_header": False, "error_on_fail": False},
+            "qpsol": "qrqp", "print_time": False, "print_header": False,
+            "print_iteration": False, "print_status": False,
+            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
+                              "error_on_fail": False},
             "tol_pr": 1e-6, "tol_du": 1e-6})),
     }
 

@@ -7,6 +7,10 @@ records the verification: both chapter-2 solvers give the same closed loop (and 
 case's constraint holds); the SciPy SLSQP reference is timed on the same problems as
 a peer.  The DC/DC rows state the per-step time against the 150 µs / 300 µs sampling
 budgets of 3.1.
+
+Every model's compiled kernels are built (or loaded from the disk cache) and every solver
+has run once before its timed loop (:func:`bench._nmpc_warm.warm_kernels` and an untimed
+run), so no numba compile falls inside a timed step.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+
+from bench._nmpc_warm import warm_kernels
 
 
 def _row(case: str, library: str, secs: np.ndarray | None, ok: bool, note: str) -> dict[str, Any]:
@@ -32,6 +38,7 @@ def _pendulum(quick: bool) -> list[dict[str, Any]]:
 
     s = ip.PendulumSetup(steps=30 if quick else 150)
     ocp = ip.make_ocp(s)
+    warm_kernels(ocp)
     reps = 1 if quick else 3
     out, runs = {}, {}
     for kind in ("sqp", "inpa"):
@@ -58,6 +65,7 @@ def _ship(quick: bool) -> list[dict[str, Any]]:
     for ts in ("0.1min", "0.1s"):
         s = ss.ShipSetup(time_step=ts, N=70 if quick else 140, steps=4 if quick else 20)
         ocp = ss.make_ocp(s)
+        warm_kernels(ocp)
         res, runs = {}, {}
         for kind in ("sqp", "inpa"):
             runs[kind] = ss.simulate(s, kind, ocp)
@@ -79,7 +87,12 @@ def _dcdc(quick: bool) -> list[dict[str, Any]]:
         s = replace(dc.SCENARIOS["3.7"], sampling=sampling,
                     duration=6e-3 if quick else 20e-3,
                     load_steps=((0.0, 6.4), (2e-3 if quick else 5e-3, 1.6)))
+        # simulate() builds its own problem: the same model, so building this one's kernels
+        # writes the marker that lets the timed run's model load them at its first
+        # evaluation (in the untimed k = 0 solve)
+        warm_kernels(dc.make_ocp(s)[0])
         for kind, lib in (("inpa", "robustsets InPASQP"), ("sqp", "robustsets ActiveSetSQP")):
+            dc.simulate(replace(s, duration=10 * dc.SAMPLING[sampling]), kind)  # warm-up
             run = dc.simulate(s, kind)
             secs = np.array(run.log.seconds[1:])
             ok = bool(np.max(run.peak[run.steady_state()]) <= 75.0 + 1e-6)
@@ -101,6 +114,8 @@ def _model_ship(quick: bool) -> list[dict[str, Any]]:
     for c in ("nlmpc", "lmpc"):
         s = ms.ModelShipSetup(controller=c, duration=dur)
         ocp = ms.make_ocp(s)
+        warm_kernels(ocp)
+        ms.simulate(replace(s, duration=0.05), "inpa", ocp)  # warm-up (untimed)
         lp = ms.simulate(s, "inpa", ocp)
         ok = bool(np.all(np.abs(lp.delta) <= ms.DELTA_MAX + 1e-9) and all(lp.log.converged))
         case = f"model ship {c} N=7 Ts=10ms ({len(lp.delta)} steps)"

@@ -119,6 +119,32 @@ class ModelKernels:
         after = self.threshold if self.model.jit_after is None else self.model.jit_after
         if self.calls <= after or not switch.enabled():
             return None
+        return self._build()
+
+    def build(self) -> Any:
+        """Compile the kernels now (or load them from numba's disk cache), whatever the
+        ``jit_after`` threshold says.
+
+        Returns
+        -------
+        module or None
+            The kernels; None when the compiled path is off or building failed.
+
+        Notes
+        -----
+        For callers that time the model afterwards (the benchmarks, a real-time loop's
+        set-up): the compile (seconds, once per machine) or the cache load (~0.05 s)
+        happens here, not at the ``jit_after``-th evaluation inside the timed loop.
+        Cost: as one :meth:`module` call that builds.
+        """
+        if self.mod is not None:
+            return self.mod if switch.enabled() else None
+        if self.failed or not switch.enabled():
+            return None
+        return self._build()
+
+    def _build(self) -> Any:
+        """Print, import and warm the kernel module (see :meth:`module`)."""
         from . import model_kernels as gen
 
         m = self.model
