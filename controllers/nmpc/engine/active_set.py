@@ -29,6 +29,7 @@ import numpy as np
 from robustsets.errors import NumericalError
 from robustsets.tolerance import Tolerance
 
+from .. import compiled
 from ..problem import Linearization, OptimalControlProblem
 from .eqp import EQPData
 from .iterate import Iterate
@@ -58,6 +59,12 @@ class QPOptions:
         Add (drop) every blocking constraint (negative multiplier) at once.
     block_tol
         Relative tolerance deciding which ratios are reached at the same step length.
+    compiled_exchange
+        The exchange phase may run in the compiled kernel
+        (:func:`~controllers.nmpc.compiled.qp.compiled_exchange`) when the compiled path
+        is on.  Only valid when ``factorize`` first tries each working set without
+        convexification (the SQP's ``"auto"`` and ``"none"`` rules): the kernel hands
+        every Z_uu that is not positive definite back to this loop.
     """
 
     tol: float
@@ -67,6 +74,7 @@ class QPOptions:
     multi_add: bool = True
     multi_drop: bool = True
     block_tol: float = 1e-8
+    compiled_exchange: bool = False
 
 
 @dataclass
@@ -199,7 +207,22 @@ def _exchange_phase(
     tol = options.tol
     feas = max(tol, options.tolerance.feasibility)
     Wc, Wb = loop.Wc, loop.Wb
-    while loop.solves < min(budget - 1, options.exchange_limit):
+    limit = min(budget - 1, options.exchange_limit)
+    ended = False
+    if (options.compiled_exchange and base.N > 0 and base.nu > 0 and loop.solves < limit
+            and not loop.force_project and compiled.enabled()):
+        # the same solves on the compiled kernels without objects (compiled/qp.py); this
+        # loop takes over
+        # at a working set the kernel hands back
+        from ..compiled.qp import compiled_exchange
+
+        end = compiled_exchange(lin, dx0, base, Wc, Wb, loop.seen, loop.solves, loop.adds,
+                                loop.drops, limit, tol, feas, options.tolerance.rank)
+        loop.solves, loop.adds, loop.drops, loop.seen = end.solves, end.adds, end.drops, end.seen
+        if end.status == "optimal":
+            return loop.outcome("optimal", sol=end.sol, fac=end.fac)
+        ended = end.status == "ended"
+    while not ended and loop.solves < limit:
         try:
             fac, projected = factorize(base.with_working_set(Wc, Wb), loop.force_project)
         except NumericalError:

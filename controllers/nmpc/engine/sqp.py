@@ -445,7 +445,8 @@ class ActiveSetSQP:
     def _qp_options(self) -> QPOptions:
         return QPOptions(tol=self.tol, tolerance=self.tolerance, strategy=self.strategy,
                          exchange_limit=self.exchange_limit, multi_add=self.multi_add,
-                         multi_drop=self.multi_drop, block_tol=self.block_tol)
+                         multi_drop=self.multi_drop, block_tol=self.block_tol,
+                         compiled_exchange=self.convexify in ("auto", "none"))
 
     def _qp(self, lin: Linearization, it: Iterate, x0: np.ndarray, budget: int) -> QPOutcome:
         """The QP (2.75)/(2.79) at one linearisation, by the working-set loop."""

@@ -1,0 +1,163 @@
+"""Compiled (numba) exchange step of the working-set loop.
+
+Driven by :mod:`controllers.nmpc.compiled.qp`; importing this module imports numba.
+:func:`exchange` does, after one solve of the exchange phase, what the reference loop
+:func:`controllers.nmpc.engine.active_set._exchange_phase` does with its NumPy
+expressions: the linearised constraint values at the solution,
+:math:`c + C_x\\delta x + C_u\\delta u` and :math:`\\bar c + \\bar C_x \\delta x`
+(each product summed in index order), the exchange (violated non-working rows, value
+> ``feas``, join; working rows with a multiplier below ``-tol`` leave; all at once) and
+the test whether the new working sets were met before.
+
+It calls no other compiled function on purpose: numba links a callee's code into the
+caller's module and optimises it again, so a kernel that called the stage kernels of
+:mod:`.recursion_kernels` would cost their compile time a second time (measured: about
+10 s more of cold compile on 2 cores); the driver calls the stage kernels from Python
+instead, a few microseconds per solve.
+
+Cost: O(N (nc + ncs) n) for the constraint values plus O(S N (nc + ncs)) for the
+repetition test after S solves.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from . import numba as _numba
+
+_nb: Any = _numba()
+_njit = _nb.njit(cache=True, fastmath=False)
+
+__all__ = ["exchange", "OPTIMAL", "ENDED", "EXCHANGED"]
+
+#: return codes of :func:`exchange`
+OPTIMAL, ENDED, EXCHANGED = 0, 1, 2
+
+
+@_njit
+def _seen_before(seen, nseen, nWc, nWb):
+    """True when the working sets (nWc, nWb) are one of the first ``nseen`` rows of
+    ``seen`` (each row: nWc then nWb, flattened)."""
+    N, nc = nWc.shape
+    ncs = nWb.shape[1]
+    off = N * nc
+    for s in range(nseen):
+        same = True
+        for k in range(N):
+            for r in range(nc):
+                if seen[s, k * nc + r] != nWc[k, r]:
+                    same = False
+                    break
+            if not same:
+                break
+        if same:
+            for k in range(N + 1):
+                for r in range(ncs):
+                    if seen[s, off + k * ncs + r] != nWb[k, r]:
+                        same = False
+                        break
+                if not same:
+                    break
+        if same:
+            return True
+    return False
+
+
+@_njit
+def _remember(seen, row, Wc, Wb):
+    """Store the working sets as row ``row`` of ``seen``."""
+    N, nc = Wc.shape
+    ncs = Wb.shape[1]
+    off = N * nc
+    for k in range(N):
+        for r in range(nc):
+            seen[row, k * nc + r] = Wc[k, r]
+    for k in range(N + 1):
+        for r in range(ncs):
+            seen[row, off + k * ncs + r] = Wb[k, r]
+
+
+@_njit
+def exchange(C, Cx, Cu, Cb, Cbx, Wc, Wb, dx, du, dmu, tol, feas, seen, counts, nWc, nWb):
+    """The exchange after one solve: violated rows in, negative multipliers out.
+
+    Parameters
+    ----------
+    C, Cx, Cu, Cb, Cbx
+        Linearised mixed (N, nc) and state (N+1, ncs) constraints at the iterate.
+    Wc, Wb
+        Working sets of the solve (replaced by the new ones unless the return is 0 or 1).
+    dx, du, dmu
+        The solve's δx, δu and mixed-row multipliers (no working state rows: their
+        multipliers are 0).
+    tol, feas
+        Multiplier and feasibility thresholds.
+    seen
+        bool (rows, N nc + (N+1) ncs): the working sets met so far, ``counts[3]`` rows of
+        them (the new one is appended).
+    counts
+        int64 (4,): solves, additions, removals, rows of ``seen`` (additions, removals and
+        rows are updated).
+    nWc, nWb
+        Work arrays of the shapes of Wc, Wb.
+
+    Returns
+    -------
+    int
+        :data:`OPTIMAL`: no violated row and no negative multiplier (nothing changed);
+        :data:`ENDED`: the new working sets were met before (nothing changed); 2: the
+        working sets were exchanged.
+    """
+    N, nc = Wc.shape
+    ncs = Wb.shape[1]
+    nx = dx.shape[1]
+    nu = du.shape[1]
+    n_in = 0
+    n_out = 0
+    for k in range(N):
+        for r in range(nc):
+            if Wc[k, r]:
+                out = dmu[k, r] < -tol
+                nWc[k, r] = not out
+                if out:
+                    n_out += 1
+            else:
+                a = 0.0
+                for j in range(nx):
+                    a += Cx[k, r, j] * dx[k, j]
+                b = 0.0
+                for j in range(nu):
+                    b += Cu[k, r, j] * du[k, j]
+                enter = (C[k, r] + a) + b > feas
+                nWc[k, r] = enter
+                if enter:
+                    n_in += 1
+    for r in range(ncs):
+        nWb[0, r] = Wb[0, r]
+    for k in range(1, N + 1):
+        for r in range(ncs):
+            if Wb[k, r]:
+                nWb[k, r] = True
+            else:
+                a = 0.0
+                for j in range(nx):
+                    a += Cbx[k, r, j] * dx[k, j]
+                enter = Cb[k, r] + a > feas
+                nWb[k, r] = enter
+                if enter:
+                    n_in += 1
+    if n_in == 0 and n_out == 0:
+        return OPTIMAL
+    if _seen_before(seen, counts[3], nWc, nWb):
+        return ENDED
+    _remember(seen, counts[3], nWc, nWb)
+    counts[3] += 1
+    counts[1] += n_in
+    counts[2] += n_out
+    for k in range(N):
+        for r in range(nc):
+            Wc[k, r] = nWc[k, r]
+    for k in range(N + 1):
+        for r in range(ncs):
+            Wb[k, r] = nWb[k, r]
+    return EXCHANGED
