@@ -4,10 +4,81 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import compiled
+from .factorization import Factorization
 from .iterate import Iterate
 from .sqp import ActiveSetSQP
 
-__all__ = ["InPASQP"]
+__all__ = ["InPASQP", "shifted_ne_rollout", "reference_ne_rollout"]
+
+
+def shifted_ne_rollout(fac: Factorization, dx0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r"""First-order correction of the shifted solution from δx(0) (Theorem 2.1.2).
+
+    Parameters
+    ----------
+    fac
+        The previous solve's last factorisation (its QP data gives f_x, f_u).
+    dx0
+        :math:`\delta x(0) = x_0 - \hat x(0)`, (nx,).
+
+    Returns
+    -------
+    tuple
+        (δx (N+1, nx), δu (N, nu)): with the gains shifted by one stage (the last one
+        repeated), :math:`s = \min(k+1, N-1)`,
+        :math:`\delta u(k) = K^*(s)\delta x(k)` and
+        :math:`\delta x(k+1) = (f_x(s) + f_u(s) K^*(s))\delta x(k)`.
+
+    Notes
+    -----
+    O(N n^2 m).  With the compiled path on, one kernel
+    (:mod:`controllers.nmpc.compiled.ne_kernels`) does the loop over the stages; the
+    reference is :func:`reference_ne_rollout` (the same numbers to rounding).
+    """
+    if not compiled.enabled():
+        return reference_ne_rollout(fac, dx0)
+    from ..compiled.ne_kernels import ne_rollout
+
+    N, nu, nx = fac.K.shape
+    dx, du = np.empty((N + 1, nx)), np.empty((N, nu))
+    x0 = np.empty(nx)
+    x0[...] = dx0
+    f64 = np.ascontiguousarray
+    ne_rollout(f64(fac.data.fx, dtype=np.float64), f64(fac.data.fu, dtype=np.float64),
+               f64(fac.K, dtype=np.float64), x0, dx, du)
+    return dx, du
+
+
+def reference_ne_rollout(fac: Factorization, dx0: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`shifted_ne_rollout` in plain NumPy (the reference).
+
+    Parameters
+    ----------
+    fac
+        The previous solve's last factorisation.
+    dx0
+        δx(0), (nx,).
+
+    Returns
+    -------
+    tuple
+        (δx, δu) as :func:`shifted_ne_rollout`; O(N n^2 m).
+    """
+    data = fac.data
+    N, _, nx = fac.K.shape
+    K = np.concatenate([fac.K[1:], fac.K[-1:]], axis=0)  # the gains of the shifted stages
+    # closed-loop maps f_x + f_u K*(k) of the shifted stages: one product per stage
+    M = np.empty((N, nx, nx))
+    M[:-1] = fac.closed_loop_maps()[1:]
+    M[-1] = M[-2] if N > 1 else data.fx[-1] + data.fu[-1] @ fac.K[-1]
+    dx = np.empty((N + 1, nx))
+    dx[0] = dx0
+    for k in range(N):  # δx(k+1) = (f_x + f_u K*) δx(k)
+        dx[k + 1] = M[k] @ dx[k]
+    du = np.einsum("kij,kj->ki", K, dx[:-1])
+    return dx, du
 
 
 class InPASQP(ActiveSetSQP):
@@ -68,17 +139,8 @@ class InPASQP(ActiveSetSQP):
         def sh(a: np.ndarray) -> np.ndarray:
             return np.concatenate([a[1:], a[-1:]], axis=0)
 
-        K = sh(fac.K)
         N, nx = ocp.N, ocp.nx
-        # closed-loop maps f_x + f_u K*(k) of the shifted stages: one product per stage
-        M = np.empty((N, nx, nx))
-        M[:-1] = fac.closed_loop_maps()[1:]
-        M[-1] = M[-2] if N > 1 else data.fx[-1] + data.fu[-1] @ fac.K[-1]
-        dx = np.empty((N + 1, nx))
-        dx[0] = dx0
-        for k in range(N):  # δx(k+1) = (f_x + f_u K*) δx(k)
-            dx[k + 1] = M[k] @ dx[k]
-        du = np.einsum("kij,kj->ki", K, dx[:-1])
+        dx, du = shifted_ne_rollout(fac, dx0)
         if not (np.isfinite(dx).all() and np.isfinite(du).all()):
             return it
         alpha = 1.0
