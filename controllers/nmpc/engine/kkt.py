@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import compiled
 from ..problem import Linearization
 
 __all__ = ["kkt_components", "kkt_residual"]
@@ -40,8 +41,12 @@ def kkt_components(
 
     Notes
     -----
-    Cost O(N (n + m + l)) on the arrays of ``lin`` (no evaluation).
+    Cost O(N (n + m + l)) on the arrays of ``lin`` (no evaluation).  With the compiled
+    path on, one kernel (:mod:`controllers.nmpc.compiled.kkt_kernels`) takes the ten
+    reductions; the values are the same (a maximum does not depend on the order).
     """
+    if compiled.enabled():
+        return _components_from(_compiled_reductions(lin, x, x0, mu, mubar), lin)
     comp = {
         "stationarity_u": float(np.abs(lin.Hu).max()) if lin.Hu.size else 0.0,
         "stationarity_x": float(np.abs(lin.hx).max()) if lin.hx.size else 0.0,
@@ -59,6 +64,41 @@ def kkt_components(
         primal = max(primal, float(lin.Cb[1:].max()))
         dual = max(dual, float((-mubar[1:]).max()))
         compl = max(compl, float(np.abs(mubar[1:] * lin.Cb[1:]).max()))
+    comp["primal"] = max(primal, 0.0)
+    comp["dual"] = max(dual, 0.0)
+    comp["complementarity"] = compl
+    return comp
+
+
+def _compiled_reductions(lin: Linearization, x: np.ndarray, x0: np.ndarray, mu: np.ndarray,
+                         mubar: np.ndarray) -> np.ndarray:
+    """The ten max-reductions of :func:`kkt_components` from the compiled kernel."""
+    from ..compiled.kkt_kernels import kkt_reductions
+
+    def f(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    out = np.empty(10)
+    kkt_reductions(f(lin.Hu), f(lin.hx), f(x[0]), f(x0), f(lin.defect), f(lin.C), f(mu),
+                   f(lin.Cb), f(mubar), out)
+    return out
+
+
+def _components_from(r: np.ndarray, lin: Linearization) -> dict[str, float]:
+    """:func:`kkt_components` assembled from the reductions ``r`` (the same expressions:
+    Python's ``max`` keeps its first argument unless the second is greater)."""
+    v = r.tolist()
+    comp = {
+        "stationarity_u": v[0] if lin.Hu.size else 0.0,
+        "stationarity_x": v[1] if lin.hx.size else 0.0,
+        "initial": v[2],
+        "dynamics": v[3] if lin.defect.size else 0.0,
+    }
+    primal = dual = compl = 0.0
+    if lin.C.size:
+        primal, dual, compl = max(primal, v[4]), max(dual, v[5]), max(compl, v[6])
+    if lin.Cb.shape[1] and lin.Cb.shape[0] > 1:
+        primal, dual, compl = max(primal, v[7]), max(dual, v[8]), max(compl, v[9])
     comp["primal"] = max(primal, 0.0)
     comp["dual"] = max(dual, 0.0)
     comp["complementarity"] = compl
