@@ -23,8 +23,9 @@ infeasible iterates.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import numpy as np
@@ -136,8 +137,9 @@ class EQPData:
         EQPData
             A new object sharing every array except the working sets; O(1).
         """
-        new = replace(self, Wc=Wc, Wb=Wb)
-        new._derived = self._derived
+        new = copy.copy(self)  # shallow: the arrays and the derived data are shared
+        new.Wc = Wc
+        new.Wb = Wb
         return new
 
 
