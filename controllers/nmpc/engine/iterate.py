@@ -116,13 +116,14 @@ class Iterate:
         terminal weight of a linear-quadratic problem: the shifted solution is then
         optimal).  Cost O(N n) plus one step of the model and one terminal evaluation.
         """
-        u = np.vstack([self.u[1:], self.u[-1:]])
+        u = np.concatenate([self.u[1:], self.u[-1:]], axis=0)
         if gain is not None:
             prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
             u[-1] = self.u[-1] + gain @ (self.x[-1] - prev)
-        x = np.vstack([self.x[1:], ocp.model.dynamics_point(self.x[-1], u[-1])[None]])
-        lam = np.vstack([self.lam[1:], self.lam[-1:]])
-        mub = np.vstack([self.mub[1:], self.mub[-1:]])
+        x_new = ocp.model.dynamics_point(self.x[-1], u[-1])
+        x = np.concatenate([self.x[1:], x_new[None]], axis=0)
+        lam = np.concatenate([self.lam[1:], self.lam[-1:]], axis=0)
+        mub = np.concatenate([self.mub[1:], self.mub[-1:]], axis=0)
         if tail:
             lamN = ocp.model.terminal_full(x[-1:])[1][0]
             if ocp.ncs:
@@ -130,10 +131,10 @@ class Iterate:
             lam[-1] = lamN
         return Iterate(
             x=x, u=u, lam=lam,
-            mu=np.vstack([self.mu[1:], self.mu[-1:]]),
+            mu=np.concatenate([self.mu[1:], self.mu[-1:]], axis=0),
             mub=mub,
-            Wc=np.vstack([self.Wc[1:], self.Wc[-1:]]),
-            Wb=np.vstack([self.Wb[1:], self.Wb[-1:]]),
+            Wc=np.concatenate([self.Wc[1:], self.Wc[-1:]], axis=0),
+            Wb=np.concatenate([self.Wb[1:], self.Wb[-1:]], axis=0),
         )
 
 
