@@ -138,7 +138,8 @@ def compiled_exchange(
     C, Cx, Cu = _f64(lin.C), _f64(lin.Cx), _f64(lin.Cu)
     Cb, Cbx = _f64(lin.Cb), _f64(lin.Cbx)
     width = N * nc + (N + 1) * ncs
-    seen_buf = np.zeros((max(limit, solves) + 2 + len(seen), width), np.bool_)
+    # one row per visited working set (rows from counts[3] on are written before read)
+    seen_buf = np.empty((max(limit, solves) + 2 + len(seen), width), np.bool_)
     for i, key in enumerate(seen):
         seen_buf[i] = np.frombuffer(key, dtype=np.bool_)
     counts = np.array([solves, adds, drops, len(seen)], np.int64)
