@@ -14,7 +14,7 @@ reference loop unsolved (with the counts and the visited working sets); a repeat
 working set or the solve limit ends the phase as in the reference.  The reference loop
 stays the definition; the tests compare the two on random problems and the cases.
 
-Cost: O(N (n + m)^3) per solve, as the stage kernels, plus about ten kernel calls from
+Cost: O(N (n + m)^3) per solve, as the stage kernels, plus four or five kernel calls from
 Python per solve and O(N (n + m)^2) of array preparation per QP.
 """
 
@@ -122,7 +122,7 @@ def compiled_exchange(
     Notes
     -----
     Only for the convexification rules that first try the QP as it is (``"auto"``,
-    ``"none"``): the kernel never convexifies, it hands a Z_uu that is not positive
+    ``"none"``): this path never convexifies, it hands a Z_uu that is not positive
     definite to the reference.  Cost: see the module.
     """
     kern = _kernels()
