@@ -7,7 +7,46 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+import numpy as np
+
 import robustsets
+from robustsets import Polytope, ProjectedPolytope, Zonotope
+
+#: the set types the pictures draw
+AnySet = Polytope | Zonotope | ProjectedPolytope
+
+
+def keep_coordinates(S: AnySet, dims: Sequence[int]) -> AnySet:
+    """The set of the points ``(x_{d_1}, ..., x_{d_k})`` of S, each type its cheap way.
+
+    A Polytope is projected (:meth:`Polytope.project`: the shadow-vertex walk for two
+    coordinates of H-data); a Zonotope is mapped by the selection matrix (its generator
+    rows, exact); a ProjectedPolytope keeps the coordinates of its lifted polyhedron
+    (no LP, still implicit).  ``dims`` are 0-based and valid (checked by the caller).
+    """
+    d = [int(i) for i in dims]
+    if d == list(range(S.dim)):
+        return S
+    if isinstance(S, Zonotope):
+        return S.linear_map(np.eye(S.dim)[d])
+    if isinstance(S, ProjectedPolytope):
+        return ProjectedPolytope(S.lifted, [S.keep[i] for i in d], tolerance=S.tolerance)
+    return S.project(d)
+
+
+def drawable(S: AnySet) -> Polytope:
+    """The explicit polytope drawn for a set of dimension 1 to 3.
+
+    A Polytope as it is; a Zonotope through its vertices (the angular walk in 2-D);
+    a ProjectedPolytope through :meth:`ProjectedPolytope.to_polytope` (in 2-D the
+    shadow-vertex walk over its lifted rows).  This is where a picture needs the
+    explicit set, and the only place.
+    """
+    if isinstance(S, Zonotope):
+        return Polytope.from_vrep(S.vertices, tolerance=S.tolerance)
+    if isinstance(S, ProjectedPolytope):
+        return S.to_polytope()
+    return S
 
 
 def has_display() -> bool:

@@ -26,22 +26,67 @@ def print_diagnostics(diag: dict[str, Any], stream: TextIO) -> None:
         stream.write(f"  {k:<{width}}  {fmt(v)}\n")
 
 
-def set_summary(P: robustsets.Polytope) -> dict[str, Any]:
-    info: dict[str, Any] = {"dimension": P.dim}
+#: vertices and volume of a Polytope known by inequalities are printed up to this
+#: dimension (a vertex enumeration the caller did not ask for beyond it)
+SUMMARY_VERTEX_MAX_DIM = 3
+
+
+def _box_text(lo: Any, hi: Any) -> str:
+    pairs = zip(np.asarray(lo), np.asarray(hi), strict=True)
+    return " x ".join(f"[{a + 0.0:.6g}, {b + 0.0:.6g}]" for a, b in pairs)
+
+
+def set_summary(P: Any) -> dict[str, Any]:
+    """The size of a computed set, by its type, without building another representation.
+
+    Polytope: inequalities, and vertices and volume when its vertices are known or it
+    has at most :data:`SUMMARY_VERTEX_MAX_DIM` dimensions; Zonotope: generators and order
+    (closed form); ProjectedPolytope: lifted dimension and rows (the explicit projection
+    is not formed).  Every bounded set: its bounding box (2n LPs, closed form for a
+    Zonotope).
+    """
+    info: dict[str, Any] = {"set type": type(P).__name__, "dimension": P.dim}
     if P.is_empty:
         info["empty"] = True
         return info
-    A, _b = P.A, P.b
-    info["inequalities"] = int(A.shape[0])
-    if P.is_bounded:
+    if isinstance(P, robustsets.Zonotope):
+        info["generators"] = int(P.num_generators)
+        info["order (generators per dimension)"] = float(P.order)
+    elif isinstance(P, robustsets.ProjectedPolytope):
+        info["lifted dimension"] = int(P.lifted_dim)
+        info["lifted inequalities"] = int(P.num_rows)
+        info["explicit projection"] = "not formed (ProjectedPolytope.to_polytope forms it)"
+    else:
+        info["inequalities"] = int(P.A.shape[0])
+    if not P.is_bounded:
+        info["bounded"] = False
+        return info
+    if isinstance(P, robustsets.Polytope) and (P.has_vrep or P.dim <= SUMMARY_VERTEX_MAX_DIM):
         info["vertices"] = int(P.vertices.shape[0])
         info["volume"] = float(P.volume())
-        lo, hi = P.bounding_box()
-        pairs = zip(np.asarray(lo), np.asarray(hi), strict=True)
-        info["bounding box"] = " x ".join(f"[{a + 0.0:.6g}, {b + 0.0:.6g}]" for a, b in pairs)
-    else:
-        info["bounded"] = False
+    lo, hi = P.bounding_box()
+    info["bounding box"] = _box_text(lo, hi)
     return info
+
+
+def jsonable(x: Any) -> Any:
+    """``x`` with numpy values as JSON numbers and lists, anything else unknown as text."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        v = float(x)
+        return v if np.isfinite(v) else str(v)
+    if x is None or isinstance(x, str):
+        return x
+    return str(x)
 
 
 def margin(m: float, tol: float) -> str:

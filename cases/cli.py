@@ -7,6 +7,8 @@ Commands
 ``maxrpi``    maximal (robust) positively invariant set of a problem file
 ``mria``      minimal robust invariant attractor (MRIA, chapter 5) of a problem file
 ``roa``       region of attraction of the optimization-free controller (chapter 4)
+``nstep``     N-step (robust) controllable set of a problem file (explicit or implicit)
+``template``  fixed-complexity RPI polytope of a problem file (one LP, Trodden 2016)
 ``figures``   regenerate dissertation figures by number
 ``demo``      the fin-stabilizer design and closed loop, with its figures
 ``verify``    Monte-Carlo verification of the optimization-free controller of a problem file
@@ -35,12 +37,16 @@ from pathlib import Path
 from typing import Any, TextIO
 
 import robustsets
+from cases._cli_draw import AnySet
 from cases._cli_draw import axis_labels as _axis_labels
+from cases._cli_draw import drawable as _drawable
 from cases._cli_draw import has_display as _has_display
 from cases._cli_draw import interactive_backend as _interactive_backend
+from cases._cli_draw import keep_coordinates as _keep_coordinates
 from cases._cli_draw import new_figure as _new_figure
 from cases._cli_draw import plot_sets as _plot_sets
 from cases._cli_text import fmt as _fmt
+from cases._cli_text import jsonable as _jsonable
 from cases._cli_text import margin as _margin
 from cases._cli_text import print_diagnostics as _print_diagnostics
 from cases._cli_text import set_summary as _set_summary
@@ -119,17 +125,17 @@ def _parse_style(text: str) -> tuple[str, Any]:
     return key, parsed
 
 
-def _projected(P: robustsets.Polytope, dims: Sequence[int] | None, where: str
-               ) -> robustsets.Polytope:
+def _projected(P: AnySet, dims: Sequence[int] | None, where: str) -> robustsets.Polytope:
+    """The explicit polytope drawn for ``P`` on the coordinates ``dims`` (all when None):
+    the coordinates are kept first, each set type its cheap way (a ProjectedPolytope stays
+    implicit), and only the 1- to 3-D result is made explicit (``_cli_draw.drawable``)."""
     if dims is None:
-        return P
+        return _drawable(P)
     bad = [d for d in dims if d >= P.dim]
     if bad:
         raise UsageError(f"{where}: coordinate x{bad[0] + 1} does not exist in a set of "
                          f"dimension {P.dim} (its coordinates are x1 to x{P.dim})")
-    if list(dims) == list(range(P.dim)):
-        return P
-    return P.project(list(dims))
+    return _drawable(_keep_coordinates(P, dims))
 
 
 # ----------------------------------------------------------------------------- plot
@@ -137,7 +143,7 @@ def _projected(P: robustsets.Polytope, dims: Sequence[int] | None, where: str
 def _cmd_plot(args: argparse.Namespace, stream: TextIO) -> int:
     from cases.problems import load_set_file
 
-    sets: list[tuple[robustsets.Polytope, str, dict]] = []
+    sets: list[tuple[AnySet, str, dict]] = []
     style = dict(args.style or [])
     for name in args.files:
         path = Path(name)
@@ -145,13 +151,13 @@ def _cmd_plot(args: argparse.Namespace, stream: TextIO) -> int:
         for j, P in enumerate(loaded):
             label = path.stem if len(loaded) == 1 else f"{path.stem}[{j}]"
             sets.append((P, label, style))
+    dims = args.project
     dims0 = {P.dim for P, _, _ in sets}
-    if len(dims0) > 1:
+    if len(dims0) > 1 and dims is None:
         listing = ", ".join(f"{lab} ({P.dim}-D)" for P, lab, _ in sets)
         raise UsageError(f"the sets have different dimensions: {listing}; use --project to "
                          "pick common coordinates")
-    n = dims0.pop()
-    dims = args.project
+    n = min(dims0)
     if dims is None and n > 3:
         raise UsageError(f"{args.files[0]}: the sets have dimension {n}; pass --project with at "
                          "most three coordinates, e.g. --project 1,2")
@@ -193,16 +199,21 @@ def _cmd_plot(args: argparse.Namespace, stream: TextIO) -> int:
 
 # ----------------------------------------------------------------------------- problems
 
-def _output_paths(args: argparse.Namespace) -> tuple[Path, Path]:
-    """``--out`` with .json and .png added; default ``<PROBLEM stem>_set`` in the working
-    folder (a file holds one problem kind, so the command adds nothing to the name)."""
+def _output_paths(args: argparse.Namespace) -> tuple[Path, Path, Path]:
+    """The set file, the PNG and the report: ``--out`` with .json, .png and _report.json
+    added; default ``<PROBLEM stem>_set.json``, ``<PROBLEM stem>_set.png`` and
+    ``<PROBLEM stem>_report.json`` in the working folder (a file holds one problem kind,
+    so the command adds nothing to the name)."""
     if args.out:
         base = Path(args.out)
         if base.suffix.lower() in (".json", ".png"):
             base = base.with_suffix("")
+        report = base.with_name(base.name + "_report.json")
     else:
-        base = Path(f"{Path(args.problem).stem}_set")
-    return base.with_name(base.name + ".json"), base.with_name(base.name + ".png")
+        stem = Path(args.problem).stem
+        base = Path(f"{stem}_set")
+        report = Path(f"{stem}_report.json")
+    return base.with_name(base.name + ".json"), base.with_name(base.name + ".png"), report
 
 
 def _default_plot_dims(n: int, command: str, pb: Any) -> list[int]:
@@ -217,8 +228,8 @@ def _cmd_problem(args: argparse.Namespace, stream: TextIO) -> int:
 
     command = args.command
     pb = load_problem(args.problem, expect=command)
-    json_path, png_path = _output_paths(args)
-    _check_writable([json_path, png_path], args.force)
+    json_path, png_path, report_path = _output_paths(args)
+    _check_writable([json_path, png_path, report_path], args.force)
     stream.write(f"{command}: {pb.title or Path(args.problem).name}\n")
     dims_text = ", ".join(f"{k} = {v}" for k, v in pb.dims.items())
     if dims_text:
@@ -228,7 +239,8 @@ def _cmd_problem(args: argparse.Namespace, stream: TextIO) -> int:
     if result.is_empty:
         raise ComputationFailed("the computed set is empty (the constraints admit no "
                                 "invariant set)")
-    info = {**run.diagnostics, **_set_summary(result), "time [s]": run.seconds}
+    summary = _set_summary(result)
+    info = {**run.diagnostics, **summary, "time [s]": run.seconds}
     _print_diagnostics(info, stream)
     json_path.parent.mkdir(parents=True, exist_ok=True)
     payload = result.to_dict()
@@ -236,12 +248,19 @@ def _cmd_problem(args: argparse.Namespace, stream: TextIO) -> int:
     plot_dims = [k - 1 for k in pb.plot_dims] if pb.plot_dims is not None else \
         _default_plot_dims(result.dim, command, pb)
     note = _write_problem_png(png_path, result, run.context, plot_dims, command, pb)
+    report = {"command": command, "problem file": str(args.problem), "title": pb.title,
+              "dimensions": pb.dims, "options": pb.options, "diagnostics": run.diagnostics,
+              "set": summary, "time [s]": run.seconds, "set file": str(json_path),
+              "png": str(png_path)}
+    report_path.parent.mkdir(parents=True, exist_ok=True)
+    report_path.write_text(json.dumps(_jsonable(report), indent=1) + "\n", encoding="utf-8")
     stream.write(f"wrote {json_path}\n")
     stream.write(f"wrote {png_path}{note}\n")
+    stream.write(f"wrote {report_path}\n")
     return EXIT_OK
 
 
-def _write_problem_png(png: Path, result: robustsets.Polytope, context: list,
+def _write_problem_png(png: Path, result: AnySet, context: list,
                        plot_dims: list[int], command: str, pb: Any) -> str:
     from cases.runners import TITLES
 
@@ -329,6 +348,8 @@ _SHORT_HELP = {
     "maxrpi": "maximal (robust) positively invariant set",
     "mria": "minimal robust invariant attractor, MRIA (chapter 5)",
     "roa": "region of attraction of the optimization-free controller (chapter 4)",
+    "nstep": "N-step (robust) controllable set (explicit or implicit)",
+    "template": "fixed-complexity RPI polytope by one LP (Trodden 2016)",
 }
 
 _PROBLEM_HELP = {
@@ -341,6 +362,13 @@ _PROBLEM_HELP = {
              "docs/examples/mria.json"),
     "roa": ("region of attraction of the optimization-free robust controller (chapter 4, "
             "Thm 4.2.2)", "docs/examples/roa.json"),
+    "nstep": ("N-step (robust) controllable set K_N of x+ = A x + B u (+ w) into a target "
+              "set; with the options method = \"lifted\" and representation = \"implicit\" "
+              "it is kept as a projection (a ProjectedPolytope set file) and no projection "
+              "is formed", "docs/examples/nstep.json"),
+    "template": ("robust positively invariant polytope {x : T x <= c} of fixed complexity "
+                 "for x+ = A x + w, by one linear program on the template directions T "
+                 "(Trodden 2016)", "docs/examples/template.json"),
 }
 
 
@@ -361,8 +389,8 @@ def build_parser() -> argparse.ArgumentParser:
     Returns
     -------
     argparse.ArgumentParser
-        ``robustsets`` with the commands plot, mrpi, maxrpi, mria, roa, figures, demo and
-        verify (a command is required).
+        ``robustsets`` with the commands plot, mrpi, maxrpi, mria, roa, nstep, template,
+        figures, demo and verify (a command is required).
     """
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
@@ -376,7 +404,10 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n"
                "  robustsets demo --out ./robustsets-demo\n"
                "  robustsets mrpi docs/examples/mrpi.json --progress\n"
+               "  robustsets nstep docs/examples/nstep.json --out K5\n"
+               "  robustsets template docs/examples/template.json\n"
                "  robustsets plot mrpi_set.json --out F.png\n"
+               "  robustsets plot K5.json --project 1,4 --out K5_x1_x4.png\n"
                "  robustsets figures --list\n\n"
                "exit codes: 0 success, 1 computation failed (not converged, infeasible), "
                "2 bad usage or input",
@@ -389,10 +420,13 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "plot", parents=[common], formatter_class=_Formatter,
         help="draw sets stored in JSON set files",
-        description="Draw one or more sets stored as JSON set files (the Polytope.to_dict "
-                    "format, as written by the other commands), 1-D to 3-D, optionally "
-                    "projected.  Without --out, a window opens when a display exists; "
-                    "otherwise plot.png is written.",
+        description="Draw one or more sets stored as JSON set files (Polytope, Zonotope "
+                    "or ProjectedPolytope, as written by the other commands and by "
+                    "robustsets.save), 1-D to 3-D, optionally projected onto some "
+                    "coordinates (a ProjectedPolytope keeps them without forming its "
+                    "projection; only the drawn 2-D or 3-D shadow is made explicit).  "
+                    "Without --out, a window opens when a display exists; otherwise "
+                    "plot.png is written.",
         epilog="examples:\n"
                "  robustsets plot O.json F.json --out sets.png\n"
                "  robustsets plot lifted.json --project 1,2 --style alpha=0.3 "
@@ -414,15 +448,18 @@ def build_parser() -> argparse.ArgumentParser:
             name, parents=[common], formatter_class=_Formatter, help=_SHORT_HELP[name],
             description=f"Compute the {text} for the problem file PROBLEM, print the "
                         "diagnostics, and write the set as JSON (a set file for "
-                        "'robustsets plot') and a PNG.  The problem-file schema is documented "
-                        "in docs/problem_files.md.",
+                        "'robustsets plot' and robustsets.load), a PNG and a JSON report "
+                        "of the diagnostics.  The problem-file schema is documented in "
+                        "docs/problem_files.md.",
             epilog=f"example:\n  robustsets {name} {example} --out result/{name}\n"
-                   f"  (writes result/{name}.json and result/{name}.png)\n\n"
+                   f"  (writes result/{name}.json, result/{name}.png and "
+                   f"result/{name}_report.json)\n\n"
                    "exit codes: 0 success, 1 computation failed, 2 bad usage or input")
         q.add_argument("problem", metavar="PROBLEM", help="problem file (JSON)")
         q.add_argument("--out", metavar="PATH",
                        help="output path without suffix (default: ./<PROBLEM stem>_set); "
-                            ".json and .png are added")
+                            ".json, .png and _report.json are added (default report: "
+                            "./<PROBLEM stem>_report.json)")
         q.add_argument("--progress", action="store_true", help="show a progress bar on stderr")
         q.add_argument("--force", action="store_true", help="overwrite existing outputs")
 

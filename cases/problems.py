@@ -17,7 +17,8 @@ Top-level keys
 --------------
 problem (required)
     Which computation the file describes: one of :data:`PROBLEM_KINDS`
-    (``"mrpi"``, ``"maxrpi"``, ``"mria"``, ``"roa"``).  The command that reads the file
+    (``"mrpi"``, ``"maxrpi"``, ``"mria"``, ``"roa"``, ``"verify"``, ``"nstep"``,
+    ``"template"``).  The command that reads the file
     must match.
 version (optional, default 1)
     Schema version; this reader knows :data:`SCHEMA_VERSION`.
@@ -40,10 +41,15 @@ finite number.  A *set* is an object with exactly one of the keys
 * ``"hrep"``: ``{"A": [[...]], "b": [...]}`` with optional ``"Aeq"``, ``"beq"`` —
   ``{x : A x <= b, Aeq x = beq}``,
 * ``"vrep"``: ``[[...], ...]`` — the convex hull of the listed points (rows),
-* ``"file"``: ``"path.json"`` — a set file written by :func:`robustsets.io` /
-  ``Polytope.to_dict`` (relative paths are taken from the problem file's folder),
+* ``"zonotope"``: ``{"center": [...], "generators": [[...], ...]}`` — the zonotope
+  ``{c + G ξ : ||ξ||_inf <= 1}``, G as n rows of p numbers (columns are generators),
+  only in fields that take one (marked in :data:`PROBLEM_KINDS`),
+* ``"file"``: ``"path.json"`` — a set file written by :func:`robustsets.save` /
+  ``to_dict`` of a Polytope, a Zonotope or a ProjectedPolytope (relative paths are
+  taken from the problem file's folder),
 
-or a set dictionary exactly as ``Polytope.to_dict`` writes it.
+or a set dictionary exactly as ``to_dict`` writes it.  A field that needs a Polytope
+refuses the other set types, naming the field.
 
 Errors
 ------
@@ -66,12 +72,16 @@ import numpy as np
 
 import robustsets as rs
 from robustsets.errors import FileFormatError, RobustSetsError
+from robustsets.io import from_dict as set_from_dict
 
 __all__ = [
     "SCHEMA_VERSION", "FieldSpec", "ProblemKind", "PROBLEM_KINDS", "Problem",
     "load_problem", "parse_problem", "parse_set", "load_set_file", "read_json",
-    "schema_markdown",
+    "schema_markdown", "AnySet",
 ]
+
+#: the set types a set description or a set file can hold
+AnySet = rs.Polytope | rs.Zonotope | rs.ProjectedPolytope
 
 #: the problem-file schema version this reader understands
 SCHEMA_VERSION = 1
@@ -101,6 +111,9 @@ class FieldSpec:
         For numbers: must be > 0 (floats) or >= 1 (ints).
     default
         The value of an optional field that the file leaves out.
+    zonotope
+        For a set: a :class:`~robustsets.Zonotope` is accepted too (the library uses
+        the set through its support function only); otherwise a Polytope is required.
     """
 
     name: str
@@ -110,6 +123,7 @@ class FieldSpec:
     doc: str = ""
     positive: bool = False
     default: Any = None
+    zonotope: bool = False
 
 
 @dataclass(frozen=True)
@@ -174,7 +188,9 @@ PROBLEM_KINDS: dict[str, ProblemKind] = {
         "robustsets.mrpi(A, W, epsilon=epsilon, **options)",
         (
             FieldSpec("A", "matrix", ("n", "n"), doc="Schur-stable state matrix"),
-            FieldSpec("W", "set", ("n",), doc="disturbance set (bounded, contains 0)"),
+            FieldSpec("W", "set", ("n",), zonotope=True,
+                      doc="disturbance set (bounded, contains 0); a Zonotope allows "
+                          "the option representation = \"zonotope\""),
             FieldSpec("epsilon", "float", required=False, positive=True, default=1e-4,
                       doc="approximation accuracy (infinity-norm ball radius)"),
         ),
@@ -191,7 +207,7 @@ PROBLEM_KINDS: dict[str, ProblemKind] = {
             FieldSpec("X", "set", ("n",), doc="state constraint set"),
             FieldSpec("U", "set", ("m",), required=False,
                       doc="input constraint set (needs B and K)"),
-            FieldSpec("W", "set", ("n",), required=False,
+            FieldSpec("W", "set", ("n",), required=False, zonotope=True,
                       doc="additive disturbance set; omit for the nominal system"),
         ),
         _check_maxrpi,
@@ -268,6 +284,37 @@ PROBLEM_KINDS: dict[str, ProblemKind] = {
                       doc="trials per vectorised batch"),
         ),
     ),
+    "nstep": ProblemKind(
+        "nstep",
+        "N-step (robust) controllable set K_N of x+ = A x + B u (+ w) into the target, "
+        "x in X, u in U (explicit Polytope, or implicit ProjectedPolytope with the option "
+        "representation = \"implicit\")",
+        "robustsets.n_step_controllable_set(A, B, X, U, target, N, W, **options)",
+        (
+            FieldSpec("A", "matrix", ("n", "n"), doc="state matrix"),
+            FieldSpec("B", "matrix", ("n", "m"), doc="input matrix"),
+            FieldSpec("X", "set", ("n",), doc="state constraint set"),
+            FieldSpec("U", "set", ("m",), doc="input constraint set"),
+            FieldSpec("target", "set", ("n",), doc="target set the states are steered into"),
+            FieldSpec("N", "int", positive=True, doc="number of steps"),
+            FieldSpec("W", "set", ("n",), required=False, zonotope=True,
+                      doc="additive disturbance set; omit for the nominal system"),
+        ),
+    ),
+    "template": ProblemKind(
+        "template",
+        "robust positively invariant polytope {x : T x <= c} of fixed complexity for "
+        "x+ = A x + w, w in W, by one linear program (Trodden 2016)",
+        "robustsets.rpi_template(A, W, template=template, **options)",
+        (
+            FieldSpec("A", "matrix", ("n", "n"), doc="Schur-stable state matrix"),
+            FieldSpec("W", "set", ("n",), zonotope=True,
+                      doc="bounded disturbance set (support function only)"),
+            FieldSpec("template", "matrix", ("r", "n"), required=False,
+                      doc="template directions T, one per row; default the modal "
+                          "template of A (A diagonalisable)"),
+        ),
+    ),
 }
 
 
@@ -283,7 +330,7 @@ class Problem:
         The file it was read from.
     values
         Field name -> value: float ``numpy`` arrays for matrices, :class:`Polytope` for
-        sets, ``float``/``int`` for numbers, ``None`` for an absent optional field.
+        sets (or :class:`Zonotope` in the fields that take one), ``float``/``int`` for numbers, ``None`` for an absent optional field.
     options
         Extra keyword arguments for the library call (JSON values).
     dims
@@ -432,8 +479,12 @@ class _Reader:
                                              f"{arr.shape[0]}x{arr.shape[1]}); columns =")
         return arr
 
-    def set(self, spec: FieldSpec, value: Any) -> rs.Polytope:
+    def set(self, spec: FieldSpec, value: Any) -> AnySet:
         P = parse_set(value, where=spec.name, path=self.path)
+        if not isinstance(P, rs.Polytope) and not (spec.zonotope and isinstance(P, rs.Zonotope)):
+            takes = "a Polytope or a Zonotope" if spec.zonotope else "a Polytope (box, hrep, " \
+                "vrep or a Polytope set file)"
+            raise self.err(spec.name, f"is a {type(P).__name__}; this field takes {takes}")
         self.bind(spec.name, spec.shape[0], P.dim, "set has dimension")
         return P
 
@@ -453,17 +504,17 @@ def _describe(value: Any) -> str:
     return repr(value)
 
 
-_SET_FORMS = ("box", "hrep", "vrep", "file")
+_SET_FORMS = ("box", "hrep", "vrep", "zonotope", "file")
 
 
-def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") -> rs.Polytope:
-    """Build a :class:`Polytope` from a problem file's set description.
+def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") -> AnySet:
+    """Build a set from a problem file's set description.
 
     Parameters
     ----------
     value
         One of the forms listed in the module docstring (``box``, ``hrep``, ``vrep``,
-        ``file``) or a ``Polytope.to_dict`` dictionary.
+        ``zonotope``, ``file``) or a ``to_dict`` dictionary of a set.
     where
         The field name used in error messages (e.g. ``"W"``).
     path
@@ -471,7 +522,9 @@ def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") ->
 
     Returns
     -------
-    Polytope
+    Polytope, Zonotope or ProjectedPolytope
+        A Polytope for ``box``, ``hrep`` and ``vrep``, a Zonotope for ``zonotope``;
+        a ``file`` or a dictionary holds whichever type it names.
 
     Raises
     ------
@@ -545,6 +598,28 @@ def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") ->
                                                      f"{Aeq.shape[0]} rows")
                 kw = {"Aeq": Aeq.reshape(-1, A.shape[1]), "beq": beq}
             return rs.Polytope.from_hrep(A, b, **kw)
+        if form == "zonotope":
+            if not isinstance(body, dict):
+                raise r.err(f"{where}.zonotope", "expected {\"center\": [...], "
+                                                 f"\"generators\": [[...]]}}, got {_describe(body)}")
+            for k in ("center", "generators"):
+                if k not in body:
+                    raise r.err(f"{where}.zonotope.{k}", "missing")
+            unknown = sorted(set(body) - {"center", "generators"})
+            if unknown:
+                raise r.err(f"{where}.zonotope.{unknown[0]}",
+                            "unknown key (expected center, generators)")
+            c = r.array(f"{where}.zonotope.center", body["center"], 1)
+            G = r.array(f"{where}.zonotope.generators", body["generators"], 2)
+            if c.size == 0:
+                raise r.err(f"{where}.zonotope.center", "is empty; the dimension must be >= 1")
+            if G.size == 0:
+                G = np.zeros((c.size, 0))
+            if G.shape[0] != c.size:
+                raise r.err(f"{where}.zonotope.generators",
+                            f"has {G.shape[0]} rows but the center has length {c.size} "
+                            "(one row per coordinate, one column per generator)")
+            return rs.Zonotope(c, G)
         if form == "vrep":
             V = r.array(f"{where}.vrep", body, 2)
             if V.shape[0] == 0 or V.shape[1] == 0:
@@ -571,10 +646,10 @@ def _first_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
-def _from_set_dict(value: dict, where: str, path: Path) -> rs.Polytope:
-    """A ``Polytope.to_dict`` dictionary, with errors re-worded to name file and field."""
+def _from_set_dict(value: dict, where: str, path: Path) -> AnySet:
+    """A ``to_dict`` dictionary of a set, with errors re-worded to name file and field."""
     try:
-        return rs.Polytope.from_dict(value)
+        return set_from_dict(value)
     except (ImportError, AttributeError):  # robustsets.io not available in this tree
         raise FileFormatError(f"{path.name}: field '{where}': set dictionaries need "
                               "robustsets.io, which is not available; use box/hrep/vrep"
@@ -585,11 +660,11 @@ def _from_set_dict(value: dict, where: str, path: Path) -> rs.Polytope:
             msg = f"missing key {exc.args[0]!r}"
         raise FileFormatError(f"{path.name}: field '{where}': not a valid set description "
                               f"({msg}); expected one of {', '.join(_SET_FORMS)} or a set "
-                              "dictionary written by Polytope.to_dict") from None
+                              "dictionary written by to_dict") from None
 
 
-def load_set_file(path: Path | str) -> list[rs.Polytope]:
-    """Read a set file (``Polytope.to_dict`` JSON, one set or a list of them).
+def load_set_file(path: Path | str) -> list[AnySet]:
+    """Read a set file (``to_dict`` JSON of sets, one set or a list of them).
 
     Parameters
     ----------
@@ -599,7 +674,9 @@ def load_set_file(path: Path | str) -> list[rs.Polytope]:
 
     Returns
     -------
-    list of Polytope
+    list of Polytope, Zonotope or ProjectedPolytope
+        Each entry of the type its ``type`` field names (Polytope for the
+        problem-file forms ``box``, ``hrep``, ``vrep``; Zonotope for ``zonotope``).
 
     Raises
     ------
@@ -629,7 +706,7 @@ def load_set_file(path: Path | str) -> list[rs.Polytope]:
             if any(k in d for k in _SET_FORMS) and len(d) == 1:
                 out.append(parse_set(d, where=label or "set", path=p))
             else:
-                out.append(rs.Polytope.from_dict(d))
+                out.append(set_from_dict(d))
         except FileFormatError as exc:
             msg = str(exc)
             if not msg.startswith((str(p), p.name)):
@@ -647,7 +724,8 @@ def load_set_file(path: Path | str) -> list[rs.Polytope]:
 
 
 def _looks_like_set(d: dict) -> bool:
-    return any(k in d for k in ("A", "b", "V", "vertices", "dim", "hrep", "vrep"))
+    return any(k in d for k in ("A", "b", "V", "vertices", "dim", "hrep", "vrep", "type",
+                                "center", "generators"))
 
 
 # ----------------------------------------------------------------------------- problems
@@ -802,6 +880,8 @@ def schema_markdown(kinds: Mapping[str, ProblemKind] | None = None) -> str:
             elif f.kind == "set":
                 shape = f"set in R^{f.shape[0]}" if "+" not in f.shape[0] else \
                     f"set in R^({f.shape[0]})"
+                if f.zonotope:
+                    shape += " (Polytope or Zonotope)"
             else:
                 shape = "number" if f.kind == "float" else "integer"
             req = "yes" if f.required else (f"no (default {f.default:g})"

@@ -1,8 +1,10 @@
-"""The computations behind ``robustsets mrpi|maxrpi|mria|roa``: one runner per problem kind.
+"""The computations behind ``robustsets mrpi|maxrpi|mria|roa|nstep|template``: one runner
+per problem kind.
 
 A runner takes a validated :class:`cases.problems.Problem`, calls the library function
 that the problem kind names (``robustsets.mrpi``, ``robustsets.max_rpi``,
-``robustsets.mria``, ``controllers.OptimizationFreeController``) and returns a
+``robustsets.mria``, ``controllers.OptimizationFreeController``,
+``robustsets.n_step_controllable_set``, ``robustsets.rpi_template``) and returns a
 :class:`ProblemResult`: the computed set, the diagnostics the command prints, and the
 sets drawn behind it in the picture.  The command line (:mod:`cases.cli`) does the
 parsing, printing and file writing; nothing here prints or writes files.
@@ -21,14 +23,17 @@ import numpy as np
 
 import robustsets
 from controllers import OptimizationFreeController
-from robustsets import Polytope
+from robustsets import Polytope, ProjectedPolytope, Zonotope
 from robustsets.errors import FileFormatError
+from robustsets.invariance.mrpi import MRPI_REPRESENTATIONS
+from robustsets.invariance.reach import REPRESENTATIONS as NSTEP_REPRESENTATIONS
+from robustsets.projection import METHODS as PROJECTION_METHODS
 from robustsets.validation import check_choice
 
-from .problems import Problem
+from .problems import AnySet, Problem
 
 __all__ = ["ProblemResult", "RUNNERS", "TITLES", "run_problem", "check_options",
-           "diagnostics_dict", "cartesian_product"]
+           "check_option_values", "diagnostics_dict", "cartesian_product", "rpi_margin"]
 
 #: the keywords a problem file may not set: the command line sets them
 _COMMAND_LINE_KEYWORDS = ("progress", "return_diagnostics")
@@ -37,6 +42,14 @@ _COMMAND_LINE_KEYWORDS = ("progress", "return_diagnostics")
 TITLES = {
     "mrpi": "mRPI approximation F", "maxrpi": "maximal RPI set O",
     "mria": "MRIA", "roa": "region of attraction",
+    "nstep": "N-step controllable set", "template": "template RPI set",
+}
+
+#: the options whose values are names, and the names the library knows
+_CHOICES: dict[str, dict[str, tuple[str, ...]]] = {
+    "mrpi": {"representation": MRPI_REPRESENTATIONS},
+    "nstep": {"method": ("recursive", "lifted"), "representation": NSTEP_REPRESENTATIONS,
+              "projection": PROJECTION_METHODS},
 }
 
 
@@ -47,7 +60,10 @@ class ProblemResult:
     Attributes
     ----------
     set
-        The computed set (a :class:`~robustsets.Polytope`).
+        The computed set: a :class:`~robustsets.Polytope`, or what the library returns
+        for the options given (a :class:`~robustsets.Zonotope` from ``mrpi`` with
+        ``representation="zonotope"``, a :class:`~robustsets.ProjectedPolytope` from
+        ``nstep`` with ``representation="implicit"``).
     diagnostics
         Printable name -> value pairs (iterations, convergence, sizes), in print order.
     context
@@ -56,9 +72,9 @@ class ProblemResult:
         Wall time of the library call.
     """
 
-    set: Polytope
+    set: AnySet
     diagnostics: dict[str, Any]
-    context: list[tuple[Polytope, str, dict[str, Any]]] = field(default_factory=list)
+    context: list[tuple[AnySet, str, dict[str, Any]]] = field(default_factory=list)
     seconds: float = 0.0
 
 
@@ -100,6 +116,75 @@ def check_options(func: Callable[..., Any], fname: str, options: dict[str, Any],
                                   f"keyword {key!r}; known: {', '.join(allowed) or 'none'}")
 
 
+def check_option_values(kind: str, options: dict[str, Any], path: Path) -> None:
+    """Refuse option values the library does not know, naming ``options.<key>``.
+
+    Parameters
+    ----------
+    kind
+        The problem kind (``"mrpi"``, ``"nstep"``, ...).
+    options
+        The ``options`` object of the problem file.
+    path
+        The problem file, for the message.
+
+    Raises
+    ------
+    FileFormatError
+        A name-valued option (``representation``, ``method``, ``projection``) outside the
+        names the library function accepts, or an ``order`` that is not a number >= 1.
+
+    Notes
+    -----
+    The accepted names are the library's own constants (``MRPI_REPRESENTATIONS``,
+    ``REPRESENTATIONS`` of :mod:`robustsets.invariance.reach`, ``projection.METHODS``),
+    so the two cannot drift apart.  O(number of options).
+    """
+    for key, names in _CHOICES.get(kind, {}).items():
+        if key in options and options[key] not in names:
+            raise FileFormatError(f"{path.name}: field 'options.{key}': expected one of "
+                                  f"{', '.join(repr(n) for n in names)}; got {options[key]!r}")
+    if kind == "mrpi" and options.get("order") is not None:
+        o = options["order"]
+        if isinstance(o, bool) or not isinstance(o, (int, float)) or not o >= 1:
+            raise FileFormatError(f"{path.name}: field 'options.order': expected a number >= 1 "
+                                  f"(generators per dimension of the reduced zonotope); got "
+                                  f"{o!r}")
+
+
+def rpi_margin(S: Polytope, A: np.ndarray, W: Polytope | Zonotope | None) -> float:
+    r"""Largest violation of ``A S ⊕ W ⊆ S`` over the rows of S (<= 0 means RPI).
+
+    Parameters
+    ----------
+    S
+        The candidate set ``{x : H x <= h}`` (its stored rows are used).
+    A
+        The state matrix of ``x+ = A x + w``.
+    W
+        The disturbance set, or None for ``x+ = A x``.
+
+    Returns
+    -------
+    float
+        :math:`\max_i \left(h_S(A^\top H_i) + h_W(H_i) - h_i\right) / \max(1, |h_i|)`,
+        an independent certificate of the computed set (the library's own check uses
+        the same inequalities but is run inside the call).
+
+    Notes
+    -----
+    One support LP on S per row and one support evaluation of W per row: r LPs for
+    r rows.  No vertex enumeration.
+    """
+    H, h = S.hrep(minimal=False)[:2]
+    if H.shape[0] == 0:
+        return 0.0
+    lhs = np.asarray(S.support(H @ A), dtype=float)
+    if W is not None:
+        lhs = lhs + np.asarray(W.support(H), dtype=float)
+    return float(np.max((lhs - h) / np.maximum(1.0, np.abs(h))))
+
+
 def diagnostics_dict(result: Any) -> dict[str, Any]:
     """The printable fields of a library result object, as a flat dict.
 
@@ -120,10 +205,11 @@ def diagnostics_dict(result: Any) -> dict[str, Any]:
     items.sort(key=lambda kv: first.index(kv[0]) if kv[0] in first else len(first))
     out: dict[str, Any] = {}
     for k, v in items:
+        sets = (Polytope, Zonotope, ProjectedPolytope)
         if isinstance(v, (list, tuple)) and (len(v) > 6 or any(
-                isinstance(e, (Polytope, np.ndarray)) for e in v)):
+                isinstance(e, (*sets, np.ndarray)) for e in v)):
             continue
-        if isinstance(v, Polytope) or (isinstance(v, np.ndarray) and v.size > 8):
+        if isinstance(v, sets) or (isinstance(v, np.ndarray) and v.size > 8):
             continue
         out[k.replace("_", " ")] = v
     return out
@@ -161,7 +247,8 @@ def cartesian_product(P: Polytope, Q: Polytope) -> Polytope:
 def _mrpi(pb: Problem, progress: bool) -> ProblemResult:
     v = pb.values
     check_options(robustsets.mrpi, "mrpi", pb.options, pb.path, ("A", "W", "epsilon"))
-    F, res = cast("tuple[Polytope, Any]", robustsets.mrpi(
+    check_option_values("mrpi", pb.options, pb.path)
+    F, res = cast("tuple[Polytope | Zonotope, Any]", robustsets.mrpi(
         v["A"], v["W"], epsilon=v["epsilon"], progress=progress, return_diagnostics=True,
         **pb.options))
     return ProblemResult(F, diagnostics_dict(res), [(v["W"], "W", {"alpha": 0.5})])
@@ -216,9 +303,49 @@ def _roa(pb: Problem, progress: bool) -> ProblemResult:
     return ProblemResult(R, diag, [(Xc, "X (state constraints)", {"alpha": 0.2})])
 
 
+def _nstep(pb: Problem, progress: bool) -> ProblemResult:
+    v = pb.values
+    check_options(robustsets.n_step_controllable_set, "n_step_controllable_set", pb.options,
+                  pb.path, ("A", "B", "X", "U", "target", "N", "W"))
+    check_option_values("nstep", pb.options, pb.path)
+    opts = pb.options
+    if (opts.get("representation") == "implicit" and opts.get("method", "recursive")
+            == "recursive" and v["W"] is not None):
+        raise FileFormatError(
+            f"{pb.path.name}: field 'options.representation': \"implicit\" with the "
+            "closed-loop recursion (method \"recursive\") has no implicit form under a "
+            "disturbance W; use method \"lifted\" (open loop) or representation \"polytope\"")
+    K, res = robustsets.n_step_controllable_set(
+        v["A"], v["B"], v["X"], v["U"], v["target"], v["N"], v["W"], progress=progress,
+        return_diagnostics=True, **opts)
+    diag = diagnostics_dict(res)
+    diag["steps N"] = v["N"]
+    diag["method"] = opts.get("method", "recursive")
+    diag["returned"] = type(K).__name__
+    return ProblemResult(K, diag, [(v["X"], "X (constraints)", {"alpha": 0.2}),
+                                   (v["target"], "target", {"alpha": 0.5})])
+
+
+def _template(pb: Problem, progress: bool) -> ProblemResult:
+    # one LP: there is nothing to show progress of; ``progress`` is not used
+    v = pb.values
+    check_options(robustsets.rpi_template, "rpi_template", pb.options, pb.path,
+                  ("A", "W", "template"))
+    A, W = v["A"], v["W"]
+    S, res = robustsets.rpi_template(A, W, template=v["template"], return_diagnostics=True,
+                                     **pb.options)
+    diag = diagnostics_dict(res)
+    diag["template directions"] = int(res.template.shape[0])
+    diag["template"] = "given in the file" if v["template"] is not None else \
+        "modal template of A"
+    diag["RPI margin (<= 0: A S + W in S)"] = rpi_margin(S, A, W)
+    return ProblemResult(S, diag, [(W, "W", {"alpha": 0.5})])
+
+
 #: the runner of each computing command
 RUNNERS: dict[str, Callable[[Problem, bool], ProblemResult]] = {
-    "mrpi": _mrpi, "maxrpi": _maxrpi, "mria": _mria, "roa": _roa,
+    "mrpi": _mrpi, "maxrpi": _maxrpi, "mria": _mria, "roa": _roa, "nstep": _nstep,
+    "template": _template,
 }
 
 
@@ -229,9 +356,10 @@ def run_problem(problem: Problem, *, progress: bool = False) -> ProblemResult:
     ----------
     problem
         A validated problem (:func:`cases.problems.load_problem`) of kind ``"mrpi"``,
-        ``"maxrpi"``, ``"mria"`` or ``"roa"``.
+        ``"maxrpi"``, ``"mria"``, ``"roa"``, ``"nstep"`` or ``"template"``.
     progress
-        Show the library's progress bar on standard error (mrpi, max_rpi, mria).
+        Show the library's progress bar on standard error (mrpi, max_rpi, mria,
+        n_step_controllable_set).
 
     Returns
     -------
@@ -244,7 +372,8 @@ def run_problem(problem: Problem, *, progress: bool = False) -> ProblemResult:
         For a problem kind without a runner (``"verify"`` runs through
         :func:`controllers.verification.verify_problem`).
     FileFormatError
-        For an option the library function does not take.
+        For an option the library function does not take, or an option value it does
+        not know.
 
     Notes
     -----
