@@ -9,7 +9,6 @@ from typing import Any
 
 import numpy as np
 
-import robustsets
 from robustsets import Polytope, ProjectedPolytope, Zonotope
 
 #: the set types the pictures draw
@@ -70,32 +69,56 @@ def new_figure(ndim: int) -> tuple[Any, Any]:
     return fig, ax
 
 
-def plot_sets(ax: Any, sets: Sequence[tuple[robustsets.Polytope, str, dict]], ndim: int
-               ) -> None:
+def plot_sets(ax: Any, sets: Sequence[tuple[Polytope, str, dict]], ndim: int) -> None:
     """Draw the sets, larger ones first (so that none hides a smaller one); colours and
     legend entries follow the given order."""
     import matplotlib as mpl
     cycle = mpl.rcParams["axes.prop_cycle"].by_key().get("color", ["C0", "C1", "C2"])
 
-    def size(P: robustsets.Polytope) -> float:
+    def size(P: Polytope) -> float:
         return float(P.volume()) if P.is_fulldim else 0.0
 
     handles: dict[int, Any] = {}
+    if ndim == 3:
+        ax.set_autoscale_on(False)   # limits are set below (see the 3-D note)
     for i in sorted(range(len(sets)), key=lambda j: -size(sets[j][0])):
         P, label, style = sets[i]
         st = {"label": label, **style}
         color = st.pop("color", cycle[i % len(cycle)])
         solid = P.dim >= 2 and P.affine_dim >= 2   # a patch: colour its face, keep edges
         st.setdefault("facecolor" if solid else "color", color)
-        artists = P.plot(ax=ax, **st)
+        with np.errstate(over="ignore", invalid="ignore"):   # see the 3-D note below
+            artists = P.plot(ax=ax, **st)
         if artists:
             handles[i] = artists[0]
+    if ndim == 3 and handles:
+        # matplotlib 3.11's add_collection3d autoscales over Poly3DCollection._faces,
+        # whose padding for faces with fewer vertices is np.empty memory: limits of 1e7
+        # or inf (and a singular projection at savefig) for polytopes whose facets have
+        # different vertex counts (the limit setter may even raise on a NaN).
+        # robustsets.plotting lets it autoscale; autoscaling is switched off above and
+        # the limits are set from the drawn vertices instead.
+        V = np.vstack([sets[i][0].vertices for i in handles])
+        lo, hi = V.min(axis=0), V.max(axis=0)
+        pad = 0.05 * np.maximum(hi - lo, np.max(hi - lo))
+        ax.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
+        ax.set_ylim(lo[1] - pad[1], hi[1] + pad[1])
+        ax.set_zlim(lo[2] - pad[2], hi[2] + pad[2])
     if ndim == 1:
         ax.set_yticks([])
     order = [i for i in range(len(sets)) if i in handles and sets[i][1]]
     if order:
-        ax.legend([handles[i] for i in order], [sets[i][1] for i in order], loc="best",
-                  fontsize="small")
+        with np.errstate(over="ignore", invalid="ignore"):   # projects the 3-D padding
+            ax.legend([handles[i] for i in order], [sets[i][1] for i in order], loc="best",
+                      fontsize="small")
+
+
+def save_figure(fig: Any, path: Any, dpi: int) -> None:
+    """``fig.savefig(path, dpi=dpi)``, without the overflow warnings that matplotlib 3.11
+    emits while projecting the uninitialised padding of 3-D face arrays (masked, not
+    drawn; see :func:`plot_sets`)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        fig.savefig(path, dpi=dpi)
 
 
 def axis_labels(ax: Any, dims: Sequence[int]) -> None:

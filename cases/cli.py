@@ -45,6 +45,7 @@ from cases._cli_draw import interactive_backend as _interactive_backend
 from cases._cli_draw import keep_coordinates as _keep_coordinates
 from cases._cli_draw import new_figure as _new_figure
 from cases._cli_draw import plot_sets as _plot_sets
+from cases._cli_draw import save_figure as _save_figure
 from cases._cli_text import fmt as _fmt
 from cases._cli_text import jsonable as _jsonable
 from cases._cli_text import margin as _margin
@@ -192,7 +193,7 @@ def _cmd_plot(args: argparse.Namespace, stream: TextIO) -> int:
         return EXIT_OK
     assert out is not None
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=args.dpi)
+    _save_figure(fig, out, args.dpi)
     stream.write(f"wrote {out}\n")
     return EXIT_OK
 
@@ -237,8 +238,8 @@ def _cmd_problem(args: argparse.Namespace, stream: TextIO) -> int:
     run = run_problem(pb, progress=args.progress)
     result = run.set
     if result.is_empty:
-        raise ComputationFailed("the computed set is empty (the constraints admit no "
-                                "invariant set)")
+        reason = _EMPTY_REASON.get(command)
+        raise ComputationFailed("the computed set is empty" + (f" ({reason})" if reason else ""))
     summary = _set_summary(result)
     info = {**run.diagnostics, **summary, "time [s]": run.seconds}
     _print_diagnostics(info, stream)
@@ -247,17 +248,33 @@ def _cmd_problem(args: argparse.Namespace, stream: TextIO) -> int:
     json_path.write_text(json.dumps(payload, indent=1) + "\n", encoding="utf-8")
     plot_dims = [k - 1 for k in pb.plot_dims] if pb.plot_dims is not None else \
         _default_plot_dims(result.dim, command, pb)
-    note = _write_problem_png(png_path, result, run.context, plot_dims, command, pb)
+    drawn = bool(result.is_bounded)
+    if drawn:
+        note = _write_problem_png(png_path, result, run.context, plot_dims, command, pb)
     report = {"command": command, "problem file": str(args.problem), "title": pb.title,
               "dimensions": pb.dims, "options": pb.options, "diagnostics": run.diagnostics,
               "set": summary, "time [s]": run.seconds, "set file": str(json_path),
-              "png": str(png_path)}
+              "png": str(png_path) if drawn else None}
     report_path.parent.mkdir(parents=True, exist_ok=True)
     report_path.write_text(json.dumps(_jsonable(report), indent=1) + "\n", encoding="utf-8")
     stream.write(f"wrote {json_path}\n")
-    stream.write(f"wrote {png_path}{note}\n")
+    if drawn:
+        stream.write(f"wrote {png_path}{note}\n")
+    else:
+        stream.write(f"no picture: the set is unbounded ({png_path} not written)\n")
     stream.write(f"wrote {report_path}\n")
     return EXIT_OK
+
+
+#: why each computing command can return the empty set
+_EMPTY_REASON = {
+    "mrpi": "the constraints admit no invariant set",
+    "maxrpi": "the constraints admit no invariant set",
+    "mria": "the constraints admit no invariant set",
+    "roa": "the constraints admit no invariant set",
+    "nstep": "no state in X can be steered into the target in N steps for every "
+             "disturbance",
+}
 
 
 def _write_problem_png(png: Path, result: AnySet, context: list,
@@ -281,7 +298,7 @@ def _write_problem_png(png: Path, result: AnySet, context: list,
     _plot_sets(ax, layers, len(plot_dims))
     _axis_labels(ax, plot_dims)
     ax.set_title(pb.title or TITLES[command], fontsize="medium")
-    fig.savefig(png, dpi=120)
+    _save_figure(fig, png, 120)
     if projected:
         return f" (projection onto {_coords(plot_dims)})"
     return ""

@@ -189,8 +189,7 @@ PROBLEM_KINDS: dict[str, ProblemKind] = {
         (
             FieldSpec("A", "matrix", ("n", "n"), doc="Schur-stable state matrix"),
             FieldSpec("W", "set", ("n",), zonotope=True,
-                      doc="disturbance set (bounded, contains 0); a Zonotope allows "
-                          "the option representation = \"zonotope\""),
+                      doc="disturbance set (bounded, contains 0)"),
             FieldSpec("epsilon", "float", required=False, positive=True, default=1e-4,
                       doc="approximation accuracy (infinity-norm ball radius)"),
         ),
@@ -330,7 +329,8 @@ class Problem:
         The file it was read from.
     values
         Field name -> value: float ``numpy`` arrays for matrices, :class:`Polytope` for
-        sets (or :class:`Zonotope` in the fields that take one), ``float``/``int`` for numbers, ``None`` for an absent optional field.
+        sets (or :class:`Zonotope` in the fields that take one), ``float``/``int`` for
+        numbers, ``None`` for an absent optional field.
     options
         Extra keyword arguments for the library call (JSON values).
     dims
@@ -600,8 +600,8 @@ def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") ->
             return rs.Polytope.from_hrep(A, b, **kw)
         if form == "zonotope":
             if not isinstance(body, dict):
-                raise r.err(f"{where}.zonotope", "expected {\"center\": [...], "
-                                                 f"\"generators\": [[...]]}}, got {_describe(body)}")
+                raise r.err(f"{where}.zonotope", "expected {\"center\": [...], \"generators\": "
+                                                 f"[[...]]}}, got {_describe(body)}")
             for k in ("center", "generators"):
                 if k not in body:
                     raise r.err(f"{where}.zonotope.{k}", "missing")
