@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import re
 import shlex
 from pathlib import Path
 
@@ -320,3 +321,82 @@ def test_schema_markdown_lists_every_field():
         assert f"### `{kind.name}`" in md
         for f in kind.fields:
             assert f"| `{f.name}` |" in md
+
+
+# ------------------------------------------------------------------------ zonotopes, new kinds
+
+def test_inline_zonotope_form_builds_the_zonotope():
+    G = [[0.1, 0.02, 0.0], [0.0, 0.05, 0.1]]
+    pb = parse_problem({**MRPI, "W": {"zonotope": {"center": [0.01, 0.0], "generators": G}}})
+    W = pb.values["W"]
+    assert isinstance(W, rs.Zonotope)
+    # support function against the closed form h(d) = d·c + sum_j |d·g_j|
+    D = np.random.default_rng(0).standard_normal((20, 2))
+    ref = D @ np.array([0.01, 0.0]) + np.abs(D @ np.array(G)).sum(axis=1)
+    np.testing.assert_allclose(W.support(D), ref, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("zono, field", [
+    ({"center": [0, 0]}, "W.zonotope.generators"),
+    ({"generators": [[1], [0]]}, "W.zonotope.center"),
+    ({"center": [0, 0], "generators": [[1, 0]]}, "W.zonotope.generators"),
+    ({"center": [0, 0], "generators": [[1, float("nan")], [0, 1]]}, "W.zonotope.generators"),
+    ({"center": [0, 0], "generators": [[1], [0]], "order": 2}, "W.zonotope.order"),
+    ([1, 2], "W.zonotope"),
+])
+def test_malformed_zonotopes_name_the_field(zono, field):
+    _err({**MRPI, "W": {"zonotope": zono}}, re.escape(f"field '{field}'"))
+
+
+def test_zonotope_set_file_is_read_in_a_field_that_takes_one(tmp_path):
+    Z = rs.Zonotope([0.0, 0.0], [[0.1, 0.05], [0.0, 0.1]])
+    (tmp_path / "Z.json").write_text(json.dumps(Z.to_dict()))
+    f = tmp_path / "p.json"
+    f.write_text(json.dumps({**MRPI, "W": {"file": "Z.json"}}))
+    W = load_problem(f).values["W"]
+    assert isinstance(W, rs.Zonotope) and W.equals(Z)
+    (Q,) = load_set_file(tmp_path / "Z.json")
+    assert isinstance(Q, rs.Zonotope) and Q.equals(Z)
+    # as an inline to_dict dictionary too
+    assert parse_problem({**MRPI, "W": Z.to_dict()}).values["W"].equals(Z)
+
+
+def test_fields_that_need_a_polytope_refuse_other_set_types(tmp_path):
+    Z = {"zonotope": {"center": [0.0, 0.0], "generators": [[1.0, 0.0], [0.0, 1.0]]}}
+    data = {"problem": "maxrpi", "A": [[0.5, 0.0], [0.0, 0.5]], "X": Z}
+    msg = _err(data, r"field 'X': is a Zonotope; this field takes a Polytope")
+    assert "box, hrep, vrep" in msg
+    L = rs.Polytope.box([-1, -1, -1], [1, 1, 1])
+    S = rs.ProjectedPolytope(L, [0, 1])
+    _err({**MRPI, "W": S.to_dict()}, r"field 'W': is a ProjectedPolytope; this field takes "
+                                    r"a Polytope or a Zonotope")
+
+
+def test_projected_set_files_load(tmp_path):
+    L = rs.Polytope.from_hrep([[1, 1, 1], [-1, 0, 0], [0, -1, 0], [0, 0, -1]], [1, 0, 0, 0])
+    S = rs.ProjectedPolytope(L, [0, 2])
+    (tmp_path / "S.json").write_text(json.dumps(S.to_dict()))
+    (Q,) = load_set_file(tmp_path / "S.json")
+    assert isinstance(Q, rs.ProjectedPolytope) and Q.keep == (0, 2)
+    D = np.random.default_rng(1).standard_normal((10, 2))
+    np.testing.assert_allclose(Q.support(D), S.support(D))
+
+
+def test_new_kinds_bind_their_dimensions():
+    nstep = load_problem(EXAMPLES / "nstep.json")
+    assert nstep.dims == {"n": 6, "m": 3} and nstep.values["N"] == 20
+    assert nstep.values["W"].dim == 6
+    tpl = load_problem(EXAMPLES / "template.json")
+    assert tpl.dims == {"n": 6} and tpl.values["template"] is None
+    d = {"problem": "template", "A": [[0.5, 0], [0, 0.5]],
+         "W": {"box": {"lower": [-1, -1], "upper": [1, 1]}}, "template": [[1, 0, 0]]}
+    _err(d, r"field 'template': has 3 columns .*expected n = 2 \(from 'A'\)")
+    chain = load_problem(EXAMPLES / "mrpi_chain.json")
+    assert isinstance(chain.values["W"], rs.Zonotope) and chain.dims == {"n": 4}
+    assert chain.options == {"representation": "zonotope"}
+
+
+def test_schema_marks_the_fields_that_take_a_zonotope():
+    md = schema_markdown()
+    assert "| `W` | set | set in R^n (Polytope or Zonotope) |" in md
+    assert "| `X` | set | set in R^n |" in md
