@@ -421,10 +421,10 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="examples:\n"
                "  robustsets demo --out ./robustsets-demo\n"
                "  robustsets mrpi docs/examples/mrpi.json --progress\n"
-               "  robustsets nstep docs/examples/nstep.json --out K5\n"
+               "  robustsets nstep docs/examples/nstep.json --out K\n"
                "  robustsets template docs/examples/template.json\n"
                "  robustsets plot mrpi_set.json --out F.png\n"
-               "  robustsets plot K5.json --project 1,4 --out K5_x1_x4.png\n"
+               "  robustsets plot K.json --project 1,4 --out K_x1_x4.png\n"
                "  robustsets figures --list\n\n"
                "exit codes: 0 success, 1 computation failed (not converged, infeasible), "
                "2 bad usage or input",

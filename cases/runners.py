@@ -338,7 +338,11 @@ def _template(pb: Problem, progress: bool) -> ProblemResult:
     diag["template directions"] = int(res.template.shape[0])
     diag["template"] = "given in the file" if v["template"] is not None else \
         "modal template of A"
-    diag["RPI margin (<= 0: A S + W in S)"] = rpi_margin(S, A, W)
+    excess, tol = rpi_margin(S, A, W), S.tolerance.feasibility
+    diag["independent RPI check"] = (
+        f"{'passed' if excess <= tol else 'FAILED'}: largest relative excess of "
+        f"h_S(A^T t_i) + h_W(t_i) over c_i is {excess:.3g} (tolerance {tol:g}; "
+        f"{int(res.template.shape[0])} LPs)")
     return ProblemResult(S, diag, [(W, "W", {"alpha": 0.5})])
 
 

@@ -216,7 +216,8 @@ def test_template_example_end_to_end_equals_the_library(capsys, work):
     assert code == 0, err
     for name in ("template_set.json", "template_set.png", "template_report.json"):
         assert (work / name).exists()
-    assert "verified" in out and "RPI margin" in out and "template directions" in out
+    assert "verified" in out and "template directions" in out
+    assert re.search(r"independent RPI check +passed", out)
     S = rs.load(work / "template_set.json")
     assert isinstance(S, rs.Polytope)
     pb = load_problem(work / "template.json")
