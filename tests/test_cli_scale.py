@@ -349,15 +349,31 @@ def test_mrpi_bad_option_values_are_named(capsys, work, options, field):
     assert f"field '{field}'" in err
 
 
-def test_mrpi_order_reduction_that_cannot_stay_invariant_fails_with_code_1(capsys, work):
-    """The chain's A does not contract the order-2 reductions on every facet: the library
-    says so (NotConvergedError) and the command exits 1 with its one-line message."""
+def test_mrpi_order_on_the_chain_gives_a_small_rpi_zonotope(capsys, work):
+    """order passes through on the 4-state chain: a zonotope of at most 3 n generators,
+    the library's, and invariant by support functions in many random directions."""
     data = json.loads((work / "mrpi_chain.json").read_text())
-    data["options"] = {"representation": "zonotope", "order": 2}
+    data["options"] = {"representation": "zonotope", "order": 3}
+    write(work / "mrpi_chain.json", data)
+    code, out, err = run(capsys, "mrpi", "mrpi_chain.json")
+    assert code == 0, err
+    F = rs.load(work / "mrpi_chain_set.json")
+    assert isinstance(F, rs.Zonotope) and F.num_generators <= 12
+    pb = load_problem(work / "mrpi_chain.json")
+    A, W = pb.values["A"], pb.values["W"]
+    assert_same_support(F, rs.mrpi(A, W, 1e-3, representation="zonotope", order=3), 4)
+    D = directions(4, 200, seed=6)
+    lhs = np.asarray(F.support(D @ A)) + np.asarray(W.support(D))
+    assert np.all(lhs <= np.asarray(F.support(D)) + TOL)
+
+
+def test_mrpi_not_converged_fails_with_code_1(capsys, work):
+    data = json.loads((work / "mrpi_chain.json").read_text())
+    data["options"] = {"representation": "zonotope", "max_iter": 5}
     write(work / "mrpi_chain.json", data)
     code, _, err = run(capsys, "mrpi", "mrpi_chain.json")
     one_line_error(err, 1, code)
-    assert "not converged" in err and "order" in err
+    assert "not converged" in err and "max_iter" in err
     assert not (work / "mrpi_chain_set.json").exists()
 
 
