@@ -503,3 +503,19 @@ def test_three_d_pictures_have_the_limits_of_the_drawn_sets():
             assert lo[k] - 0.2 * width <= lim[0] <= lo[k]
             assert hi[k] <= lim[1] <= hi[k] + 0.2 * width
         _cli_draw.save_figure(fig, io.BytesIO(), 100)
+
+
+def test_projected_plots_label_the_kept_coordinates(capsys, work, monkeypatch):
+    axes = []
+    real = cli._new_figure
+
+    def spy(ndim):
+        fig, ax = real(ndim)
+        axes.append(ax)
+        return fig, ax
+
+    monkeypatch.setattr(cli, "_new_figure", spy)
+    assert run(capsys, "nstep", "nstep.json")[0] == 0
+    assert (axes[-1].get_xlabel(), axes[-1].get_ylabel()) == ("x1", "x2")
+    assert run(capsys, "plot", "nstep_set.json", "--project", "1,4", "--out", "k.png")[0] == 0
+    assert (axes[-1].get_xlabel(), axes[-1].get_ylabel()) == ("x1", "x4")

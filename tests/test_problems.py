@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import robustsets as rs
 from cases.problems import (
@@ -400,3 +402,17 @@ def test_schema_marks_the_fields_that_take_a_zonotope():
     md = schema_markdown()
     assert "| `W` | set | set in R^n (Polytope or Zonotope) |" in md
     assert "| `X` | set | set in R^n |" in md
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 4), p=st.integers(0, 6), seed=st.integers(0, 2**31 - 1))
+def test_inline_zonotope_support_is_the_closed_form(n, p, seed):
+    """Any center and generator matrix written in the file gives the zonotope whose
+    support function is h(d) = d·c + Σ_j |d·g_j| (generators are the columns)."""
+    rng = np.random.default_rng(seed)
+    c, G = rng.standard_normal(n), rng.standard_normal((n, p))
+    W = parse_set({"zonotope": {"center": c.tolist(), "generators": G.tolist()}}, where="W")
+    assert isinstance(W, rs.Zonotope) and W.dim == n
+    D = rng.standard_normal((8, n))
+    np.testing.assert_allclose(W.support(D), D @ c + np.abs(D @ G).sum(axis=1),
+                               rtol=1e-12, atol=1e-12)
