@@ -519,3 +519,14 @@ def test_projected_plots_label_the_kept_coordinates(capsys, work, monkeypatch):
     assert (axes[-1].get_xlabel(), axes[-1].get_ylabel()) == ("x1", "x2")
     assert run(capsys, "plot", "nstep_set.json", "--project", "1,4", "--out", "k.png")[0] == 0
     assert (axes[-1].get_xlabel(), axes[-1].get_ylabel()) == ("x1", "x4")
+
+
+def test_maxrpi_with_a_zonotope_disturbance_equals_the_polytope_route(capsys, work):
+    """The same box W as a Zonotope and as a Polytope gives the same maximal RPI set."""
+    data = json.loads((work / "maxrpi.json").read_text())
+    assert run(capsys, "maxrpi", "maxrpi.json")[0] == 0
+    data["W"] = {"zonotope": {"center": [0.0, 0.0], "generators": [[0.1, 0.0], [0.0, 0.1]]}}
+    write(work / "mz.json", data)
+    code, _, err = run(capsys, "maxrpi", "mz.json")
+    assert code == 0, err
+    assert rs.load(work / "mz_set.json").equals(rs.load(work / "maxrpi_set.json"))
