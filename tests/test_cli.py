@@ -71,12 +71,13 @@ def write(path, data):
 def test_top_level_help_lists_every_command(capsys):
     code, out, _ = run(capsys, "--help")
     assert code == 0
-    for name in ("plot", "mrpi", "maxrpi", "mria", "roa", "figures", "demo"):
+    for name in ("plot", "mrpi", "maxrpi", "mria", "roa", "nstep", "template", "figures", "demo"):
         assert name in out
     assert "exit codes" in out
 
 
-@pytest.mark.parametrize("command", ["plot", "mrpi", "maxrpi", "mria", "roa", "figures", "demo"])
+@pytest.mark.parametrize("command", ["plot", "mrpi", "maxrpi", "mria", "roa", "nstep", "template",
+                                     "figures", "demo"])
 def test_every_command_has_help_with_an_example(capsys, command):
     code, out, _ = run(capsys, command, "--help")
     assert code == 0
