@@ -17,7 +17,8 @@ Top-level keys
 --------------
 problem (required)
     Which computation the file describes: one of :data:`PROBLEM_KINDS`
-    (``"mrpi"``, ``"maxrpi"``, ``"mria"``, ``"roa"``).  The command that reads the file
+    (``"mrpi"``, ``"maxrpi"``, ``"mria"``, ``"roa"``, ``"verify"``, ``"nstep"``,
+    ``"template"``).  The command that reads the file
     must match.
 version (optional, default 1)
     Schema version; this reader knows :data:`SCHEMA_VERSION`.
@@ -40,10 +41,15 @@ finite number.  A *set* is an object with exactly one of the keys
 * ``"hrep"``: ``{"A": [[...]], "b": [...]}`` with optional ``"Aeq"``, ``"beq"`` —
   ``{x : A x <= b, Aeq x = beq}``,
 * ``"vrep"``: ``[[...], ...]`` — the convex hull of the listed points (rows),
-* ``"file"``: ``"path.json"`` — a set file written by :func:`robustsets.io` /
-  ``Polytope.to_dict`` (relative paths are taken from the problem file's folder),
+* ``"zonotope"``: ``{"center": [...], "generators": [[...], ...]}`` — the zonotope
+  ``{c + G ξ : ||ξ||_inf <= 1}``, G as n rows of p numbers (columns are generators),
+  only in fields that take one (marked in :data:`PROBLEM_KINDS`),
+* ``"file"``: ``"path.json"`` — a set file written by :func:`robustsets.save` /
+  ``to_dict`` of a Polytope, a Zonotope or a ProjectedPolytope (relative paths are
+  taken from the problem file's folder),
 
-or a set dictionary exactly as ``Polytope.to_dict`` writes it.
+or a set dictionary exactly as ``to_dict`` writes it.  A field that needs a Polytope
+refuses the other set types, naming the field.
 
 Errors
 ------
@@ -57,7 +63,6 @@ from __future__ import annotations
 import json
 import math
 import shlex
-from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,209 +71,23 @@ import numpy as np
 
 import robustsets as rs
 from robustsets.errors import FileFormatError, RobustSetsError
+from robustsets.io import from_dict as set_from_dict
+
+from .problem_kinds import PROBLEM_KINDS, FieldSpec, ProblemKind, schema_markdown
 
 __all__ = [
     "SCHEMA_VERSION", "FieldSpec", "ProblemKind", "PROBLEM_KINDS", "Problem",
     "load_problem", "parse_problem", "parse_set", "load_set_file", "read_json",
-    "schema_markdown",
+    "schema_markdown", "AnySet",
 ]
+
+#: the set types a set description or a set file can hold
+AnySet = rs.Polytope | rs.Zonotope | rs.ProjectedPolytope
 
 #: the problem-file schema version this reader understands
 SCHEMA_VERSION = 1
 
 _TOP_KEYS = {"problem", "version", "title", "description", "options", "plot_dims"}
-
-
-@dataclass(frozen=True)
-class FieldSpec:
-    """One field of a problem kind.
-
-    Attributes
-    ----------
-    name
-        JSON key.
-    kind
-        ``"matrix"``, ``"set"``, ``"float"`` or ``"int"``.
-    shape
-        For a matrix, the symbolic shape ``(rows, cols)``; for a set, its symbolic
-        dimension as a 1-tuple.  Symbols are bound at their first appearance (fields are
-        read in order) and checked at every later one; ``"m+n"`` is a sum of symbols.
-    required
-        Whether the field must be present.
-    doc
-        One line for the schema documentation.
-    positive
-        For numbers: must be > 0 (floats) or >= 1 (ints).
-    default
-        The value of an optional field that the file leaves out.
-    """
-
-    name: str
-    kind: str
-    shape: tuple[str, ...] = ()
-    required: bool = True
-    doc: str = ""
-    positive: bool = False
-    default: Any = None
-
-
-@dataclass(frozen=True)
-class ProblemKind:
-    """A problem kind: its fields, the library call it feeds and a cross-field check.
-
-    Attributes
-    ----------
-    name
-        The value of the file's ``problem`` key and the command that runs it.
-    summary
-        One line for the documentation.
-    call
-        The library call the fields feed, as text for the documentation.
-    fields
-        The fields, in reading order (symbols bind at their first appearance).
-    check
-        Optional check across fields: ``check(values, err)`` raises ``err(field, text)``.
-    """
-
-    name: str
-    summary: str
-    call: str
-    fields: tuple[FieldSpec, ...]
-    check: Callable[[dict[str, Any], Callable[[str, str], FileFormatError]], None] | None = None
-
-
-def _check_maxrpi(values: dict[str, Any], err: Callable[[str, str], FileFormatError]) -> None:
-    if (values.get("B") is None) != (values.get("K") is None):
-        name = "B" if values.get("B") is None else "K"
-        raise err(name, "'B' and 'K' go together (the loop x+ = (A + B K) x); give both or neither")
-    if values.get("U") is not None and values.get("K") is None:
-        raise err("U", "input constraints need the gain: give 'B' and 'K' as well")
-
-
-def _check_roa(values: dict[str, Any], err: Callable[[str, str], FileFormatError]) -> None:
-    has_omega = values.get("Omega") is not None
-    has_xu = values.get("X") is not None or values.get("U") is not None
-    if has_omega and has_xu:
-        raise err("Omega", "give either 'Omega' or 'X' and 'U', not both")
-    if not has_omega and (values.get("X") is None or values.get("U") is None):
-        missing = "X" if values.get("X") is None else "U"
-        raise err(missing, "missing: give 'Omega' (in the (u, x) space, u first) or both "
-                           "'X' and 'U'")
-
-
-def _check_mria(values: dict[str, Any], err: Callable[[str, str], FileFormatError]) -> None:
-    if (values.get("F") is None) != (values.get("G") is None):
-        name = "F" if values.get("F") is None else "G"
-        raise err(name, "'F' and 'G' go together (w = F w_prev + G v); give both or neither")
-    if values.get("F") is None and values["V"].dim != values["W"].dim:
-        raise err("V", f"set has dimension {values['V'].dim} but W has dimension "
-                       f"{values['W'].dim}; without F and G, w = w_prev + v")
-
-
-#: every problem kind the command line knows, by name
-PROBLEM_KINDS: dict[str, ProblemKind] = {
-    "mrpi": ProblemKind(
-        "mrpi",
-        "outer epsilon-approximation of the minimal robust positively invariant set of "
-        "x+ = A x + w, w in W",
-        "robustsets.mrpi(A, W, epsilon=epsilon, **options)",
-        (
-            FieldSpec("A", "matrix", ("n", "n"), doc="Schur-stable state matrix"),
-            FieldSpec("W", "set", ("n",), doc="disturbance set (bounded, contains 0)"),
-            FieldSpec("epsilon", "float", required=False, positive=True, default=1e-4,
-                      doc="approximation accuracy (infinity-norm ball radius)"),
-        ),
-    ),
-    "maxrpi": ProblemKind(
-        "maxrpi",
-        "maximal (robust) positively invariant subset of X for x+ = (A + B K) x (+ w)",
-        "robustsets.max_rpi(A + B K, X ∩ {x : K x in U}, W, **options)",
-        (
-            FieldSpec("A", "matrix", ("n", "n"), doc="state matrix (closed loop if no B, K)"),
-            FieldSpec("B", "matrix", ("n", "m"), required=False,
-                      doc="input matrix; with K the loop is A + B K"),
-            FieldSpec("K", "matrix", ("m", "n"), required=False, doc="gain, u = K x"),
-            FieldSpec("X", "set", ("n",), doc="state constraint set"),
-            FieldSpec("U", "set", ("m",), required=False,
-                      doc="input constraint set (needs B and K)"),
-            FieldSpec("W", "set", ("n",), required=False,
-                      doc="additive disturbance set; omit for the nominal system"),
-        ),
-        _check_maxrpi,
-    ),
-    "mria": ProblemKind(
-        "mria",
-        "approximation of the minimal robust invariant attractor (MRIA, chapter 5) in the "
-        "lifted space "
-        "z = (x, w_prev) of x+ = A_L x + BM w_prev + C w, w = F w_prev + G v",
-        "robustsets.mria(A_L, C, W, V, F=F, G=G, BM=BM, tol=tol, **options)",
-        (
-            FieldSpec("A_L", "matrix", ("n", "n"), doc="closed-loop matrix A + B L"),
-            FieldSpec("C", "matrix", ("n", "p"), doc="disturbance input matrix"),
-            FieldSpec("W", "set", ("p",), doc="disturbance set (w and w_prev lie in W)"),
-            FieldSpec("V", "set", ("q",), doc="set of the innovation v"),
-            FieldSpec("F", "matrix", ("p", "p"), required=False,
-                      doc="w = F w_prev + G v; omit F and G for F = G = I (rate bound V)"),
-            FieldSpec("G", "matrix", ("p", "q"), required=False, doc="see F"),
-            FieldSpec("BM", "matrix", ("n", "p"), required=False,
-                      doc="feed-forward of w_prev (B M in u = L x + M w_prev); default 0"),
-            FieldSpec("tol", "float", required=False, positive=True, default=1e-6,
-                      doc="stop when the Hausdorff change of an iterate is below tol"),
-        ),
-        _check_mria,
-    ),
-    "roa": ProblemKind(
-        "roa",
-        "region of attraction of the optimization-free robust controller (chapter 4, "
-        "Thm 4.2.2)",
-        "controllers.OptimizationFreeController(A, B, K, W, Omega, N, terminal_set)"
-        ".region_of_attraction()",
-        (
-            FieldSpec("A", "matrix", ("n", "n"), doc="state matrix"),
-            FieldSpec("B", "matrix", ("n", "m"), doc="input matrix"),
-            FieldSpec("K", "matrix", ("m", "n"), doc="stabilising gain, u = K x"),
-            FieldSpec("W", "set", ("n",), doc="additive disturbance set"),
-            FieldSpec("N", "int", positive=True, doc="horizon"),
-            FieldSpec("Omega", "set", ("m+n",), required=False,
-                      doc="constraint set of (u, x), u first, as in (4.2)"),
-            FieldSpec("X", "set", ("n",), required=False,
-                      doc="state constraints (with U instead of Omega: Omega = U x X)"),
-            FieldSpec("U", "set", ("m",), required=False, doc="input constraints"),
-            FieldSpec("terminal_set", "set", ("n",), required=False,
-                      doc="terminal set; default the controller's own choice"),
-        ),
-        _check_roa,
-    ),
-    # "verify": Monte-Carlo verification (controllers.verification, issue 10); the
-    # options object may hold "generator" (bangbang, uniform, filtered, sinusoid) and
-    # the keywords max_failures, backend, scheduler of verify().
-    "verify": ProblemKind(
-        "verify",
-        "Monte-Carlo verification of the optimization-free robust controller (chapter 4): "
-        "closed loops under sampled disturbances, violations and time to the target set",
-        "controllers.verification.verify(OptimizationFreeController(A, B, K, W, Omega, N), "
-        "(A, B, E), generator(Wd), trials, steps, x0=x0, seed=seed, **options)",
-        (
-            FieldSpec("A", "matrix", ("n", "n"), doc="state matrix"),
-            FieldSpec("B", "matrix", ("n", "m"), doc="input matrix"),
-            FieldSpec("K", "matrix", ("m", "n"), doc="stabilising gain, u = K x"),
-            FieldSpec("W", "set", ("n",), doc="disturbance set in the state space (E Wd)"),
-            FieldSpec("Omega", "set", ("m+n",), doc="constraint set of (u, x), u first"),
-            FieldSpec("N", "int", positive=True, doc="horizon"),
-            FieldSpec("x0", "matrix", ("t", "n"), doc="initial state(s), one per row "
-                                                      "(one row: common to all trials)"),
-            FieldSpec("E", "matrix", ("n", "p"), required=False,
-                      doc="disturbance input matrix (default identity)"),
-            FieldSpec("Wd", "set", ("p",), required=False,
-                      doc="set the generator samples w from (default W; needed with E)"),
-            FieldSpec("trials", "int", positive=True, doc="number of closed loops"),
-            FieldSpec("steps", "int", positive=True, doc="steps per closed loop"),
-            FieldSpec("seed", "int", required=False, default=0, doc="master seed"),
-            FieldSpec("batch_size", "int", required=False, positive=True, default=10000,
-                      doc="trials per vectorised batch"),
-        ),
-    ),
-}
 
 
 @dataclass
@@ -283,7 +102,8 @@ class Problem:
         The file it was read from.
     values
         Field name -> value: float ``numpy`` arrays for matrices, :class:`Polytope` for
-        sets, ``float``/``int`` for numbers, ``None`` for an absent optional field.
+        sets (or :class:`Zonotope` in the fields that take one), ``float``/``int`` for
+        numbers, ``None`` for an absent optional field.
     options
         Extra keyword arguments for the library call (JSON values).
     dims
@@ -432,8 +252,12 @@ class _Reader:
                                              f"{arr.shape[0]}x{arr.shape[1]}); columns =")
         return arr
 
-    def set(self, spec: FieldSpec, value: Any) -> rs.Polytope:
+    def set(self, spec: FieldSpec, value: Any) -> AnySet:
         P = parse_set(value, where=spec.name, path=self.path)
+        if not isinstance(P, rs.Polytope) and not (spec.zonotope and isinstance(P, rs.Zonotope)):
+            takes = "a Polytope or a Zonotope" if spec.zonotope else "a Polytope (box, hrep, " \
+                "vrep or a Polytope set file)"
+            raise self.err(spec.name, f"is a {type(P).__name__}; this field takes {takes}")
         self.bind(spec.name, spec.shape[0], P.dim, "set has dimension")
         return P
 
@@ -453,17 +277,17 @@ def _describe(value: Any) -> str:
     return repr(value)
 
 
-_SET_FORMS = ("box", "hrep", "vrep", "file")
+_SET_FORMS = ("box", "hrep", "vrep", "zonotope", "file")
 
 
-def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") -> rs.Polytope:
-    """Build a :class:`Polytope` from a problem file's set description.
+def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") -> AnySet:
+    """Build a set from a problem file's set description.
 
     Parameters
     ----------
     value
         One of the forms listed in the module docstring (``box``, ``hrep``, ``vrep``,
-        ``file``) or a ``Polytope.to_dict`` dictionary.
+        ``zonotope``, ``file``) or a ``to_dict`` dictionary of a set.
     where
         The field name used in error messages (e.g. ``"W"``).
     path
@@ -471,7 +295,9 @@ def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") ->
 
     Returns
     -------
-    Polytope
+    Polytope, Zonotope or ProjectedPolytope
+        A Polytope for ``box``, ``hrep`` and ``vrep``, a Zonotope for ``zonotope``;
+        a ``file`` or a dictionary holds whichever type it names.
 
     Raises
     ------
@@ -545,6 +371,28 @@ def parse_set(value: Any, *, where: str = "set", path: Path | str = "<data>") ->
                                                      f"{Aeq.shape[0]} rows")
                 kw = {"Aeq": Aeq.reshape(-1, A.shape[1]), "beq": beq}
             return rs.Polytope.from_hrep(A, b, **kw)
+        if form == "zonotope":
+            if not isinstance(body, dict):
+                raise r.err(f"{where}.zonotope", "expected {\"center\": [...], \"generators\": "
+                                                 f"[[...]]}}, got {_describe(body)}")
+            for k in ("center", "generators"):
+                if k not in body:
+                    raise r.err(f"{where}.zonotope.{k}", "missing")
+            unknown = sorted(set(body) - {"center", "generators"})
+            if unknown:
+                raise r.err(f"{where}.zonotope.{unknown[0]}",
+                            "unknown key (expected center, generators)")
+            c = r.array(f"{where}.zonotope.center", body["center"], 1)
+            G = r.array(f"{where}.zonotope.generators", body["generators"], 2)
+            if c.size == 0:
+                raise r.err(f"{where}.zonotope.center", "is empty; the dimension must be >= 1")
+            if G.size == 0:
+                G = np.zeros((c.size, 0))
+            if G.shape[0] != c.size:
+                raise r.err(f"{where}.zonotope.generators",
+                            f"has {G.shape[0]} rows but the center has length {c.size} "
+                            "(one row per coordinate, one column per generator)")
+            return rs.Zonotope(c, G)
         if form == "vrep":
             V = r.array(f"{where}.vrep", body, 2)
             if V.shape[0] == 0 or V.shape[1] == 0:
@@ -571,10 +419,10 @@ def _first_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
-def _from_set_dict(value: dict, where: str, path: Path) -> rs.Polytope:
-    """A ``Polytope.to_dict`` dictionary, with errors re-worded to name file and field."""
+def _from_set_dict(value: dict, where: str, path: Path) -> AnySet:
+    """A ``to_dict`` dictionary of a set, with errors re-worded to name file and field."""
     try:
-        return rs.Polytope.from_dict(value)
+        return set_from_dict(value)
     except (ImportError, AttributeError):  # robustsets.io not available in this tree
         raise FileFormatError(f"{path.name}: field '{where}': set dictionaries need "
                               "robustsets.io, which is not available; use box/hrep/vrep"
@@ -585,11 +433,11 @@ def _from_set_dict(value: dict, where: str, path: Path) -> rs.Polytope:
             msg = f"missing key {exc.args[0]!r}"
         raise FileFormatError(f"{path.name}: field '{where}': not a valid set description "
                               f"({msg}); expected one of {', '.join(_SET_FORMS)} or a set "
-                              "dictionary written by Polytope.to_dict") from None
+                              "dictionary written by to_dict") from None
 
 
-def load_set_file(path: Path | str) -> list[rs.Polytope]:
-    """Read a set file (``Polytope.to_dict`` JSON, one set or a list of them).
+def load_set_file(path: Path | str) -> list[AnySet]:
+    """Read a set file (``to_dict`` JSON of sets, one set or a list of them).
 
     Parameters
     ----------
@@ -599,7 +447,9 @@ def load_set_file(path: Path | str) -> list[rs.Polytope]:
 
     Returns
     -------
-    list of Polytope
+    list of Polytope, Zonotope or ProjectedPolytope
+        Each entry of the type its ``type`` field names (Polytope for the
+        problem-file forms ``box``, ``hrep``, ``vrep``; Zonotope for ``zonotope``).
 
     Raises
     ------
@@ -629,7 +479,7 @@ def load_set_file(path: Path | str) -> list[rs.Polytope]:
             if any(k in d for k in _SET_FORMS) and len(d) == 1:
                 out.append(parse_set(d, where=label or "set", path=p))
             else:
-                out.append(rs.Polytope.from_dict(d))
+                out.append(set_from_dict(d))
         except FileFormatError as exc:
             msg = str(exc)
             if not msg.startswith((str(p), p.name)):
@@ -647,7 +497,8 @@ def load_set_file(path: Path | str) -> list[rs.Polytope]:
 
 
 def _looks_like_set(d: dict) -> bool:
-    return any(k in d for k in ("A", "b", "V", "vertices", "dim", "hrep", "vrep"))
+    return any(k in d for k in ("A", "b", "V", "vertices", "dim", "hrep", "vrep", "type",
+                                "center", "generators"))
 
 
 # ----------------------------------------------------------------------------- problems
@@ -774,38 +625,3 @@ def parse_problem(data: Any, path: Path | str = "<data>", expect: str | None = N
     return Problem(kind=kind, path=p, values=values, options=dict(options), dims=dict(r.dims),
                    title=data.get("title", ""), description=data.get("description", ""),
                    plot_dims=plot_dims)
-
-
-def schema_markdown(kinds: Mapping[str, ProblemKind] | None = None) -> str:
-    """The field tables of the problem kinds, as Markdown (used by the documentation).
-
-    Parameters
-    ----------
-    kinds
-        The kinds to describe; default :data:`PROBLEM_KINDS`.
-
-    Returns
-    -------
-    str
-        One section with a field table per kind.
-    """
-    kinds = PROBLEM_KINDS if kinds is None else kinds
-    out: list[str] = []
-    for k in kinds.values():
-        out.append(f"### `{k.name}`\n")
-        out.append(f"{k.summary[0].upper()}{k.summary[1:]}.  Library call: `{k.call}`.\n")
-        out.append("| field | kind | shape / dimension | required | meaning |")
-        out.append("|---|---|---|---|---|")
-        for f in k.fields:
-            if f.kind == "matrix":
-                shape = f"{f.shape[0]} x {f.shape[1]}"
-            elif f.kind == "set":
-                shape = f"set in R^{f.shape[0]}" if "+" not in f.shape[0] else \
-                    f"set in R^({f.shape[0]})"
-            else:
-                shape = "number" if f.kind == "float" else "integer"
-            req = "yes" if f.required else (f"no (default {f.default:g})"
-                                            if isinstance(f.default, (int, float)) else "no")
-            out.append(f"| `{f.name}` | {f.kind} | {shape} | {req} | {f.doc} |")
-        out.append("")
-    return "\n".join(out)
