@@ -96,8 +96,8 @@ def plot_sets(ax: Any, sets: Sequence[tuple[Polytope, str, dict]], ndim: int) ->
         # whose padding for faces with fewer vertices is np.empty memory: limits of 1e7
         # or inf (and a singular projection at savefig) for polytopes whose facets have
         # different vertex counts (the limit setter may even raise on a NaN).
-        # robustsets.plotting lets it autoscale; autoscaling is switched off above and
-        # the limits are set from the drawn vertices instead.
+        # robustsets.plotting adds its collections with autolim=False; the limits of the
+        # whole picture are set here from the drawn vertices, with a margin.
         V = np.vstack([sets[i][0].vertices for i in handles])
         lo, hi = V.min(axis=0), V.max(axis=0)
         pad = 0.05 * np.maximum(hi - lo, np.max(hi - lo))

@@ -258,7 +258,7 @@ def _draw_polytope_3d(ax: Any, V: np.ndarray, color: str, alpha: float, label: s
     # draw each hull triangle without edges, and the edges between non-coplanar facets
     # once (coplanar triangles merge visually into one facet)
     ax.add_collection3d(Poly3DCollection(V[hull.simplices], facecolor=color, alpha=alpha,
-                                         edgecolor="none"))
+                                         edgecolor="none"), autolim=False)  # limits: caller
     # scipy's ConvexHull: neighbors[f, i] is the facet opposite vertex i of simplex f,
     # i.e. across the edge made of the other two vertices; keep each edge once (f < g)
     # two triangles lie in one facet when their unit-normal equations agree within the
@@ -274,7 +274,7 @@ def _draw_polytope_3d(ax: Any, V: np.ndarray, color: str, alpha: float, label: s
         segments.append(V[ends])                                         # (k, 2, 3)
     if segments:
         ax.add_collection3d(Line3DCollection(np.concatenate(segments), colors=color,
-                                             linewidths=0.35, alpha=0.6))
+                                             linewidths=0.35, alpha=0.6), autolim=False)
     ax.plot([], [], color=color, lw=4, alpha=0.6, label=label)
 
 

@@ -170,7 +170,10 @@ def plot(P: Polytope, ax: Any = None, *, view: Any = None, **style: Any) -> list
             if F.shape[0] >= 3:
                 faces.append(_ordered_polygon(F))
     coll = Poly3DCollection(faces, **fill_style)
-    ax.add_collection3d(coll)
+    # autolim=False: matplotlib 3.11 autoscales over the collection's face array, whose
+    # padding for faces with fewer vertices is uninitialised memory (limits of 1e7, inf
+    # or NaN); the limits are set from the vertices below instead
+    ax.add_collection3d(coll, autolim=False)
     lo, hi = V.min(axis=0), V.max(axis=0)
     if hasattr(ax, "auto_scale_xyz"):
         ax.auto_scale_xyz([lo[0], hi[0]], [lo[1], hi[1]], [lo[2], hi[2]], had_data=True)

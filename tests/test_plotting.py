@@ -113,3 +113,21 @@ def test_default_edge_is_black_and_facecolor_only_keeps_it():
     from matplotlib.colors import to_rgba
     assert np.allclose(patch.get_edgecolor(), to_rgba("black", 0.5))
     assert np.allclose(patch.get_facecolor(), to_rgba("C1", 0.5))
+
+
+def test_3d_limits_come_from_the_vertices():
+    """Facets with different vertex counts (triangles and quadrilaterals): the 3-D limits
+    are the vertex bounds, not an autoscale over the face array's padding."""
+    rng = np.random.default_rng(4)
+    P = P_.from_vrep(np.vstack([rng.standard_normal((40, 3)),
+                                [[3, 3, 3], [3, 3, -3], [3, -3, 3], [3, -3, -3]]]))
+    fig = plt.figure()
+    ax = fig.add_subplot(projection="3d")
+    plot(P, ax=ax)
+    V = P.vertices
+    for get, j in ((ax.get_xlim, 0), (ax.get_ylim, 1), (ax.get_zlim, 2)):
+        lo, hi = get()
+        assert np.isfinite([lo, hi]).all()
+        span = V[:, j].max() - V[:, j].min()
+        assert lo <= V[:, j].min() and hi >= V[:, j].max()
+        assert hi - lo <= 1.5 * span
