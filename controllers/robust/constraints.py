@@ -175,7 +175,7 @@ def tightening_offsets(rows: np.ndarray, AK: np.ndarray, W: SetLike, count: int)
         Rows a_r acting on the state.
     AK : (n, n) array
         Closed-loop matrix A_K.
-    W : Polytope or Zonotope
+    W : ConvexSet
         Disturbance set.
     count : int
         Number of tightening steps N.
@@ -201,7 +201,8 @@ def tightening_offsets(rows: np.ndarray, AK: np.ndarray, W: SetLike, count: int)
     Ω ⊖ [K; I] W ⊖ ... ⊖ [K; I] A_K^{i−1} W (the Pontryagin difference of a polyhedron by
     a set only shifts each of its rows by the set's support function).  Cost: count
     batched support evaluations of W: closed form for a Zonotope (O(r n p) each), one
-    matrix product on stored vertices, or one LP per row for an H-polytope.
+    matrix product on stored vertices, one LP per row for an H-polytope, or one batched
+    ``support`` call of any other :class:`robustsets.ConvexSet`.
     """
     r, n = rows.shape
     off = np.zeros((count + 1, r))
@@ -231,7 +232,7 @@ def check_terminal_set(Xf: Polytope, AK: np.ndarray, W_N: SetLike, rows: np.ndar
         Candidate terminal set.
     AK : (n, n) array
         Closed-loop matrix.
-    W_N : Polytope or Zonotope
+    W_N : ConvexSet
         A_K^N W.
     rows : (r, n) array
         Closed-loop constraint rows G_u K + G_x.
@@ -287,7 +288,7 @@ def default_terminal_set(AK: np.ndarray, X_N: Polytope, W_N: SetLike | None,
         Closed-loop matrix.
     X_N : Polytope
         The constraint set {x : (K x, x) ∈ Ω_N}.
-    W_N : Polytope or Zonotope or None
+    W_N : ConvexSet or None
         Disturbance set of the terminal dynamics; None for the nominal system.
     tolerance : Tolerance
         Policy of the emptiness LP.
@@ -398,9 +399,9 @@ class TightenedDesign:
         Feedback gain (u = K x).
     AK : numpy.ndarray
         A_K = A + B K.
-    W : Polytope or Zonotope
+    W : ConvexSet
         Disturbance set.
-    W_N : Polytope or Zonotope
+    W_N : ConvexSet
         A_K^N W.
     omega : MixedConstraints
         Rows of Ω.
@@ -462,8 +463,9 @@ def tightened_design(A: Any, B: Any, K: Any, W: Any, Omega: Any, N: Any,
         Input matrix.
     K : (m, n) array_like
         Feedback gain, u = K x; A + B K Schur.
-    W : Polytope or Zonotope
-        Disturbance set in R^n.
+    W : ConvexSet
+        Disturbance set in R^n: a Polytope, a Zonotope or any
+        :class:`robustsets.ConvexSet` (only its support function is used).
     Omega : Polytope
         Mixed constraints on (u, x), u first.
     N : int
@@ -492,7 +494,8 @@ def tightened_design(A: Any, B: Any, K: Any, W: Any, Omega: Any, N: Any,
     Notes
     -----
     Cost: N batched support evaluations of W (closed form for a Zonotope), the image
-    W_N = A_K^N W (a Zonotope for a Zonotope W), ``robustsets.max_rpi`` for the default
+    W_N = A_K^N W (a Zonotope for a Zonotope W, a support-function image for a set
+    known only by its support function), ``robustsets.max_rpi`` for the default
     X_f (LPs only) or the LP check (4.9)–(4.10) of a given one.  No vertex enumeration:
     the 12-state chain of masses is designed in seconds.
     """

@@ -166,10 +166,13 @@ class OptimizationFreeController:
         Input matrix.
     K : (m, n) array_like
         Feedback gain, u = K x convention; A + B K Schur stable.
-    W : Polytope or Zonotope in R^n
+    W : ConvexSet in R^n
         Disturbance set (bounded; may be lower-dimensional, e.g. {B_w w : |w| <= 0.2}).
         A Zonotope (e.g. ``rs.Zonotope.from_box``) keeps every offline step closed-form
-        or LP-only, which is what 10-state plants need.
+        or LP-only, which is what 10-state plants need.  Any other
+        :class:`robustsets.ConvexSet` (an ellipsoid, a norm ball) works too: the design
+        uses only its support function; the online check of the measured disturbance
+        needs inequalities of W, so such a W requires ``on_violation="ignore"``.
     Omega : Polytope in R^{m+n}
         Mixed constraints on (u, x), u first (4.2).
     N : int >= 1
@@ -301,10 +304,19 @@ class OptimizationFreeController:
         A Polytope W gives its stored rows; a Zonotope W its exact facets
         (:meth:`~robustsets.Zonotope.to_polytope`, 2n rows for a box), refused with a
         clear error above the facet limit unless ``on_violation="ignore"`` (the check
-        must stay a few multiply-adds per row).
+        must stay a few multiply-adds per row); any other ConvexSet W has no rows and is
+        refused unless ``on_violation="ignore"``.
         """
         W = self.W
-        if isinstance(W, Zonotope):
+        if not isinstance(W, (Polytope, Zonotope)):
+            if self.on_violation != "ignore":
+                raise InvalidInputError(
+                    f"W: the online disturbance check is a few multiply-adds on inequalities "
+                    f"of W, and a {type(W).__name__} W is known only by its support "
+                    "function; pass on_violation='ignore' (the design itself needs only "
+                    "h_W), or a Polytope or Zonotope W")
+            Hw, hw = np.zeros((0, self.n)), np.zeros(0)
+        elif isinstance(W, Zonotope):
             if self.on_violation == "ignore":
                 Hw, hw = np.zeros((0, self.n)), np.zeros(0)
             else:

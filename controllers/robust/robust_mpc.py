@@ -48,7 +48,9 @@ class RobustMPC:
     ----------
     A, B, K, W, Omega, N, terminal_set
         As for :class:`~controllers.robust.OptimizationFreeController` (K defines the
-        tightening and the default terminal set; it is not the MPC's feedback).
+        tightening and the default terminal set; it is not the MPC's feedback).  W may
+        be any :class:`robustsets.ConvexSet`: the design uses only its support function
+        and the controller has no online disturbance check.
     Q : (n, n) array_like, optional
         Stage state weight (default identity).
     R : (m, m) array_like, optional

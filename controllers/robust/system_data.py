@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from robustsets import Polytope, Zonotope
+from robustsets import ConvexSet, Polytope, Zonotope
+from robustsets._set_protocol import LinearImage, check_convex_set
 from robustsets.conversion import normalize_rows
 from robustsets.errors import (
     DimensionMismatchError,
@@ -24,8 +25,9 @@ from robustsets.errors import (
 from robustsets.tolerance import Tolerance
 from robustsets.validation import as_matrix, as_square
 
-#: the set types a controller accepts as disturbance set, tube or terminal ingredient
-SetLike = Polytope | Zonotope
+#: the set types a controller accepts as disturbance set, tube or terminal ingredient:
+#: any :class:`robustsets.ConvexSet` (Polytope and Zonotope take their own fast paths)
+SetLike = ConvexSet
 
 __all__ = ["SetLike", "system_matrices", "require_schur", "matrix_powers", "halfspaces",
            "disturbance_set", "linear_image", "hrep_support", "hrep_is_empty"]
@@ -161,40 +163,44 @@ def halfspaces(P: Polytope, tolerance: Tolerance) -> tuple[np.ndarray, np.ndarra
 
 
 def disturbance_set(name: str, W: Any, n: int) -> SetLike:
-    """Validate a disturbance set: a bounded, non-empty Polytope or a Zonotope in R^n.
+    """Validate a disturbance set: a bounded, non-empty convex set in R^n.
 
     Parameters
     ----------
     name : str
         Argument name for the messages.
-    W : Polytope or Zonotope
-        The set.
+    W : ConvexSet
+        The set: a Polytope, a Zonotope, or any :class:`robustsets.ConvexSet` (e.g. a
+        ProjectedPolytope or a user's ellipsoid known by its support function).
     n : int
         Required dimension.
 
     Returns
     -------
-    Polytope or Zonotope
+    ConvexSet
         W itself.
 
     Raises
     ------
     InvalidInputError
-        W is of another type.
+        W lacks a member of the ConvexSet protocol, or its support function returns
+        malformed values.
     DimensionMismatchError
         W is not in R^n.
     EmptySetError, UnboundedSetError
-        A Polytope W is empty or unbounded.
+        W is empty or unbounded.
 
     Notes
     -----
     A Zonotope is non-empty and bounded by construction (O(1)); a Polytope needs the
     emptiness and boundedness queries of :class:`~robustsets.Polytope` (LPs on its
-    inequalities, or O(k n) on stored vertices).
+    inequalities, or O(k n) on stored vertices); any other set is checked through the
+    protocol by :func:`robustsets._set_protocol.check_convex_set`: one batched support
+    call in the 2n directions ±e_i (finite ⇔ bounded, −∞ ⇔ empty) and ``W.is_empty``
+    when W has it.
     """
     if not isinstance(W, (Polytope, Zonotope)):
-        raise InvalidInputError(f"{name} must be a Polytope or a Zonotope in R^{n}; got "
-                                f"{type(W).__name__}")
+        return check_convex_set(None, name, W, n)
     if W.dim != n:
         raise DimensionMismatchError(f"{name} must have dimension n = {n}; got {W.dim}")
     if isinstance(W, Polytope):
@@ -211,23 +217,27 @@ def linear_image(W: SetLike, M: np.ndarray) -> SetLike:
 
     Parameters
     ----------
-    W : Polytope or Zonotope
+    W : ConvexSet
         The set.
     M : (k, n) array
         The map.
 
     Returns
     -------
-    Polytope or Zonotope
+    ConvexSet
         A Zonotope for a Zonotope W (centre and generators mapped, O(k n p)); for a
         Polytope, the image from stored vertices when W has them (O(v k n)), else
-        :func:`robustsets.operations.linear_map`.
+        :func:`robustsets.operations.linear_map`; for any other W, the support-function
+        image :class:`robustsets._set_protocol.LinearImage` with
+        ``h_{M W}(d) = h_W(Mᵀ d)`` (O(1) to build, one support call of W per query).
     """
     if isinstance(W, Zonotope):
         return M @ W
-    if W.has_vrep:
-        return Polytope.from_vrep(W.vertices @ M.T, tolerance=W.tolerance)
-    return M @ W
+    if isinstance(W, Polytope):
+        if W.has_vrep:
+            return Polytope.from_vrep(W.vertices @ M.T, tolerance=W.tolerance)
+        return M @ W
+    return LinearImage(W, M)
 
 
 def hrep_support(H: np.ndarray, h: np.ndarray, D: np.ndarray, tolerance: Tolerance

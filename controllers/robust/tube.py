@@ -28,7 +28,7 @@ once and warm started, solved by Clarabel or OSQP.
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -161,8 +161,10 @@ class TubeMPC:
         Input matrix.
     K : (m, n) array_like
         Tube feedback, u = v + K (x − y); A_K = A + B K must be Schur stable.
-    W : Polytope or Zonotope
-        Disturbance set in R^n.
+    W : ConvexSet
+        Disturbance set in R^n.  A Polytope or a Zonotope for the default tube and for a
+        zonotope Z; any other :class:`robustsets.ConvexSet` (known by its support
+        function) only together with a Polytope tube Z, checked by support functions.
     Omega : Polytope
         Mixed constraints on (u, x) in R^{m+n}, u first (4.2).
     N : int
@@ -255,6 +257,12 @@ class TubeMPC:
         require_schur("A_K = A + B K", self.AK, t)
         self.omega = mixed_constraints(Omega, n, m, t)
         self.Omega = Omega
+        generic = not isinstance(self.W, (Polytope, Zonotope))
+        if generic and not isinstance(Z, Polytope):
+            raise InvalidInputError(
+                f"W: a {type(self.W).__name__} W (known only by its support function) needs "
+                "a given Polytope tube Z: the default tube rs.mrpi needs the vertices or "
+                "generators of W, and the zonotope-tube check needs them too")
         if Z is None:
             from robustsets import mrpi
             Z = mrpi(self.AK, self.W, epsilon=mrpi_epsilon, representation=representation,
@@ -270,7 +278,8 @@ class TubeMPC:
             lhs = hrep_support(Hz, hz, Hz @ self.AK, t) + np.asarray(self.W.support(Hz))
             if np.any(lhs > hz + 10 * _margin(hz, t)):
                 raise InvalidInputError("Z is not robust positively invariant: A_K Z ⊕ W ⊄ Z")
-        elif given and not _zonotope_tube_certified(self.AK, Z, self.W, t):
+        elif given and not _zonotope_tube_certified(
+                self.AK, Z, cast(Polytope | Zonotope, self.W), t):
             raise InvalidInputError(
                 "Z: the zonotope-containment LP could not certify A_K Z ⊕ W ⊆ Z (a "
                 "sufficient condition); pass an RPI zonotope, e.g. from rs.mrpi(A_K, W, "
@@ -419,7 +428,7 @@ def _zonotope_in_zonotope(c1: np.ndarray, G1: np.ndarray, Z2: Zonotope,
     return lp.minimize(np.zeros(2 * nv)).status == "optimal"
 
 
-def _zonotope_tube_certified(AK: np.ndarray, Z: Zonotope, W: SetLike,
+def _zonotope_tube_certified(AK: np.ndarray, Z: Zonotope, W: Polytope | Zonotope,
                              tolerance: Tolerance) -> bool:
     """Certify A_K Z ⊕ W ⊆ Z by the zonotope-containment LP (a sufficient condition).
 

@@ -6,8 +6,10 @@ from typing import Any, cast
 
 import numpy as np
 
+from .._set_protocol import check_convex_set
 from ..errors import EmptySetError, InvalidInputError, UnboundedSetError, UnstableSystemError
 from ..polytope import Polytope
+from ..sets import ConvexSet
 from ..tolerance import Tolerance
 from ..validation import check_dims
 from ..zonotope import Zonotope
@@ -17,16 +19,24 @@ __all__ = ["check_set", "spectral_radius", "require_schur",
 
 
 def check_set(op: str, name: str, S: Any, n: int | None = None, *, bounded: bool = True,
-              nonempty: bool = True, zonotope: bool = False) -> Any:
+              nonempty: bool = True, zonotope: bool = False, protocol: bool = False) -> Any:
     """Validate a set argument (type, dimension, non-empty, bounded).
 
     A Polytope always; a :class:`~robustsets.zonotope.Zonotope` too when ``zonotope``
-    is set (arguments used only through support functions and membership).
+    is set (arguments used through vertices or generators, support functions and
+    membership); any :class:`~robustsets.sets.ConvexSet` when ``protocol`` is set
+    (arguments used only through support functions: validated by
+    :func:`robustsets._set_protocol.check_convex_set`, one batched support call in the
+    2n directions ±e_i).  Polytope and Zonotope take the same path in every case.
     """
+    if protocol and not isinstance(S, (Polytope, Zonotope)):
+        return check_convex_set(op, name, S, n, nonempty=nonempty)
     kinds: tuple[type, ...] = (Polytope, Zonotope) if zonotope else (Polytope,)
     if not isinstance(S, kinds):
         what = "a Polytope or a Zonotope" if zonotope else "a Polytope"
-        raise InvalidInputError(f"{op}: {name} must be {what}; got {type(S).__name__}")
+        why = (" (this operation needs its vertices or generators, not only its support "
+               "function)" if zonotope and isinstance(S, ConvexSet) else "")
+        raise InvalidInputError(f"{op}: {name} must be {what}; got {type(S).__name__}{why}")
     if n is not None:
         check_dims(op, ("A", n), (name, cast(Any, S).dim))
     if isinstance(S, Zonotope):

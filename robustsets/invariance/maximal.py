@@ -22,6 +22,7 @@ from ..lp import LinearProgram
 from ..polytope import Polytope
 from ..tolerance import Tolerance, resolve
 from ..validation import as_square, tolerance_argument
+from ..zonotope import Zonotope
 from ._common import check_positive, check_set, spectral_radius
 from ._progress import ProgressBar
 from .results import MaxRPIResult
@@ -61,11 +62,13 @@ def constraint_rows(S: Polytope, tol: Tolerance) -> tuple[np.ndarray, np.ndarray
 
 
 def _finitely_determined(A: np.ndarray, H: np.ndarray, h: np.ndarray,
-                         W: Polytope | None, tol: Tolerance) -> bool | None:
+                         W: Any, tol: Tolerance) -> bool | None:
     """Sufficient condition of Kolmanovsky–Gilbert (1998, Thm 6.3) for finite determination.
 
     A Schur; (H, A) observable (so O_∞ is bounded); and 0 ∈ int(X ⊖ F) with F an outer
-    mRPI approximation (F = {0} without disturbance).  None when A is not Schur.
+    mRPI approximation (F = {0} without disturbance).  None when A is not Schur.  A W
+    known only by its support function is replaced by its bounding box B ⊇ W: the mRPI
+    set of B contains that of W, so the condition stays sufficient (more conservative).
     """
     n = A.shape[0]
     if spectral_radius(A) >= 1.0:
@@ -76,6 +79,9 @@ def _finitely_determined(A: np.ndarray, H: np.ndarray, h: np.ndarray,
     margin = h.copy()
     if W is not None:
         from .mrpi import mrpi
+        if not isinstance(W, (Polytope, Zonotope)):
+            lo, up = W.bounding_box()   # 2n support values: W ⊆ box
+            W = Zonotope.from_box(lo, up)
         F = mrpi(A, W, tol.convergence, tolerance=tol)
         margin = h - np.asarray(F.support(H))
     return bool(np.all(margin > tol.feasibility * np.maximum(1.0, np.abs(h))))
@@ -114,9 +120,10 @@ def max_rpi(A: Any, X: Polytope, W: Any = None, *, max_iter: int = 1000,
         Non-empty constraint set in R^n, possibly unbounded in directions that the
         dynamics make harmless (output admissible sets ``X = {x : C x ∈ Y}`` with
         (C, A) observable).
-    W : Polytope or Zonotope, optional
-        Bounded disturbance set (only its support function is used); None for the
-        nominal system.
+    W : ConvexSet, optional
+        Bounded disturbance set (only its support function is used): a Polytope, a
+        Zonotope, a ProjectedPolytope or any :class:`~robustsets.ConvexSet` (e.g. a user's
+        ellipsoid); None for the nominal system.
     max_iter : int
         Cap on k; NotConvergedError (carrying O_k as ``last_iterate``) beyond it.
     verify : bool
@@ -174,7 +181,7 @@ def max_rpi(A: Any, X: Polytope, W: Any = None, *, max_iter: int = 1000,
     n = A.shape[0]
     check_set("max_rpi", "X", X, n, bounded=False)
     if W is not None:
-        check_set("max_rpi", "W", W, n, zonotope=True)
+        check_set("max_rpi", "W", W, n, zonotope=True, protocol=True)
     max_iter = int(check_positive("max_rpi", "max_iter", max_iter, integer=True))
     H, h = constraint_rows(X, t)
     m = H.shape[0]

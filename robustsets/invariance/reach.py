@@ -72,8 +72,8 @@ _CLOSED_LOOP_ROBUST = (
     "method='lifted' (the open-loop set, implicit)")
 
 
-def _system(op: str, A: Any, B: Any, U: Any, W: Any) -> tuple[np.ndarray, np.ndarray | None,
-                                                                Polytope | None]:
+def _system(op: str, A: Any, B: Any, U: Any, W: Any, *, protocol: bool = True
+            ) -> tuple[np.ndarray, np.ndarray | None, Any]:
     A = as_square("A", A)
     n = A.shape[0]
     if (B is None) != (U is None):
@@ -89,7 +89,7 @@ def _system(op: str, A: Any, B: Any, U: Any, W: Any) -> tuple[np.ndarray, np.nda
             from ..errors import EmptySetError
             raise EmptySetError(f"{op}: U is empty")
     if W is not None:
-        check_set(op, "W", W, n, zonotope=True)
+        check_set(op, "W", W, n, zonotope=True, protocol=protocol)
     return A, B, W
 
 
@@ -128,8 +128,9 @@ def pre_set(S: Polytope | ProjectedPolytope, A: Any, B: Any = None,
         Input matrix; given together with U (or both None: autonomous).
     U : Polytope, optional
         Input set in R^m.
-    W : Polytope or Zonotope, optional
-        Bounded disturbance set in R^n.
+    W : ConvexSet, optional
+        Bounded disturbance set in R^n; only its support function on S's rows is used,
+        so any :class:`~robustsets.ConvexSet` is accepted.
     method : str
         Projection method of :meth:`Polytope.project` ("auto", "fourier-motzkin", "lp",
         "vertex"); not used without inputs or with the implicit representation.
@@ -279,7 +280,7 @@ def reach_set(S: Polytope, A: Any, B: Any = None, U: Polytope | None = None,
     Cost O(k_S k_U k_W n) plus one hull.
     """
     t = resolve(tolerance_argument("reach_set", tolerance, tol=tol))
-    A, B, W = _system("reach_set", A, B, U, W)
+    A, B, W = _system("reach_set", A, B, U, W, protocol=False)
     n = A.shape[0]
     check_set("reach_set", "S", S, n, nonempty=False)
     if S.is_empty:
@@ -375,8 +376,9 @@ def n_step_controllable_set(A: Any, B: Any, X: Polytope, U: Polytope, target: Po
         Target set in R^n.
     N : int
         Number of steps, N >= 0.
-    W : Polytope or Zonotope, optional
-        Bounded disturbance set (support function only).
+    W : ConvexSet, optional
+        Bounded disturbance set (support function only: any
+        :class:`~robustsets.ConvexSet`).
     method : {"recursive", "lifted"}
         Closed-loop recursion or open-loop lifted projection (above).
     projection : str

@@ -139,8 +139,9 @@ def rpi_template(A: Any, W: Any, template: Any = None, *,
     ----------
     A : (n, n) array
         Schur matrix of ``x+ = A x + w``.
-    W : Polytope or Zonotope
-        Bounded non-empty disturbance set; only its support function in the r template
+    W : ConvexSet
+        Bounded non-empty disturbance set (a Polytope, a Zonotope or any
+        :class:`~robustsets.ConvexSet`); only its support function in the r template
         directions is used.
     template : (r, n) array, optional
         Template directions (rows); default :func:`modal_template` (A must then be
@@ -179,7 +180,7 @@ def rpi_template(A: Any, W: Any, template: Any = None, *,
     t = resolve(tolerance_argument("rpi_template", tolerance, tol=tol))
     A = as_square("A", A)
     n = A.shape[0]
-    check_set("rpi_template", "W", W, n, zonotope=True)
+    check_set("rpi_template", "W", W, n, zonotope=True, protocol=True)
     require_schur("rpi_template", "A", A)
     T = modal_template(A, tolerance=t) if template is None else as_matrix(
         "template", template, cols=n, allow_empty_rows=False)
