@@ -36,7 +36,9 @@ def _polytope(name: str, W: Any) -> Polytope | Zonotope:
         return W
     if not isinstance(W, Polytope):
         raise InvalidInputError(f"{name} must be a Polytope or a Zonotope; got "
-                                f"{type(W).__name__}")
+                                f"{type(W).__name__} (sampling draws vertices, simplices "
+                                "or generator signs, which a support function does not give; "
+                                "sample a user set yourself and pass the array)")
     if W.is_empty or not W.is_bounded:
         raise InvalidInputError(f"{name} must be a non-empty polytope")
     return W
@@ -109,6 +111,8 @@ def sample_uniform(W: Polytope | Zonotope, count: int, rng: np.random.Generator
     if isinstance(W, Zonotope):
         _check_parallelotope(W)
         return _uniform_parallelotope(W, count, rng)
+    if not isinstance(W, Polytope):
+        _polytope("W", W)        # raises the InvalidInputError naming the representation
     V = W.vertices
     origin, basis, _ = affine_hull(V, W.tolerance)
     r = basis.shape[1]

@@ -631,7 +631,9 @@ class OptimizationFreeController:
         seed : int, optional
             Seed of the generator (with a generator).
         check_disturbance : bool
-            Raise DisturbanceOutOfBoundsError if a sampled disturbance lies outside W.
+            Raise DisturbanceOutOfBoundsError if a sampled disturbance lies outside W: by
+            W's rows (within ``disturbance_tol``), or by ``W.contains`` when the
+            controller holds no rows of W (``on_violation="ignore"``).
 
         Returns
         -------
@@ -745,7 +747,16 @@ class OptimizationFreeController:
                 assert Wseq is not None  # the array branch above set it (mypy narrowing)
                 w = Wseq[:, k, :]
             Wx = ein("np,tp->nt", Em, w)
-            if check_disturbance:
+            if check_disturbance and not Hw.shape[0]:
+                # no rows of W (a W known by its support function, or a zonotope with
+                # on_violation="ignore"): the set's own membership test, one call per step
+                inside = np.atleast_1d(np.asarray(self.W.contains(Wx.T), dtype=bool))
+                if not np.all(inside):
+                    i = int(np.argmin(inside))
+                    raise DisturbanceOutOfBoundsError(
+                        f"simulate_batch: trial {i}, step {k}: disturbance {Wx[:, i]} lies "
+                        "outside W (by W.contains)")
+            elif check_disturbance:
                 ex = (ein("rn,nt->rt", Hw, Wx) - hwc).max(axis=0)
                 if np.any(ex > self.disturbance_tol):
                     i = int(np.argmax(ex))
