@@ -7,6 +7,14 @@ written against it, so it accepts a :class:`~robustsets.polytope.Polytope`, a
 or any user type with these members::
 
     isinstance(W, rs.ConvexSet)   # True for Polytope, Zonotope and ProjectedPolytope
+
+Where a routine uses only support functions (the controllers' tightening, ``max_rpi``,
+``pre_set``, ``n_step_controllable_set``, ``rpi_template``), a user type is validated
+through the protocol alone (``robustsets._set_protocol.check_convex_set``): one batched
+``support`` call in the 2n directions ±e_i must give finite values (bounded; +inf raises
+UnboundedSetError), and −inf there (``sup ∅ = −∞``), an empty slab
+``h(e_i) < −h(−e_i)`` or a true ``is_empty`` member raises EmptySetError.  Routines that
+need vertices or generators (``mrpi``, ``reach_set``) refuse such a set by name.
 """
 
 from __future__ import annotations

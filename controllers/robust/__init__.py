@@ -9,7 +9,9 @@
 Disturbance sets and tubes may be Polytopes or Zonotopes: the offline design uses only
 their support functions and LPs on inequalities (``controllers.robust.constraints``), so a
 Zonotope W keeps the design of 10- to 20-state plants to seconds; the online steps use no
-set operation.
+set operation.  The disturbance set of the tightening may also be any
+:class:`robustsets.ConvexSet` (an ellipsoid known by its support function, a
+ProjectedPolytope); the calls that need more than ``h_W`` say which representation.
 
 * :func:`simulate`, :class:`LinearPlant`, :class:`SimulationResult` — closed loops.
 * Disturbance generators: :class:`Sinusoid`, :class:`UniformInW`, :class:`BangBang`,
