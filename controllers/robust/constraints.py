@@ -504,7 +504,7 @@ def tightened_design(A: Any, B: Any, K: Any, W: Any, Omega: Any, N: Any,
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
         raise InvalidInputError(f"N must be a positive integer; got {N!r}")
     N = int(N)
-    W = disturbance_set("W", W, n)
+    W = disturbance_set("W", W, n, tolerance)
     AK = A + B @ K
     rho = require_schur("A_K = A + B K", AK, tolerance)
     omega = mixed_constraints(Omega, n, m, tolerance)

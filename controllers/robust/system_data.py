@@ -162,7 +162,8 @@ def halfspaces(P: Polytope, tolerance: Tolerance) -> tuple[np.ndarray, np.ndarra
     return H, h
 
 
-def disturbance_set(name: str, W: Any, n: int) -> SetLike:
+def disturbance_set(name: str, W: Any, n: int, tolerance: Tolerance | None = None
+                    ) -> SetLike:
     """Validate a disturbance set: a bounded, non-empty convex set in R^n.
 
     Parameters
@@ -174,6 +175,8 @@ def disturbance_set(name: str, W: Any, n: int) -> SetLike:
         ProjectedPolytope or a user's ellipsoid known by its support function).
     n : int
         Required dimension.
+    tolerance : Tolerance, optional
+        Policy of the protocol's emptiness test (default policy when omitted).
 
     Returns
     -------
@@ -200,7 +203,7 @@ def disturbance_set(name: str, W: Any, n: int) -> SetLike:
     when W has it.
     """
     if not isinstance(W, (Polytope, Zonotope)):
-        return check_convex_set(None, name, W, n)
+        return check_convex_set(None, name, W, n, tolerance=tolerance)
     if W.dim != n:
         raise DimensionMismatchError(f"{name} must have dimension n = {n}; got {W.dim}")
     if isinstance(W, Polytope):

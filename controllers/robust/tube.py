@@ -252,7 +252,7 @@ class TubeMPC:
         self.N = int(N)
         check_choice("solver", solver, _TUBE_SOLVERS)
         check_choice("representation", representation, ("auto", "polytope", "zonotope"))
-        self.W = disturbance_set("W", W, n)
+        self.W = disturbance_set("W", W, n, t)
         self.AK = self.A + self.B @ self.K
         require_schur("A_K = A + B K", self.AK, t)
         self.omega = mixed_constraints(Omega, n, m, t)

@@ -19,7 +19,8 @@ __all__ = ["check_set", "spectral_radius", "require_schur",
 
 
 def check_set(op: str, name: str, S: Any, n: int | None = None, *, bounded: bool = True,
-              nonempty: bool = True, zonotope: bool = False, protocol: bool = False) -> Any:
+              nonempty: bool = True, zonotope: bool = False, protocol: bool = False,
+              tolerance: Tolerance | None = None) -> Any:
     """Validate a set argument (type, dimension, non-empty, bounded).
 
     A Polytope always; a :class:`~robustsets.zonotope.Zonotope` too when ``zonotope``
@@ -27,10 +28,11 @@ def check_set(op: str, name: str, S: Any, n: int | None = None, *, bounded: bool
     membership); any :class:`~robustsets.sets.ConvexSet` when ``protocol`` is set
     (arguments used only through support functions: validated by
     :func:`robustsets._set_protocol.check_convex_set`, one batched support call in the
-    2n directions ±e_i).  Polytope and Zonotope take the same path in every case.
+    2n directions ±e_i, emptiness by ``tolerance``).  Polytope and Zonotope take the
+    same path in every case.
     """
     if protocol and not isinstance(S, (Polytope, Zonotope)):
-        return check_convex_set(op, name, S, n, nonempty=nonempty)
+        return check_convex_set(op, name, S, n, nonempty=nonempty, tolerance=tolerance)
     kinds: tuple[type, ...] = (Polytope, Zonotope) if zonotope else (Polytope,)
     if not isinstance(S, kinds):
         what = "a Polytope or a Zonotope" if zonotope else "a Polytope"

@@ -181,7 +181,7 @@ def max_rpi(A: Any, X: Polytope, W: Any = None, *, max_iter: int = 1000,
     n = A.shape[0]
     check_set("max_rpi", "X", X, n, bounded=False)
     if W is not None:
-        check_set("max_rpi", "W", W, n, zonotope=True, protocol=True)
+        check_set("max_rpi", "W", W, n, zonotope=True, protocol=True, tolerance=t)
     max_iter = int(check_positive("max_rpi", "max_iter", max_iter, integer=True))
     H, h = constraint_rows(X, t)
     m = H.shape[0]

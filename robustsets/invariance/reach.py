@@ -72,8 +72,8 @@ _CLOSED_LOOP_ROBUST = (
     "method='lifted' (the open-loop set, implicit)")
 
 
-def _system(op: str, A: Any, B: Any, U: Any, W: Any, *, protocol: bool = True
-            ) -> tuple[np.ndarray, np.ndarray | None, Any]:
+def _system(op: str, A: Any, B: Any, U: Any, W: Any, *, protocol: bool = True,
+            tolerance: Tolerance | None = None) -> tuple[np.ndarray, np.ndarray | None, Any]:
     A = as_square("A", A)
     n = A.shape[0]
     if (B is None) != (U is None):
@@ -89,7 +89,8 @@ def _system(op: str, A: Any, B: Any, U: Any, W: Any, *, protocol: bool = True
             from ..errors import EmptySetError
             raise EmptySetError(f"{op}: U is empty")
     if W is not None:
-        check_set(op, "W", W, n, zonotope=True, protocol=protocol)
+        check_set(op, "W", W, n, zonotope=True, protocol=protocol,
+                  tolerance=tolerance)
     return A, B, W
 
 
@@ -167,7 +168,7 @@ def pre_set(S: Polytope | ProjectedPolytope, A: Any, B: Any = None,
     """
     t = resolve(tolerance_argument("pre_set", tolerance, tol=tol))
     check_choice("representation", representation, REPRESENTATIONS, where="pre_set")
-    A, B, W = _system("pre_set", A, B, U, W)
+    A, B, W = _system("pre_set", A, B, U, W, tolerance=t)
     n = A.shape[0]
     if representation == "auto":
         representation = "polytope" if n <= AUTO_EXPLICIT_MAX_DIM else "implicit"
@@ -431,7 +432,7 @@ def n_step_controllable_set(A: Any, B: Any, X: Polytope, U: Polytope, target: Po
     small enough.
     """
     t = resolve(tolerance_argument("n_step_controllable_set", tolerance, tol=tol))
-    A, Bm, W = _system("n_step_controllable_set", A, B, U, W)
+    A, Bm, W = _system("n_step_controllable_set", A, B, U, W, tolerance=t)
     if Bm is None:
         raise InvalidInputError("n_step_controllable_set: B and U are required")
     n = A.shape[0]

@@ -180,7 +180,7 @@ def rpi_template(A: Any, W: Any, template: Any = None, *,
     t = resolve(tolerance_argument("rpi_template", tolerance, tol=tol))
     A = as_square("A", A)
     n = A.shape[0]
-    check_set("rpi_template", "W", W, n, zonotope=True, protocol=True)
+    check_set("rpi_template", "W", W, n, zonotope=True, protocol=True, tolerance=t)
     require_schur("rpi_template", "A", A)
     T = modal_template(A, tolerance=t) if template is None else as_matrix(
         "template", template, cols=n, allow_empty_rows=False)

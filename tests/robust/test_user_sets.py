@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.optimize import linprog
 
 import robustsets as rs
@@ -163,6 +165,17 @@ class _Broken(Ellipsoid):
 
     def support(self, d: Any) -> Any:
         return self._values
+
+
+class _Unbounded4(Ellipsoid):
+    """A half-space-like set in R^4: support +inf in e_1."""
+
+    def __init__(self):
+        super().__init__(np.zeros(4), np.eye(4))
+
+    def support(self, d: Any) -> Any:
+        D = np.atleast_2d(np.asarray(d, dtype=float))
+        return np.where(D[:, 0] > 0, np.inf, np.linalg.norm(D, axis=1))
 
 
 @pytest.mark.parametrize("W, exc, match", [
@@ -325,6 +338,44 @@ def test_pre_set_and_template_use_only_the_support_function(chain4):
         *E.bounding_box())))
 
 
+def test_n_step_sets_and_determination_with_user_box_equal_the_polytope_box():
+    """Double integrator: the user box and rs.Polytope.box give the same robust N-step
+    sets (both methods) and the same max_rpi with the same a-priori determination flag
+    (for a user W the flag is computed from the mRPI set of W's bounding box)."""
+    A = np.array([[1.0, 1.0], [0.0, 1.0]])
+    B = np.array([[0.5], [1.0]])
+    K = np.array([[-0.4, -1.0]])
+    X = rs.Polytope.box([-5.0, -2.0], [5.0, 2.0])
+    U = rs.Polytope.box([-1.0], [1.0])
+    T = rs.Polytope.box([-1.0, -0.5], [1.0, 0.5])
+    user, poly = Box([-0.1, -0.1], [0.1, 0.1]), rs.Polytope.box([-0.1, -0.1], [0.1, 0.1])
+    for method in ("recursive", "lifted"):
+        Ku = rs.n_step_controllable_set(A, B, X, U, T, 3, W=user, method=method)
+        Kp = rs.n_step_controllable_set(A, B, X, U, T, 3, W=poly, method=method)
+        assert Ku.equals(Kp)
+    Ou, iu = rs.max_rpi(A + B @ K, X, W=user, return_diagnostics=True)
+    Op, ip = rs.max_rpi(A + B @ K, X, W=poly, return_diagnostics=True)
+    assert Ou.equals(Op) and iu.finitely_determined == ip.finitely_determined is True
+    assert iu.determination_index == ip.determination_index and iu.verified
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(1, 4), st.integers(1, 4), st.integers(1, 5), st.integers(0, 2**31 - 1))
+def test_linear_image_support_equals_the_zonotope_image(n, k, p, seed):
+    """h_{M Z}(d) = h_Z(Mᵀ d): the wrapper against the closed form of the image zonotope
+    (M c, M G), for random zonotopes, maps and directions."""
+    rng = np.random.default_rng(seed)
+    Z = rs.Zonotope(rng.normal(size=n), rng.normal(size=(n, p)))
+    M = rng.normal(size=(k, n))
+    D = rng.normal(size=(7, k))
+    img, exact = LinearImage(Z, M), M @ Z
+    np.testing.assert_allclose(img.support(D), exact.support(D), rtol=1e-10, atol=1e-10)
+    lo, up = img.bounding_box()
+    elo, eup = exact.bounding_box()
+    np.testing.assert_allclose(lo, elo, atol=1e-10)
+    np.testing.assert_allclose(up, eup, atol=1e-10)
+
+
 # ------------------------------------------------------------------ closed loops
 def _adversary(E: Ellipsoid, GK: np.ndarray, g: np.ndarray):
     """The boundary point of E pushing the state toward its least-margin row of Ω."""
@@ -371,6 +422,14 @@ def test_representation_needs_are_refused_clearly(chain4):
     c, E = chain4, _chain_ellipsoid()
     with pytest.raises(InvalidInputError, match="on_violation='ignore'"):
         OptimizationFreeController(c.A, c.B, c.K, E, c.Omega, N=4)
+    with pytest.raises(DimensionMismatchError, match="W must have dimension n = 4"):
+        RobustMPC(c.A, c.B, c.K, _chain_ellipsoid(2), c.Omega, N=4)
+    with pytest.raises(UnboundedSetError, match="max_rpi: W must be bounded"):
+        rs.max_rpi(c.A_K, rs.Polytope.box(-np.ones(4), np.ones(4)),
+                   W=_Unbounded4())
+    with pytest.raises(EmptySetError, match="pre_set: W is empty"):
+        rs.pre_set(rs.Polytope.box(-np.ones(4), np.ones(4)), c.A_K,
+                   W=Box(np.ones(4), -np.ones(4)))
     with pytest.raises(InvalidInputError, match="Polytope tube Z"):
         TubeMPC(c.A, c.B, c.K, E, c.Omega, N=4)
     with pytest.raises(InvalidInputError, match="vertices or generators"):
