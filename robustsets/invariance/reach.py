@@ -72,8 +72,8 @@ _CLOSED_LOOP_ROBUST = (
     "method='lifted' (the open-loop set, implicit)")
 
 
-def _system(op: str, A: Any, B: Any, U: Any, W: Any) -> tuple[np.ndarray, np.ndarray | None,
-                                                                Polytope | None]:
+def _system(op: str, A: Any, B: Any, U: Any, W: Any, *, protocol: bool = True,
+            tolerance: Tolerance | None = None) -> tuple[np.ndarray, np.ndarray | None, Any]:
     A = as_square("A", A)
     n = A.shape[0]
     if (B is None) != (U is None):
@@ -89,7 +89,8 @@ def _system(op: str, A: Any, B: Any, U: Any, W: Any) -> tuple[np.ndarray, np.nda
             from ..errors import EmptySetError
             raise EmptySetError(f"{op}: U is empty")
     if W is not None:
-        check_set(op, "W", W, n, zonotope=True)
+        check_set(op, "W", W, n, zonotope=True, protocol=protocol,
+                  tolerance=tolerance)
     return A, B, W
 
 
@@ -128,8 +129,9 @@ def pre_set(S: Polytope | ProjectedPolytope, A: Any, B: Any = None,
         Input matrix; given together with U (or both None: autonomous).
     U : Polytope, optional
         Input set in R^m.
-    W : Polytope or Zonotope, optional
-        Bounded disturbance set in R^n.
+    W : ConvexSet, optional
+        Bounded disturbance set in R^n; only its support function on S's rows is used,
+        so any :class:`~robustsets.ConvexSet` is accepted.
     method : str
         Projection method of :meth:`Polytope.project` ("auto", "fourier-motzkin", "lp",
         "vertex"); not used without inputs or with the implicit representation.
@@ -166,7 +168,7 @@ def pre_set(S: Polytope | ProjectedPolytope, A: Any, B: Any = None,
     """
     t = resolve(tolerance_argument("pre_set", tolerance, tol=tol))
     check_choice("representation", representation, REPRESENTATIONS, where="pre_set")
-    A, B, W = _system("pre_set", A, B, U, W)
+    A, B, W = _system("pre_set", A, B, U, W, tolerance=t)
     n = A.shape[0]
     if representation == "auto":
         representation = "polytope" if n <= AUTO_EXPLICIT_MAX_DIM else "implicit"
@@ -279,7 +281,7 @@ def reach_set(S: Polytope, A: Any, B: Any = None, U: Polytope | None = None,
     Cost O(k_S k_U k_W n) plus one hull.
     """
     t = resolve(tolerance_argument("reach_set", tolerance, tol=tol))
-    A, B, W = _system("reach_set", A, B, U, W)
+    A, B, W = _system("reach_set", A, B, U, W, protocol=False)
     n = A.shape[0]
     check_set("reach_set", "S", S, n, nonempty=False)
     if S.is_empty:
@@ -375,8 +377,9 @@ def n_step_controllable_set(A: Any, B: Any, X: Polytope, U: Polytope, target: Po
         Target set in R^n.
     N : int
         Number of steps, N >= 0.
-    W : Polytope or Zonotope, optional
-        Bounded disturbance set (support function only).
+    W : ConvexSet, optional
+        Bounded disturbance set (support function only: any
+        :class:`~robustsets.ConvexSet`).
     method : {"recursive", "lifted"}
         Closed-loop recursion or open-loop lifted projection (above).
     projection : str
@@ -429,7 +432,7 @@ def n_step_controllable_set(A: Any, B: Any, X: Polytope, U: Polytope, target: Po
     small enough.
     """
     t = resolve(tolerance_argument("n_step_controllable_set", tolerance, tol=tol))
-    A, Bm, W = _system("n_step_controllable_set", A, B, U, W)
+    A, Bm, W = _system("n_step_controllable_set", A, B, U, W, tolerance=t)
     if Bm is None:
         raise InvalidInputError("n_step_controllable_set: B and U are required")
     n = A.shape[0]
