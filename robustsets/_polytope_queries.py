@@ -77,10 +77,7 @@ class PolytopeQueries:
             return vals
         if P.is_empty:
             return np.full(D.shape[0], -np.inf)
-        lp = P._solver()
-        out = np.empty(D.shape[0])
-        for i, d in enumerate(D):
-            out[i] = lp.maximize(d).value
+        out = np.array([r.value for r in P._solver().maximize_batch(D)], dtype=float)
         unb = out == np.inf
         m = P._hraw[0].shape[0]  # type: ignore[index]
         if unb.any() and prefer_vertex_route(m, P._n) and not P._rays_certified(D[unb]):
@@ -157,9 +154,7 @@ class PolytopeQueries:
                 raise UnboundedSetError("support_vector: the set is unbounded in direction d")
             out[:] = V[np.argmax(D @ V.T, axis=1)]
         else:
-            lp = P._solver()
-            for i, di in enumerate(D):
-                res = lp.maximize(di)
+            for i, res in enumerate(P._solver().maximize_batch(D)):
                 if res.status == "unbounded":
                     raise UnboundedSetError("support_vector: the set is unbounded in direction d")
                 if res.status == "infeasible":

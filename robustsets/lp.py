@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._simplex import DenseSimplex
+from ._simplex_batch import maximize_batch as _dense_batch
 from .errors import NumericalError, SolverError
 from .tolerance import Tolerance, resolve
 from .validation import tolerance_argument
@@ -373,6 +374,78 @@ class LinearProgram:
         if res.status == "unbounded":
             return LPResult("unbounded", None, np.inf)
         return LPResult("optimal", res.x, -res.value)
+
+    def maximize_batch(self, C: np.ndarray) -> list[LPResult]:
+        r"""Solve ``max c_i·x`` for every row ``c_i`` of C; the same answers as
+        ``[self.maximize(c) for c in C]``.
+
+        Parameters
+        ----------
+        C : array_like
+            Objectives (k, n).
+
+        Returns
+        -------
+        list of LPResult
+            One result per row of C (the maximum ``c_i·x``; ``+inf`` when unbounded,
+            ``-inf`` when infeasible).  Where the maximiser is not unique the point may
+            differ from the one :meth:`maximize` would return; the value agrees within
+            the tolerances.
+
+        Raises
+        ------
+        NumericalError
+            As :meth:`maximize`.
+        SolverError
+            As :meth:`maximize`.
+
+        Notes
+        -----
+        Dense path (n <= FAST_MAX_N): the objectives are solved together by the
+        vectorised simplex of :mod:`robustsets._simplex_batch` — a screen of the cached
+        optimal bases (``λ = c G_B^{-1} >= 0`` certifies a cached vertex with no pivot),
+        then batched pivots with one numpy call per step for all objectives, then the
+        batched certificate.  Its cost is O(k q n²) for the screen (q <= 64 cached bases)
+        plus O(k (m n + n²)) per batched pivot, in O(1) numpy calls per pivot instead of
+        O(k).  An objective the batch does not certify (suspected unboundedness,
+        degenerate stalls, pivot cap, failed certificate), and every objective when the
+        dense simplex does not apply, is solved by :meth:`maximize` — the reference
+        path, with its HiGHS fallback.  Every returned point is re-checked against the
+        original constraints.
+        """
+        C = np.asarray(C, dtype=float).reshape(-1, self.n)
+        out: list[LPResult | None] = [None] * C.shape[0]
+        fast = self._fast
+        if C.shape[0] > 1 and fast is not None and fast.usable:
+            if fast.basis is None:  # the cold start: one solve by the single path
+                out[0] = self.maximize(C[0])
+            fast = self._fast
+            todo = [i for i, r in enumerate(out) if r is None]
+            if fast is not None and fast.usable and fast.basis is not None and todo:
+                Ct = C[todo]
+                N = self._N
+                ok, Z = _dense_batch(fast, Ct if N is None else Ct @ N)
+                if ok.any():
+                    Xs = Z[ok] if N is None else self._x0 + Z[ok] @ N.T
+                    good = self._violations(Xs) <= self.tolerance.lp_residual * self._scale
+                    vals = np.einsum("ij,ij->i", Ct[ok], Xs)
+                    for i, x, v, g in zip(np.asarray(todo)[ok].tolist(), Xs, vals, good,
+                                          strict=True):
+                        if g:
+                            out[i] = LPResult("optimal", x, float(v))
+                    self.fast_solves += int(good.sum())
+        return [r if r is not None else self.maximize(c) for r, c in zip(out, C, strict=True)]
+
+    def _violations(self, X: np.ndarray) -> np.ndarray:
+        """Largest violation of the original constraints at each row of X (k,)."""
+        viol = np.zeros(X.shape[0])
+        if self.A.shape[0]:
+            viol = np.maximum(viol, (X @ self.A.T - self.b).max(axis=1))
+        if self.Aeq.shape[0]:
+            viol = np.maximum(viol, np.abs(X @ self.Aeq.T - self.beq).max(axis=1))
+        if self._bounded_vars:
+            viol = np.maximum(viol, np.maximum(self.lower - X, X - self.upper).max(axis=1))
+        return viol
 
     def _bounds_only(self, c: np.ndarray) -> LPResult:
         if np.any(self.lower > self.upper):
