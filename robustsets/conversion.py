@@ -55,7 +55,7 @@ from typing import Any, cast
 
 import cdd
 import numpy as np
-from scipy.spatial import ConvexHull, QhullError
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from .errors import NumericalError, RobustSetsError
 from .lp import LinearProgram
@@ -467,18 +467,39 @@ def _lifted(n: int, Asub: np.ndarray, bsub: np.ndarray, Y: np.ndarray, Ry: np.nd
     """Canonical form from facets/vertices/rays in the coordinates ``x = xp + Z y``,
     checked (see :func:`_facet_check`)."""
     r = Z.shape[1]
-    Afull = Asub @ Z.T
-    bfull = bsub + Afull @ xp
-    Afull, bfull, _ = normalize_rows(Afull, bfull, tol, ref=1.0)
-    V = xp + Y @ Z.T
-    R = Ry @ Z.T
+    if r == n and not xp.any() and np.array_equal(Z, np.eye(n)):
+        # the identity parametrisation (no equalities): the unit rows are final
+        Afull, bfull, V, R = Asub, bsub, Y, Ry
+    else:
+        Afull = Asub @ Z.T
+        bfull = bsub + Afull @ xp
+        Afull, bfull, _ = normalize_rows(Afull, bfull, tol, ref=1.0)
+        V = xp + Y @ Z.T
+        R = Ry @ Z.T
     if R.shape[0]:
         R = R / np.linalg.norm(R, axis=1, keepdims=True)
     _facet_check(Afull, bfull, V, R, r, tol, "facet-to-vertex conversion")
     return Canonical(n, False, Afull, bfull, E, E @ xp, V, R, xp, Z)
 
 
-def _bounded_facets_vertices(A, b, center, tol):
+#: Engine of the bounded dual hull (:func:`_bounded_facets_vertices`): Qhull's halfspace
+#: intersection (``scipy.spatial.HalfspaceIntersection``, facets merged, not triangulated)
+#: up to this dimension, Qhull's triangulated convex hull of the dual points
+#: (``scipy.spatial.ConvexHull``) above it.  The triangulation spends one simplex per
+#: triangle of every non-simplicial dual facet — a degenerate vertex on d rows costs about
+#: ``(d − r + 1)^((r + 2)/5)`` simplices — while the halfspace intersection returns its
+#: facets as Python lists, one per vertex.  Measured (2-core machine, 10th percentile of
+#: 60 runs, µs, ConvexHull vs HalfspaceIntersection, both with this module's
+#: post-processing): r = 3: random rows m = 12/30/75: 293/323/348 vs 171/202/227; hulls
+#: of 9/15/36 points: 329/353/434 vs 189/207/266.  r = 4: random rows m = 16/40/100:
+#: 330/460/619 vs 228/368/509; hulls of 10/20/48 points (26/55/116 facets):
+#: 575/1108/2333 vs 361/775/1767.  r = 5: random rows m = 20/50/125: 539/1110/2292 vs
+#: 488/1103/2388 (many simple vertices: the lists cost what the triangulation saves);
+#: r = 6, 24 random rows (350 vertices): 1299 vs 1692.
+HALFSPACE_ENGINE_MAX_DIM = 4
+
+
+def _bounded_facets_vertices(A, b, center, tol, engine=None):
     """Facets and vertices of ``{y : A y <= b}`` if it is bounded, else None.
 
     Polar duality about the interior point c: the rows become the points
@@ -486,7 +507,10 @@ def _bounded_facets_vertices(A, b, center, tol):
     their hull.  Then Qhull's hull of these points has the non-redundant rows as its
     vertices and one facet ``ν·p + ω = 0`` (ω < 0) per vertex ``y = c − ν/ω`` of the
     polytope.  One hull in R^r, no LP and no incidence tests; duplicate rows map to one
-    point.  Returns None (unbounded, or Qhull failed) so that cddlib takes over.
+    point.  ``engine`` ``"halfspaces"`` (Qhull's halfspace intersection, the same dual
+    hull with merged facets) or ``"hull"`` (the triangulated convex hull of the dual
+    points); default by :data:`HALFSPACE_ENGINE_MAX_DIM`.  Both give the same facets and
+    vertices.  Returns None (unbounded, or Qhull failed) so that cddlib takes over.
     """
     r = A.shape[1]
     if r == 1:
@@ -498,20 +522,30 @@ def _bounded_facets_vertices(A, b, center, tol):
         return A[[hi_i, lo_i]], b[[hi_i, lo_i]], np.array([[b[hi_i]], [-b[lo_i]]])
     if A.shape[0] <= r:
         return None
+    if engine is None:
+        engine = "halfspaces" if r <= HALFSPACE_ENGINE_MAX_DIM else "hull"
     slack = b - A @ center
     S = _axis_reach(A, slack)
     AS = A * S
     try:
-        hull = ConvexHull(AS / slack[:, None])
+        if engine == "halfspaces":
+            # the same dual points a_i S / slack_i, interior point 0 in z = (y − c) / S
+            with np.errstate(divide="ignore", invalid="ignore"):  # unbounded: vertices at inf
+                hs = HalfspaceIntersection(np.hstack([AS, -slack[:, None]]), np.zeros(r))
+            eq = hs.dual_equations
+            facets = np.unique(np.concatenate([np.asarray(f, dtype=np.intp)
+                                               for f in hs.dual_facets]))
+        else:
+            hull = ConvexHull(AS / slack[:, None])
+            eq = hull.equations
+            facets = np.sort(hull.vertices)
     except QhullError:
         return None
-    eq = hull.equations
     # origin strictly inside the dual hull <=> bounded; the margin is relative to the
     # dual points' scale
     dual_scale = float(np.max(np.linalg.norm(AS, axis=1) / slack))
     if np.max(eq[:, -1]) >= -tol.rank * max(1.0, dual_scale):
         return None
-    facets = np.sort(hull.vertices)
     Y = unique_points(center + S * (-eq[:, :-1] / eq[:, -1:]), tol)
     Asub, bsub = _merge_rows(A[facets], b[facets], tol)
     return Asub, bsub, Y
