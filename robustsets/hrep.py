@@ -66,13 +66,14 @@ import cdd
 import numpy as np
 
 from .conversion import _cdd_matrix, _merge_rows, _orthonormal_null, normalize_rows
-from .errors import NumericalError
+from .errors import InvalidInputError, NumericalError
 from .lp import LinearProgram
 from .tolerance import Tolerance
 
 __all__ = ["HullReduction", "reduce_halfspaces", "relative_interior", "chebyshev_ball",
            "minimal_hrep", "redundant_rows", "redundant_rows_reference",
-           "prefer_vertex_route", "VERTEX_ROUTE_MAX_SIZE"]
+           "prefer_vertex_route", "VERTEX_ROUTE_MAX_SIZE", "CENTER_CHORD_FRACTION",
+           "CENTER_MAX_ROWS"]
 
 #: Rule for the minimal H-rep of an H-set (:func:`prefer_vertex_route`): the vertex route
 #: (the Qhull dual hull of :mod:`robustsets.conversion`, which also yields the vertices)
@@ -84,6 +85,41 @@ __all__ = ["HullReduction", "reduce_halfspaces", "relative_interior", "chebyshev
 #: the vertex route's is_empty at r = 12, m = 48: 20 s).  Many redundant rows make the LP
 #: route slower (each row its ray does not certify costs an LP).
 VERTEX_ROUTE_MAX_SIZE = 50_000
+
+
+#: Rule of the LP-free interior point of :func:`reduce_halfspaces`: a set given without
+#: equalities takes the origin as its interior point, with no LP, when the origin's
+#: weighted depth ``min_i b_i / w_i`` exceeds ``Tolerance.feasibility`` (so the set is
+#: non-empty and full-dimensional) and the origin is *well placed*: along every unit row
+#: normal ``a_i`` it is at least this fraction of the chord of P through it away from row
+#: i, ``b_i >= CENTER_CHORD_FRACTION · (b_i + d_i)`` with ``d_i`` the distance from the
+#: origin to the boundary along ``−a_i`` (``d_i = inf``, an unbounded chord, means the LP
+#: decides).  The bound keeps the polar dual points ``a_i / b_i`` of the dual hull
+#: (:mod:`robustsets.conversion`) and the ray shooting of :func:`redundant_rows` as well
+#: conditioned as from the LP's centre; the value only trades that margin against how
+#: often the LP is skipped.  Cost of the test: one m × m Gram product, O(m² n).
+CENTER_CHORD_FRACTION = 0.1
+#: the LP-free interior point is tried only up to this many rows (the Gram product)
+CENTER_MAX_ROWS = 1000
+
+
+def _origin_well_placed(A: np.ndarray, b: np.ndarray, weight: np.ndarray,
+                        tolerance: Tolerance) -> float | None:
+    """Weighted depth of the origin in ``{y : A y <= b}`` (unit rows) when the rule of
+    :data:`CENTER_CHORD_FRACTION` accepts it as the interior point, else None."""
+    m = A.shape[0]
+    if m == 0 or m > CENTER_MAX_ROWS:
+        return None
+    depth = float(np.min(b / weight))
+    if not depth > tolerance.feasibility:
+        return None
+    G = A @ A.T  # moving along −a_i, row j approaches at rate −G_ij
+    with np.errstate(divide="ignore"):
+        back = np.where(G < -tolerance.zero, b[None, :] / np.where(G < 0, -G, 1.0), np.inf)
+    d = back.min(axis=1)
+    if np.all(b >= CENTER_CHORD_FRACTION * (b + d)):
+        return depth
+    return None
 
 
 def prefer_vertex_route(m: int, r: int) -> bool:
@@ -220,7 +256,7 @@ def _implicit_equalities(A: np.ndarray, b: np.ndarray) -> list[int]:
 
 
 def reduce_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray, beq: np.ndarray,
-                      tolerance: Tolerance) -> HullReduction:
+                      tolerance: Tolerance, center: str = "auto") -> HullReduction:
     """Affine hull, emptiness and an interior point of ``{x : A x <= b, Aeq x = beq}``.
 
     Parameters
@@ -231,6 +267,10 @@ def reduce_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray, beq: np.nda
         Equalities (p, n) and (p,); p may be 0.
     tolerance : Tolerance
         The policy (feasibility, rank and zero thresholds).
+    center : {"auto", "lp"}
+        How the interior point is found: ``"auto"`` takes the origin without an LP when
+        the rule of :data:`CENTER_CHORD_FRACTION` accepts it (no equalities, the origin
+        deep enough inside), else the LP; ``"lp"`` always solves the LP (the reference).
 
     Returns
     -------
@@ -245,14 +285,26 @@ def reduce_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray, beq: np.nda
 
     Notes
     -----
-    Cost: one SVD of ``Aeq`` (O(p n²)) and one LP of m rows in n + 1 variables for a
-    full-dimensional set; a flat set adds one cddlib linearity detection and one LP per
-    reduction step.  No vertex enumeration.
+    Cost: O(m² n) and no LP when the origin is accepted as the interior point (``center
+    = "auto"``, rule of :data:`CENTER_CHORD_FRACTION`); otherwise one SVD of ``Aeq``
+    (O(p n²)) and one LP of m rows in n + 1 variables for a full-dimensional set; a flat
+    set adds one cddlib linearity detection and one LP per reduction step.  No vertex
+    enumeration.
     """
+    if center not in ("auto", "lp"):
+        raise InvalidInputError(f"reduce_halfspaces: center must be 'auto' or 'lp', "
+                                f"got {center!r}")
     n = A.shape[1]
     A, b, bad = normalize_rows(A, b, tolerance)
     if bad:
         return HullReduction.empty_set(n)
+    if Aeq.shape[0] == 0 and center == "auto":
+        weight = 1.0 + np.abs(b)
+        depth0 = _origin_well_placed(A, b, weight, tolerance)
+        if depth0 is not None:
+            z = np.zeros((0, n))
+            return HullReduction(n, False, z, np.zeros(0), np.zeros(n), np.eye(n), A, b,
+                                 weight, np.zeros(n), depth0)
     while True:
         # eliminate equalities: x = xp + Z y
         if Aeq.shape[0]:
@@ -280,8 +332,8 @@ def reduce_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray, beq: np.nda
         E = rows
         if r == 0:
             return HullReduction(n, False, E, E @ xp, xp, Z, Ar, br, weight, np.zeros(0), 0.0)
-        center, depth = relative_interior(Ar, br, tolerance, weight)
-        if center is None:
+        point, depth = relative_interior(Ar, br, tolerance, weight)
+        if point is None:
             return HullReduction.empty_set(n)
         if depth > tolerance.feasibility:
             break
@@ -295,7 +347,7 @@ def reduce_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray, beq: np.nda
                 " but no implicit equality was found (nearly degenerate data)")
         Aeq = np.vstack([Aeq, (Ar[lin] @ Z.T)])
         beq = np.r_[beq, br[lin] + Ar[lin] @ (Z.T @ xp)]
-    return HullReduction(n, False, E, E @ xp, xp, Z, Ar, br, weight, center, float(depth))
+    return HullReduction(n, False, E, E @ xp, xp, Z, Ar, br, weight, point, float(depth))
 
 
 def chebyshev_ball(red: HullReduction, tolerance: Tolerance) -> tuple[np.ndarray, float]:
