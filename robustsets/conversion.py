@@ -166,6 +166,8 @@ def normalize_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance,
     """
     norms = np.linalg.norm(A, axis=1)
     zero = norms <= (0.0 if ref is None else tol.zero * np.asarray(ref, dtype=float))
+    if not zero.any():  # the common case, without the masks
+        return A / norms[:, None], b / norms, False
     infeasible = bool(np.any(b[zero] < -tol.feasibility * (1.0 + np.abs(b[zero]))))
     keep = ~zero
     return A[keep] / norms[keep, None], b[keep] / norms[keep], infeasible
@@ -194,25 +196,27 @@ def unique_points(X: np.ndarray, tol: Tolerance) -> np.ndarray:
     """
     if X.shape[0] <= 1:
         return X
-    spread = np.ptp(X, axis=0)
-    scale = np.where(spread > 0, spread, np.maximum(1.0, np.abs(X).max(axis=0)))
+    spread = X.max(axis=0) - X.min(axis=0)
+    scale = spread if spread.all() else np.where(
+        spread > 0, spread, np.maximum(1.0, np.abs(X).max(axis=0)))
     key = np.round(X / (scale * max(tol.redundancy, tol.zero) * 1e3))
     # first occurrence of each distinct key row: a stable lexicographic sort and a
     # comparison of neighbours (np.unique(axis=0) does the same through a slower
     # structured-array sort)
     order = np.lexsort(key.T[::-1])
     ks = key[order]
-    first = np.ones(ks.shape[0], dtype=bool)
-    first[1:] = np.any(ks[1:] != ks[:-1], axis=1)
-    if first.all():
+    differs = (ks[1:] != ks[:-1]).any(axis=1)
+    if differs.all():
         return X
-    return X[np.sort(order[first])]
+    return X[np.sort(order[np.concatenate(([True], differs))])]
 
 
 def _column_scale(X: np.ndarray) -> np.ndarray:
     """Per-coordinate spread of the rows of X (1 where a coordinate is constant)."""
-    spread = np.ptp(X, axis=0) if X.shape[0] else np.ones(X.shape[1])
-    return np.where(spread > 0, spread, 1.0)
+    if not X.shape[0]:
+        return np.ones(X.shape[1])
+    spread = X.max(axis=0) - X.min(axis=0)
+    return spread if spread.all() else np.where(spread > 0, spread, 1.0)
 
 
 def affine_hull(X: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
