@@ -48,7 +48,13 @@ import numpy as np
 
 from ._simplex import CACHE, DEGENERATE_SWITCH, REFACTOR, DenseSimplex
 
-__all__ = ["maximize_batch"]
+__all__ = ["maximize_batch", "TAIL"]
+
+#: when this many objectives (or fewer) are still pivoting, the batch stops and leaves
+#: them to the sequential solver: a batched step costs about three sequential pivots in
+#: numpy calls, and the sequential solve starts from the best vertex certified by the
+#: batch (measured: n = 16, 5 objectives, 35 batched steps without this rule)
+TAIL = 2
 
 
 def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -57,7 +63,8 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
     Parameters
     ----------
     S : DenseSimplex
-        The system, with at least one feasible basis found (a solve done before).
+        The system; when it has no basis yet, its crash (and phase 1 when the origin is
+        infeasible) finds one first, as for a cold single solve.
     C : ndarray
         Objectives (k, n), in the simplex's variables.
 
@@ -78,8 +85,11 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
     ok = np.zeros(k, dtype=bool)
     X = np.full((k, n), np.nan)
     S.iterations = 0
-    if k == 0 or not S.usable or S.basis is None:
+    if k == 0 or not S.usable:
         return ok, X
+    if S.basis is None and S._start(C[0]) != "ok":  # a feasible basis (crash, phase 1)
+        return ok, X
+    assert S.basis is not None
     G, h, tol = S.G, S.h, S.tol
     dtol = tol.feasibility * np.sqrt(np.einsum("ij,ij->i", C, C))
     # ---- 1. the cached certified bases (the current basis when nothing is cached)
@@ -97,7 +107,7 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
         X[done] = qX[first]
         ok[done] = True
     act = np.flatnonzero(~done)
-    if act.size == 0:
+    if act.size <= TAIL:
         return ok, X
     vals = C[act] @ qX.T  # (ka, q)
     vmax = vals.max(axis=1, keepdims=True)
@@ -135,9 +145,10 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
                 done_now = leave & opt
                 finished.append((act[done_now], B[done_now]))
                 alive &= ~leave
-                if not alive.any():
-                    break
-                if 2 * int(alive.sum()) <= alive.size:  # compact
+                left = int(alive.sum())
+                if left <= TAIL:  # the last few: the sequential solver, warm started from
+                    break  # the vertices certified here, pivots with fewer calls
+                if 2 * left <= alive.size:  # compact
                     act, B, Binv, slack, Ca, da, degenerate, j, col, Gd, cand, sc, tmax = (
                         a[alive] for a in (act, B, Binv, slack, Ca, da, degenerate, j, col,
                                            Gd, cand, sc, tmax))

@@ -67,6 +67,13 @@ FAST_MAX_N = 20
 #: more than a quarter of its successes) had to fall back to HiGHS
 FAST_MISSES = 4
 _MS = highspy.HighsModelStatus
+#: :meth:`LinearProgram.maximize_batch` uses the vectorised simplex from this many
+#: objectives on (fewer: the sequential loop).  Measured on the 2-core machine (random
+#: 4n × n systems, fresh model each run, ms, batch vs loop): k = 4: n = 2: 0.85 vs 0.62,
+#: n = 4: 0.96 vs 0.86, n = 8: 2.07 vs 1.61, n = 16: 3.59 vs 2.81; k = 8: n = 2: 0.92 vs
+#: 0.92, n = 4: 1.27 vs 1.47, n = 8: 1.73 vs 2.76, n = 16: 4.19 vs 5.47; k = 20: n = 4:
+#: 1.30 vs 2.65, n = 20: 7.2 vs 27.5; k = 80: n = 4: 1.8 vs 11.1, n = 20: 29 vs 107.
+BATCH_MIN = 8
 
 
 @dataclass(frozen=True)
@@ -401,7 +408,8 @@ class LinearProgram:
 
         Notes
         -----
-        Dense path (n <= FAST_MAX_N): the objectives are solved together by the
+        Dense path (n <= FAST_MAX_N, at least :data:`BATCH_MIN` objectives): the
+        objectives are solved together by the
         vectorised simplex of :mod:`robustsets._simplex_batch` — a screen of the cached
         optimal bases (``λ = c G_B^{-1} >= 0`` certifies a cached vertex with no pivot),
         then batched pivots with one numpy call per step for all objectives, then the
@@ -416,24 +424,18 @@ class LinearProgram:
         C = np.asarray(C, dtype=float).reshape(-1, self.n)
         out: list[LPResult | None] = [None] * C.shape[0]
         fast = self._fast
-        if C.shape[0] > 1 and fast is not None and fast.usable:
-            if fast.basis is None:  # the cold start: one solve by the single path
-                out[0] = self.maximize(C[0])
-            fast = self._fast
-            todo = [i for i, r in enumerate(out) if r is None]
-            if fast is not None and fast.usable and fast.basis is not None and todo:
-                Ct = C[todo]
-                N = self._N
-                ok, Z = _dense_batch(fast, Ct if N is None else Ct @ N)
-                if ok.any():
-                    Xs = Z[ok] if N is None else self._x0 + Z[ok] @ N.T
-                    good = self._violations(Xs) <= self.tolerance.lp_residual * self._scale
-                    vals = np.einsum("ij,ij->i", Ct[ok], Xs)
-                    for i, x, v, g in zip(np.asarray(todo)[ok].tolist(), Xs, vals, good,
-                                          strict=True):
-                        if g:
-                            out[i] = LPResult("optimal", x, float(v))
-                    self.fast_solves += int(good.sum())
+        if C.shape[0] >= BATCH_MIN and fast is not None and fast.usable:
+            N = self._N
+            ok, Z = _dense_batch(fast, C if N is None else C @ N)
+            if ok.any():
+                Xs = Z[ok] if N is None else self._x0 + Z[ok] @ N.T
+                good = self._violations(Xs) <= self.tolerance.lp_residual * self._scale
+                vals = np.einsum("ij,ij->i", C[ok], Xs)
+                for i, x, v, g in zip(np.flatnonzero(ok).tolist(), Xs, vals, good,
+                                      strict=True):
+                    if g:
+                        out[i] = LPResult("optimal", x, float(v))
+                self.fast_solves += int(good.sum())
         return [r if r is not None else self.maximize(c) for r, c in zip(out, C, strict=True)]
 
     def _violations(self, X: np.ndarray) -> np.ndarray:
