@@ -5,6 +5,13 @@ enumeration, their H-representation (plus redundant rows) for vertex enumeration
 redundancy removal.  Peers: ``polytope`` (tulip-control) and ``pypoman`` where they
 install, and plain cddlib (pycddlib) as the common engine of both.  Every result is
 compared with robustsets' for equality (same vertex set / same facet count).
+
+Vertex enumeration has a second robustsets row, ``robustsets[LP centre, triangulated
+hull]``: the routes before issue 16 (the interior point by an LP, the dual hull by
+Qhull's triangulated convex hull), forced on the same data, so that the routing rules
+(:data:`robustsets.hrep.CENTER_CHORD_FRACTION`,
+:data:`robustsets.conversion.HALFSPACE_ENGINE_MAX_DIM`) are measured against what they
+replace in one run.
 """
 
 from __future__ import annotations
@@ -13,6 +20,8 @@ import numpy as np
 
 import robustsets as rs
 from bench._timing import time_call
+from robustsets import conversion, hrep
+from robustsets.tolerance import DEFAULT as TOL
 
 
 def _same_vertices(X: np.ndarray, Y: np.ndarray, tol: float = 1e-6) -> bool:
@@ -30,6 +39,19 @@ def _vertex_note(G: np.ndarray, V: np.ndarray) -> str:
     if len(G) != len(V):
         return f"{len(G)} points returned for {len(V)} vertices"
     return f"{len(G)} points, but not all at the {len(V)} vertices"
+
+
+def _reference_route_vertices(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Vertices by the routes before issue 16: LP centre, triangulated dual hull."""
+    n = A.shape[1]
+    z = (np.zeros((0, n)), np.zeros(0))
+    saved = conversion.HALFSPACE_ENGINE_MAX_DIM
+    conversion.HALFSPACE_ENGINE_MAX_DIM = 0
+    try:
+        red = hrep.reduce_halfspaces(A, b, *z, TOL, center="lp")
+        return conversion.canonical_from_halfspaces(A, b, *z, TOL, reduction=red).V
+    finally:
+        conversion.HALFSPACE_ENGINE_MAX_DIM = saved
 
 
 def _problems(quick: bool) -> list[tuple[str, np.ndarray]]:
@@ -63,6 +85,10 @@ def run(quick: bool = False) -> list[dict]:
         med, p95, P = time_call(lambda: rs.Polytope.from_hrep(A, b).vertices, repeats)
         rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95,
                          ok=_same_vertices(P, V), note=f"{len(V)} vertices"))
+        med, p95, G = time_call(lambda: _reference_route_vertices(A, b), repeats)
+        rows.append(dict(case=case, library="robustsets[LP centre, triangulated hull]",
+                         median_s=med, p95_s=p95, ok=_same_vertices(G, V),
+                         note="the routes before issue 16, same data"))
 
         def cdd_vertices():
             mat = cdd.matrix_from_array(np.hstack([b[:, None], -A]),

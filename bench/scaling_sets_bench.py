@@ -18,6 +18,12 @@ reasonable time (one conversion per n; none in ``--quick`` from n = 10 on, none 
 from n = 16 on) and its answers are compared with the LP answers (``ok``).
 
 A row ``all queries`` per n sums the LP-route medians (target: < 1 s at n = 20).
+
+Cost in the number of directions: ``support, k directions`` for k = 5, 20, 80 on a fresh
+Polytope, the batched LPs (:meth:`robustsets.lp.LinearProgram.maximize_batch`, the
+route ``support`` takes) against ``robustsets[sequential LPs]``, one warm-started
+``maximize`` per direction on the same model (the reference path); the note gives the
+solves answered by the dense simplex and by HiGHS.
 """
 
 from __future__ import annotations
@@ -39,6 +45,8 @@ DIMS = (2, 3, 4, 6, 8, 10, 12, 16, 20)
 VERTEX_SKIP_FROM = 16
 #: in --quick, the vertex route is not run from this dimension on
 VERTEX_SKIP_QUICK_FROM = 10
+#: numbers of support directions of the k-scaling rows
+DIRECTIONS = (5, 20, 80)
 
 
 def problem(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -121,6 +129,37 @@ def run(quick: bool = False) -> list[dict]:
         rows.append(dict(case=f"all queries, n={n} ({m} rows)", library="robustsets",
                          median_s=total, p95_s=None, ok=n < 20 or total < 1.0,
                          note="sum of the LP-route medians above (target < 1 s at n=20)"))
+        rows.extend(_direction_rows(n, A, b, repeats))
+    return rows
+
+
+def _direction_rows(n: int, A: np.ndarray, b: np.ndarray, repeats: int) -> list[dict]:
+    """``support`` of k directions: batched LPs against one LP per direction."""
+    rows: list[dict] = []
+    m = A.shape[0]
+    for k in DIRECTIONS:
+        D = np.random.default_rng(10 * n + k).standard_normal((k, n))
+        case = f"support, {k} directions, n={n} ({m} rows)"
+
+        def batched(D=D):
+            P = P_.from_hrep(A, b)
+            return P.support(D), P._solver()
+
+        def sequential(D=D):
+            P = P_.from_hrep(A, b)
+            lp = P._solver()
+            if P.is_empty:  # as support does first
+                return np.full(D.shape[0], -np.inf), lp
+            return np.array([lp.maximize(d).value for d in D]), lp
+
+        med, p95, (h, lp) = time_call(batched, repeats)
+        med_s, p95_s, (h_s, lp_s) = time_call(sequential, repeats)
+        ok = _agree(h, h_s)
+        rows.append(dict(case=case, library="robustsets", median_s=med, p95_s=p95, ok=ok,
+                         note=f"batched LPs: {lp.fast_solves} dense, {lp.highs_solves} HiGHS"))
+        rows.append(dict(case=case, library="robustsets[sequential LPs]", median_s=med_s,
+                         p95_s=p95_s, ok=ok, note=f"one LP per direction: {lp_s.fast_solves}"
+                         f" dense, {lp_s.highs_solves} HiGHS"))
     return rows
 
 

@@ -478,7 +478,9 @@ class Polytope(PolytopeQueries, PolytopeAlgebra):
     # ------------------------------------------------------------------ predicates
     @property
     def is_empty(self) -> bool:
-        """Whether P = ∅: one LP on the inequalities (cached), O(1) for known points."""
+        """Whether P = ∅: at most one LP on the inequalities (none when the origin is a
+        well-placed interior point, :data:`robustsets.hrep.CENTER_CHORD_FRACTION`;
+        cached), O(1) for known points."""
         if self._canon is not None:
             return self._canon.empty
         if self._vraw is not None:
@@ -507,7 +509,8 @@ class Polytope(PolytopeQueries, PolytopeAlgebra):
     def affine_dim(self) -> int:
         """Dimension of the affine hull (−1 for the empty set).
 
-        H-data: one LP for a full-dimensional set, a few more for a flat one
+        H-data: one LP for a full-dimensional set (none when the origin is a
+        well-placed interior point), a few more for a flat one
         (:func:`robustsets.hrep.reduce_halfspaces`); points: one SVD.
         """
         if self._canon is not None:
