@@ -13,7 +13,7 @@ from scipy.spatial import ConvexHull
 import robustsets as rs
 from robustsets._simplex import DenseSimplex
 from robustsets._simplex_batch import maximize_batch
-from robustsets.lp import LinearProgram
+from robustsets.lp import BATCH_MIN, LinearProgram
 from robustsets.tolerance import DEFAULT
 
 P_ = rs.Polytope
@@ -75,7 +75,7 @@ def test_batch_is_used_and_certifies_random_polytopes():
     """On simple random polytopes the batch itself (not the sequential fallback)
     answers almost every objective: the fast path cannot silently be dead code."""
     rng = np.random.default_rng(1)
-    for n in (2, 4, 8, 16):
+    for n in (2, 4, 8, 16, 20):
         A = rng.standard_normal((4 * n, n))
         b = rng.uniform(1.0, 2.0, 4 * n)
         S = DenseSimplex(A, b, DEFAULT)
@@ -118,6 +118,8 @@ def test_batch_unbounded_infeasible_equalities_and_bounds():
     A = np.array([[-1.0, 0.0], [0.0, -1.0], [1.0, -1.0]])
     b = np.array([0.0, 0.0, 1.0])
     C = np.array([[1.0, 1.0], [-1.0, -1.0], [0.0, 1.0], [-1.0, 0.5], [1.0, -2.0]])
+    C = np.vstack([C, C[::-1] * 2.0])  # at least BATCH_MIN objectives: the batched path
+    assert C.shape[0] >= BATCH_MIN
     lp = LinearProgram(A, b, tolerance=DEFAULT)
     got = lp.maximize_batch(C)
     assert [r.status for r in got] == [r.status for r in
@@ -126,7 +128,7 @@ def test_batch_unbounded_infeasible_equalities_and_bounds():
     # empty set: every objective infeasible
     lp = LinearProgram(np.array([[1.0, 0.0], [-1.0, 0.0]]), np.array([-1.0, -1.0]))
     assert all(r.status == "infeasible" and r.value == -np.inf
-               for r in lp.maximize_batch(rng.standard_normal((4, 2))))
+               for r in lp.maximize_batch(rng.standard_normal((BATCH_MIN + 2, 2))))
     # equalities (a flat set) and variable bounds
     n = 5
     A = rng.standard_normal((12, n))
