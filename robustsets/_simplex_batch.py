@@ -48,13 +48,7 @@ import numpy as np
 
 from ._simplex import CACHE, DEGENERATE_SWITCH, REFACTOR, DenseSimplex
 
-__all__ = ["maximize_batch", "TAIL"]
-
-#: when this many objectives (or fewer) are still pivoting, the batch stops and leaves
-#: them to the sequential solver: a batched step costs about three sequential pivots in
-#: numpy calls, and the sequential solve starts from the best vertex certified by the
-#: batch (measured: n = 16, 5 objectives, 35 batched steps without this rule)
-TAIL = 2
+__all__ = ["maximize_batch"]
 
 
 def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -107,7 +101,7 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
         X[done] = qX[first]
         ok[done] = True
     act = np.flatnonzero(~done)
-    if act.size <= TAIL:
+    if act.size == 0:
         return ok, X
     vals = C[act] @ qX.T  # (ka, q)
     vmax = vals.max(axis=1, keepdims=True)
@@ -146,8 +140,8 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
                 finished.append((act[done_now], B[done_now]))
                 alive &= ~leave
                 left = int(alive.sum())
-                if left <= TAIL:  # the last few: the sequential solver, warm started from
-                    break  # the vertices certified here, pivots with fewer calls
+                if left == 0:
+                    break
                 if 2 * left <= alive.size:  # compact
                     act, B, Binv, slack, Ca, da, degenerate, j, col, Gd, cand, sc, tmax = (
                         a[alive] for a in (act, B, Binv, slack, Ca, da, degenerate, j, col,
