@@ -18,6 +18,13 @@ suspected unboundedness or infeasibility, residual too large).  A system on whic
 than :data:`FAST_MISSES` solves (and a quarter of the successes) fell back is handed to
 HiGHS for good.
 
+Batches
+-------
+:meth:`LinearProgram.maximize_batch` solves many objectives over one system: from
+:data:`BATCH_MIN` objectives on, the dense path advances them together
+(:mod:`robustsets._simplex_batch`: one numpy call per pivot step for all of them, with
+the same certificates), and whatever the batch does not certify is solved one by one.
+
 Certificates
 ------------
 An answer of the dense simplex is returned only with its certificate: a basis of n
@@ -107,8 +114,8 @@ class LinearProgram:
     objective, so consecutive solves are warm started (module docstring: the dense
     simplex for n <= FAST_MAX_N, HiGHS otherwise and as the fallback).  Cost per warm
     solve: O(m n) per pivot, typically a few pivots (tens of µs) on the dense path;
-    about 0.2–1 ms with HiGHS.  ``fast_solves`` and ``highs_solves`` count the solves
-    answered by each backend.
+    about 0.2–1 ms with HiGHS; :meth:`maximize_batch` for many objectives at once.
+    ``fast_solves`` and ``highs_solves`` count the solves answered by each backend.
 
     Parameters
     ----------
