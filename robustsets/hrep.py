@@ -100,8 +100,12 @@ VERTEX_ROUTE_MAX_SIZE = 50_000
 #: conditioned as from the LP's centre; the value only trades that margin against how
 #: often the LP is skipped.  Cost of the test: one m × m Gram product, O(m² n).
 CENTER_CHORD_FRACTION = 0.1
-#: the LP-free interior point is tried only up to this many rows (the Gram product)
-CENTER_MAX_ROWS = 1000
+#: the LP-free interior point is tried only up to this many rows (the Gram product).
+#: Measured (2-core machine, random rows, ms, test vs the LP): n = 4: m = 50/100/150/250:
+#: 0.07/0.10/0.16/1.5 vs 0.56/0.52/0.56/0.64; n = 10: 0.07/0.13/0.24/8.0 vs
+#: 0.81/0.79/0.80/0.90; n = 20: 0.07/0.11/0.38/1.8 vs 1.07/1.62/2.12/11.2; m = 1000:
+#: 27 vs 0.8 (n = 4), 23 vs 18 (n = 20)
+CENTER_MAX_ROWS = 160
 
 
 def _origin_well_placed(A: np.ndarray, b: np.ndarray, weight: np.ndarray,

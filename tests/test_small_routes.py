@@ -107,6 +107,14 @@ def test_lp_free_center_rule():
     assert not red.empty and red.center[0] < -0.5
     red = hrep.reduce_halfspaces(box, np.r_[-1.5, 1, 1, 1.0, 1, 1], *no_eq(n), TOL)
     assert red.empty
+    # above CENTER_MAX_ROWS rows the Gram product costs more than the LP: the LP decides
+    rng = np.random.default_rng(3)
+    m = hrep.CENTER_MAX_ROWS + 1
+    red = hrep.reduce_halfspaces(rng.standard_normal((m, n)), np.ones(m), *no_eq(n), TOL)
+    assert red.lp_center and np.all(red.b - red.A @ red.center > 0)
+    red = hrep.reduce_halfspaces(rng.standard_normal((m - 1, n)), np.ones(m - 1), *no_eq(n),
+                                 TOL)
+    assert not red.lp_center
     with pytest.raises(InvalidInputError, match="center"):
         hrep.reduce_halfspaces(box, np.ones(2 * n), *no_eq(n), TOL, center="fast")
 
