@@ -81,6 +81,14 @@ _MS = highspy.HighsModelStatus
 #: 0.92, n = 4: 1.27 vs 1.47, n = 8: 1.73 vs 2.76, n = 16: 4.19 vs 5.47; k = 20: n = 4:
 #: 1.30 vs 2.65, n = 20: 7.2 vs 27.5; k = 80: n = 4: 1.8 vs 11.1, n = 20: 29 vs 107.
 BATCH_MIN = 8
+#: ... and while the system has at most this many rows per variable: on tall systems the
+#: batch's O(k m n) arithmetic per step outweighs the calls it saves, and each warm
+#: sequential solve needs few pivots.  Measured (ms, batch vs loop, k = 20 unless
+#: stated): n = 2, m = 1000: 5.1 vs 1.8; n = 4, m = 500: 6.9 vs 9.1; n = 4, m = 1000: 9.0
+#: vs 10.2 (k = 80: 41.6 vs 33.7); n = 4, m = 2000, k = 40: 34 vs 23; n = 6, m = 1000:
+#: 15.6 vs 18.4; n = 6, m = 2000: 19.3 vs 19.0; n = 10, m = 500: 10.9 vs 35.3; n = 10,
+#: m = 2000: 40 vs 43; n = 20, m = 400, k = 40: 46 vs 130.
+BATCH_MAX_ROWS_PER_VAR = 150
 
 
 @dataclass(frozen=True)
@@ -415,8 +423,9 @@ class LinearProgram:
 
         Notes
         -----
-        Dense path (n <= FAST_MAX_N, at least :data:`BATCH_MIN` objectives): the
-        objectives are solved together by the
+        Dense path (n <= FAST_MAX_N, at least :data:`BATCH_MIN` objectives, at most
+        :data:`BATCH_MAX_ROWS_PER_VAR` rows per variable): the objectives are solved
+        together by the
         vectorised simplex of :mod:`robustsets._simplex_batch` — a screen of the cached
         optimal bases (``λ = c G_B^{-1} >= 0`` certifies a cached vertex with no pivot),
         then batched pivots with one numpy call per step for all objectives, then the
@@ -431,7 +440,8 @@ class LinearProgram:
         C = np.asarray(C, dtype=float).reshape(-1, self.n)
         out: list[LPResult | None] = [None] * C.shape[0]
         fast = self._fast
-        if C.shape[0] >= BATCH_MIN and fast is not None and fast.usable:
+        if (C.shape[0] >= BATCH_MIN and fast is not None and fast.usable
+                and fast.m <= BATCH_MAX_ROWS_PER_VAR * fast.n):
             N = self._N
             ok, Z = _dense_batch(fast, C if N is None else C @ N)
             if ok.any():
