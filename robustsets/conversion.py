@@ -51,6 +51,7 @@ that changed the set is a numerical failure, not a result.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import chain
 from typing import Any, cast
 
 import cdd
@@ -537,8 +538,9 @@ def _bounded_facets_vertices(A, b, center, tol, engine=None):
             with np.errstate(divide="ignore", invalid="ignore"):  # unbounded: vertices at inf
                 hs = HalfspaceIntersection(np.hstack([AS, -slack[:, None]]), np.zeros(r))
             eq = hs.dual_equations
-            facets = np.unique(np.concatenate([np.asarray(f, dtype=np.intp)
-                                               for f in hs.dual_facets]))
+            on_facet = np.zeros(A.shape[0], dtype=bool)  # rows on some dual facet
+            on_facet[np.fromiter(chain.from_iterable(hs.dual_facets), dtype=np.intp)] = True
+            facets = np.flatnonzero(on_facet)
         else:
             hull = ConvexHull(AS / slack[:, None])
             eq = hull.equations
