@@ -93,20 +93,24 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
     else:
         qB, qX, qBinv = S.basis[None], S.x[None], S.Binv[None]
         qok = np.array([S._certified])
-    lam_min = np.einsum("ij,qjl->iql", C, qBinv).min(axis=2)  # (k, q)
-    good = (lam_min >= -dtol[:, None]) & qok[None, :]
-    done = good.any(axis=1)
-    if done.any():
-        first = np.argmax(good[done], axis=1)
-        X[done] = qX[first]
-        ok[done] = True
-    act = np.flatnonzero(~done)
-    if act.size == 0:
-        return ok, X
-    vals = C[act] @ qX.T  # (ka, q)
-    vmax = vals.max(axis=1, keepdims=True)
-    near = vals >= vmax - S.ftol * np.maximum(1.0, np.abs(vmax))
-    start = np.argmax(np.where(near, lam_min[act], -np.inf), axis=1)
+    if qok.size == 1 and not qok[0]:  # a fresh crash basis, nothing certified yet
+        act = np.arange(k)
+        start = np.zeros(k, dtype=int)
+    else:
+        lam_min = np.einsum("ij,qjl->iql", C, qBinv).min(axis=2)  # (k, q)
+        good = (lam_min >= -dtol[:, None]) & qok[None, :]
+        done = good.any(axis=1)
+        if done.any():
+            first = np.argmax(good[done], axis=1)
+            X[done] = qX[first]
+            ok[done] = True
+        act = np.flatnonzero(~done)
+        if act.size == 0:
+            return ok, X
+        vals = C[act] @ qX.T  # (ka, q)
+        vmax = vals.max(axis=1, keepdims=True)
+        near = vals >= vmax - S.ftol * np.maximum(1.0, np.abs(vmax))
+        start = np.argmax(np.where(near, lam_min[act], -np.inf), axis=1)
     B = qB[start].copy()
     Binv = qBinv[start].copy()
     # ---- 2. vectorised pivots (no iterate is kept: the certificate recomputes it)
@@ -121,9 +125,9 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
     # rows that have left the batch keep being updated until the arrays are compacted
     # (fewer calls); their values are never read, so overflow there is harmless
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        rows = np.arange(act.size)
         for step_no in range(S.warm_cap + 1):
             S.iterations = step_no
-            rows = np.arange(act.size)
             lam = (Ca[:, None, :] @ Binv)[:, 0, :]
             j = lam.argmin(axis=1)
             col = Binv[rows, :, j]  # (ka, n)
@@ -151,8 +155,9 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
             ties = cand & (sc <= tmax[:, None] * Gd)
             r = np.where(ties, Gd, -np.inf).argmax(axis=1)
             gr = Gd[rows, r]
-            t = sc[rows, r] / gr
-            degenerate = np.where(t * gr > ftol, 0, degenerate + 1)
+            sr = sc[rows, r]
+            t = sr / gr
+            degenerate = np.where(sr > ftol, 0, degenerate + 1)
             slack -= t[:, None] * Gd
             slack[rows, r] = 0.0
             w = (G[r][:, None, :] @ Binv)[:, 0, :]
@@ -166,6 +171,7 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
                 B, Binv, act, slack, Ca, da, degenerate = (
                     a[alive] for a in (B, Binv, act, slack, Ca, da, degenerate))
                 alive = np.ones(act.size, dtype=bool)
+                rows = np.arange(act.size)
                 try:
                     Binv = np.linalg.inv(G[B])
                 except np.linalg.LinAlgError:
