@@ -10,6 +10,15 @@ one numpy call over all of them, so k directions cost about as many calls as one
 
 Method
 ------
+0. *Fresh system.*  When the simplex has no basis yet and the origin is feasible, every
+   objective gets its own crash vertex: the crash of the single solve (from the origin,
+   n steps along the objective projected onto the null space of the rows made tight so
+   far, each ending where a new row blocks; any null-space direction when the
+   objective is spanned, the reverse one when only that is blocked), vectorised over
+   the objectives.  Each starts near its own optimum (measured: 20 random directions
+   on 4n random rows need 1 batched pivot at n = 2–4, 5 at n = 12, 11 at n = 20,
+   against 3/5/21/38 from one shared crash vertex).  Otherwise (the origin infeasible)
+   the single crash with its phase 1 gives one basis for all.
 1. *Cached bases.*  The :class:`~robustsets._simplex.DenseSimplex` keeps up to
    :data:`~robustsets._simplex.CACHE` certified optimal bases of earlier solves (their
    vertices ``x_j`` and fresh inverses ``G_{B_j}^{-1}``).  For every objective the
@@ -37,9 +46,10 @@ Every objective not certified here is reported as such; the caller solves it by 
 sequential path, so the answers are those of the reference up to the choice among
 equally good maximisers.
 
-Cost: one (k, q, n²) product for the cache screen, then per batched pivot O(k (m n +
-n²)) arithmetic in O(1) numpy calls; the number of batched pivots is the largest number
-any objective needs (typically a few n).
+Cost: the batched crash (n steps of O(k (m n + n²))) on a fresh system, or one
+(k, q, n²) product for the cache screen; then per batched pivot O(k (m n + n²))
+arithmetic in O(1) numpy calls; the number of batched pivots is the largest number any
+objective needs.
 """
 
 from __future__ import annotations
@@ -57,8 +67,8 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
     Parameters
     ----------
     S : DenseSimplex
-        The system; when it has no basis yet, its crash (and phase 1 when the origin is
-        infeasible) finds one first, as for a cold single solve.
+        The system; when it has no basis yet, each objective crashes from the origin
+        (origin feasible), or the single crash with phase 1 finds one basis first.
     C : ndarray
         Objectives (k, n), in the simplex's variables.
 
@@ -71,8 +81,9 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
     Notes
     -----
-    See the module docstring.  Cost O(k q n²) for the cache screen (q cached bases) plus
-    O(k (m n + n²)) per batched pivot.
+    See the module docstring.  Cost O(n k (m n + n²)) for the batched crash of a fresh
+    system or O(k q n²) for the cache screen (q cached bases), plus O(k (m n + n²)) per
+    batched pivot.
     """
     C = np.asarray(C, dtype=float)
     k, n = C.shape
@@ -81,40 +92,24 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
     S.iterations = 0
     if k == 0 or not S.usable:
         return ok, X
-    if S.basis is None and S._start(C[0]) != "ok":  # a feasible basis (crash, phase 1)
-        return ok, X
-    assert S.basis is not None
     G, h, tol = S.G, S.h, S.tol
     dtol = tol.feasibility * np.sqrt(np.einsum("ij,ij->i", C, C))
-    # ---- 1. the cached certified bases (the current basis when nothing is cached)
-    if S._nc:
-        qB, qX, qBinv = S._cB[: S._nc], S._cX[: S._nc], S._cBinv[: S._nc]
-        qok = S._cok[: S._nc]
-    else:
-        qB, qX, qBinv = S.basis[None], S.x[None], S.Binv[None]
-        qok = np.array([S._certified])
-    if qok.size == 1 and not qok[0]:  # a fresh crash basis, nothing certified yet
-        act = np.arange(k)
-        start = np.zeros(k, dtype=int)
-    else:
-        lam_min = np.einsum("ij,qjl->iql", C, qBinv).min(axis=2)  # (k, q)
-        good = (lam_min >= -dtol[:, None]) & qok[None, :]
-        done = good.any(axis=1)
-        if done.any():
-            first = np.argmax(good[done], axis=1)
-            X[done] = qX[first]
-            ok[done] = True
-        act = np.flatnonzero(~done)
+    crashed = None
+    if S.basis is None and float(np.min(h)) >= -S.ftol:  # origin feasible: own crashes
+        crashed = _crash_batch(S, C)
+    if crashed is not None:
+        act, B, Binv = crashed
         if act.size == 0:
             return ok, X
-        vals = C[act] @ qX.T  # (ka, q)
-        vmax = vals.max(axis=1, keepdims=True)
-        near = vals >= vmax - S.ftol * np.maximum(1.0, np.abs(vmax))
-        start = np.argmax(np.where(near, lam_min[act], -np.inf), axis=1)
-    B = qB[start].copy()
-    Binv = qBinv[start].copy()
+        x0 = np.einsum("kij,kj->ki", Binv, h[B])
+    else:
+        if S.basis is None and S._start(C[0]) != "ok":  # a feasible basis (phase 1)
+            return ok, X
+        act, B, Binv, x0 = _warm_starts(S, C, dtol, ok, X)
+        if act.size == 0:
+            return ok, X
     # ---- 2. vectorised pivots (no iterate is kept: the certificate recomputes it)
-    slack = h[None, :] - qX[start] @ G.T
+    slack = h[None, :] - x0 @ G.T
     Ca, da = C[act], dtol[act]
     alive = np.ones(act.size, dtype=bool)
     degenerate = np.zeros(act.size, dtype=int)
@@ -177,9 +172,114 @@ def maximize_batch(S: DenseSimplex, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
                 except np.linalg.LinAlgError:
                     break  # the active ones go to the sequential solver
                 slack = h[None, :] - np.einsum("kij,kj->ki", Binv, h[B]) @ G.T
+    return _certify_batch(S, C, dtol, finished, ok, X)
+
+
+def _crash_batch(S: DenseSimplex, C: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Stage 1 on a fresh system whose origin is feasible: every objective gets its own
+    crash vertex (the crash of :meth:`DenseSimplex._crash`, vectorised: from the origin,
+    n steps along the objective projected onto the null space of the rows made tight so
+    far, each ending where a new row blocks), so that it starts near its optimum.
+    Returns ``(act, B, Binv)`` for the objectives whose crash reached a well-conditioned
+    vertex (the others are left to the sequential solver), or None when the batched
+    inverse fails (the single crash decides then)."""
+    G, h = S.G, S.h
+    k, n = C.shape
+    piv, ftol = S.tol.rank, S.ftol
+    U = np.zeros((k, n, n))  # orthonormal rows spanning the tight rows, per objective
+    W = np.zeros((k, n), dtype=int)
+    slack = np.repeat(h[None, :], k, axis=0)
+    good = np.ones(k, dtype=bool)
+    floor = piv * np.maximum(np.sqrt(np.einsum("ij,ij->i", C, C)), 1.0)
+    rows = np.arange(k)
+    eye = np.eye(n)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        for s in range(n):
+            Us = U[:, :s, :]
+            d = C - np.einsum("ks,ksn->kn", np.einsum("kn,ksn->ks", C, Us), Us)
+            dn = np.sqrt(np.einsum("kn,kn->k", d, d))
+            small = dn <= floor
+            if small.any():  # the objective is spanned: any null-space direction
+                E = eye[None] - np.einsum("ksn,ksm->knm", Us[small], Us[small])
+                cn = np.einsum("knm,knm->km", E, E)
+                i = cn.argmax(axis=1)
+                d[small] = E[np.arange(E.shape[0]), :, i]
+                dn[small] = np.sqrt(cn[np.arange(E.shape[0]), i])
+            d /= dn[:, None]
+            Gd = d @ G.T
+            cand = Gd > piv
+            back = ~cand.any(axis=1)
+            if back.any():  # blocked only in the reverse sense: walk that way
+                Gd[back] = -Gd[back]
+                cand[back] = Gd[back] > piv
+                good &= cand.any(axis=1)  # blocked in neither sense: a lineality space
+            sc = np.maximum(slack, 0.0)
+            tmax = np.where(cand, (sc + ftol) / Gd, np.inf).min(axis=1)
+            ties = cand & (sc <= tmax[:, None] * Gd)
+            r = np.where(ties, Gd, -np.inf).argmax(axis=1)
+            W[:, s] = r
+            if s == n - 1:
+                break
+            slack -= (sc[rows, r] / Gd[rows, r])[:, None] * Gd
+            g = G[r]
+            u = g - np.einsum("ks,ksn->kn", np.einsum("kn,ksn->ks", g, Us), Us)
+            U[:, s] = u / np.sqrt(np.einsum("kn,kn->k", u, u))[:, None]
+    act = np.flatnonzero(good)
+    B = W[act]
+    GB = G[B]
+    try:
+        Binv = np.linalg.inv(GB)
+    except np.linalg.LinAlgError:
+        return None
+    cond = np.abs(GB).sum(axis=1).max(axis=1) * np.abs(Binv).sum(axis=1).max(axis=1)
+    well = cond <= 1.0 / S.tol.rank
+    return act[well], B[well], Binv[well]
+
+
+def _warm_starts(S: DenseSimplex, C: np.ndarray, dtol: np.ndarray, ok: np.ndarray,
+                 X: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Stage 1 on a system with a basis: objectives certified by a cached basis are
+    written to ``ok``/``X``; the others get the best cached basis as their start.
+    Returns ``(act, B, Binv, x)`` for the objectives left."""
+    assert S.basis is not None
+    k = C.shape[0]
+    # the cached certified bases (the current basis when nothing is cached)
+    if S._nc:
+        qB, qX, qBinv = S._cB[: S._nc], S._cX[: S._nc], S._cBinv[: S._nc]
+        qok = S._cok[: S._nc]
+    else:
+        qB, qX, qBinv = S.basis[None], S.x[None], S.Binv[None]
+        qok = np.array([S._certified])
+    if qok.size == 1 and not qok[0]:  # a fresh crash basis, nothing certified yet
+        act = np.arange(k)
+        start = np.zeros(k, dtype=int)
+    else:
+        lam_min = np.einsum("ij,qjl->iql", C, qBinv).min(axis=2)  # (k, q)
+        good = (lam_min >= -dtol[:, None]) & qok[None, :]
+        done = good.any(axis=1)
+        if done.any():
+            first = np.argmax(good[done], axis=1)
+            X[done] = qX[first]
+            ok[done] = True
+        act = np.flatnonzero(~done)
+        if act.size == 0:
+            return act, qB[:0], qBinv[:0], qX[:0]
+        vals = C[act] @ qX.T  # (ka, q)
+        vmax = vals.max(axis=1, keepdims=True)
+        near = vals >= vmax - S.ftol * np.maximum(1.0, np.abs(vmax))
+        start = np.argmax(np.where(near, lam_min[act], -np.inf), axis=1)
+    return act, qB[start].copy(), qBinv[start].copy(), qX[start]
+
+
+def _certify_batch(S: DenseSimplex, C: np.ndarray, dtol: np.ndarray,
+                   finished: list[tuple[np.ndarray, np.ndarray]], ok: np.ndarray,
+                   X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stage 3: the certificate of a single solve, batched, for the bases that left the
+    pivots optimal; certified ones are written to ``ok``/``X`` and cached."""
     if not finished:
         return ok, X
-    # ---- 3. the certificate of a single solve, batched
+    G, h, tol, n, ftol = S.G, S.h, S.tol, S.n, S.ftol
     idx = np.concatenate([f[0] for f in finished])
     Bf = np.concatenate([f[1] for f in finished])
     GB = G[Bf]

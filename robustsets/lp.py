@@ -426,15 +426,16 @@ class LinearProgram:
         Dense path (n <= FAST_MAX_N, at least :data:`BATCH_MIN` objectives, at most
         :data:`BATCH_MAX_ROWS_PER_VAR` rows per variable): the objectives are solved
         together by the
-        vectorised simplex of :mod:`robustsets._simplex_batch` — a screen of the cached
-        optimal bases (``λ = c G_B^{-1} >= 0`` certifies a cached vertex with no pivot),
-        then batched pivots with one numpy call per step for all objectives, then the
-        batched certificate.  Its cost is O(k q n²) for the screen (q <= 64 cached bases)
-        plus O(k (m n + n²)) per batched pivot, in O(1) numpy calls per pivot instead of
-        O(k).  An objective the batch does not certify (suspected unboundedness,
-        degenerate stalls, pivot cap, failed certificate), and every objective when the
-        dense simplex does not apply, is solved by :meth:`maximize` — the reference
-        path, with its HiGHS fallback.  Every returned point is re-checked against the
+        vectorised simplex of :mod:`robustsets._simplex_batch` — on a fresh model whose
+        origin is feasible a crash per objective (n batched steps), otherwise a screen of
+        the cached optimal bases (``λ = c G_B^{-1} >= 0`` certifies a cached vertex with
+        no pivot); then batched pivots with one numpy call per step for all objectives,
+        then the batched certificate.  Its cost is O(n k (m n + n²)) for the crash or
+        O(k q n²) for the screen (q <= 64 cached bases), plus O(k (m n + n²)) per batched
+        pivot, in O(1) numpy calls per step instead of O(k).  An objective the batch
+        does not certify (suspected unboundedness, degenerate stalls, pivot cap, failed
+        certificate), and every objective when the dense simplex does not apply, is
+        solved by :meth:`maximize` — the reference path, with its HiGHS fallback.  Every returned point is re-checked against the
         original constraints.
         """
         C = np.asarray(C, dtype=float).reshape(-1, self.n)

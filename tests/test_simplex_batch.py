@@ -167,3 +167,32 @@ def test_polytope_support_batch_against_vertices():
         lo, hi = P.bounding_box()
         assert np.allclose(lo, V.min(axis=0), atol=1e-8)
         assert np.allclose(hi, V.max(axis=0), atol=1e-8)
+
+
+def test_batched_crash_on_fresh_systems():
+    """A fresh system with the origin inside: every objective crashes on its own (the
+    spanned-objective branch included: axis directions on a box) and is certified."""
+    rng = np.random.default_rng(21)
+    for n in (2, 3, 5, 9):
+        I = np.eye(n)
+        box_A = np.vstack([I, -I])
+        box_b = rng.uniform(0.5, 2.0, 2 * n)
+        rand_A = rng.standard_normal((5 * n, n))
+        rand_b = rng.uniform(0.5, 1.5, 5 * n)
+        C = np.vstack([I, -I, rng.standard_normal((12, n))])
+        for A, b in ((box_A, box_b), (rand_A, rand_b), (np.vstack([box_A, rand_A]),
+                                                        np.r_[box_b, rand_b])):
+            S = DenseSimplex(A, b, DEFAULT)
+            assert S.basis is None
+            ok, X = maximize_batch(S, C)
+            assert ok.all()
+            for c, x in zip(C, X, strict=True):
+                assert c @ x == pytest.approx(highs_max(c, A, b), abs=1e-8)
+            assert S.basis is not None and S._nc > 0  # the certified bases are cached
+    # a slab has no vertex: the batch certifies nothing, the caller's fallback decides
+    S = DenseSimplex(np.array([[1.0, 0.0], [-1.0, 0.0]]), np.ones(2), DEFAULT)
+    ok, _ = maximize_batch(S, rng.standard_normal((10, 2)))
+    assert not ok.any()
+    lp = LinearProgram(np.array([[1.0, 0.0], [-1.0, 0.0]]), np.ones(2))
+    res = lp.maximize_batch(np.vstack([np.array([[1.0, 0.0]] * 5), [[0.0, 1.0]] * 5]))
+    assert [r.value for r in res] == [1.0] * 5 + [np.inf] * 5
