@@ -435,8 +435,8 @@ class LinearProgram:
         pivot, in O(1) numpy calls per step instead of O(k).  An objective the batch
         does not certify (suspected unboundedness, degenerate stalls, pivot cap, failed
         certificate), and every objective when the dense simplex does not apply, is
-        solved by :meth:`maximize` — the reference path, with its HiGHS fallback.  Every returned point is re-checked against the
-        original constraints.
+        solved by :meth:`maximize` — the reference path, with its HiGHS fallback.
+        Every returned point is re-checked against the original constraints.
         """
         C = np.asarray(C, dtype=float).reshape(-1, self.n)
         out: list[LPResult | None] = [None] * C.shape[0]
