@@ -332,8 +332,7 @@ class PolytopeQueries:
         Notes
         -----
         ``h_P(±e_i)``: 2n support evaluations (:meth:`support`: batched LPs on the
-        inequalities from n = 4 on, one LP each below, or one product with known
-        points), cached.
+        inequalities, or one product with known points), cached.
         """
         P = _me(self)
         P._require_nonempty("bounding_box")

@@ -76,11 +76,12 @@ FAST_MISSES = 4
 _MS = highspy.HighsModelStatus
 #: :meth:`LinearProgram.maximize_batch` uses the vectorised simplex from this many
 #: objectives on (fewer: the sequential loop).  Measured on the 2-core machine (random
-#: 4n × n systems, fresh model each run, ms, batch vs loop): k = 4: n = 2: 0.85 vs 0.62,
-#: n = 4: 0.96 vs 0.86, n = 8: 2.07 vs 1.61, n = 16: 3.59 vs 2.81; k = 8: n = 2: 0.92 vs
-#: 0.92, n = 4: 1.27 vs 1.47, n = 8: 1.73 vs 2.76, n = 16: 4.19 vs 5.47; k = 20: n = 4:
-#: 1.30 vs 2.65, n = 20: 7.2 vs 27.5; k = 80: n = 4: 1.8 vs 11.1, n = 20: 29 vs 107.
-BATCH_MIN = 8
+#: 4n × n systems, fresh model each run — a crash per objective —, ms, batch vs loop,
+#: 10th percentile): k = 2: n = 2: 0.60 vs 0.44, n = 4: 0.75 vs 0.70, n = 8: 1.29 vs
+#: 0.97, n = 16: 2.07 vs 1.58; k = 4: n = 2: 0.59 vs 1.25, n = 3: 0.69 vs 0.87, n = 4:
+#: 0.76 vs 1.16, n = 8: 1.34 vs 1.60, n = 16: 2.36 vs 6.09; k = 20: n = 4: 1.00 vs
+#: 2.71, n = 20: 4.5 vs 32; k = 80: n = 4: 1.6 vs 6.9, n = 20: 19 vs 124.
+BATCH_MIN = 4
 #: ... and while the system has at most this many rows per variable: on tall systems the
 #: batch's O(k m n) arithmetic per step outweighs the calls it saves, and each warm
 #: sequential solve needs few pivots.  Measured (ms, batch vs loop, k = 20 unless
