@@ -60,9 +60,10 @@ class PolytopeQueries:
         :data:`robustsets.lp.BATCH_MIN` directions on solved together by the vectorised
         dense simplex (a screen of the cached optimal bases, then batched pivots: O(1)
         numpy calls per pivot for all directions), fewer one warm-started LP each.
-        Measured (2-core machine, random 4n × n sets, fresh Polytope, 20 directions,
-        10th percentile): 1.0 / 1.3 / 2.5 / 6.9 ms at n = 2 / 4 / 8 / 20, against
-        2.0 / 2.9 / 6.7 / 18.2 ms with one LP per direction and an LP for emptiness.
+        Measured (2-core machine under load, random 4n × n sets, fresh Polytope, 20
+        directions, 10th percentile): 0.9 / 1.1 / 2.0 / 9 ms at n = 2 / 4 / 8 / 20,
+        against 2.0 / 2.9–3.3 / 6.7–11 / 18–38 ms with one LP per direction and an LP
+        for emptiness.
         An infinite value
         is kept only when a recession direction that satisfies the rows strictly is found
         (one more LP per such direction); otherwise — facets nearly parallel beyond the
