@@ -197,10 +197,17 @@ def unique_points(X: np.ndarray, tol: Tolerance) -> np.ndarray:
     """
     if X.shape[0] <= 1:
         return X
+    cell = max(tol.redundancy, tol.zero)
+    x0 = X[:, 0]
+    s0 = float(x0.max() - x0.min())
+    if s0 > 0:  # distinct keys in the first coordinate alone: no two points merge
+        k0 = np.sort(np.round(x0 / (s0 * cell * 1e3)))
+        if (k0[1:] != k0[:-1]).all():
+            return X
     spread = X.max(axis=0) - X.min(axis=0)
     scale = spread if spread.all() else np.where(
         spread > 0, spread, np.maximum(1.0, np.abs(X).max(axis=0)))
-    key = np.round(X / (scale * max(tol.redundancy, tol.zero) * 1e3))
+    key = np.round(X / (scale * cell * 1e3))
     # first occurrence of each distinct key row: a stable lexicographic sort and a
     # comparison of neighbours (np.unique(axis=0) does the same through a slower
     # structured-array sort)
@@ -325,7 +332,7 @@ def canonical_from_points(X: np.ndarray, tol: Tolerance) -> Canonical:
     r = basis.shape[1]
     E = normals.T.copy()
     e = E @ origin
-    Y = (X - origin) @ basis
+    Y = X - origin if r == n else (X - origin) @ basis  # basis = I when r = n
     if r == 0:
         return Canonical(n, False, np.zeros((0, n)), np.zeros(0), E, e, origin[None, :],
                          np.zeros((0, n)), origin, basis)
@@ -344,7 +351,8 @@ def canonical_from_points(X: np.ndarray, tol: Tolerance) -> Canonical:
         eq = hull.equations
         Asub, bsub, _ = normalize_rows(eq[:, :-1] / t, -eq[:, -1], tol)
         Asub, bsub = _merge_rows(Asub, bsub, tol)
-        V = X[np.sort(hull.vertices)]
+        # scipy lists the vertices sorted above 2-D (counter-clockwise in 2-D)
+        V = X[hull.vertices if r > 2 else np.sort(hull.vertices)]
     if r == n:  # basis = I: the rows are unit already
         A, b = Asub, bsub + Asub @ origin
     else:

@@ -189,3 +189,35 @@ def test_vertices_from_hrep_against_cddlib(r, extra, shift, seed):
     check_vertices(A, b, V, rng, 10)
     D = rng.standard_normal((10, r))
     assert np.allclose(P_.from_hrep(A, b).support(D), np.max(D @ V.T, axis=1), atol=1e-8)
+
+
+def reference_unique(X, tol):
+    """The grid merge of ``unique_points`` written plainly: keys per coordinate spread,
+    the first point of every key (np.unique on the key rows)."""
+    if X.shape[0] <= 1:
+        return X
+    spread = np.ptp(X, axis=0)
+    scale = np.where(spread > 0, spread, np.maximum(1.0, np.abs(X).max(axis=0)))
+    key = np.round(X / (scale * max(tol.redundancy, tol.zero) * 1e3))
+    _, first = np.unique(key, axis=0, return_index=True)
+    return X[np.sort(first)]
+
+
+@settings(max_examples=80, deadline=None)
+@given(k=st.integers(0, 30), n=st.integers(1, 5), copies=st.integers(0, 5),
+       near=st.integers(0, 5), constant=st.booleans(), seed=st.integers(0, 2**31 - 1))
+def test_unique_points_fast_path_equals_the_plain_grid_merge(k, n, copies, near, constant,
+                                                             seed):
+    rng = np.random.default_rng(seed)
+    X = rng.standard_normal((k, n))
+    if k:
+        X = np.vstack([X, X[rng.integers(0, k, copies)],
+                       X[rng.integers(0, k, near)] + 1e-12 * rng.standard_normal((near, n))])
+        if constant:
+            X[:, 0] = 0.5  # the first coordinate is constant: no first-column shortcut
+    assert np.array_equal(cv.unique_points(X, TOL), reference_unique(X, TOL))
+    if X.shape[0] > 1:
+        A, b = X[:, :-1] if n > 1 else X, X[:, -1]
+        Am, bm = cv._merge_rows(A, b, TOL)
+        ref = reference_unique(np.hstack([A, b[:, None]]), TOL)
+        assert np.array_equal(np.hstack([Am, bm[:, None]]), ref)
