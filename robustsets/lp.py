@@ -18,6 +18,13 @@ suspected unboundedness or infeasibility, residual too large).  A system on whic
 than :data:`FAST_MISSES` solves (and a quarter of the successes) fell back is handed to
 HiGHS for good.
 
+Batches
+-------
+:meth:`LinearProgram.maximize_batch` solves many objectives over one system: from
+:data:`BATCH_MIN` objectives on, the dense path advances them together
+(:mod:`robustsets._simplex_batch`: one numpy call per pivot step for all of them, with
+the same certificates), and whatever the batch does not certify is solved one by one.
+
 Certificates
 ------------
 An answer of the dense simplex is returned only with its certificate: a basis of n
@@ -44,6 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._simplex import DenseSimplex
+from ._simplex_batch import maximize_batch as _dense_batch
 from .errors import NumericalError, SolverError
 from .tolerance import Tolerance, resolve
 from .validation import tolerance_argument
@@ -66,6 +74,22 @@ FAST_MAX_N = 20
 #: more than a quarter of its successes) had to fall back to HiGHS
 FAST_MISSES = 4
 _MS = highspy.HighsModelStatus
+#: :meth:`LinearProgram.maximize_batch` uses the vectorised simplex from this many
+#: objectives on (fewer: the sequential loop).  Measured on the 2-core machine (random
+#: 4n × n systems, fresh model each run — a crash per objective —, ms, batch vs loop,
+#: 10th percentile): k = 2: n = 2: 0.60 vs 0.44, n = 4: 0.75 vs 0.70, n = 8: 1.29 vs
+#: 0.97, n = 16: 2.07 vs 1.58; k = 4: n = 2: 0.59 vs 1.25, n = 3: 0.69 vs 0.87, n = 4:
+#: 0.76 vs 1.16, n = 8: 1.34 vs 1.60, n = 16: 2.36 vs 6.09; k = 20: n = 4: 1.00 vs
+#: 2.71, n = 20: 4.5 vs 32; k = 80: n = 4: 1.6 vs 6.9, n = 20: 19 vs 124.
+BATCH_MIN = 4
+#: ... and while the system has at most this many rows per variable: on tall systems the
+#: batch's O(k m n) arithmetic per step outweighs the calls it saves, and each warm
+#: sequential solve needs few pivots.  Measured (ms, batch vs loop, k = 20 unless
+#: stated): n = 2, m = 1000: 5.1 vs 1.8; n = 4, m = 500: 6.9 vs 9.1; n = 4, m = 1000: 9.0
+#: vs 10.2 (k = 80: 41.6 vs 33.7); n = 4, m = 2000, k = 40: 34 vs 23; n = 6, m = 1000:
+#: 15.6 vs 18.4; n = 6, m = 2000: 19.3 vs 19.0; n = 10, m = 500: 10.9 vs 35.3; n = 10,
+#: m = 2000: 40 vs 43; n = 20, m = 400, k = 40: 46 vs 130.
+BATCH_MAX_ROWS_PER_VAR = 150
 
 
 @dataclass(frozen=True)
@@ -99,8 +123,8 @@ class LinearProgram:
     objective, so consecutive solves are warm started (module docstring: the dense
     simplex for n <= FAST_MAX_N, HiGHS otherwise and as the fallback).  Cost per warm
     solve: O(m n) per pivot, typically a few pivots (tens of µs) on the dense path;
-    about 0.2–1 ms with HiGHS.  ``fast_solves`` and ``highs_solves`` count the solves
-    answered by each backend.
+    about 0.2–1 ms with HiGHS; :meth:`maximize_batch` for many objectives at once.
+    ``fast_solves`` and ``highs_solves`` count the solves answered by each backend.
 
     Parameters
     ----------
@@ -373,6 +397,76 @@ class LinearProgram:
         if res.status == "unbounded":
             return LPResult("unbounded", None, np.inf)
         return LPResult("optimal", res.x, -res.value)
+
+    def maximize_batch(self, C: np.ndarray) -> list[LPResult]:
+        r"""Solve ``max c_i·x`` for every row ``c_i`` of C; the same answers as
+        ``[self.maximize(c) for c in C]``.
+
+        Parameters
+        ----------
+        C : array_like
+            Objectives (k, n).
+
+        Returns
+        -------
+        list of LPResult
+            One result per row of C (the maximum ``c_i·x``; ``+inf`` when unbounded,
+            ``-inf`` when infeasible).  Where the maximiser is not unique the point may
+            differ from the one :meth:`maximize` would return; the value agrees within
+            the tolerances.
+
+        Raises
+        ------
+        NumericalError
+            As :meth:`maximize`.
+        SolverError
+            As :meth:`maximize`.
+
+        Notes
+        -----
+        Dense path (n <= FAST_MAX_N, at least :data:`BATCH_MIN` objectives, at most
+        :data:`BATCH_MAX_ROWS_PER_VAR` rows per variable): the objectives are solved
+        together by the
+        vectorised simplex of :mod:`robustsets._simplex_batch` — on a fresh model whose
+        origin is feasible a crash per objective (n batched steps), otherwise a screen of
+        the cached optimal bases (``λ = c G_B^{-1} >= 0`` certifies a cached vertex with
+        no pivot); then batched pivots with one numpy call per step for all objectives,
+        then the batched certificate.  Its cost is O(n k (m n + n²)) for the crash or
+        O(k q n²) for the screen (q <= 64 cached bases), plus O(k (m n + n²)) per batched
+        pivot, in O(1) numpy calls per step instead of O(k).  An objective the batch
+        does not certify (suspected unboundedness, degenerate stalls, pivot cap, failed
+        certificate), and every objective when the dense simplex does not apply, is
+        solved by :meth:`maximize` — the reference path, with its HiGHS fallback.
+        Every returned point is re-checked against the original constraints.
+        """
+        C = np.asarray(C, dtype=float).reshape(-1, self.n)
+        out: list[LPResult | None] = [None] * C.shape[0]
+        fast = self._fast
+        if (C.shape[0] >= BATCH_MIN and fast is not None and fast.usable
+                and fast.m <= BATCH_MAX_ROWS_PER_VAR * fast.n):
+            N = self._N
+            ok, Z = _dense_batch(fast, C if N is None else C @ N)
+            if ok.any():
+                Xs = Z[ok] if N is None else self._x0 + Z[ok] @ N.T
+                good = self._violations(Xs) <= self.tolerance.lp_residual * self._scale
+                vals = np.einsum("ij,ij->i", C[ok], Xs)
+                for i, x, v, g in zip(np.flatnonzero(ok).tolist(), Xs, vals, good,
+                                      strict=True):
+                    if g:
+                        out[i] = LPResult("optimal", x, float(v))
+                self.fast_solves += int(good.sum())
+        return [r if r is not None else self.maximize(c) for r, c in zip(out, C, strict=True)]
+
+    def _violations(self, X: np.ndarray) -> np.ndarray:
+        """Largest violation of the original constraints at each row of X (k,)."""
+        viol = np.zeros(X.shape[0])
+        if self.A.shape[0]:
+            viol = np.maximum(viol, (X @ self.A.T - self.b).max(axis=1))
+        if self.Aeq.shape[0]:
+            viol = np.maximum(viol, np.abs(X @ self.Aeq.T - self.beq).max(axis=1))
+        if self._bounded_vars:
+            viol = np.maximum(viol, np.maximum(self.lower - X, X - self.upper).max(axis=1))
+        return viol
 
     def _bounds_only(self, c: np.ndarray) -> LPResult:
         if np.any(self.lower > self.upper):
