@@ -338,9 +338,13 @@ def test_io_round_trip(tmp_path):
     K3 = rs.load(path)
     assert isinstance(K3, rs.ProjectedPolytope)
     D = np.random.default_rng(0).normal(size=(10, 3))
+    ref = K.support(D)
     for other in (K2, K3):
         assert other.keep == K.keep
-        assert np.array_equal(other.support(D), K.support(D))
+        assert other.to_dict() == d                       # the data round-trip bit for bit
+        # the LP answers agree to rounding: a warm model (cached bases) may take another
+        # pivot path than a fresh one
+        assert np.allclose(other.support(D), ref, rtol=1e-12, atol=1e-12)
     with pytest.raises(FileFormatError, match="keep"):
         rs.ProjectedPolytope.from_dict({**d, "keep": [0, 1]})
     with pytest.raises(FileFormatError, match="keep"):
