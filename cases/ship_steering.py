@@ -63,6 +63,7 @@ from .nmpc_common import SLSQPReference, SolveLog, make_solver, step_times, warm
 __all__ = [
     "SHIP_PARAMETERS",
     "TIME_STEPS",
+    "GLOBALIZATIONS",
     "ShipSetup",
     "ShipRun",
     "ship_ode",
@@ -80,6 +81,11 @@ SHIP_PARAMETERS: dict[str, float] = {
 }
 #: the two readings of the sampling period, in minutes
 TIME_STEPS: dict[str, float] = {"0.1min": 0.1, "0.1s": 0.1 / 60.0}
+#: ShipSetup.globalization -> options of the chapter-2 solvers (not used by "slsqp")
+GLOBALIZATIONS: dict[str, dict[str, str]] = {
+    "filter": {"convexify": "inertia", "globalization": "filter"},
+    "merit": {"convexify": "auto", "globalization": "merit"},
+}
 
 
 def ship_ode(x: Any, u: Any, p: dict[str, float] | None = None) -> Any:
@@ -142,11 +148,19 @@ class ShipSetup:
         KKT stopping threshold of the solvers.
     plant_substeps : int
         RK4 sub-steps per sample of the continuous plant.
+    globalization : {"filter", "merit"}
+        Solver settings of the MPC steps (issue 17): ``"filter"`` (default)
+        ``convexify="inertia", globalization="filter"`` -- inertia-correcting
+        regularisation and the filter line search with second-order correction, which
+        keeps the slow steps 28-38 of the 0.1 min loop under 40 QP solves; ``"merit"``
+        the solvers' defaults (eigenvalue projection, ℓ1 merit; steps 28-38 then need
+        316-503 QP solves).  See :data:`GLOBALIZATIONS`.
 
     Raises
     ------
     InvalidInputError
-        When ``time_step`` is unknown, ``eps <= 0`` or ``steps < 1``.
+        When ``time_step`` or ``globalization`` is unknown, ``eps <= 0`` or
+        ``steps < 1``.
     """
 
     time_step: str = "0.1min"
@@ -158,9 +172,12 @@ class ShipSetup:
     steps: int = 100
     tol: float = 1e-6
     plant_substeps: int = 20
+    globalization: str = "filter"
 
     def __post_init__(self) -> None:
         check_choice("time_step", self.time_step, sorted(TIME_STEPS), where="ShipSetup")
+        check_choice("globalization", self.globalization, sorted(GLOBALIZATIONS),
+                     where="ShipSetup")
         if self.eps <= 0:
             raise InvalidInputError(f"ShipSetup: eps must be positive, got {self.eps}")
         if self.steps < 1:
@@ -295,9 +312,10 @@ def simulate(setup: ShipSetup | None = None, solver: str = "inpa",
     """
     setup = setup or ShipSetup()
     ocp = ocp or make_ocp(setup)
-    # per-step cap on QP solves: one step of the full N = 140, 100-step loop (0.1 min)
-    # needs 495 with the active-set SQP (measured); the others need a handful
-    opt = make_solver(solver, ocp, tol=setup.tol, max_iter=1000)
+    # per-step cap on QP solves: with globalization="merit" one step of the full
+    # N = 140, 100-step loop (0.1 min) needs 503 (measured); with "filter" at most 39
+    options = GLOBALIZATIONS[setup.globalization] if solver in ("inpa", "sqp") else {}
+    opt = make_solver(solver, ocp, tol=setup.tol, max_iter=1000, **options)
     log = SolveLog()
     x = np.empty((setup.steps + 1, 5))
     u = np.empty((setup.steps, 2))

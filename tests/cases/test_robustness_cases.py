@@ -46,11 +46,28 @@ def test_dcdc_overload_cascade_is_gone():
     assert inpa.max() <= 13
 
 
+@pytest.fixture(scope="module")
+def ship_merit_run():
+    """The ship loop under the solvers' defaults (projection, ℓ1 merit): the reference."""
+    return ship.simulate(ship.ShipSetup(globalization="merit"), "inpa")
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 17 item 3 (ship's slow steps 28-38) is open: "
-                   "see the ship-steering section of docs/reproduction_ch2_3.md")
-def test_ship_loop_qp_solves_per_step_are_capped():
-    run = ship.simulate(ship.ShipSetup(), "inpa")
+@pytest.mark.parametrize("solver", ["inpa", "sqp"])
+def test_ship_loop_qp_solves_per_step_are_capped(solver, ship_merit_run):
+    """Issue 17 item 3: steps 28-38 needed 316-503 QP solves under the merit rule."""
+    run = ship.simulate(ship.ShipSetup(), solver)
     it = np.array(run.log.iterations[1:])
+    assert all(run.log.converged)
     assert it.max() <= 50
     assert it.max() <= 10 * np.median(it)
+    # the same closed loop as under the old rule, to plotting accuracy.  Measured: states
+    # within 2.7e-4 of their ranges; the thrust within 1.3e-3 of its range (2.8e-4
+    # nm/min^2, one step: at step 34 the filter run reaches another local minimum of
+    # that step's problem, 3e-5 lower in cost, both KKT points to 1e-12)
+    ref = ship_merit_run
+    span_x = np.ptp(ref.x, axis=0)
+    span_u = np.ptp(ref.u, axis=0)
+    assert np.all(np.abs(run.x - ref.x).max(axis=0) <= 1e-3 * span_x)
+    assert np.all(np.abs(run.u - ref.u).max(axis=0) <= 2e-3 * span_u)
+    assert run.cost == pytest.approx(ref.cost, rel=1e-4)

@@ -48,6 +48,7 @@ from ..problem import Linearization, OptimalControlProblem
 from ..result import NMPCResult
 from .active_set import QPOptions, QPOutcome, solve_qp
 from .eqp import EQPData, build_eqp, project_hessians
+from .globalization import Filter, InertiaCorrection, corrected_constants, filter_line_search
 from .initialization import INITIALIZATIONS, cold_start
 from .iterate import Direction, Iterate
 from .kkt import kkt_components, kkt_residual
@@ -58,7 +59,8 @@ from .restoration import RestorationResult, infeasible_message, restore_feasibil
 
 __all__ = ["ActiveSetSQP", "Iterate", "build_eqp", "project_hessians"]
 
-_CONVEXIFY = ("auto", "reduced", "project", "none")
+_CONVEXIFY = ("auto", "reduced", "project", "none", "inertia")
+_GLOBALIZATIONS = ("merit", "filter")
 _STRATEGIES = ("exchange", "primal")
 
 #: line search: Armijo constant, halvings before giving up, smallest step length
@@ -94,6 +96,8 @@ class _Progress:
     fac: Factorization | None = None
     restorations: int = 0
     restoration_lps: int = 0
+    # the filter of globalization="filter" (created at the first line search)
+    filter: Filter | None = None
 
 
 class ActiveSetSQP:
@@ -126,6 +130,10 @@ class ActiveSetSQP:
         ``"reduced"``: shift only the failing reduced :math:`Z_{uu}(k)` by
         :math:`\tau_k I` (:func:`~controllers.nmpc.engine.recursion.factorize`).
         ``"project"``: always project.  ``"none"``: raise on a non-convex QP.
+        ``"inertia"``: exact Hessian while the QP is strictly convex, otherwise every
+        stage Hessian and :math:`S(N)` shifted by the smallest :math:`\delta I` of a
+        growing sequence that makes it so, :math:`\delta` decreasing from QP to QP
+        (inertia correction, :mod:`~controllers.nmpc.engine.globalization`).
     regularization
         Relative floor δ of the convexification.
     raise_on_failure
@@ -156,6 +164,12 @@ class ActiveSetSQP:
         zero, the defects go to the first QP; ``"rollout"`` or ``"lifted"`` force one
         rule.  ``result.extra["start"]`` says which start was used (``"warm"`` for warm
         starts and MPC steps).
+    globalization
+        Step acceptance of the line search: ``"merit"`` (default) the :math:`\ell_1`
+        merit function with the Maratos safeguard; ``"filter"`` a filter line search on
+        (violation, cost) with one second-order correction of a rejected full step
+        (:mod:`~controllers.nmpc.engine.globalization`; the ℓ1 merit search is the
+        fallback when no trial is acceptable to the filter).
     tol_policy
         Deprecated spelling of ``tolerance`` (warns with DeprecationWarning).
 
@@ -163,7 +177,8 @@ class ActiveSetSQP:
     ------
     InvalidInputError
         When ``ocp`` is not an OptimalControlProblem, ``tol`` is not positive, a cap is
-        not a non-negative int, or ``convexify``/``strategy`` is not one of its options.
+        not a non-negative int, or ``convexify``/``strategy``/``globalization`` is not one
+        of its options.
 
     Notes
     -----
@@ -211,6 +226,7 @@ class ActiveSetSQP:
         strategy: str = "exchange",
         exchange_limit: int = 100,
         initialization: str = "auto",
+        globalization: str = "merit",
         tol_policy: Tolerance | None = None,
     ):
         where = type(self).__name__
@@ -236,6 +252,9 @@ class ActiveSetSQP:
         self.exchange_limit = _count("exchange_limit", exchange_limit)
         self.initialization = check_choice("initialization", initialization,
                                            INITIALIZATIONS, where=where)
+        self.globalization = check_choice("globalization", globalization, _GLOBALIZATIONS,
+                                          where=where)
+        self._inertia = InertiaCorrection()
         self._start = "warm"
         self.last_result: NMPCResult | None = None
         self._last_iterate: Iterate | None = None
@@ -352,6 +371,7 @@ class ActiveSetSQP:
         self.last_result = None
         self._last_iterate = None
         self._last_fac = None
+        self._inertia = InertiaCorrection()
 
     # ------------------------------------------------------------------ starts
     def _iterate_from_result(self, res: NMPCResult) -> Iterate:
@@ -456,6 +476,8 @@ class ActiveSetSQP:
                    ) -> tuple[Factorization, bool]:
         """Backward run under the convexification rule; returns (factorisation, projected)."""
         mode, pol, reg = self.convexify, self.tolerance, self.regularization
+        if mode == "inertia":
+            return self._inertia.factorize(data, pol, reg), False
         if mode in ("auto", "none") and not force_project:
             try:
                 return factorize(data, pol, convexify=False, regularization=reg,
@@ -522,6 +544,10 @@ class ActiveSetSQP:
         alpha = 1.0
         if not self.line_search:
             return it.advanced(step, alpha), alpha
+        if self.globalization == "filter":
+            trial, alpha = self._filter_search(lin, it, step, x0, prog)
+            if trial is not None:
+                return trial, alpha
         J0, viol0 = (prog.merit_parts if prog.merit_at is it.x
                      else self._merit_parts_from(lin, it, x0))
         phi0 = J0 + prog.rho * viol0
@@ -547,6 +573,38 @@ class ActiveSetSQP:
             if alpha < _MIN_STEP:
                 break
         return None, alpha
+
+    def _filter_search(self, lin: Linearization, it: Iterate, step: Direction,
+                       x0: np.ndarray, prog: _Progress) -> tuple[Iterate | None, float]:
+        """globalization="filter": the filter line search with one second-order
+        correction (:func:`~.globalization.filter_line_search`); its extra QP solve
+        counts in ``iterations``."""
+        current = (prog.merit_parts if prog.merit_at is it.x
+                   else self._merit_parts_from(lin, it, x0))
+        grad = (float((lin.Lx * step.dx[:-1]).sum() + (lin.Lu * step.du).sum())
+                + float(lin.Phix @ step.dx[-1]))
+        if prog.filter is None:
+            prog.filter = Filter()
+
+        def correction() -> Direction | None:
+            if prog.fac is None:
+                return None
+            data = corrected_constants(self.ocp, prog.fac.data, it, step)
+            try:
+                fac = factorize(data, self.tolerance, convexify=True,
+                                regularization=self.regularization)
+            except NumericalError:
+                return None
+            prog.iterations += 1
+            sol = fac.forward(x0 - it.x[0])
+            return Direction(sol.dx, sol.du, sol.dlam, sol.dmu - it.mu, sol.dmub - it.mub)
+
+        trial, alpha, parts = filter_line_search(
+            prog.filter, it, step, current, grad, lambda t: self._merit_parts(t, x0),
+            correction)
+        if trial is not None:
+            prog.merit_parts, prog.merit_at = parts, trial.x
+        return trial, alpha
 
     def _restore(self, it: Iterate, x0: np.ndarray, max_iter: int, prog: _Progress
                  ) -> RestorationResult:
