@@ -52,6 +52,7 @@ Three pieces, used by :class:`~controllers.nmpc.ActiveSetSQP` when asked for
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -160,7 +161,7 @@ class InertiaCorrection:
         while True:
             delta = state["delta"]
             model = data if delta == 0.0 else data.cached(
-                ("inertia", delta), lambda d=delta: shifted_hessians(data, d))
+                ("inertia", delta), functools.partial(shifted_hessians, data, delta))
             try:
                 return factorize(model.with_working_set(data.Wc, data.Wb), tolerance,
                                  convexify=False, regularization=regularization,
