@@ -126,6 +126,58 @@ def test_restoration_phase_reaches_a_feasible_point(vdp):
     assert C.max() <= 1e-8 and Cb[1:].max() <= 1e-8
 
 
+def _linearisation_is_consistent(ocp, x, u, x0) -> bool:
+    """Independent check: the LP "every linearised constraint holds" has a solution
+    (dense, written out from the linearisation, no box)."""
+    from scipy.optimize import linprog
+
+    N, nx, nu = ocp.N, ocp.nx, ocp.nu
+    z = np.zeros
+    lin = ocp.linearize(x, u, z((N + 1, nx)), z((N, ocp.nc)), z((N + 1, ocp.ncs)))
+    nX = (N + 1) * nx
+    n = nX + N * nu
+    Aeq, beq = [np.eye(nx, n)], [x0 - x[0]]
+    Aub, bub = [], []
+    for k in range(N):
+        r = np.zeros((nx, n))
+        r[:, (k + 1) * nx:(k + 2) * nx] = np.eye(nx)
+        r[:, k * nx:(k + 1) * nx] = -lin.fx[k]
+        r[:, nX + k * nu:nX + (k + 1) * nu] = -lin.fu[k]
+        Aeq.append(r)
+        beq.append(lin.defect[k])
+        c = np.zeros((ocp.nc, n))
+        c[:, k * nx:(k + 1) * nx] = lin.Cx[k]
+        c[:, nX + k * nu:nX + (k + 1) * nu] = lin.Cu[k]
+        Aub.append(c)
+        bub.append(-lin.C[k])
+    for k in range(1, N + 1):
+        c = np.zeros((ocp.ncs, n))
+        c[:, k * nx:(k + 1) * nx] = lin.Cbx[k]
+        Aub.append(c)
+        bub.append(-lin.Cb[k])
+    res = linprog(np.zeros(n), A_ub=np.vstack(Aub), b_ub=np.concatenate(bub),
+                  A_eq=np.vstack(Aeq), b_eq=np.concatenate(beq),
+                  bounds=(None, None), method="highs")
+    return bool(res.status == 0)
+
+
+@pytest.mark.parametrize("u0", [0.0, 0.5, 0.75])
+def test_restoration_stops_when_the_linearisation_is_consistent(vdp, u0):
+    ocp, x0, _ = vdp
+    u = np.full((ocp.N, 1), u0)
+    x = ocp.simulate(x0, u)
+    assert not _linearisation_is_consistent(ocp, x, u, x0)  # why the phase is entered
+    full = restore_feasibility(ocp, x, u, x0, tol=1e-8, max_iter=200)
+    early = restore_feasibility(ocp, x, u, x0, tol=1e-8, max_iter=200,
+                                stop_when_consistent=True)
+    assert full.status == "feasible"
+    assert early.status == "consistent" and early.violation.largest > 1e-8
+    assert _linearisation_is_consistent(ocp, early.x, early.u, x0)
+    assert early.iterations < full.iterations
+    # the early stop is on the path of the full phase (the same LPs up to there)
+    assert early.history == full.history[:len(early.history)]
+
+
 def test_violation_matches_a_direct_evaluation():
     ocp, x0 = van_der_pol(-0.4)
     rng = np.random.default_rng(3)

@@ -30,11 +30,20 @@ Each step solves
 one sparse LP (HiGHS) whose value is the linearised θ (with the defects weighted by
 :math:`w` = :data:`DEFECT_WEIGHT`, also in θ); the step is accepted when the
 actual decrease of θ is at least a tenth of the predicted one, and Δ is doubled or
-halved by the usual ratio test.  The phase ends *feasible* when every constraint and
-defect is within the solver's tolerance (the SQP resumes there), or *infeasible* at a
-stationary point of θ that is not feasible: no step of the model decreases θ although
-the trust region is not small — a local minimiser of the violation, reported with the
-largest remaining violation and where it is.
+halved by the usual ratio test.  The phase ends
+
+* *feasible* when every constraint and defect is within the solver's tolerance;
+* *consistent* (when asked for, as the SQP does) when, after at least one accepted
+  step, the LP's value is zero: some step in the box meets every linearised constraint,
+  so the LP (A.1) of the SQP has a solution again and the SQP can take over (the return
+  rule of the filter-SQP restoration phase, Fletcher and Leyffer 2002: the QP subproblem
+  is compatible).  The SLP would otherwise creep to feasibility with vertex steps at the
+  edge of a shrinking box (on the Van der Pol problem of issue 17 its last 22-25 LPs);
+* *infeasible* at a stationary point of θ that is not feasible: no step of the model
+  decreases θ although the trust region is not small — a local minimiser of the
+  violation, reported with the largest remaining violation and where it is.
+
+The SQP resumes after the first two.
 """
 
 from __future__ import annotations
@@ -164,8 +173,10 @@ class RestorationResult:
     x, u
         The last accepted trajectory (the least violating one met).
     status
-        ``"feasible"``, ``"infeasible"`` (a stationary point of θ with θ > 0) or
-        ``"max_iter"`` (the LP cap was reached first).
+        ``"feasible"``, ``"consistent"`` (not yet feasible, but the linearisation at
+        ``x, u`` has a solution in the trust region: the SQP can resume),
+        ``"infeasible"`` (a stationary point of θ with θ > 0) or ``"max_iter"`` (the LP
+        cap was reached first).
     violation
         :class:`Violation` at ``x, u``.
     iterations
@@ -266,6 +277,7 @@ def restore_feasibility(
     tol: float,
     max_iter: int,
     trust_region: float = 1.0,
+    stop_when_consistent: bool = False,
 ) -> RestorationResult:
     r"""Minimise the violation θ from (x, u) until feasible or stationary (module notes).
 
@@ -285,10 +297,17 @@ def restore_feasibility(
         Cap on LP solves.
     trust_region
         Initial half-width Δ of the box on δx, δu.
+    stop_when_consistent
+        End with status ``"consistent"`` as soon as, after an accepted step, the LP's
+        value is zero (the SQP's choice, module notes); False (default): continue to a
+        feasible point.
 
     Returns
     -------
     RestorationResult
+        The outcome; ``status`` ``"consistent"`` (only with ``stop_when_consistent``) is
+        returned only after at least one accepted step, so that an SQP resuming from it
+        cannot re-enter the phase at the same point.
 
     Notes
     -----
@@ -316,6 +335,9 @@ def restore_feasibility(
                 return RestorationResult(x, u, "infeasible", v, lps, hist)
             continue
         dx, du, model = step
+        if stop_when_consistent and model <= tol and len(hist) > 1:
+            # the linearisation is consistent again after progress: back to the SQP
+            return RestorationResult(x, u, "consistent", v, lps, hist)
         pred = v.l1 - model
         if pred <= tol:
             # no first-order decrease inside the box: stationary unless the box is tiny

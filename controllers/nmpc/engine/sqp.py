@@ -611,7 +611,8 @@ class ActiveSetSQP:
         """The feasibility-restoration phase from ``it`` (its LPs count as QP solves)."""
         rest = restore_feasibility(self.ocp, it.x, it.u, x0, tol=self.tol,
                                    max_iter=max(max_iter - prog.iterations, 1),
-                                   trust_region=self.lp_trust_region)
+                                   trust_region=self.lp_trust_region,
+                                   stop_when_consistent=True)
         prog.iterations += rest.iterations
         prog.restoration_lps += rest.iterations
         prog.restorations += 1
@@ -680,7 +681,7 @@ class ActiveSetSQP:
                     continue
                 # no direction meets every linearised constraint: restoration phase
                 rest = self._restore(it, x0, max_iter, prog)
-                if rest.status == "feasible" and rest.iterations:
+                if rest.status in ("feasible", "consistent") and rest.iterations:
                     it = Iterate(rest.x, rest.u, it.lam, np.zeros_like(it.mu),
                                  np.zeros_like(it.mub), np.zeros_like(it.Wc),
                                  np.zeros_like(it.Wb))
