@@ -71,6 +71,7 @@ __all__ = [
     "Filter",
     "filter_line_search",
     "corrected_constants",
+    "corrected_direction",
     "shifted_hessians",
 ]
 
@@ -348,3 +349,51 @@ def corrected_constants(ocp: OptimalControlProblem, data: EQPData, it: Iterate,
         cb = data.cb.copy()
         cb[1:] = m.state_values(xt[1:]) - np.einsum("kij,kj->ki", data.Cbx[1:], dx[1:])
     return replace(data, d=d, c=c, cb=cb)
+
+
+def corrected_direction(ocp: OptimalControlProblem, fac: Factorization | None, it: Iterate,
+                        step: Direction, x0: np.ndarray, tolerance: Tolerance,
+                        regularization: float) -> Direction | None:
+    r"""The second-order-corrected step: the QP of ``fac`` re-solved with
+    :func:`corrected_constants`.
+
+    Parameters
+    ----------
+    ocp
+        The problem.
+    fac
+        The factorisation of the QP's last working set (its ``data`` holds the model
+        actually solved); None gives None.
+    it
+        The iterate the QP was built at.
+    step
+        The rejected QP step.
+    x0
+        The problem's initial state (:math:`\delta x_0 = x_0 - x(0)`).
+    tolerance
+        Tolerance policy of the recursion.
+    regularization
+        Relative floor of the recursion's convexification.
+
+    Returns
+    -------
+    Direction or None
+        The corrected primal-dual direction from ``it`` (multipliers as increments),
+        or None when there is no factorisation or the backward run fails.
+
+    Notes
+    -----
+    Same Hessians and working set, so :math:`\delta x, \delta u` satisfy
+    :math:`\delta x_{k+1} = f_x\delta x_k + f_u\delta u_k + d_k + r_k`.  Cost: one
+    evaluation of the stage values, one backward and one forward run,
+    O(N (n + m)^3).
+    """
+    if fac is None:
+        return None
+    data = corrected_constants(ocp, fac.data, it, step)
+    try:
+        soc = factorize(data, tolerance, convexify=True, regularization=regularization)
+    except NumericalError:
+        return None
+    sol = soc.forward(x0 - it.x[0])
+    return Direction(sol.dx, sol.du, sol.dlam, sol.dmu - it.mu, sol.dmub - it.mub)

@@ -48,7 +48,7 @@ from ..problem import Linearization, OptimalControlProblem
 from ..result import NMPCResult
 from .active_set import QPOptions, QPOutcome, solve_qp
 from .eqp import EQPData, build_eqp, project_hessians
-from .globalization import Filter, InertiaCorrection, corrected_constants, filter_line_search
+from .globalization import Filter, InertiaCorrection, corrected_direction, filter_line_search
 from .initialization import INITIALIZATIONS, cold_start
 from .iterate import Direction, Iterate
 from .kkt import kkt_components, kkt_residual
@@ -587,17 +587,10 @@ class ActiveSetSQP:
             prog.filter = Filter()
 
         def correction() -> Direction | None:
-            if prog.fac is None:
-                return None
-            data = corrected_constants(self.ocp, prog.fac.data, it, step)
-            try:
-                fac = factorize(data, self.tolerance, convexify=True,
-                                regularization=self.regularization)
-            except NumericalError:
-                return None
-            prog.iterations += 1
-            sol = fac.forward(x0 - it.x[0])
-            return Direction(sol.dx, sol.du, sol.dlam, sol.dmu - it.mu, sol.dmub - it.mub)
+            soc = corrected_direction(self.ocp, prog.fac, it, step, x0, self.tolerance,
+                                      self.regularization)
+            prog.iterations += int(soc is not None)
+            return soc
 
         trial, alpha, parts = filter_line_search(
             prog.filter, it, step, current, grad, lambda t: self._merit_parts(t, x0),
