@@ -221,3 +221,38 @@ def test_cart_pole_lifted_with_inertia_and_filter_matches_slsqp(cls):
     assert res.converged
     assert res.objective == pytest.approx(ref.objective, rel=1e-8)
     assert np.abs(res.u - ref.u).max() < 1e-3
+
+
+def test_filter_line_search_allows_for_the_rounding_of_a_large_cost():
+    """Near a solution of a problem with a large cost (the model ship's LMPC, J = 5.7e5)
+    the predicted decrease (1e-10) is below the resolution of J: the full step is
+    accepted, not cut in half at every iteration."""
+    x = np.zeros((2, 1))
+    it = Iterate(x, np.zeros((1, 1)), x.copy(), np.zeros((1, 0)), np.zeros((2, 0)),
+                 np.zeros((1, 0), bool), np.zeros((2, 0), bool))
+    step = Direction(np.ones((2, 1)), np.ones((1, 1)), 0 * x, np.zeros((1, 0)),
+                     np.zeros((2, 0)))
+    J0 = 566269.0
+    J1 = float(np.nextafter(J0, np.inf))  # the trial's cost, one rounding unit above
+    trial, alpha, _ = filter_line_search(Filter(), it, step, (J0, 3e-16), -9e-11,
+                                         lambda t: (J1, 0.0), lambda: None)
+    assert trial is not None and alpha == 1.0
+
+
+def test_filter_option_keeps_the_model_ship_lmpc_loop(monkeypatch):
+    """Regression: the first version of the filter stalled on this linear MPC loop."""
+    import cases.model_ship as ms
+    from cases import nmpc_common
+
+    s = ms.ModelShipSetup(controller="lmpc", duration=5.0)
+    ref = ms.simulate(s)
+
+    def with_filter(kind, ocp, tol=1e-6, **options):
+        return nmpc_common.make_solver(kind, ocp, tol=tol, convexify="inertia",
+                                       globalization="filter", **options)
+
+    monkeypatch.setattr(ms, "make_solver", with_filter)
+    run = ms.simulate(s)
+    assert all(run.log.converged)
+    assert run.log.iterations == ref.log.iterations
+    np.testing.assert_allclose(run.delta, ref.delta, atol=1e-9)

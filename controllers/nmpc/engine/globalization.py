@@ -29,11 +29,12 @@ Three pieces, used by :class:`~controllers.nmpc.ActiveSetSQP` when asked for
   :math:`J`) instead of the :math:`\ell_1` merit :math:`J + \rho\theta`: it is
   acceptable when, against every filter entry :math:`(\theta_j, J_j)` and the current
   point, :math:`\theta \le (1-\gamma)\theta_j` or :math:`J \le J_j - \gamma\theta`, and
-  :math:`\theta \le \theta_{\max}`.  When the step's model predicts enough decrease
+  :math:`\theta \le \theta_{\max}`.  When the violation is small
+  (:math:`\theta \le \theta_{\min}`) and the step's model predicts enough decrease
   (:math:`-\alpha\nabla J^T p > \theta^{s_\theta}`, an "f-type" step) the cost must also
-  satisfy Armijo's condition; other accepted steps add the current point to the
-  filter.  A large penalty :math:`\rho` (large multipliers) no longer forbids a step
-  that lowers the cost while the violation grows a little.
+  satisfy Armijo's condition (with a round-off allowance); other accepted steps add the
+  current point to the filter.  A large penalty :math:`\rho` (large multipliers) no
+  longer forbids a step that lowers the cost while the violation grows a little.
 * **Second-order correction** (:func:`corrected_constants`; Fletcher 1982; Nocedal and
   Wright, *Numerical Optimization*, 2nd ed., 15.5 and 18.3).  When the full step is
   rejected, the QP is solved once more with the same Hessians and working set and the
@@ -86,6 +87,12 @@ _DELTA_MAX = 1e12
 _GAMMA = 1e-5
 _S_THETA = 1.1
 _THETA_MAX_FACTOR = 10.0
+#: f-type steps (Armijo on the cost) only at violations below
+#: theta_min = 1e-4 max(1, theta_0) (Wächter and Biegler 2006, (21))
+_THETA_MIN_FACTOR = 1e-4
+#: round-off allowance of the Armijo test, 10 eps |J| (Wächter and Biegler 2006, 3.9):
+#: near a solution the predicted decrease can be below the resolution of J
+_ROUNDING = 10.0 * float(np.finfo(float).eps)
 #: line search: Armijo constant, smallest step length
 _ARMIJO = 1e-4
 _MIN_STEP = 1e-12
@@ -192,10 +199,14 @@ class Filter:
         The filter's pairs :math:`(\theta_j, J_j)` (already with the margins).
     theta_max
         Upper bound on the violation of an acceptable point (set at the first use).
+    theta_min
+        Violation below which a descent step must satisfy Armijo's condition on the
+        cost (an f-type step; set at the first use).
     """
 
     entries: list[tuple[float, float]] = field(default_factory=list)
     theta_max: float | None = None
+    theta_min: float = np.inf
 
     def acceptable(self, theta: float, J: float, current: tuple[float, float]) -> bool:
         r"""Whether (θ, J) is acceptable to the filter and to the current point.
@@ -270,22 +281,25 @@ def filter_line_search(
     Notes
     -----
     Trial lengths 1, 1/2, 1/4, ... down to 1e-12.  A trial is accepted when the filter
-    accepts it and, for an f-type step (:math:`\nabla J^T p < 0` and
-    :math:`-\alpha\nabla J^T p > \theta^{s_\theta}`), when
-    :math:`J \le J_0 + \eta\alpha\nabla J^T p`; an accepted step that is not f-type adds
-    the current point to the filter.  Cost: one evaluation of the stage values per trial
+    accepts it and, for an f-type step (:math:`\theta_0 \le \theta_{\min}`,
+    :math:`\nabla J^T p < 0` and :math:`-\alpha\nabla J^T p > \theta_0^{s_\theta}`), when
+    :math:`J \le J_0 + \eta\alpha\nabla J^T p + 10\varepsilon|J_0|` (round-off
+    allowance); an accepted step that is not f-type adds the current point to the
+    filter.  Cost: one evaluation of the stage values per trial
     and at most one extra QP solve (the correction).
     """
     J0, th0 = current
     if flt.theta_max is None:
         flt.theta_max = max(1.0, _THETA_MAX_FACTOR * th0)
+        flt.theta_min = _THETA_MIN_FACTOR * max(1.0, th0)
 
     def accepts(parts: tuple[float, float], alpha: float) -> bool:
         J, th = parts
         if not flt.acceptable(th, J, (th0, J0)):
             return False
-        if grad < 0.0 and alpha * -grad > th0**_S_THETA:  # f-type: Armijo on the cost
-            return J <= J0 + _ARMIJO * alpha * grad
+        if (th0 <= flt.theta_min and grad < 0.0
+                and alpha * -grad > th0**_S_THETA):  # f-type: Armijo on the cost
+            return J <= J0 + _ARMIJO * alpha * grad + _ROUNDING * abs(J0)
         flt.add(th0, J0)
         return True
 
