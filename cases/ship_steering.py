@@ -29,9 +29,12 @@ Readings of the data (see ``docs/data_readings.md``, 'Ship steering'):
 * **Thrust cost.**  ``10 u_t^{3/2}`` is undefined for ``u_t < 0`` and ``|u_t|^{3/2}``
   has an unbounded second derivative at 0; we use the smooth
   ``10 (u_t^2 + eps^2)^{3/4}`` with ``eps = 0.01`` nm/min² (5 % of the thrust bound).
-* **Non-convexity.**  The problem is non-convex; the solvers' ``convexify="auto"``
-  rule replaces the stage Hessians by their eigenvalue projection whenever the QP is
-  not strictly convex (exact Hessian otherwise).
+* **Non-convexity.**  The problem is non-convex.  The MPC steps use the solvers'
+  ``convexify="inertia"`` (exact Hessian; a shift :math:`\\delta I` of the stage
+  Hessians only when the QP is not strictly convex) and ``globalization="filter"``
+  (``ShipSetup.globalization``, issue 17): with the defaults (eigenvalue projection,
+  ℓ1 merit) steps 28-38 of the 0.1 min loop need 316-503 QP solves instead of at most
+  39, for the same closed loop to plotting accuracy.
 * **Plant.**  The closed loop runs on the *continuous* model (2.87) integrated by RK4
   with 20 sub-steps per sample, so the Euler prediction model leaves a small
   initial-state perturbation each step, which is what InPA-SQP exploits; all states are
