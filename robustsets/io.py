@@ -1,4 +1,7 @@
-"""JSON-ready dictionaries and files for :class:`~robustsets.polytope.Polytope`.
+"""JSON-ready dictionaries and files for :class:`~robustsets.polytope.Polytope` (and the
+dispatch to the dictionaries of :class:`~robustsets.zonotope.Zonotope` and
+:class:`~robustsets.projected.ProjectedPolytope`, whose ``lifted`` field is a Polytope
+dictionary of this schema).
 
 Schema (version 1)
 ------------------
@@ -22,14 +25,19 @@ from __future__ import annotations
 
 import json
 import os
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .errors import FileFormatError
 from .polytope import Polytope
 
-__all__ = ["SCHEMA_VERSION", "to_dict", "from_dict", "save", "load"]
+if TYPE_CHECKING:
+    from .projected import ProjectedPolytope
+    from .zonotope import Zonotope
+
+__all__ = ["SCHEMA_VERSION", "to_dict", "from_dict", "polytope_from_dict",
+           "projected_from_dict", "save", "load"]
 
 SCHEMA_VERSION = 1
 
@@ -60,8 +68,9 @@ def to_dict(P: Polytope) -> dict:
     -----
     O(size of the data).
     """
+    from .projected import ProjectedPolytope
     from .zonotope import Zonotope
-    if isinstance(P, Zonotope):
+    if isinstance(P, (Zonotope, ProjectedPolytope)):
         return P.to_dict()
     if not isinstance(P, Polytope):
         raise FileFormatError(f"to_dict: expected a Polytope; got {type(P).__name__}")
@@ -124,20 +133,22 @@ def _vector(value: Any, name: str, size: int, where: str) -> np.ndarray:
     return v
 
 
-def from_dict(d: Any, *, _where: str = "") -> Polytope:
-    """Inverse of :func:`to_dict`.
+def from_dict(d: Any, *, _where: str = "") -> Polytope | Zonotope | ProjectedPolytope:
+    """Inverse of :func:`to_dict`: the set a dictionary describes, by its ``type`` field.
 
     Parameters
     ----------
     d : dict
-        The dictionary.
+        The dictionary: ``"type"`` is ``"Polytope"`` (the schema above), ``"Zonotope"``
+        (:meth:`Zonotope.to_dict`) or ``"ProjectedPolytope"``
+        (:meth:`ProjectedPolytope.to_dict`).
     _where : str, optional
         Prefix of error messages (the file name).
 
     Returns
     -------
-    Polytope
-        The set.
+    Polytope, Zonotope or ProjectedPolytope
+        The set (:meth:`Polytope.from_dict` accepts Polytope dictionaries only).
 
     Raises
     ------
@@ -148,8 +159,37 @@ def from_dict(d: Any, *, _where: str = "") -> Polytope:
     -----
     H-data is preferred when both are stored (no conversion at load); the stored points
     are attached as well when there are no rays, so vertex-based queries stay cheap.
+    O(size of the data).
     """
-    where = _where
+    kind = d.get("type") if isinstance(d, dict) else None
+    if kind == "Zonotope":
+        from .zonotope import zonotope_from_dict
+        return zonotope_from_dict(d, _where)
+    if kind == "ProjectedPolytope":
+        return projected_from_dict(d, _where)
+    return polytope_from_dict(d, _where)
+
+
+def polytope_from_dict(d: Any, where: str = "") -> Polytope:
+    """Read a Polytope dictionary (schema in the module docstring).
+
+    Parameters
+    ----------
+    d : dict
+        ``{"type": "Polytope", "schema_version": 1, "dim": n, ...}``.
+    where : str
+        Prefix of error messages (e.g. the file name).
+
+    Returns
+    -------
+    Polytope
+        The set, with the stored representations attached (no conversion).
+
+    Raises
+    ------
+    FileFormatError
+        Naming the malformed field (a dictionary of another set type included).
+    """
     if not isinstance(d, dict):
         raise FileFormatError(f"{where}expected a JSON object (dict); got {type(d).__name__}")
     if _field(d, "type", where) != "Polytope":
@@ -194,6 +234,53 @@ def from_dict(d: Any, *, _where: str = "") -> Polytope:
     return Polytope.from_vrep(points)
 
 
+def projected_from_dict(d: Any, where: str = "") -> ProjectedPolytope:
+    """Read the dictionary of :meth:`ProjectedPolytope.to_dict` (``where`` prefixes messages).
+
+    Parameters
+    ----------
+    d : dict
+        ``{"type": "ProjectedPolytope", "schema_version": 1, "dim": n, "keep": [...],
+        "lifted": {Polytope dictionary}}``.
+    where : str
+        Prefix of error messages (e.g. the file name).
+
+    Returns
+    -------
+    ProjectedPolytope
+        The stored set (its lifted polyhedron read by :func:`from_dict`).
+
+    Raises
+    ------
+    FileFormatError
+        A field is missing or malformed (the message names it).
+    """
+    from .errors import RobustSetsError
+    from .projected import SCHEMA_VERSION as PROJ_VERSION
+    from .projected import ProjectedPolytope
+    if not isinstance(d, dict):
+        raise FileFormatError(f"{where}expected a JSON object (dict); got {type(d).__name__}")
+    if _field(d, "type", where) != "ProjectedPolytope":
+        raise FileFormatError(f"{where}field 'type' must be 'ProjectedPolytope'; "
+                              f"got {d['type']!r}")
+    version = _field(d, "schema_version", where)
+    if version != PROJ_VERSION:
+        raise FileFormatError(f"{where}field 'schema_version' is {version!r}; this version "
+                              f"of robustsets reads schema {PROJ_VERSION}")
+    n = _field(d, "dim", where)
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise FileFormatError(f"{where}field 'dim' must be a positive integer; got {n!r}")
+    keep = _field(d, "keep", where)
+    if not isinstance(keep, list) or len(keep) != n or not all(
+            isinstance(i, int) and not isinstance(i, bool) for i in keep):
+        raise FileFormatError(f"{where}field 'keep' must be a list of {n} integers")
+    L = polytope_from_dict(_field(d, "lifted", where), where + "lifted: ")
+    try:
+        return ProjectedPolytope(L, keep)
+    except RobustSetsError as exc:
+        raise FileFormatError(f"{where}field 'keep': {exc}") from None
+
+
 def save(P: Polytope, path: str | os.PathLike) -> None:
     """Write ``to_dict(P)`` as JSON to ``path`` (floats round-trip exactly).
 
@@ -208,8 +295,9 @@ def save(P: Polytope, path: str | os.PathLike) -> None:
         json.dump(to_dict(P), fh)
 
 
-def load(path: str | os.PathLike) -> Polytope:
-    """Read a set written by :func:`save` (a Polytope, or a Zonotope by its ``type``).
+def load(path: str | os.PathLike) -> Polytope | Zonotope | ProjectedPolytope:
+    """Read a set written by :func:`save` (a Polytope, a Zonotope or a ProjectedPolytope,
+    by its ``type``).
 
     Parameters
     ----------
@@ -218,7 +306,7 @@ def load(path: str | os.PathLike) -> Polytope:
 
     Returns
     -------
-    Polytope
+    Polytope, Zonotope or ProjectedPolytope
         The set.
 
     Raises
@@ -231,7 +319,4 @@ def load(path: str | os.PathLike) -> Polytope:
             data = json.load(fh)
     except json.JSONDecodeError as exc:
         raise FileFormatError(f"{os.fspath(path)}: not valid JSON ({exc})") from None
-    if isinstance(data, dict) and data.get("type") == "Zonotope":
-        from .zonotope import zonotope_from_dict
-        return zonotope_from_dict(data, f"{os.fspath(path)}: ")  # type: ignore[return-value]
     return from_dict(data, _where=f"{os.fspath(path)}: ")
