@@ -200,7 +200,10 @@ def _run_case(name: str, kind: str) -> None:
     elif name == "ship":
         from cases import ship_steering as ss
 
-        s = ss.ShipSetup(N=40, steps=3)
+        # the "merit" setting projects the stage Hessians (convexify="auto"), the path the
+        # compiled exchange phase takes; the case's default inertia shift keeps the
+        # reference loop (tests/nmpc/test_globalization.py)
+        s = ss.ShipSetup(N=40, steps=3, globalization="merit")
         ss.simulate(s, kind, ss.make_ocp(s))
     elif name == "dcdc":
         from cases import dcdc_converter as dc
