@@ -718,8 +718,8 @@ def _scenario_figure(number: str, out_dir: Path, quick: bool) -> FigureOutput:
                         load_steps=tuple((min(t0, 2e-3), r) for t0, r in setup.load_steps))
     run = simulate(setup)
     t_ms = run.t * 1e3
-    title = (f"DC/DC converter, {setup.name} (simulated, "
-             f"$T_s$ = {setup.Ts * 1e6:.0f} µs)")
+    title = (f"DC/DC converter, {setup.name} (simulated, sampling time "
+             f"{setup.Ts * 1e6:.0f} µs)")
     fig = plot_waveforms(t_ms, run.v, run.i, run.i_hat, run.peak, run.beta, run.beta_limit,
                          run.R, setup.ipk, title)
     ss = run.steady_state()
