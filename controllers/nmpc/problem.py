@@ -22,7 +22,12 @@ from robustsets.errors import DimensionMismatchError, InvalidInputError
 
 from .model.callable_model import CallableModel
 from .model.derivatives import CompiledModel, compile_model
-from .model.linearization import DerivativeCheck, Linearization, integrate
+from .model.linearization import (
+    DerivativeCheck,
+    Linearization,
+    hamiltonian_gradients,
+    integrate,
+)
 from .model.tracing import trace_model
 
 __all__ = ["OptimalControlProblem", "Linearization", "DerivativeCheck", "integrate"]
@@ -406,18 +411,9 @@ class OptimalControlProblem:
             return Hxx, Hxu, Huu
 
         Sxx_N = Phixx[0] + Gxx[N]
-        # H_u(k) = L_u + f_u^T lam(k+1) + C_u^T mu(k)
-        Hu = Lu + np.einsum("kij,ki->kj", fu, lam[1:])
-        if self.nc:
-            Hu += np.einsum("kij,ki->kj", Cu, mu)
-        hx = np.zeros((N + 1, self.nx))
-        hx[:N] = Lx + np.einsum("kij,ki->kj", fx, lam[1:]) - lam[:N]
-        if self.nc:
-            hx[:N] += np.einsum("kij,ki->kj", Cx, mu)
-        hx[N] = Phix[0] - lam[N]
-        if self.ncs:
-            hx[1:] += np.einsum("kij,ki->kj", Cbx[1:], mubar[1:])
-        hx[0] = 0.0  # lambda(0) = H_x(0) defines lambda(0); no condition on it
+        # H_u, the adjoint residuals H_x - lambda (2.8) and the defects f - x(k+1)
+        Hu, hx, defect = hamiltonian_gradients(fx, fu, Cx, Cu, Cbx, Lx, Lu, Phix[0], F, x,
+                                               lam, mu, mubar)
         if second_order:
             Hxx, Hxu, Huu = hessians()
         else:
@@ -425,7 +421,7 @@ class OptimalControlProblem:
         lin = Linearization(
             F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Hxx=Hxx, Hxu=Hxu,
             Huu=Huu, Cb=Cb, Cbx=Cbx, Phi=float(Phi[0]), Phix=Phix[0], Sxx_N=Sxx_N, Hu=Hu,
-            hx=hx, defect=F - x[1:], objective=float(Lv.sum() + Phi[0]),
+            hx=hx, defect=defect, objective=float(Lv.sum() + Phi[0]),
         )
         if not second_order:
             d = lin.__dict__

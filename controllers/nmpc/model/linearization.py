@@ -11,7 +11,8 @@ import numpy as np
 
 from robustsets.errors import InvalidInputError
 
-__all__ = ["Linearization", "DerivativeCheck", "integrate"]
+__all__ = ["Linearization", "DerivativeCheck", "integrate", "hamiltonian_gradients",
+           "reference_hamiltonian_gradients"]
 
 
 def integrate(
@@ -56,6 +57,109 @@ def integrate(
         else:
             raise InvalidInputError(f"integrate: method must be 'euler' or 'rk4', got {method!r}")
     return xk
+
+
+def hamiltonian_gradients(
+    fx: np.ndarray, fu: np.ndarray, Cx: np.ndarray, Cu: np.ndarray, Cbx: np.ndarray,
+    Lx: np.ndarray, Lu: np.ndarray, Phix: np.ndarray, F: np.ndarray, x: np.ndarray,
+    lam: np.ndarray, mu: np.ndarray, mub: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""First-order conditions along a trajectory: :math:`H_u`, :math:`H_x - \lambda`, defect.
+
+    Parameters
+    ----------
+    fx, fu
+        Dynamics Jacobians (N, nx, nx), (N, nx, nu).
+    Cx, Cu
+        Mixed-constraint Jacobians (N, nc, nx), (N, nc, nu).
+    Cbx
+        State-constraint Jacobians at the nodes (N+1, ncs, nx).
+    Lx, Lu
+        Stage-cost gradients (N, nx), (N, nu).
+    Phix
+        Terminal-cost gradient (nx,).
+    F
+        f(x_k, u_k), (N, nx).
+    x
+        States (N+1, nx).
+    lam
+        Co-states (N+1, nx); λ(k+1) multiplies f at stage k.
+    mu, mub
+        Multipliers of C (N, nc) and C̄ (N+1, ncs).
+
+    Returns
+    -------
+    tuple
+        (Hu (N, nu), hx (N+1, nx), defect (N, nx)) with
+        :math:`H_u(k) = L_u + f_u^T\lambda(k+1) + C_u^T\mu(k)`,
+        :math:`h_x(k) = L_x + f_x^T\lambda(k+1) + C_x^T\mu(k) + \bar C_x^T\bar\mu(k)
+        - \lambda(k)` for k = 1..N-1 (the adjoint equation (2.8)),
+        :math:`h_x(N) = \Phi_x + \bar C_x(N)^T\bar\mu(N) - \lambda(N)`,
+        :math:`h_x(0) = 0` (λ(0) is defined by H_x(0)) and
+        :math:`f(x_k, u_k) - x_{k+1}`.
+
+    Notes
+    -----
+    Cost O(N n (n + m + l)).  With the compiled path on, one kernel
+    (:mod:`controllers.nmpc.compiled.gradient_kernels`) does it; the reference is
+    :func:`reference_hamiltonian_gradients` (the same sums in the same term order).
+    """
+    from .. import compiled
+
+    if not compiled.enabled():
+        return reference_hamiltonian_gradients(fx, fu, Cx, Cu, Cbx, Lx, Lu, Phix, F, x, lam,
+                                               mu, mub)
+    from ..compiled.gradient_kernels import hamiltonian_gradients as kernel
+
+    def f(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    N, nx, nu = fu.shape
+    Hu, hx, defect = np.empty((N, nu)), np.empty((N + 1, nx)), np.empty((N, nx))
+    kernel(f(fx), f(fu), f(Cx), f(Cu), f(Cbx), f(Lx), f(Lu), f(Phix), f(F), f(x), f(lam),
+           f(mu), f(mub), Hu, hx, defect)
+    return Hu, hx, defect
+
+
+def reference_hamiltonian_gradients(
+    fx: np.ndarray, fu: np.ndarray, Cx: np.ndarray, Cu: np.ndarray, Cbx: np.ndarray,
+    Lx: np.ndarray, Lu: np.ndarray, Phix: np.ndarray, F: np.ndarray, x: np.ndarray,
+    lam: np.ndarray, mu: np.ndarray, mub: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`hamiltonian_gradients` in plain NumPy (the reference).
+
+    Parameters
+    ----------
+    fx, fu, Cx, Cu, Cbx
+        Jacobians, as :func:`hamiltonian_gradients`.
+    Lx, Lu, Phix
+        Cost gradients.
+    F, x
+        Dynamics values (N, nx) and states (N+1, nx).
+    lam, mu, mub
+        Co-states and multipliers.
+
+    Returns
+    -------
+    tuple
+        (Hu, hx, defect) as :func:`hamiltonian_gradients`; O(N n (n + m + l)).
+    """
+    N, nx = fx.shape[0], fx.shape[1]
+    nc, ncs = Cx.shape[1], Cbx.shape[1]
+    # H_u(k) = L_u + f_u^T lam(k+1) + C_u^T mu(k)
+    Hu = Lu + np.einsum("kij,ki->kj", fu, lam[1:])
+    if nc:
+        Hu += np.einsum("kij,ki->kj", Cu, mu)
+    # adjoint equation (2.8): H_x(k) - lam(k), and the terminal condition at k = N
+    hx = np.zeros((N + 1, nx))
+    hx[:N] = Lx + np.einsum("kij,ki->kj", fx, lam[1:]) - lam[:N]
+    if nc:
+        hx[:N] += np.einsum("kij,ki->kj", Cx, mu)
+    hx[N] = Phix - lam[N]
+    if ncs:
+        hx[1:] += np.einsum("kij,ki->kj", Cbx[1:], mub[1:])
+    hx[0] = 0.0  # lambda(0) = H_x(0) defines lambda(0); no condition on it
+    return Hu, hx, F - x[1:]
 
 
 @dataclass
