@@ -22,7 +22,12 @@ is paid once per machine and kernel signature.  Generated per-model kernels are 
 as source files to :func:`cache_dir` first, because numba caches only functions that
 live in a file.
 
-Costs: :func:`enabled` O(1); :func:`module_from_source` O(len(source)) plus one import.
+An MPC step asks the switch 4-30 times; :func:`pinned` (a decorator of the solvers'
+``solve``/``step``) reads the environment once per call instead: inside a pinned call the
+environment variable's value at entry holds, and :func:`disabled` blocks still act.
+
+Costs: :func:`enabled` O(1) (one environment lookup, ~1 us, or none inside a pinned call);
+:func:`module_from_source` O(len(source)) plus one import.
 """
 
 from __future__ import annotations
@@ -33,18 +38,21 @@ import importlib.util
 import os
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from functools import wraps
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Any, TypeVar
 
-__all__ = ["available", "enabled", "disabled", "numba", "cache_dir", "module_from_source"]
+__all__ = ["available", "enabled", "disabled", "pinned", "numba", "cache_dir",
+           "module_from_source"]
 
 _ENV = "ROBUSTSETS_JIT"
 _CACHE_ENV = "ROBUSTSETS_CACHE_DIR"
 _numba: ModuleType | None = None
 _probed = False
 _off_depth = 0
+_pinned: bool | None = None  # the environment's verdict inside a pinned call
 
 
 def available() -> bool:
@@ -80,11 +88,18 @@ def enabled() -> bool:
     Returns
     -------
     bool
-        numba imports, ``ROBUSTSETS_JIT`` is not off and no :func:`disabled` block is
-        active.  O(1) (one environment lookup).
+        numba imports, ``ROBUSTSETS_JIT`` is not off (at the entry of the outermost
+        :func:`pinned` call, if one is running) and no :func:`disabled` block is active.
+        O(1) (one environment lookup, none inside a pinned call).
     """
     if _off_depth:
         return False
+    if _pinned is not None:
+        return _pinned
+    return _environment_allows()
+
+
+def _environment_allows() -> bool:
     raw = _env_value()
     if raw is not None and raw.strip().lower() in _OFF_VALUES:
         return False
@@ -106,6 +121,41 @@ def disabled() -> Iterator[None]:
         yield
     finally:
         _off_depth -= 1
+
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def pinned(func: _F) -> _F:
+    """Decorator: the environment is read once per call of ``func``, not at every switch.
+
+    Parameters
+    ----------
+    func
+        A function (the solvers' ``solve`` and ``step``).
+
+    Returns
+    -------
+    callable
+        ``func`` wrapped: within the outermost pinned call :func:`enabled` returns
+        the verdict of ``ROBUSTSETS_JIT`` and numba's availability taken at its entry
+        (a change of the variable during the call is seen by the next call);
+        :func:`disabled` blocks entered inside still turn the kernels off.  Cost: one
+        environment lookup per outermost call.
+    """
+
+    @wraps(func)
+    def call(*args: Any, **kwargs: Any) -> Any:
+        global _pinned
+        if _pinned is not None:
+            return func(*args, **kwargs)
+        _pinned = _environment_allows()
+        try:
+            return func(*args, **kwargs)
+        finally:
+            _pinned = None
+
+    return call  # type: ignore[return-value]
 
 
 def numba() -> Any:

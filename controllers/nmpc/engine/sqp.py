@@ -44,6 +44,7 @@ from robustsets.errors import (
 from robustsets.tolerance import Tolerance, resolve
 from robustsets.validation import check_choice, tolerance_argument
 
+from .. import compiled
 from ..problem import Linearization, OptimalControlProblem
 from ..result import NMPCResult
 from .active_set import QPOptions, QPOutcome, solve_qp
@@ -249,6 +250,7 @@ class ActiveSetSQP:
         return self.tolerance
 
     # ------------------------------------------------------------------ public API
+    @compiled.pinned
     def solve(
         self,
         x0: Any,
@@ -301,6 +303,7 @@ class ActiveSetSQP:
             it = self._cold_iterate(x0, u_init)
         return self._run(x0, it, cap)
 
+    @compiled.pinned
     def step(self, x_measured: Any, *, shift: bool = True) -> NMPCResult:
         """One MPC step (2.84)-(2.86): warm start from the previous solution.
 
