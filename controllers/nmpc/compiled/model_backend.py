@@ -133,8 +133,10 @@ class ModelKernels:
         Notes
         -----
         For callers that time the model afterwards (the benchmarks, a real-time loop's
-        set-up): the compile (seconds, once per machine) or the cache load (~0.05 s)
-        happens here, not at the ``jit_after``-th evaluation inside the timed loop.
+        set-up): the compile (seconds, once per machine) or the cache load happens here,
+        not at the ``jit_after``-th evaluation inside the timed loop.  A cache load takes
+        0.03-0.1 s per model, plus 0.3-0.5 s in the first numba load of a process (numba
+        initialises its typing and target contexts there, whichever kernel comes first).
         Cost: as one :meth:`module` call that builds.
         """
         if self.mod is not None:

@@ -30,7 +30,10 @@ per-model entry functions could not be cached (recompiled in every process, ~1.5
 Cost: source generation O(number of plan entries).  Compilation (numba 0.68, this
 machine): ~5 s for the RK4 pendulum and ~4 s for the Euler ship without a disk cache
 (mostly numba's front end: ~0.1-0.2 s per function plus the size of the drivers; LLVM
-optimisation level makes no difference), ~0.05 s when loaded from the disk cache.
+optimisation level makes no difference).  Loading from the disk cache: 0.03-0.1 s per
+model, plus 0.3-0.5 s once per process for the first cached numba function loaded (any
+kernel of the package: numba initialises its typing and target contexts then), so a
+process's first model load takes ~0.4-0.6 s (measured on this loaded 2-core machine).
 """
 
 from __future__ import annotations
