@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .. import compiled
@@ -70,10 +72,17 @@ def kkt_components(
     return comp
 
 
+_KERNEL: list[Any] = []  # the compiled kernel once imported (a per-call import costs ~1 us)
+
+
 def _compiled_reductions(lin: Linearization, x: np.ndarray, x0: np.ndarray, mu: np.ndarray,
                          mubar: np.ndarray) -> np.ndarray:
     """The ten max-reductions of :func:`kkt_components` from the compiled kernel."""
-    from ..compiled.kkt_kernels import kkt_reductions
+    if not _KERNEL:  # imported on first use: importing the kernels imports numba
+        from ..compiled.kkt_kernels import kkt_reductions as kernel
+
+        _KERNEL.append(kernel)
+    kkt_reductions = _KERNEL[0]
 
     def f(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a, dtype=np.float64)

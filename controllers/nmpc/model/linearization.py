@@ -11,6 +11,8 @@ import numpy as np
 
 from robustsets.errors import InvalidInputError
 
+from .. import compiled
+
 __all__ = ["Linearization", "DerivativeCheck", "integrate", "hamiltonian_gradients",
            "reference_hamiltonian_gradients"]
 
@@ -59,6 +61,9 @@ def integrate(
     return xk
 
 
+_KERNEL: list[Any] = []  # the compiled kernel once imported (a per-call import costs ~1 us)
+
+
 def hamiltonian_gradients(
     fx: np.ndarray, fu: np.ndarray, Cx: np.ndarray, Cu: np.ndarray, Cbx: np.ndarray,
     Lx: np.ndarray, Lu: np.ndarray, Phix: np.ndarray, F: np.ndarray, x: np.ndarray,
@@ -104,12 +109,14 @@ def hamiltonian_gradients(
     (:mod:`controllers.nmpc.compiled.gradient_kernels`) does it; the reference is
     :func:`reference_hamiltonian_gradients` (the same sums in the same term order).
     """
-    from .. import compiled
-
     if not compiled.enabled():
         return reference_hamiltonian_gradients(fx, fu, Cx, Cu, Cbx, Lx, Lu, Phix, F, x, lam,
                                                mu, mub)
-    from ..compiled.gradient_kernels import hamiltonian_gradients as kernel
+    if not _KERNEL:  # imported on first use: importing the kernels imports numba
+        from ..compiled.gradient_kernels import hamiltonian_gradients as kernel
+
+        _KERNEL.append(kernel)
+    kernel = _KERNEL[0]
 
     def f(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a, dtype=np.float64)
