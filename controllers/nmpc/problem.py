@@ -411,9 +411,12 @@ class OptimalControlProblem:
             return Hxx, Hxu, Huu
 
         Sxx_N = Phixx[0] + Gxx[N]
-        # H_u, the adjoint residuals H_x - lambda (2.8) and the defects f - x(k+1)
-        Hu, hx, defect = hamiltonian_gradients(fx, fu, Cx, Cu, Cbx, Lx, Lu, Phix[0], F, x,
-                                               lam, mu, mubar)
+        # H_u, the adjoint residuals H_x - lambda (2.8) and the defects f - x(k+1); compiled
+        # when the model's kernels are (numba is loaded then)
+        kernels = getattr(m, "kernels", None)
+        Hu, hx, defect = hamiltonian_gradients(
+            fx, fu, Cx, Cu, Cbx, Lx, Lu, Phix[0], F, x, lam, mu, mubar,
+            compiled_path=kernels is not None and kernels.mod is not None)
         if second_order:
             Hxx, Hxu, Huu = hessians()
         else:

@@ -61,6 +61,14 @@ def test_hand_computed_stage():
     assert defect[0, 0] == 0.25
 
 
+def test_reference_when_asked_or_switched_off():
+    args = _args(np.random.default_rng(5), 4, 2, 1, 1, 1)
+    ref = reference_hamiltonian_gradients(*args)
+    for got in (hamiltonian_gradients(*args, compiled_path=False),
+                hamiltonian_gradients(*args, compiled_path=True)):
+        _close(got, ref)
+
+
 def test_non_contiguous_and_integer_inputs():
     rng = np.random.default_rng(3)
     args = list(_args(rng, 5, 3, 2, 2, 1))
@@ -73,6 +81,7 @@ def test_non_contiguous_and_integer_inputs():
 @pytest.mark.parametrize("make", [pendulum_ocp, ship_ocp])
 def test_linearizations_and_runs_agree(make):
     ocp = make()
+    assert ocp.model.kernels.build() is not None  # linearize takes the kernel with the model
     rng = np.random.default_rng(0)
     N, nx = ocp.N, ocp.nx
     x = rng.standard_normal((N + 1, nx)) * 0.1

@@ -67,7 +67,7 @@ _KERNEL: list[Any] = []  # the compiled kernel once imported (a per-call import 
 def hamiltonian_gradients(
     fx: np.ndarray, fu: np.ndarray, Cx: np.ndarray, Cu: np.ndarray, Cbx: np.ndarray,
     Lx: np.ndarray, Lu: np.ndarray, Phix: np.ndarray, F: np.ndarray, x: np.ndarray,
-    lam: np.ndarray, mu: np.ndarray, mub: np.ndarray,
+    lam: np.ndarray, mu: np.ndarray, mub: np.ndarray, *, compiled_path: bool | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     r"""First-order conditions along a trajectory: :math:`H_u`, :math:`H_x - \lambda`, defect.
 
@@ -91,6 +91,11 @@ def hamiltonian_gradients(
         Co-states (N+1, nx); λ(k+1) multiplies f at stage k.
     mu, mub
         Multipliers of C (N, nc) and C̄ (N+1, ncs).
+    compiled_path
+        False: the reference; True: the compiled kernel when :func:`compiled.enabled()
+        <controllers.nmpc.compiled.enabled>`; None (default): as True.  The problem passes
+        whether its model evaluates on compiled kernels, so that a model still on its
+        NumPy path (a short use) does not import numba for this.
 
     Returns
     -------
@@ -109,7 +114,7 @@ def hamiltonian_gradients(
     (:mod:`controllers.nmpc.compiled.gradient_kernels`) does it; the reference is
     :func:`reference_hamiltonian_gradients` (the same sums in the same term order).
     """
-    if not compiled.enabled():
+    if compiled_path is False or not compiled.enabled():
         return reference_hamiltonian_gradients(fx, fu, Cx, Cu, Cbx, Lx, Lu, Phix, F, x, lam,
                                                mu, mub)
     if not _KERNEL:  # imported on first use: importing the kernels imports numba
