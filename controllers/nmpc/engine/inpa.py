@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .. import compiled
@@ -127,7 +129,9 @@ class InPASQP(ActiveSetSQP):
         It is applied with the largest length α <= 1 that keeps the linearised non-working
         constraints feasible (the first segment of the path algorithm of 2.1.5); the
         remaining (1 - α)δx(0) is left to the iteration (2.79).  Cost O(N n^2) plus one
-        evaluation of the constraint values.
+        evaluation of the constraint values.  With the compiled path on, one kernel
+        (:func:`controllers.nmpc.compiled.ne_kernels.ne_correction`) does everything
+        after the constraint evaluations; the code below is the reference.
         """
         fac = self._last_fac
         ocp = self.ocp
@@ -135,6 +139,8 @@ class InPASQP(ActiveSetSQP):
             return it
         dx0 = x0 - it.x[0]
         data = fac.data
+        if compiled.enabled():
+            return _compiled_ne_correction(self, fac, it, dx0)
 
         def sh(a: np.ndarray) -> np.ndarray:
             return np.concatenate([a[1:], a[-1:]], axis=0)
@@ -173,3 +179,41 @@ class InPASQP(ActiveSetSQP):
             S[N] = fac.S_N
             it.lam = it.lam + alpha * np.einsum("kij,kj->ki", S, dx)
         return it
+
+
+def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
+                            dx0: np.ndarray) -> Iterate:
+    """:meth:`InPASQP._prepare_step` after its checks, on the compiled kernel."""
+    if not _KERNEL:  # imported on first use: importing the kernels imports numba
+        from ..compiled.ne_kernels import ne_correction
+
+        _KERNEL.append(ne_correction)
+    kernel = _KERNEL[0]
+    ocp = solver.ocp
+    N, nx, nu = ocp.N, ocp.nx, ocp.nu
+    data = fac.data
+    Cv = (ocp.model.stage_constraints(it.x[:-1], it.u) if ocp.nc
+          else np.zeros((N, 0)))
+    Cb = ocp.model.state_values(it.x) if ocp.ncs else np.zeros((N + 1, 0))
+
+    def f(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=np.float64)
+
+    x0 = np.empty(nx)
+    x0[...] = dx0
+    dx, du = np.empty((N + 1, nx)), np.empty((N, nu))
+    xo, uo = np.empty((N + 1, nx)), np.empty((N, nu))
+    lamo = np.empty((N + 1, nx))
+    alpha = kernel(f(data.fx), f(data.fu), f(fac.K), f(fac.Sa), f(fac.S_N), f(data.Cx),
+                   f(data.Cu), f(Cv), np.ascontiguousarray(it.Wc, dtype=np.bool_),
+                   f(data.Cbx), f(Cb), np.ascontiguousarray(it.Wb, dtype=np.bool_), x0,
+                   float(solver.tolerance.zero), bool(solver.ne_costates), f(it.x), f(it.u),
+                   f(it.lam), dx, du, xo, uo, lamo)
+    if alpha > 0.0:  # (NaN: a non-finite rollout leaves the iterate as it is)
+        it.x, it.u = xo, uo
+        if solver.ne_costates:
+            it.lam = lamo
+    return it
+
+
+_KERNEL: list[Any] = []  # the compiled kernel once imported
