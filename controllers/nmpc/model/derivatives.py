@@ -88,7 +88,8 @@ class CompiledModel:
     later) is the number of evaluations that use the NumPy kernels first; 0 compiles on
     the first evaluation.  The default ``None`` means: at the first evaluation when this
     model's kernels were compiled on this machine before (numba's disk cache is there:
-    loading costs ~0.05 s), else after :data:`JIT_AFTER` evaluations (compiling costs
+    loading costs 0.03-0.1 s per model, plus 0.3-0.5 s once per process for importing
+    and setting up numba), else after :data:`JIT_AFTER` evaluations (compiling costs
     4-5 s, which a model evaluated only a few times should not pay).
 
     Parameters
