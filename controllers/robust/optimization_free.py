@@ -21,7 +21,6 @@ of the next measurement) and nothing else.
 
 from __future__ import annotations
 
-import time
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -40,6 +39,7 @@ from robustsets.lp import LinearProgram
 from robustsets.tolerance import Tolerance, resolve
 from robustsets.validation import as_points, as_vector, check_choice, tolerance_argument
 
+from ._batch_loop import batch_loop
 from ._online_step import numpy_step, python_step
 from .constraints import SetLike, backward_region, halfspaces, tightened_design
 
@@ -691,92 +691,6 @@ class OptimizationFreeController:
                     f"simulate_batch: {X0.shape[0]} initial states for {T} trials")
             C = np.stack([self.solve_plan(x).c for x in X0])
             X = X0.copy()
-        # work in the (n, T) layout: einsum over a long trailing axis is ~20x faster than
-        # (T, n) @ (n, k) matrix products with tiny inner dimensions
-        Ct = np.ascontiguousarray(np.moveaxis(C, 0, -1))          # (N, m, T)
-        shared = single
-        if gen is not None:
-            gen.reset(T, seed)
-        tol = self.tolerance
-        Gu, GK, g = self.omega.Gu, self._GK, self.omega.g
-        gcol = g[:, None]
-        gmarg = (tol.feasibility * np.maximum(1.0, np.abs(g)))[:, None]
-        Hw, hwc = self._Hw, self._hw[:, None]
-        AK, K, B = self.AK, self.K, self.B
-        Xt = np.ascontiguousarray(X.T)
-        min_margin = np.full(T, np.inf)
-        violations = 0
-        infeasible = 0 if check_plans else None
-        hmarg = (tol.feasibility * np.maximum(1.0, np.abs(self.h)))[:, None]
-        hcol = self.h[:, None]
-        e = np.zeros((n, T)) if track_error else None
-        xs = np.empty((T, steps + 1, n)) if store else None
-        us = np.empty((T, steps, m)) if store else None
-        if xs is not None:
-            xs[:, 0] = X
-        Nm = N * m
-        C0 = C[0] if shared else None                               # (N, m)
-        ein = np.einsum
-        t0 = time.perf_counter()
-        for k in range(steps):
-            if k < N:
-                if C0 is not None:                                  # shared plan
-                    ck = C0[k][:, None]                             # (m, 1)
-                    Z = ein("rn,nt->rt", GK, Xt) + (Gu @ ck)
-                else:
-                    ck = Ct[k]                                      # (m, T)
-                    Z = ein("rn,nt->rt", GK, Xt) + ein("rm,mt->rt", Gu, ck)
-            else:
-                ck = None
-                Z = ein("rn,nt->rt", GK, Xt)
-            np.minimum(min_margin, (gcol - Z).min(axis=0), out=min_margin)
-            violations += int(np.count_nonzero((Z - gcol > gmarg).any(axis=0)))
-            if infeasible is not None:
-                # plan at time k: corrections c_k..c_{N−1} shifted to the front, zeros after
-                S = ein("rn,nt->rt", self.Hx, Xt) - hcol
-                if k < N:
-                    Hc_k = self.Hc[:, : Nm - k * m]
-                    if C0 is not None:
-                        S += (Hc_k @ C0[k:].reshape(-1))[:, None]
-                    else:
-                        S += ein("rc,ct->rt", Hc_k, Ct[k:].reshape(Nm - k * m, T))
-                infeasible += int(np.count_nonzero((S > hmarg).any(axis=0)))
-            if gen is not None:
-                w = gen(k, Xt.T)
-            else:
-                assert Wseq is not None  # the array branch above set it (mypy narrowing)
-                w = Wseq[:, k, :]
-            Wx = ein("np,tp->nt", Em, w)
-            if check_disturbance and not Hw.shape[0]:
-                # no rows of W (a W known by its support function, or a zonotope with
-                # on_violation="ignore"): the set's own membership test, one call per step
-                inside = np.atleast_1d(np.asarray(self.W.contains(Wx.T), dtype=bool))
-                if not np.all(inside):
-                    i = int(np.argmin(inside))
-                    raise DisturbanceOutOfBoundsError(
-                        f"simulate_batch: trial {i}, step {k}: disturbance {Wx[:, i]} lies "
-                        "outside W (by W.contains)")
-            elif check_disturbance:
-                ex = (ein("rn,nt->rt", Hw, Wx) - hwc).max(axis=0)
-                if np.any(ex > self.disturbance_tol):
-                    i = int(np.argmax(ex))
-                    raise DisturbanceOutOfBoundsError(
-                        f"simulate_batch: trial {i}, step {k}: disturbance {Wx[:, i]} lies "
-                        f"outside W by {ex[i]:.3e}")
-            if us is not None:
-                U = ein("mn,nt->mt", K, Xt)
-                if ck is not None:
-                    U = U + ck
-                us[:, k] = U.T
-            Xn = ein("ij,jt->it", AK, Xt) + Wx
-            if ck is not None:
-                Xn += B @ ck if shared else ein("nm,mt->nt", B, ck)
-            Xt = Xn
-            if e is not None:
-                e = ein("ij,jt->it", AK, e) + Wx
-            if xs is not None:
-                xs[:, k + 1] = Xt.T
-        X = np.ascontiguousarray(Xt.T)
-        seconds = time.perf_counter() - t0
-        err = None if e is None else np.linalg.norm(Xt - e, axis=0)
-        return BatchResult(X, min_margin, violations, infeasible, err, xs, us, seconds)
+        return batch_loop(self, X, C, single, gen, seed, Wseq, Em, T, steps,
+                          check_plans=check_plans, check_disturbance=check_disturbance,
+                          track_error=track_error, store=store)
