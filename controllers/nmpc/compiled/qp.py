@@ -28,7 +28,7 @@ import numpy as np
 from ..engine.eqp import EQPData
 from ..engine.factorization import Factorization, StepSolution, TerminalRows
 from ..problem import Linearization
-from .recursion import CompiledStages, compiled_stage_blocks
+from .recursion import CompiledStages, compiled_stage_blocks, stage_buffers
 
 __all__ = ["ExchangeEnd", "compiled_exchange"]
 
@@ -144,15 +144,7 @@ def compiled_exchange(
         seen_buf[i] = np.frombuffer(key, dtype=np.bool_)
     counts = np.array([solves, adds, drops, len(seen)], np.int64)
     nWc, nWb = np.empty_like(Wc), np.empty_like(Wb)
-    SB = np.empty((N + 1, n1 * n1 + 1))
-    KA = np.empty((N, nu, n1))
-    Zuu = np.empty((N, nu, nu))
-    tau = np.empty(N)
-    pd = np.empty(N, np.bool_)
-    kind = np.empty(N, np.int8)
-    R = np.empty((N, nu, 3 * n1 + nz))
-    rowidx = np.empty((N, nu + 1), np.intp)
-    S_N, s_N = np.empty((nx, nx)), np.empty(nx)
+    S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = stage_buffers(N, nx, nu)
     Zbuf = np.empty((nz, nz))
     info = np.zeros(4, np.int64)
     dx = np.empty((N + 1, nx))

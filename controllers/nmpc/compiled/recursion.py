@@ -52,7 +52,7 @@ from ..engine.recursion import (
     terminal_rows,
 )
 
-__all__ = ["CompiledStages", "factorize_compiled", "compiled_stage_blocks",
+__all__ = ["CompiledStages", "factorize_compiled", "compiled_stage_blocks", "stage_buffers",
            "determined_stages"]
 
 
@@ -248,6 +248,33 @@ def _back_propagated_multipliers(fac: Factorization, dx: np.ndarray, dlam: np.nd
     return muhat if prev == N - 1 else np.zeros(0)
 
 
+def stage_buffers(N: int, nx: int, nu: int) -> tuple[np.ndarray, ...]:
+    """Uninitialised work arrays of one compiled backward/forward run (layouts above).
+
+    Parameters
+    ----------
+    N : int
+        Horizon.
+    nx, nu : int
+        State and input dimensions.
+
+    Returns
+    -------
+    tuple of ndarray
+        ``(S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx)``: the terminal S(N) (nx, nx)
+        and s(N) (nx,), the stage blocks SB (N+1, (nx+1)²+1), the gains KA (N, nu, nx+1),
+        the reduced Hessians Zuu (N, nu, nu), tau (N,), the positive-definiteness flags pd
+        (N,) bool, the stage kinds (N,) int8, the determined-stage rows R
+        (N, nu, 3(nx+1)+nx+1+nu) and their indices rowidx (N, nu+1).
+    """
+    n1 = nx + 1
+    nz = n1 + nu
+    return (np.empty((nx, nx)), np.empty(nx), np.empty((N + 1, n1 * n1 + 1)),
+            np.empty((N, nu, n1)), np.empty((N, nu, nu)), np.empty(N),
+            np.empty(N, np.bool_), np.empty(N, np.int8), np.empty((N, nu, 3 * n1 + nz)),
+            np.empty((N, nu + 1), np.intp))
+
+
 def compiled_stage_blocks(data: EQPData, affine: bool) -> tuple[StageBlocks, tuple[Any, ...]]:
     """The stage blocks of :func:`~controllers.nmpc.engine.recursion.stage_blocks` from one
     compiled loop, and (f_x, f_u, d) as float64 for the forward kernel.
@@ -354,13 +381,7 @@ def factorize_compiled(
     else:
         blocks, fwd = compiled_stage_blocks(data, affine)
     thr_rel = float(tolerance.rank)
-    S_N, s_N = np.empty((nx, nx)), np.empty(nx)
-    SB = np.empty((N + 1, n1 * n1 + 1))
-    KA = np.empty((N, nu, n1))
-    Zuu = np.empty((N, nu, nu))
-    tau = np.empty(N)
-    pd = np.empty(N, np.bool_)
-    kind = np.empty(N, np.int8)
+    S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = stage_buffers(N, nx, nu)
     Wc = np.ascontiguousarray(data.Wc, dtype=np.bool_)
     Wb = np.ascontiguousarray(data.Wb, dtype=np.bool_)
     code = kern.setup(Wc, Wb, _f64(data.S_N), _f64(data.hx), bool(affine), S_N, s_N, SB, tau,
@@ -370,8 +391,6 @@ def factorize_compiled(
         term = TerminalRows(S_N, s_N, t.Chat, t.chat, t.B, t.idx_b, t.inconsistent)
     else:
         term = TerminalRows(S_N, s_N, np.zeros((0, nx)), _EMPTY, _EMPTY_2D, _EMPTY_IDX)
-    R = np.empty((N, nu, 3 * n1 + nz))
-    rowidx = np.empty((N, nu + 1), np.intp)
     if code > 1:  # working mixed rows: mark the determined candidates
         if nu <= 2:
             kern.determined(Wc, blocks.Ca, thr_rel, kind, rowidx, R)
