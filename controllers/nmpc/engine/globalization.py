@@ -93,9 +93,10 @@ _THETA_MIN_FACTOR = 1e-4
 #: round-off allowance of the Armijo test, 10 eps |J| (Wächter and Biegler 2006, 3.9):
 #: near a solution the predicted decrease can be below the resolution of J
 _ROUNDING = 10.0 * float(np.finfo(float).eps)
-#: line search: Armijo constant, smallest step length
-_ARMIJO = 1e-4
-_MIN_STEP = 1e-12
+#: both line searches (this filter search and the SQP's l1-merit one): Armijo constant,
+#: smallest step length
+ARMIJO = 1e-4
+MIN_STEP = 1e-12
 
 
 def shifted_hessians(data: EQPData, delta: float) -> EQPData:
@@ -299,13 +300,13 @@ def filter_line_search(
             return False
         if (th0 <= flt.theta_min and grad < 0.0
                 and alpha * -grad > th0**_S_THETA):  # f-type: Armijo on the cost
-            return J <= J0 + _ARMIJO * alpha * grad + _ROUNDING * abs(J0)
+            return J <= J0 + ARMIJO * alpha * grad + _ROUNDING * abs(J0)
         flt.add(th0, J0)
         return True
 
     alpha = 1.0
     parts = (np.inf, np.inf)
-    while alpha >= _MIN_STEP:
+    while alpha >= MIN_STEP:
         trial = it.advanced(step, alpha)
         parts = merit_parts(trial)
         if accepts(parts, alpha):

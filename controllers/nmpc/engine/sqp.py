@@ -49,7 +49,14 @@ from ..problem import Linearization, OptimalControlProblem
 from ..result import NMPCResult
 from .active_set import QPOptions, QPOutcome, solve_qp
 from .eqp import EQPData, build_eqp, project_hessians
-from .globalization import Filter, InertiaCorrection, corrected_direction, filter_line_search
+from .globalization import (
+    ARMIJO,
+    MIN_STEP,
+    Filter,
+    InertiaCorrection,
+    corrected_direction,
+    filter_line_search,
+)
 from .initialization import INITIALIZATIONS, cold_start
 from .iterate import Direction, Iterate
 from .kkt import kkt_components, kkt_residual
@@ -64,10 +71,9 @@ _CONVEXIFY = ("auto", "reduced", "project", "none", "inertia")
 _GLOBALIZATIONS = ("merit", "filter")
 _STRATEGIES = ("exchange", "primal")
 
-#: line search: Armijo constant, halvings before giving up, smallest step length
-_ARMIJO = 1e-4
+#: merit line search: halvings before giving up (the Armijo constant and the smallest
+#: step length are the globalization module's, shared by both line searches)
 _MAX_HALVINGS = 30
-_MIN_STEP = 1e-12
 
 
 def _count(name: str, value: Any) -> int:
@@ -563,7 +569,7 @@ class ActiveSetSQP:
             prog.merit_parts = self._merit_parts(trial, x0)
             prog.merit_at = trial.x
             phi = prog.merit_parts[0] + prog.rho * prog.merit_parts[1]
-            if np.isfinite(phi) and phi <= phi0 + _ARMIJO * alpha * min(D, 0.0):
+            if np.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(D, 0.0):
                 return trial, alpha
             if ls == 0:
                 # accept a full step that reduces ||Lambda|| (Maratos safeguard)
@@ -574,7 +580,7 @@ class ActiveSetSQP:
                     prog.cached = tl
                     return trial, alpha
             alpha *= 0.5
-            if alpha < _MIN_STEP:
+            if alpha < MIN_STEP:
                 break
         return None, alpha
 
