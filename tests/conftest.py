@@ -1,4 +1,5 @@
-"""Shared test configuration: the Hypothesis profiles.
+"""Shared test configuration: the Hypothesis profiles, the NMPC kernel warm-up and the
+scratch folder of the command-line tests.
 
 The README's test command (and so CI on a clean clone) runs the deterministic ``ci``
 profile: every property test draws the same examples on every run, so a run that was
@@ -10,12 +11,29 @@ belongs in the tests as an ``@example``).
 from __future__ import annotations
 
 import os
+import shutil
+from pathlib import Path
 
+import pytest
 from hypothesis import settings
 
 settings.register_profile("ci", derandomize=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+_EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
+
+
+@pytest.fixture
+def work(tmp_path, monkeypatch):
+    """A scratch working folder holding copies of the shipped example problems, with no
+    display (the command-line tests write PNG files headless)."""
+    for f in _EXAMPLES.glob("*.json"):
+        shutil.copy(f, tmp_path / f.name)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    return tmp_path
 
 
 def _warm_compiled_kernels() -> str:

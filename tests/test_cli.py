@@ -27,17 +27,6 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 TOL = 1e-7
 
 
-@pytest.fixture
-def work(tmp_path, monkeypatch):
-    """A scratch working folder holding copies of the shipped example problems."""
-    for f in EXAMPLES.glob("*.json"):
-        shutil.copy(f, tmp_path / f.name)
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    return tmp_path
-
-
 def run(capsys, *argv):
     code = cli.main(list(argv))
     out, err = capsys.readouterr()

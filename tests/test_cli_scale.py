@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -26,17 +25,6 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 TOL = 1e-6
 MESSAGE = re.compile(r"^robustsets (plot|mrpi|nstep|template): "
                      r"(error|bad input|failed|not converged): \S")
-
-
-@pytest.fixture
-def work(tmp_path, monkeypatch):
-    """A scratch working folder holding copies of the shipped examples."""
-    for f in EXAMPLES.glob("*.json"):
-        shutil.copy(f, tmp_path / f.name)
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.delenv("DISPLAY", raising=False)
-    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    return tmp_path
 
 
 def run(capsys, *argv):
