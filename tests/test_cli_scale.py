@@ -33,6 +33,15 @@ def run(capsys, *argv):
     return code, out, err
 
 
+def apply_change(data, change):
+    """Edit a problem dictionary in place: ``None`` deletes a field, a value sets it."""
+    for k, val in change.items():
+        if val is None:
+            del data[k]
+        else:
+            data[k] = val
+
+
 def write(path, data):
     Path(path).write_text(json.dumps(data))
     return str(path)
@@ -167,11 +176,7 @@ def test_nstep_with_a_zonotope_disturbance(capsys, work):
 def test_nstep_bad_files_name_the_field(capsys, work, change, field):
     data = {"problem": "nstep", **DOUBLE_INTEGRATOR, "N": 2,
             "W": {"box": {"lower": [-0.1, -0.1], "upper": [0.1, 0.1]}}}
-    for k, val in change.items():
-        if val is None:
-            del data[k]
-        else:
-            data[k] = val
+    apply_change(data, change)
     write(work / "bad.json", data)
     code, out, err = run(capsys, "nstep", "bad.json")
     one_line_error(err, 2, code)
@@ -261,11 +266,7 @@ def test_template_unbounded_set_is_written_without_a_picture(capsys, work):
 def test_template_bad_files_name_the_field(capsys, work, change, field):
     data = {"problem": "template", "A": [[0.5, 0.0], [0.0, 0.5]],
             "W": {"box": {"lower": [-0.1, -0.1], "upper": [0.1, 0.1]}}}
-    for k, val in change.items():
-        if val is None:
-            del data[k]
-        else:
-            data[k] = val
+    apply_change(data, change)
     write(work / "bad.json", data)
     code, _, err = run(capsys, "template", "bad.json")
     one_line_error(err, 2, code)
