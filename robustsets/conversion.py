@@ -46,258 +46,42 @@ After each conversion the result is checked: every vertex satisfies every inequa
 and every facet is tight at ``r`` affinely independent vertices.  A violation raises
 :class:`~robustsets.errors.NumericalError` with the measured residual — a conversion
 that changed the set is a numerical failure, not a result.
+
+Modules
+-------
+This module holds the two conversions, the Qhull dual hull and the cddlib engines.
+:mod:`robustsets._canonical_form` holds :class:`Canonical` and the row/point primitives
+(re-exported here), :mod:`robustsets._iterative_vertices` the LP-based iterative route.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from itertools import chain
-from typing import Any, cast
+from typing import Any
 
 import cdd
 import numpy as np
 from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
-from .errors import NumericalError, RobustSetsError
-from .lp import LinearProgram
+from ._canonical_form import (
+    Canonical,
+    _axis_reach,
+    _cdd_matrix,
+    _column_scale,
+    _facet_check,
+    _merge_rows,
+    affine_hull,
+    facets_by_incidence,
+    normalize_rows,
+    unique_points,
+)
+from ._iterative_vertices import _UNBOUNDED, _iterative_facets_vertices
+from .errors import NumericalError
+from .hrep import reduce_halfspaces
 from .tolerance import Tolerance
 
 __all__ = ["Canonical", "affine_hull", "canonical_from_points", "canonical_from_halfspaces",
            "normalize_rows", "unique_points", "facets_by_incidence"]
-
-
-@dataclass(frozen=True)
-class Canonical:
-    """Canonical data of a polyhedron (see module docstring); ``empty`` sets carry no data.
-
-    Attributes
-    ----------
-    n : int
-        Ambient dimension.
-    empty : bool
-        Whether the set is empty.
-    A, b : ndarray
-        Minimal facet inequalities, unit rows orthogonal to ``E``'s rows.
-    E, e : ndarray
-        Affine hull ``E x = e`` with orthonormal rows, shape (n − r, n).
-    V : ndarray
-        Vertices (k, n).
-    R : ndarray
-        Extreme rays (q, n), empty when bounded.
-    origin, basis : ndarray
-        Affine hull parametrisation ``x = origin + basis @ y``, basis (n, r).
-    """
-
-    n: int
-    empty: bool
-    A: np.ndarray
-    b: np.ndarray
-    E: np.ndarray
-    e: np.ndarray
-    V: np.ndarray
-    R: np.ndarray
-    origin: np.ndarray
-    basis: np.ndarray
-
-    @property
-    def affine_dim(self) -> int:
-        """Dimension r of the affine hull (−1 when empty)."""
-        return -1 if self.empty else self.basis.shape[1]
-
-    @property
-    def bounded(self) -> bool:
-        """Whether there are no extreme rays."""
-        return self.R.shape[0] == 0
-
-    @staticmethod
-    def empty_set(n: int) -> Canonical:
-        """The canonical form of the empty subset of R^n (the row ``0·x <= −1``).
-
-        Parameters
-        ----------
-        n : int
-            Ambient dimension.
-
-        Returns
-        -------
-        Canonical
-            ``empty=True``.
-        """
-        z = np.zeros((0, n))
-        return Canonical(n, True, np.zeros((1, n)) if n else z, np.array([-1.0]),
-                         z, np.zeros(0), z, z, np.zeros(n), np.zeros((n, 0)))
-
-
-def _cdd_matrix(array: np.ndarray, **kwargs: Any) -> cdd.Matrix:
-    """``cdd.matrix_from_array`` for a 2-D numpy array (cddlib accepts them directly)."""
-    return cdd.matrix_from_array(cast(Any, array), **kwargs)
-
-
-def normalize_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance,
-                   ref: np.ndarray | float | None = None
-                   ) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Scale rows of ``A x <= b`` to unit norm and drop zero rows.
-
-    Parameters
-    ----------
-    A : ndarray
-        Rows (m, n).
-    b : ndarray
-        Right-hand sides (m,).
-    tol : Tolerance
-        The policy (``zero``, ``feasibility``).
-    ref : ndarray or float, optional
-        Reference norms of the rows (see below).
-
-    Returns
-    -------
-    A, b : ndarray
-        The unit rows kept and their right-hand sides.
-    infeasible : bool
-        Whether a dropped zero row demands ``0 <= b_i`` with ``b_i < 0``.
-
-    Notes
-    -----
-    A row is zero when its norm is at most ``tol.zero · ref_i``; ``ref`` gives the norms
-    the rows had before a projection (rows that became orthogonal to a subspace).
-    Without ``ref`` only exactly zero rows are dropped: the data's own scale is kept,
-    so rows of norm 1e-9 beside rows of norm 1e9 are not mistaken for zero.
-
-    ``infeasible`` allows the feasibility tolerance.  O(m n).
-    """
-    norms = np.linalg.norm(A, axis=1)
-    zero = norms <= (0.0 if ref is None else tol.zero * np.asarray(ref, dtype=float))
-    if not zero.any():  # the common case, without the masks
-        return A / norms[:, None], b / norms, False
-    infeasible = bool(np.any(b[zero] < -tol.feasibility * (1.0 + np.abs(b[zero]))))
-    keep = ~zero
-    return A[keep] / norms[keep, None], b[keep] / norms[keep], infeasible
-
-
-def unique_points(X: np.ndarray, tol: Tolerance) -> np.ndarray:
-    """Merge points that agree to ``1e3 · tol.redundancy`` of each coordinate's spread.
-
-    Parameters
-    ----------
-    X : ndarray
-        Points (k, n).
-    tol : Tolerance
-        The policy (``redundancy``, ``zero``).
-
-    Returns
-    -------
-    ndarray
-        The first point of each group of equal points, in the original order.
-
-    Notes
-    -----
-    The grid is per coordinate (its spread among the points), so a slab 1e-8 thick keeps
-    both of its sides while Qhull's near-copies of one degenerate vertex merge.
-    O(k log k · n).
-    """
-    if X.shape[0] <= 1:
-        return X
-    cell = max(tol.redundancy, tol.zero)
-    x0 = X[:, 0]
-    s0 = float(x0.max() - x0.min())
-    if s0 > 0:  # distinct keys in the first coordinate alone: no two points merge
-        k0 = np.sort(np.round(x0 / (s0 * cell * 1e3)))
-        if (k0[1:] != k0[:-1]).all():
-            return X
-    spread = X.max(axis=0) - X.min(axis=0)
-    scale = spread if spread.all() else np.where(
-        spread > 0, spread, np.maximum(1.0, np.abs(X).max(axis=0)))
-    key = np.round(X / (scale * cell * 1e3))
-    # first occurrence of each distinct key row: a stable lexicographic sort and a
-    # comparison of neighbours (np.unique(axis=0) does the same through a slower
-    # structured-array sort)
-    order = np.lexsort(key.T[::-1])
-    ks = key[order]
-    differs = (ks[1:] != ks[:-1]).any(axis=1)
-    if differs.all():
-        return X
-    return X[np.sort(order[np.concatenate(([True], differs))])]
-
-
-def _column_scale(X: np.ndarray) -> np.ndarray:
-    """Per-coordinate spread of the rows of X (1 where a coordinate is constant)."""
-    if not X.shape[0]:
-        return np.ones(X.shape[1])
-    spread = X.max(axis=0) - X.min(axis=0)
-    return spread if spread.all() else np.where(spread > 0, spread, 1.0)
-
-
-def affine_hull(X: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Affine hull of the rows of ``X``: ``(origin, basis, normals)``.
-
-    Parameters
-    ----------
-    X : ndarray
-        Points (k, n), k >= 1.
-    tol : Tolerance
-        The policy (``rank``).
-
-    Returns
-    -------
-    origin : ndarray
-        A point (n,) of the hull (the mean).
-    basis : ndarray
-        Orthonormal directions (n, r).
-    normals : ndarray
-        Orthonormal normals (n, n − r).
-
-    Notes
-    -----
-    ``aff(X) = origin + range(basis)``, ``basis`` (n, r) orthonormal, ``normals`` (n, n − r)
-    orthonormal with ``normalsᵀ (x − origin) = 0`` on the hull.  The coordinates are
-    first scaled to unit spread (so a box of widths 1e-5 and 1e5 is not mistaken for a
-    segment), then the rank is decided by ``σ_i > tol.rank · σ_max``.  O(k n²).
-    """
-    n = X.shape[1]
-    origin = X.mean(axis=0)
-    if X.shape[0] == 1:
-        return origin, np.zeros((n, 0)), np.eye(n)
-    scale = _column_scale(X)
-    _, s, vt = np.linalg.svd((X - origin) / scale, full_matrices=False)
-    r = int(np.sum(s > tol.rank * float(s[0]))) if s.size and s[0] > 0 else 0
-    if r == 0:
-        return origin, np.zeros((n, 0)), np.eye(n)
-    if r == n:  # full-dimensional: the standard basis, no QR
-        return origin, np.eye(n), np.zeros((n, 0))
-    q, _ = np.linalg.qr(np.hstack([scale[:, None] * vt[:r].T, np.eye(n)]))
-    return origin, q[:, :r], q[:, r:n]
-
-
-def _orthonormal_null(E: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
-    """Row space and null space bases of E (orthonormal), rank by the rank tolerance."""
-    n = E.shape[1]
-    if E.shape[0] == 0:
-        return np.zeros((0, n)), np.eye(n)
-    _, s, vt = np.linalg.svd(E, full_matrices=True)
-    r = int(np.sum(s > tol.rank * max(1.0, float(s[0]))))
-    return vt[:r], vt[r:].T
-
-
-def _facet_check(A: np.ndarray, b: np.ndarray, V: np.ndarray, R: np.ndarray, r: int,
-                 tol: Tolerance, where: str) -> None:
-    """Verify vertices satisfy every facet and each facet touches enough vertices."""
-    if A.shape[0] == 0 or V.shape[0] == 0:
-        return
-    scale = 1.0 + float(np.max(np.abs(b)))
-    slack = A @ V.T - b[:, None]
-    viol = float(np.max(slack))
-    if viol > tol.lp_residual * scale:
-        raise NumericalError(f"{where}: a vertex violates a facet by {viol:.3e}; the float "
-                             "conversion changed the set (data badly scaled or degenerate)")
-    if R.shape[0]:
-        rv = float(np.max(A @ R.T))
-        if rv > tol.lp_residual * scale:
-            raise NumericalError(f"{where}: a ray leaves the set (residual {rv:.3e})")
-    if R.shape[0] == 0 and r >= 1:
-        tight = (slack >= -tol.lp_residual * scale).sum(axis=1)
-        if np.any(tight < r):
-            raise NumericalError(f"{where}: a facet touches fewer than {r} vertices; "
-                                 "the float conversion lost vertices")
 
 
 def canonical_from_points(X: np.ndarray, tol: Tolerance) -> Canonical:
@@ -363,21 +147,6 @@ def canonical_from_points(X: np.ndarray, tol: Tolerance) -> Canonical:
     return Canonical(n, False, A, b, E, e, V, np.zeros((0, n)), origin, basis)
 
 
-def _merge_rows(A: np.ndarray, b: np.ndarray, tol: Tolerance) -> tuple[np.ndarray, np.ndarray]:
-    """Drop rows equal (within ``tol.redundancy``, rows normalised) to an earlier row.
-
-    Rows are compared on a grid of that spacing (scaled to the data), so the cost is one
-    sort, O(m log m · n).
-    """
-    if A.shape[0] <= 1:
-        return A, b
-    H = np.hstack([A, b[:, None]])
-    kept = unique_points(H, tol)
-    if kept.shape[0] == H.shape[0]:
-        return A, b
-    return kept[:, :-1], kept[:, -1]
-
-
 def _canonical_from_points_cdd(X, origin, basis, E, e, tol) -> Canonical:
     """cddlib fallback for V → H in hull coordinates."""
     n, r = X.shape[1], basis.shape[1]
@@ -435,7 +204,6 @@ def canonical_from_halfspaces(A: np.ndarray, b: np.ndarray, Aeq: np.ndarray,
     iterative route's rule, see ``_iterative_facets_vertices``), or one cddlib
     double-description run (unbounded case).
     """
-    from .hrep import reduce_halfspaces
     n = A.shape[1]
     red = reduction if reduction is not None else reduce_halfspaces(A, b, Aeq, beq, tol)
     if red.empty:
@@ -563,277 +331,6 @@ def _bounded_facets_vertices(A, b, center, tol, engine=None):
     Y = unique_points(center + S * (-eq[:, :-1] / eq[:, -1:]), tol)
     Asub, bsub = _merge_rows(A[facets], b[facets], tol)
     return Asub, bsub, Y
-
-
-def _axis_reach(A: np.ndarray, slack: np.ndarray) -> np.ndarray:
-    """Half the width of ``{y : A y <= b}`` along each axis through the interior point.
-
-    Ray shooting from the point whose slacks are ``slack``: the scale used to equilibrate
-    thin or badly scaled sets (1 along an axis the rays do not leave by).  O(m r).
-    """
-    with np.errstate(divide="ignore"):
-        reach = np.where(np.abs(A) > 0, slack[:, None] / np.abs(A), np.inf)
-    ext = np.where(A > 0, reach, np.inf).min(axis=0) + np.where(A < 0, reach, np.inf).min(axis=0)
-    return np.where(np.isfinite(ext) & (ext > 0), ext / 2.0, 1.0)
-
-
-#: Marker returned by :func:`_iterative_facets_vertices` when an LP proved the set unbounded.
-_UNBOUNDED: Any = object()
-
-#: Cost model of the H → V route choice (see :func:`_iterative_facets_vertices`), measured on
-#: the 2-core reference machine: one LP of the iterative route (with its snapping and
-#: bookkeeping, m ≈ 200, r = 6) costs as much as Qhull spends on this many simplices of a
-#: triangulated dual hull.
-_LP_COST_SIMPLICES = 270.0
-
-
-def _dual_simplices(d: np.ndarray | float, r: int) -> np.ndarray | float:
-    """Predicted simplices Qhull's triangulated dual hull spends on a vertex on ``d`` rows.
-
-    The dual facet of such a vertex has ``d`` points in dimension ``r − 1``; its
-    triangulation was measured (random polytopes, r = 4..8, d up to 550) to have about
-    ``(d − r + 1)^((r + 2)/5)`` simplices (1 for a simple vertex).
-    """
-    return np.maximum(np.asarray(d, dtype=float) - r + 1, 1.0) ** ((r + 2) / 5.0)
-
-
-def _iterative_facets_vertices(A: np.ndarray, b: np.ndarray, center: np.ndarray,
-                               tol: Tolerance, budget: bool = True,
-                               seed: np.ndarray | None = None) -> Any:
-    """Facets and vertices of the full-dimensional ``P = {y : A y <= b}`` by LPs.
-
-    Output-sensitive route for degenerate H-data (vertices lying on many rows), where the
-    triangulated dual hull of :func:`_bounded_facets_vertices` explodes (a 6-D polytope
-    with 17 vertices on ~70 of its 202 rows each gives Qhull 11 133 dual simplices).
-
-    Algorithm (the iterative hull of Lassez/Kerrigan with the identity map): LP vertices
-    ``v = argmax{u·y : y ∈ P}`` for ``r + 1`` directions ``u`` spanning ``R^r`` give a
-    simplex ``V' ⊆ P``; then, while a facet ``{w·y = β}`` of ``conv(V')`` (Qhull on the few
-    points found) is not a row of ``A y <= b``, one LP ``max w·y`` over P finds a vertex
-    beyond it.  A facet is *certified* when some row is tight (slack ≤ ``tol.lp_residual``
-    · (1 + max|b|)) at every vertex of the facet's simplex and has the facet's normal
-    (``1 − w·a_i <= tol.lp_residual``).  When every facet is certified,
-    ``conv(V') = ∩ {certified rows} ⊇ P ⊇ conv(V')``, so ``P = conv(V')`` with no further
-    LP.  Each LP optimum is snapped to the vertex its tight rows define (least squares,
-    rank r required), so the output points are exact vertices.  Within one round, facets
-    already beyond a vertex found in that round get no LP; every LP on a facet that
-    fails certification yields a new vertex, so the cost is about
-    ``#vertices + r`` LPs plus one small hull per round.
-
-    Route rule (``budget=True``): the route is tried only if ``r >= 4`` and a vertex on
-    all ``m`` rows would cost the dual hull more than one LP
-    (``_dual_simplices(m, r) >= _LP_COST_SIMPLICES``).  It then stops and returns None
-    (the dual hull takes over) as soon as its work — ``_LP_COST_SIMPLICES`` per LP plus
-    the simplices of its own hulls — exceeds the dual hull's predicted work on the
-    vertices found so far, ``Σ_v _dual_simplices(d_v, r)`` (``d_v`` = rows tight at v);
-    checked after the first vertex with an 8-fold margin (one sample) and after the
-    initial simplex and every LP thereafter.  Since the found vertices are a subset of all
-    vertices, a bail-out wastes at most about the dual hull's own cost: simple polytopes
-    (d_v = r; 200 random facets in 6-D have ~18 000 vertices) leave after one LP, while
-    the 17-vertex case above runs ~20 LPs instead of the 11 133-simplex hull.
-
-    ``seed`` (k, r): points of P to start from instead of the ray-shooting vertex (the
-    dual hull's vertices when its answer failed the after-the-fact check); each is
-    snapped to the vertex its tight rows define, and a seed point that is not a vertex
-    (tight rows of rank < r) makes the route decline.
-
-    Returns ``(A_facets, b_facets, V)``, ``_UNBOUNDED`` when an LP is unbounded, or None
-    (rule declined, budget exceeded, or the answer could not be certified: snapping
-    failed, a valid facet matched no row, Qhull or the LP solver failed) so that the
-    dual hull or cddlib decides.  Cost O((k + r) · LP(m, r) + rounds · hull(k)) for k
-    vertices.
-    """
-    m, r = A.shape
-    if budget and (r < 4 or float(_dual_simplices(m, r)) < _LP_COST_SIMPLICES):
-        return None
-    # equilibrated coordinates z = (y − center) / S (as for the dual hull): thin or badly
-    # scaled sets become round, so the tightness and rank tests below are meaningful
-    A_in, b_in = A, b
-    S = _axis_reach(A, b - A @ center)
-    A = A * S
-    norms = np.linalg.norm(A, axis=1)
-    A, b = A / norms[:, None], (b - A_in @ center) / norms
-    thr = tol.lp_residual * (1.0 + float(np.max(np.abs(b))))
-    lp: LinearProgram | None = None
-    V: list[np.ndarray] = []
-    T: list[np.ndarray] = []
-    seen: dict[bytes, int] = {}
-    spent = 0.0
-    found = 0.0
-
-    def vertex(u: np.ndarray | None, x0: np.ndarray | None = None) -> int | None | Any:
-        """Index in V of the snapped LP vertex maximising u (u None: the point x0, or the
-        vertex reached from the interior point by ray shooting; no LP), _UNBOUNDED, or
-        None."""
-        nonlocal spent, found, lp
-        if u is None:
-            x = _ray_vertex(A, b, thr, tol) if x0 is None else x0
-            if x is None:
-                return None
-        else:
-            spent += _LP_COST_SIMPLICES
-            try:
-                if lp is None:
-                    lp = LinearProgram(A, b, tolerance=tol)
-                res = lp.maximize(u)
-            except RobustSetsError:
-                return None
-            if res.status == "unbounded":
-                return _UNBOUNDED
-            if res.x is None:
-                return None
-            x = res.x
-        tight = b - A @ x <= thr
-        # snap: least-squares point of the tight rows, one correction step from x with
-        # the (unit-row) Gram matrix; rank r required (eigenvalues ≥ (tol.rank·σ_max)²)
-        At = A[tight]
-        G = At.T @ At
-        w = np.linalg.eigvalsh(G)
-        if w[0] <= tol.rank**2 * w[-1]:
-            return None
-        y = x + np.linalg.solve(G, At.T @ (b[tight] - At @ x))
-        slack = b - A @ y
-        if float(np.min(slack)) < -thr:
-            return None
-        tight = slack <= thr
-        key = np.packbits(tight).tobytes()
-        if key in seen:
-            return seen[key]
-        seen[key] = len(V)
-        V.append(y)
-        T.append(tight)
-        found += float(_dual_simplices(int(tight.sum()), r))
-        return len(V) - 1
-
-    # initial simplex: each direction is normal (in equilibrated coordinates) to the
-    # affine hull of the vertices found so far
-    if seed is not None:
-        for x0 in (seed - center) / S:
-            if vertex(None, x0) is None:
-                return None
-    else:
-        if vertex(None) is None:
-            return None
-        if budget and _LP_COST_SIMPLICES > 8.0 * found:
-            return None
-    for _ in range(r + 1 - len(V)):
-        Z = np.array(V) - V[0]
-        _, s, vt = np.linalg.svd(Z, full_matrices=True)
-        k = int(np.sum(s > tol.rank * float(s[0]))) if s.size and s[0] > 0 else 0
-        u = vt[k]
-        for sign in (1.0, -1.0):
-            j = vertex(sign * u)
-            if j is None or j is _UNBOUNDED:
-                return j
-            if abs(float(u @ (V[j] - V[0]))) > thr:
-                break
-        else:
-            return None  # P is flat along u although it has an interior point
-    while True:
-        X = np.array(V)
-        t = _column_scale(X)
-        try:
-            hull = ConvexHull(X / t)
-        except QhullError:
-            return None
-        spent += hull.simplices.shape[0]
-        N = hull.equations[:, :-1] / t
-        norms = np.linalg.norm(N, axis=1)
-        N = N / norms[:, None]
-        off = -hull.equations[:, -1] / norms
-        TT = np.array(T)
-        match = TT[hull.simplices].all(axis=1) & (N @ A.T >= 1.0 - tol.lp_residual)
-        open_ = np.flatnonzero(~match.any(axis=1))
-        if open_.size == 0:
-            break
-        beyond = np.zeros(N.shape[0], dtype=bool)
-        for f in open_:
-            if beyond[f]:
-                continue  # a vertex found in this round already lies beyond it
-            if budget and spent > found:
-                return None
-            n0 = len(V)
-            j = vertex(N[f])
-            if j is None or j is _UNBOUNDED:
-                return j
-            if len(V) == n0 or float(V[j] @ N[f]) <= off[f] + thr:
-                return None  # a valid facet of P that matched no row: not certified
-            beyond |= N @ V[j] > off + thr
-    rows = np.unique(np.argmax(np.where(match, N @ A.T, -np.inf), axis=1))
-    Asub, bsub = _merge_rows(A_in[rows], b_in[rows], tol)
-    Y = unique_points(center + X * S, tol)
-    try:  # the caller's after-the-fact check, here so that a failure falls back
-        _facet_check(Asub, bsub, Y, np.zeros((0, r)), r, tol, "iterative vertex enumeration")
-    except NumericalError:
-        return None
-    return Asub, bsub, Y
-
-
-def _ray_vertex(A: np.ndarray, b: np.ndarray, thr: float, tol: Tolerance
-                ) -> np.ndarray | None:
-    """A vertex of ``{z : A z <= b}`` (b > 0, so 0 is interior) without an LP.
-
-    Ray shooting with a growing active set: move from 0 along a direction in the null
-    space of the rows already hit until a new row is hit (ratio test); each step raises
-    the rank of the active rows, so at most r steps of O(m r) reach a vertex.  Returns
-    None when a direction leaves the set both ways (unbounded; the caller decides).
-    """
-    m, r = A.shape
-    x = np.zeros(r)
-    d = np.eye(r)[0]
-    for _ in range(r):
-        for sign in (1.0, -1.0):
-            Ad = A @ (sign * d)
-            up = Ad > tol.zero
-            if up.any():
-                step = float(np.min((b[up] - A[up] @ x) / Ad[up]))
-                x = x + max(step, 0.0) * sign * d
-                break
-        else:
-            return None
-        At = A[b - A @ x <= thr]
-        _, s, vt = np.linalg.svd(At, full_matrices=True)
-        k = int(np.sum(s > tol.rank * float(s[0])))
-        if k >= r:
-            return x
-        d = vt[k]
-    return None
-
-
-def facets_by_incidence(A: np.ndarray, b: np.ndarray, V: np.ndarray, tol: Tolerance
-                        ) -> tuple[np.ndarray, np.ndarray]:
-    """Rows of ``A x <= b`` that are facets of the full-dimensional polytope ``conv(V)``.
-
-    Parameters
-    ----------
-    A, b : ndarray
-        Valid inequalities (m, r) and (m,) of ``conv(V)``.
-    V : ndarray
-        The vertices (k, r).
-    tol : Tolerance
-        The policy (``lp_residual``, ``rank``).
-
-    Returns
-    -------
-    A, b : ndarray
-        The facet rows, duplicates merged.
-
-    Notes
-    -----
-    A row is a facet when the vertices on it span an affine set of dimension r − 1 (r the
-    dimension of the space); duplicates are merged.  O(m k r²).
-    """
-    r = A.shape[1]
-    scale = 1.0 + float(np.max(np.abs(b), initial=0.0))
-    slack = A @ V.T - b[:, None]
-    tight = slack >= -tol.lp_residual * scale
-    keep = []
-    for i in np.flatnonzero(tight.sum(axis=1) >= r):
-        T = V[tight[i]]
-        s = np.linalg.svd(T[1:] - T[0], compute_uv=False)
-        if int(np.sum(s > tol.rank * max(1.0, float(s[0])))) >= r - 1:
-            keep.append(i)
-    return _merge_rows(A[keep], b[keep], tol)
 
 
 def _cdd_facets_generators(A, b, tol):

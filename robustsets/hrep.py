@@ -66,7 +66,7 @@ from dataclasses import dataclass
 import cdd
 import numpy as np
 
-from .conversion import _cdd_matrix, _merge_rows, _orthonormal_null, normalize_rows
+from ._canonical_form import _cdd_matrix, _merge_rows, _orthonormal_null, normalize_rows
 from .errors import InvalidInputError, NumericalError
 from .lp import LinearProgram
 from .tolerance import Tolerance

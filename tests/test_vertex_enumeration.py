@@ -15,6 +15,7 @@ import pytest
 import robustsets as rs
 from robustsets import conversion as cv
 from robustsets.hrep import relative_interior
+from robustsets.lp import LinearProgram
 from robustsets.tolerance import DEFAULT as TOL
 
 
@@ -206,12 +207,12 @@ def test_rule_declines_simple_and_small_inputs_and_takes_degenerate_ones(monkeyp
     A, b = simple_polytope(rng, 60, 6)
     center, _ = relative_interior(A, b, TOL)
     calls = []
-    real = cv.LinearProgram.maximize
+    real = LinearProgram.maximize
 
     def counting(self, c):
         calls.append(1)
         return real(self, c)
-    monkeypatch.setattr(cv.LinearProgram, "maximize", counting)
+    monkeypatch.setattr(LinearProgram, "maximize", counting)
     assert cv._iterative_facets_vertices(A, b, center, TOL) is None
     assert not calls
     # few rows: never tried (no LP)
