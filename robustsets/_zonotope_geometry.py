@@ -1,8 +1,12 @@
 """Geometry kernels of :class:`~robustsets.zonotope.Zonotope` (arrays in, arrays out).
 
-Range bases, merging of parallel generators, facet normals of a full-dimensional
-zonotope, and recognition of parallelotopes among H-descriptions.  Everything is exact up
-to floating point; thresholds come from the :class:`~robustsets.tolerance.Tolerance`.
+Range bases, merging of parallel generators, the equality test of generator multisets,
+membership by the ℓ1-distance LP, facet normals of a full-dimensional zonotope, and
+recognition of parallelotopes among H-descriptions.  Everything is exact up to floating
+point; thresholds come from the :class:`~robustsets.tolerance.Tolerance`.
+
+Siblings: :mod:`robustsets.zonotope` (the value type, whose methods call these kernels)
+and :mod:`robustsets._zonotope_conversion` (order reduction, H-form and vertices).
 """
 
 from __future__ import annotations
@@ -11,9 +15,11 @@ import itertools
 
 import numpy as np
 
+from .lp import LinearProgram
 from .tolerance import Tolerance
 
-__all__ = ["range_basis", "complement", "merge_parallel", "facet_normals", "parallelotope"]
+__all__ = ["range_basis", "complement", "merge_parallel", "same_generators",
+           "contained_points", "facet_normals", "parallelotope"]
 
 
 def range_basis(G: np.ndarray, tol: Tolerance) -> np.ndarray:
@@ -60,6 +66,68 @@ def merge_parallel(G: np.ndarray, tol: Tolerance) -> np.ndarray:
         used[grp] = True
         out.append((G[:, grp] * np.sign(C[j, grp])).sum(axis=1))
     return np.column_stack(out)
+
+
+def same_generators(G1: np.ndarray, G2: np.ndarray, tol: Tolerance, atol: float) -> bool:
+    """Whether ``G1`` and ``G2`` generate the same zonotope about a common centre.
+
+    Parallel generators are merged and zeros dropped (:func:`merge_parallel`); then each
+    generator of ``G1`` is matched to an unused ``±`` generator of ``G2`` within ``atol``
+    (max-norm).  A zonotope determines this multiset, so the test is exact; O(p² n).
+    """
+    G1 = merge_parallel(G1, tol)
+    G2 = merge_parallel(G2, tol)
+    if G1.shape[1] != G2.shape[1]:
+        return False
+    # match each generator of G1 to an unused ±generator of G2
+    free = np.ones(G2.shape[1], dtype=bool)
+    for g in G1.T:
+        dist = np.minimum(np.max(np.abs(G2 - g[:, None]), axis=0),
+                          np.max(np.abs(G2 + g[:, None]), axis=0))
+        dist[~free] = np.inf
+        j = int(np.argmin(dist))
+        if not dist[j] <= atol:
+            return False
+        free[j] = False
+    return True
+
+
+def contained_points(c: np.ndarray, G: np.ndarray, X: np.ndarray, t: Tolerance
+                     ) -> np.ndarray:
+    """Membership of each row of ``X`` (k, n) in ``c ⊕ G [−1, 1]^p`` (see ``Zonotope.contains``).
+
+    Points outside the bounding box (with the margin) are rejected without an LP; the
+    others by one warm solve each of the ℓ1-distance LP of :func:`_distance_lp`.
+    """
+    r = np.abs(G).sum(axis=1)
+    lo, up = c - r, c + r
+    Y = X - c
+    scale = np.maximum(1.0, np.max(np.abs(Y), axis=1))
+    margin = t.feasibility * scale
+    inbox = np.all((X >= lo - margin[:, None]) & (X <= up + margin[:, None]), axis=1)
+    ok = np.zeros(X.shape[0], dtype=bool)
+    idx = np.flatnonzero(inbox)
+    if idx.size:
+        p = G.shape[1]
+        if p == 0:
+            ok[idx] = np.max(np.abs(Y[idx]), axis=1) <= margin[idx]
+        else:
+            lp = _distance_lp(G, t)
+            for i in idx:
+                res = lp.maximize(np.r_[Y[i], -np.ones(p)])
+                ok[i] = res.value <= margin[i]
+    return ok
+
+
+def _distance_lp(G: np.ndarray, t: Tolerance) -> LinearProgram:
+    """``max {d·y − 1ᵀ s : −s <= Gᵀ d <= s, ‖d‖_∞ <= 1}`` over (d, s); y enters the objective."""
+    n, p = G.shape
+    GT = G.T
+    I = np.eye(p)
+    Aub = np.vstack([np.hstack([GT, -I]), np.hstack([-GT, -I])])
+    lower = np.r_[np.full(n, -1.0), np.zeros(p)]
+    upper = np.r_[np.full(n, 1.0), np.full(p, np.inf)]
+    return LinearProgram(Aub, np.zeros(2 * p), lower=lower, upper=upper, tolerance=t, n=n + p)
 
 
 def facet_normals(Gr: np.ndarray, tol: Tolerance) -> np.ndarray:

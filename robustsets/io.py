@@ -37,7 +37,7 @@ if TYPE_CHECKING:
     from .zonotope import Zonotope
 
 __all__ = ["SCHEMA_VERSION", "to_dict", "from_dict", "polytope_from_dict",
-           "projected_from_dict", "save", "load"]
+           "projected_from_dict", "zonotope_from_dict", "save", "load"]
 
 SCHEMA_VERSION = 1
 
@@ -163,7 +163,6 @@ def from_dict(d: Any, *, _where: str = "") -> Polytope | Zonotope | ProjectedPol
     """
     kind = d.get("type") if isinstance(d, dict) else None
     if kind == "Zonotope":
-        from .zonotope import zonotope_from_dict
         return zonotope_from_dict(d, _where)
     if kind == "ProjectedPolytope":
         return projected_from_dict(d, _where)
@@ -232,6 +231,60 @@ def polytope_from_dict(d: Any, where: str = "") -> Polytope:
         from .generators import from_generators
         return from_generators(points, rays)
     return Polytope.from_vrep(points)
+
+
+def zonotope_from_dict(d: Any, where: str = "") -> Zonotope:
+    """Read a Zonotope dictionary (:meth:`~robustsets.zonotope.Zonotope.to_dict`).
+
+    Parameters
+    ----------
+    d : dict
+        The dictionary.
+    where : str
+        Prefix of error messages (e.g. the file name).
+
+    Returns
+    -------
+    Zonotope
+        The stored set.
+
+    Raises
+    ------
+    FileFormatError
+        A field is missing or malformed.
+    """
+    from .zonotope import _SCHEMA_VERSION as ZONO_VERSION
+    from .zonotope import Zonotope
+
+    if not isinstance(d, dict):
+        raise FileFormatError(f"{where}expected a JSON object (dict); got {type(d).__name__}")
+    for key in ("type", "schema_version", "dim", "center", "generators"):
+        if key not in d:
+            raise FileFormatError(f"{where}missing field '{key}'")
+    if d["type"] != "Zonotope":
+        raise FileFormatError(f"{where}field 'type' must be 'Zonotope'; got {d['type']!r}")
+    if d["schema_version"] != ZONO_VERSION:
+        raise FileFormatError(f"{where}field 'schema_version' is {d['schema_version']!r}; "
+                              f"this version of robustsets reads schema {ZONO_VERSION}")
+    n = d["dim"]
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise FileFormatError(f"{where}field 'dim' must be a positive integer; got {n!r}")
+    try:
+        c = np.array(d["center"], dtype=float)
+        G = np.array(d["generators"], dtype=float)
+    except (TypeError, ValueError):
+        raise FileFormatError(f"{where}fields 'center' and 'generators' must hold numbers "
+                              "(generators as rows of equal length)") from None
+    if c.shape != (n,):
+        raise FileFormatError(f"{where}field 'center' must have length {n}; got shape {c.shape}")
+    if G.size == 0:
+        G = np.zeros((n, 0))
+    if G.ndim != 2 or G.shape[0] != n:
+        raise FileFormatError(f"{where}field 'generators' must be {n} rows of p numbers; "
+                              f"got shape {G.shape}")
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(G))):
+        raise FileFormatError(f"{where}fields 'center'/'generators' contain NaN or inf")
+    return Zonotope(c, G)
 
 
 def projected_from_dict(d: Any, where: str = "") -> ProjectedPolytope:

@@ -22,15 +22,16 @@ from typing import Any
 
 import numpy as np
 
+from ._zonotope_conversion import low_dim_vertices, reduced_generators, zonotope_hrep
 from ._zonotope_geometry import (
-    complement,
-    facet_normals,
+    contained_points,
     merge_parallel,
     parallelotope,
     range_basis,
+    same_generators,
 )
 from .errors import EmptySetError, InvalidInputError
-from .lp import LinearProgram
+from .io import zonotope_from_dict
 from .polytope import Polytope
 from .tolerance import Tolerance, resolve
 from .validation import as_matrix, as_points, as_vector, check_choice, check_dims
@@ -345,33 +346,8 @@ class Zonotope:
         """
         X, single = as_points("x", x, self.dim)
         t = resolve(tolerance) if tolerance is not None else self._tol
-        lo, up = self.bounding_box()
-        Y = X - self._c
-        scale = np.maximum(1.0, np.max(np.abs(Y), axis=1))
-        margin = t.feasibility * scale
-        inbox = np.all((X >= lo - margin[:, None]) & (X <= up + margin[:, None]), axis=1)
-        ok = np.zeros(X.shape[0], dtype=bool)
-        idx = np.flatnonzero(inbox)
-        if idx.size:
-            n, p = self.dim, self.num_generators
-            if p == 0:
-                ok[idx] = np.max(np.abs(Y[idx]), axis=1) <= margin[idx]
-            else:
-                lp = self._distance_lp(t)
-                for i in idx:
-                    res = lp.maximize(np.r_[Y[i], -np.ones(p)])
-                    ok[i] = res.value <= margin[i]
-                _ = n
+        ok = contained_points(self._c, self._G, X, t)
         return bool(ok[0]) if single else ok
-
-    def _distance_lp(self, t: Tolerance) -> LinearProgram:
-        n, p = self.dim, self.num_generators
-        GT = self._G.T
-        I = np.eye(p)
-        Aub = np.vstack([np.hstack([GT, -I]), np.hstack([-GT, -I])])
-        lower = np.r_[np.full(n, -1.0), np.zeros(p)]
-        upper = np.r_[np.full(n, 1.0), np.full(p, np.inf)]
-        return LinearProgram(Aub, np.zeros(2 * p), lower=lower, upper=upper, tolerance=t, n=n + p)
 
     def __contains__(self, x: Any) -> bool:
         return bool(self.contains(x))
@@ -501,21 +477,7 @@ class Zonotope:
         atol = t.equality * scale
         if not np.allclose(self._c, other._c, rtol=0.0, atol=atol):
             return False
-        G1 = merge_parallel(self._G, t)
-        G2 = merge_parallel(other._G, t)
-        if G1.shape[1] != G2.shape[1]:
-            return False
-        # match each generator of G1 to an unused ±generator of G2
-        free = np.ones(G2.shape[1], dtype=bool)
-        for g in G1.T:
-            dist = np.minimum(np.max(np.abs(G2 - g[:, None]), axis=0),
-                              np.max(np.abs(G2 + g[:, None]), axis=0))
-            dist[~free] = np.inf
-            j = int(np.argmin(dist))
-            if not dist[j] <= atol:
-                return False
-            free[j] = False
-        return True
+        return same_generators(self._G, other._G, t, atol)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, (Zonotope, Polytope)):
@@ -569,23 +531,8 @@ class Zonotope:
             raise InvalidInputError(f"reduce: order must be a number; got {order!r}") from None
         if not math.isfinite(o) or o < 1.0:
             raise InvalidInputError(f"reduce: order must be >= 1; got {order!r}")
-        n = self.dim
-        G = merge_parallel(self._G, self._tol)
-        target = int(math.floor(o * n))
-        if G.shape[1] <= target:
-            return Zonotope._trusted(self._c, G, self._tol)
-        keep_count = target - n
-        score = np.abs(G).sum(axis=0) - np.abs(G).max(axis=0)
-        order_idx = np.argsort(-score, kind="stable")
-        keep = G[:, order_idx[:keep_count]]
-        rest = G[:, order_idx[keep_count:]]
-        if method == "girard":
-            box = np.diag(np.abs(rest).sum(axis=1))
-        else:
-            U, _, _ = np.linalg.svd(rest, full_matrices=True)
-            box = U * np.abs(U.T @ rest).sum(axis=1)
-        box = box[:, np.linalg.norm(box, axis=0) > self._tol.zero]
-        return Zonotope._trusted(self._c, np.hstack([keep, box]), self._tol)
+        return Zonotope._trusted(self._c, reduced_generators(self._G, o, method, self._tol),
+                                 self._tol)
 
     # ------------------------------------------------------------------ conversions
     def facet_candidates(self) -> int:
@@ -635,32 +582,9 @@ class Zonotope:
         ``O(C(p, r−1) (r³ + p r))``; at most ``2·C(p, r−1)`` inequalities.  No vertices
         are formed.
         """
-        n = self.dim
-        t = self._tol
-        G = merge_parallel(self._G, t)
-        Q = range_basis(G, t)
-        r = Q.shape[1]
-        Eq = complement(Q)
-        if r == 0:
-            return Polytope.from_hrep(np.zeros((0, n)), np.zeros(0), Aeq=np.eye(n),
-                                      beq=self._c, tolerance=t)
-        Gr = Q.T @ G                                    # (r, p)
-        p = Gr.shape[1]
-        if r == 1:
-            N = np.array([[1.0]])
-        else:
-            count = math.comb(p, r - 1)
-            if count > MAX_FACET_CANDIDATES and not force:
-                raise InvalidInputError(
-                    f"to_polytope: a zonotope with {p} generators in dimension {r} has "
-                    f"{count} facet candidates (limit {MAX_FACET_CANDIDATES}); reduce it "
-                    "first (Z.reduce(order)) or pass force=True")
-            N = facet_normals(Gr, t)
-        A = np.vstack([N, -N]) @ Q.T                   # (2q, n), unit rows
-        b = A @ self._c + np.abs(A @ G).sum(axis=1)
-        if Eq.shape[1]:
-            return Polytope.from_hrep(A, b, Aeq=Eq.T, beq=Eq.T @ self._c, tolerance=t)
-        return Polytope.from_hrep(A, b, tolerance=t)
+        A, b, Aeq, beq = zonotope_hrep(self._c, self._G, self._tol, MAX_FACET_CANDIDATES,
+                                       force)
+        return Polytope.from_hrep(A, b, Aeq=Aeq, beq=beq, tolerance=self._tol)
 
     @property
     def vertices(self) -> np.ndarray:
@@ -670,25 +594,8 @@ class Zonotope:
         (O(p log p)); otherwise through :meth:`to_polytope` (vertex enumeration of up to
         ``2·C(p, r−1)`` facets, subject to its size limit).
         """
-        t = self._tol
-        G = merge_parallel(self._G, t)
-        Q = range_basis(G, t)
-        r = Q.shape[1]
-        if r == 0:
-            return self._c[None, :].copy()
-        if r == 1:
-            s = np.abs(Q[:, 0] @ G).sum()
-            return np.vstack([self._c - s * Q[:, 0], self._c + s * Q[:, 0]])
-        if r == 2:
-            Gr = Q.T @ G
-            Gr = np.where((Gr[1] < 0) | ((Gr[1] == 0) & (Gr[0] < 0)), -Gr, Gr)
-            ang = np.arctan2(Gr[1], Gr[0])
-            Gs = Gr[:, np.argsort(ang)]
-            start = -Gs.sum(axis=1)
-            steps = np.cumsum(np.hstack([2 * Gs, -2 * Gs]), axis=1)
-            pts = start[:, None] + np.hstack([np.zeros((2, 1)), steps[:, :-1]])
-            return self._c + (Q @ pts).T
-        return self.to_polytope().vertices
+        V = low_dim_vertices(self._c, self._G, self._tol)
+        return self.to_polytope().vertices if V is None else V
 
     def plot(self, ax: Any = None, **style: Any) -> Any:
         """Draw the set (dimension 1, 2 or 3); returns the matplotlib artist(s).
@@ -753,55 +660,3 @@ class Zonotope:
 
     def __repr__(self) -> str:
         return f"Zonotope(dim={self.dim}, {self.num_generators} generators)"
-
-
-def zonotope_from_dict(d: Any, where: str = "") -> Zonotope:
-    """Read the dictionary of :meth:`Zonotope.to_dict` (``where`` prefixes messages).
-
-    Parameters
-    ----------
-    d : dict
-        The dictionary.
-    where : str
-        Prefix of error messages (e.g. the file name).
-
-    Returns
-    -------
-    Zonotope
-        The stored set.
-
-    Raises
-    ------
-    FileFormatError
-        A field is missing or malformed.
-    """
-    from .errors import FileFormatError
-    if not isinstance(d, dict):
-        raise FileFormatError(f"{where}expected a JSON object (dict); got {type(d).__name__}")
-    for key in ("type", "schema_version", "dim", "center", "generators"):
-        if key not in d:
-            raise FileFormatError(f"{where}missing field '{key}'")
-    if d["type"] != "Zonotope":
-        raise FileFormatError(f"{where}field 'type' must be 'Zonotope'; got {d['type']!r}")
-    if d["schema_version"] != _SCHEMA_VERSION:
-        raise FileFormatError(f"{where}field 'schema_version' is {d['schema_version']!r}; "
-                              f"this version of robustsets reads schema {_SCHEMA_VERSION}")
-    n = d["dim"]
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise FileFormatError(f"{where}field 'dim' must be a positive integer; got {n!r}")
-    try:
-        c = np.array(d["center"], dtype=float)
-        G = np.array(d["generators"], dtype=float)
-    except (TypeError, ValueError):
-        raise FileFormatError(f"{where}fields 'center' and 'generators' must hold numbers "
-                              "(generators as rows of equal length)") from None
-    if c.shape != (n,):
-        raise FileFormatError(f"{where}field 'center' must have length {n}; got shape {c.shape}")
-    if G.size == 0:
-        G = np.zeros((n, 0))
-    if G.ndim != 2 or G.shape[0] != n:
-        raise FileFormatError(f"{where}field 'generators' must be {n} rows of p numbers; "
-                              f"got shape {G.shape}")
-    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(G))):
-        raise FileFormatError(f"{where}fields 'center'/'generators' contain NaN or inf")
-    return Zonotope(c, G)
