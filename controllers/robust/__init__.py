@@ -33,10 +33,11 @@ from .disturbances import (
     Zero,
     sample_uniform,
 )
+from .mria_tube import MRIATubeMPC
 from .optimization_free import BatchResult, OptimizationFreeController, OutOfBounds, Plan
 from .robust_mpc import SOLVERS, RobustMPC
 from .simulation import LinearPlant, SimulationResult, constraint_margins, simulate
-from .tube import MRIATubeMPC, TubeMPC
+from .tube import TubeMPC
 
 __all__ = [
     "OptimizationFreeController", "Plan", "OutOfBounds", "BatchResult",
