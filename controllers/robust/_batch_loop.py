@@ -4,7 +4,8 @@ T trials advance together in the (n, T) layout: per step one product for the mix
 constraint rows (margins and violations), optionally the plan-feasibility rows of C(x) of
 (4.7), the disturbance check against W, and the update ``x+ = A_K x + B c_k + E w`` of
 (4.11)–(4.13).  Cost per step O((r + n)(n + m) T); memory O(T (n + r)), plus the stored
-trajectories when asked.
+trajectories when asked.  ``batch_setup`` checks the arguments of ``simulate_batch`` and
+solves the plan LPs of the resets before the loop.
 """
 
 from __future__ import annotations
@@ -14,13 +15,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from robustsets.errors import DisturbanceOutOfBoundsError
+from robustsets.errors import (
+    DimensionMismatchError,
+    DisturbanceOutOfBoundsError,
+    InvalidInputError,
+)
+from robustsets.validation import as_points
 
 if TYPE_CHECKING:
     from .disturbances import Disturbance
     from .optimization_free import BatchResult, OptimizationFreeController
 
-__all__ = ["batch_loop"]
+__all__ = ["batch_loop", "batch_setup"]
 
 
 def batch_loop(ctrl: OptimizationFreeController, X: np.ndarray, C: np.ndarray, single: bool,
@@ -119,3 +125,63 @@ def batch_loop(ctrl: OptimizationFreeController, X: np.ndarray, C: np.ndarray, s
     seconds = time.perf_counter() - t0
     err = None if e is None else np.linalg.norm(Xt - e, axis=0)
     return BatchResult(X, min_margin, violations, infeasible, err, xs, us, seconds)
+
+
+def batch_setup(ctrl: OptimizationFreeController, x0: Any, disturbance: Any,
+                steps: int | None, trials: int | None, E: Any
+                ) -> tuple[np.ndarray, np.ndarray, bool, Disturbance | None,
+                           np.ndarray | None, np.ndarray, int, int]:
+    """Check the arguments of ``simulate_batch`` and solve the plan LPs of the resets.
+
+    Returns ``(X, C, single, gen, Wseq, Em, T, steps)``: the (T, n) initial states, the
+    (T, N, m) plan corrections (one LP for a common x0, one per trial otherwise), whether
+    x0 is common, the generator or the (T, steps, p) disturbance array, the (n, p)
+    disturbance input matrix, the number of trials and of steps.
+    """
+    n, m, N = ctrl.n, ctrl.m, ctrl.N
+    X0, single = as_points("x0", x0, n)
+    from .disturbances import Disturbance
+    gen: Disturbance | None = None
+    if isinstance(disturbance, Disturbance):
+        gen = disturbance
+        if steps is None:
+            raise InvalidInputError("simulate_batch: give steps with a generator")
+        if single:
+            if trials is None:
+                raise InvalidInputError("simulate_batch: give trials with a common x0 "
+                                        "and a generator")
+            T = int(trials)
+        else:
+            T = X0.shape[0]
+        Wseq = None
+    else:
+        Wseq = np.asarray(disturbance, dtype=float)
+        if Wseq.ndim != 3:
+            raise InvalidInputError("simulate_batch: disturbance must have shape "
+                                    f"(T, steps, p); got {Wseq.shape}")
+        T = Wseq.shape[0]
+        if steps is None:
+            steps = Wseq.shape[1]
+        if Wseq.shape[1] < steps:
+            raise InvalidInputError(f"simulate_batch: disturbance has {Wseq.shape[1]} "
+                                    f"steps, fewer than steps = {steps}")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
+        raise InvalidInputError(f"simulate_batch: steps must be a non-negative integer; "
+                                f"got {steps!r}")
+    steps = int(steps)
+    p = n if E is None else np.asarray(E).shape[1]
+    Em = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, p)
+    if Wseq is not None and Wseq.shape[2] != p:
+        raise DimensionMismatchError(
+            f"simulate_batch: disturbance has {Wseq.shape[2]} components but E has {p} "
+            "columns")
+    if single:
+        C = np.broadcast_to(ctrl.solve_plan(X0[0]).c, (T, N, m))
+        X = np.repeat(X0, T, axis=0)
+    else:
+        if X0.shape[0] != T:
+            raise DimensionMismatchError(
+                f"simulate_batch: {X0.shape[0]} initial states for {T} trials")
+        C = np.stack([ctrl.solve_plan(x).c for x in X0])
+        X = X0.copy()
+    return X, C, single, gen, Wseq, Em, T, steps

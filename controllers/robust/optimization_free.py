@@ -17,6 +17,15 @@ k ≥ N, and the whole plan at time k is determined by x(k) and the remaining co
 The online step therefore evaluates one fused affine map of the measured state: the
 input ``K x + c_k``, the predicted successor ``A_K x + B c_k`` (for the consistency check
 of the next measurement) and nothing else.
+
+Modules
+-------
+This module holds the controller and its result types.  The stacked rows of C(x), the
+plan LP and the rows of W for the online check are in
+:mod:`controllers.robust._plan_lp`; the online step in
+:mod:`controllers.robust._online_step`; the batch verification (argument checks and the
+vectorised loop of :meth:`OptimizationFreeController.simulate_batch`) in
+:mod:`controllers.robust._batch_loop`.
 """
 
 from __future__ import annotations
@@ -28,19 +37,17 @@ from typing import Any, Literal, overload
 
 import numpy as np
 
-from robustsets import Polytope, ProjectedPolytope, Zonotope
+from robustsets import Polytope, ProjectedPolytope
 from robustsets.errors import (
-    DimensionMismatchError,
     DisturbanceOutOfBoundsError,
-    InfeasibleError,
     InvalidInputError,
 )
-from robustsets.lp import LinearProgram
 from robustsets.tolerance import Tolerance, resolve
-from robustsets.validation import as_points, as_vector, check_choice, tolerance_argument
+from robustsets.validation import as_vector, check_choice, tolerance_argument
 
-from ._batch_loop import batch_loop
+from ._batch_loop import batch_loop, batch_setup
 from ._online_step import numpy_step, python_step
+from ._plan_lp import disturbance_rows, plan_corrections, stacked_system
 from .constraints import SetLike, backward_region, halfspaces, tightened_design
 
 __all__ = ["OptimizationFreeController", "Plan", "OutOfBounds", "BatchResult"]
@@ -266,30 +273,11 @@ class OptimizationFreeController:
     # ------------------------------------------------------------------ offline data
     def _build_stacked(self) -> None:
         """Stack C(x) as ``Hx x + Hc c <= h`` in the corrections c = (c_0, ..., c_{N−1})."""
-        n, m, N = self.n, self.m, self.N
-        AK, B, Gu = self.AK, self.B, self.omega.Gu
-        # x_i = A_K^i x0 + Σ_{j<i} A_K^{i−1−j} B c_j
-        Phi = self._AKpow
-        Gam = np.zeros((N + 1, n, N * m))
-        for i in range(1, N + 1):
-            Gam[i] = AK @ Gam[i - 1]
-            Gam[i][:, (i - 1) * m:i * m] += B
-        r = self.omega.rows
-        Hx_rows, Hc_rows, h_rows = [], [], []
-        for i in range(N):
-            Hx_rows.append(self._GK @ Phi[i])
-            Hc = self._GK @ Gam[i]
-            Hc[:, i * m:(i + 1) * m] += Gu
-            Hc_rows.append(Hc)
-            h_rows.append(self.bounds[i])
-        Hx_rows.append(self._F @ Phi[N])
-        Hc_rows.append(self._F @ Gam[N])
-        h_rows.append(self._f)
-        self.Hx = np.vstack(Hx_rows)
-        self.Hc = np.vstack(Hc_rows)
-        self.h = np.concatenate(h_rows)
-        self._Phi, self._Gam = Phi, Gam
-        self._stage_rows = r
+        self.Hx, self.Hc, self.h, self._Gam = stacked_system(
+            self.AK, self.B, self.omega.Gu, self._GK, self._AKpow, self.bounds, self._F,
+            self._f, self.N)
+        self._Phi = self._AKpow
+        self._stage_rows = self.omega.rows
 
     @property
     def tol(self) -> Tolerance:
@@ -299,37 +287,9 @@ class OptimizationFreeController:
         return self.tolerance
 
     def _build_consistency(self, disturbance_tol: float | None) -> None:
-        """Inequalities of W for the online check of the measured disturbance.
-
-        A Polytope W gives its stored rows; a Zonotope W its exact facets
-        (:meth:`~robustsets.Zonotope.to_polytope`, 2n rows for a box), refused with a
-        clear error above the facet limit unless ``on_violation="ignore"`` (the check
-        must stay a few multiply-adds per row); any other ConvexSet W has no rows and is
-        refused unless ``on_violation="ignore"``.
-        """
-        W = self.W
-        if not isinstance(W, (Polytope, Zonotope)):
-            if self.on_violation != "ignore":
-                raise InvalidInputError(
-                    f"W: the online disturbance check is a few multiply-adds on inequalities "
-                    f"of W, and a {type(W).__name__} W is known only by its support "
-                    "function; pass on_violation='ignore' (the design itself needs only "
-                    "h_W), or a Polytope or Zonotope W")
-            Hw, hw = np.zeros((0, self.n)), np.zeros(0)
-        elif isinstance(W, Zonotope):
-            if self.on_violation == "ignore":
-                Hw, hw = np.zeros((0, self.n)), np.zeros(0)
-            else:
-                try:
-                    Wp = W.to_polytope()
-                except InvalidInputError as exc:
-                    raise InvalidInputError(
-                        f"W: the online disturbance check needs the facets of the zonotope "
-                        f"W ({exc}); pass on_violation='ignore' or a W with fewer generators"
-                    ) from None
-                Hw, hw = halfspaces(Wp, self.tolerance)
-        else:
-            Hw, hw = halfspaces(W, self.tolerance)
+        """Inequalities of W for the online check of the measured disturbance (which W
+        give rows: ``_plan_lp.disturbance_rows``), and the tolerance of that check."""
+        Hw, hw = disturbance_rows(self.W, self.on_violation, self.n, self.tolerance)
         self._Hw, self._hw = Hw, hw
         if disturbance_tol is None:
             scale = max(1.0, float(np.max(np.abs(hw)))) if hw.size else 1.0
@@ -429,44 +389,7 @@ class OptimizationFreeController:
         One LP in 2 N m (or N m + 1) variables with N r + q + 2 N m rows.
         """
         x0 = as_vector("x0", x0, size=self.n)
-        Nm = self.N * self.m
-        rhs = self.h - self.Hx @ x0
-        Hc = self.Hc
-        eye = np.eye(Nm)
-        if self.objective == "l1":
-            A = np.vstack([np.hstack([Hc, np.zeros((Hc.shape[0], Nm))]),
-                           np.hstack([eye, -eye]), np.hstack([-eye, -eye])])
-            b = np.r_[rhs, np.zeros(2 * Nm)]
-            cost = np.r_[np.zeros(Nm), np.ones(Nm)]
-            lower = None
-            upper = None
-        elif self.objective == "linf":
-            one = np.ones((Nm, 1))
-            A = np.vstack([np.hstack([Hc, np.zeros((Hc.shape[0], 1))]),
-                           np.hstack([eye, -one]), np.hstack([-eye, -one])])
-            b = np.r_[rhs, np.zeros(2 * Nm)]
-            cost = np.r_[np.zeros(Nm), 1.0]
-            lower = None
-            upper = None
-        else:  # margin: max t s.t. Hc c + t‖row‖ <= rhs, t <= cap
-            norms = np.linalg.norm(np.hstack([self.Hx, Hc]), axis=1)
-            A = np.hstack([Hc, norms[:, None]])
-            b = rhs
-            cost = np.r_[np.zeros(Nm), -1.0]
-            cap = 1.0 + float(np.max(np.abs(self.h)))
-            lower = np.r_[np.full(Nm, -np.inf), -np.inf]
-            upper = np.r_[np.full(Nm, np.inf), cap]
-        res = LinearProgram(A, b, lower=lower, upper=upper, tolerance=self.tolerance).minimize(cost)
-        if res.status != "optimal" or res.x is None:
-            raise InfeasibleError(
-                f"reset: C(x0) is infeasible for x0 = {x0}: the state lies outside the "
-                "region of attraction R (Thm 4.2.2)")
-        z = res.x
-        c = z[:Nm].copy()
-        if self.objective == "margin" and z[Nm] < -self.tolerance.feasibility:
-            raise InfeasibleError(
-                f"reset: C(x0) is infeasible for x0 = {x0} (best margin {z[Nm]:.3g}); "
-                "the state lies outside the region of attraction R (Thm 4.2.2)")
+        c = plan_corrections(self.Hx, self.Hc, self.h, x0, self.objective, self.tolerance)
         return self._plan_from(x0, c.reshape(self.N, self.m))
 
     def _plan_from(self, x0: np.ndarray, c: np.ndarray) -> Plan:
@@ -645,52 +568,8 @@ class OptimizationFreeController:
         Each step costs a few (T, n) × (n, ·) matrix products: u = X Kᵀ + c_k,
         X ← X A_Kᵀ + B c_k + W_k, margins X (G_u K + G_x)ᵀ.  No LP after the resets.
         """
-        n, m, N = self.n, self.m, self.N
-        X0, single = as_points("x0", x0, n)
-        from .disturbances import Disturbance
-        gen: Disturbance | None = None
-        if isinstance(disturbance, Disturbance):
-            gen = disturbance
-            if steps is None:
-                raise InvalidInputError("simulate_batch: give steps with a generator")
-            if single:
-                if trials is None:
-                    raise InvalidInputError("simulate_batch: give trials with a common x0 "
-                                            "and a generator")
-                T = int(trials)
-            else:
-                T = X0.shape[0]
-            Wseq = None
-        else:
-            Wseq = np.asarray(disturbance, dtype=float)
-            if Wseq.ndim != 3:
-                raise InvalidInputError("simulate_batch: disturbance must have shape "
-                                        f"(T, steps, p); got {Wseq.shape}")
-            T = Wseq.shape[0]
-            if steps is None:
-                steps = Wseq.shape[1]
-            if Wseq.shape[1] < steps:
-                raise InvalidInputError(f"simulate_batch: disturbance has {Wseq.shape[1]} "
-                                        f"steps, fewer than steps = {steps}")
-        if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 0:
-            raise InvalidInputError(f"simulate_batch: steps must be a non-negative integer; "
-                                    f"got {steps!r}")
-        steps = int(steps)
-        p = n if E is None else np.asarray(E).shape[1]
-        Em = np.eye(n) if E is None else np.asarray(E, dtype=float).reshape(n, p)
-        if Wseq is not None and Wseq.shape[2] != p:
-            raise DimensionMismatchError(
-                f"simulate_batch: disturbance has {Wseq.shape[2]} components but E has {p} "
-                "columns")
-        if single:
-            C = np.broadcast_to(self.solve_plan(X0[0]).c, (T, N, m))
-            X = np.repeat(X0, T, axis=0)
-        else:
-            if X0.shape[0] != T:
-                raise DimensionMismatchError(
-                    f"simulate_batch: {X0.shape[0]} initial states for {T} trials")
-            C = np.stack([self.solve_plan(x).c for x in X0])
-            X = X0.copy()
+        X, C, single, gen, Wseq, Em, T, steps = batch_setup(self, x0, disturbance, steps,
+                                                            trials, E)
         return batch_loop(self, X, C, single, gen, seed, Wseq, Em, T, steps,
                           check_plans=check_plans, check_disturbance=check_disturbance,
                           track_error=track_error, store=store)
