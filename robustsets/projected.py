@@ -28,8 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from ._lifted_rows import intersection_rows, kept_coordinates, membership_dual
 from .conversion import normalize_rows
-from .errors import DimensionMismatchError, EmptySetError, InvalidInputError
+from .errors import EmptySetError, InvalidInputError
 from .lp import LinearProgram
 from .polytope import Polytope
 from .tolerance import Tolerance, resolve
@@ -39,30 +40,6 @@ __all__ = ["ProjectedPolytope", "SCHEMA_VERSION"]
 
 #: version of the dictionary written by :meth:`ProjectedPolytope.to_dict`
 SCHEMA_VERSION = 1
-
-
-def _coordinates(keep: Any, N: int) -> np.ndarray:
-    """``keep`` as distinct indices into 0..N-1, or a typed error naming the argument."""
-    try:
-        k = np.asarray(list(keep))
-    except TypeError:
-        raise InvalidInputError("ProjectedPolytope: keep must be a sequence of coordinate "
-                                f"indices; got {type(keep).__name__}") from None
-    if k.size == 0:
-        raise InvalidInputError("ProjectedPolytope: keep must not be empty")
-    if k.dtype.kind not in "iu" and not (
-            k.dtype.kind == "f" and np.all(np.isfinite(k)) and np.all(k == np.round(k))):
-        raise InvalidInputError(
-            f"ProjectedPolytope: keep must hold integer coordinate indices; got {k.tolist()}")
-    k = k.astype(int).reshape(-1)
-    if k.min() < 0 or k.max() >= N:
-        raise DimensionMismatchError(
-            f"ProjectedPolytope: keep must lie in 0..{N - 1} for a lifted set of "
-            f"dimension {N}; got {k.tolist()}")
-    if np.unique(k).size != k.size:
-        raise InvalidInputError(f"ProjectedPolytope: keep contains repeated indices: "
-                                f"{k.tolist()}")
-    return k
 
 
 class ProjectedPolytope:
@@ -104,7 +81,7 @@ class ProjectedPolytope:
         if not isinstance(lifted, Polytope):
             raise InvalidInputError("ProjectedPolytope: lifted must be a Polytope; got "
                                     f"{type(lifted).__name__}")
-        k = _coordinates(keep, lifted.dim)
+        k = kept_coordinates(keep, lifted.dim)
         self._L = lifted
         self._keep = k
         self._aux = np.setdiff1d(np.arange(lifted.dim), k)
@@ -228,20 +205,7 @@ class ProjectedPolytope:
         depend on x.
         """
         if self._dual is None:
-            F, G, g, Fe, Ge, ge = self._blocks()
-            M = np.vstack([np.hstack([F, G]), np.hstack([Fe, Ge]), -np.hstack([Fe, Ge])])
-            r = np.r_[g, ge, -ge]
-            M, r, _ = normalize_rows(M, r, self._tol)
-            n = self.dim
-            Fx, Gz = M[:, :n], M[:, n:]
-            c = np.maximum(1.0, np.abs(r))
-            m = M.shape[0]
-            Aeq = np.vstack([Gz.T, c[None, :]])
-            beq = np.r_[np.zeros(Gz.shape[1]), 1.0]
-            lp = LinearProgram(np.zeros((0, m)), np.zeros(0), Aeq, beq,
-                               lower=np.zeros(m), upper=np.full(m, np.inf),
-                               tolerance=self._tol, n=m)
-            self._dual = (lp, Fx, r)
+            self._dual = membership_dual(self._blocks(), self._tol)
         return self._dual
 
     # ------------------------------------------------------------------ queries
@@ -471,19 +435,13 @@ class ProjectedPolytope:
             raise InvalidInputError("ProjectedPolytope.intersect: other must be a Polytope "
                                     f"or a ProjectedPolytope; got {type(other).__name__}")
         check_dims("ProjectedPolytope.intersect", ("S", self.dim), ("other", other.dim))
-        F, G, g, Fe, Ge, ge = self._blocks()
         if isinstance(other, Polytope):
             A2, b2, E2, e2 = other.hrep(minimal=False)
-            G2 = np.zeros((A2.shape[0], 0))
-            Ge2 = np.zeros((E2.shape[0], 0))
+            blocks2 = (A2, np.zeros((A2.shape[0], 0)), b2, E2, np.zeros((E2.shape[0], 0)), e2)
         else:
-            A2, G2, b2, E2, Ge2, e2 = other._blocks()
-        q, q2 = G.shape[1], G2.shape[1]
-        A = np.vstack([np.hstack([F, G, np.zeros((F.shape[0], q2))]),
-                       np.hstack([A2, np.zeros((A2.shape[0], q)), G2])])
-        E = np.vstack([np.hstack([Fe, Ge, np.zeros((Fe.shape[0], q2))]),
-                       np.hstack([E2, np.zeros((E2.shape[0], q)), Ge2])])
-        L = Polytope.from_hrep(A, np.r_[g, b2], Aeq=E, beq=np.r_[ge, e2], tolerance=self._tol)
+            blocks2 = other._blocks()
+        A, b, E, e = intersection_rows(self._blocks(), blocks2)
+        L = Polytope.from_hrep(A, b, Aeq=E, beq=e, tolerance=self._tol)
         return ProjectedPolytope(L, range(self.dim), tolerance=self._tol)
 
     def __and__(self, other: Any) -> ProjectedPolytope:
