@@ -11,7 +11,10 @@ examples use the small ``runcode`` directive of ``_ext/rsdocs.py``.
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import os
+import pkgutil
 import sys
 from pathlib import Path
 
@@ -58,6 +61,55 @@ numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 numpydoc_validation_checks: set[str] = set()
+
+PACKAGES = ("robustsets", "controllers", "cases")
+
+
+def _is_private_module(dotted: str) -> bool:
+    """A module of the packages with a private component (``robustsets._canonical_form``)."""
+    parts = dotted.split(".")
+    return parts[0] in PACKAGES and any(part.startswith("_") for part in parts)
+
+
+def _public_members(cls: type) -> bool:
+    """Whether ``cls`` defines a public method or property."""
+    return any(not name.startswith("_") and (inspect.isfunction(member)
+               or isinstance(member, (property, staticmethod, classmethod)))
+               for name, member in vars(cls).items())
+
+
+def inherit_from_private() -> dict[str, dict[str, str]]:
+    """The public classes that inherit public members from private mixins, per module.
+
+    ``{module: {class: bases}}``: autodoc shows only the members a class defines, so
+    ``Polytope.support`` (defined in ``robustsets._polytope_queries.PolytopeQueries``)
+    would be on no page.  The module template (``_templates/autosummary/module.rst``)
+    documents each such class on its own with ``:inherited-members: bases``, where
+    ``bases`` names every other class of the MRO (public ones are documented on their own
+    pages, ``object``'s and the standard library's members are not ours), so exactly the
+    members inherited from private modules are added and no object is documented twice.
+    """
+    found: dict[str, dict[str, str]] = {}
+    for pkg_name in PACKAGES:
+        pkg = importlib.import_module(pkg_name)
+        names = [pkg_name] + [info.name for info in pkgutil.walk_packages(
+            pkg.__path__, prefix=pkg_name + ".") if not _is_private_module(info.name)]
+        for mod_name in names:
+            module = importlib.import_module(mod_name)
+            for name, obj in vars(module).items():
+                if (name.startswith("_") or not inspect.isclass(obj)
+                        or obj.__module__ != mod_name):
+                    continue
+                bases = obj.__mro__[1:]
+                if not any(_is_private_module(b.__module__) and _public_members(b)
+                           for b in bases):
+                    continue
+                stop = sorted({b.__name__ for b in bases if not _is_private_module(b.__module__)})
+                found.setdefault(mod_name, {})[name] = ", ".join(stop)
+    return found
+
+
+autosummary_context = {"inherit_from_private": inherit_from_private()}
 
 # -- HTML
 html_theme = "alabaster"

@@ -1,8 +1,7 @@
 """Every public object of ``robustsets``, ``controllers`` and ``cases`` has a numpydoc docstring.
 
-The rule (CONTRIBUTING.md, "Docstrings"): every public function, class and method — a name
-without a leading underscore, defined (not imported) in a module whose dotted name has no
-component with a leading underscore — has a docstring with
+The rule (CONTRIBUTING.md, "Docstrings"): every public function, class and method has a
+docstring with
 
 * a summary line;
 * a ``Parameters`` section naming every parameter besides ``self``/``cls`` and private
@@ -16,6 +15,14 @@ component with a leading underscore — has a docstring with
   section;
 * no control character (TAB, backspace, form feed, ...): in a docstring that is not raw,
   ``\\tau`` or ``\\text`` written with one backslash becomes a TAB (use ``r\"\"\"``).
+
+Public objects are those the API shows (one definition, :func:`is_public_name` and
+:func:`is_public_module` below): a name without a leading underscore defined (not
+imported) in a module whose dotted name has no component with a leading underscore; the
+public methods and properties a public class inherits from a class defined in a private
+module of the packages (``Polytope.support`` from ``robustsets._polytope_queries``); and
+the names in a public module's ``__all__`` defined in a private module of the packages
+(``robustsets.conversion.affine_hull`` from ``robustsets._canonical_form``).
 
 Properties need only the summary.  The docstrings are read with numpydoc's own parser
 (:class:`numpydoc.docscrape.NumpyDocString`).  The test collects every offender and fails
@@ -56,6 +63,34 @@ NO_RETURN = {"None", "NoReturn", "Never", "typing.NoReturn", "typing_extensions.
 
 
 # ----------------------------------------------------------------------------- discovery
+# What "public" means, in one place: a name is public when it has no leading underscore;
+# a module is public when no component of its dotted name has one.  The checked objects
+# are (a) every public function and class *defined* in a public module, with the public
+# methods and properties defined in the class, (b) every public method or property a
+# public class inherits from a class defined in a private module of the three packages
+# (a mixin such as ``robustsets._polytope_queries.PolytopeQueries``), and (c) every name
+# in a public module's ``__all__`` whose object is defined in a private module of the
+# packages (a re-export such as ``robustsets.conversion.affine_hull``).
+def is_public_name(name: str) -> bool:
+    """A name is public when it has no leading underscore."""
+    return not name.startswith("_")
+
+
+def is_public_module(dotted: str) -> bool:
+    """A module is public when no component of its dotted name is private."""
+    return all(is_public_name(part) for part in dotted.split("."))
+
+
+def in_packages(dotted: str | None) -> bool:
+    """Whether the module ``dotted`` belongs to one of the three packages."""
+    return bool(dotted) and str(dotted).split(".")[0] in PACKAGES
+
+
+def is_private_package_module(dotted: str | None) -> bool:
+    """A module of the three packages that is not public (``robustsets._canonical_form``)."""
+    return in_packages(dotted) and not is_public_module(str(dotted))
+
+
 def public_modules() -> list[ModuleType]:
     """Import and return every public module of the three packages (recursively)."""
     mods: list[ModuleType] = []
@@ -63,7 +98,7 @@ def public_modules() -> list[ModuleType]:
         pkg = importlib.import_module(pkg_name)
         mods.append(pkg)
         for info in pkgutil.walk_packages(pkg.__path__, prefix=pkg_name + "."):
-            if any(part.startswith("_") for part in info.name.split(".")):
+            if not is_public_module(info.name):
                 continue
             mods.append(importlib.import_module(info.name))
     return mods
@@ -77,6 +112,36 @@ def _function(obj: Any) -> Callable[..., Any] | None:
     """The plain function behind ``obj`` (through ``functools`` wrappers), or None."""
     target = inspect.unwrap(obj) if callable(obj) else obj
     return target if inspect.isfunction(target) else None
+
+
+def private_bases(cls: type) -> list[type]:
+    """The classes of ``cls``'s MRO (itself excluded) defined in private package modules."""
+    return [base for base in cls.__mro__[1:]
+            if is_private_package_module(getattr(base, "__module__", None))]
+
+
+def inherited_from_private(cls: type) -> Iterator[tuple[type, str, Any, str]]:
+    """(base, name, object, kind) of the public members ``cls`` inherits from private bases.
+
+    Only the member that attribute lookup on ``cls`` finds is yielded: a method that
+    ``cls`` (or a class before the base in the MRO) overrides is not.
+    """
+    for base in private_bases(cls):
+        for name, member, kind in class_members(base):
+            owner = next(k for k in cls.__mro__ if name in vars(k))
+            if owner is base:
+                yield base, name, member, kind
+
+
+def reexported_from_private(module: ModuleType) -> list[tuple[str, Any]]:
+    """(name, object) of the names in ``module.__all__`` defined in private package modules."""
+    out = []
+    for name in getattr(module, "__all__", ()):
+        obj = getattr(module, name, None)
+        if (is_public_name(name) and (inspect.isclass(obj) or _function(obj) is not None)
+                and is_private_package_module(getattr(obj, "__module__", None))):
+            out.append((name, obj))
+    return out
 
 
 # ----------------------------------------------------------------------------- parsing
@@ -114,7 +179,7 @@ def _param_names(sig: inspect.Signature, drop_first: bool) -> list[str]:
         params = params[1:]
     out = []
     for p in params:
-        if p.name.startswith("_"):
+        if not is_public_name(p.name):
             continue  # a private keyword (internal use) is not part of the documented API
         if p.kind is inspect.Parameter.VAR_POSITIONAL:
             out.append("*" + p.name)
@@ -240,7 +305,7 @@ def check_class(cls: type) -> list[str]:
 def class_members(cls: type) -> Iterator[tuple[str, Any, str]]:
     """(name, object, kind) of the public methods and properties defined in ``cls``."""
     for name, member in vars(cls).items():
-        if name.startswith("_"):
+        if not is_public_name(name):
             continue
         if isinstance(member, (property, functools.cached_property)):
             yield name, member, "property"
@@ -252,31 +317,57 @@ def class_members(cls: type) -> Iterator[tuple[str, Any, str]]:
             yield name, member, "method"
 
 
+def check_member(member: Any, kind: str) -> list[str]:
+    """Problems of one class member of the given kind (see :func:`class_members`)."""
+    if kind == "property":
+        func = member.fget if isinstance(member, property) else member.func
+        parsed = parse(getattr(func, "__doc__", None))
+        if isinstance(parsed, str):
+            return [parsed]
+        return [] if parsed["Summary"] else ["no summary line"]
+    return check_function(member, is_method=(kind == "method"))
+
+
+def check_object(name: str, obj: Any) -> list[str]:
+    """Problems of a public class (with its own members) or function, prefixed by ``name``."""
+    out: list[str] = []
+    if inspect.isclass(obj):
+        out += [f"{name}: {p}" for p in check_class(obj)]
+        for mname, member, kind in class_members(obj):
+            out += [f"{name}.{mname}: {p}" for p in check_member(member, kind)]
+    elif _function(obj) is not None:
+        out += [f"{name}: {p}" for p in check_function(obj, is_method=False)]
+    return out
+
+
 def offenders_of(module: ModuleType) -> list[str]:
-    """Every public object of ``module`` whose docstring breaks the rule, with the problem."""
+    """Every public object defined in ``module`` whose docstring breaks the rule."""
     out: list[str] = []
     doc = module.__doc__ or ""
     if any(c in doc for c in CONTROL_CHARACTERS):
         out.append("module docstring: holds a control character (write r\"\"\")")
     for name, obj in sorted(vars(module).items()):
-        if name.startswith("_") or not _defined_in(obj, module):
+        if is_public_name(name) and _defined_in(obj, module):
+            out += check_object(name, obj)
+    return out
+
+
+def offenders_through(module: ModuleType) -> list[tuple[str, str]]:
+    """(defining module, problem) of what ``module`` exposes from private modules.
+
+    The public members its public classes inherit from private bases, and the names of
+    its ``__all__`` defined in private modules; each problem is named as the public API
+    shows it (``Polytope.support``, ``robustsets.conversion.affine_hull``).
+    """
+    out: list[tuple[str, str]] = []
+    for name, obj in sorted(vars(module).items()):
+        if not (is_public_name(name) and inspect.isclass(obj) and _defined_in(obj, module)):
             continue
-        if inspect.isclass(obj):
-            out += [f"{name}: {p}" for p in check_class(obj)]
-            for mname, member, kind in class_members(obj):
-                where = f"{name}.{mname}"
-                if kind == "property":
-                    func = member.fget if isinstance(member, property) else member.func
-                    parsed = parse(getattr(func, "__doc__", None))
-                    if isinstance(parsed, str):
-                        out.append(f"{where}: {parsed}")
-                    elif not parsed["Summary"]:
-                        out.append(f"{where}: no summary line")
-                else:
-                    out += [f"{where}: {p}" for p in
-                            check_function(member, is_method=(kind == "method"))]
-        elif _function(obj) is not None:
-            out += [f"{name}: {p}" for p in check_function(obj, is_method=False)]
+        for base, mname, member, kind in inherited_from_private(obj):
+            where = f"{name}.{mname} (from {base.__qualname__})"
+            out += [(base.__module__, f"{where}: {p}") for p in check_member(member, kind)]
+    for name, obj in reexported_from_private(module):
+        out += [(obj.__module__, p) for p in check_object(f"{module.__name__}.{name}", obj)]
     return out
 
 
@@ -289,13 +380,21 @@ def _relative_file(module: ModuleType) -> str:
 
 
 def collect() -> dict[str, list[str]]:
-    """Offenders of all public modules, keyed by file (relative to the repository)."""
+    """Offenders of all public modules, keyed by the file that defines them.
+
+    An object reached by two routes (a mixin inherited by two classes, a name re-exported
+    twice) is reported once per name it is shown under.
+    """
     by_file: dict[str, list[str]] = defaultdict(list)
     for module in public_modules():
         found = offenders_of(module)
         if found:
             by_file[_relative_file(module)] += found
-    return dict(by_file)
+        for defining, problem in offenders_through(module):
+            path = _relative_file(importlib.import_module(defining))
+            if problem not in by_file[path]:
+                by_file[path].append(problem)
+    return {path: items for path, items in by_file.items() if items}
 
 
 # ----------------------------------------------------------------------------- the checker
@@ -453,6 +552,83 @@ def test_checker_needs_the_stars_of_varargs():
         """
 
     assert check_function(f, is_method=False) == ["Parameters does not list *args"]
+
+
+class _Mixin:
+    """A mixin, as if defined in a private module of the package."""
+
+    __module__ = "robustsets._fake_mixin"
+
+    def shown(self, k: int) -> int:
+        """Inherited and public, but ``k`` and the return are not documented."""
+        return k
+
+    def overridden(self) -> None:
+        """Not reached through the public class."""
+
+    def _hidden(self) -> None:
+        pass
+
+
+class _PublicClass(_Mixin):
+    """A public class of a public module."""
+
+    __module__ = "robustsets.fake_public"
+
+    def overridden(self) -> None:
+        """Overrides the mixin's method."""
+
+
+def _reexported(a: int) -> int:
+    """Defined in a private module, re-exported through ``__all__``; ``a`` undocumented."""
+    return a
+
+
+_reexported.__module__ = "robustsets._fake_mixin"
+
+
+def _fake_public_module() -> ModuleType:
+    module = ModuleType("robustsets.fake_public")
+    module.PublicClass = _PublicClass  # type: ignore[attr-defined]
+    module.reexported = _reexported  # type: ignore[attr-defined]
+    module.textwrap = textwrap  # type: ignore[attr-defined]  # defined elsewhere: not checked
+    module.__all__ = ["PublicClass", "reexported", "textwrap"]  # type: ignore[attr-defined]
+    return module
+
+
+def test_what_public_means():
+    assert is_public_module("robustsets.conversion")
+    assert not is_public_module("robustsets._canonical_form")
+    assert is_private_package_module("controllers._x.y")
+    assert not is_private_package_module("numpy._core")
+    assert not is_public_name("_hidden")
+
+
+def test_checker_reaches_members_inherited_from_a_private_mixin():
+    assert [name for _, name, _, _ in inherited_from_private(_PublicClass)] == ["shown"]
+    found = offenders_through(_fake_public_module())
+    assert ("robustsets._fake_mixin",
+            "PublicClass.shown (from _Mixin): no Parameters section") in found
+    assert ("robustsets._fake_mixin",
+            "PublicClass.shown (from _Mixin): no Returns section") in found
+
+
+def test_checker_reaches_names_reexported_from_a_private_module():
+    module = _fake_public_module()
+    assert [name for name, _ in reexported_from_private(module)] == ["reexported"]
+    found = offenders_through(module)
+    assert ("robustsets._fake_mixin",
+            "robustsets.fake_public.reexported: no Parameters section") in found
+    assert len(found) == 4  # shown: 2 problems, reexported: 2 (Parameters, Returns)
+
+
+def test_the_package_exposes_private_mixins_and_reexports():
+    # the routes exist in the package, so the checks above are not vacuous there
+    polytope = importlib.import_module("robustsets.polytope")
+    conversion = importlib.import_module("robustsets.conversion")
+    inherited = {name for _, name, _, _ in inherited_from_private(polytope.Polytope)}
+    assert {"support", "contains", "affine_map"} <= inherited
+    assert "affine_hull" in dict(reexported_from_private(conversion))
 
 
 # ----------------------------------------------------------------------------- the rule
