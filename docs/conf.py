@@ -11,6 +11,7 @@ examples use the small ``runcode`` directive of ``_ext/rsdocs.py``.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import os
@@ -74,7 +75,8 @@ def _is_private_module(dotted: str) -> bool:
 def _public_members(cls: type) -> bool:
     """Whether ``cls`` defines a public method or property."""
     return any(not name.startswith("_") and (inspect.isfunction(member)
-               or isinstance(member, (property, staticmethod, classmethod)))
+               or isinstance(member, (property, functools.cached_property,
+                                          staticmethod, classmethod)))
                for name, member in vars(cls).items())
 
 

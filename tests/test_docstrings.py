@@ -631,6 +631,26 @@ def test_the_package_exposes_private_mixins_and_reexports():
     assert "affine_hull" in dict(reexported_from_private(conversion))
 
 
+def test_the_api_docs_show_what_the_classes_inherit_from_private_mixins():
+    # docs/conf.py picks the classes whose inherited members the API pages must show
+    # (docs/_templates/autosummary/module.rst); it must pick exactly the classes this
+    # test checks by that route.
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("_rs_docs_conf", ROOT / "docs" / "conf.py")
+    assert spec is not None and spec.loader is not None
+    conf = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(conf)
+    shown = {(mod, cls) for mod, classes in conf.inherit_from_private().items()
+             for cls in classes}
+    checked = {(module.__name__, name) for module in public_modules()
+               for name, obj in vars(module).items()
+               if is_public_name(name) and inspect.isclass(obj) and _defined_in(obj, module)
+               and any(True for _ in inherited_from_private(obj))}
+    assert ("robustsets.polytope", "Polytope") in checked
+    assert shown == checked
+
+
 # ----------------------------------------------------------------------------- the rule
 def test_every_public_object_has_a_numpydoc_docstring():
     offenders = collect()
