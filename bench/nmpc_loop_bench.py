@@ -1,0 +1,221 @@
+"""MPC loops of the three problem classes of issue 18 against CasADi (same per-step problem).
+
+Problems (bench/_nmpc_problems.py): a Van der Pol oscillator with a state bound (N = 20),
+a force-limited cart-pole (N = 30) and a unicycle tracking a circle with two inputs
+(N = 25); 10 % weaker input gain in the plant, state kicks at steps 20 and 40, 60 steps.
+
+Per step, all four solvers solve the *same* problem at the *same* measured state: the
+plant is driven by InPA-SQP's input, and each solver warm-starts from its own previous
+solution (ours: ``step`` with its shift; CasADi: the shifted primal and multipliers).
+The solvers are called in an order that rotates every step, so machine load hits all
+alike.  Tolerances: ``tol`` on ‖Λ‖_∞ for ours, ``tol_pr = tol_du = tol`` for sqpmethod,
+``tol`` for IPOPT (warm start, mu_init 1e-4).  Every kernel is built and every solver has
+made one untimed solve (the off-line k = 0 solve, all started from InPA-SQP's) before the
+clock starts.
+
+Rows per problem: median and p95 step time, QP solves and SQP iterations per step (CasADi:
+its iterations), the largest difference of the applied input u_0 from InPA-SQP's over the
+run (agreement to 1e-6 is the issue's accuracy target), steps with a bound active, and on
+InPA-SQP's row the ratios InPA/sqpmethod and InPA/IPOPT of the medians.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, cast
+
+import numpy as np
+
+from bench._nmpc_problems import LoopProblem, casadi_inputs, casadi_nlp, casadi_shift, problems
+from bench._nmpc_warm import warm_kernels
+from controllers.nmpc import ActiveSetSQP, InPASQP, NMPCResult
+
+#: largest difference of u_0 from InPA-SQP's that counts as "the same input"
+AGREE = 1e-6
+STEPS = 60
+TOL = 1e-8
+OURS = ("InPASQP", "ActiveSetSQP")
+PEERS = ("CasADi sqpmethod+qrqp", "CasADi IPOPT (warm)")
+
+
+class _Ours:
+    """One of our solvers in the loop: ``step`` at the measured state."""
+
+    def __init__(self, cls: type, ocp: Any, init: NMPCResult | None, x0: np.ndarray,
+                 initialization: str) -> None:
+        self.solver = cls(ocp, tol=TOL, max_iter=500, raise_on_failure=False,
+                          initialization=initialization)
+        res = self.solver.solve(x0, warm_start=init) if init is not None else self.solver.solve(x0)
+        self.first = res
+
+    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, float, float, bool]:
+        res = self.solver.step(x)
+        return (res.u[0].copy(), res.iterations, res.extra.get("sqp_iterations", np.nan),
+                bool(res.converged))
+
+
+class _Casadi:
+    """A CasADi nlpsol on the same per-step problem, warm-started from its last solution."""
+
+    def __init__(self, p: LoopProblem, solver: Any, data: dict[str, Any], first: NMPCResult
+                 ) -> None:
+        self.p, self.solver, self.d = p, solver, data
+        w0 = np.concatenate([np.concatenate([first.x[k], first.u[k]]) for k in range(p.N)]
+                            + [first.x[p.N]])
+        self.sol = self._solve(first.x[0], w0, None, None)
+        self.first_u = casadi_inputs(p, np.asarray(self.sol["x"]).ravel())
+
+    def _solve(self, x: np.ndarray, w0: np.ndarray, lx: np.ndarray | None,
+               lg: np.ndarray | None) -> Any:
+        kw: dict[str, Any] = {"x0": w0, "p": x, "lbx": self.d["lbx"], "ubx": self.d["ubx"],
+                              "lbg": self.d["lbg"], "ubg": self.d["ubg"]}
+        if lx is not None:
+            kw.update(lam_x0=lx, lam_g0=lg)
+        return self.solver(**kw)
+
+    def __call__(self, x: np.ndarray) -> tuple[np.ndarray, float, float, bool]:
+        w0, lx, lg = casadi_shift(self.p, np.asarray(self.sol["x"]), np.asarray(self.sol["lam_x"]),
+                                  np.asarray(self.sol["lam_g"]))
+        self.sol = self._solve(x, w0, lx, lg)
+        st = self.solver.stats()
+        wv = np.asarray(self.sol["x"]).ravel()
+        its = float(st.get("iter_count", np.nan))
+        return wv[self.p.nx: self.p.nx + self.p.nu].copy(), its, its, bool(st.get("success"))
+
+
+def _casadi_solvers(p: LoopProblem) -> tuple[dict[str, Any], dict[str, Any]] | str:
+    try:
+        import casadi as ca
+    except ImportError:
+        return "casadi not installed"
+    data = casadi_nlp(p)
+    nlp = data["nlp"]
+    made = {
+        PEERS[0]: ca.nlpsol("sq", "sqpmethod", nlp, cast(Any, {
+            "qpsol": "qrqp", "print_time": False, "print_header": False,
+            "print_iteration": False, "print_status": False, "error_on_fail": False,
+            "max_iter": 200, "tol_pr": TOL, "tol_du": TOL,
+            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
+                              "error_on_fail": False}})),
+        PEERS[1]: ca.nlpsol("ip", "ipopt", nlp, cast(Any, {
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "error_on_fail": False, "ipopt.tol": TOL, "ipopt.max_iter": 500,
+            "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+            "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})),
+    }
+    return made, data
+
+
+def _active(res: NMPCResult) -> bool:
+    """Whether the solution holds a bound with equality anywhere on the horizon (its final
+    working set of input or state bounds is not empty)."""
+    return bool(np.any(res.active) or np.any(res.active_state))
+
+
+def loop(p: LoopProblem, steps: int = STEPS) -> dict[str, Any]:
+    """Run the closed loop of ``p`` (see the module docstring); per-solver arrays.
+
+    No noise: the plant mismatch and the kicks are the disturbances, so a rerun sees the
+    same states."""
+    ocp = p.ocp()
+    warm_kernels(ocp)
+    inpa = _Ours(InPASQP, ocp, None, p.x0, p.initialization)
+    runners: dict[str, Any] = {OURS[0]: inpa, OURS[1]: _Ours(ActiveSetSQP, ocp, inpa.first, p.x0,
+                                                              p.initialization)}
+    first_u: dict[str, np.ndarray] = {OURS[1]: runners[OURS[1]].first.u}
+    peers = _casadi_solvers(p)
+    skipped = peers if isinstance(peers, str) else None
+    if not isinstance(peers, str):
+        made, data = peers
+        for name, solver in made.items():
+            runners[name] = _Casadi(p, solver, data, inpa.first)
+            first_u[name] = runners[name].first_u
+    out: dict[str, Any] = {n: {"times": [], "qp": [], "sqp": [], "u": [], "ok": []}
+                           for n in runners}
+    names = list(runners)
+    x = p.x0.copy()
+    u_apply = inpa.first.u[0]
+    active = 0
+    for k in range(steps):
+        x = p.plant(x, u_apply) + p.kicks.get(k, 0.0)
+        order = names[k % len(names):] + names[: k % len(names)]
+        for name in order:
+            t0 = time.perf_counter()
+            u0, qp, sqp, ok = runners[name](x)
+            out[name]["times"].append(time.perf_counter() - t0)
+            for key, v in (("qp", qp), ("sqp", sqp), ("u", u0), ("ok", ok)):
+                out[name][key].append(v)
+        u_apply = out[OURS[0]]["u"][-1]
+        active += _active(inpa.solver.last_result)
+    ref = np.array(out[OURS[0]]["u"])
+    for name in names:
+        r = out[name]
+        for key in ("times", "qp", "sqp", "u", "ok"):
+            r[key] = np.array(r[key])
+        r["diff"] = float(np.abs(r["u"] - ref).max())
+        if name in first_u:
+            r["diff_first"] = float(np.abs(first_u[name][0] - inpa.first.u[0]).max())
+    out["active_steps"] = active
+    out["skipped"] = skipped
+    return out
+
+
+def _rows(p: LoopProblem, r: dict[str, Any], steps: int) -> list[dict[str, Any]]:
+    case = f"{p.name} MPC N={p.N} ({steps} steps)"
+    med = {n: float(np.median(r[n]["times"])) for n in r if isinstance(r[n], dict)}
+    rows = []
+    for name in (*OURS, *PEERS):
+        if name not in r:
+            continue
+        rr = r[name]
+        lib = f"robustsets {name}" if name in OURS else name
+        agree = name == OURS[0] or rr["diff"] <= AGREE
+        note = (f"QP solves/step {rr['qp'].mean():.2f}, SQP iterations/step "
+                f"{np.nanmean(rr['sqp']):.2f}" if name in OURS
+                else f"iterations/step {np.nanmean(rr['qp']):.2f}")
+        note += f"; not converged {int((~rr['ok']).sum())}"
+        if name != OURS[0]:
+            note += (f"; max |u0 - u0(InPA)| {rr['diff']:.1e} "
+                     f"({'agrees' if agree else 'DISAGREES'} to {AGREE:g})")
+        else:
+            note += (f"; a bound active (InPA's working set) in {r['active_steps']}/{steps} "
+                     "steps; "
+                     + "; ".join(f"InPA/{k.split()[1]} {med[name] / med[k]:.2f}"
+                                 for k in PEERS if k in med)
+                     + f"; InPA/SQP {med[name] / med[OURS[1]]:.2f}")
+        rows.append({"case": case, "library": lib, "median_s": med[name],
+                     "p95_s": float(np.percentile(rr["times"], 95)),
+                     "ok": bool(agree and rr["ok"].all()), "note": note,
+                     "qp_per_step": float(rr["qp"].mean()), "max_u_diff": rr["diff"]})
+    if r["skipped"]:
+        rows.append({"case": case, "library": "casadi", "median_s": None, "p95_s": None,
+                     "ok": False, "note": r["skipped"]})
+    return rows
+
+
+def run(quick: bool = False) -> list[dict[str, Any]]:
+    """Rows of the three MPC loops (see the module docstring).
+
+    Parameters
+    ----------
+    quick
+        Unused: the three loops of 60 steps take about ten seconds with warm caches.
+
+    Returns
+    -------
+    list of dict
+        Four rows per problem (InPASQP, ActiveSetSQP, sqpmethod+qrqp, IPOPT) with
+        ``qp_per_step`` and ``max_u_diff`` besides the runner's keys.
+    """
+    rows: list[dict[str, Any]] = []
+    for p in problems():
+        rows += _rows(p, loop(p), STEPS)
+    return rows
+
+
+if __name__ == "__main__":
+    for row in run(quick="--quick" in sys.argv):
+        med = row["median_s"]
+        print(f"{row['case']:<42} {row['library']:<34} "
+              f"{'-' if med is None else f'{med * 1e3:7.3f} ms'} {row['ok']!s:<5} {row['note']}")
