@@ -39,31 +39,41 @@ def work(tmp_path, monkeypatch):
 def _warm_compiled_kernels() -> str:
     """Compile (or load from the disk cache) the NMPC kernels that most tests use.
 
-    numba compiles a kernel at its first call: without this warm-up the recursion kernels
-    (~13 s cold on 2 cores) and the test library's models (~5 s each) would land in the
-    duration of whichever test happened to run first.  Runs once, in the process that
-    starts the session (with pytest-xdist, in the controller, before the workers start;
-    they then load the kernels from numba's disk cache).
+    numba compiles a kernel at its first call: without this warm-up the engine kernels
+    (~17 s cold) and the test library's models (~5 s each) would land in the duration of
+    whichever test happened to run first.
+    :class:`~controllers.nmpc.compiled.warmup.EngineWarmUp` compiles the engine kernels in
+    a child process while this one traces and builds the two models (on 2 cores the cold
+    warm-up takes about as long as the engine kernels alone); the solves then only load
+    them.  Runs once, in the process that starts the session (with
+    pytest-xdist, in the controller, before the workers start; they then load the kernels
+    from numba's disk cache).
     """
     import time
 
     import numpy as np
 
     from controllers.nmpc import ActiveSetSQP, compiled
+    from controllers.nmpc.compiled.warmup import EngineWarmUp
 
     if not compiled.enabled():
         return "compiled NMPC kernels off (numba missing or ROBUSTSETS_JIT=0)"
     import sys
 
+    t0 = time.perf_counter()
+    job = EngineWarmUp.start()  # the child compiles while the models are traced and built
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), "nmpc"))
     from nmpc_testlib import pendulum_ocp, ship_ocp
 
-    t0 = time.perf_counter()
-    for ocp, x0 in ((pendulum_ocp(N=8), np.array([np.pi - 0.2, 0.0, 0.0, 0.0])),
-                    (ship_ocp(N=8), np.array([1.0, 1.0, 0.0, 0.0, 0.3]))):
-        ocp.model.jit_after = 0
-        ActiveSetSQP(ocp).solve(x0)  # recursion and model kernels at their first use
-    return f"compiled NMPC kernels warmed in {time.perf_counter() - t0:.1f} s"
+    problems = ((pendulum_ocp(N=8), np.array([np.pi - 0.2, 0.0, 0.0, 0.0])),
+                (ship_ocp(N=8), np.array([1.0, 1.0, 0.0, 0.0, 0.3])))
+    report = job.finish(*(ocp for ocp, _ in problems))
+    for ocp, x0 in problems:
+        ActiveSetSQP(ocp).solve(x0)  # loads the engine kernels (or compiles what is left)
+    return (f"compiled NMPC kernels warmed in {time.perf_counter() - t0:.1f} s "
+            f"(engine kernels: {report.engine}"
+            + (f", {report.engine_seconds:.1f} s in a child process" if report.engine_seconds
+               else "") + ")")
 
 
 def _runs_nmpc_tests(args: list[str]) -> bool:
@@ -74,7 +84,9 @@ def _runs_nmpc_tests(args: list[str]) -> bool:
     root = os.path.dirname(os.path.abspath(__file__))
     for p in paths:
         full = os.path.abspath(p)
-        if full == root or "nmpc" in full or full.startswith(os.path.join(root, "cases")):
+        rel = os.path.relpath(full, root)  # "nmpc" in the checkout's own path does not count
+        if (full == root or root.startswith(full + os.sep) or "nmpc" in rel
+                or rel.split(os.sep)[0] == "cases"):
             return True
     return False
 

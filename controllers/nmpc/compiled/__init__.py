@@ -251,3 +251,6 @@ def module_from_source(source: str, tag: str) -> ModuleType:
     spec.loader.exec_module(mod)
     _MODULES[name] = mod
     return mod
+
+
+from .warmup import warm_up as warm_up  # noqa: E402  (warmup needs the names above)

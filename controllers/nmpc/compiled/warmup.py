@@ -1,0 +1,444 @@
+"""Cold compile on two cores: the engine's kernels in a child process, the model's here.
+
+numba compiles a ``cache=True`` kernel at its first call and writes it to its disk cache;
+later processes load it (milliseconds).  On a machine that never ran the engine, the first
+solve of a pendulum MPC compiles two independent groups, one after the other, on one core:
+
+* the *engine* kernels (``recursion_kernels``, ``qp_kernels``, ``ne_kernels``,
+  ``kkt_kernels``, ``gradient_kernels``: every ``*_kernels`` module of this package but
+  ``model_kernels``) -- they take float64/bool/int C-contiguous arrays of any shape, so one
+  compiled signature serves every model;
+* the *model* kernels (:class:`~controllers.nmpc.compiled.model_backend.ModelKernels`):
+  generated per model, and ``gradient_kernels`` (``linearize`` calls it only for a model
+  with compiled kernels).
+
+:func:`warm_up` compiles the two groups at the same time: a child interpreter (a fresh
+``python`` process, never a fork of the caller) solves a small built-in problem, which
+compiles every engine kernel those solves call and writes numba's disk cache, while the
+caller builds the model kernels of the problems it names and linearises each once (which
+compiles the gradient kernel, the shorter path).  When both are done the
+caller's first solve loads the engine kernels from the disk cache.
+
+Nothing starts it implicitly: a solve never spawns a process.  The explicit call, the
+bench's warm-up (bench/_nmpc_warm.py) and the test session's warm-up (tests/conftest.py)
+use it.  A marker file in :func:`~controllers.nmpc.compiled.cache_dir`, named by a hash of
+the engine kernel sources, the numba version and ``NUMBA_CACHE_DIR``, says that the child
+ran to the end on this machine; ``engine="auto"`` then skips the child (deleting the cache
+directory or numba's cache is safe: the kernels are compiled again on demand).
+
+Cost: the child's wall time (interpreter start, imports, compile or load of the engine
+kernels) runs beside the model builds; :func:`warm_up` returns after both.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import math
+import os
+import pkgutil
+import subprocess
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from robustsets.errors import InvalidInputError
+
+from . import cache_dir, enabled, numba
+
+__all__ = ["WarmUpReport", "EngineWarmUp", "warm_up", "engine_kernel_modules"]
+
+#: the values of :func:`warm_up`'s ``engine`` argument
+ENGINE_MODES = ("auto", "always", "never")
+_RESULT = "RS_WARMUP_RESULT "
+
+
+@dataclass(frozen=True)
+class WarmUpReport:
+    """What :func:`warm_up` did and how long each part took.
+
+    Attributes
+    ----------
+    engine
+        ``"child"`` (a child process compiled or loaded the engine kernels), ``"cached"``
+        (the marker said they were compiled before; no child), ``"skipped"``
+        (``engine="never"``), ``"off"`` (compiled path off: numba missing or
+        ``ROBUSTSETS_JIT=0``), or ``"failed"`` (the child failed; see ``error``).
+    engine_seconds, engine_cpu_seconds
+        Wall time of the child from start to result, and its CPU time (0 without a child).
+    compiled, loaded
+        Engine kernels (``module.function``) the child compiled, and those it loaded from
+        numba's disk cache.
+    unused
+        Engine kernels the child's solves did not call (compiled at their first call in
+        the caller, if it needs them).
+    model_seconds
+        Seconds to build (compile or load) the model kernels of each problem, in order.
+    seconds
+        Wall time of the whole call.
+    error
+        The child's error message when ``engine == "failed"``, else ``""``.
+    """
+
+    engine: str
+    engine_seconds: float = 0.0
+    engine_cpu_seconds: float = 0.0
+    compiled: tuple[str, ...] = ()
+    loaded: tuple[str, ...] = ()
+    unused: tuple[str, ...] = ()
+    model_seconds: tuple[float, ...] = field(default_factory=tuple)
+    seconds: float = 0.0
+    error: str = ""
+
+
+def engine_kernel_modules() -> list[str]:
+    """Names of the engine kernel modules: every ``*_kernels`` module of this package but
+    the model's source generator ``model_kernels``.
+
+    Returns
+    -------
+    list of str
+        Fully qualified module names, sorted (found on disk, not imported).
+
+    Notes
+    -----
+    Found by name, so a kernel module added or split later is included without a list to
+    keep up to date.  Cost: one directory listing.
+    """
+    here = Path(__file__).resolve().parent
+    return sorted(f"{__package__}.{m.name}" for m in pkgutil.iter_modules([str(here)])
+                  if m.name.endswith("_kernels") and m.name != "model_kernels")
+
+
+def _dispatchers() -> list[tuple[str, Any]]:
+    """``(module.function, dispatcher)`` of every numba dispatcher the engine kernel
+    modules define (imports them, and so numba)."""
+    is_jitted = numba().extending.is_jitted
+    out = []
+    for name in engine_kernel_modules():
+        mod = importlib.import_module(name)
+        short = name.rsplit(".", 1)[1]
+        for attr, obj in sorted(vars(mod).items()):
+            if is_jitted(obj) and getattr(obj, "__module__", None) == name:
+                out.append((f"{short}.{attr}", obj))
+    return out
+
+
+def _marker() -> Path:
+    """Marker of a completed engine warm-up, named by what decides numba's cache entries."""
+    key = hashlib.sha256()
+    for name in engine_kernel_modules():
+        key.update(name.encode())
+        key.update((Path(__file__).resolve().parent / f"{name.rsplit('.', 1)[1]}.py")
+                   .read_bytes())
+    nb = numba()
+    key.update(str(getattr(nb, "__version__", "")).encode())
+    key.update(os.environ.get("NUMBA_CACHE_DIR", "").encode())
+    key.update(sys.version.encode())
+    return cache_dir() / f"_rs_engine_{key.hexdigest()[:20]}"
+
+
+def _small_problem() -> tuple[Any, Any]:
+    """The built-in problem whose solves call the engine kernels: a damped pendulum with
+    input bounds (active at the start) and a speed bound, N = 8 (one problem: the kernels
+    have one signature each, whatever the shapes and active sets)."""
+    import numpy as np
+
+    from .. import OptimalControlProblem, ops
+
+    def dyn(x: Any, u: Any) -> Any:
+        return np.array([x[0] + 0.1 * x[1], x[1] + 0.1 * (-ops.sin(x[0]) - 0.2 * x[1] + u[0])])
+
+    def cost(x: Any, u: Any) -> Any:
+        return x[0] * x[0] + 0.1 * x[1] * x[1] + 0.01 * u[0] * u[0]
+
+    def term(x: Any) -> Any:
+        return 10.0 * (x[0] * x[0] + x[1] * x[1])
+
+    def bounds(x: Any, u: Any) -> Any:
+        return np.array([u[0] - 0.5, -u[0] - 0.5])
+
+    def speed(x: Any) -> Any:
+        return np.array([-x[1] - 0.6])
+
+    return OptimalControlProblem(2, 1, 8, dyn, cost, term, bounds, speed), np.array([1.0, 0.0])
+
+
+def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
+    """The child: solve the small problem (the engine kernels compile or load), print a
+    JSON result line (see :data:`_RESULT`)."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        import numpy as np
+
+        from .. import ActiveSetSQP, InPASQP
+
+        ocp, x0 = _small_problem()
+        ocp.model.jit_after = sys.maxsize  # the model stays on its NumPy path here
+        ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
+        inpa = InPASQP(ocp, raise_on_failure=False)
+        res = inpa.solve(x0)
+        for _ in range(3):  # warm steps: the shift and the NE correction
+            res = inpa.step(res.x[1] + np.array([0.01, -0.01]))
+        compiled, loaded, unused = [], [], []
+        for name, disp in _dispatchers():
+            stats = disp.stats
+            if sum(stats.cache_misses.values()):
+                compiled.append(name)
+            elif sum(stats.cache_hits.values()):
+                loaded.append(name)
+            elif not disp.signatures:
+                unused.append(name)
+        out: dict[str, Any] = {"compiled": compiled, "loaded": loaded, "unused": unused}
+    except BaseException as exc:
+        out = {"error": f"{type(exc).__name__}: {exc}"}
+    out.update(seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0)
+    sys.stdout.write(_RESULT + json.dumps(out) + "\n")
+    sys.stdout.flush()
+
+
+def _start_child() -> subprocess.Popen[str]:
+    """A fresh interpreter running :func:`_child_main`, with this package importable."""
+    root = str(Path(__file__).resolve().parents[3])
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
+    code = f"from {__name__} import _child_main; _child_main()"
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
+def _child_result(proc: subprocess.Popen[str], timeout: float) -> dict[str, Any]:
+    """The child's result line, or ``{"error": ...}``."""
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        return {"error": f"the engine warm-up child did not finish in {timeout:g} s"}
+    for line in reversed(out.splitlines()):
+        if line.startswith(_RESULT):
+            return dict(json.loads(line[len(_RESULT):]))
+    tail = " | ".join(err.strip().splitlines()[-3:])
+    return {"error": f"the engine warm-up child exited with code {proc.returncode}: {tail}"}
+
+
+def _build_model(p: Any) -> float:
+    """Build ``p``'s model kernels and linearise once at zeros (the compiled gradient
+    assembly of ``linearize`` runs only with model kernels, so the child cannot reach it);
+    returns the seconds."""
+    import numpy as np
+
+    t = time.perf_counter()
+    kernels = getattr(p.model, "kernels", None)  # a CallableModel has none
+    if kernels is not None and kernels.build() is not None:
+        N, nx = p.N, p.nx
+        with np.errstate(all="ignore"):
+            p.linearize(np.zeros((N + 1, nx)), np.zeros((N, p.nu)), np.zeros((N + 1, nx)),
+                        np.zeros((N, p.nc)), np.zeros((N + 1, p.ncs)), second_order=False)
+    return time.perf_counter() - t
+
+
+def _check_timeout(timeout: Any, where: str) -> None:
+    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not (
+            math.isfinite(timeout) and timeout > 0):
+        raise InvalidInputError(f"{where}: timeout must be a positive number, got {timeout!r}")
+
+
+class EngineWarmUp:
+    """An engine warm-up in progress: the child started by :meth:`start`, waited for by
+    :meth:`finish` (which first builds the models' kernels here).
+
+    Use it to start the child *before* the problems exist, so that their tracing and
+    code generation (seconds for a pendulum) also run beside the engine compile::
+
+        job = EngineWarmUp.start()
+        ocp = OptimalControlProblem.from_continuous(...)
+        report = job.finish(ocp)
+
+    :func:`warm_up` is ``EngineWarmUp.start(engine).finish(*problems)``.
+
+    Parameters
+    ----------
+    mode
+        What :meth:`start` decided (``"child"``, ``"cached"``, ``"skipped"``, ``"off"``).
+    proc
+        The child process, or None.
+    t0
+        ``time.perf_counter()`` at the start.
+    """
+
+    def __init__(self, mode: str, proc: subprocess.Popen[str] | None, t0: float) -> None:
+        self.mode = mode
+        self.proc = proc
+        self.t0 = t0
+        self._marker = _marker() if mode == "child" else None
+
+    @classmethod
+    def start(cls, engine: str = "auto") -> EngineWarmUp:
+        """Start the child that compiles the engine kernels, if it is needed.
+
+        Parameters
+        ----------
+        engine
+            ``"auto"``: start the child unless the marker of a completed warm-up is in
+            :func:`~controllers.nmpc.compiled.cache_dir`; ``"always"``: start it anyway
+            (it then only loads what is cached); ``"never"``: no child.
+
+        Returns
+        -------
+        EngineWarmUp
+            The job; call :meth:`finish`.  Cost: one process start (returns at once).
+
+        Raises
+        ------
+        InvalidInputError
+            When ``engine`` is not one of :data:`ENGINE_MODES`.
+        """
+        t0 = time.perf_counter()
+        if engine not in ENGINE_MODES:
+            raise InvalidInputError(
+                f"warm_up: engine must be one of {ENGINE_MODES}, got {engine!r}")
+        if not enabled():
+            return cls("off", None, t0)
+        if engine == "never":
+            return cls("skipped", None, t0)
+        if engine == "auto" and _marker().exists():
+            return cls("cached", None, t0)
+        return cls("child", _start_child(), t0)
+
+    def finish(self, *problems: Any, timeout: float = 900.0) -> WarmUpReport:
+        """Build the model kernels of ``problems`` here, then wait for the child.
+
+        Parameters
+        ----------
+        *problems
+            :class:`~controllers.nmpc.OptimalControlProblem` instances whose model
+            kernels are built in this process (each is also linearised once at zeros,
+            which compiles the gradient kernel of ``linearize``).
+        timeout
+            Seconds to wait for the child after the model builds; a child still running
+            then is killed and the report says ``"failed"``.
+
+        Returns
+        -------
+        WarmUpReport
+            What ran and how long each part took.
+
+        Raises
+        ------
+        InvalidInputError
+            When a problem is not an OptimalControlProblem or ``timeout`` is not a
+            positive number (the child is stopped first).
+
+        Warns
+        -----
+        RuntimeWarning
+            When the child fails: the engine kernels then compile at the first solve, in
+            this process, as without the warm-up.
+        """
+        from ..problem import OptimalControlProblem
+
+        try:
+            for i, p in enumerate(problems):
+                if not isinstance(p, OptimalControlProblem):
+                    raise InvalidInputError(
+                        f"warm_up: problems[{i}] must be an OptimalControlProblem, got "
+                        f"{type(p).__name__}")
+            _check_timeout(timeout, "warm_up")
+        except InvalidInputError:
+            self._stop()
+            raise
+        if self.mode == "off":
+            return WarmUpReport("off", model_seconds=tuple(0.0 for _ in problems),
+                                seconds=time.perf_counter() - self.t0)
+        model_seconds = tuple(_build_model(p) for p in problems)
+        if self.proc is None:
+            return WarmUpReport(self.mode, model_seconds=model_seconds,
+                                seconds=time.perf_counter() - self.t0)
+        got = _child_result(self.proc, timeout)
+        self.proc = None
+        common: dict[str, Any] = {"engine_seconds": float(got.get("seconds", 0.0)),
+                                  "engine_cpu_seconds": float(got.get("cpu_seconds", 0.0)),
+                                  "model_seconds": model_seconds,
+                                  "seconds": time.perf_counter() - self.t0}
+        if "error" in got:
+            warnings.warn(f"warm_up: {got['error']}; the engine kernels compile at the "
+                          "first solve instead", RuntimeWarning, stacklevel=2)
+            return WarmUpReport("failed", error=str(got["error"]), **common)
+        if self._marker is not None:
+            try:
+                self._marker.touch()
+            except OSError:
+                pass
+        return WarmUpReport("child", compiled=tuple(got["compiled"]),
+                            loaded=tuple(got["loaded"]), unused=tuple(got["unused"]), **common)
+
+    def _stop(self) -> None:
+        if self.proc is not None:
+            self.proc.kill()
+            self.proc.communicate()
+            self.proc = None
+
+
+def warm_up(*problems: Any, engine: str = "auto", timeout: float = 900.0) -> WarmUpReport:
+    """Compile the engine's kernels in a child process while this one builds the models'.
+
+    After the call, a solve of any of ``problems`` compiles nothing: its model kernels
+    are built here, the engine kernels sit in numba's disk cache (written by the child)
+    and load at the first solve.  With the compiled path off it does nothing.  The same
+    as ``EngineWarmUp.start(engine).finish(*problems, timeout=timeout)``; start the
+    :class:`EngineWarmUp` before building the problems to overlap their tracing too.
+
+    Parameters
+    ----------
+    *problems
+        :class:`~controllers.nmpc.OptimalControlProblem` instances whose model kernels
+        are built in this process (none: only the engine kernels).  A problem with
+        callable derivatives (no generated model) has nothing to build.
+    engine
+        ``"auto"``: start the child unless the marker of a completed warm-up is in
+        :func:`~controllers.nmpc.compiled.cache_dir`; ``"always"``: start it anyway
+        (it then only loads what is cached); ``"never"``: no child.
+    timeout
+        Seconds to wait for the child after the model builds; a child still running
+        then is killed and the report says ``"failed"``.
+
+    Returns
+    -------
+    WarmUpReport
+        What ran and how long each part took.
+
+    Raises
+    ------
+    InvalidInputError
+        When a problem is not an OptimalControlProblem, ``engine`` is not one of
+        :data:`ENGINE_MODES`, or ``timeout`` is not a positive number.
+
+    Warns
+    -----
+    RuntimeWarning
+        When the child fails: the engine kernels then compile at the first solve, in
+        this process, as without the warm-up.
+
+    Notes
+    -----
+    Wall time: about max(engine compile, sum of model builds) plus the child's
+    interpreter start (~1-2 s) on two free cores; on one core about their sum.  The child
+    inherits the environment, so numba's cache location (``NUMBA_CACHE_DIR``) and
+    ``ROBUSTSETS_CACHE_DIR`` are the caller's.
+    """
+    _check_timeout(timeout, "warm_up")
+    if engine not in ENGINE_MODES:  # before any problem check starts a child
+        raise InvalidInputError(f"warm_up: engine must be one of {ENGINE_MODES}, got {engine!r}")
+    from ..problem import OptimalControlProblem
+
+    for i, p in enumerate(problems):
+        if not isinstance(p, OptimalControlProblem):
+            raise InvalidInputError(
+                f"warm_up: problems[{i}] must be an OptimalControlProblem, got "
+                f"{type(p).__name__}")
+    return EngineWarmUp.start(engine).finish(*problems, timeout=timeout)

@@ -1,0 +1,139 @@
+"""controllers.nmpc.compiled.warmup: the engine kernels compiled in a child process.
+
+What is compared: the engine kernels the child reports (compiled or loaded from numba's
+disk cache) against the kernels a pendulum MPC in *this* process actually calls (found
+from the dispatchers' compiled signatures); the marker logic against a second call; and
+the failure paths against a child that exits or hangs.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from nmpc_testlib import pendulum_ocp
+
+from controllers.nmpc import InPASQP, compiled
+from controllers.nmpc.compiled import warmup
+from robustsets.errors import InvalidInputError
+
+needs_numba = pytest.mark.skipif(not compiled.enabled(), reason="compiled path off")
+
+
+@pytest.mark.parametrize("kw, word", [
+    ({"engine": "sometimes"}, "engine"),
+    ({"engine": None}, "engine"),
+    ({"timeout": 0}, "timeout"),
+    ({"timeout": -1.0}, "timeout"),
+    ({"timeout": float("nan")}, "timeout"),
+    ({"timeout": True}, "timeout"),
+    ({"timeout": "10"}, "timeout"),
+])
+def test_bad_arguments_are_named(kw, word):
+    with pytest.raises(InvalidInputError, match=word):
+        warmup.warm_up(**kw)
+
+
+def test_a_problem_that_is_not_one_is_named():
+    with pytest.raises(InvalidInputError, match=r"problems\[1\].*dict"):
+        warmup.warm_up(pendulum_ocp(N=4), {"N": 4})
+
+
+def test_nothing_runs_with_the_compiled_path_off(monkeypatch):
+    def no_child():
+        raise AssertionError("a child was started with the compiled path off")
+
+    monkeypatch.setattr(warmup, "_start_child", no_child)
+    ocp = pendulum_ocp(N=4)
+    with compiled.disabled():
+        rep = warmup.warm_up(ocp, engine="always")
+    assert rep.engine == "off" and rep.engine_seconds == 0.0
+    assert len(rep.model_seconds) == 1
+    assert ocp.model.kernels.mod is None  # nor was the model compiled
+
+
+def test_engine_kernel_modules_are_the_kernel_files():
+    names = warmup.engine_kernel_modules()
+    assert "controllers.nmpc.compiled.recursion_kernels" in names
+    assert "controllers.nmpc.compiled.model_kernels" not in names  # the source generator
+    assert all(n.endswith("_kernels") for n in names)
+
+
+@needs_numba
+def test_child_covers_what_a_pendulum_mpc_calls():
+    ocp = pendulum_ocp(N=10)  # the session's cache directory: its model is built there
+    rep = warmup.warm_up(ocp, engine="always")
+    assert rep.engine == "child", rep.error
+    assert rep.engine_seconds > 0 and rep.engine_cpu_seconds > 0
+    assert ocp.model.kernels.mod is not None  # the model was built in this process
+    child = set(rep.compiled) | set(rep.loaded)
+    # what a pendulum MPC calls in this process (signatures compiled or loaded here)
+    solver = InPASQP(ocp, raise_on_failure=False)
+    res = solver.solve(np.array([np.pi - 0.4, 0.0, 0.2, 0.0]))
+    for _ in range(3):
+        res = solver.step(res.x[1] + 0.01)
+    used = {name for name, disp in warmup._dispatchers() if disp.signatures}
+    assert used, "the compiled path is on, so the MPC must have called engine kernels"
+    # only the gradient assembly (reached through linearize with model kernels, which the
+    # caller warms itself) may be missing from the child's list
+    assert {n for n in used - child if not n.startswith("gradient_kernels.")} == set()
+    assert not set(rep.compiled) & set(rep.loaded)
+    # the marker written by the completed child makes the next call skip it; "never"
+    # never starts it
+    again = warmup.warm_up(ocp)
+    assert again.engine == "cached" and again.engine_seconds == 0.0
+    assert warmup.warm_up(engine="never").engine == "skipped"
+
+
+def _fake_child(code: str, started: list | None = None):
+    def start() -> subprocess.Popen[str]:
+        proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        if started is not None:
+            started.append(proc)
+        return proc
+    return start
+
+
+@needs_numba
+def test_a_failing_child_warns_and_says_why(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBUSTSETS_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(warmup, "_start_child",
+                        _fake_child("import sys; print('boom', file=sys.stderr); sys.exit(3)"))
+    with pytest.warns(RuntimeWarning, match="code 3: boom"):
+        rep = warmup.warm_up(engine="auto")
+    assert rep.engine == "failed" and "boom" in rep.error
+    with pytest.warns(RuntimeWarning):  # no marker after a failure: the child runs again
+        assert warmup.warm_up(engine="auto").engine == "failed"
+
+
+@needs_numba
+def test_a_hanging_child_is_killed_at_the_timeout(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBUSTSETS_CACHE_DIR", str(tmp_path))
+    started: list = []
+    monkeypatch.setattr(warmup, "_start_child",
+                        _fake_child("import time; time.sleep(600)", started))
+    with pytest.warns(RuntimeWarning, match="did not finish in 0.5 s"):
+        rep = warmup.warm_up(engine="always", timeout=0.5)
+    assert rep.engine == "failed"
+    assert started and started[0].poll() is not None  # killed, not left running
+
+
+@needs_numba
+def test_a_bad_problem_given_to_finish_stops_the_started_child(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBUSTSETS_CACHE_DIR", str(tmp_path))
+    started: list = []
+    monkeypatch.setattr(warmup, "_start_child",
+                        _fake_child("import time; time.sleep(600)", started))
+    job = warmup.EngineWarmUp.start("always")
+    assert job.mode == "child" and started
+    with pytest.raises(InvalidInputError, match=r"problems\[0\]"):
+        job.finish("pendulum")
+    assert started[0].poll() is not None  # not left running
+
+
+def test_start_names_a_bad_engine_mode():
+    with pytest.raises(InvalidInputError, match="engine"):
+        warmup.EngineWarmUp.start("fast")
