@@ -5,7 +5,8 @@ tables: per-step time (median, p95), iterations and ‖Λ‖ at exit for InPA-SQ
 ActiveSetSQP on the same formulation with the same shifted warm start (SQP: inputs
 rolled out from the measured state, no NE correction), time per iteration versus N
 with a fitted log-log exponent, and CasADi (IPOPT warm-started, sqpmethod + qrqp) when
-``import casadi`` works.
+``import casadi`` works: the peers solve at the states InPA-SQP's loop measured, and
+their rows say the largest difference of their input from InPA-SQP's (ok: within 1e-6).
 """
 
 from __future__ import annotations
@@ -74,9 +75,10 @@ def mpc_loop(ocp: OptimalControlProblem, cls: type, x0: np.ndarray, plant: Calla
     rng = np.random.default_rng(seed)
     x = x0.copy()
     res = solver.solve(x, warm_start=initial) if initial is not None else solver.solve(x)
-    times, its, sqp_its, kkts, fails, us = [], [], [], [], 0, []
+    times, its, sqp_its, kkts, fails, us, xs = [], [], [], [], 0, [], []
     for _ in range(steps):
         x = plant(x, res.u[0]) + noise * rng.standard_normal(x.size)
+        xs.append(x.copy())
         t = time.perf_counter()
         res = solver.step(x)
         times.append(time.perf_counter() - t)
@@ -86,7 +88,7 @@ def mpc_loop(ocp: OptimalControlProblem, cls: type, x0: np.ndarray, plant: Calla
         us.append(res.u[0].copy())
         fails += not res.converged
     return {"times": np.array(times), "iters": np.array(its), "sqp_iters": np.array(sqp_its),
-            "kkt": np.array(kkts), "fails": fails, "u": np.array(us)}
+            "kkt": np.array(kkts), "fails": fails, "u": np.array(us), "x": np.array(xs)}
 
 
 def _row(name: str, r: dict[str, Any]) -> str:
@@ -159,7 +161,14 @@ def bench_scaling(Ns: tuple[int, ...] = (10, 30, 100, 300, 1000)) -> dict[str, A
             "exponent": slope, "exponent_sqp": slope_sqp}
 
 
-def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
+def bench_casadi(N: int, steps: int = 40, states: np.ndarray | None = None,
+                 u_ref: np.ndarray | None = None) -> dict[str, Any] | str:
+    """CasADi's IPOPT (warm) and sqpmethod+qrqp on the same per-step problem.
+
+    With ``states`` (the measured states of InPA-SQP's loop) each solver solves at those
+    states, warm-started from its own previous solution, and ``u_ref`` (InPA-SQP's
+    inputs there) gives the largest input difference ``max_u_diff``; without, each runs
+    its own closed loop."""
     try:
         import casadi as ca
     except ImportError:
@@ -220,10 +229,13 @@ def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
         rng = np.random.default_rng(0)
         x = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
         sol = solver(x0=0, p=x, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
-        times, its = [], []
-        for _ in range(steps):
+        times, its, u0s = [], [], []
+        for k in range(steps):
             uopt = float(sol["x"][4])
-            x = plant(x, np.array([uopt])) + 0.02 * rng.standard_normal(4)
+            if states is not None:
+                x = states[k]
+            else:
+                x = plant(x, np.array([uopt])) + 0.02 * rng.standard_normal(4)
             wv = np.array(sol["x"]).ravel()
             shifted = np.concatenate([wv[5:], wv[-4:]])  # shift by one stage (x, u)
             shifted = np.concatenate([shifted[: 5 * N], wv[-4:]])
@@ -232,8 +244,11 @@ def bench_casadi(N: int, steps: int = 40) -> dict[str, Any] | str:
                          lam_x0=sol["lam_x"], lam_g0=sol["lam_g"])
             times.append(time.perf_counter() - t)
             its.append(solver.stats().get("iter_count", np.nan))
+            u0s.append(float(sol["x"][4]))
         out[name] = {"times": np.array(times), "iters": np.array(its, float),
-                     "kkt": np.array([np.nan]), "fails": 0}
+                     "kkt": np.array([np.nan]), "fails": 0, "u": np.array(u0s)}
+        if u_ref is not None:
+            out[name]["max_u_diff"] = float(np.abs(np.array(u0s) - u_ref[:, 0]).max())
     return out
 
 
@@ -294,9 +309,16 @@ def _ratio_note(inpa: float, others: dict[str, float | None]) -> str:
     return "; ".join(parts)
 
 
+#: largest difference of an input from InPA-SQP's at the same state that counts as "the
+#: same input" (issue 18's accuracy target)
+AGREE = 1e-6
+
+
 def pendulum_comparison(N: int, steps: int) -> tuple[dict[str, Any], dict[str, Any] | str]:
-    """Our two methods and the CasADi peers on the same closed-loop scenario at one N."""
-    return bench_pendulum(N, steps), bench_casadi(N, steps)
+    """Our two methods and the CasADi peers on the same closed-loop scenario at one N:
+    the peers solve at the states InPA-SQP's loop measured, so their inputs compare."""
+    r = bench_pendulum(N, steps)
+    return r, bench_casadi(N, steps, states=r["InPASQP"]["x"], u_ref=r["InPASQP"]["u"])
 
 
 def run(quick: bool = False) -> list[dict[str, Any]]:
@@ -317,9 +339,14 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             for m, rr in casadi.items():
                 med = float(np.median(rr["times"]))
                 others["IPOPT" if "IPOPT" in m else "sqpmethod"] = med
+                d = rr["max_u_diff"]
                 peer_rows.append({"case": case, "library": m, "median_s": med,
-                                  "p95_s": float(np.percentile(rr["times"], 95)), "ok": True,
-                                  "note": f"iterations/step {np.nanmean(rr['iters']):.2f}"})
+                                  "p95_s": float(np.percentile(rr["times"], 95)),
+                                  "ok": bool(d <= AGREE), "max_u_diff": d,
+                                  "note": f"iterations/step {np.nanmean(rr['iters']):.2f}; "
+                                          f"at InPA-SQP's states, max |u0 - u0(InPA)| {d:.1e} "
+                                          f"({'agrees' if d <= AGREE else 'DISAGREES'} to "
+                                          f"{AGREE:g})"})
         loop[0]["note"] += "; " + _ratio_note(t_inpa, others)
         rows += loop + peer_rows + _numpy_path_rows(case, N, steps)
     ship = _loop_rows("ship MPC step N=140", bench_ship(140, 10 if quick else 20))
