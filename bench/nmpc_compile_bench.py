@@ -61,6 +61,8 @@ def _cold_child(mode: str) -> None:  # pragma: no cover - runs in the measured i
                            "total_s": time.perf_counter() - t0, "compiled_here": here}
     if report is not None:
         out.update(engine=report.engine, child_s=report.engine_seconds,
+                   child_import_s=report.engine_import_seconds,
+                   child_problem_s=report.engine_problem_seconds,
                    child_cpu_s=report.engine_cpu_seconds, child_compiled=list(report.compiled),
                    model_s=list(report.model_seconds))
     print("RS_COLD " + json.dumps(out))
@@ -103,10 +105,13 @@ def _row(mode: str, r: dict[str, Any]) -> dict[str, Any]:
     note = (f"wall {r['wall_s']:.1f} s, CPU {r['cpu_s']:.1f} s (children included), load "
             f"average {r['load']:.2f} at the start, {os.cpu_count()} cores; ")
     if mode == "warm_up":
-        note += (f"engine kernels in a child process: {r.get('child_s', 0):.1f} s wall, "
+        note += (f"engine kernels in a child process: {r.get('child_s', 0):.1f} s wall "
+                 f"({r.get('child_import_s', 0):.1f} s imports, "
+                 f"{r.get('child_problem_s', 0):.1f} s its small problem), "
                  f"{r.get('child_cpu_s', 0):.1f} s CPU, {len(r.get('child_compiled', []))} "
                  f"kernels ({', '.join(r.get('child_compiled', []))}); model kernels here "
-                 f"{sum(r.get('model_s', [0])):.1f} s; ")
+                 f"{sum(r.get('model_s', [0])):.1f} s (after tracing "
+                 f"{r.get('problem_s', 0):.1f} s); ")
     here = r.get("compiled_here", [])
     note += (f"engine kernels compiled in the measured process: {len(here)}"
              + (f" ({', '.join(here)})" if here else "")

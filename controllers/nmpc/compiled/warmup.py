@@ -76,6 +76,9 @@ class WarmUpReport:
     unused
         Engine kernels the child's solves did not call (compiled at their first call in
         the caller, if it needs them).
+    engine_import_seconds, engine_problem_seconds
+        Of ``engine_seconds``: the child's imports, and building its small problem (the
+        rest is its solves, i.e. the engine kernels' compile or load).
     model_seconds
         Seconds to build (compile or load) the model kernels of each problem, in order.
     seconds
@@ -90,6 +93,8 @@ class WarmUpReport:
     compiled: tuple[str, ...] = ()
     loaded: tuple[str, ...] = ()
     unused: tuple[str, ...] = ()
+    engine_import_seconds: float = 0.0
+    engine_problem_seconds: float = 0.0
     model_seconds: tuple[float, ...] = field(default_factory=tuple)
     seconds: float = 0.0
     error: str = ""
@@ -177,8 +182,10 @@ def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
 
         from .. import ActiveSetSQP, InPASQP
 
+        t_import = time.perf_counter() - t0
         ocp, x0 = _small_problem()
         ocp.model.jit_after = sys.maxsize  # the model stays on its NumPy path here
+        t_problem = time.perf_counter() - t0 - t_import
         ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
         inpa = InPASQP(ocp, raise_on_failure=False)
         res = inpa.solve(x0)
@@ -193,7 +200,8 @@ def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
                 loaded.append(name)
             elif not disp.signatures:
                 unused.append(name)
-        out: dict[str, Any] = {"compiled": compiled, "loaded": loaded, "unused": unused}
+        out: dict[str, Any] = {"compiled": compiled, "loaded": loaded, "unused": unused,
+                               "import_seconds": t_import, "problem_seconds": t_problem}
     except BaseException as exc:
         out = {"error": f"{type(exc).__name__}: {exc}"}
     out.update(seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0)
@@ -375,7 +383,9 @@ class EngineWarmUp:
             except OSError:
                 pass
         return WarmUpReport("child", compiled=tuple(got["compiled"]),
-                            loaded=tuple(got["loaded"]), unused=tuple(got["unused"]), **common)
+                            loaded=tuple(got["loaded"]), unused=tuple(got["unused"]),
+                            engine_import_seconds=float(got["import_seconds"]),
+                            engine_problem_seconds=float(got["problem_seconds"]), **common)
 
     def _stop(self) -> None:
         if self.proc is not None:
