@@ -215,12 +215,6 @@ def casadi_nlp(p: LoopProblem) -> dict[str, Any]:
             "lbg": np.zeros(nx * (N + 1)), "ubg": np.zeros(nx * (N + 1))}
 
 
-def casadi_inputs(p: LoopProblem, wv: np.ndarray) -> np.ndarray:
-    """The inputs u_0..u_{N-1} (N, nu) in a CasADi solution vector ``wv``."""
-    s = p.nx + p.nu
-    return np.array([wv[k * s + p.nx: (k + 1) * s] for k in range(p.N)])
-
-
 def casadi_shift(p: LoopProblem, wv: np.ndarray, lam_x: np.ndarray, lam_g: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The shifted warm start (primal w, bound multipliers, constraint multipliers).

@@ -8,7 +8,9 @@ Per step, all four solvers solve the *same* problem at the *same* measured state
 plant is driven by InPA-SQP's input, and each solver warm-starts from its own previous
 solution (ours: ``step`` with its shift; CasADi: the shifted primal and multipliers).
 The solvers are called in an order that rotates every step, so machine load hits all
-alike.  Tolerances: ``tol`` on ‖Λ‖_∞ for ours, ``tol_pr = tol_du = tol`` for sqpmethod,
+alike, and the loop runs 3 (quick) or 5 times with fresh solvers: it has no noise, so
+every repeat sees the same states, and a step's time is its fastest over the repeats.
+Tolerances: ``tol`` = 1e-8 on ‖Λ‖_∞ for ours, ``tol_pr = tol_du = tol`` for sqpmethod,
 ``tol`` for IPOPT (warm start, mu_init 1e-4).  Every kernel is built and every solver has
 made one untimed solve (the off-line k = 0 solve, all started from InPA-SQP's) before the
 clock starts.
@@ -27,7 +29,7 @@ from typing import Any, cast
 
 import numpy as np
 
-from bench._nmpc_problems import LoopProblem, casadi_inputs, casadi_nlp, casadi_shift, problems
+from bench._nmpc_problems import LoopProblem, casadi_nlp, casadi_shift, problems
 from bench._nmpc_warm import warm_kernels
 from controllers.nmpc import ActiveSetSQP, InPASQP, NMPCResult
 
@@ -64,7 +66,6 @@ class _Casadi:
         w0 = np.concatenate([np.concatenate([first.x[k], first.u[k]]) for k in range(p.N)]
                             + [first.x[p.N]])
         self.sol = self._solve(first.x[0], w0, None, None)
-        self.first_u = casadi_inputs(p, np.asarray(self.sol["x"]).ravel())
 
     def _solve(self, x: np.ndarray, w0: np.ndarray, lx: np.ndarray | None,
                lg: np.ndarray | None) -> Any:
@@ -113,24 +114,16 @@ def _active(res: NMPCResult) -> bool:
     return bool(np.any(res.active) or np.any(res.active_state))
 
 
-def loop(p: LoopProblem, steps: int = STEPS) -> dict[str, Any]:
-    """Run the closed loop of ``p`` (see the module docstring); per-solver arrays.
-
-    No noise: the plant mismatch and the kicks are the disturbances, so a rerun sees the
-    same states."""
-    ocp = p.ocp()
-    warm_kernels(ocp)
+def _one_run(p: LoopProblem, ocp: Any, peers: tuple[dict[str, Any], dict[str, Any]] | str,
+             steps: int) -> dict[str, Any]:
+    """One pass of the closed loop with fresh solvers (the off-line k = 0 solve untimed)."""
     inpa = _Ours(InPASQP, ocp, None, p.x0, p.initialization)
     runners: dict[str, Any] = {OURS[0]: inpa, OURS[1]: _Ours(ActiveSetSQP, ocp, inpa.first, p.x0,
                                                               p.initialization)}
-    first_u: dict[str, np.ndarray] = {OURS[1]: runners[OURS[1]].first.u}
-    peers = _casadi_solvers(p)
-    skipped = peers if isinstance(peers, str) else None
     if not isinstance(peers, str):
         made, data = peers
         for name, solver in made.items():
             runners[name] = _Casadi(p, solver, data, inpa.first)
-            first_u[name] = runners[name].first_u
     out: dict[str, Any] = {n: {"times": [], "qp": [], "sqp": [], "u": [], "ok": []}
                            for n in runners}
     names = list(runners)
@@ -148,16 +141,36 @@ def loop(p: LoopProblem, steps: int = STEPS) -> dict[str, Any]:
                 out[name][key].append(v)
         u_apply = out[OURS[0]]["u"][-1]
         active += _active(inpa.solver.last_result)
-    ref = np.array(out[OURS[0]]["u"])
+    for name in names:
+        for key in ("times", "qp", "sqp", "u", "ok"):
+            out[name][key] = np.array(out[name][key])
+    out["active_steps"] = active
+    return out
+
+
+def loop(p: LoopProblem, steps: int = STEPS, repeats: int = 3) -> dict[str, Any]:
+    """Run the closed loop of ``p`` ``repeats`` times (see the module docstring).
+
+    No noise: the plant mismatch and the kicks are the disturbances, so every repeat sees
+    the same states and warm starts, and a step's time is its fastest over the repeats
+    (machine load only adds time); ``repeat_diff`` is the largest input difference
+    between repeats (0 when the solvers are deterministic)."""
+    ocp = p.ocp()
+    warm_kernels(ocp)
+    peers = _casadi_solvers(p)
+    runs = [_one_run(p, ocp, peers, steps) for _ in range(max(1, repeats))]
+    out = runs[0]
+    ref = out[OURS[0]]["u"]
+    names = [n for n in out if isinstance(out[n], dict)]
+    spread = 0.0
     for name in names:
         r = out[name]
-        for key in ("times", "qp", "sqp", "u", "ok"):
-            r[key] = np.array(r[key])
+        r["times"] = np.min([run[name]["times"] for run in runs], axis=0)
         r["diff"] = float(np.abs(r["u"] - ref).max())
-        if name in first_u:
-            r["diff_first"] = float(np.abs(first_u[name][0] - inpa.first.u[0]).max())
-    out["active_steps"] = active
-    out["skipped"] = skipped
+        spread = max(spread, *(float(np.abs(run[name]["u"] - r["u"]).max()) for run in runs))
+    out["repeat_diff"] = spread
+    out["repeats"] = len(runs)
+    out["skipped"] = peers if isinstance(peers, str) else None
     return out
 
 
@@ -180,7 +193,8 @@ def _rows(p: LoopProblem, r: dict[str, Any], steps: int) -> list[dict[str, Any]]
                      f"({'agrees' if agree else 'DISAGREES'} to {AGREE:g})")
         else:
             note += (f"; a bound active (InPA's working set) in {r['active_steps']}/{steps} "
-                     "steps; "
+                     f"steps; step time = fastest of {r['repeats']} repeats (inputs equal "
+                     f"across repeats to {r['repeat_diff']:.0e}); "
                      + "; ".join(f"InPA/{k.split()[1]} {med[name] / med[k]:.2f}"
                                  for k in PEERS if k in med)
                      + f"; InPA/SQP {med[name] / med[OURS[1]]:.2f}")
@@ -200,7 +214,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     Parameters
     ----------
     quick
-        Unused: the three loops of 60 steps take about ten seconds with warm caches.
+        Three repeats of each loop instead of five (about 15 s with warm caches).
 
     Returns
     -------
@@ -210,7 +224,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     """
     rows: list[dict[str, Any]] = []
     for p in problems():
-        rows += _rows(p, loop(p), STEPS)
+        rows += _rows(p, loop(p, STEPS, 3 if quick else 5), STEPS)
     return rows
 
 
