@@ -69,16 +69,19 @@ class WarmUpReport:
         (``engine="never"``), ``"off"`` (compiled path off: numba missing or
         ``ROBUSTSETS_JIT=0``), or ``"failed"`` (the child failed; see ``error``).
     engine_seconds, engine_cpu_seconds
-        Wall time of the child from start to result, and its CPU time (0 without a child).
+        Wall time of the child from its start to its result, and its CPU time (0 without
+        a child).
     compiled, loaded
         Engine kernels (``module.function``) the child compiled, and those it loaded from
         numba's disk cache.
     unused
-        Engine kernels the child's solves did not call (compiled at their first call in
-        the caller, if it needs them).
+        Engine kernels with no signature in the child: on an empty cache, those its solves
+        did not reach (compiled at their first call in the caller, if it needs them); when
+        the child loaded from the cache, also the helpers compiled into the kernels it
+        loaded.
     engine_import_seconds, engine_problem_seconds
-        Of ``engine_seconds``: the child's imports, and building its small problem (the
-        rest is its solves, i.e. the engine kernels' compile or load).
+        Of ``engine_seconds``: the child's interpreter start and imports, and building its
+        small problem (the rest is its solves, i.e. the engine kernels' compile or load).
     model_seconds
         Seconds to build (compile or load) the model kernels of each problem, in order.
     seconds
@@ -176,16 +179,16 @@ def _small_problem() -> tuple[Any, Any]:
 def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
     """The child: solve the small problem (the engine kernels compile or load), print a
     JSON result line (see :data:`_RESULT`)."""
-    t0, c0 = time.perf_counter(), time.process_time()
+    entered, t0 = time.time(), time.perf_counter()  # the package is imported by now
     try:
         import numpy as np
 
         from .. import ActiveSetSQP, InPASQP
 
-        t_import = time.perf_counter() - t0
+        t1 = time.perf_counter()
         ocp, x0 = _small_problem()
         ocp.model.jit_after = sys.maxsize  # the model stays on its NumPy path here
-        t_problem = time.perf_counter() - t0 - t_import
+        t_problem = time.perf_counter() - t1
         ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
         inpa = InPASQP(ocp, raise_on_failure=False)
         res = inpa.solve(x0)
@@ -201,10 +204,13 @@ def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
             elif not disp.signatures:
                 unused.append(name)
         out: dict[str, Any] = {"compiled": compiled, "loaded": loaded, "unused": unused,
-                               "import_seconds": t_import, "problem_seconds": t_problem}
+                               "problem_seconds": t_problem}
     except BaseException as exc:
         out = {"error": f"{type(exc).__name__}: {exc}"}
-    out.update(seconds=time.perf_counter() - t0, cpu_seconds=time.process_time() - c0)
+    # wall clock (time.time) at entry and exit, compared with the parent's at the start;
+    # process_time counts the interpreter start and the imports too
+    out.update(entered=entered, ended=time.time(), solve_seconds=time.perf_counter() - t0,
+               cpu_seconds=time.process_time())
     sys.stdout.write(_RESULT + json.dumps(out) + "\n")
     sys.stdout.flush()
 
@@ -283,6 +289,7 @@ class EngineWarmUp:
         self.mode = mode
         self.proc = proc
         self.t0 = t0
+        self.started = time.time()  # wall clock, compared with the child's
         self._marker = _marker() if mode == "child" else None
 
     @classmethod
@@ -316,7 +323,10 @@ class EngineWarmUp:
             return cls("skipped", None, t0)
         if engine == "auto" and _marker().exists():
             return cls("cached", None, t0)
-        return cls("child", _start_child(), t0)
+        wall0 = time.time()  # wall clock, compared with the child's
+        job = cls("child", _start_child(), t0)
+        job.started = wall0
+        return job
 
     def finish(self, *problems: Any, timeout: float = 900.0) -> WarmUpReport:
         """Build the model kernels of ``problems`` here, then wait for the child.
@@ -369,7 +379,8 @@ class EngineWarmUp:
                                 seconds=time.perf_counter() - self.t0)
         got = _child_result(self.proc, timeout)
         self.proc = None
-        common: dict[str, Any] = {"engine_seconds": float(got.get("seconds", 0.0)),
+        ended = float(got.get("ended", time.time()))
+        common: dict[str, Any] = {"engine_seconds": max(0.0, ended - self.started),
                                   "engine_cpu_seconds": float(got.get("cpu_seconds", 0.0)),
                                   "model_seconds": model_seconds,
                                   "seconds": time.perf_counter() - self.t0}
@@ -384,7 +395,7 @@ class EngineWarmUp:
                 pass
         return WarmUpReport("child", compiled=tuple(got["compiled"]),
                             loaded=tuple(got["loaded"]), unused=tuple(got["unused"]),
-                            engine_import_seconds=float(got["import_seconds"]),
+                            engine_import_seconds=max(0.0, float(got["entered"]) - self.started),
                             engine_problem_seconds=float(got["problem_seconds"]), **common)
 
     def _stop(self) -> None:
