@@ -4,27 +4,29 @@ numba compiles a ``cache=True`` kernel at its first call and writes it to its di
 later processes load it (milliseconds).  On a machine that never ran the engine, the first
 solve of a pendulum MPC compiles two independent groups, one after the other, on one core:
 
-* the *engine* kernels (``recursion_kernels``, ``qp_kernels``, ``ne_kernels``,
-  ``kkt_kernels``, ``gradient_kernels``: every ``*_kernels`` module of this package but
-  ``model_kernels``) -- they take float64/bool/int C-contiguous arrays of any shape, so one
-  compiled signature serves every model;
-* the *model* kernels (:class:`~controllers.nmpc.compiled.model_backend.ModelKernels`):
-  generated per model, and ``gradient_kernels`` (``linearize`` calls it only for a model
-  with compiled kernels).
+* the *engine* kernels (every ``*_kernels`` module of this package but the source
+  generator ``model_kernels``: ``recursion_kernels``, ``qp_kernels``, ``ne_kernels``,
+  ``kkt_kernels``, ``gradient_kernels``) -- they take float64/bool/int C-contiguous
+  arrays of any shape, so one compiled signature serves every model;
+* the *model* kernels (:class:`~controllers.nmpc.compiled.model_backend.ModelKernels`),
+  generated per model.
 
 :func:`warm_up` compiles the two groups at the same time: a child interpreter (a fresh
 ``python`` process, never a fork of the caller) solves a small built-in problem, which
 compiles every engine kernel those solves call and writes numba's disk cache, while the
-caller builds the model kernels of the problems it names and linearises each once (which
-compiles the gradient kernel, the shorter path).  When both are done the
-caller's first solve loads the engine kernels from the disk cache.
+caller builds the model kernels of the problems it names and linearises each once.  The
+linearisation compiles ``gradient_kernels`` here: ``linearize`` calls it only for a
+model with compiled kernels, which the child's model (kept on its NumPy path, so that
+the child compiles no model) is not; it is also the shorter of the two paths.  When both
+are done the caller's first solve loads the engine kernels from the disk cache.
 
 Nothing starts it implicitly: a solve never spawns a process.  The explicit call, the
 bench's warm-up (bench/_nmpc_warm.py) and the test session's warm-up (tests/conftest.py)
 use it.  A marker file in :func:`~controllers.nmpc.compiled.cache_dir`, named by a hash of
 the engine kernel sources, the numba version and ``NUMBA_CACHE_DIR``, says that the child
 ran to the end on this machine; ``engine="auto"`` then skips the child (deleting the cache
-directory or numba's cache is safe: the kernels are compiled again on demand).
+directory or numba's cache is safe: the kernels are compiled again on demand; with the
+marker left behind, at the first solve, in the caller's process).
 
 Cost: the child's wall time (interpreter start, imports, compile or load of the engine
 kernels) runs beside the model builds; :func:`warm_up` returns after both.
