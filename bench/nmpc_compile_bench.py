@@ -6,7 +6,8 @@ pendulum problem of the bench (cases.inverted_pendulum.benchmark_ocp, N = 20), p
 it, and runs one InPA-SQP solve with three MPC steps and one ActiveSetSQP solve; the row's
 time is the wall time of that interpreter, the note gives its CPU seconds (with the
 warm-up's child, which it waits for), the load average when it started, and which
-kernels were compiled where.
+kernels were compiled where; a ``warm_up`` row is ok when the measured process itself
+compiled no engine kernel but the gradient kernel (which the warm-up compiles there).
 
 * ``warm_up``: :class:`controllers.nmpc.compiled.warmup.EngineWarmUp` started before
   the problem is built -- the engine kernels compile in a child process while the
@@ -113,11 +114,14 @@ def _row(mode: str, r: dict[str, Any]) -> dict[str, Any]:
                  f"{sum(r.get('model_s', [0])):.1f} s (after tracing "
                  f"{r.get('problem_s', 0):.1f} s); ")
     here = r.get("compiled_here", [])
+    # with the warm-up the caller compiles only the gradient kernel (in finish, on purpose)
+    ok = mode != "warm_up" or all(n.startswith("gradient_kernels.") for n in here)
     note += (f"engine kernels compiled in the measured process: {len(here)}"
              + (f" ({', '.join(here)})" if here else "")
              + f"; target <= {TARGET_S:g} s wall on 2 cores")
     return {"case": case, "library": lib, "median_s": r["wall_s"], "p95_s": r["wall_s"],
-            "ok": True, "note": note, "cpu_s": r["cpu_s"], "load": r["load"]}
+            "ok": ok, "note": note + ("" if ok else "; the child left kernels to the caller"),
+            "cpu_s": r["cpu_s"], "load": r["load"]}
 
 
 def run(quick: bool = False) -> list[dict[str, Any]]:
