@@ -62,6 +62,26 @@ def test_lq_inpa_step_is_exact_without_a_qp():
         x = r.x[1]
 
 
+def test_first_solve_without_a_qp_leaves_the_gains_for_the_ne_correction():
+    """A first solve that converges at its start (the DC/DC loop's k = 0 solve at the
+    steady state) solves no QP; the gains of the backward run at its solution must still
+    be kept, so the next step gets its NE correction (2.84)-(2.86): here the LQR gain at
+    every stage (Riccati terminal weight) and a step that is exact without a QP."""
+    ocp, K = _lq_problem()
+    inpa = InPASQP(ocp, tol=1e-9)
+    r0 = inpa.solve(np.zeros(3))
+    assert r0.converged and r0.iterations == 0
+    fac = inpa._last_fac
+    assert fac is not None
+    np.testing.assert_allclose(fac.K, np.broadcast_to(K, fac.K.shape), atol=1e-10)
+    x = np.array([0.4, -0.3, 0.2])
+    r = inpa.step(x)
+    assert r.converged and r.iterations == 0
+    xs, us = _lqr_rollout(K, x, ocp.N)
+    np.testing.assert_allclose(r.u, us, atol=1e-9)
+    np.testing.assert_allclose(r.x, xs, atol=1e-9)
+
+
 @pytest.mark.parametrize("off", ["ne_costates", "shift_feedback", "shift_costates"])
 def test_lq_each_part_of_the_shift_is_needed(off):
     """Without any one of the three parts the warm start is not optimal: a QP is needed."""

@@ -718,6 +718,21 @@ class ActiveSetSQP:
         return self._finish(x0, it, lin, comp if status == "converged" else None, status,
                             message, prog, time.perf_counter() - t_start)
 
+    def _solution_factorization(self, lin: Linearization, it: Iterate
+                                ) -> Factorization | None:
+        r"""The backward run (2.20)-(2.27) at a converged iterate that solved no QP.
+
+        The gains :math:`K^*(k)` (2.47) and :math:`S(k)` of the QP (2.75) at the solution
+        with its working set: the neighboring-extremal feedback of Theorem 2.1.2 that the
+        next MPC step's shift and NE correction use (section 2.2.3).  None when the
+        factorisation fails (a non-convex reduced Hessian under ``convexify="none"``).
+        Cost: one backward run, O(N (n + m)^3), paid only when no previous gains exist.
+        """
+        try:
+            return self._factorize(self._qp_data(lin, it))[0]
+        except NumericalError:
+            return None
+
     def _finish(self, x0: np.ndarray, it: Iterate, lin: Linearization | None,
                 comp: dict[str, float] | None, status: str, message: str, prog: _Progress,
                 seconds: float) -> NMPCResult:
@@ -747,11 +762,15 @@ class ActiveSetSQP:
         if converged or not self.raise_on_failure:  # (a raised failure keeps the old one)
             self._last_iterate = it
         # (a step that converged at its warm start solved no QP: the previous gains stay,
-        # the best first-order information there is for the next shift)
+        # the best first-order information there is for the next shift; with no previous
+        # gains at all -- a first solve that converged at its start -- the backward run at
+        # the solution gives them, so the next step gets its NE correction (2.84)-(2.86))
         if not converged:
             self._last_fac = None
         elif fac is not None:
             self._last_fac = fac
+        elif self._last_fac is None or self._last_fac.N != ocp.N:
+            self._last_fac = self._solution_factorization(lin, it)
         if not converged and self.raise_on_failure:
             if status == "infeasible":
                 raise InfeasibleError(message)
