@@ -102,7 +102,8 @@ def ne_correction(fx, fu, K, Sa, S_N, Cx, Cu, Cv, Wc, Cbx, Cb, Wb, dx0, zero, co
         Outputs: the rollout (N+1, nx), (N, nu).
     xo, uo, lamo
         Outputs: x + α δx, u + α δu, λ + α S δx (written only when α > 0; ``lamo`` only
-        with ``costates``).
+        with ``costates``).  They may be ``x``, ``u``, ``lam`` themselves (an in-place
+        correction: each entry is read once, just before it is written).
 
     Returns
     -------

@@ -183,36 +183,37 @@ class InPASQP(ActiveSetSQP):
 
 def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
                             dx0: np.ndarray) -> Iterate:
-    """:meth:`InPASQP._prepare_step` after its checks, on the compiled kernel."""
+    """:meth:`InPASQP._prepare_step` after its checks, on the compiled kernel.
+
+    The rollout goes to the solver's workspace, the factorisation's arrays come from the
+    workspace's cache (the same object over the steps that solve no QP), and x, u, λ are
+    corrected in place (the kernel reads and writes each entry once)."""
     if not _KERNEL:  # imported on first use: importing the kernels imports numba
         from ..compiled.ne_kernels import ne_correction
 
         _KERNEL.append(ne_correction)
     kernel = _KERNEL[0]
     ocp = solver.ocp
-    N, nx, nu = ocp.N, ocp.nx, ocp.nu
-    data = fac.data
-    Cv = (ocp.model.stage_constraints(it.x[:-1], it.u) if ocp.nc
-          else np.zeros((N, 0)))
-    Cb = ocp.model.state_values(it.x) if ocp.ncs else np.zeros((N + 1, 0))
+    ws = solver._workspace()
+    a = ws.ne_arguments(fac)
+    Cv = ocp.model.stage_constraints(it.x[:-1], it.u) if ocp.nc else ws.no_c
+    Cb = ocp.model.state_values(it.x) if ocp.ncs else ws.no_cb
 
-    def f(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(a, dtype=np.float64)
+    def f(v: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(v, dtype=np.float64)
 
-    x0 = np.empty(nx)
+    x0 = ws.ne_dx0
     x0[...] = dx0
-    dx, du = np.empty((N + 1, nx)), np.empty((N, nu))
-    xo, uo = np.empty((N + 1, nx)), np.empty((N, nu))
-    lamo = np.empty((N + 1, nx))
-    alpha = kernel(f(data.fx), f(data.fu), f(fac.K), f(fac.Sa), f(fac.S_N), f(data.Cx),
-                   f(data.Cu), f(Cv), np.ascontiguousarray(it.Wc, dtype=np.bool_),
-                   f(data.Cbx), f(Cb), np.ascontiguousarray(it.Wb, dtype=np.bool_), x0,
-                   float(solver.tolerance.zero), bool(solver.ne_costates), f(it.x), f(it.u),
-                   f(it.lam), dx, du, xo, uo, lamo)
+    x, u, lam = f(it.x), f(it.u), f(it.lam)
+    alpha = kernel(a.fx, a.fu, a.K, a.Sa, a.S_N, a.Cx, a.Cu, f(Cv),
+                   np.ascontiguousarray(it.Wc, dtype=np.bool_), a.Cbx, f(Cb),
+                   np.ascontiguousarray(it.Wb, dtype=np.bool_), x0,
+                   float(solver.tolerance.zero), bool(solver.ne_costates), x, u, lam,
+                   ws.ne_dx, ws.ne_du, x, u, lam)
     if alpha > 0.0:  # (NaN: a non-finite rollout leaves the iterate as it is)
-        it.x, it.u = xo, uo
+        it.x, it.u = x, u
         if solver.ne_costates:
-            it.lam = lamo
+            it.lam = lam
     return it
 
 

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from .. import compiled
 from ..problem import OptimalControlProblem
 from ..result import NMPCResult
 
@@ -85,6 +87,41 @@ class Iterate:
             mub=self.mub + alpha * step.dmub, Wc=self.Wc.copy(), Wb=self.Wb.copy(),
         )
 
+    def advanced_into(self, step: Direction, alpha: float, out: Iterate) -> Iterate:
+        """:meth:`advanced` written into the arrays of ``out`` (a preallocated buffer).
+
+        Parameters
+        ----------
+        step
+            Primal-dual direction.
+        alpha
+            Step length.
+        out
+            Buffer of this iterate's shapes, sharing no array with it or ``step``.
+
+        Returns
+        -------
+        Iterate
+            A new Iterate over ``out``'s arrays holding x + α δx, u + α δu, λ + α δλ,
+            μ + α δμ, μ̄ + α δμ̄ and copies of the working sets (bitwise the values of
+            :meth:`advanced`); O(N (n + m + l)), no allocation.  With the compiled path
+            on, one kernel (:func:`controllers.nmpc.compiled.step_kernels.advance_arrays`).
+        """
+        if compiled.enabled():
+            _kernels().advance_arrays(self.x, self.u, self.lam, self.mu, self.mub, self.Wc,
+                                      self.Wb, step.dx, step.du, step.dlam, step.dmu,
+                                      step.dmub, float(alpha), out.x, out.u, out.lam,
+                                      out.mu, out.mub, out.Wc, out.Wb)
+        else:
+            np.add(self.x, alpha * step.dx, out=out.x)
+            np.add(self.u, alpha * step.du, out=out.u)
+            np.add(self.lam, alpha * step.dlam, out=out.lam)
+            np.add(self.mu, alpha * step.dmu, out=out.mu)
+            np.add(self.mub, alpha * step.dmub, out=out.mub)
+            np.copyto(out.Wc, self.Wc)
+            np.copyto(out.Wb, self.Wb)
+        return Iterate(out.x, out.u, out.lam, out.mu, out.mub, out.Wc, out.Wb)
+
     def shifted(self, ocp: OptimalControlProblem, gain: np.ndarray | None = None,
                 tail: bool = True) -> Iterate:
         """Shift by one stage for the next MPC problem (2.84)-(2.86).
@@ -101,7 +138,7 @@ class Iterate:
         Returns
         -------
         Iterate
-            The shifted iterate.
+            The shifted iterate (new arrays; :meth:`shifted_into` writes a buffer).
 
         Notes
         -----
@@ -116,26 +153,65 @@ class Iterate:
         terminal weight of a linear-quadratic problem: the shifted solution is then
         optimal).  Cost O(N n) plus one step of the model and one terminal evaluation.
         """
-        u = np.concatenate([self.u[1:], self.u[-1:]], axis=0)
+        out = Iterate(*(np.empty_like(a) for a in (self.x, self.u, self.lam, self.mu,
+                                                    self.mub, self.Wc, self.Wb)))
+        return self.shifted_into(ocp, gain, tail, out)
+
+    def shifted_into(self, ocp: OptimalControlProblem, gain: np.ndarray | None, tail: bool,
+                     out: Iterate) -> Iterate:
+        """:meth:`shifted` written into the arrays of ``out`` (a preallocated buffer).
+
+        Parameters
+        ----------
+        ocp
+            The problem.
+        gain
+            K*(N-1) or None (see :meth:`shifted`).
+        tail
+            Recompute the terminal co-state.
+        out
+            Buffer of this iterate's shapes sharing no array with it.
+
+        Returns
+        -------
+        Iterate
+            A new Iterate over ``out``'s arrays: o(k) = a(k+1), the last row repeated,
+            then the new last input, state and (with ``tail``) λ(N) as in
+            :meth:`shifted`.  O(N n) plus the model evaluations; with the compiled path
+            on the row moves are one kernel
+            (:func:`controllers.nmpc.compiled.step_kernels.shift_arrays`).
+        """
+        arrays = (self.x, self.u, self.lam, self.mu, self.mub, self.Wc, self.Wb)
+        outs = (out.x, out.u, out.lam, out.mu, out.mub, out.Wc, out.Wb)
+        if compiled.enabled():
+            _kernels().shift_arrays(*arrays, *outs)
+        else:
+            for a, o in zip(arrays, outs, strict=True):
+                o[:-1] = a[1:]
+                o[-1] = a[-1]
+        x, u, lam, mub = out.x, out.u, out.lam, out.mub
         if gain is not None:
             prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
             u[-1] = self.u[-1] + gain @ (self.x[-1] - prev)
-        x_new = ocp.model.dynamics_point(self.x[-1], u[-1])
-        x = np.concatenate([self.x[1:], x_new[None]], axis=0)
-        lam = np.concatenate([self.lam[1:], self.lam[-1:]], axis=0)
-        mub = np.concatenate([self.mub[1:], self.mub[-1:]], axis=0)
+        x[-1] = ocp.model.dynamics_point(self.x[-1], u[-1])
         if tail:
             lamN = ocp.model.terminal_full(x[-1:])[1][0]
             if ocp.ncs:
                 lamN = lamN + ocp.model.state_full(x[-1:], mub[-1:])[1][0].T @ mub[-1]
             lam[-1] = lamN
-        return Iterate(
-            x=x, u=u, lam=lam,
-            mu=np.concatenate([self.mu[1:], self.mu[-1:]], axis=0),
-            mub=mub,
-            Wc=np.concatenate([self.Wc[1:], self.Wc[-1:]], axis=0),
-            Wb=np.concatenate([self.Wb[1:], self.Wb[-1:]], axis=0),
-        )
+        return Iterate(x, u, lam, out.mu, mub, out.Wc, out.Wb)
+
+
+def _kernels() -> Any:
+    """The compiled step kernels (imported on first use: importing them imports numba)."""
+    if not _STEP_KERNELS:
+        from ..compiled import step_kernels
+
+        _STEP_KERNELS.append(step_kernels)
+    return _STEP_KERNELS[0]
+
+
+_STEP_KERNELS: list[Any] = []
 
 
 @dataclass

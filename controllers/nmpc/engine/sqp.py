@@ -28,6 +28,7 @@ carry the rest of δx0.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -64,6 +65,7 @@ from .lp import lp_direction
 from .multipliers import adjoint_costates
 from .recursion import Factorization, StepSolution, factorize
 from .restoration import RestorationResult, infeasible_message, restore_feasibility
+from .workspace import SQPWorkspace
 
 __all__ = ["ActiveSetSQP", "Iterate", "build_eqp", "project_hessians"]
 
@@ -83,9 +85,13 @@ def _count(name: str, value: Any) -> int:
     return value
 
 
-@dataclass
+@dataclass(slots=True)
 class _Progress:
-    """Book-keeping of one :meth:`ActiveSetSQP._run` (times, counters, trace)."""
+    """Book-keeping of one :meth:`ActiveSetSQP._run` (times, counters, trace).
+
+    ``timing`` holds the seconds of the evaluations, the QPs and the line searches (one
+    clock read before and after each); ``changes`` the working-set changes summed over
+    ``trace``."""
 
     timing: dict[str, float] = field(
         default_factory=lambda: {"evaluate": 0.0, "qp": 0.0, "line_search": 0.0})
@@ -93,6 +99,7 @@ class _Progress:
     trace: list[tuple[int, int, int, float]] = field(default_factory=list)
     iterations: int = 0
     outer: int = 0
+    changes: int = 0
     any_bland: bool = False
     rho: float = 1.0
     # merit parts (J, violation) known at the iterate whose x is ``merit_at``
@@ -266,6 +273,7 @@ class ActiveSetSQP:
         self.last_result: NMPCResult | None = None
         self._last_iterate: Iterate | None = None
         self._last_fac: Factorization | None = None
+        self._ws: SQPWorkspace | None = None
 
     @property
     def tol_policy(self) -> Tolerance:
@@ -365,7 +373,13 @@ class ActiveSetSQP:
             fac = self._last_fac
             gain = (fac.K[-1] if self.shift_feedback and fac is not None
                     and fac.N == self.ocp.N else None)
-            it = self._last_iterate.shifted(self.ocp, gain, self.shift_costates)
+            last = self._last_iterate
+            ws = self._workspace()
+            if ws.fits(last):  # written into a buffer that the stored solution does not use
+                it = last.shifted_into(self.ocp, gain, self.shift_costates,
+                                       ws.free_slot(None, last))
+            else:
+                it = last.shifted(self.ocp, gain, self.shift_costates)
         else:
             it = self._last_iterate.copy()
         predicted = it.x[0].copy()
@@ -381,6 +395,17 @@ class ActiveSetSQP:
         self._last_iterate = None
         self._last_fac = None
         self._inertia = InertiaCorrection()
+        self._ws = None
+
+    def _workspace(self) -> SQPWorkspace:
+        """The solver's buffers (:class:`~.workspace.SQPWorkspace`) for its problem's
+        dimensions, allocated at the first call and again when the dimensions change."""
+        ocp = self.ocp
+        ws = self._ws
+        dims = (ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs)
+        if ws is None or ws.dims != dims:
+            ws = self._ws = SQPWorkspace.for_dims(*dims)
+        return ws
 
     # ------------------------------------------------------------------ starts
     def _iterate_from_result(self, res: NMPCResult) -> Iterate:
@@ -516,8 +541,11 @@ class ActiveSetSQP:
         return lin
 
     def _add_violated(self, lin: Linearization, it: Iterate) -> None:
-        """Violated non-working constraints join the working set."""
+        """Violated non-working constraints join the working set (in place)."""
         tol = self.tol
+        if compiled.enabled():  # (the kernel accepts any memory layout)
+            _step_kernels().add_violated(lin.C, it.Wc, lin.Cb, it.Wb, tol)
+            return
         if self.ocp.nc:
             newc = (lin.C > tol) & ~it.Wc
             if newc.any():
@@ -564,8 +592,12 @@ class ActiveSetSQP:
         grad = (float((lin.Lx * step.dx[:-1]).sum() + (lin.Lu * step.du).sum())
                 + float(lin.Phix @ step.dx[-1]))
         D = grad - prog.rho * viol0  # directional derivative of the merit function
+        ws = self._workspace()
+        buf = ws.free_slot(it, self._last_iterate) if ws.fits(it) else None
         for ls in range(_MAX_HALVINGS):
-            trial = it.advanced(step, alpha)
+            # the trial point x + α δx, ... (written into a buffer when the shapes fit)
+            trial = it.advanced(step, alpha) if buf is None else it.advanced_into(
+                step, alpha, buf)
             prog.merit_parts = self._merit_parts(trial, x0)
             prog.merit_at = trial.x
             phi = prog.merit_parts[0] + prog.rho * prog.merit_parts[1]
@@ -619,7 +651,7 @@ class ActiveSetSQP:
         prog.iterations += rest.iterations
         prog.restoration_lps += rest.iterations
         prog.restorations += 1
-        prog.trace.append((rest.iterations, 0, 0, -2.0))
+        self._record(prog, rest.iterations, 0, 0, -2.0)
         return rest
 
     def _restoration_failure(self, rest: RestorationResult, x0: np.ndarray, max_iter: int
@@ -644,6 +676,13 @@ class ActiveSetSQP:
         full = Direction(dx, du, sol.dlam, sol.dmu, sol.dmub)
         return full, Direction(dx, du, sol.dlam, sol.dmu - it.mu, sol.dmub - it.mub)
 
+    @staticmethod
+    def _record(prog: _Progress, solves: int, adds: int, drops: int, alpha: float) -> None:
+        """One entry of the trace (QP solves, added, dropped, step length; α = -1 an LP
+        step, -2 a restoration phase) and the working-set change count."""
+        prog.trace.append((solves, adds, drops, alpha))
+        prog.changes += adds + drops
+
     def _run(self, x0: np.ndarray, it: Iterate, cap: int | None = None) -> NMPCResult:
         """The SQP iteration from ``it`` until ‖Λ‖ <= tol or the cap (see the module)."""
         ocp = self.ocp
@@ -660,7 +699,7 @@ class ActiveSetSQP:
             comp = kkt_components(lin, it.x, x0, it.mu, it.mub)
             res_now = kkt_residual(comp)
             prog.history.append(res_now)
-            if not np.isfinite(res_now):
+            if not math.isfinite(res_now):
                 status, message = "numerical_error", "non-finite values along the iterate"
                 break
             if res_now <= tol:
@@ -680,7 +719,7 @@ class ActiveSetSQP:
                 break
             if qp.status == "degenerate":
                 if self._lp_step(lin, qp, it, x0):
-                    prog.trace.append((qp.solves, qp.adds, qp.drops, -1.0))
+                    self._record(prog, qp.solves, qp.adds, qp.drops, -1.0)
                     continue
                 # no direction meets every linearised constraint: restoration phase
                 rest = self._restore(it, x0, max_iter, prog)
@@ -697,16 +736,13 @@ class ActiveSetSQP:
             full, step = self._qp_direction(it, qp)
             it = Iterate(it.x, it.u, it.lam, it.mu, it.mub, qp.work.Wc, qp.work.Wb)
             # penalty parameter of the merit function above the new multipliers
-            new_mult = max(
-                float(np.abs(it.lam + full.dlam).max()),
-                float(np.abs(full.dmu).max()) if ocp.nc else 0.0,
-                float(np.abs(full.dmub).max()) if ocp.ncs else 0.0,
-            )
+            lam_max, mu_max, mub_max = _multiplier_maxima(it, full)
+            new_mult = max(lam_max, mu_max if ocp.nc else 0.0, mub_max if ocp.ncs else 0.0)
             prog.rho = max(prog.rho, 1.5 * new_mult + 1.0)
             t0 = time.perf_counter()
             trial, alpha = self._line_search(lin, it, step, x0, res_now, prog)
             prog.timing["line_search"] += time.perf_counter() - t0
-            prog.trace.append((qp.solves, qp.adds, qp.drops, alpha))
+            self._record(prog, qp.solves, qp.adds, qp.drops, alpha)
             if trial is None:
                 status = "line_search_failed"
                 message = f"no step decreased the merit function (||Lambda|| = {res_now:.3e})"
@@ -751,13 +787,10 @@ class ActiveSetSQP:
             seconds=seconds, timing=prog.timing, history=prog.history, x0=x0.copy(),
             method=self.method, gains=fac.gains if fac is not None else None,
         )
-        res.extra["sqp_iterations"] = prog.outer
-        res.extra["trace"] = prog.trace
-        res.extra["working_set_changes"] = int(sum(t[1] + t[2] for t in prog.trace))
-        res.extra["anti_cycling"] = prog.any_bland
-        res.extra["start"] = self._start
-        res.extra["restorations"] = prog.restorations
-        res.extra["restoration_lps"] = prog.restoration_lps
+        res.extra.update(sqp_iterations=prog.outer, trace=prog.trace,
+                         working_set_changes=prog.changes, anti_cycling=prog.any_bland,
+                         start=self._start, restorations=prog.restorations,
+                         restoration_lps=prog.restoration_lps)
         self.last_result = res
         if converged or not self.raise_on_failure:  # (a raised failure keeps the old one)
             self._last_iterate = it
@@ -779,3 +812,27 @@ class ActiveSetSQP:
             raise NotConvergedError(f"{self.method}: {status}: {message}", last_iterate=res,
                                     diagnostics=res)
         return res
+
+
+def _multiplier_maxima(it: Iterate, full: Direction) -> tuple[float, float, float]:
+    """(max|λ + δλ|, max|μ_QP|, max|μ̄_QP|), the lower bound of the merit penalty; a
+    maximum over an empty array is 0 (the caller ignores it then)."""
+    lam, dlam, dmu, dmub = it.lam, full.dlam, full.dmu, full.dmub
+    if compiled.enabled():
+        a, b, c = _step_kernels().abs_maxima(lam, dlam, dmu, dmub)
+        return float(a), float(b), float(c)
+    return (float(np.abs(lam + dlam).max()),
+            float(np.abs(dmu).max()) if dmu.size else 0.0,
+            float(np.abs(dmub).max()) if dmub.size else 0.0)
+
+
+def _step_kernels() -> Any:
+    """The compiled step kernels (imported on first use: importing them imports numba)."""
+    if not _STEP_KERNELS:
+        from ..compiled import step_kernels
+
+        _STEP_KERNELS.append(step_kernels)
+    return _STEP_KERNELS[0]
+
+
+_STEP_KERNELS: list[Any] = []

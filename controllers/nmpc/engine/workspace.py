@@ -1,0 +1,194 @@
+"""Preallocated arrays of one solver's SQP loop and MPC step.
+
+An MPC step writes its shifted start and the trial points of its line searches into
+iterate-shaped buffers of a :class:`SQPWorkspace` instead of allocating seven arrays per
+trial; the neighboring-extremal correction writes its rollout into the workspace too and
+reuses the contiguous copies of the previous factorisation's arrays across the steps that
+keep it.  The workspace belongs to one solver (``ActiveSetSQP._workspace``) and one set of
+problem dimensions; it is rebuilt when they change.
+
+Buffer rule: a buffer handed out by :meth:`SQPWorkspace.free_slot` shares no array with
+the iterates named busy (the current iterate and the stored solution of the last run), so
+writing it never changes a live iterate.  The result of a run (:class:`NMPCResult`) always
+holds its own copies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .iterate import Iterate
+
+__all__ = ["SQPWorkspace", "NEArguments"]
+
+#: iterate buffers: the shifted start and the line search's trial points, each chosen so
+#: as not to share arrays with the current iterate or the stored solution (at most two)
+_SLOTS = 4
+
+
+@dataclass(frozen=True)
+class NEArguments:
+    """The previous factorisation's arrays as the NE-correction kernel takes them.
+
+    Attributes
+    ----------
+    fac
+        The factorisation they were taken from (kept: its identity keys the cache).
+    fx, fu, K, Sa, S_N, Cx, Cu, Cbx
+        C-contiguous float64 copies (or the arrays themselves when they already are) of
+        its QP Jacobians, gains K*(k), :math:`S_a(k)`, S(N) and constraint Jacobians.
+    """
+
+    fac: Any
+    fx: np.ndarray
+    fu: np.ndarray
+    K: np.ndarray
+    Sa: np.ndarray
+    S_N: np.ndarray
+    Cx: np.ndarray
+    Cu: np.ndarray
+    Cbx: np.ndarray
+
+    @classmethod
+    def of(cls, fac: Any) -> NEArguments:
+        """The arguments of ``fac``.
+
+        Parameters
+        ----------
+        fac
+            A factorisation (``data.fx``, ``data.fu``, ``K``, ``Sa``, ``S_N``,
+            ``data.Cx``, ``data.Cu``, ``data.Cbx``).
+
+        Returns
+        -------
+        NEArguments
+            O(1) when the arrays are contiguous float64, else one copy of each.
+        """
+        def f(a: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(a, dtype=np.float64)
+
+        d = fac.data
+        return cls(fac, f(d.fx), f(d.fu), f(fac.K), f(fac.Sa), f(fac.S_N), f(d.Cx), f(d.Cu),
+                   f(d.Cbx))
+
+
+@dataclass(eq=False)
+class SQPWorkspace:
+    """Buffers of one solver for problems of one set of dimensions.
+
+    Attributes
+    ----------
+    dims
+        (N, nx, nu, nc, ncs) of the problem the buffers fit.
+    slots
+        Iterate-shaped buffers (x (N+1, nx), u (N, nu), λ (N+1, nx), μ (N, nc),
+        μ̄ (N+1, ncs), working sets of the multipliers' shapes): the shifted start of a
+        step and the trial points of the line search are written here.
+    ne_dx, ne_du
+        The NE rollout δx (N+1, nx) and δu (N, nu) of the step's correction.
+    ne_dx0
+        δx(0) = x0 - x̂(0), (nx,).
+    no_c, no_cb
+        Empty constraint values (N, 0) and (N+1, 0) for problems without C or C̄.
+    ne_args
+        The cached :class:`NEArguments` of the last factorisation used (None at first).
+    """
+
+    dims: tuple[int, int, int, int, int]
+    slots: tuple[Iterate, ...]
+    ne_dx: np.ndarray
+    ne_du: np.ndarray
+    ne_dx0: np.ndarray
+    no_c: np.ndarray
+    no_cb: np.ndarray
+    ne_args: NEArguments | None = field(default=None)
+
+    @classmethod
+    def for_dims(cls, N: int, nx: int, nu: int, nc: int, ncs: int) -> SQPWorkspace:
+        """Allocate the buffers for horizon N and the given dimensions.
+
+        Parameters
+        ----------
+        N, nx, nu, nc, ncs
+            Horizon, states, inputs, mixed and state constraints per stage.
+
+        Returns
+        -------
+        SQPWorkspace
+            Memory O(N (nx + nu + nc + ncs)).
+        """
+        def slot() -> Iterate:
+            return Iterate(np.zeros((N + 1, nx)), np.zeros((N, nu)), np.zeros((N + 1, nx)),
+                           np.zeros((N, nc)), np.zeros((N + 1, ncs)),
+                           np.zeros((N, nc), bool), np.zeros((N + 1, ncs), bool))
+
+        return cls((N, nx, nu, nc, ncs), tuple(slot() for _ in range(_SLOTS)),
+                   np.empty((N + 1, nx)), np.empty((N, nu)), np.empty(nx),
+                   np.zeros((N, 0)), np.zeros((N + 1, 0)))
+
+    def free_slot(self, busy: Iterate | None, stored: Iterate | None) -> Iterate:
+        """A buffer that shares no array with ``busy`` or ``stored``.
+
+        Parameters
+        ----------
+        busy
+            The current iterate (or None).
+        stored
+            The stored solution of the last run (or None).
+
+        Returns
+        -------
+        Iterate
+            A new :class:`Iterate` over the buffer's arrays (rebinding its fields leaves
+            the buffer intact).  O(1): at most 14 identity checks per buffer.
+        """
+        used: set[int] = set()
+        for it in (busy, stored):
+            if it is not None:
+                used.update((id(it.x), id(it.u), id(it.lam), id(it.mu), id(it.mub),
+                             id(it.Wc), id(it.Wb)))
+        for s in self.slots:
+            if not used.intersection((id(s.x), id(s.u), id(s.lam), id(s.mu), id(s.mub),
+                                      id(s.Wc), id(s.Wb))):
+                return Iterate(s.x, s.u, s.lam, s.mu, s.mub, s.Wc, s.Wb)
+        raise AssertionError("SQPWorkspace: no free buffer")  # pragma: no cover
+
+    def fits(self, it: Iterate) -> bool:
+        """Whether ``it`` has the shapes of the buffers (else the caller allocates).
+
+        Parameters
+        ----------
+        it
+            An iterate.
+
+        Returns
+        -------
+        bool
+            True when every one of its seven arrays has its buffer's shape; O(1).
+        """
+        s = self.slots[0]
+        return (it.x.shape == s.x.shape and it.u.shape == s.u.shape
+                and it.lam.shape == s.lam.shape and it.mu.shape == s.mu.shape
+                and it.mub.shape == s.mub.shape and it.Wc.shape == s.Wc.shape
+                and it.Wb.shape == s.Wb.shape)
+
+    def ne_arguments(self, fac: Any) -> NEArguments:
+        """The :class:`NEArguments` of ``fac``, cached while ``fac`` stays the same object.
+
+        Parameters
+        ----------
+        fac
+            The previous solve's factorisation.
+
+        Returns
+        -------
+        NEArguments
+            O(1) on a cache hit (the steps that solved no QP keep the factorisation).
+        """
+        args = self.ne_args
+        if args is None or args.fac is not fac:
+            args = self.ne_args = NEArguments.of(fac)
+        return args
