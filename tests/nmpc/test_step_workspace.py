@@ -201,14 +201,19 @@ def test_a_raised_failure_keeps_the_stored_solution_intact():
 
 
 @jit
-def test_the_kernels_run_on_non_contiguous_arrays():
-    """The kernels take any memory layout (the switch does not check contiguity)."""
+def test_the_kernels_take_non_contiguous_arrays():
+    """The switch does not check memory layouts: the kernels must take strided views."""
+    from controllers.nmpc.compiled import step_kernels
+
     rng = np.random.default_rng(1)
-    N, nx, nu, nc, ncs = 4, 3, 2, 2, 1
-    big = _random_iterate(rng, N, 2 * nx, 2 * nu, 2 * nc, 2 * ncs)
-    it = Iterate(big.x[:, ::2], big.u[:, ::2], big.lam[:, ::2], big.mu[:, ::2],
-                 big.mub[:, ::2], big.Wc[:, ::2], big.Wb[:, ::2])
-    d = _random_iterate(rng, N, nx, nu, nc, ncs)
-    step = Direction(d.x, d.u, d.lam, d.mu, d.mub)
-    ws = SQPWorkspace.for_dims(N, nx, nu, nc, ncs)
-    _assert_same(it.advanced_into(step, 0.5, ws.free_slot(it, None)), it.advanced(step, 0.5))
+    C, Cb = rng.standard_normal((5, 6))[:, ::2], rng.standard_normal((6, 4))[:, ::2]
+    Wc, Wb = np.zeros((5, 6), bool)[:, ::2], np.zeros((6, 4), bool)[:, ::2]
+    step_kernels.add_violated(C, Wc, Cb, Wb, 0.2)
+    np.testing.assert_array_equal(Wc, C > 0.2)
+    np.testing.assert_array_equal(Wb[1:], Cb[1:] > 0.2)
+    assert not Wb[0].any()
+    lam, dlam = rng.standard_normal((6, 6))[:, ::2], rng.standard_normal((6, 3))
+    got = step_kernels.abs_maxima(lam, dlam, C, Cb)
+    assert got == (np.abs(lam + dlam).max(), np.abs(C).max(), np.abs(Cb).max())
+    with pytest.raises(ValueError, match="shape"):
+        step_kernels.abs_maxima(lam, dlam[:-1], C, Cb)

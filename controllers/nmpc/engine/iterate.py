@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from .. import compiled
 from ..problem import OptimalControlProblem
 from ..result import NMPCResult
 
@@ -104,22 +102,15 @@ class Iterate:
         Iterate
             A new Iterate over ``out``'s arrays holding x + α δx, u + α δu, λ + α δλ,
             μ + α δμ, μ̄ + α δμ̄ and copies of the working sets (bitwise the values of
-            :meth:`advanced`); O(N (n + m + l)), no allocation.  With the compiled path
-            on, one kernel (:func:`controllers.nmpc.compiled.step_kernels.advance_arrays`).
+            :meth:`advanced`); O(N (n + m + l)), no allocation of the seven arrays.
         """
-        if compiled.enabled():
-            _kernels().advance_arrays(self.x, self.u, self.lam, self.mu, self.mub, self.Wc,
-                                      self.Wb, step.dx, step.du, step.dlam, step.dmu,
-                                      step.dmub, float(alpha), out.x, out.u, out.lam,
-                                      out.mu, out.mub, out.Wc, out.Wb)
-        else:
-            np.add(self.x, alpha * step.dx, out=out.x)
-            np.add(self.u, alpha * step.du, out=out.u)
-            np.add(self.lam, alpha * step.dlam, out=out.lam)
-            np.add(self.mu, alpha * step.dmu, out=out.mu)
-            np.add(self.mub, alpha * step.dmub, out=out.mub)
-            np.copyto(out.Wc, self.Wc)
-            np.copyto(out.Wb, self.Wb)
+        np.add(self.x, alpha * step.dx, out=out.x)
+        np.add(self.u, alpha * step.du, out=out.u)
+        np.add(self.lam, alpha * step.dlam, out=out.lam)
+        np.add(self.mu, alpha * step.dmu, out=out.mu)
+        np.add(self.mub, alpha * step.dmub, out=out.mub)
+        np.copyto(out.Wc, self.Wc)
+        np.copyto(out.Wb, self.Wb)
         return Iterate(out.x, out.u, out.lam, out.mu, out.mub, out.Wc, out.Wb)
 
     def shifted(self, ocp: OptimalControlProblem, gain: np.ndarray | None = None,
@@ -177,18 +168,13 @@ class Iterate:
         Iterate
             A new Iterate over ``out``'s arrays: o(k) = a(k+1), the last row repeated,
             then the new last input, state and (with ``tail``) λ(N) as in
-            :meth:`shifted`.  O(N n) plus the model evaluations; with the compiled path
-            on the row moves are one kernel
-            (:func:`controllers.nmpc.compiled.step_kernels.shift_arrays`).
+            :meth:`shifted`.  O(N n) plus the model evaluations (fourteen slice copies,
+            no allocation of the seven arrays).
         """
-        arrays = (self.x, self.u, self.lam, self.mu, self.mub, self.Wc, self.Wb)
-        outs = (out.x, out.u, out.lam, out.mu, out.mub, out.Wc, out.Wb)
-        if compiled.enabled():
-            _kernels().shift_arrays(*arrays, *outs)
-        else:
-            for a, o in zip(arrays, outs, strict=True):
-                o[:-1] = a[1:]
-                o[-1] = a[-1]
+        for a, o in ((self.x, out.x), (self.u, out.u), (self.lam, out.lam), (self.mu, out.mu),
+                     (self.mub, out.mub), (self.Wc, out.Wc), (self.Wb, out.Wb)):
+            o[:-1] = a[1:]  # stages 1..N become 0..N-1, the last one repeated
+            o[-1] = a[-1]
         x, u, lam, mub = out.x, out.u, out.lam, out.mub
         if gain is not None:
             prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
@@ -200,18 +186,6 @@ class Iterate:
                 lamN = lamN + ocp.model.state_full(x[-1:], mub[-1:])[1][0].T @ mub[-1]
             lam[-1] = lamN
         return Iterate(x, u, lam, out.mu, mub, out.Wc, out.Wb)
-
-
-def _kernels() -> Any:
-    """The compiled step kernels (imported on first use: importing them imports numba)."""
-    if not _STEP_KERNELS:
-        from ..compiled import step_kernels
-
-        _STEP_KERNELS.append(step_kernels)
-    return _STEP_KERNELS[0]
-
-
-_STEP_KERNELS: list[Any] = []
 
 
 @dataclass
