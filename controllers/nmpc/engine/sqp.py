@@ -24,6 +24,13 @@ from the measured state (the thesis's SQP baseline, "x0 - x(0) = 0, H_u ≠ 0", 
 shifted working set and multipliers); :class:`~controllers.nmpc.InPASQP` starts from
 the shifted solution plus its neighboring-extremal correction and lets the first step
 carry the rest of δx0.
+
+Memory: the shifted start of a step and the trial points of the merit line search are
+written into the solver's preallocated iterate buffers
+(:class:`~controllers.nmpc.engine.workspace.SQPWorkspace`), never into an array of the
+stored solution; each result holds its own copies.  A first solve that converges
+without a QP (e.g. at a steady state) still leaves the gains of one backward run at its
+solution, so the next step gets its NE correction.
 """
 
 from __future__ import annotations
@@ -274,6 +281,7 @@ class ActiveSetSQP:
         self._last_iterate: Iterate | None = None
         self._last_fac: Factorization | None = None
         self._ws: SQPWorkspace | None = None
+        self._ws_problem: OptimalControlProblem | None = None
 
     @property
     def tol_policy(self) -> Tolerance:
@@ -402,9 +410,12 @@ class ActiveSetSQP:
         dimensions, allocated at the first call and again when the dimensions change."""
         ocp = self.ocp
         ws = self._ws
+        if ws is not None and self._ws_problem is ocp:  # (a problem's dimensions are fixed)
+            return ws
         dims = (ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs)
         if ws is None or ws.dims != dims:
             ws = self._ws = SQPWorkspace.for_dims(*dims)
+        self._ws_problem = ocp
         return ws
 
     # ------------------------------------------------------------------ starts

@@ -105,6 +105,12 @@ class SQPWorkspace:
     no_c: np.ndarray
     no_cb: np.ndarray
     ne_args: NEArguments | None = field(default=None)
+    #: the ids of each slot's seven arrays (the busy test of :meth:`free_slot`)
+    slot_ids: tuple[frozenset[int], ...] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        """Record the ids of every slot's arrays (the slots never rebind them)."""
+        self.slot_ids = tuple(frozenset(map(id, _arrays(s))) for s in self.slots)
 
     @classmethod
     def for_dims(cls, N: int, nx: int, nu: int, nc: int, ncs: int) -> SQPWorkspace:
@@ -143,16 +149,13 @@ class SQPWorkspace:
         -------
         Iterate
             A new :class:`Iterate` over the buffer's arrays (rebinding its fields leaves
-            the buffer intact).  O(1): at most 14 identity checks per buffer.
+            the buffer intact).  O(1): two sets of seven ids.
         """
-        used: set[int] = set()
-        for it in (busy, stored):
-            if it is not None:
-                used.update((id(it.x), id(it.u), id(it.lam), id(it.mu), id(it.mub),
-                             id(it.Wc), id(it.Wb)))
-        for s in self.slots:
-            if not used.intersection((id(s.x), id(s.u), id(s.lam), id(s.mu), id(s.mub),
-                                      id(s.Wc), id(s.Wb))):
+        used = set(map(id, _arrays(busy))) if busy is not None else set()
+        if stored is not None:
+            used.update(map(id, _arrays(stored)))
+        for s, ids in zip(self.slots, self.slot_ids, strict=True):
+            if ids.isdisjoint(used):
                 return Iterate(s.x, s.u, s.lam, s.mu, s.mub, s.Wc, s.Wb)
         raise AssertionError("SQPWorkspace: no free buffer")  # pragma: no cover
 
@@ -192,3 +195,8 @@ class SQPWorkspace:
         if args is None or args.fac is not fac:
             args = self.ne_args = NEArguments.of(fac)
         return args
+
+
+def _arrays(it: Iterate) -> tuple[np.ndarray, ...]:
+    """The seven arrays of an iterate."""
+    return (it.x, it.u, it.lam, it.mu, it.mub, it.Wc, it.Wb)
