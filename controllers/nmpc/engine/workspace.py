@@ -95,6 +95,9 @@ class SQPWorkspace:
         Empty constraint values (N, 0) and (N+1, 0) for problems without C or C̄.
     ne_args
         The cached :class:`NEArguments` of the last factorisation used (None at first).
+    slot_ids
+        The ids of each slot's seven arrays (set at construction; the slots never rebind
+        them), the busy test of :meth:`free_slot`.
     """
 
     dims: tuple[int, int, int, int, int]
@@ -105,7 +108,6 @@ class SQPWorkspace:
     no_c: np.ndarray
     no_cb: np.ndarray
     ne_args: NEArguments | None = field(default=None)
-    #: the ids of each slot's seven arrays (the busy test of :meth:`free_slot`)
     slot_ids: tuple[frozenset[int], ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
