@@ -1,21 +1,26 @@
 r"""The exchange phase of the working-set loop on the compiled kernels, without objects.
 
 :func:`compiled_exchange` runs the solves of the exchange phase of
-:func:`controllers.nmpc.engine.active_set.solve_qp` on preallocated buffers: per
-working set the stage kernels of the backward and forward runs
-(:mod:`.recursion_kernels`, as :func:`~controllers.nmpc.compiled.recursion.factorize_compiled`
-calls them, without convexification) and the exchange kernel
-(:func:`.qp_kernels.exchange`: constraint values, exchange, repetition test); no
+:func:`controllers.nmpc.engine.active_set.solve_qp` on preallocated buffers
+(:class:`ExchangeWorkspace`, one per QP): per working set the
+stage kernels of the backward and forward runs (:mod:`.recursion_kernels`, as
+:func:`~controllers.nmpc.compiled.recursion.factorize_compiled` calls them, without
+convexification), the back-propagated stages and terminal rows
+(:mod:`.back_propagation_kernels`) and the exchange kernel (:func:`.qp_kernels.exchange`:
+constraint values, exchange, repetition test); no
 :class:`~controllers.nmpc.engine.factorization.Factorization` and no NumPy expression
 per solve.  A solved QP becomes the same Factorization and
 :class:`~controllers.nmpc.engine.factorization.StepSolution` that factorize_compiled and
-its forward run give; a working set the stage kernels cannot take alone goes back to the
-reference loop unsolved (with the counts and the visited working sets); a repeated
-working set or the solve limit ends the phase as in the reference.  The reference loop
-stays the definition; the tests compare the two on random problems and the cases.
+its forward run give; a working set the kernels cannot take alone (a Z_uu or reduced
+Z_uu that is not positive definite, non-finite rows, nu > 2 determined stages) goes back
+to the reference loop unsolved (with the counts and the visited working sets); a
+repeated working set, an inconsistent linearisation or the solve limit ends the phase as
+in the reference.  The reference loop stays the definition; the tests compare the two
+on random problems and the cases.
 
 Cost: O(N (n + m)^3) per solve, as the stage kernels, plus four or five kernel calls from
-Python per solve and O(N (n + m)^2) of array preparation per QP.
+Python per solve (two more per run of back-propagated stages) and O(N (n + m)^2) of
+preparation per QP (the stage blocks, shared with the reference path's solves).
 """
 
 from __future__ import annotations
@@ -28,11 +33,23 @@ import numpy as np
 from ..engine.eqp import EQPData
 from ..engine.factorization import Factorization, StepSolution, TerminalRows
 from ..problem import Linearization
-from .recursion import CompiledStages, compiled_stage_blocks, stage_buffers
+from .recursion import (
+    BackPropagation,
+    CompiledStages,
+    _bp_kernels,
+    compiled_stage_blocks,
+    stage_buffers,
+)
+from .recursion import _kernels as _stage_kernels
 
-__all__ = ["ExchangeEnd", "compiled_exchange"]
+__all__ = ["ExchangeEnd", "ExchangeWorkspace", "compiled_exchange"]
 
 _KERNELS: list[Any] = []
+_EMPTY = np.zeros(0)
+_EMPTY_2D = np.zeros((0, 0))
+_EMPTY_IDX = np.zeros(0, np.intp)
+for _a in (_EMPTY, _EMPTY_2D, _EMPTY_IDX):
+    _a.flags.writeable = False
 
 
 def _kernels() -> Any:
@@ -42,13 +59,6 @@ def _kernels() -> Any:
 
         _KERNELS.append(qp_kernels)
     return _KERNELS[0]
-
-
-def _stage_kernels() -> Any:
-    """The stage kernels of the recursion (:mod:`.recursion_kernels`)."""
-    from .recursion import _kernels as recursion_kernels
-
-    return recursion_kernels()
 
 
 def _f64(a: Any) -> np.ndarray:
@@ -71,7 +81,7 @@ class ExchangeEnd:
         Counts after the kernel (including those passed in).
     seen
         The visited working sets as the reference's keys (``Wc.tobytes() +
-        Wb.tobytes()``).
+        Wb.tobytes()``); on an ``"optimal"`` end (the loop is over) the set passed in.
     fac, sol
         The factorisation and solution of an ``"optimal"`` end, else None.
     """
@@ -83,6 +93,64 @@ class ExchangeEnd:
     seen: set[bytes]
     fac: Factorization | None = None
     sol: StepSolution | None = None
+
+
+@dataclass
+class ExchangeWorkspace:
+    """The buffers of the compiled exchange phase of one QP (kept with its EQPData).
+
+    Attributes
+    ----------
+    stages
+        The stage buffers of :func:`~controllers.nmpc.compiled.recursion.stage_buffers`.
+    bp
+        The back-propagated stages' buffers.
+    C, Cx, Cu, Cb, Cbx, cb, S_N, hx
+        The constraint rows and values of the linearisation, the QP's state-row values,
+        S(N) and the gradients, as C-contiguous float64.
+    nWc, nWb, Zbuf, info
+        Work arrays of the exchange and backward kernels.
+    """
+
+    stages: tuple[np.ndarray, ...]
+    bp: BackPropagation
+    C: np.ndarray
+    Cx: np.ndarray
+    Cu: np.ndarray
+    Cb: np.ndarray
+    Cbx: np.ndarray
+    cb: np.ndarray
+    S_N: np.ndarray
+    hx: np.ndarray
+    nWc: np.ndarray
+    nWb: np.ndarray
+    Zbuf: np.ndarray
+    info: np.ndarray
+
+    @classmethod
+    def build(cls, lin: Linearization, base: EQPData) -> ExchangeWorkspace:
+        """The workspace of the QP ``base`` at ``lin``.
+
+        Parameters
+        ----------
+        lin
+            The linearisation (constraint rows and values).
+        base
+            The QP data.
+
+        Returns
+        -------
+        ExchangeWorkspace
+            O(N (n + m)(nc + ncs + n + m)) of allocation.
+        """
+        N, nx, nu = base.N, base.nx, base.nu
+        nc, ncs = base.Cx.shape[1], base.Cbx.shape[1]
+        nz = nx + 1 + nu
+        return cls(stage_buffers(N, nx, nu), BackPropagation.allocate(N, nx, nu, nc, ncs),
+                   _f64(lin.C), _f64(lin.Cx), _f64(lin.Cu), _f64(lin.Cb), _f64(lin.Cbx),
+                   _f64(base.cb), _f64(base.S_N), _f64(base.hx), np.empty((N, nc), np.bool_),
+                   np.empty((N + 1, ncs), np.bool_), np.empty((nz, nz)),
+                   np.zeros(4, np.int64))
 
 
 def compiled_exchange(
@@ -127,68 +195,103 @@ def compiled_exchange(
     """
     kern = _kernels()
     stage = _stage_kernels()
-    N, nx, nu = base.N, base.nx, base.nu
-    n1 = nx + 1
-    nz = n1 + nu
+    fx = base.fx
+    N, nx, nu = fx.shape[0], fx.shape[1], base.fu.shape[2]
     nc, ncs = base.Cx.shape[1], base.Cbx.shape[1]
     blocks, fwd = base.cached(("compiled stage blocks", True),
                               lambda: compiled_stage_blocks(base, True))
-    Ga, Ha, Ca = blocks.Ga, blocks.Ha, blocks.Ca
-    S_N_in, hx = _f64(base.S_N), _f64(base.hx)
-    C, Cx, Cu = _f64(lin.C), _f64(lin.Cx), _f64(lin.Cu)
-    Cb, Cbx = _f64(lin.Cb), _f64(lin.Cbx)
+    ws = ExchangeWorkspace.build(lin, base)
+    Ga, Ha, Ca, Cba = blocks.Ga, blocks.Ha, blocks.Ca, blocks.Cba
+    S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = ws.stages
+    bp = ws.bp
+    BPF, BPG, CH, BPI, bstat, worst = bp.BPF, bp.BPG, bp.CH, bp.BPI, bp.status, bp.worst
+    info, Zbuf, nWc, nWb = ws.info, ws.Zbuf, ws.nWc, ws.nWb
+    thr = float(rank)
     width = N * nc + (N + 1) * ncs
     # one row per visited working set (rows from counts[3] on are written before read)
     seen_buf = np.empty((max(limit, solves) + 2 + len(seen), width), np.bool_)
     for i, key in enumerate(seen):
         seen_buf[i] = np.frombuffer(key, dtype=np.bool_)
     counts = np.array([solves, adds, drops, len(seen)], np.int64)
-    nWc, nWb = np.empty_like(Wc), np.empty_like(Wb)
-    S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = stage_buffers(N, nx, nu)
-    Zbuf = np.empty((nz, nz))
-    info = np.zeros(4, np.int64)
     dx = np.empty((N + 1, nx))
     du = np.empty((N, nu))
     dlam = np.empty((N + 1, nx))
-    dmu = np.zeros((N, nc))
+    dmu = np.empty((N, nc))
+    dmub = np.empty((N + 1, ncs))
     x0 = np.empty(nx)
     x0[...] = dx0
     status = "ended"
     while counts[0] < limit:
         # the backward run of factorize_compiled without convexification; a working set
         # it cannot take alone goes back to the reference loop unsolved
-        code = stage.setup(Wc, Wb, S_N_in, hx, True, S_N, s_N, SB, tau, pd, kind)
-        if code & 1 or (code > 1 and nu > 2):  # terminal rows; nu > 2 determined rule
-            status = "handoff"
+        code = stage.setup(Wc, Wb, ws.S_N, ws.hx, True, S_N, s_N, SB, tau, pd, kind)
+        worst[0] = 0.0
+        BPI[N, 3] = 0
+        if code & 1 and _bp_kernels().terminal(Wb, ws.Cbx, ws.cb, True, thr, CH, BPF, BPI,
+                                               worst) < 0:
+            status = "handoff"  # non-finite terminal rows: the reference's errors
             break
         if code > 1:
-            stage.determined(Wc, Ca, rank, kind, rowidx, R)
+            if nu > 2:  # the batched NumPy determined rule: the reference loop
+                status = "handoff"
+                break
+            stage.determined(Wc, Ca, thr, kind, rowidx, R)
         info[:] = 0
-        r = stage.backward(N - 1, Ga, Ha, SB, KA, Zuu, tau, pd, kind, Wc, Wb, Ca, R,
-                           rowidx, Zbuf, False, 0.0, rank, info)
-        if r != -1:  # a back-propagated stage, or a Z_uu that is not positive definite
+        k = N - 1
+        rows_in = BPI[N, 3] > 0
+        while k >= 0:
+            if not rows_in:
+                k = stage.backward(k, Ga, Ha, SB, KA, Zuu, tau, pd, kind, Wc, Wb, Ca, R,
+                                   rowidx, Zbuf, False, 0.0, thr, info)
+                if k < 0:  # -1: done; below: a Z_uu that is not positive definite
+                    break
+            _bp_kernels().chain(k, Ga, Ha, Ca, Cba, Wc, Wb, SB, KA, Zuu, tau, pd, kind, BPF,
+                                BPG, CH, BPI, thr, bstat, worst)
+            if bstat[0] != 0:  # a stage for the reference routine
+                k = -2
+                break
+            k = int(bstat[1])
+            rows_in = False
+        if k != -1:
             status = "handoff"
             break
         counts[0] += 1
-        dmu[...] = 0.0
-        stage.forward(KA, *fwd, SB, S_N, s_N, kind, R, rowidx, True, x0, dx, du, dlam, dmu)
-        # (no back-propagated stage, no terminal rows: the initial violation and the
-        # inconsistency of this solve are 0, the state-row multipliers too)
-        code = kern.exchange(C, Cx, Cu, Cb, Cbx, Wc, Wb, dx, du, dmu, float(tol),
-                             float(feas), seen_buf, counts, nWc, nWb)
+        dmu.fill(0.0)
+        dmub.fill(0.0)
+        stage.forward(KA, *fwd, SB, S_N, s_N, kind, R, rowidx, BPF, CH, BPI, True, x0, dx,
+                      du, dlam, dmu, dmub)
+        if worst[0] > tol or (kind[0] == 3 and BPI[0, 3] > 0
+                              and _initial_violation(CH, BPI, x0) > tol):
+            break  # an inconsistent linearisation: the reference's end of the phase
+        code = kern.exchange(ws.C, ws.Cx, ws.Cu, ws.Cb, ws.Cbx, Wc, Wb, dx, du, dmu, dmub,
+                             float(tol), float(feas), seen_buf, counts, nWc, nWb)
         if code != kern.EXCHANGED:
             status = "optimal" if code == kern.OPTIMAL else "ended"
             break
-    keys = {seen_buf[i].tobytes() for i in range(int(counts[3]))}
+    if status == "optimal":  # (the loop is over: the visited sets are not needed)
+        keys = seen
+    else:
+        keys = {seen_buf[i].tobytes() for i in range(int(counts[3]))}
     end = ExchangeEnd(status, int(counts[0]), int(counts[1]), int(counts[2]), keys)
     if status == "optimal":
-        term = TerminalRows(S_N, s_N, np.zeros((0, nx)), np.zeros(0), np.zeros((0, 0)),
-                            np.zeros(0, np.intp))
+        if BPI[N, 3] > 0 or BPI[N, 2] > 0:
+            term = bp.terminal(S_N, s_N)
+        else:
+            term = TerminalRows(S_N, s_N, np.zeros((0, nx)), _EMPTY, _EMPTY_2D, _EMPTY_IDX)
+        n1 = nx + 1
         end.fac = Factorization(
             K=KA[:, :, :nx], kff=KA[:, :, nx], Sa=SB[:N, : n1 * n1].reshape(N, n1, n1),
             Zuu=Zuu, tau=tau, reduced_pd=pd, kinds=kind, solved={}, terminal=term,
-            data=base.with_working_set(Wc, Wb), inconsistent=0.0, regularized=False,
-            backend=CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, float(rank)),
+            data=base.with_working_set(Wc, Wb), inconsistent=float(worst[0]),
+            regularized=False,
+            backend=CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr, bp),
         )
-        end.sol = StepSolution(dx, du, dlam, dmu, np.zeros((N + 1, ncs)), 0.0)
+        end.sol = StepSolution(dx, du, dlam, dmu, dmub, end.fac.initial_violation(x0))
     return end
+
+
+def _initial_violation(CH: np.ndarray, BPI: np.ndarray, x0: np.ndarray) -> float:
+    r""":math:`|\hat C_x(0)\delta x_0 + \hat c(0)|_\infty` from the buffers."""
+    q = int(BPI[0, 3])
+    nx = x0.shape[0]
+    return float(np.abs(CH[0, :q, :nx] @ x0 + CH[0, :q, nx]).max())

@@ -6,7 +6,8 @@ Driven by :mod:`controllers.nmpc.compiled.qp`; importing this module imports num
 expressions: the linearised constraint values at the solution,
 :math:`c + C_x\\delta x + C_u\\delta u` and :math:`\\bar c + \\bar C_x \\delta x`
 (each product summed in index order), the exchange (violated non-working rows, value
-> ``feas``, join; working rows with a multiplier below ``-tol`` leave; all at once) and
+> ``feas``, join; working rows with a multiplier below ``-tol`` leave; all at once; the
+state rows of stage 0 stay as they are) and
 the test whether the new working sets were met before.
 
 It calls no other compiled function on purpose: numba links a callee's code into the
@@ -78,7 +79,8 @@ def _remember(seen, row, Wc, Wb):
 
 
 @_njit
-def exchange(C, Cx, Cu, Cb, Cbx, Wc, Wb, dx, du, dmu, tol, feas, seen, counts, nWc, nWb):
+def exchange(C, Cx, Cu, Cb, Cbx, Wc, Wb, dx, du, dmu, dmub, tol, feas, seen, counts, nWc,
+             nWb):
     """The exchange after one solve: violated rows in, negative multipliers out.
 
     Parameters
@@ -87,9 +89,8 @@ def exchange(C, Cx, Cu, Cb, Cbx, Wc, Wb, dx, du, dmu, tol, feas, seen, counts, n
         Linearised mixed (N, nc) and state (N+1, ncs) constraints at the iterate.
     Wc, Wb
         Working sets of the solve (replaced by the new ones unless the return is 0 or 1).
-    dx, du, dmu
-        The solve's δx, δu and mixed-row multipliers (no working state rows: their
-        multipliers are 0).
+    dx, du, dmu, dmub
+        The solve's δx, δu and mixed- and state-row multipliers.
     tol, feas
         Multiplier and feasibility thresholds.
     seen
@@ -137,7 +138,10 @@ def exchange(C, Cx, Cu, Cb, Cbx, Wc, Wb, dx, du, dmu, tol, feas, seen, counts, n
     for k in range(1, N + 1):
         for r in range(ncs):
             if Wb[k, r]:
-                nWb[k, r] = True
+                out = dmub[k, r] < -tol
+                nWb[k, r] = not out
+                if out:
+                    n_out += 1
             else:
                 a = 0.0
                 for j in range(nx):

@@ -7,9 +7,13 @@ from a stage through every stage it can take -- FREE, DETERMINED (nu working mix
 with a nonsingular C_u) and NULL_SPACE (fewer working mixed rows than inputs, full
 rank) -- and stops at the first stage that needs the SVD back-propagation (rows from
 k+1, working state rows, dependent or more rows than inputs) or a convexification with
-nu > 1; that stage takes the reference routine
-(:func:`~controllers.nmpc.engine.recursion.constrained_stage`) and the kernel resumes
-under it.  The results agree with the reference to rounding, and every error is raised
+nu > 1.  The back-propagated stages run in
+:func:`.back_propagation_kernels.chain` (the terminal rows in
+:func:`.back_propagation_kernels.terminal`) and the stage kernel resumes under them.
+Only a back-propagated stage whose reduced Hessian needs the convexification shift (or
+has non-finite rows) and a nu > 1 free stage to convexify take the reference routines
+(:func:`~controllers.nmpc.engine.recursion.constrained_stage`), recorded into the same
+buffers.  The results agree with the reference to rounding, and every error is raised
 with the same message.
 
 Buffer layouts (:class:`CompiledStages`, shared with the kernels):
@@ -22,7 +26,9 @@ Buffer layouts (:class:`CompiledStages`, shared with the kernels):
   (determined stages), E the working rows [C_x | c | C_u], W = Z_uu Ka + Z_ua and Om
   the multiplier map of the working rows (ω = Om [δx; 1]);
 * ``rowidx`` (N, nu+1) int64: the working row indices of a DETERMINED/NULL_SPACE stage
-  and, in the last column, their number.
+  and, in the last column, their number;
+* ``BPF``, ``BPG``, ``CH``, ``BPI`` (:class:`BackPropagation`): the BACK_PROPAGATED
+  stages and the terminal rows, layouts in :mod:`.back_propagation_kernels`.
 """
 
 from __future__ import annotations
@@ -52,11 +58,12 @@ from ..engine.recursion import (
     terminal_rows,
 )
 
-__all__ = ["CompiledStages", "factorize_compiled", "compiled_stage_blocks", "stage_buffers",
-           "determined_stages"]
+__all__ = ["BackPropagation", "CompiledStages", "factorize_compiled", "compiled_stage_blocks",
+           "stage_buffers", "determined_stages"]
 
 
 _KERNELS: list[Any] = []
+_BP_KERNELS: list[Any] = []
 
 
 def _kernels() -> Any:
@@ -67,6 +74,15 @@ def _kernels() -> Any:
 
         _KERNELS.append(recursion_kernels)
     return _KERNELS[0]
+
+
+def _bp_kernels() -> Any:
+    """The back-propagated stage kernels (compiled or loaded at the first such stage)."""
+    if not _BP_KERNELS:
+        from . import back_propagation_kernels
+
+        _BP_KERNELS.append(back_propagation_kernels)
+    return _BP_KERNELS[0]
 
 
 #: the stage kinds as plain ints (the kernels' codes; comparisons in the hot path)
@@ -107,6 +123,165 @@ class _Offsets:
 
 
 @dataclass
+class BackPropagation:
+    r"""Buffers of the back-propagated stages and the terminal rows of one compiled run.
+
+    Attributes
+    ----------
+    BPF, BPG, CH, BPI
+        Layouts in :mod:`.back_propagation_kernels`: per stage [Om | B_q | A_r] (row N:
+        the terminal B), [V^T | M_a | C~_a], :math:`[\hat C_x | \hat c]` of the rows sent
+        to k-1, and [p1, p2, pb, q, r, idx_c, idx_b].
+    status
+        int64 (2,): the chain kernel's [code, stage].
+    worst
+        float64 (1,): the largest residual of dependent inconsistent rows.
+    """
+
+    BPF: np.ndarray
+    BPG: np.ndarray
+    CH: np.ndarray
+    BPI: np.ndarray
+    status: np.ndarray
+    worst: np.ndarray
+
+    @classmethod
+    def allocate(cls, N: int, nx: int, nu: int, nc: int, ncs: int) -> BackPropagation:
+        """Buffers for horizon N (no terminal rows, no back-propagated stage yet).
+
+        Parameters
+        ----------
+        N : int
+            Horizon.
+        nx, nu, nc, ncs : int
+            State, input, mixed-row and state-row dimensions.
+
+        Returns
+        -------
+        BackPropagation
+            With ``pmax = nc + nx + ncs`` rows per stage; O(N pmax (n + m)).
+        """
+        n1 = nx + 1
+        pmax = nc + nx + ncs
+        BPI = np.zeros((N + 1, 5 + pmax), np.int64)
+        return cls(np.zeros((N + 1, pmax, n1 + nx + nu)), np.zeros((N, nu, nu + 2 * n1)),
+                   np.zeros((N + 1, nx, n1)), BPI, np.zeros(2, np.int64), np.zeros(1))
+
+    def sent_rows(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        r""":math:`(\hat C_x(k), \hat c(k))`: the rows stage k sends to k-1 (k = N: the
+        terminal rows); only meaningful at BACK_PROPAGATED stages and N.
+
+        Parameters
+        ----------
+        k : int
+            The stage.
+
+        Returns
+        -------
+        tuple of ndarray
+            (q, nx) and (q,) copies; O(q n).
+        """
+        q = int(self.BPI[k, 3])
+        nx = self.CH.shape[1]
+        return self.CH[k, :q, :nx].copy(), self.CH[k, :q, nx].copy()
+
+    def terminal(self, S_N: np.ndarray, s_N: np.ndarray) -> TerminalRows:
+        """The terminal stage from row N of the buffers (after the terminal kernel).
+
+        Parameters
+        ----------
+        S_N, s_N
+            S(N) and the terminal gradient.
+
+        Returns
+        -------
+        TerminalRows
+            O(ncs n).
+        """
+        N = self.CH.shape[0] - 1
+        pb, q = int(self.BPI[N, 2]), int(self.BPI[N, 3])
+        nx = self.CH.shape[1]
+        Chat, chat = self.sent_rows(N)
+        B = self.BPF[N, :pb, nx + 1 : nx + 1 + q].copy()
+        idx = np.array(self.BPI[N, 5 : 5 + pb], dtype=np.intp)
+        return TerminalRows(S_N, s_N, Chat, chat, B, idx, float(self.worst[0]))
+
+    def record_terminal(self, term: TerminalRows) -> None:
+        """Row N of the buffers from the reference's terminal rows.
+
+        Parameters
+        ----------
+        term
+            The reference :func:`~controllers.nmpc.engine.recursion.terminal_rows`.
+        """
+        N = self.CH.shape[0] - 1
+        nx = self.CH.shape[1]
+        pb, q = term.idx_b.shape[0], term.Chat.shape[0]
+        self.BPI[N, :5] = (0, 0, pb, q, 0)
+        self.BPI[N, 5 : 5 + pb] = term.idx_b
+        self.CH[N, :q, :nx] = term.Chat
+        self.CH[N, :q, nx] = term.chat
+        self.BPF[N, :pb, nx + 1 : nx + 1 + q] = term.B
+        self.worst[0] = term.inconsistent
+
+    def record(self, k: int, st: StageFactor) -> None:
+        """A stage the reference routine solved, into the buffers the forward kernel reads.
+
+        Parameters
+        ----------
+        k : int
+            The stage.
+        st
+            Its :class:`StageFactor`.
+        """
+        nx = st.K.shape[1]
+        n1 = nx + 1
+        p1, pb, p2 = st.idx_c.shape[0], st.idx_b.shape[0], st.p2
+        p, q = p1 + p2 + pb, st.Chat.shape[0]
+        self.BPI[k, :5] = (p1, p2, pb, q, st.Ar.shape[1])
+        self.BPI[k, 5 : 5 + p1] = st.idx_c
+        self.BPI[k, 5 + p1 : 5 + p1 + pb] = st.idx_b
+        self.CH[k, :q, :nx] = st.Chat
+        self.CH[k, :q, nx] = st.chat
+        self.BPF[k, :p, :n1] = st.Om
+        self.BPF[k, :p, n1 : n1 + q] = st.Bq
+
+    def stage_factor(self, fac: Factorization, k: int) -> StageFactor:
+        """The :class:`StageFactor` of a BACK_PROPAGATED stage the kernel solved.
+
+        Parameters
+        ----------
+        fac
+            The factorisation these buffers belong to.
+        k : int
+            The stage.
+
+        Returns
+        -------
+        StageFactor
+            Built from the buffers (copies); O((n + m + p)^2).
+        """
+        N, nu, nx = fac.K.shape
+        n1 = nx + 1
+        p1, p2, pb, q, r = (int(v) for v in self.BPI[k, :5])
+        p = p1 + p2 + pb
+        Vt = self.BPG[k, :, :nu]
+        Ma = self.BPG[k, :r, nu : nu + n1]
+        Chat, chat = self.sent_rows(k)
+        return StageFactor(
+            K=fac.K[k], kff=fac.kff[k], Kmu=Ma[:, :nx].copy(), kmu=Ma[:, nx].copy(),
+            S=fac.Sa[k, :nx, :nx], s=fac.Sa[k, :nx, nx], Chat=Chat, chat=chat,
+            Ar=self.BPF[k, :p, n1 + nx : n1 + nx + r].copy(),
+            Bq=self.BPF[k, :p, n1 : n1 + q].copy(), Om=self.BPF[k, :p, :n1].copy(),
+            idx_c=np.array(self.BPI[k, 5 : 5 + p1], dtype=np.intp),
+            idx_b=np.array(self.BPI[k, 5 + p1 : 5 + p1 + pb], dtype=np.intp), p2=p2,
+            Ctil_u=Vt[:r].copy(), Ctil_x=self.BPG[k, :r, nu + n1 : nu + n1 + nx].copy(),
+            V0=Vt[r:].T.copy(), Zuu=fac.Zuu[k], tau=float(fac.tau[k]),
+            reduced_pd=bool(fac.reduced_pd[k]),
+        )
+
+
+@dataclass
 class CompiledStages:
     """Buffers of a compiled backward run (layouts in the module docstring).
 
@@ -120,6 +295,8 @@ class CompiledStages:
         (f_x, f_u, d) as C-contiguous float64, read by the forward kernel.
     thr_rel
         Relative rank threshold of the run.
+    bp
+        The back-propagated stages and terminal rows.
     """
 
     SB: np.ndarray
@@ -130,11 +307,13 @@ class CompiledStages:
     blocks: StageBlocks
     fwd: tuple[np.ndarray, np.ndarray, np.ndarray]
     thr_rel: float
+    bp: BackPropagation
 
     def stage_factors(self, fac: Factorization) -> dict[int, StageFactor]:
         """StageFactors of every stage with working rows, including those the kernels
         solved (built here: DETERMINED from ``R``, NULL_SPACE by the reference stage
-        routine from the stored S(k+1), with the kernel's K, k, S, T, Z_uu and Om).
+        routine from the stored S(k+1), with the kernel's K, k, S, T, Z_uu and Om,
+        BACK_PROPAGATED from the back-propagation buffers).
 
         Parameters
         ----------
@@ -153,7 +332,10 @@ class CompiledStages:
             out[k] = self._determined_factor(fac, k, off)
         for k in np.flatnonzero(self.kind == StageKind.NULL_SPACE).tolist():
             out[k] = self._null_space_factor(fac, k, off)
-        return out
+        for k in np.flatnonzero(self.kind == StageKind.BACK_PROPAGATED).tolist():
+            if k not in out:
+                out[k] = self.bp.stage_factor(fac, k)
+        return dict(sorted(out.items()))
 
     def _determined_factor(self, fac: Factorization, k: int, off: _Offsets) -> StageFactor:
         nu, nx = fac.K.shape[1:]
@@ -185,6 +367,20 @@ class CompiledStages:
             st, K=fac.K[k], kff=fac.kff[k], Zuu=fac.Zuu[k], S=fac.Sa[k, :nx, :nx],
             s=fac.Sa[k, :nx, nx], Om=self.R[k, :p, off.Om])
 
+    def rows_at_start(self) -> tuple[np.ndarray, np.ndarray]:
+        r""":math:`(\hat C_x(0), \hat c(0))`: the rows stage 0 sends back (empty unless stage
+        0 is back-propagated).
+
+        Returns
+        -------
+        tuple of ndarray
+            (q, nx) and (q,); O(q n).
+        """
+        if self.kind.shape[0] and self.kind[0] == _BACK_PROPAGATED:
+            return self.bp.sent_rows(0)
+        nx = self.KA.shape[2] - 1
+        return np.zeros((0, nx)), np.zeros(0)
+
     def forward(self, fac: Factorization, dx0: np.ndarray, affine: bool) -> StepSolution:
         """:meth:`Factorization.forward` on the compiled stage loop.
 
@@ -212,40 +408,11 @@ class CompiledStages:
         dmu = np.zeros((N, data.Cx.shape[1]))
         dmub = np.zeros((N + 1, data.Cbx.shape[1]))
         term = fac.terminal
+        bp = self.bp
         _kernels().forward(self.KA, *self.fwd, self.SB, term.S, term.s, self.kind, self.R,
-                           self.rowidx, affine, x0, dx, du, dlam, dmu)
-        if fac.solved:  # the back-propagated stages: multipliers in the reference way
-            muhat = _back_propagated_multipliers(fac, dx, dlam, dmu, dmub, affine)
-            if muhat.shape[0] and muhat.shape[0] == term.Chat.shape[0]:
-                dlam[N] += term.Chat.T @ muhat
-                dmub[N, term.idx_b] = term.B @ muhat
+                           self.rowidx, bp.BPF, bp.CH, bp.BPI, affine, x0, dx, du, dlam, dmu,
+                           dmub)
         return StepSolution(dx, du, dlam, dmu, dmub, fac.initial_violation(x0, affine))
-
-
-def _back_propagated_multipliers(fac: Factorization, dx: np.ndarray, dlam: np.ndarray,
-                                 dmu: np.ndarray, dmub: np.ndarray, affine: bool
-                                 ) -> np.ndarray:
-    """Multipliers (2.57), (2.65) of the back-propagated stages after the forward kernel
-    (which did the others); adds Ĉ_x^T μ̂(k) to δλ(k).  Returns μ̂ passed to stage N
-    (empty unless stage N-1 received rows)."""
-    N = fac.N
-    a = 1.0 if affine else 0.0
-    muhat = np.zeros(0)
-    prev = -2
-    for k in sorted(fac.solved):
-        st = fac.solved[k]
-        if prev != k - 1 or muhat.shape[0] != st.Chat.shape[0]:
-            muhat = np.zeros(st.Chat.shape[0])
-        om = st.Om[:, :-1] @ dx[k] + a * st.Om[:, -1]
-        if muhat.shape[0]:
-            dlam[k] += st.Chat.T @ muhat
-            om = om + st.Bq @ muhat
-        p1 = st.idx_c.shape[0]
-        dmu[k, st.idx_c] = om[:p1]
-        muhat = om[p1 : p1 + st.p2]
-        dmub[k, st.idx_b] = om[p1 + st.p2 :]
-        prev = k
-    return muhat if prev == N - 1 else np.zeros(0)
 
 
 def stage_buffers(N: int, nx: int, nu: int) -> tuple[np.ndarray, ...]:
@@ -375,6 +542,7 @@ def factorize_compiled(
     N, nx, nu = data.N, data.nx, data.nu
     n1 = nx + 1
     nz = n1 + nu
+    nc, ncs = data.Cx.shape[1], data.Cbx.shape[1]
     if reuse:
         blocks, fwd = data.cached(("compiled stage blocks", affine),
                                   lambda: compiled_stage_blocks(data, affine))
@@ -382,13 +550,16 @@ def factorize_compiled(
         blocks, fwd = compiled_stage_blocks(data, affine)
     thr_rel = float(tolerance.rank)
     S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = stage_buffers(N, nx, nu)
+    bp = BackPropagation.allocate(N, nx, nu, nc, ncs)
     Wc = np.ascontiguousarray(data.Wc, dtype=np.bool_)
     Wb = np.ascontiguousarray(data.Wb, dtype=np.bool_)
     code = kern.setup(Wc, Wb, _f64(data.S_N), _f64(data.hx), bool(affine), S_N, s_N, SB, tau,
                       pd, kind)
     if code & 1:  # working state rows at N (S(N), T(N) as the kernel copied them)
-        t = terminal_rows(data, affine, thr_rel)
-        term = TerminalRows(S_N, s_N, t.Chat, t.chat, t.B, t.idx_b, t.inconsistent)
+        if _bp_kernels().terminal(Wb, _f64(data.Cbx), _f64(data.cb), bool(affine), thr_rel,
+                                  bp.CH, bp.BPF, bp.BPI, bp.worst) < 0:
+            bp.record_terminal(terminal_rows(data, affine, thr_rel))
+        term = bp.terminal(S_N, s_N)
     else:
         term = TerminalRows(S_N, s_N, np.zeros((0, nx)), _EMPTY, _EMPTY_2D, _EMPTY_IDX)
     if code > 1:  # working mixed rows: mark the determined candidates
@@ -400,22 +571,22 @@ def factorize_compiled(
             rowidx[cand, :nu] = idx_f
             R[cand, :, n1 : n1 + nz] = E_f
             R[cand, :, :n1] = KA_f
-    run = _BackwardRun(data, blocks, SB, KA, Zuu, tau, pd, kind, R, rowidx, Wc, Wb,
+    run = _BackwardRun(data, blocks, SB, KA, Zuu, tau, pd, kind, R, rowidx, Wc, Wb, bp,
                        thr_rel, bool(convexify), float(regularization))
-    solved, worst, shifted = run.run(term)  # (no candidate is left after a full run)
+    solved, shifted = run.run(term)  # (no candidate is left after a full run)
     Sa = SB[:N, : n1 * n1].reshape(N, n1, n1)
     return Factorization(
         K=KA[:, :, :nx], kff=KA[:, :, nx], Sa=Sa, Zuu=Zuu, tau=tau, reduced_pd=pd,
         kinds=kind, solved=solved, terminal=term, data=data,
-        inconsistent=max(term.inconsistent, worst), regularized=shifted,
-        backend=CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr_rel),
+        inconsistent=float(bp.worst[0]), regularized=shifted,
+        backend=CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr_rel, bp),
     )
 
 
 @dataclass
 class _BackwardRun:
-    """The backward loop of :func:`factorize_compiled`: kernel runs between the stages
-    the reference routine takes."""
+    """The backward loop of :func:`factorize_compiled`: stage-kernel runs, chains of
+    back-propagated stages, and the stages the reference routines take."""
 
     data: EQPData
     blocks: StageBlocks
@@ -429,27 +600,27 @@ class _BackwardRun:
     rowidx: np.ndarray
     Wc: np.ndarray
     Wb: np.ndarray
+    bp: BackPropagation
     thr_rel: float
     convexify: bool
     regularization: float
 
-    def run(self, term: TerminalRows) -> tuple[dict[int, StageFactor], float, bool]:
-        """Stages N-1..0; returns (back-propagated StageFactors, worst inconsistency,
-        some stage shifted)."""
+    def run(self, term: TerminalRows) -> tuple[dict[int, StageFactor], bool]:
+        """Stages N-1..0; returns (the StageFactors the reference routine made, some stage
+        shifted).  The worst inconsistency is left in ``bp.worst``."""
         kern = _kernels()
-        data, blocks = self.data, self.blocks
-        N, nx, nu = data.N, data.nx, data.nu
-        n1 = nx + 1
+        data, blocks, bp = self.data, self.blocks, self.bp
+        N = data.N
+        n1 = data.nx + 1
         Sall = self.SB[:N, : n1 * n1].reshape(N, n1, n1)
         info = np.zeros(4, np.int64)
-        Z = np.empty((n1 + nu, n1 + nu))
+        Z = np.empty((n1 + data.nu, n1 + data.nu))
         solved: dict[int, StageFactor] = {}
-        worst = 0.0
         shifted = False
-        Chat, chat = term.Chat, term.chat
         k = N - 1
+        rows_in = term.Chat.shape[0] > 0  # stage k receives rows from k+1
         while k >= 0:
-            if Chat.shape[0] == 0:  # the kernel runs down to the next stage it cannot take
+            if not rows_in:  # the kernel runs down to the next stage it cannot take
                 r = kern.backward(k, blocks.Ga, blocks.Ha, self.SB, self.KA, self.Zuu,
                                   self.tau, self.pd, self.kind, self.Wc, self.Wb, blocks.Ca,
                                   self.R, self.rowidx, Z, self.convexify, self.regularization,
@@ -466,31 +637,49 @@ class _BackwardRun:
                     self._convexified_free_stage(k, Z, Sall)
                     k -= 1
                     continue
-            else:  # rows received from k+1: Z(k) from the kernel, the stage here
-                kern.stage_z(k, blocks.Ga, blocks.Ha, self.SB, Z)
-            E, idx_c, idx_b = stage_rows(data, blocks, k, Chat, chat)
-            st, incons = constrained_stage(k, Z, E, idx_c, idx_b, Chat.shape[0], nx, nu,
-                                           self.thr_rel, self.convexify, self.regularization)
-            worst = max(worst, incons)
+            # stage k is back-propagated: the chain kernel takes it and those under it
+            # that receive rows
+            _bp_kernels().chain(k, blocks.Ga, blocks.Ha, blocks.Ca, blocks.Cba, self.Wc,
+                                self.Wb, self.SB, self.KA, self.Zuu, self.tau, self.pd,
+                                self.kind, bp.BPF, bp.BPG, bp.CH, bp.BPI, self.thr_rel,
+                                bp.status, bp.worst)
+            k = int(bp.status[1])
+            if bp.status[0] == 0:
+                rows_in = False
+                continue
+            st = self._reference_stage(k, Z, rows_in=k + 1 == N or self.kind[k + 1] == 3)
             shifted = shifted or st.tau > 0.0
             solved[k] = st
-            self._record(k, st, Sall[k])
-            Chat, chat = st.Chat, st.chat
+            rows_in = st.Chat.shape[0] > 0
             k -= 1
-        return solved, worst, shifted or bool(info[1])
+        return solved, shifted or bool(info[1])
 
-    def _record(self, k: int, st: StageFactor, Sk: np.ndarray) -> None:
-        """A back-propagated stage into the kernel buffers."""
-        nx = st.K.shape[1]
+    def _reference_stage(self, k: int, Z: np.ndarray, rows_in: bool) -> StageFactor:
+        """Stage k by the reference routine (a reduced Hessian to convexify, or non-finite
+        rows), recorded into the kernel buffers."""
+        data, blocks, bp = self.data, self.blocks, self.bp
+        nx = data.nx
+        _kernels().stage_z(k, blocks.Ga, blocks.Ha, self.SB, Z)
+        if rows_in:
+            Chat, chat = bp.sent_rows(k + 1)
+        else:
+            Chat, chat = np.zeros((0, nx)), np.zeros(0)
+        E, idx_c, idx_b = stage_rows(data, blocks, k, Chat, chat)
+        st, incons = constrained_stage(k, Z, E, idx_c, idx_b, Chat.shape[0], nx, data.nu,
+                                       self.thr_rel, self.convexify, self.regularization)
+        bp.worst[0] = max(float(bp.worst[0]), incons)
         self.KA[k, :, :nx] = st.K
         self.KA[k, :, nx] = st.kff
         self.Zuu[k] = st.Zuu
         self.tau[k] = st.tau
         self.pd[k] = st.reduced_pd
         self.kind[k] = _BACK_PROPAGATED
+        Sk = self.SB[k, : (nx + 1) ** 2].reshape(nx + 1, nx + 1)
         Sk[:nx, :nx] = st.S
         Sk[:nx, nx] = Sk[nx, :nx] = st.s
         Sk[nx, nx] = 0.0
+        bp.record(k, st)
+        return st
 
     def _convexified_free_stage(self, k: int, Z: np.ndarray, Sall: np.ndarray) -> None:
         """A stage without working rows whose Z_uu (nu > 1) is not positive definite."""

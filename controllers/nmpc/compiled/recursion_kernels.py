@@ -23,18 +23,23 @@ from typing import Any
 import numpy as np
 
 from . import numba as _numba
+from .linalg_kernels import (
+    _cho_solve,
+    _cholesky,
+    _load_s,
+    _lu_solve,
+    _matmul,
+    _matmul_tn,
+    _pmax,
+    _stage_z,
+    _store_sym,
+)
+from .null_space_kernels import _row_stage
 
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
-_inline = _njit  # helpers: plain compiled functions (numba-level inlining costs compile time)
 
 __all__ = ["prepare", "setup", "determined", "backward", "stage_z", "forward"]
-
-
-@_inline
-def _pmax(a: float, b: float) -> float:
-    """Python's ``max(a, b)`` (the first argument unless the second is greater)."""
-    return b if b > a else a
 
 
 @_njit
@@ -150,53 +155,6 @@ def setup(Wc, Wb, S_N_in, hx, affine, S_N, s_N, SB, tau, pd, kind):
     return 2 * cnt + bN
 
 
-@_inline
-def _lu_solve(A, B, X, trans):
-    """X = A^{-1} B (or A^{-T} B when ``trans``) by Gaussian elimination with partial
-    pivoting (as LAPACK getrf/getrs); A (n, n) and B (n, m) are not changed.
-    Returns False when a pivot is exactly zero."""
-    n = A.shape[0]
-    m = B.shape[1]
-    L = np.empty((n, n))
-    for i in range(n):
-        for j in range(n):
-            L[i, j] = A[j, i] if trans else A[i, j]
-    for i in range(n):
-        for j in range(m):
-            X[i, j] = B[i, j]
-    for col in range(n):
-        piv = col
-        big = abs(L[col, col])
-        for i in range(col + 1, n):
-            if abs(L[i, col]) > big:
-                big = abs(L[i, col])
-                piv = i
-        if L[piv, col] == 0.0:
-            return False
-        if piv != col:
-            for j in range(n):
-                t = L[col, j]
-                L[col, j] = L[piv, j]
-                L[piv, j] = t
-            for j in range(m):
-                t = X[col, j]
-                X[col, j] = X[piv, j]
-                X[piv, j] = t
-        for i in range(col + 1, n):
-            f = L[i, col] / L[col, col]
-            for j in range(col + 1, n):
-                L[i, j] -= f * L[col, j]
-            for j in range(m):
-                X[i, j] -= f * X[col, j]
-    for i in range(n - 1, -1, -1):
-        for j in range(m):
-            acc = X[i, j]
-            for p in range(i + 1, n):
-                acc -= L[i, p] * X[p, j]
-            X[i, j] = acc / L[i, i]
-    return True
-
-
 @_njit
 def determined(Wc, Ca, thr_rel, kind, rowidx, R):
     """Mark the fully determined candidates (nu = 1, 2), as ``determined_stages``.
@@ -285,110 +243,6 @@ def determined(Wc, Ca, thr_rel, kind, rowidx, R):
     return F
 
 
-@_inline
-def _load_s(SB, k, S):
-    n1 = S.shape[0]
-    for i in range(n1):
-        for j in range(n1):
-            S[i, j] = SB[k, i * n1 + j]
-
-
-@_inline
-def _matmul(A, B, C):
-    """C = A B, each entry summed in index order (the loop over the entries of a row
-    runs innermost).  Every caller passes C-contiguous float64 operands (whole buffers
-    or ``X[k]``): one compiled signature."""
-    n = A.shape[0]
-    q = A.shape[1]
-    m = B.shape[1]
-    for i in range(n):
-        for j in range(m):
-            C[i, j] = 0.0
-        for p in range(q):
-            a = A[i, p]
-            for j in range(m):
-                C[i, j] += a * B[p, j]
-
-
-@_inline
-def _matmul_tn(A, B, C):
-    """C = A^T B, each entry summed in index order (as :func:`_matmul`).  Its own loop
-    rather than ``_matmul(A.T, B, C)``: the transposed view is non-contiguous and would
-    compile a second specialisation of :func:`_matmul`."""
-    n = A.shape[1]
-    q = A.shape[0]
-    m = B.shape[1]
-    for i in range(n):
-        for j in range(m):
-            C[i, j] = 0.0
-        for p in range(q):
-            a = A[p, i]
-            for j in range(m):
-                C[i, j] += a * B[p, j]
-
-
-@_inline
-def _stage_z(Ga, Ha, k, S, T, Z):
-    """Z = Ga(k)^T (S Ga(k)) + Ha(k) (2.25), T = S Ga(k) (each entry summed in index
-    order; the loops run over independent entries innermost)."""
-    nz = Ga.shape[2]
-    _matmul(S, Ga[k], T)
-    _matmul_tn(Ga[k], T, Z)
-    for i in range(nz):
-        for j in range(nz):
-            Z[i, j] += Ha[k, i, j]
-
-
-@_inline
-def _store_sym(SB, k, Sw):
-    """SB[k] <- (Sw + Sw^T)/2 (row-major n1 x n1)."""
-    n1 = Sw.shape[0]
-    for i in range(n1):
-        for j in range(n1):
-            SB[k, i * n1 + j] = 0.5 * (Sw[i, j] + Sw[j, i])
-
-
-@_inline
-def _cholesky(A, L):
-    """Lower Cholesky factor of A from its lower triangle; False when a pivot is <= 0.
-    (As the OpenBLAS potrf behind scipy's ``dpotrf``: a NaN pivot does not stop it.)"""
-    n = A.shape[0]
-    for j in range(n):
-        acc = A[j, j]
-        for p in range(j):
-            acc -= L[j, p] * L[j, p]
-        if acc <= 0.0:
-            return False
-        ljj = np.sqrt(acc)
-        L[j, j] = ljj
-        for i in range(j + 1, n):
-            acc = A[i, j]
-            for p in range(j):
-                acc -= L[i, p] * L[j, p]
-            L[i, j] = acc / ljj
-        for i in range(j):
-            L[i, j] = 0.0
-    return True
-
-
-@_inline
-def _cho_solve(L, B, X):
-    """X = (L L^T)^{-1} B (as LAPACK potrs)."""
-    n = L.shape[0]
-    m = B.shape[1]
-    for c in range(m):
-        for u in range(n):
-            acc = B[u, c]
-            for q in range(u):
-                acc -= L[u, q] * X[q, c]
-            X[u, c] = acc / L[u, u]
-        for u in range(n - 1, -1, -1):
-            acc = X[u, c]
-            for q in range(u + 1, n):
-                acc -= L[q, u] * X[q, c]
-            X[u, c] = acc / L[u, u]
-
-
 @_njit
 def stage_z(k, Ga, Ha, SB, Z):
     """Z(k) = Ha + Ga^T S(k+1) Ga (2.25) of stage k.
@@ -410,134 +264,6 @@ def stage_z(k, Ga, Ha, SB, Z):
     T = np.empty((n1, nz))
     _load_s(SB, k + 1, S)
     _stage_z(Ga, Ha, k, S, T, Z)
-
-
-@_njit
-def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
-    """Stage k with p < nu working mixed rows of full rank and no other rows: the
-    null-space solution of :func:`recursion._constrained_stage` (SVD of C_u, Cholesky
-    of the reduced Hessian).  Returns 0 when done, 1 when the stage needs the NumPy
-    path (rank-deficient rows, non-finite rows, a reduced Hessian to convexify) and
-    2 when the reduced Hessian is not positive definite and ``convexify`` is off."""
-    nz = Z.shape[0]
-    nu = KA.shape[1]
-    n1 = nz - nu
-    nx = n1 - 1
-    p = 0
-    for r in range(Wc.shape[1]):
-        if Wc[k, r]:
-            p += 1
-    if p >= nu:
-        return 1
-    p = 0
-    for r in range(Wc.shape[1]):
-        if Wc[k, r]:
-            rowidx[k, p] = r
-            p += 1
-    Ex = np.empty((p, n1))  # the working rows [C_x | c | C_u] = [Ex | Eu]
-    Eu = np.empty((p, nu))
-    amax = 0.0
-    for i in range(p):
-        for m in range(nz):
-            v = Ca[k, rowidx[k, i], m]
-            if not np.isfinite(v):
-                return 1
-            if m < n1:
-                Ex[i, m] = v
-            else:
-                Eu[i, m - n1] = v
-            if m != nx and abs(v) > amax:
-                amax = abs(v)
-    thr = thr_rel * (amax if amax > 1.0 else 1.0)
-    U, sig, Vt = np.linalg.svd(Eu)
-    for i in range(p):
-        if not sig[i] > thr:
-            return 1  # dependent rows: Ĉ_x(k) is not empty
-    nr = nu - p
-    Ar = np.empty((p, p))  # U / σ
-    for i in range(p):
-        for j in range(p):
-            Ar[i, j] = U[i, j] / sig[j]
-    Vr = np.empty((nu, p))
-    V0 = np.empty((nu, nr))
-    for i in range(nu):
-        for j in range(p):
-            Vr[i, j] = Vt[j, i]
-        for j in range(nr):
-            V0[i, j] = Vt[p + j, i]
-    Ct = np.empty((p, n1))  # [C~_x | c~] = Ar^T [C_x | c] (2.24)
-    _matmul_tn(Ar, Ex, Ct)
-    Zs = np.empty((nu, nu))
-    Zua = np.empty((nu, n1))
-    for u in range(nu):
-        for v in range(nu):
-            Zs[u, v] = 0.5 * (Z[n1 + u, n1 + v] + Z[n1 + v, n1 + u])
-        for m in range(n1):
-            Zua[u, m] = Z[n1 + u, m]
-    T1 = np.empty((nr, nu))
-    _matmul_tn(V0, Zs, T1)
-    Zr = np.empty((nr, nr))
-    _matmul(T1, V0, Zr)
-    L = np.empty((nr, nr))
-    if not _cholesky(Zr, L):
-        return 1 if convexify else 2
-    ZV = np.empty((nu, p))
-    _matmul(Zs, Vr, ZV)
-    ZVC = np.empty((nu, n1))
-    _matmul(ZV, Ct, ZVC)
-    for u in range(nu):
-        for m in range(n1):
-            ZVC[u, m] = Zua[u, m] - ZVC[u, m]
-    rhs = np.empty((nr, n1))
-    _matmul_tn(V0, ZVC, rhs)
-    sol = np.empty((nr, n1))
-    _cho_solve(L, rhs, sol)
-    VC = np.empty((nu, n1))
-    _matmul(Vr, Ct, VC)
-    V0s = np.empty((nu, n1))
-    _matmul(V0, sol, V0s)
-    Ka = np.empty((nu, n1))  # [K | kff] = -Vr C~ - V0 sol
-    for u in range(nu):
-        for m in range(n1):
-            Ka[u, m] = -VC[u, m] - V0s[u, m]
-    ZK = np.empty((nu, n1))
-    _matmul(Zs, Ka, ZK)
-    for u in range(nu):
-        for m in range(n1):
-            ZK[u, m] += Zua[u, m]
-    Ma = np.empty((p, n1))  # μ~ = Ma [δx; 1] = -Vr^T ZK [δx; 1] (2.65)
-    _matmul_tn(Vr, ZK, Ma)
-    for i in range(p):
-        for m in range(n1):
-            Ma[i, m] = -Ma[i, m]
-    # [S | T] = Z[x, :] + Z_ux^T Ka + C~_x^T Ma (2.26), (2.77); rows x of the n1 rows
-    ZKa = np.empty((n1, n1))
-    _matmul_tn(Zua, Ka, ZKa)
-    CMa = np.empty((n1, n1))
-    _matmul_tn(Ct, Ma, CMa)
-    Sa = np.empty((nx, n1))
-    for i in range(nx):
-        for m in range(n1):
-            Sa[i, m] = (Z[i, m] + ZKa[i, m]) + CMa[i, m]
-    for i in range(nx):
-        for j in range(nx):
-            SB[k, i * n1 + j] = 0.5 * (Sa[i, j] + Sa[j, i])
-        SB[k, i * n1 + nx] = Sa[i, nx]
-        SB[k, nx * n1 + i] = Sa[i, nx]
-    SB[k, nx * n1 + nx] = 0.0
-    for u in range(nu):
-        for m in range(n1):
-            KA[k, u, m] = Ka[u, m]
-        for v in range(nu):
-            Zall[k, u, v] = Zs[u, v]
-    oO = 2 * n1 + nz
-    Om = np.empty((p, n1))  # working-row multipliers ω = Ar Ma [δx; 1]
-    _matmul(Ar, Ma, Om)
-    for i in range(p):
-        for m in range(n1):
-            R[k, i, oO + m] = Om[i, m]
-    rowidx[k, nu] = p
-    return 0
 
 
 @_njit
@@ -746,31 +472,39 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
 
 
 @_njit
-def forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, affine, dx0, dx, du, dlam, dmu):
+def forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, BPF, CH, BPI, affine, dx0, dx, du,
+            dlam, dmu, dmub):
     """Forward run (2.76)/(2.79) on the buffers of a compiled backward run.
 
     Parameters
     ----------
     KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx
         Gains, dynamics, value functions and stage data.
+    BPF, CH, BPI
+        The back-propagated stages' buffers (:mod:`.back_propagation_kernels`).
     affine
         Keep the affine terms.
     dx0
         δx(0).
-    dx, du, dlam, dmu
-        Outputs.
+    dx, du, dlam, dmu, dmub
+        Outputs (``dmu``, ``dmub`` zero on entry).
 
     Notes
     -----
-    δx(k+1) = (f_x + f_u K) δx + (d + f_u k), δu = K δx + k, δλ(k) = S δx + T (the
-    Ĉ_x^T μ̂ terms are added by the caller), the multipliers ω = Om [δx; 1] of the
-    kind-1/2 stages, and δλ(N) = S(N) δx(N) + s(N).
+    δx(k+1) = (f_x + f_u K) δx + (d + f_u k), δu = K δx + k, δλ(k) = S δx + T, the
+    multipliers ω = Om [δx; 1] of the kind-1/2 stages; at the back-propagated stages
+    (kind 3) δλ(k) += Ĉ_x(k)^T μ̂(k) and ω = Om [δx; 1] + B_q μ̂(k) (2.57), (2.65),
+    whose rows after the mixed ones are μ̂(k+1); δλ(N) = S(N) δx(N) + s(N) (+ Ĉ_x(N)^T
+    μ̂(N) and the terminal rows' multipliers B μ̂(N)).
     """
     N = KA.shape[0]
     nu = KA.shape[1]
     n1 = KA.shape[2]
     nx = n1 - 1
     oO = R.shape[2] - n1
+    mh = np.zeros(nx)  # μ̂ passed from stage k-1 to k (mq entries)
+    mq = 0
+    om = np.empty(BPF.shape[1])
     for i in range(nx):
         dx[0, i] = dx0[i]
     for k in range(N):
@@ -807,8 +541,53 @@ def forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, affine, dx0, dx, du, d
                 if affine:
                     acc += R[k, r, oO + nx]
                 dmu[k, rowidx[k, r]] = acc
+            mq = 0
+        elif kind[k] == 3:
+            p1 = BPI[k, 0]
+            p2 = BPI[k, 1]
+            pb = BPI[k, 2]
+            q = BPI[k, 3]
+            if mq != q:  # the rows k sent back were not received (k = 0): μ̂ = 0
+                for j in range(q):
+                    mh[j] = 0.0
+            for i in range(nx):
+                acc = 0.0
+                for j in range(q):
+                    acc += CH[k, j, i] * mh[j]
+                dlam[k, i] += acc
+            for i in range(p1 + p2 + pb):
+                acc = 0.0
+                for j in range(nx):
+                    acc += BPF[k, i, j] * dx[k, j]
+                if affine:
+                    acc += BPF[k, i, nx]
+                b = 0.0
+                for j in range(q):
+                    b += BPF[k, i, n1 + j] * mh[j]
+                om[i] = acc + b if q else acc
+            for i in range(p1):
+                dmu[k, BPI[k, 5 + i]] = om[i]
+            for i in range(p2):
+                mh[i] = om[p1 + i]
+            mq = p2
+            for i in range(pb):
+                dmub[k, BPI[k, 5 + p1 + i]] = om[p1 + p2 + i]
+        else:
+            mq = 0
     for i in range(nx):
         acc = 0.0
         for j in range(nx):
             acc += S_N[i, j] * dx[N, j]
         dlam[N, i] = acc + s_N[i] if affine else acc
+    q = BPI[N, 3]
+    if mq > 0 and mq == q:  # μ̂(N): the terminal rows' multipliers
+        for i in range(nx):
+            acc = 0.0
+            for j in range(q):
+                acc += CH[N, j, i] * mh[j]
+            dlam[N, i] += acc
+        for i in range(BPI[N, 2]):
+            acc = 0.0
+            for j in range(q):
+                acc += BPF[N, i, n1 + j] * mh[j]
+            dmub[N, BPI[N, 5 + i]] = acc

@@ -23,7 +23,6 @@ infeasible iterates.
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
@@ -137,7 +136,8 @@ class EQPData:
         EQPData
             A new object sharing every array except the working sets; O(1).
         """
-        new = copy.copy(self)  # shallow: the arrays and the derived data are shared
+        new = object.__new__(type(self))  # shallow: the arrays and derived data are shared
+        new.__dict__.update(self.__dict__)
         new.Wc = Wc
         new.Wb = Wb
         return new

@@ -185,7 +185,8 @@ class Factorization:
         :class:`StageKind` of every stage, (N,) int8.
     solved
         :class:`StageFactor` of the stages solved by the reference stage routine
-        (BACK_PROPAGATED), by stage.
+        (BACK_PROPAGATED), by stage (on the compiled path only those the kernels left to
+        it; :attr:`constrained` has every stage with rows).
     terminal
         The terminal stage (2.20).
     data
@@ -282,8 +283,16 @@ class Factorization:
         r""":math:`\hat C_x(0)`; empty (0 rows) when the working set is regular (Thm 2.1.1)."""
         if self.N == 0:
             return self.Chat_N
-        st = self.solved.get(0)  # (only back-propagated stages send rows back)
-        return st.Chat if st is not None else np.zeros((0, self.K.shape[2]))
+        return self._rows_at_start()[0]
+
+    def _rows_at_start(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Ĉ_x(0), ĉ(0)) for N > 0 (only back-propagated stages send rows back)."""
+        if self.backend is not None:
+            return self.backend.rows_at_start()
+        st = self.solved.get(0)
+        if st is None:
+            return np.zeros((0, self.K.shape[2])), np.zeros(0)
+        return st.Chat, st.chat
 
     def closed_loop_maps(self) -> np.ndarray:
         """Closed-loop maps of the stages.
@@ -400,10 +409,7 @@ class Factorization:
         if self.N == 0:
             rows, rhs = self.terminal.Chat, self.terminal.chat
         else:
-            st0 = self.solved.get(0)  # (only back-propagated stages send rows back)
-            if st0 is None:
-                return 0.0
-            rows, rhs = st0.Chat, st0.chat
+            rows, rhs = self._rows_at_start()
         if rows.shape[0] == 0:
             return 0.0
         r0 = rows @ dx0 + (rhs if affine else 0.0)

@@ -1,0 +1,192 @@
+"""The compiled back-propagated (SVD) stages and terminal rows against the NumPy reference.
+
+controllers/nmpc/compiled/back_propagation_kernels.py takes every stage the other stage
+kernels hand back: more working rows than inputs (rows sent to k-1), rows received from
+k+1, working state rows at interior stages and at N.  Random working sets that force
+those stages (hypothesis) are factorised on the compiled path and inside
+``compiled.disabled()``: K, k, [S | T], Z_uu to 1e-12, the forward run's δx, δu, δλ, δμ,
+δμ̄ to 1e-11 (they pass through the SVDs), the inconsistency, Ĉ_x(0) and every stage's
+multiplier map; independently, a regular working set's step is the dense KKT solve of the
+same QP.  The compiled exchange phase keeps such QPs in its kernels (no hand-back).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from nmpc_testlib import dense_eqp_solve, random_eqp
+
+from controllers.nmpc import compiled
+from controllers.nmpc.compiled import qp as qp_driver
+from controllers.nmpc.engine.active_set import QPOptions, solve_qp
+from controllers.nmpc.engine.factorization import StageKind
+from controllers.nmpc.engine.iterate import Iterate
+from controllers.nmpc.engine.recursion import factorize
+from robustsets.errors import NumericalError
+from robustsets.tolerance import DEFAULT
+
+pytestmark = pytest.mark.skipif(
+    not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
+)
+
+
+def _close(a, b, name, rel):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    assert a.shape == b.shape, name
+    scale = max(1.0, float(np.abs(b).max())) if b.size else 1.0
+    np.testing.assert_allclose(a, b, rtol=0, atol=rel * scale, err_msg=name)
+
+
+def _working_sets(rng, N, nu, nc, ncs, dense):
+    """Working sets with over-determined stages (more rows than inputs), interior and
+    terminal state rows."""
+    Wc = rng.random((N, nc)) < dense
+    for k in rng.choice(N, max(1, N // 3), replace=False):
+        Wc[k, : min(nc, nu + 1)] = True  # more rows than inputs when nc > nu
+    Wb = rng.random((N + 1, ncs)) < dense / 2
+    return Wc, Wb
+
+
+def _both(data):
+    out = []
+    for off in (False, True):
+        try:
+            if off:
+                with compiled.disabled():
+                    out.append(factorize(data, DEFAULT, convexify=False))
+            else:
+                out.append(factorize(data, DEFAULT, convexify=False))
+        except NumericalError as exc:
+            out.append(str(exc))
+    return out
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), N=st.integers(1, 10), nx=st.integers(1, 4),
+       nu=st.integers(1, 3), nc=st.integers(1, 4), ncs=st.integers(0, 2),
+       dense=st.floats(0.1, 0.6), affine=st.booleans())
+def test_back_propagated_stages_match_numpy(seed, N, nx, nu, nc, ncs, dense, affine):
+    rng = np.random.default_rng(seed)
+    Wc, Wb = _working_sets(rng, N, nu, nc, ncs, dense)
+    data = random_eqp(rng, N, nx, nu, nc, ncs, Wc, Wb, affine=affine)
+    fac, ref = _both(data)
+    if isinstance(ref, str):  # a reduced Hessian that is not positive definite
+        assert fac == ref
+        return
+    for name in ("K", "kff", "Zuu", "tau"):
+        _close(getattr(fac, name), getattr(ref, name), name, 1e-12)
+    _close(fac.Sa[:, :-1], ref.Sa[:, :-1], "[S | T]", 1e-12)
+    assert fac.inconsistent == pytest.approx(ref.inconsistent, rel=1e-9, abs=1e-12)
+    bp = fac.kinds == StageKind.BACK_PROPAGATED  # (the reference has no DETERMINED or
+    assert not (bp & (ref.kinds != StageKind.BACK_PROPAGATED)).any()  # NULL_SPACE kinds)
+    assert not fac.solved  # every back-propagated stage was taken by the kernel
+    assert fac.Chat0.shape == ref.Chat0.shape
+    P, Q = fac.Chat0.T @ fac.Chat0, ref.Chat0.T @ ref.Chat0  # the row space (basis-free)
+    _close(P, Q, "span of Chat(0)", 1e-10)
+    a_st, b_st = fac.constrained, ref.constrained
+    assert set(a_st) == set(b_st)
+    for k in np.flatnonzero(bp).tolist():
+        a, b = a_st[k], b_st[k]
+        np.testing.assert_array_equal(a.idx_c, b.idx_c)
+        np.testing.assert_array_equal(a.idx_b, b.idx_b)
+        assert a.p2 == b.p2 and a.Chat.shape == b.Chat.shape
+        _close(a.Om, b.Om, f"Om({k})", 1e-10)
+        _close(a.V0 @ a.V0.T, b.V0 @ b.V0.T, f"null space({k})", 1e-10)
+    dx0 = rng.standard_normal(nx)
+    for aff in (True, False):
+        sa = fac.forward(dx0, affine=aff)
+        with compiled.disabled():
+            sb = ref.forward(dx0, affine=aff)
+        for name in ("dx", "du", "dlam", "dmu", "dmub"):
+            _close(getattr(sa, name), getattr(sb, name), f"{name} (affine={aff})", 1e-11)
+        assert sa.initial_violation == pytest.approx(sb.initial_violation, rel=1e-9,
+                                                     abs=1e-12)
+
+
+def test_back_propagated_step_is_the_dense_kkt_solution():
+    """An independent check: regular working sets (Ĉ_x(0) empty) with over-determined
+    stages, state rows and terminal rows solve the dense KKT system of the QP."""
+    checked = 0
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        N, nx, nu, nc, ncs = 8, 4, 1 + seed % 2, 3, 2
+        Wc = np.zeros((N, nc), bool)
+        Wc[5, :] = True  # three rows, one or two inputs: rows sent back to stage 4
+        Wc[2, 0] = True
+        Wb = np.zeros((N + 1, ncs), bool)
+        Wb[3, 0] = True
+        Wb[N, 1] = seed % 3 == 0
+        data = random_eqp(rng, N, nx, nu, nc, ncs, Wc, Wb)
+        fac = factorize(data, DEFAULT, convexify=False)
+        assert (fac.kinds == StageKind.BACK_PROPAGATED).any() and not fac.solved
+        if fac.Chat0.shape[0] or fac.inconsistent > 1e-9:
+            continue
+        dx0 = rng.standard_normal(nx)
+        sol = fac.forward(dx0)
+        dx, du, dlam, dmu, dmub, regular = dense_eqp_solve(data, dx0)
+        assert regular
+        for name, a, b in (("dx", sol.dx, dx), ("du", sol.du, du), ("dlam", sol.dlam, dlam),
+                           ("dmu", sol.dmu, dmu), ("dmub", sol.dmub, dmub)):
+            _close(a, b, name, 1e-8)
+        checked += 1
+    assert checked >= 30, checked
+
+
+def test_exchange_phase_keeps_back_propagated_stages_compiled(monkeypatch):
+    """QPs whose working sets need back-propagated stages (two upper bounds on one input
+    active at a stage: one row goes back to k-1) stay in the kernel (no hand-back) and give
+    the reference loop's outcome."""
+    ends: list[tuple[str, bool]] = []
+    real = qp_driver.compiled_exchange
+
+    def spy(*args, **kw):
+        end = real(*args, **kw)
+        bp = end.fac is not None and bool((end.fac.kinds == StageKind.BACK_PROPAGATED).any())
+        ends.append((end.status, bp))
+        return end
+
+    monkeypatch.setattr(qp_driver, "compiled_exchange", spy)
+
+    def fz(d, force_project=False):
+        return factorize(d, DEFAULT, convexify=False, reuse=True), False
+
+    for seed in range(60):
+        rng = np.random.default_rng(seed)
+        N, nx, nu, nc, ncs = 10, 3, 1, 3, 0
+        data = random_eqp(rng, N, nx, nu, nc, ncs)
+        for a in (data.hu, data.hx, data.d):
+            a *= 0.25
+        data.Cx[:, :2, 2] = 0.0
+        data.Cx[:, 2, 2] = 0.3  # rows 0, 1 and 2: C_u = 1, -1, 1
+        data.Cu[...] = np.array([[1.0], [-1.0], [1.0]])
+        data.c[...] = -rng.uniform(0.05, 0.4, (N, nc))
+        data.c[:, 2] = -5.0
+        ks = rng.choice(N, 2, replace=False)
+        data.c[ks, 2] = data.c[ks, 0] - 0.01  # b2 close to b0 at two stages
+        lin = SimpleNamespace(C=data.c.copy(), Cx=data.Cx, Cu=data.Cu, Cb=data.cb.copy(),
+                              Cbx=data.Cbx)
+        ocp = SimpleNamespace(N=N, nx=nx, nu=nu, nc=nc, ncs=ncs)
+        x = rng.standard_normal((N + 1, nx))
+        it = Iterate(x, np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nc)),
+                     np.zeros((N + 1, ncs)), np.zeros((N, nc), bool),
+                     np.zeros((N + 1, ncs), bool))
+        x0 = x[0] + 0.05 * rng.standard_normal(nx)
+        out = []
+        for on in (True, False):
+            fresh = dataclasses.replace(data, Wc=data.Wc.copy(), Wb=data.Wb.copy())
+            opts = QPOptions(tol=1e-9, tolerance=DEFAULT, compiled_exchange=on)
+            out.append(solve_qp(ocp, lin, it, x0, fresh, 60, opts, fz))
+        a, b = out
+        assert (a.status, a.solves, a.adds, a.drops) == (b.status, b.solves, b.adds, b.drops)
+        np.testing.assert_array_equal(a.work.Wc, b.work.Wc)
+        np.testing.assert_array_equal(a.work.Wb, b.work.Wb)
+        if b.sol is not None:
+            for f in ("dx", "du", "dlam", "dmu", "dmub"):
+                _close(getattr(a.sol, f), getattr(b.sol, f), f, 1e-11)
+    assert all(status != "handoff" for status, _ in ends), ends
+    assert ends.count(("optimal", True)) >= 3, ends  # solved in the kernel with such stages
