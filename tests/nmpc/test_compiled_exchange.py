@@ -9,8 +9,8 @@ solve/add/drop counts, working sets exactly, and δx, δu, δλ, δμ, δμ̄ an
 checked against a dense KKT solve of its final working set and against the QP's
 optimality conditions (feasible linearised rows, non-negative multipliers).  The random
 problems cover nu = 1, 2, 3, mixed rows with and without state rows (the kernel hands
-working state rows and nu = 3 determined stages back to the loop), and the four cases'
-closed loops must give the same iterates to 1e-12.
+nu = 3 determined stages back to the loop), and the four cases' closed loops must give
+the same iterates to 1e-12.
 """
 
 from __future__ import annotations
@@ -71,7 +71,8 @@ def _qp(seed: int, N: int, nx: int, nu: int, nc: int, ncs: int, bounds: bool = F
 
 def _solve(args: tuple[Any, ...], on: bool, budget: int = 60) -> Any:
     ocp, lin, it, x0, data = args
-    opts = QPOptions(tol=1e-9, tolerance=DEFAULT, compiled_exchange=on)
+    opts = QPOptions(tol=1e-9, tolerance=DEFAULT, compiled_exchange=on,
+                     project_on_failure=False)  # (_factorize is the "none" rule)
     fresh = dataclasses.replace(data, Wc=data.Wc.copy(), Wb=data.Wb.copy())  # own cache
     return solve_qp(ocp, lin, it, x0, fresh, budget, opts, _factorize)
 
@@ -143,7 +144,7 @@ def test_kernel_solutions_satisfy_the_qp_optimality_conditions(monkeypatch):
 
 
 def test_every_end_of_the_kernel_occurs_and_matches(monkeypatch):
-    """Optimal ends, hand-backs (working state rows, nu = 3 determined stages) and ended
+    """Optimal ends, hand-backs (nu = 3 determined stages) and ended
     phases (repetition or the solve limit) all give the reference's outcome."""
     counter = _Counter(monkeypatch)
     cases = [(s, 10, 3, 1 + s % 3, 2 * (1 + s % 3), s % 2) for s in range(60)]
@@ -155,6 +156,8 @@ def test_every_end_of_the_kernel_occurs_and_matches(monkeypatch):
             assert len(counter.ends) == n + 1  # one kernel call per QP
             _same_outcome(a, _solve(args, False, budget))
     assert {"optimal", "handoff", "ended"} <= set(counter.ends), set(counter.ends)
+    # (working state rows and terminal rows are solved in the kernels now; the hand-backs
+    # left are the nu = 3 determined stages)
 
 
 def test_compiled_loop_off_for_projecting_rules(monkeypatch):

@@ -75,7 +75,9 @@ class ExchangeEnd:
     status
         ``"optimal"`` (``fac`` and ``sol`` hold the solution of the working set),
         ``"ended"`` (a working set repeated or the solve limit was reached: the
-        reference's end of the phase follows) or ``"handoff"`` (the reference loop
+        reference's end of the phase follows), ``"not_convex"`` (a Z_uu of the current
+        working set, not solved, is not positive definite: the reference's factorisation
+        without convexification would raise) or ``"handoff"`` (the reference loop
         continues at the current working set, which is not solved yet).
     solves, adds, drops
         Counts after the kernel (including those passed in).
@@ -247,13 +249,13 @@ def compiled_exchange(
                     break
             _bp_kernels().chain(k, Ga, Ha, Ca, Cba, Wc, Wb, SB, KA, Zuu, tau, pd, kind, BPF,
                                 BPG, CH, BPI, thr, bstat, worst)
-            if bstat[0] != 0:  # a stage for the reference routine
+            if bstat[0] != 0:  # a stage for the reference routine (and its messages)
                 k = -2
                 break
             k = int(bstat[1])
             rows_in = False
-        if k != -1:
-            status = "handoff"
+        if k != -1:  # below -1: a Z_uu that is not positive definite (-2: for the chain)
+            status = "not_convex" if k < -2 else "handoff"
             break
         counts[0] += 1
         dmu.fill(0.0)

@@ -65,6 +65,12 @@ class QPOptions:
         is on.  Only valid when ``factorize`` first tries each working set without
         convexification (the SQP's ``"auto"`` and ``"none"`` rules): the kernel hands
         every Z_uu that is not positive definite back to this loop.
+    project_on_failure
+        What ``factorize`` does when the QP as it is fails (with ``compiled_exchange``):
+        True -- it projects the Hessians (``"auto"``), so after the kernel found a Z_uu
+        that is not positive definite the loop asks for the projection at once; False
+        -- it raises (``"none"``), so the exchange phase ends there, as the loop's own
+        failed solve would end it.
     """
 
     tol: float
@@ -75,6 +81,7 @@ class QPOptions:
     multi_drop: bool = True
     block_tol: float = 1e-8
     compiled_exchange: bool = False
+    project_on_failure: bool = True
 
 
 @dataclass
@@ -221,7 +228,11 @@ def _exchange_phase(
         loop.solves, loop.adds, loop.drops, loop.seen = end.solves, end.adds, end.drops, end.seen
         if end.status == "optimal":
             return loop.outcome("optimal", sol=end.sol, fac=end.fac)
-        ended = end.status == "ended"
+        # a working set whose QP is not convex: the loop's own try would fail the same way
+        # (then project, or end the phase), so it is not repeated
+        not_convex = end.status == "not_convex"
+        loop.force_project = not_convex and options.project_on_failure
+        ended = end.status == "ended" or (not_convex and not options.project_on_failure)
     while not ended and loop.solves < limit:
         try:
             fac, projected = factorize(base.with_working_set(Wc, Wb), loop.force_project)

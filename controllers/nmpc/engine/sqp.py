@@ -475,7 +475,8 @@ class ActiveSetSQP:
         return QPOptions(tol=self.tol, tolerance=self.tolerance, strategy=self.strategy,
                          exchange_limit=self.exchange_limit, multi_add=self.multi_add,
                          multi_drop=self.multi_drop, block_tol=self.block_tol,
-                         compiled_exchange=self.convexify in ("auto", "none"))
+                         compiled_exchange=self.convexify in ("auto", "none"),
+                         project_on_failure=self.convexify == "auto")
 
     def _qp(self, lin: Linearization, it: Iterate, x0: np.ndarray, budget: int) -> QPOutcome:
         """The QP (2.75)/(2.79) at one linearisation, by the working-set loop."""
