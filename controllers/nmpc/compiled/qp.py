@@ -223,6 +223,7 @@ def compiled_exchange(
     x0 = np.empty(nx)
     x0[...] = dx0
     status = "ended"
+    viol = 0.0
     while counts[0] < limit:
         # the backward run of factorize_compiled without convexification; a working set
         # it cannot take alone goes back to the reference loop unsolved
@@ -262,8 +263,8 @@ def compiled_exchange(
         dmub.fill(0.0)
         stage.forward(KA, *fwd, SB, S_N, s_N, kind, R, rowidx, BPF, CH, BPI, True, x0, dx,
                       du, dlam, dmu, dmub)
-        if worst[0] > tol or (kind[0] == 3 and BPI[0, 3] > 0
-                              and _initial_violation(CH, BPI, x0) > tol):
+        viol = _initial_violation(CH, BPI, x0) if kind[0] == 3 and BPI[0, 3] > 0 else 0.0
+        if worst[0] > tol or viol > tol:
             break  # an inconsistent linearisation: the reference's end of the phase
         code = kern.exchange(ws.C, ws.Cx, ws.Cu, ws.Cb, ws.Cbx, Wc, Wb, dx, du, dmu, dmub,
                              float(tol), float(feas), seen_buf, counts, nWc, nWb)
@@ -288,7 +289,7 @@ def compiled_exchange(
             regularized=False,
             backend=CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr, bp),
         )
-        end.sol = StepSolution(dx, du, dlam, dmu, dmub, end.fac.initial_violation(x0))
+        end.sol = StepSolution(dx, du, dlam, dmu, dmub, viol)
     return end
 
 
