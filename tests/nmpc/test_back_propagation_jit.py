@@ -190,3 +190,21 @@ def test_exchange_phase_keeps_back_propagated_stages_compiled(monkeypatch):
                 _close(getattr(a.sol, f), getattr(b.sol, f), f, 1e-11)
     assert all(status != "handoff" for status, _ in ends), ends
     assert ends.count(("optimal", True)) >= 3, ends  # solved in the kernel with such stages
+
+
+def test_warm_up_runs_the_back_propagation_kernels(monkeypatch):
+    """warm_back_propagation calls both kernels (so they are compiled or loaded)."""
+    from controllers.nmpc.compiled import back_propagation_kernels as bpk
+    from controllers.nmpc.compiled.recursion import warm_back_propagation
+
+    calls: list[str] = []
+    for name in ("chain", "terminal"):
+        real = getattr(bpk, name)
+
+        def spy(*args, _real=real, _name=name):
+            calls.append(_name)
+            return _real(*args)
+
+        monkeypatch.setattr(bpk, name, spy)
+    warm_back_propagation()
+    assert {"chain", "terminal"} <= set(calls), calls

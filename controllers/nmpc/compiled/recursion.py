@@ -59,7 +59,7 @@ from ..engine.recursion import (
 )
 
 __all__ = ["BackPropagation", "CompiledStages", "factorize_compiled", "compiled_stage_blocks",
-           "stage_buffers", "determined_stages"]
+           "stage_buffers", "determined_stages", "warm_back_propagation"]
 
 
 _KERNELS: list[Any] = []
@@ -697,3 +697,33 @@ class _BackwardRun:
         self.KA[k] = -sol
         Sw = Z[:n1, :n1] - Z[:n1, n1:] @ sol
         Sall[k] = 0.5 * (Sw + Sw.T)
+
+
+def warm_back_propagation() -> None:
+    """Compile (or load from the disk cache) the back-propagated stage kernels now.
+
+    :mod:`.back_propagation_kernels` is compiled at the first back-propagated stage or
+    working terminal row of a process, which can fall inside a timed MPC step; a warm-up
+    calls this first.  It factorises a two-stage QP whose stage 1 holds two rows on one
+    input and whose terminal state row works (one signature of :func:`chain` and
+    :func:`terminal`; the kernels take float64/bool/int64 arrays only).
+
+    Returns
+    -------
+    None
+        Seconds when compiled, about a millisecond when loaded; O(1) after the first call.
+    """
+    from robustsets.tolerance import DEFAULT
+
+    N, nx, nu, nc, ncs = 2, 2, 1, 2, 1
+    eye = np.broadcast_to(np.eye(nx), (N, nx, nx)).copy()
+    data = EQPData(
+        fx=eye, fu=np.ones((N, nx, nu)), Hxx=eye.copy(), Hxu=np.zeros((N, nx, nu)),
+        Huu=np.ones((N, nu, nu)), S_N=np.eye(nx), hx=np.zeros((N + 1, nx)),
+        hu=np.zeros((N, nu)), d=np.zeros((N, nx)), Cx=np.ones((N, nc, nx)),
+        Cu=np.ones((N, nc, nu)), c=np.zeros((N, nc)), Cbx=np.ones((N + 1, ncs, nx)),
+        cb=np.zeros((N + 1, ncs)), Wc=np.array([[False, False], [True, True]]),
+        Wb=np.array([[False], [False], [True]]),
+    )
+    data.Cx[1, 1, 0] = -1.0
+    factorize_compiled(data, DEFAULT, False, 1e-8, True, False)
