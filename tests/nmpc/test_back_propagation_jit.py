@@ -195,7 +195,7 @@ def test_exchange_phase_keeps_back_propagated_stages_compiled(monkeypatch):
 def test_warm_up_runs_the_back_propagation_kernels(monkeypatch):
     """warm_back_propagation calls both kernels (so they are compiled or loaded)."""
     from controllers.nmpc.compiled import back_propagation_kernels as bpk
-    from controllers.nmpc.compiled.recursion import warm_back_propagation
+    from controllers.nmpc.compiled.back_propagation import warm_back_propagation
 
     calls: list[str] = []
     for name in ("chain", "terminal"):

@@ -34,8 +34,8 @@ import numpy as np
 from ..engine.eqp import EQPData
 from ..engine.factorization import Factorization, StepSolution, TerminalRows
 from ..problem import Linearization
+from .back_propagation import BackPropagation
 from .recursion import (
-    BackPropagation,
     CompiledStages,
     _bp_kernels,
     compiled_stage_blocks,
