@@ -46,10 +46,10 @@ from .linalg_kernels import _cho_solve, _cholesky, _matmul, _matmul_tn, _stage_z
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
 
-__all__ = ["chain", "terminal", "DONE", "REFERENCE", "NOT_PD"]
+__all__ = ["chain", "terminal", "DONE", "REFERENCE"]
 
 #: status codes of :func:`chain` (``status[0]``)
-DONE, REFERENCE, NOT_PD = 0, 1, 2
+DONE, REFERENCE = 0, 1
 
 
 @_njit
