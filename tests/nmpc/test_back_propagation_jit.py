@@ -198,7 +198,7 @@ def test_warm_up_runs_the_back_propagation_kernels(monkeypatch):
     from controllers.nmpc.compiled.back_propagation import warm_back_propagation
 
     calls: list[str] = []
-    for name in ("chain", "terminal"):
+    for name in ("chain", "terminal", "multipliers"):
         real = getattr(bpk, name)
 
         def spy(*args, _real=real, _name=name):
@@ -207,4 +207,4 @@ def test_warm_up_runs_the_back_propagation_kernels(monkeypatch):
 
         monkeypatch.setattr(bpk, name, spy)
     warm_back_propagation()
-    assert {"chain", "terminal"} <= set(calls), calls
+    assert {"chain", "terminal", "multipliers"} <= set(calls), calls

@@ -2,7 +2,7 @@ r"""The BACK_PROPAGATED stages and terminal rows of a compiled run: buffers and 
 
 :class:`BackPropagation` holds the arrays that
 :mod:`.back_propagation_kernels` (the SVD stages of (2.21)-(2.27) and the terminal rows
-(2.20)) and the forward kernel share, and turns them back into the reference's
+(2.20)) and their multiplier kernel share, and turns them back into the reference's
 :class:`~controllers.nmpc.engine.factorization.StageFactor` and
 :class:`~controllers.nmpc.engine.factorization.TerminalRows` when a caller asks;
 :func:`warm_back_propagation` compiles (or loads) those kernels before a timed loop.
@@ -129,7 +129,7 @@ class BackPropagation:
         self.worst[0] = term.inconsistent
 
     def record(self, k: int, st: StageFactor) -> None:
-        """A stage the reference routine solved, into the buffers the forward kernel reads.
+        """A stage the reference routine solved, into the buffers the multiplier kernel reads.
 
         Parameters
         ----------
@@ -190,9 +190,9 @@ def warm_back_propagation() -> None:
 
     :mod:`.back_propagation_kernels` is compiled at the first back-propagated stage or
     working terminal row of a process, which can fall inside a timed MPC step; a warm-up
-    calls this first.  It factorises a two-stage QP whose stage 1 holds two rows on one
-    input and whose terminal state row works (one signature of :func:`chain` and
-    :func:`terminal`; the kernels take float64/bool/int64 arrays only).
+    calls this first.  It factorises and solves a two-stage QP whose stage 1 holds two
+    rows on one input and whose terminal state row works (one signature of ``chain``,
+    ``terminal`` and ``multipliers``; the kernels take float64/bool/int64 arrays only).
 
     Returns
     -------
@@ -215,4 +215,5 @@ def warm_back_propagation() -> None:
         Wb=np.array([[False], [False], [True]]),
     )
     data.Cx[1, 1, 0] = -1.0
-    factorize_compiled(data, DEFAULT, False, 1e-8, True, False)
+    fac = factorize_compiled(data, DEFAULT, False, 1e-8, True, False)
+    fac.forward(np.zeros(nx))  # (the multiplier kernel)

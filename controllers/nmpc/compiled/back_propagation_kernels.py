@@ -11,9 +11,9 @@ that receive rows from the stage above or hold rows the other stage kernels cann
 SVD :math:`E_u = U \Sigma V^T`, rank r by ``thr_rel`` times the row scale, the rows
 :math:`U_0^T E_a` that δu(k) cannot meet re-orthonormalised and sent to k-1, and the
 null-space solve with a Cholesky factor of :math:`V_0^T Z_{uu} V_0`.  :func:`terminal`
-is (2.20)'s terminal rows.  Same formulas and operation order as the reference
-(products summed in index order), so the results agree to rounding; the SVDs are
-LAPACK's (gesdd) in both paths.
+is (2.20)'s terminal rows, :func:`multipliers` these stages' part of the forward run.
+Same formulas and operation order as the reference (products summed in index order), so
+the results agree to rounding; the SVDs are LAPACK's (gesdd) in both paths.
 
 It is a module of its own, called from Python between runs of
 :func:`.recursion_kernels.backward`, so that a problem that never has such a stage
@@ -46,7 +46,7 @@ from .linalg_kernels import _cho_solve, _cholesky, _matmul, _matmul_tn, _stage_z
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
 
-__all__ = ["chain", "terminal", "DONE", "REFERENCE"]
+__all__ = ["chain", "terminal", "multipliers", "DONE", "REFERENCE"]
 
 #: status codes of :func:`chain` (``status[0]``)
 DONE, REFERENCE = 0, 1
@@ -430,3 +430,81 @@ def terminal(Wb, Cbx, cb, affine, thr_rel, CH, BPF, BPI, fout):
     BPI[N, 3] = q
     BPI[N, 4] = 0
     return q
+
+
+@_njit
+def multipliers(kind, BPF, CH, BPI, affine, dx, dlam, dmu, dmub):
+    """The back-propagated stages' share of the forward run (2.57), (2.65).
+
+    Parameters
+    ----------
+    kind
+        Stage kinds (3: back-propagated).
+    BPF, CH, BPI
+        The back-propagation buffers (module docstring).
+    affine
+        Keep the affine terms.
+    dx
+        δx of the forward run.
+    dlam, dmu, dmub
+        δλ (the Ĉ_x^T μ̂ terms are added) and the multipliers (``dmub`` zero on entry;
+        the rows of the back-propagated stages and of N are written).
+
+    Notes
+    -----
+    Stages in increasing order: δλ(k) += Ĉ_x(k)^T μ̂(k) and ω = Om [δx; 1] + B_q μ̂(k),
+    whose rows after the mixed ones are μ̂(k+1) (μ̂(k) = 0 when stage k-1 is not
+    back-propagated); at N, δλ(N) += Ĉ_x(N)^T μ̂(N) and the terminal rows' multipliers
+    B μ̂(N).  O(N p (n + q)).
+    """
+    N = kind.shape[0]
+    nx = dx.shape[1]
+    n1 = nx + 1
+    mh = np.zeros(nx)  # μ̂ passed from stage k-1 to k (mq entries)
+    mq = 0
+    om = np.empty(BPF.shape[1])
+    for k in range(N):
+        if kind[k] != 3:
+            mq = 0
+            continue
+        p1 = BPI[k, 0]
+        p2 = BPI[k, 1]
+        pb = BPI[k, 2]
+        q = BPI[k, 3]
+        if mq != q:  # the rows k sent back were not received (k = 0): μ̂ = 0
+            for j in range(q):
+                mh[j] = 0.0
+        for i in range(nx):
+            acc = 0.0
+            for j in range(q):
+                acc += CH[k, j, i] * mh[j]
+            dlam[k, i] += acc
+        for i in range(p1 + p2 + pb):
+            acc = 0.0
+            for j in range(nx):
+                acc += BPF[k, i, j] * dx[k, j]
+            if affine:
+                acc += BPF[k, i, nx]
+            b = 0.0
+            for j in range(q):
+                b += BPF[k, i, n1 + j] * mh[j]
+            om[i] = acc + b if q else acc
+        for i in range(p1):
+            dmu[k, BPI[k, 5 + i]] = om[i]
+        for i in range(p2):
+            mh[i] = om[p1 + i]
+        mq = p2
+        for i in range(pb):
+            dmub[k, BPI[k, 5 + p1 + i]] = om[p1 + p2 + i]
+    q = BPI[N, 3]
+    if mq > 0 and mq == q:  # μ̂(N): the terminal rows' multipliers
+        for i in range(nx):
+            acc = 0.0
+            for j in range(q):
+                acc += CH[N, j, i] * mh[j]
+            dlam[N, i] += acc
+        for i in range(BPI[N, 2]):
+            acc = 0.0
+            for j in range(q):
+                acc += BPF[N, i, n1 + j] * mh[j]
+            dmub[N, BPI[N, 5 + i]] = acc

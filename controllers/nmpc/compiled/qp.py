@@ -20,7 +20,8 @@ in the reference.  The reference loop stays the definition; the tests compare th
 on random problems and the cases.
 
 Cost: O(N (n + m)^3) per solve, as the stage kernels, plus four or five kernel calls from
-Python per solve (two more per run of back-propagated stages) and O(N (n + m)^2) of
+Python per solve (one more per run of back-propagated stages and one for their
+multipliers) and O(N (n + m)^2) of
 preparation per QP (the stage blocks, shared with the reference path's solves).
 """
 
@@ -243,12 +244,14 @@ def compiled_exchange(
         info[:] = 0
         k = N - 1
         rows_in = BPI[N, 3] > 0
+        back_propagated = bool(code & 1)  # (terminal rows, or a chain below)
         while k >= 0:
             if not rows_in:
                 k = stage.backward(k, Ga, Ha, SB, KA, Zuu, tau, pd, kind, Wc, Wb, Ca, R,
                                    rowidx, Zbuf, False, 0.0, thr, info)
                 if k < 0:  # -1: done; below: a Z_uu that is not positive definite
                     break
+            back_propagated = True
             _bp_kernels().chain(k, Ga, Ha, Ca, Cba, Wc, Wb, SB, KA, Zuu, tau, pd, kind, BPF,
                                 BPG, CH, BPI, thr, bstat, worst)
             if bstat[0] != 0:  # a stage for the reference routine (and its messages)
@@ -262,8 +265,9 @@ def compiled_exchange(
         counts[0] += 1
         dmu.fill(0.0)
         dmub.fill(0.0)
-        stage.forward(KA, *fwd, SB, S_N, s_N, kind, R, rowidx, BPF, CH, BPI, True, x0, dx,
-                      du, dlam, dmu, dmub)
+        stage.forward(KA, *fwd, SB, S_N, s_N, kind, R, rowidx, True, x0, dx, du, dlam, dmu)
+        if back_propagated:
+            _bp_kernels().multipliers(kind, BPF, CH, BPI, True, dx, dlam, dmu, dmub)
         viol = _initial_violation(CH, BPI, x0) if kind[0] == 3 and BPI[0, 3] > 0 else 0.0
         if worst[0] > tol or viol > tol:
             break  # an inconsistent linearisation: the reference's end of the phase

@@ -254,8 +254,10 @@ class CompiledStages:
         term = fac.terminal
         bp = self.bp
         _kernels().forward(self.KA, *self.fwd, self.SB, term.S, term.s, self.kind, self.R,
-                           self.rowidx, bp.BPF, bp.CH, bp.BPI, affine, x0, dx, du, dlam, dmu,
-                           dmub)
+                           self.rowidx, affine, x0, dx, du, dlam, dmu)
+        if term.idx_b.shape[0] or (self.kind == _BACK_PROPAGATED).any():
+            _bp_kernels().multipliers(self.kind, bp.BPF, bp.CH, bp.BPI, affine, dx, dlam, dmu,
+                                      dmub)
         return StepSolution(dx, du, dlam, dmu, dmub, fac.initial_violation(x0, affine))
 
 

@@ -472,39 +472,32 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
 
 
 @_njit
-def forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, BPF, CH, BPI, affine, dx0, dx, du,
-            dlam, dmu, dmub):
+def forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, affine, dx0, dx, du, dlam, dmu):
     """Forward run (2.76)/(2.79) on the buffers of a compiled backward run.
 
     Parameters
     ----------
     KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx
         Gains, dynamics, value functions and stage data.
-    BPF, CH, BPI
-        The back-propagated stages' buffers (:mod:`.back_propagation_kernels`).
     affine
         Keep the affine terms.
     dx0
         δx(0).
-    dx, du, dlam, dmu, dmub
-        Outputs (``dmu``, ``dmub`` zero on entry).
+    dx, du, dlam, dmu
+        Outputs.
 
     Notes
     -----
-    δx(k+1) = (f_x + f_u K) δx + (d + f_u k), δu = K δx + k, δλ(k) = S δx + T, the
-    multipliers ω = Om [δx; 1] of the kind-1/2 stages; at the back-propagated stages
-    (kind 3) δλ(k) += Ĉ_x(k)^T μ̂(k) and ω = Om [δx; 1] + B_q μ̂(k) (2.57), (2.65),
-    whose rows after the mixed ones are μ̂(k+1); δλ(N) = S(N) δx(N) + s(N) (+ Ĉ_x(N)^T
-    μ̂(N) and the terminal rows' multipliers B μ̂(N)).
+    δx(k+1) = (f_x + f_u K) δx + (d + f_u k), δu = K δx + k, δλ(k) = S δx + T (the
+    Ĉ_x^T μ̂ terms of the back-propagated stages are added by
+    :func:`.back_propagation_kernels.multipliers`), the multipliers ω = Om [δx; 1] of
+    the kind-1/2 stages, and δλ(N) = S(N) δx(N) + s(N).
     """
     N = KA.shape[0]
     nu = KA.shape[1]
     n1 = KA.shape[2]
     nx = n1 - 1
     oO = R.shape[2] - n1
-    mh = np.zeros(nx)  # μ̂ passed from stage k-1 to k (mq entries)
-    mq = 0
-    om = np.empty(BPF.shape[1])
     for i in range(nx):
         dx[0, i] = dx0[i]
     for k in range(N):
@@ -541,53 +534,8 @@ def forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, BPF, CH, BPI, affine, 
                 if affine:
                     acc += R[k, r, oO + nx]
                 dmu[k, rowidx[k, r]] = acc
-            mq = 0
-        elif kind[k] == 3:
-            p1 = BPI[k, 0]
-            p2 = BPI[k, 1]
-            pb = BPI[k, 2]
-            q = BPI[k, 3]
-            if mq != q:  # the rows k sent back were not received (k = 0): μ̂ = 0
-                for j in range(q):
-                    mh[j] = 0.0
-            for i in range(nx):
-                acc = 0.0
-                for j in range(q):
-                    acc += CH[k, j, i] * mh[j]
-                dlam[k, i] += acc
-            for i in range(p1 + p2 + pb):
-                acc = 0.0
-                for j in range(nx):
-                    acc += BPF[k, i, j] * dx[k, j]
-                if affine:
-                    acc += BPF[k, i, nx]
-                b = 0.0
-                for j in range(q):
-                    b += BPF[k, i, n1 + j] * mh[j]
-                om[i] = acc + b if q else acc
-            for i in range(p1):
-                dmu[k, BPI[k, 5 + i]] = om[i]
-            for i in range(p2):
-                mh[i] = om[p1 + i]
-            mq = p2
-            for i in range(pb):
-                dmub[k, BPI[k, 5 + p1 + i]] = om[p1 + p2 + i]
-        else:
-            mq = 0
     for i in range(nx):
         acc = 0.0
         for j in range(nx):
             acc += S_N[i, j] * dx[N, j]
         dlam[N, i] = acc + s_N[i] if affine else acc
-    q = BPI[N, 3]
-    if mq > 0 and mq == q:  # μ̂(N): the terminal rows' multipliers
-        for i in range(nx):
-            acc = 0.0
-            for j in range(q):
-                acc += CH[N, j, i] * mh[j]
-            dlam[N, i] += acc
-        for i in range(BPI[N, 2]):
-            acc = 0.0
-            for j in range(q):
-                acc += BPF[N, i, n1 + j] * mh[j]
-            dmub[N, BPI[N, 5 + i]] = acc
