@@ -196,6 +196,11 @@ def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
         res = inpa.solve(x0)
         for _ in range(3):  # warm steps: the shift and the NE correction
             res = inpa.step(res.x[1] + np.array([0.01, -0.01]))
+        # the back-propagated stage kernels: this problem never has two working rows on
+        # one input, DC/DC-type problems do (compiled at their first such stage otherwise)
+        from .back_propagation import warm_back_propagation
+
+        warm_back_propagation()
         compiled, loaded, unused = [], [], []
         for name, disp in _dispatchers():
             stats = disp.stats
