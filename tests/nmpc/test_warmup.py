@@ -1,21 +1,22 @@
 """controllers.nmpc.compiled.warmup: the engine kernels compiled in a child process.
 
 What is compared: the engine kernels the child reports (compiled or loaded from numba's
-disk cache) against the kernels a pendulum MPC in *this* process actually calls (found
-from the dispatchers' compiled signatures); the marker logic against a second call; and
+disk cache) against the kernels a pendulum MPC in a fresh interpreter actually calls
+(found from the dispatchers' compiled signatures); the marker logic against a second call; and
 the failure paths against a child that exits or hangs.
 """
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
+from pathlib import Path
 
-import numpy as np
 import pytest
 from nmpc_testlib import pendulum_ocp
 
-from controllers.nmpc import InPASQP, compiled
+from controllers.nmpc import compiled
 from controllers.nmpc.compiled import warmup
 from robustsets.errors import InvalidInputError
 
@@ -61,6 +62,23 @@ def test_engine_kernel_modules_are_the_kernel_files():
     assert all(n.endswith("_kernels") for n in names)
 
 
+#: a pendulum MPC in a fresh interpreter: prints the engine kernels it compiled or loaded
+_MPC_IN_A_FRESH_PROCESS = """
+import json, sys
+import numpy as np
+sys.path.insert(0, {testdir!r})
+from nmpc_testlib import pendulum_ocp
+from controllers.nmpc import InPASQP
+from controllers.nmpc.compiled import warmup
+ocp = pendulum_ocp(N=10)
+solver = InPASQP(ocp, raise_on_failure=False)
+res = solver.solve(np.array([np.pi - 0.4, 0.0, 0.2, 0.0]))
+for _ in range(3):
+    res = solver.step(res.x[1] + 0.01)
+print(json.dumps([name for name, disp in warmup._dispatchers() if disp.signatures]))
+"""
+
+
 @needs_numba
 def test_child_covers_what_a_pendulum_mpc_calls():
     ocp = pendulum_ocp(N=10)  # the session's cache directory: its model is built there
@@ -69,12 +87,12 @@ def test_child_covers_what_a_pendulum_mpc_calls():
     assert rep.engine_seconds > 0 and rep.engine_cpu_seconds > 0
     assert ocp.model.kernels.mod is not None  # the model was built in this process
     child = set(rep.compiled) | set(rep.loaded)
-    # what a pendulum MPC calls in this process (signatures compiled or loaded here)
-    solver = InPASQP(ocp, raise_on_failure=False)
-    res = solver.solve(np.array([np.pi - 0.4, 0.0, 0.2, 0.0]))
-    for _ in range(3):
-        res = solver.step(res.x[1] + 0.01)
-    used = {name for name, disp in warmup._dispatchers() if disp.signatures}
+    # what a pendulum MPC calls, in a fresh interpreter (this one has run other tests,
+    # whose kernels would count as the MPC's): the signatures it compiled or loaded
+    code = _MPC_IN_A_FRESH_PROCESS.format(testdir=str(Path(__file__).resolve().parent))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=900, check=True)
+    used = set(json.loads(out.stdout.strip().splitlines()[-1]))
     assert used, "the compiled path is on, so the MPC must have called engine kernels"
     # only the gradient assembly (reached through linearize with model kernels, which the
     # caller warms itself) may be missing from the child's list
