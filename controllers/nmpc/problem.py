@@ -13,6 +13,7 @@ non-empty, Remark 2.1.7).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -106,6 +107,7 @@ class OptimalControlProblem:
                     f"OptimalControlProblem: {name} must be a positive int, got {v!r}"
                 )
         self.nx, self.nu, self.N = int(nx), int(nu), int(N)
+        self._state_shape = (self.nx,)
         for name, fn, required in (("dynamics", dynamics, True),
                                    ("stage_cost", stage_cost, True),
                                    ("terminal_cost", terminal_cost, True),
@@ -252,6 +254,11 @@ class OptimalControlProblem:
         DimensionMismatchError
             When its shape is not (nx,).
         """
+        if (type(x0) is np.ndarray and x0.dtype.char == "d" and x0.shape == self._state_shape
+                and math.isfinite(x0 @ x0)):
+            # fast path, the same verdict: x0 @ x0 is finite only if every entry is (a NaN
+            # or inf entry makes it NaN or inf); an overflow takes the full check below
+            return x0
         try:
             arr = np.asarray(x0, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -353,6 +360,49 @@ class OptimalControlProblem:
         _, _, Cv = self.model.stage_values(x[:-1], u)
         return Cv, self.model.state_values(x)
 
+    def merit_parts(self, x: np.ndarray, u: np.ndarray, x0: np.ndarray) -> tuple[float, float]:
+        r"""The two parts of the :math:`\ell_1` merit function of the SQP line search.
+
+        .. math::
+
+            J(x, u),\qquad \|x(0) - x_0\|_1 + \sum_{k<N} \|f(x_k, u_k) - x_{k+1}\|_1
+            + \sum_{k<N} \|\max(C(x_k, u_k), 0)\|_1
+            + \sum_{k=1}^{N} \|\max(\bar C(x_k), 0)\|_1 .
+
+        Parameters
+        ----------
+        x, u
+            States (N+1, nx) and inputs (N, nu).
+        x0
+            The initial state (nx,).
+
+        Returns
+        -------
+        tuple
+            (J, violation) as floats; ``(inf, inf)`` when either is not finite.  Cost
+            O(N): one compiled driver call with the model's compiled kernels (the same
+            values to rounding), else one evaluation of the stage, terminal and state
+            kernels (the reference); no derivatives.
+        """
+        m = self.model
+        kernels, mod = self._kernels()
+        if (mod is not None and kernels.trajectory(self.N, x, u)
+                and type(x0) is np.ndarray and x0.shape == (self.nx,)):
+            J, viol = kernels.merit(mod, x, u, x0)
+        else:
+            F, Lv, Cv = m.stage_values(x[:-1], u)
+            Phi = m.terminal_values(x[-1:])[0]
+            J = float(Lv.sum() + Phi)
+            viol = float(np.abs(x[0] - x0).sum() + np.abs(F - x[1:]).sum())
+            if self.nc:
+                viol += float(np.maximum(Cv, 0.0).sum())
+            if self.ncs:
+                Cb = m.state_values(x[1:])
+                viol += float(np.maximum(Cb, 0.0).sum())
+        if not math.isfinite(J + viol):
+            return np.inf, np.inf
+        return J, viol
+
     def dynamics_defect(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """f(x_k, u_k) - x_{k+1} along (x, u).
 
@@ -397,8 +447,51 @@ class OptimalControlProblem:
         Returns
         -------
         Linearization
-            Cost: one vectorised evaluation of each generated kernel, O(N).
+            Fresh arrays (C-contiguous float64 on the compiled path).  Cost O(N): with
+            the model's compiled kernels one driver call (values, Jacobians, H_u, the
+            residuals, J; the Hessians in a second call, at their first access when
+            ``second_order`` is False), else one vectorised evaluation of each generated
+            NumPy kernel (the reference, :meth:`_linearize_reference`).
         """
+        kernels, mod = self._kernels()
+        if mod is not None and kernels.trajectory(self.N, x, u, lam, mu, mubar):
+            return self._linearize_compiled(kernels, mod, x, u, lam, mu, mubar, second_order)
+        return self._linearize_reference(x, u, lam, mu, mubar, second_order)
+
+    def _kernels(self) -> tuple[Any, Any]:
+        """(the model's compiled kernels, their module or None when the NumPy path runs)."""
+        kernels: Any = getattr(self.model, "kernels", None)  # (a CallableModel has none)
+        return kernels, kernels.module() if kernels is not None else None
+
+    def _linearize_compiled(self, kernels: Any, mod: Any, x: np.ndarray, u: np.ndarray,
+                            lam: np.ndarray, mu: np.ndarray, mubar: np.ndarray,
+                            second_order: bool) -> Linearization:
+        """:meth:`linearize` by the model's compiled driver (the same quantities as the
+        reference, to rounding); ``extra["merit_sums"]`` keeps the l1 sums of the defects
+        and of the constraint violations for the merit function."""
+        (F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, Cb, Cbx, Phix, Sxx_N, Hu, hx, defect, scal,
+         hessians) = kernels.linearize(mod, x, u, lam, mu, mubar)
+        Phi, objective, s_defect, s_c, s_cb = scal.tolist()
+        if second_order:
+            Hxx, Hxu, Huu = hessians()
+        else:
+            Hxx = Hxu = Huu = _NOT_YET
+        lin = Linearization(
+            F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Hxx=Hxx, Hxu=Hxu,
+            Huu=Huu, Cb=Cb, Cbx=Cbx, Phi=Phi, Phix=Phix, Sxx_N=Sxx_N, Hu=Hu, hx=hx,
+            defect=defect, objective=objective,
+            extra={"merit_sums": (s_defect, s_c, s_cb)},
+        )
+        if not second_order:
+            d = lin.__dict__
+            del d["Hxx"], d["Hxu"], d["Huu"]
+            d["_hessians"] = hessians
+        return lin
+
+    def _linearize_reference(self, x: np.ndarray, u: np.ndarray, lam: np.ndarray,
+                             mu: np.ndarray, mubar: np.ndarray, second_order: bool
+                             ) -> Linearization:
+        """:meth:`linearize` by the model's per-kernel evaluations (the reference)."""
         N, m = self.N, self.model
         F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, hess = m.stage_first(x[:-1], u, lam[1:], mu)
         Cb, Cbx, Gxx = m.state_full(x, mubar)

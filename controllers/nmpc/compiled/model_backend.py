@@ -44,10 +44,19 @@ def f64(a: np.ndarray) -> np.ndarray:
 
 
 _GEN_DIGEST: list[str] = []
+_GRAD_DIGEST: list[str] = []
+
+
+def _gradients_digest() -> str:
+    """Hash of the gradient kernel's source, which the generated drivers call."""
+    if not _GRAD_DIGEST:
+        text = (Path(__file__).parent / "gradient_kernels.py").read_bytes()
+        _GRAD_DIGEST.append(hashlib.sha256(text).hexdigest()[:20])
+    return _GRAD_DIGEST[0]
 
 
 def generator_digest() -> str:
-    """Hash of the numba code generator's source (read once per process).
+    """Hash of the numba code generators' sources (read once per process).
 
     Returns
     -------
@@ -55,9 +64,10 @@ def generator_digest() -> str:
         20 hex digits; part of the name of a model's "compiled here" marker.
     """
     if not _GEN_DIGEST:
-        from . import model_kernels
+        from . import driver_kernels, model_kernels
 
-        text = Path(model_kernels.__file__).read_bytes()
+        text = (Path(model_kernels.__file__).read_bytes()
+                + Path(driver_kernels.__file__).read_bytes())
         _GEN_DIGEST.append(hashlib.sha256(text).hexdigest()[:20])
     return _GEN_DIGEST[0]
 
@@ -147,23 +157,27 @@ class ModelKernels:
 
     def _build(self) -> Any:
         """Print, import and warm the kernel module (see :meth:`module`)."""
+        from . import driver_kernels as drivers
         from . import model_kernels as gen
 
         m = self.model
         g = m.generated
-        kernels = [g["state_values"], g["state_full"], g["terminal_values"], g["terminal_full"]]
-        points = []
+        loops = [g["state_values"], g["state_full"], g["terminal_values"], g["terminal_full"]]
         if m.integrator is None:
-            kernels += [g["stage_values"], g["stage_full"]]
+            loops += [g["stage_values"], g["stage_full"]]
+            points = []
         else:
-            kernels += [g["cost_values"], g["cost_first"]]
+            loops += [g["cost_values"], g["cost_first"]]
             points = [g["ode_values"], g["ode_jac"], g["ode_hess_z"], g["cost_hess_z"]]
+        # every plan as a point kernel, the stacked loops calling them
         parts = [gen.module_header()]
-        parts += [gen.kernel_source(cast(Any, k).plan, point=False) for k in kernels]
-        parts += [gen.kernel_source(cast(Any, k).plan, point=True) for k in points]
-        if self.model.integrator is not None:
-            A, b = self.model.tableau
-            parts.append(gen.rk_source(A, b, m.h, m.substeps, m.nx, m.nu))
+        parts += [gen.kernel_source(cast(Any, k).plan, point=True) for k in loops + points]
+        parts += [gen.kernel_source(cast(Any, k).plan, point=False) for k in loops]
+        if m.integrator is not None:
+            A, b = m.tableau
+            parts.append(drivers.rk_source(A, b, m.h, m.substeps, m.nx, m.nu))
+        parts.append(drivers.eval_source(m.nx, m.nu, m.nc, m.ncs, m.integrator is not None,
+                                     _gradients_digest()))
         try:
             mod = switch.module_from_source("".join(parts), "model")
             self._warmup(mod)
@@ -184,6 +198,7 @@ class ModelKernels:
         discretisation and the code generator, so it costs no numba import or printing."""
         key = hashlib.sha256()
         key.update(generator_digest().encode())
+        key.update(_gradients_digest().encode())
         key.update(repr(self.model.integrator).encode())
         for fun in self.model.generated.values():
             key.update(cast(Any, fun).source.encode())
@@ -209,21 +224,136 @@ class ModelKernels:
             pass
 
     def _warmup(self, mod: Any) -> None:
-        """Compile (or load) every kernel once, on K = 1 zeros (one signature each)."""
-        nx, nu, nc = self.model.nx, self.model.nu, self.model.nc
-        X, U = np.zeros((1, nx)), np.zeros((1, nu))
+        """Compile (or load) the kernels an SQP step calls, once on K = 1 zeros: the
+        linearisation and merit drivers, and the stacked loops of the constraint values
+        and the shift (InPA's warm start, the terminal co-state).  The other loops and the
+        stand-alone Runge-Kutta drivers (``CompiledModel.stage_first`` etc.) compile at
+        their first call."""
+        m = self.model
+        nx, nu, nc, ncs = m.nx, m.nu, m.nc, m.ncs
+        X, U = np.zeros((2, nx)), np.zeros((1, nu))
         with np.errstate(all="ignore"):
-            self.state_full(mod, X, np.zeros((1, self.model.ncs)))
-            self.terminal(mod, X, False)
+            lin = self.linearize(mod, X, U, np.zeros((2, nx)), np.zeros((1, nc)),
+                                 np.zeros((2, ncs)))
+            lin[-1]()
+            self.merit(mod, X, U, np.zeros(nx))
+            self.state_full(mod, X, np.zeros((2, ncs)))
             self.terminal(mod, X, True)
             self.state_values(mod, X)
-            if self.model.integrator is None:
-                self.discrete(mod, X, U, None, None)
-                self.discrete(mod, X, U, np.zeros((1, nx)), np.zeros((1, nc)))
+            if m.integrator is None:
+                self.discrete(mod, X[:1], U, None, None)
             else:
-                self._rk_values(mod, X, U, None)
-                first = self._rk_first(mod, X, U, None)
-                self._rk_second(mod, X, U, first[-1], np.zeros((1, nx)), np.zeros((1, nc)))
+                Cv = np.zeros((1, nc))
+                mod.cost_values(X[:1], U, np.zeros(1), Cv)
+
+    def linearize(self, mod: Any, x: np.ndarray, u: np.ndarray, lam: np.ndarray,
+                  mu: np.ndarray, mub: np.ndarray) -> tuple[Any, ...]:
+        r"""Every array of a linearisation along a trajectory in one compiled call.
+
+        Parameters
+        ----------
+        mod
+            The kernel module (from :meth:`module`).
+        x, u
+            States (N+1, nx) and inputs (N, nu), float64 of these shapes (see
+            :meth:`trajectory`).
+        lam, mu, mub
+            Co-states (N+1, nx), multipliers (N, nc) and (N+1, ncs).
+
+        Returns
+        -------
+        tuple
+            ``(F, L, C, fx, fu, Lx, Lu, Cx, Cu, Cb, Cbx, Phix, Sxx_N, Hu, hx, defect,
+            scal, hessians)``: the fields of
+            :class:`~controllers.nmpc.problem.Linearization` (fresh C-contiguous
+            float64 arrays), ``scal = (Phi, J, sum|defect|, sum max(C, 0),
+            sum_{k>=1} max(C-bar, 0))`` and ``hessians()`` returning (Hxx, Hxu, Huu) of
+            the Hamiltonian with :math:`\bar\mu^T\bar C_{xx}` added at k >= 1 (for a
+            Runge-Kutta model the reverse sweep runs when it is called, on private copies
+            of the inputs).  Cost O(N): one driver call (``lin_first`` / ``lin_full`` of
+            :func:`~.model_kernels.eval_source`) and about twenty array allocations.
+        """
+        m = self.model
+        N, nx, nu, nc, ncs = u.shape[0], m.nx, m.nu, m.nc, m.ncs
+        z = np.zeros
+        x, u, lam, mu, mub = f64(x), f64(u), f64(lam), f64(mu), f64(mub)
+        out = (z((N, nx)), z(N), z((N, nc)), z((N, nx, nx)), z((N, nx, nu)), z((N, nx)),
+               z((N, nu)), z((N, nc, nx)), z((N, nc, nu)), z((N + 1, ncs)),
+               z((N + 1, ncs, nx)), z((1, nx)), z((1, nx, nx)), z((nx, nx)), z((N, nu)),
+               z((N + 1, nx)), z((N, nx)))
+        scal = z(5)
+        if m.integrator is None:
+            H = (z((N, nx, nx)), z((N, nx, nu)), z((N, nu, nu)))
+            mod.lin_full(x, u, lam, mu, mub, *out, *H, z((N + 1, nx, nx)), scal)
+
+            def hessians() -> tuple[np.ndarray, ...]:
+                return H
+        else:
+            rows = m.substeps * len(m.tableau[1]) * N
+            # the tape: stage points, their Jacobians, the ODE Jacobians, the Hessians of
+            # mubar^T C-bar, private copies of x(k), u(k), lambda(k+1), mu(k)
+            tape = (z((rows, nx)), z((rows, nx, nx + nu)), z((rows, nx, nx)),
+                    z((N + 1, nx, nx)), z((N, nx)), z((N, nu)), z((N, nx)), z((N, nc)))
+            mod.lin_first(x, u, lam, mu, mub, *out, *tape, scal)
+
+            def hessians() -> tuple[np.ndarray, ...]:
+                H = (z((N, nx, nx)), z((N, nx, nu)), z((N, nu, nu)))
+                mod.lin_second(*tape, *H)
+                return H
+        PX = out[11]
+        return (*out[:11], PX[0], *out[13:], scal, hessians)
+
+    def merit(self, mod: Any, x: np.ndarray, u: np.ndarray, x0: np.ndarray
+              ) -> tuple[float, float]:
+        r"""The two parts of the :math:`\ell_1` merit function at a trajectory, one call.
+
+        Parameters
+        ----------
+        mod
+            The kernel module (from :meth:`module`).
+        x, u
+            States (N+1, nx) and inputs (N, nu), float64 of these shapes.
+        x0
+            The initial state (nx,).
+
+        Returns
+        -------
+        tuple
+            :math:`(J, \|x(0) - x_0\|_1 + \sum_k \|f(x_k, u_k) - x_{k+1}\|_1
+            + \sum_k \|\max(C_k, 0)\|_1 + \sum_{k\ge1} \|\max(\bar C_k, 0)\|_1)`
+            as floats (possibly non-finite).  Cost O(N): the rollout of the dynamics
+            and the cost and constraint values in one driver call, no derivatives.
+        """
+        out = np.empty(2)
+        mod.merit(f64(x), f64(u), f64(x0), out)
+        J, viol = out.tolist()
+        return J, viol
+
+    def trajectory(self, N: int, x: Any, u: Any, *more: Any) -> bool:
+        """True when ``x``, ``u`` (and ``lam``, ``mu``, ``mub``) are float64 arrays of the
+        shapes of a horizon of N stages, so the drivers may index them without checks.
+
+        Parameters
+        ----------
+        N
+            Horizon length.
+        x, u
+            States (N+1, nx) and inputs (N, nu).
+        *more
+            Optionally ``lam`` (N+1, nx), ``mu`` (N, nc), ``mub`` (N+1, ncs).
+
+        Returns
+        -------
+        bool
+            Whether every shape and dtype matches (anything else takes the NumPy path,
+            which broadcasts or raises as it always did); O(1).
+        """
+        m = self.model
+        shapes = ((N + 1, m.nx), (N, m.nu), (N + 1, m.nx), (N, m.nc), (N + 1, m.ncs))
+        for a, shape in zip((x, u, *more), shapes, strict=False):
+            if type(a) is not np.ndarray or a.dtype.char != "d" or a.shape != shape:
+                return False
+        return True
 
     @staticmethod
     def stacked(*pairs: tuple[Any, int]) -> bool:

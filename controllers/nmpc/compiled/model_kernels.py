@@ -45,7 +45,9 @@ from typing import Any
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-__all__ = ["KernelPlan", "kernel_source", "rk_source", "module_header"]
+from .driver_kernels import eval_source, rk_source
+
+__all__ = ["KernelPlan", "kernel_source", "rk_source", "eval_source", "module_header"]
 
 
 @dataclass(frozen=True)
@@ -153,15 +155,17 @@ def kernel_source(plan: KernelPlan, point: bool) -> str:
     plan
         The kernel plan.
     point
-        False: ``name(A1, ..., _o0, _o1, ...)`` loops over the rows of the inputs.  True:
-        ``pt_name(A1, r1, A2, r2, ..., _o0, q0, _o1, q1, ...)`` evaluates the rows
-        ``r1, r2, ...`` of the inputs into rows ``q0, q1, ...`` of the outputs (called from
-        the Runge-Kutta drivers).
+        True: ``pt_name(A1, r1, A2, r2, ..., _o0, q0, _o1, q1, ...)`` evaluates the rows
+        ``r1, r2, ...`` of the inputs into rows ``q0, q1, ...`` of the outputs (the printed
+        expressions; called from the drivers).  False: ``name(A1, ..., _o0, _o1, ...)``
+        loops over the rows of the inputs calling ``pt_name`` (so the expressions are
+        compiled once, in the point kernel, whichever of the two is called first).
 
     Returns
     -------
     str
-        Python source of one ``@_jit`` function; O(size of the CSE result).
+        Python source of one ``@_jit`` function; O(size of the CSE result) for a point
+        kernel, O(number of arguments) for a loop.
     """
     anames = [a for a, _ in plan.args]
     outs = [f"_o{i}" for i in range(len(plan.shapes))]
@@ -171,234 +175,11 @@ def kernel_source(plan: KernelPlan, point: bool) -> str:
         lines += _body(plan, [f"_r{a}" for a in anames], [f"_r{o}" for o in outs], "    ")
         lines.append("    return 0")
     else:
+        call = ", ".join(p for a in anames + outs for p in (a, "_k"))
         lines = ["@_jit", f"def {plan.name}({', '.join(anames + outs)}):"]
         lines.append(f"    for _k in range({anames[0]}.shape[0]):")
-        lines += _body(plan, ["_k"] * len(anames), ["_k"] * len(outs), "        ")
+        lines.append(f"        pt_{plan.name}({call})")
         lines.append("    return 0")
     return "\n".join(lines) + "\n\n"
 
 
-_RK_TEMPLATE = """
-_NX = {nx}
-_NU = {nu}
-_J = {J}
-_S = {s}
-_NSUB = {substeps}
-_HA = {HA!r}  # h a_ij (tuples: compile-time constants, no global arrays)
-_HB = {HB!r}  # h b_i
-
-
-@_jit
-def rk_sweep(X, U, Y, XK):
-    K = X.shape[0]
-    ks = np.zeros((_S, _NX))
-    xk = np.empty(_NX)
-    for k in range(K):
-        for c in range(_NX):
-            xk[c] = X[k, c]
-        for sub in range(_NSUB):
-            for i in range(_S):
-                row = (sub * _S + i) * K + k
-                # y_i = x + sum_j h a_ij k_j, skipping zero a_ij (derivatives._stage_point)
-                for c in range(_NX):
-                    first = True
-                    v = 0.0
-                    for j in range(i):
-                        hij = _HA[i][j]
-                        if hij != 0.0:
-                            if first:
-                                v = ks[j, c] * hij
-                                first = False
-                            else:
-                                v = v + hij * ks[j, c]
-                    Y[row, c] = xk[c] if first else v + xk[c]
-                pt_ode_values(Y, row, U, k, ks, i)
-            for c in range(_NX):
-                v = 0.0
-                for i in range(_S):
-                    v = v + _HB[i] * ks[i, c] if i else _HB[i] * ks[i, c]
-                xk[c] = xk[c] + v
-        for c in range(_NX):
-            XK[k, c] = xk[c]
-    return 0
-
-
-@_jit
-def rk_values(X, U, Y, XK, have, Lv, Cv):
-    if not have:
-        rk_sweep(X, U, Y, XK)
-    cost_values(X, U, Lv, Cv)
-    return 0
-
-
-@_jit
-def rk_first(X, U, Y, XK, have, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu):
-    K = X.shape[0]
-    if not have:
-        rk_sweep(X, U, Y, XK)
-    dx = np.empty((_NX, _J))
-    dk = np.empty((_S, _NX, _J))
-    gu = np.zeros((1, _NX, _NU))
-    for k in range(K):
-        zr = k * 0  # a non-literal 0: one compiled signature of the point kernels
-        for a in range(_NX):
-            for c in range(_J):
-                dx[a, c] = 1.0 if a == c else 0.0
-        for sub in range(_NSUB):
-            for i in range(_S):
-                row = (sub * _S + i) * K + k
-                # D y_i = D x + sum_j h a_ij D k_j (the same order as the values).  Kept
-                # apart from the twin loop of rk_sweep on purpose: one shared helper on flat
-                # views compiled ~0.1 s slower per model (measured, pendulum RK4)
-                for a in range(_NX):
-                    for c in range(_J):
-                        first = True
-                        v = 0.0
-                        for j in range(i):
-                            hij = _HA[i][j]
-                            if hij != 0.0:
-                                if first:
-                                    v = dk[j, a, c] * hij
-                                    first = False
-                                else:
-                                    v = v + hij * dk[j, a, c]
-                        DY[row, a, c] = dx[a, c] if first else v + dx[a, c]
-                pt_ode_jac(Y, row, U, k, GX, row, gu, zr)
-                # D k_i = g_x D y_i + [0 | g_u]
-                for a in range(_NX):
-                    for c in range(_J):
-                        v = 0.0
-                        for b in range(_NX):
-                            v += GX[row, a, b] * DY[row, b, c]
-                        dk[i, a, c] = v
-                    for c in range(_NU):
-                        dk[i, a, _NX + c] += gu[0, a, c]
-            for a in range(_NX):
-                for c in range(_J):
-                    v = 0.0
-                    for i in range(_S):
-                        v = v + _HB[i] * dk[i, a, c] if i else _HB[i] * dk[i, a, c]
-                    dx[a, c] = dx[a, c] + v
-        for a in range(_NX):
-            for c in range(_NX):
-                FX[k, a, c] = dx[a, c]
-            for c in range(_NU):
-                FU[k, a, c] = dx[a, _NX + c]
-    cost_first(X, U, Lv, Cv, Lx, Lu, Cx, Cu)
-    return 0
-
-
-@_jit
-def rk_second(X, U, Y, DY, GX, LAM, MU, HXX, HXU, HUU):
-    K = X.shape[0]
-    lam = np.empty(_NX)
-    om = np.empty((_S, _NX))
-    yb = np.empty((_S, _NX))
-    hl = np.zeros((_S, _J, _J))
-    t = np.empty((_J, _J))
-    hs = np.empty((_J, _J))
-    hzz = np.empty((_J, _J))
-    hc = np.zeros((1, _J, _J))
-    for k in range(K):
-        zr = k * 0
-        for c in range(_NX):
-            lam[c] = LAM[k, c]
-        for a in range(_J):
-            for c in range(_J):
-                hzz[a, c] = 0.0
-        for sub in range(_NSUB - 1, -1, -1):
-            # adjoints: om_i = h b_i lam + sum_(l>i) h a_li yb_l, yb_i = g_x(y_i)^T om_i
-            for i in range(_S - 1, -1, -1):
-                row = (sub * _S + i) * K + k
-                for c in range(_NX):
-                    v = lam[c] * _HB[i]
-                    for ll in range(i + 1, _S):
-                        hli = _HA[ll][i]
-                        if hli != 0.0:
-                            v = v + hli * yb[ll, c]
-                    om[i, c] = v
-                for c in range(_NX):
-                    v = 0.0
-                    for r in range(_NX):
-                        v += GX[row, r, c] * om[i, r]
-                    yb[i, c] = v
-            # sum_i D_i^T Hess(om_i^T g)(y_i, u) D_i
-            for i in range(_S):
-                row = (sub * _S + i) * K + k
-                pt_ode_hess_z(Y, row, U, k, om, i, hl, i)
-                # D_i = [[DY], [0 I]]: t = Hl D_i, hs += D_i^T t (upper triangle; the
-                # rows of the identity block add single terms, the zero block nothing)
-                for a in range(_J):
-                    for c in range(_J):
-                        v = 0.0
-                        for b in range(_NX):
-                            v += hl[i, a, b] * DY[row, b, c]
-                        if c >= _NX:
-                            v += hl[i, a, c]
-                        t[a, c] = v
-                for a in range(_J):
-                    for c in range(a, _J):
-                        v = 0.0
-                        for b in range(_NX):
-                            v += DY[row, b, a] * t[b, c]
-                        if a >= _NX:
-                            v += t[a, c]
-                        hs[a, c] = hs[a, c] + v if i else v
-            for a in range(_J):
-                for c in range(a, _J):
-                    hzz[a, c] = hzz[a, c] + hs[a, c]
-                    hzz[c, a] = hzz[a, c]
-            for c in range(_NX):
-                v = 0.0
-                for i in range(_S):
-                    v = v + yb[i, c] if i else yb[i, c]
-                lam[c] = lam[c] + v
-        pt_cost_hess_z(X, k, U, k, MU, k, hc, zr)
-        for a in range(_J):
-            for c in range(_J):
-                t[a, c] = hc[0, a, c] + hzz[a, c]
-        for a in range(_NX):
-            for c in range(_NX):
-                HXX[k, a, c] = (t[a, c] + t[c, a]) * 0.5
-            for c in range(_NU):
-                HXU[k, a, c] = (t[a, _NX + c] + t[_NX + c, a]) * 0.5
-        for a in range(_NU):
-            for c in range(_NU):
-                HUU[k, a, c] = (t[_NX + a, _NX + c] + t[_NX + c, _NX + a]) * 0.5
-    return 0
-
-"""
-
-
-def rk_source(A: Sequence[Sequence[float]], b: Sequence[float], h: float, substeps: int,
-              nx: int, nu: int) -> str:
-    """numba source of the Runge-Kutta drivers ``rk_sweep``, ``rk_values``, ``rk_first`` and
-    ``rk_second`` for one tableau, step and dimension (see the module docstring).
-
-    Parameters
-    ----------
-    A, b
-        Butcher tableau (explicit: rows of ``A`` below the diagonal) and weights.
-    h
-        Sub-step length.
-    substeps
-        Sub-steps per sample.
-    nx, nu
-        Dimensions.
-
-    Returns
-    -------
-    str
-        Python source.
-
-    Notes
-    -----
-    Layouts: stage points ``Y`` and the tapes are stacked ``((sub*s + i)*K + k, ...)``
-    (sub-step, RK stage, horizon stage); ``DY`` holds the Jacobians of the stage points
-    with respect to z = (x, u), ``(rows, nx, nx+nu)``, ``GX`` the ODE Jacobians in x at
-    the stage points ``(rows, nx, nx)``.
-    """
-    s = len(b)
-    HA = tuple(tuple(h * A[i][j] if j < i else 0.0 for j in range(s)) for i in range(s))
-    HB = tuple(h * bi for bi in b)
-    return _RK_TEMPLATE.format(nx=nx, nu=nu, J=nx + nu, s=s, substeps=substeps, HA=HA, HB=HB)

@@ -83,14 +83,19 @@ def _compiled_reductions(lin: Linearization, x: np.ndarray, x0: np.ndarray, mu: 
 
         _KERNEL.append(kernel)
     kkt_reductions = _KERNEL[0]
-
-    def f(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(a, dtype=np.float64)
-
+    f = _f64
     out = np.empty(10)
     kkt_reductions(f(lin.Hu), f(lin.hx), f(x[0]), f(x0), f(lin.defect), f(lin.C), f(mu),
                    f(lin.Cb), f(mubar), out)
     return out
+
+
+def _f64(a: Any) -> np.ndarray:
+    """``a`` itself when it is a C-contiguous float64 array (a compiled linearisation's
+    arrays are), else a C-contiguous float64 copy: one compiled signature."""
+    if type(a) is np.ndarray and a.dtype.char == "d" and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 def _components_from(r: np.ndarray, lin: Linearization) -> dict[str, float]:

@@ -418,32 +418,31 @@ class ActiveSetSQP:
 
     # ------------------------------------------------------------------ merit function
     def _merit_parts(self, it: Iterate, x0: np.ndarray) -> tuple[float, float]:
-        """(J, ℓ1 violation) of the merit function; depends on x and u only."""
-        ocp = self.ocp
-        F, Lv, Cv = ocp.model.stage_values(it.x[:-1], it.u)
-        Phi = ocp.model.terminal_values(it.x[-1:])[0]
-        J = float(Lv.sum() + Phi)
-        viol = float(np.abs(it.x[0] - x0).sum() + np.abs(F - it.x[1:]).sum())
-        if ocp.nc:
-            viol += float(np.maximum(Cv, 0.0).sum())
-        if ocp.ncs:
-            Cb = ocp.model.state_values(it.x[1:])
-            viol += float(np.maximum(Cb, 0.0).sum())
-        if not np.isfinite(J + viol):
-            return np.inf, np.inf
-        return J, viol
+        """(J, ℓ1 violation) of the merit function; depends on x and u only
+        (:meth:`OptimalControlProblem.merit_parts`)."""
+        return self.ocp.merit_parts(it.x, it.u, x0)
 
     def _merit_parts_from(
         self, lin: Linearization, it: Iterate, x0: np.ndarray
     ) -> tuple[float, float]:
-        """:meth:`_merit_parts` from the linearisation at the iterate (no evaluation)."""
+        """:meth:`_merit_parts` from the linearisation at the iterate (no evaluation); a
+        compiled linearisation carries the sums of its defects and violations."""
         ocp = self.ocp
         J = lin.objective
-        viol = float(np.abs(it.x[0] - x0).sum() + np.abs(lin.defect).sum())
-        if ocp.nc:
-            viol += float(np.maximum(lin.C, 0.0).sum())
-        if ocp.ncs:
-            viol += float(np.maximum(lin.Cb[1:], 0.0).sum())
+        sums = lin.extra.get("merit_sums")
+        if sums is not None:
+            s_defect, s_c, s_cb = sums
+            viol = float(np.abs(it.x[0] - x0).sum() + s_defect)
+            if ocp.nc:
+                viol += s_c
+            if ocp.ncs:
+                viol += s_cb
+        else:
+            viol = float(np.abs(it.x[0] - x0).sum() + np.abs(lin.defect).sum())
+            if ocp.nc:
+                viol += float(np.maximum(lin.C, 0.0).sum())
+            if ocp.ncs:
+                viol += float(np.maximum(lin.Cb[1:], 0.0).sum())
         if not np.isfinite(J + viol):
             return np.inf, np.inf
         return J, viol
