@@ -245,7 +245,8 @@ class OptimalControlProblem:
         Returns
         -------
         numpy.ndarray
-            (nx,) float array.
+            (nx,) float array: ``x0`` itself when it is a valid float64 vector (as
+            ``numpy.asarray``), else a converted copy.  O(nx).
 
         Raises
         ------
@@ -255,8 +256,8 @@ class OptimalControlProblem:
             When its shape is not (nx,).
         """
         if (type(x0) is np.ndarray and x0.dtype.char == "d" and x0.shape == self._state_shape
-                and math.isfinite(x0 @ x0)):
-            # fast path, the same verdict: x0 @ x0 is finite only if every entry is (a NaN
+                and math.isfinite(sum(x0.tolist()))):
+            # fast path, the same verdict: the sum is finite only if every entry is (a NaN
             # or inf entry makes it NaN or inf); an overflow takes the full check below
             return x0
         try:

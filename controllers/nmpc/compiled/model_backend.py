@@ -99,6 +99,7 @@ class ModelKernels:
         self.mod: Any = None
         self.failed = False
         self._sweep: dict[str, Any] = {}
+        self._shapes: dict[int, tuple[tuple[int, int], ...]] = {}  # trajectory shapes by N
 
     def module(self) -> Any:
         """The module of compiled kernels when the compiled path is on, else None.
@@ -348,8 +349,11 @@ class ModelKernels:
             Whether every shape and dtype matches (anything else takes the NumPy path,
             which broadcasts or raises as it always did); O(1).
         """
-        m = self.model
-        shapes = ((N + 1, m.nx), (N, m.nu), (N + 1, m.nx), (N, m.nc), (N + 1, m.ncs))
+        shapes = self._shapes.get(N)
+        if shapes is None:
+            m = self.model
+            shapes = ((N + 1, m.nx), (N, m.nu), (N + 1, m.nx), (N, m.nc), (N + 1, m.ncs))
+            self._shapes[N] = shapes
         for a, shape in zip((x, u, *more), shapes, strict=False):
             if type(a) is not np.ndarray or a.dtype.char != "d" or a.shape != shape:
                 return False

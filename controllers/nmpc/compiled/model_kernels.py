@@ -3,37 +3,26 @@
 The NumPy code generator of :mod:`controllers.nmpc.derivatives` keeps, for every kernel,
 its *plan*: the common subexpressions and reduced expressions of sympy's CSE and, for
 every output entry, whether it is one of those expressions, a constant, a mirrored
-(symmetric) entry or zero.  This module prints the same plan as scalar ``math`` code in
-a loop over the stacked stages (one function per kernel, writing into preallocated
-outputs), and, for an explicit Runge-Kutta discretisation, the drivers that chain the
-ODE kernels over a whole horizon in compiled code:
-
-* ``rk_sweep`` / ``rk_values`` -- stage points and x+ (the merit rollout), plus L and C;
-* ``rk_first`` -- the same plus the forward-mode Jacobians of x+ (the tape of stage
-  Jacobians is kept for the second pass) and the first derivatives of L and C;
-* ``rk_second`` -- the reverse (second-order adjoint) sweep giving the Hessian of
-  λᵀx+ + L + μᵀC in z = (x, u).
+(symmetric) entry or zero.  This module prints the same plan as scalar ``math`` code for
+one stage (a *point kernel* ``pt_name``, writing into rows of preallocated outputs) and a
+loop over the stacked stages calling it (``name``), so that the expressions compile once
+whichever is used.  The drivers that chain the point kernels over a horizon (the
+Runge-Kutta sweeps, a whole linearisation, the merit values) are printed by
+:mod:`.driver_kernels`.
 
 The arithmetic follows the NumPy path of ``CompiledModel`` operation by operation (the
-same printed expressions, the same order of the Runge-Kutta sums); differences are the
-last bits of library functions (``math`` vs NumPy ufuncs) and of BLAS sums, about
-1e-16 relative.  All functions use ``error_model="numpy"`` (1/0 gives inf, as in NumPy)
-and ``cache=True``; the source is imported through :func:`._jit.module_from_source`,
-whose content-hash file name lets numba's disk cache survive between processes.
-
-The drivers are generated per model (dimensions and the tableau ``h a_ij``, ``h b_i``
-as constants).  Passing the kernels to one shared driver module as numba first-class
-functions was tried: it compiles the drivers once per machine, but a first-class
-function built from a dispatcher is lowered through a process-specific address, so the
-per-model entry functions could not be cached (recompiled in every process, ~1.5 s).
+same printed expressions); differences are the last bits of library functions (``math``
+vs NumPy ufuncs), about 1e-16 relative.  All functions use ``error_model="numpy"`` (1/0
+gives inf, as in NumPy) and ``cache=True``; the source is imported through
+:func:`controllers.nmpc.compiled.module_from_source`, whose content-hash file name lets
+numba's disk cache survive between processes.
 
 Cost: source generation O(number of plan entries).  Compilation (numba 0.68, this
-machine): ~5 s for the RK4 pendulum and ~4 s for the Euler ship without a disk cache
-(mostly numba's front end: ~0.1-0.2 s per function plus the size of the drivers; LLVM
-optimisation level makes no difference).  Loading from the disk cache: 0.03-0.1 s per
-model, plus 0.3-0.5 s once per process for the first cached numba function loaded (any
-kernel of the package: numba initialises its typing and target contexts then), so a
-process's first model load takes ~0.4-0.6 s (measured on this loaded 2-core machine).
+machine): a few seconds per model without a disk cache (mostly numba's front end:
+~0.1-0.3 s per point kernel plus the size of the drivers; per-function seconds are in
+the report of issue 18).  Loading from the disk cache: 0.03-0.1 s per model, plus
+0.3-0.5 s once per process for the first cached numba function loaded (any kernel of
+the package: numba initialises its typing and target contexts then).
 """
 
 from __future__ import annotations
