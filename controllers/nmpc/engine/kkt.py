@@ -85,8 +85,14 @@ def _compiled_reductions(lin: Linearization, x: np.ndarray, x0: np.ndarray, mu: 
     kkt_reductions = _KERNEL[0]
     f = _f64
     out = np.empty(10)
-    kkt_reductions(f(lin.Hu), f(lin.hx), f(x[0]), f(x0), f(lin.defect), f(lin.C), f(mu),
-                   f(lin.Cb), f(mubar), out)
+    if "merit_sums" in getattr(lin, "extra", ()):
+        # made by the compiled driver: its arrays are C-contiguous float64 (an array of
+        # another layout would only cost a compile of another kernel signature)
+        kkt_reductions(lin.Hu, lin.hx, f(x[0]), f(x0), lin.defect, lin.C, f(mu), lin.Cb,
+                       f(mubar), out)
+    else:
+        kkt_reductions(f(lin.Hu), f(lin.hx), f(x[0]), f(x0), f(lin.defect), f(lin.C), f(mu),
+                       f(lin.Cb), f(mubar), out)
     return out
 
 
