@@ -64,10 +64,10 @@ def generator_digest() -> str:
         20 hex digits; part of the name of a model's "compiled here" marker.
     """
     if not _GEN_DIGEST:
-        from . import driver_kernels, model_kernels
+        from . import driver_source, model_kernels
 
         text = (Path(model_kernels.__file__).read_bytes()
-                + Path(driver_kernels.__file__).read_bytes())
+                + Path(driver_source.__file__).read_bytes())
         _GEN_DIGEST.append(hashlib.sha256(text).hexdigest()[:20])
     return _GEN_DIGEST[0]
 
@@ -158,7 +158,7 @@ class ModelKernels:
 
     def _build(self) -> Any:
         """Print, import and warm the kernel module (see :meth:`module`)."""
-        from . import driver_kernels as drivers
+        from . import driver_source as drivers
         from . import model_kernels as gen
 
         m = self.model

@@ -8,7 +8,7 @@ one stage (a *point kernel* ``pt_name``, writing into rows of preallocated outpu
 loop over the stacked stages calling it (``name``), so that the expressions compile once
 whichever is used.  The drivers that chain the point kernels over a horizon (the
 Runge-Kutta sweeps, a whole linearisation, the merit values) are printed by
-:mod:`.driver_kernels`.
+:mod:`.driver_source`.
 
 The arithmetic follows the NumPy path of ``CompiledModel`` operation by operation (the
 same printed expressions); differences are the last bits of library functions (``math``
@@ -34,7 +34,7 @@ from typing import Any
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from .driver_kernels import eval_source, rk_source
+from .driver_source import eval_source, rk_source
 
 __all__ = ["KernelPlan", "kernel_source", "rk_source", "eval_source", "module_header"]
 
