@@ -1,4 +1,4 @@
-"""The compiled evaluation drivers (compiled/driver_source.py: ``lin_first``/``lin_second``,
+"""The compiled evaluation drivers (compiled/driver_source.py: ``lin_first`` with ``rk_second``,
 ``lin_full``, ``merit``) against the NumPy reference (``compiled.disabled()``).
 
 ``OptimalControlProblem.linearize`` (first and second order), ``merit_parts``, the

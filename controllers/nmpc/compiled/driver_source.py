@@ -9,7 +9,7 @@ the drivers printed here chain them over a whole horizon:
   Jacobians is kept for the second pass) and the first derivatives of L and C;
 * ``rk_second`` -- the reverse (second-order adjoint) sweep giving the Hessian of
   λᵀx+ + L + μᵀC in z = (x, u);
-* ``lin_first`` / ``lin_second`` (``lin_full`` for discrete-time dynamics) and
+* ``lin_first`` (``lin_full`` for discrete-time dynamics) and
   ``merit`` -- a whole linearisation, and the merit function's two parts
   (:func:`eval_source`).
 
@@ -330,7 +330,7 @@ _EVAL_RK = """
 @_jit
 def lin_first(X, U, LAM, MU, MUB, F, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, Cb, Cbx, PX, PXX,
               SXX, Hu, hx, defect, Y, DY, GX, G, XC, UC, LC, MC, scal):
-    # the tape for lin_second: Y, DY, GX of rk_first, G, and private copies of x(k),
+    # the tape for rk_second: Y, DY, GX of rk_first, G, and private copies of x(k),
     # u(k), lambda(k+1), mu(k)
     K = U.shape[0]
     for k in range(K):
@@ -343,16 +343,6 @@ def lin_first(X, U, LAM, MU, MUB, F, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, Cb, Cbx, PX
             MC[k, c] = MU[k, c]
     rk_first(XC, UC, Y, F, False, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu)
 {rest}
-    return 0
-
-
-@_jit
-def lin_second(Y, DY, GX, G, XC, UC, LC, MC, HXX, HXU, HUU):
-    rk_second(XC, UC, Y, DY, GX, LC, MC, HXX, HXU, HUU)
-    for k in range(1, HXX.shape[0]):
-        for a in range(_NX):
-            for c in range(_NX):
-                HXX[k, a, c] += G[k, a, c]
     return 0
 
 
@@ -456,8 +446,8 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest:
       ``scal = (Phi, J, sum|f - x_+|, sum max(C, 0), sum_{k>=1} max(C-bar, 0))``; the RK
       variant also fills the tape (``Y, DY, GX`` of ``rk_first``, the Hessians ``G`` of
       :math:`\bar\mu^T\bar C` at the nodes, copies of x(k), u(k), λ(k+1), μ(k)) that
-      ``lin_second(*tape, Hxx, Hxu, Huu)`` turns into the Hessians (the reverse sweep),
-      so the first-order call does not pay for them;
+      ``rk_second`` turns into the Hessians (the reverse sweep; the caller adds ``G``
+      at k >= 1), so the first-order call does not pay for them;
     * ``merit(X, U, x0, out)``: ``out = (J, l1 violation)`` of the merit function (the
       rollout of the dynamics, the costs, the constraints; no derivatives).
 

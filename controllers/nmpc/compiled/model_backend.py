@@ -164,16 +164,20 @@ class ModelKernels:
         m = self.model
         g = m.generated
         loops = [g["state_values"], g["state_full"], g["terminal_values"], g["terminal_full"]]
+        inline = []
         if m.integrator is None:
             loops += [g["stage_values"], g["stage_full"]]
             points = []
         else:
-            loops += [g["cost_values"], g["cost_first"]]
+            loops += [g["cost_values"]]
+            inline = [g["cost_first"]]  # (only rk_first evaluates it, as a loop)
             points = [g["ode_values"], g["ode_jac"], g["ode_hess_z"], g["cost_hess_z"]]
-        # every plan as a point kernel, the stacked loops calling them
+        # the plans the drivers evaluate pointwise as point kernels, their stacked loops
+        # calling them
         parts = [gen.module_header()]
         parts += [gen.kernel_source(cast(Any, k).plan, point=True) for k in loops + points]
         parts += [gen.kernel_source(cast(Any, k).plan, point=False) for k in loops]
+        parts += [gen.kernel_source(cast(Any, k).plan, point=None) for k in inline]
         if m.integrator is not None:
             A, b = m.tableau
             parts.append(drivers.rk_source(A, b, m.h, m.substeps, m.nx, m.nu))
@@ -298,8 +302,11 @@ class ModelKernels:
             mod.lin_first(x, u, lam, mu, mub, *out, *tape, scal)
 
             def hessians() -> tuple[np.ndarray, ...]:
+                Y, DY, GX, G, XC, UC, LC, MC = tape
                 H = (z((N, nx, nx)), z((N, nx, nu)), z((N, nu, nu)))
-                mod.lin_second(*tape, *H)
+                mod.rk_second(XC, UC, Y, DY, GX, LC, MC, *H)
+                if ncs:  # (G = 0 without state constraints)
+                    H[0][1:] += G[1:N]
                 return H
         PX = out[11]
         return (*out[:11], PX[0], *out[13:], scal, hessians)

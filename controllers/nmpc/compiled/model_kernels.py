@@ -136,7 +136,7 @@ def _body(plan: KernelPlan, rows: Sequence[str], out_rows: Sequence[str],
     return lines
 
 
-def kernel_source(plan: KernelPlan, point: bool) -> str:
+def kernel_source(plan: KernelPlan, point: bool | None) -> str:
     """numba source of one kernel.
 
     Parameters
@@ -149,6 +149,7 @@ def kernel_source(plan: KernelPlan, point: bool) -> str:
         expressions; called from the drivers).  False: ``name(A1, ..., _o0, _o1, ...)``
         loops over the rows of the inputs calling ``pt_name`` (so the expressions are
         compiled once, in the point kernel, whichever of the two is called first).
+        None: ``name`` as for False, with the expressions inline (no point kernel).
 
     Returns
     -------
@@ -158,6 +159,13 @@ def kernel_source(plan: KernelPlan, point: bool) -> str:
     """
     anames = [a for a, _ in plan.args]
     outs = [f"_o{i}" for i in range(len(plan.shapes))]
+    if point is None:  # a loop with the expressions inline (a plan no driver evaluates
+        # pointwise: one function to compile instead of two)
+        lines = ["@_jit", f"def {plan.name}({', '.join(anames + outs)}):"]
+        lines.append(f"    for _k in range({anames[0]}.shape[0]):")
+        lines += _body(plan, ["_k"] * len(anames), ["_k"] * len(outs), "        ")
+        lines.append("    return 0")
+        return "\n".join(lines) + "\n\n"
     if point:
         params = [p for a in anames + outs for p in (a, f"_r{a}")]
         lines = ["@_jit", f"def pt_{plan.name}({', '.join(params)}):"]
