@@ -100,6 +100,7 @@ class ModelKernels:
         self.failed = False
         self._sweep: dict[str, Any] = {}
         self._shapes: dict[int, tuple[tuple[int, int], ...]] = {}  # trajectory shapes by N
+        self._tape_shapes: dict[int, Any] = {}  # tape layout by N
 
     def module(self) -> Any:
         """The module of compiled kernels when the compiled path is on, else None.
@@ -294,11 +295,7 @@ class ModelKernels:
             def hessians() -> tuple[np.ndarray, ...]:
                 return H
         else:
-            rows = m.substeps * len(m.tableau[1]) * N
-            # the tape: stage points, their Jacobians, the ODE Jacobians, the Hessians of
-            # mubar^T C-bar, private copies of x(k), u(k), lambda(k+1), mu(k)
-            tape = (z((rows, nx)), z((rows, nx, nx + nu)), z((rows, nx, nx)),
-                    z((N + 1, nx, nx)), z((N, nx)), z((N, nu)), z((N, nx)), z((N, nc)))
+            tape = self._tape(N)
             mod.lin_first(x, u, lam, mu, mub, *out, *tape, scal)
 
             def hessians() -> tuple[np.ndarray, ...]:
@@ -310,6 +307,29 @@ class ModelKernels:
                 return H
         PX = out[11]
         return (*out[:11], PX[0], *out[13:], scal, hessians)
+
+    def _tape(self, N: int) -> tuple[np.ndarray, ...]:
+        """Zeroed tape of ``lin_first`` as views of one block: stage points, their
+        Jacobians, the ODE Jacobians, the Hessians of mubar^T C-bar, private copies of
+        x(k), u(k), lambda(k+1), mu(k).  (One block, not eight arrays: at N = 1000 eight
+        fresh arrays per call made the C allocator hand 2 MB back to the system and
+        fault it in again at every call, 512 page faults, 2.5x the time.)"""
+        m = self.model
+        nx, nu, nc = m.nx, m.nu, m.nc
+        shapes = self._tape_shapes.get(N)
+        if shapes is None:
+            rows = m.substeps * len(m.tableau[1]) * N
+            dims = ((rows, nx), (rows, nx, nx + nu), (rows, nx, nx), (N + 1, nx, nx),
+                    (N, nx), (N, nu), (N, nx), (N, nc))
+            spans, a = [], 0
+            for d in dims:
+                n = int(np.prod(d))
+                spans.append((a, a + n, d))
+                a += n
+            shapes = (a, tuple(spans))
+            self._tape_shapes[N] = shapes
+        block = np.zeros(shapes[0])
+        return tuple(block[a:b].reshape(d) for a, b, d in shapes[1])
 
     def merit(self, mod: Any, x: np.ndarray, u: np.ndarray, x0: np.ndarray
               ) -> tuple[float, float]:
