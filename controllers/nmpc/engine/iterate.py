@@ -104,13 +104,26 @@ class Iterate:
             μ + α δμ, μ̄ + α δμ̄ and copies of the working sets (bitwise the values of
             :meth:`advanced`); O(N (n + m + l)), no allocation of the seven arrays.
         """
-        np.add(self.x, alpha * step.dx, out=out.x)
-        np.add(self.u, alpha * step.du, out=out.u)
-        np.add(self.lam, alpha * step.dlam, out=out.lam)
-        np.add(self.mu, alpha * step.dmu, out=out.mu)
-        np.add(self.mub, alpha * step.dmub, out=out.mub)
-        np.copyto(out.Wc, self.Wc)
-        np.copyto(out.Wb, self.Wb)
+        if alpha == 1.0:  # (the full step: 1.0 * d == d exactly, no product needed)
+            np.add(self.x, step.dx, out=out.x)
+            np.add(self.u, step.du, out=out.u)
+            np.add(self.lam, step.dlam, out=out.lam)
+            if self.mu.size:
+                np.add(self.mu, step.dmu, out=out.mu)
+            if self.mub.size:
+                np.add(self.mub, step.dmub, out=out.mub)
+        else:
+            np.add(self.x, alpha * step.dx, out=out.x)
+            np.add(self.u, alpha * step.du, out=out.u)
+            np.add(self.lam, alpha * step.dlam, out=out.lam)
+            if self.mu.size:
+                np.add(self.mu, alpha * step.dmu, out=out.mu)
+            if self.mub.size:
+                np.add(self.mub, alpha * step.dmub, out=out.mub)
+        if self.Wc.size:
+            np.copyto(out.Wc, self.Wc)
+        if self.Wb.size:
+            np.copyto(out.Wb, self.Wb)
         return Iterate(out.x, out.u, out.lam, out.mu, out.mub, out.Wc, out.Wb)
 
     def shifted(self, ocp: OptimalControlProblem, gain: np.ndarray | None = None,
@@ -168,15 +181,24 @@ class Iterate:
         Iterate
             A new Iterate over ``out``'s arrays: o(k) = a(k+1), the last row repeated,
             then the new last input, state and (with ``tail``) λ(N) as in
-            :meth:`shifted`.  O(N n) plus the model evaluations (fourteen slice copies,
-            no allocation of the seven arrays).
+            :meth:`shifted`.  O(N n) plus the model evaluations (at most fourteen slice
+            copies, eleven with ``gain`` and ``tail``; no allocation of the seven arrays).
         """
-        for a, o in ((self.x, out.x), (self.u, out.u), (self.lam, out.lam), (self.mu, out.mu),
-                     (self.mub, out.mub), (self.Wc, out.Wc), (self.Wb, out.Wb)):
-            o[:-1] = a[1:]  # stages 1..N become 0..N-1, the last one repeated
-            o[-1] = a[-1]
         x, u, lam, mub = out.x, out.u, out.lam, out.mub
-        if gain is not None:
+        # stages 1..N become 0..N-1, the last one repeated; the last rows of x, of λ (with
+        # ``tail``) and of u (with ``gain``) are written below, so not copied here
+        x[:-1] = self.x[1:]
+        u[:-1] = self.u[1:]
+        lam[:-1] = self.lam[1:]
+        for a, o in ((self.mu, out.mu), (self.mub, mub), (self.Wc, out.Wc), (self.Wb, out.Wb)):
+            if a.size:  # (a problem without C or C̄ has empty multipliers)
+                o[:-1] = a[1:]
+                o[-1] = a[-1]
+        if not tail:
+            lam[-1] = self.lam[-1]
+        if gain is None:
+            u[-1] = self.u[-1]
+        else:
             prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
             u[-1] = self.u[-1] + gain @ (self.x[-1] - prev)
         x[-1] = ocp.model.dynamics_point(self.x[-1], u[-1])

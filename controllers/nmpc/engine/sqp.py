@@ -600,9 +600,7 @@ class ActiveSetSQP:
         J0, viol0 = (prog.merit_parts if prog.merit_at is it.x
                      else self._merit_parts_from(lin, it, x0))
         phi0 = J0 + prog.rho * viol0
-        grad = (float((lin.Lx * step.dx[:-1]).sum() + (lin.Lu * step.du).sum())
-                + float(lin.Phix @ step.dx[-1]))
-        D = grad - prog.rho * viol0  # directional derivative of the merit function
+        D = _cost_slope(lin, step) - prog.rho * viol0  # directional derivative of the merit
         ws = self._workspace()
         buf = ws.free_slot(it, self._last_iterate) if ws.fits(it) else None
         for ls in range(_MAX_HALVINGS):
@@ -612,7 +610,7 @@ class ActiveSetSQP:
             prog.merit_parts = self._merit_parts(trial, x0)
             prog.merit_at = trial.x
             phi = prog.merit_parts[0] + prog.rho * prog.merit_parts[1]
-            if np.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(D, 0.0):
+            if math.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(D, 0.0):
                 return trial, alpha
             if ls == 0:
                 # accept a full step that reduces ||Lambda|| (Maratos safeguard)
@@ -634,8 +632,7 @@ class ActiveSetSQP:
         counts in ``iterations``."""
         current = (prog.merit_parts if prog.merit_at is it.x
                    else self._merit_parts_from(lin, it, x0))
-        grad = (float((lin.Lx * step.dx[:-1]).sum() + (lin.Lu * step.du).sum())
-                + float(lin.Phix @ step.dx[-1]))
+        grad = _cost_slope(lin, step)
         if prog.filter is None:
             prog.filter = Filter()
 
@@ -823,6 +820,18 @@ class ActiveSetSQP:
             raise NotConvergedError(f"{self.method}: {status}: {message}", last_iterate=res,
                                     diagnostics=res)
         return res
+
+
+def _cost_slope(lin: Linearization, step: Direction) -> float:
+    r"""The directional derivative of J along the step,
+    :math:`\sum_k L_x(k)^T \delta x(k) + L_u(k)^T \delta u(k) + \Phi_x^T \delta x(N)`.
+
+    Three dot products (``np.vdot`` flattens without copying); the same sum as the
+    element-wise products summed, up to the order of the additions.  O(N (nx + nu)).
+    """
+    dx = step.dx
+    return (float(np.vdot(lin.Lx, dx[:-1])) + float(np.vdot(lin.Lu, step.du))
+            + float(np.vdot(lin.Phix, dx[-1])))
 
 
 def _multiplier_maxima(it: Iterate, full: Direction) -> tuple[float, float, float]:
