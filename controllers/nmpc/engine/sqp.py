@@ -31,6 +31,14 @@ written into the solver's preallocated iterate buffers
 stored solution; each result holds its own copies.  A first solve that converges
 without a QP (e.g. at a steady state) still leaves the gains of one backward run at its
 solution, so the next step gets its NE correction.
+
+Modules by role: this one holds the solver (options, ``solve``/``step``, the QP of one
+linearisation, the iteration ``_run``); the starts and the MPC shift are in
+:mod:`~controllers.nmpc.engine.mpc_start`, the merit and filter line searches in
+:mod:`~controllers.nmpc.engine.line_search`, the LP step and the restoration phase in
+:mod:`~controllers.nmpc.engine.fallbacks`, the run's book-keeping in
+:mod:`~controllers.nmpc.engine.progress` and its result in
+:mod:`~controllers.nmpc.engine.outcome` (the methods of the class call them).
 """
 
 from __future__ import annotations
@@ -38,15 +46,12 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from dataclasses import dataclass, field
 from typing import Any, cast
 
 import numpy as np
 
 from robustsets.errors import (
-    InfeasibleError,
     InvalidInputError,
-    NotConvergedError,
     NumericalError,
 )
 from robustsets.tolerance import Tolerance, resolve
@@ -57,21 +62,26 @@ from ..problem import Linearization, OptimalControlProblem
 from ..result import NMPCResult
 from .active_set import QPOptions, QPOutcome, solve_qp
 from .eqp import EQPData, build_eqp, project_hessians
-from .globalization import (
-    ARMIJO,
-    MIN_STEP,
-    Filter,
-    InertiaCorrection,
-    corrected_direction,
-    filter_line_search,
-)
-from .initialization import INITIALIZATIONS, cold_start
+from .fallbacks import lp_step, restoration_failure, restore
+from .globalization import InertiaCorrection
+from .initialization import INITIALIZATIONS
 from .iterate import Direction, Iterate
 from .kkt import kkt_components, kkt_residual
-from .lp import lp_direction
-from .multipliers import adjoint_costates
+from .line_search import filter_search, merit_line_search
+from .line_search import multiplier_maxima as _multiplier_maxima
+from .line_search import step_kernels as _step_kernels
+from .mpc_start import (
+    cold_iterate,
+    result_iterate,
+    rollout,
+    shifted_start,
+    solver_workspace,
+)
+from .outcome import finish_run
+from .progress import Progress as _Progress
+from .progress import record
 from .recursion import Factorization, StepSolution, factorize
-from .restoration import RestorationResult, infeasible_message, restore_feasibility
+from .restoration import RestorationResult
 from .workspace import SQPWorkspace
 
 __all__ = ["ActiveSetSQP", "Iterate", "build_eqp", "project_hessians"]
@@ -80,45 +90,11 @@ _CONVEXIFY = ("auto", "reduced", "project", "none", "inertia")
 _GLOBALIZATIONS = ("merit", "filter")
 _STRATEGIES = ("exchange", "primal")
 
-#: merit line search: halvings before giving up (the Armijo constant and the smallest
-#: step length are the globalization module's, shared by both line searches)
-_MAX_HALVINGS = 30
-
-
 def _count(name: str, value: Any) -> int:
     """``value`` as a non-negative int (iteration caps), else InvalidInputError."""
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise InvalidInputError(f"{name} must be a non-negative int, got {value!r}")
     return value
-
-
-@dataclass(slots=True)
-class _Progress:
-    """Book-keeping of one :meth:`ActiveSetSQP._run` (times, counters, trace).
-
-    ``timing`` holds the seconds of the evaluations, the QPs and the line searches (one
-    clock read before and after each); ``changes`` the working-set changes summed over
-    ``trace``."""
-
-    timing: dict[str, float] = field(
-        default_factory=lambda: {"evaluate": 0.0, "qp": 0.0, "line_search": 0.0})
-    history: list[float] = field(default_factory=list)
-    trace: list[tuple[int, int, int, float]] = field(default_factory=list)
-    iterations: int = 0
-    outer: int = 0
-    changes: int = 0
-    any_bland: bool = False
-    rho: float = 1.0
-    # merit parts (J, violation) known at the iterate whose x is ``merit_at``
-    merit_at: np.ndarray | None = None
-    merit_parts: tuple[float, float] = (np.inf, np.inf)
-    # a linearisation at the accepted trial point (computed by the Maratos test)
-    cached: Linearization | None = None
-    fac: Factorization | None = None
-    restorations: int = 0
-    restoration_lps: int = 0
-    # the filter of globalization="filter" (created at the first line search)
-    filter: Filter | None = None
 
 
 class ActiveSetSQP:
@@ -377,19 +353,9 @@ class ActiveSetSQP:
         if self._last_iterate is None:
             return self.solve(x0)
         self._start = "warm"
-        if shift:
-            fac = self._last_fac
-            gain = (fac.K[-1] if self.shift_feedback and fac is not None
-                    and fac.N == self.ocp.N else None)
-            last = self._last_iterate
-            ws = self._workspace()
-            if ws.fits(last):  # written into a buffer that the stored solution does not use
-                it = last.shifted_into(self.ocp, gain, self.shift_costates,
-                                       ws.free_slot(None, last))
-            else:
-                it = last.shifted(self.ocp, gain, self.shift_costates)
-        else:
-            it = self._last_iterate.copy()
+        # the shifted start (:mod:`.mpc_start`), or the stored solution as it is
+        it = (shifted_start(self, self._last_iterate) if shift
+              else self._last_iterate.copy())
         predicted = it.x[0].copy()
         it = self._prepare_step(x0, it, shift)
         res = self._run(x0, it)
@@ -406,37 +372,18 @@ class ActiveSetSQP:
         self._ws = None
 
     def _workspace(self) -> SQPWorkspace:
-        """The solver's buffers (:class:`~.workspace.SQPWorkspace`) for its problem's
-        dimensions, allocated at the first call and again when the dimensions change."""
-        ocp = self.ocp
-        ws = self._ws
-        if ws is not None and self._ws_problem is ocp:  # (a problem's dimensions are fixed)
-            return ws
-        dims = (ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs)
-        if ws is None or ws.dims != dims:
-            ws = self._ws = SQPWorkspace.for_dims(*dims)
-        self._ws_problem = ocp
-        return ws
+        """The solver's buffers for its problem's dimensions
+        (:func:`.mpc_start.solver_workspace`)."""
+        return solver_workspace(self)
 
     # ------------------------------------------------------------------ starts
     def _iterate_from_result(self, res: NMPCResult) -> Iterate:
-        x, u = self.ocp.check_trajectory(res.x, res.u)
-        return Iterate(x.copy(), u.copy(), res.lam.copy(), res.mu.copy(), res.mubar.copy(),
-                       res.active.copy(), res.active_state.copy())
+        """A warm start's iterate (:func:`.mpc_start.result_iterate`)."""
+        return result_iterate(self.ocp, res)
 
     def _cold_iterate(self, x0: np.ndarray, u_init: Any) -> Iterate:
-        ocp = self.ocp
-        N, nx = ocp.N, ocp.nx
-        start = cold_start(ocp, x0, u_init, initialization=self.initialization, tol=self.tol)
-        self._start = start.kind
-        it = Iterate(start.x, start.u, np.zeros((N + 1, nx)), np.zeros((N, ocp.nc)),
-                     np.zeros((N + 1, ocp.ncs)), np.zeros((N, ocp.nc), bool),
-                     np.zeros((N + 1, ocp.ncs), bool))
-        if start.kind == "rollout":
-            # co-states of the adjoint equations (2.8); a lifted start keeps them zero
-            # (the backward pass through f_x^T grows like the rollout, see the module)
-            lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub)
-            it.lam = adjoint_costates(lin, it.mu, it.mub)
+        """A cold start's iterate (:func:`.mpc_start.cold_iterate`); sets ``_start``."""
+        it, self._start = cold_iterate(self, x0, u_init)
         return it
 
     def _prepare_step(self, x0: np.ndarray, it: Iterate, shift: bool) -> Iterate:
@@ -444,13 +391,8 @@ class ActiveSetSQP:
         return self._prepare(x0, it)
 
     def _prepare(self, x0: np.ndarray, it: Iterate) -> Iterate:
-        """SQP baseline: roll the (shifted) inputs out from x0, i.e. x(0) = x0, (2.3) holds."""
-        x = self.ocp.simulate(x0, it.u)
-        if np.isfinite(x).all():
-            it.x = x
-        else:
-            it.x[0] = x0
-        return it
+        """SQP baseline: roll the (shifted) inputs out from x0 (:func:`.mpc_start.rollout`)."""
+        return rollout(self.ocp, x0, it)
 
     # ------------------------------------------------------------------ merit function
     def _merit_parts(self, it: Iterate, x0: np.ndarray) -> tuple[float, float]:
@@ -569,113 +511,30 @@ class ActiveSetSQP:
 
     def _lp_step(self, lin: Linearization, qp: QPOutcome, it: Iterate, x0: np.ndarray
                  ) -> bool:
-        """Appendix A: the LP (A.1) direction for an inconsistent working set, applied
-        to ``it`` in place; False when the LP is infeasible."""
-        work = qp.work
-        step = lp_direction(self.ocp, lin, work, x0, self.lp_trust_region, self.tolerance)
-        if step is None:
-            return False
-        dx, du, keep_c, keep_b = step
-        it.x = it.x + dx
-        it.u = it.u + du
-        it.Wc = work.Wc & keep_c
-        it.Wb = work.Wb & keep_b
-        it.mu = np.where(it.Wc, it.mu, 0.0)
-        it.mub = np.where(it.Wb, it.mub, 0.0)
-        return True
+        """Appendix A's LP step, in place; False when the LP is infeasible
+        (:func:`.fallbacks.lp_step`)."""
+        return lp_step(self, lin, qp, it, x0)
 
     def _line_search(self, lin: Linearization, it: Iterate, step: Direction,
                      x0: np.ndarray, res_now: float, prog: _Progress
                      ) -> tuple[Iterate | None, float]:
-        """ℓ1 merit line search along the QP step; returns (accepted iterate, α), or
-        (None, α) when no step length decreased the merit function."""
-        ocp = self.ocp
-        alpha = 1.0
-        if not self.line_search:
-            return it.advanced(step, alpha), alpha
-        if self.globalization == "filter":
-            trial, alpha = self._filter_search(lin, it, step, x0, prog)
-            if trial is not None:
-                return trial, alpha
-        J0, viol0 = (prog.merit_parts if prog.merit_at is it.x
-                     else self._merit_parts_from(lin, it, x0))
-        phi0 = J0 + prog.rho * viol0
-        D = _cost_slope(lin, step) - prog.rho * viol0  # directional derivative of the merit
-        ws = self._workspace()
-        buf = ws.free_slot(it, self._last_iterate) if ws.fits(it) else None
-        for ls in range(_MAX_HALVINGS):
-            # the trial point x + α δx, ... (written into a buffer when the shapes fit)
-            trial = it.advanced(step, alpha) if buf is None else it.advanced_into(
-                step, alpha, buf)
-            prog.merit_parts = self._merit_parts(trial, x0)
-            prog.merit_at = trial.x
-            phi = prog.merit_parts[0] + prog.rho * prog.merit_parts[1]
-            if math.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(D, 0.0):
-                return trial, alpha
-            if ls == 0:
-                # accept a full step that reduces ||Lambda|| (Maratos safeguard)
-                tl = ocp.linearize(trial.x, trial.u, trial.lam, trial.mu, trial.mub,
-                                   second_order=False)
-                rt = kkt_residual(kkt_components(tl, trial.x, x0, trial.mu, trial.mub))
-                if np.isfinite(rt) and rt < 0.9 * res_now:
-                    prog.cached = tl
-                    return trial, alpha
-            alpha *= 0.5
-            if alpha < MIN_STEP:
-                break
-        return None, alpha
+        """ℓ1 merit line search along the QP step (:func:`.line_search.merit_line_search`)."""
+        return merit_line_search(self, lin, it, step, x0, res_now, prog)
 
     def _filter_search(self, lin: Linearization, it: Iterate, step: Direction,
                        x0: np.ndarray, prog: _Progress) -> tuple[Iterate | None, float]:
-        """globalization="filter": the filter line search with one second-order
-        correction (:func:`~.globalization.filter_line_search`); its extra QP solve
-        counts in ``iterations``."""
-        current = (prog.merit_parts if prog.merit_at is it.x
-                   else self._merit_parts_from(lin, it, x0))
-        grad = _cost_slope(lin, step)
-        if prog.filter is None:
-            prog.filter = Filter()
-
-        def correction() -> Direction | None:
-            soc = corrected_direction(self.ocp, prog.fac, it, step, x0, self.tolerance,
-                                      self.regularization)
-            prog.iterations += int(soc is not None)
-            return soc
-
-        trial, alpha, parts = filter_line_search(
-            prog.filter, it, step, current, grad, lambda t: self._merit_parts(t, x0),
-            correction)
-        if trial is not None:
-            prog.merit_parts, prog.merit_at = parts, trial.x
-        return trial, alpha
+        """globalization="filter" (:func:`.line_search.filter_search`)."""
+        return filter_search(self, lin, it, step, x0, prog)
 
     def _restore(self, it: Iterate, x0: np.ndarray, max_iter: int, prog: _Progress
                  ) -> RestorationResult:
-        """The feasibility-restoration phase from ``it`` (its LPs count as QP solves)."""
-        rest = restore_feasibility(self.ocp, it.x, it.u, x0, tol=self.tol,
-                                   max_iter=max(max_iter - prog.iterations, 1),
-                                   trust_region=self.lp_trust_region,
-                                   stop_when_consistent=True)
-        prog.iterations += rest.iterations
-        prog.restoration_lps += rest.iterations
-        prog.restorations += 1
-        self._record(prog, rest.iterations, 0, 0, -2.0)
-        return rest
+        """The feasibility-restoration phase from ``it`` (:func:`.fallbacks.restore`)."""
+        return restore(self, it, x0, max_iter, prog)
 
     def _restoration_failure(self, rest: RestorationResult, x0: np.ndarray, max_iter: int
                              ) -> tuple[str, str]:
-        """(status, message) of a restoration phase that did not lead back to the SQP."""
-        if rest.status == "infeasible":
-            return "infeasible", infeasible_message(self.method, self.ocp, rest, x0)
-        if rest.status == "max_iter":
-            return "max_iter", (
-                f"{max_iter} QP solves used, the last {rest.iterations} in the feasibility "
-                "restoration, which had not reached a feasible point (largest violation "
-                f"{rest.violation.largest:.3g}); pass a larger max_iter or a u_init nearer "
-                "a feasible trajectory")
-        return "infeasible_linearization", (
-            "at a feasible iterate, the active constraints' linearisation leaves no "
-            "feasible direction (the LP of Appendix A is infeasible); try another u_init")
+        """(status, message) of a failed restoration (:func:`.fallbacks.restoration_failure`)."""
+        return restoration_failure(self, rest, x0, max_iter)
 
     def _qp_direction(self, it: Iterate, qp: QPOutcome) -> tuple[Direction, Direction]:
         """(QP solution, primal-dual direction from the iterate) of a QP outcome."""
@@ -684,12 +543,8 @@ class ActiveSetSQP:
         full = Direction(dx, du, sol.dlam, sol.dmu, sol.dmub)
         return full, Direction(dx, du, sol.dlam, sol.dmu - it.mu, sol.dmub - it.mub)
 
-    @staticmethod
-    def _record(prog: _Progress, solves: int, adds: int, drops: int, alpha: float) -> None:
-        """One entry of the trace (QP solves, added, dropped, step length; α = -1 an LP
-        step, -2 a restoration phase) and the working-set change count."""
-        prog.trace.append((solves, adds, drops, alpha))
-        prog.changes += adds + drops
+    #: one entry of the trace and the working-set change count (:func:`.progress.record`)
+    _record = staticmethod(record)
 
     def _run(self, x0: np.ndarray, it: Iterate, cap: int | None = None) -> NMPCResult:
         """The SQP iteration from ``it`` until ‖Λ‖ <= tol or the cap (see the module)."""
@@ -780,79 +635,6 @@ class ActiveSetSQP:
     def _finish(self, x0: np.ndarray, it: Iterate, lin: Linearization | None,
                 comp: dict[str, float] | None, status: str, message: str, prog: _Progress,
                 seconds: float) -> NMPCResult:
-        """The result of a run, the stored warm start, and the failure policy."""
-        ocp = self.ocp
-        if comp is None or lin is None:  # (a converged run has them at its final iterate)
-            lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub, second_order=False)
-            comp = kkt_components(lin, it.x, x0, it.mu, it.mub)
-        fac = prog.fac
-        converged = status == "converged"
-        res = NMPCResult(
-            u=it.u.copy(), x=it.x.copy(), lam=it.lam.copy(), mu=it.mu.copy(),
-            mubar=it.mub.copy(), active=it.Wc.copy(), active_state=it.Wb.copy(),
-            iterations=prog.iterations, kkt_residual=kkt_residual(comp), kkt_components=comp,
-            converged=converged, status=status, message=message, objective=lin.objective,
-            seconds=seconds, timing=prog.timing, history=prog.history, x0=x0.copy(),
-            method=self.method, gains=fac.gains if fac is not None else None,
-        )
-        res.extra.update(sqp_iterations=prog.outer, trace=prog.trace,
-                         working_set_changes=prog.changes, anti_cycling=prog.any_bland,
-                         start=self._start, restorations=prog.restorations,
-                         restoration_lps=prog.restoration_lps)
-        self.last_result = res
-        if converged or not self.raise_on_failure:  # (a raised failure keeps the old one)
-            self._last_iterate = it
-        # (a step that converged at its warm start solved no QP: the previous gains stay,
-        # the best first-order information there is for the next shift; with no previous
-        # gains at all -- a first solve that converged at its start -- the backward run at
-        # the solution gives them, so the next step gets its NE correction (2.84)-(2.86))
-        if not converged:
-            self._last_fac = None
-        elif fac is not None:
-            self._last_fac = fac
-        elif self._last_fac is None or self._last_fac.N != ocp.N:
-            self._last_fac = self._solution_factorization(lin, it)
-        if not converged and self.raise_on_failure:
-            if status == "infeasible":
-                raise InfeasibleError(message)
-            if status == "infeasible_linearization":
-                raise InfeasibleError(f"{self.method}: {message}")
-            raise NotConvergedError(f"{self.method}: {status}: {message}", last_iterate=res,
-                                    diagnostics=res)
-        return res
-
-
-def _cost_slope(lin: Linearization, step: Direction) -> float:
-    r"""The directional derivative of J along the step,
-    :math:`\sum_k L_x(k)^T \delta x(k) + L_u(k)^T \delta u(k) + \Phi_x^T \delta x(N)`.
-
-    Three dot products (``np.vdot`` flattens without copying); the same sum as the
-    element-wise products summed, up to the order of the additions.  O(N (nx + nu)).
-    """
-    dx = step.dx
-    return (float(np.vdot(lin.Lx, dx[:-1])) + float(np.vdot(lin.Lu, step.du))
-            + float(np.vdot(lin.Phix, dx[-1])))
-
-
-def _multiplier_maxima(it: Iterate, full: Direction) -> tuple[float, float, float]:
-    """(max|λ + δλ|, max|μ_QP|, max|μ̄_QP|), the lower bound of the merit penalty; a
-    maximum over an empty array is 0 (the caller ignores it then)."""
-    lam, dlam, dmu, dmub = it.lam, full.dlam, full.dmu, full.dmub
-    if compiled.enabled():
-        a, b, c = _step_kernels().abs_maxima(lam, dlam, dmu, dmub)
-        return float(a), float(b), float(c)
-    return (float(np.abs(lam + dlam).max()),
-            float(np.abs(dmu).max()) if dmu.size else 0.0,
-            float(np.abs(dmub).max()) if dmub.size else 0.0)
-
-
-def _step_kernels() -> Any:
-    """The compiled step kernels (imported on first use: importing them imports numba)."""
-    if not _STEP_KERNELS:
-        from ..compiled import step_kernels
-
-        _STEP_KERNELS.append(step_kernels)
-    return _STEP_KERNELS[0]
-
-
-_STEP_KERNELS: list[Any] = []
+        """The result of a run, the stored warm start, and the failure policy
+        (:func:`.outcome.finish_run`)."""
+        return finish_run(self, x0, it, lin, comp, status, message, prog, seconds)
