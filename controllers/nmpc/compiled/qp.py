@@ -44,7 +44,7 @@ from .recursion import (
 )
 from .recursion import _kernels as _stage_kernels
 
-__all__ = ["ExchangeEnd", "ExchangeWorkspace", "compiled_exchange"]
+__all__ = ["ExchangeEnd", "ExchangeWorkspace", "compiled_exchange", "multiplier_gradients"]
 
 _KERNELS: list[Any] = []
 _EMPTY = np.zeros(0)
@@ -296,6 +296,35 @@ def compiled_exchange(
         )
         end.sol = StepSolution(dx, du, dlam, dmu, dmub, viol)
     return end
+
+
+def multiplier_gradients(
+    lin: Linearization, mu: np.ndarray, mub: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""The gradients of the QP of ``ActiveSetSQP._qp_data`` in one kernel call.
+
+    Parameters
+    ----------
+    lin
+        The linearisation (gradients h_x, H_u and the constraint rows).
+    mu, mub
+        The iterate's multipliers, (N, nc) and (N+1, ncs).
+
+    Returns
+    -------
+    tuple of ndarray
+        :math:`(h_x - [C_x^T\mu]_{1..N-1} - [\bar C_x^T\bar\mu]_{1..N},\
+        H_u - C_u^T\mu)`, each the linearisation's own array when its correction is
+        zero (all its multipliers are); the same values as the reference expressions to
+        rounding (:func:`.qp_kernels.multiplier_gradients`).  O(N (nc + ncs)(n + m)).
+    """
+    hx, hu = lin.hx, lin.Hu
+    hx_out = np.empty(hx.shape)
+    hu_out = np.empty(hu.shape)
+    code = _kernels().multiplier_gradients(_f64(hx), _f64(hu), _f64(lin.Cx), _f64(lin.Cu),
+                                           _f64(lin.Cbx), _f64(mu), _f64(mub), hx_out,
+                                           hu_out)
+    return (hx_out if code & 2 else hx), (hu_out if code & 1 else hu)
 
 
 def _initial_violation(CH: np.ndarray, BPI: np.ndarray, x0: np.ndarray) -> float:

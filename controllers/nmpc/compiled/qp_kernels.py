@@ -29,7 +29,7 @@ from . import numba as _numba
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
 
-__all__ = ["exchange", "OPTIMAL", "ENDED", "EXCHANGED"]
+__all__ = ["exchange", "multiplier_gradients", "OPTIMAL", "ENDED", "EXCHANGED"]
 
 #: return codes of :func:`exchange`
 OPTIMAL, ENDED, EXCHANGED = 0, 1, 2
@@ -165,3 +165,77 @@ def exchange(C, Cx, Cu, Cb, Cbx, Wc, Wb, dx, du, dmu, dmub, tol, feas, seen, cou
         for r in range(ncs):
             Wb[k, r] = nWb[k, r]
     return EXCHANGED
+
+
+@_njit
+def multiplier_gradients(hx, Hu, Cx, Cu, Cbx, mu, mub, hx_out, hu_out):
+    r"""The QP gradients without the inequality multipliers' terms (``_qp_data``).
+
+    :math:`h_u(k) - C_u(k)^T\mu(k)` for every k, and
+    :math:`h_x(k) - C_x(k)^T\mu(k)` (1 <= k <= N-1) :math:`- \bar C_x(k)^T\bar\mu(k)`
+    (1 <= k <= N), each product summed in row order; a term is applied only when some
+    of its multipliers is nonzero (mixed: any of ``mu``; state: any of ``mub[1:]``), as
+    the reference expressions of
+    :meth:`controllers.nmpc.engine.sqp.ActiveSetSQP._qp_data` are.
+
+    Parameters
+    ----------
+    hx, Hu
+        The linearisation's gradients, (N+1, nx) and (N, nu).
+    Cx, Cu, Cbx
+        Mixed rows (N, nc, nx), (N, nc, nu) and state rows (N+1, ncs, nx).
+    mu, mub
+        Multipliers, (N, nc) and (N+1, ncs).
+    hx_out, hu_out
+        Outputs of the shapes of ``hx`` and ``Hu`` (written only where the return says).
+
+    Returns
+    -------
+    int
+        Bit 1: ``hu_out`` holds the corrected h_u; bit 2: ``hx_out`` holds the
+        corrected h_x (else the gradient is unchanged and the output not written).
+        O(N (nc + ncs)(nx + nu)).
+    """
+    N, nc = mu.shape
+    ncs = mub.shape[1]
+    nx = hx.shape[1]
+    nu = Hu.shape[1]
+    any_mu = False
+    for k in range(N):
+        for r in range(nc):
+            if mu[k, r] != 0.0:
+                any_mu = True
+    any_mub = False
+    for k in range(1, N + 1):
+        for r in range(ncs):
+            if mub[k, r] != 0.0:
+                any_mub = True
+    code = 0
+    if any_mu:
+        code = 3
+        for k in range(N):
+            for j in range(nu):
+                s = 0.0
+                for r in range(nc):
+                    s += Cu[k, r, j] * mu[k, r]
+                hu_out[k, j] = Hu[k, j] - s
+    if any_mub:
+        code |= 2
+    if code & 2:
+        for j in range(nx):
+            hx_out[0, j] = hx[0, j]
+        for k in range(1, N + 1):
+            for j in range(nx):
+                v = hx[k, j]
+                if any_mu and k < N:
+                    s = 0.0
+                    for r in range(nc):
+                        s += Cx[k, r, j] * mu[k, r]
+                    v = v - s
+                if any_mub:
+                    s = 0.0
+                    for r in range(ncs):
+                        s += Cbx[k, r, j] * mub[k, r]
+                    v = v - s
+                hx_out[k, j] = v
+    return code

@@ -493,6 +493,9 @@ class ActiveSetSQP:
         increment.  The Hessians keep the current multipliers.
         """
         data = build_eqp(lin, it)
+        if compiled.enabled():  # the same terms in one kernel call (compiled/qp.py)
+            data.hx, data.hu = _compiled_qp().multiplier_gradients(lin, it.mu, it.mub)
+            return data
         hu = lin.Hu
         hx = lin.hx
         if self.ocp.nc and it.mu.any():
@@ -847,3 +850,15 @@ def _step_kernels() -> Any:
 
 
 _STEP_KERNELS: list[Any] = []
+
+
+def _compiled_qp() -> Any:
+    """:mod:`controllers.nmpc.compiled.qp` (imported on first use)."""
+    if not _COMPILED_QP:
+        from ..compiled import qp
+
+        _COMPILED_QP.append(qp)
+    return _COMPILED_QP[0]
+
+
+_COMPILED_QP: list[Any] = []
