@@ -2,7 +2,8 @@ r"""The exchange phase of the working-set loop on the compiled kernels, without 
 
 :func:`compiled_exchange` runs the solves of the exchange phase of
 :func:`controllers.nmpc.engine.active_set.solve_qp` on preallocated buffers
-(:class:`ExchangeWorkspace`, one per QP): per working set the
+(:class:`ExchangeWorkspace`, one per QP, whose work arrays that no result keeps are
+shared by the QPs of a thread): per working set the
 stage kernels of the backward and forward runs (:mod:`.recursion_kernels`, as
 :func:`~controllers.nmpc.compiled.recursion.factorize_compiled` calls them, without
 convexification), the back-propagated stages and terminal rows
@@ -27,6 +28,7 @@ preparation per QP (the stage blocks, shared with the reference path's solves).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -145,16 +147,70 @@ class ExchangeWorkspace:
         Returns
         -------
         ExchangeWorkspace
-            O(N (n + m)(nc + ncs + n + m)) of allocation.
+            O(N (n + m)(nc + ncs + n + m)) of allocation; the work arrays ``nWc``,
+            ``nWb``, ``Zbuf``, ``info`` are the calling thread's :class:`_Scratch` of
+            these dimensions (no result refers to them, so the QPs of a thread share
+            them).
         """
         N, nx, nu = base.N, base.nx, base.nu
         nc, ncs = base.Cx.shape[1], base.Cbx.shape[1]
-        nz = nx + 1 + nu
+        scratch = _Scratch.of(N, nx, nu, nc, ncs)
         return cls(stage_buffers(N, nx, nu), BackPropagation.allocate(N, nx, nu, nc, ncs),
                    _f64(lin.C), _f64(lin.Cx), _f64(lin.Cu), _f64(lin.Cb), _f64(lin.Cbx),
-                   _f64(base.cb), _f64(base.S_N), _f64(base.hx), np.empty((N, nc), np.bool_),
-                   np.empty((N + 1, ncs), np.bool_), np.empty((nz, nz)),
-                   np.zeros(4, np.int64))
+                   _f64(base.cb), _f64(base.S_N), _f64(base.hx), scratch.nWc, scratch.nWb,
+                   scratch.Zbuf, scratch.info)
+
+
+@dataclass(eq=False)
+class _Scratch:
+    """Work arrays of :func:`compiled_exchange` that no result refers to, kept per thread
+    for one set of dimensions (written before they are read in every call).
+
+    Attributes
+    ----------
+    dims
+        (N, nx, nu, nc, ncs).
+    nWc, nWb, Zbuf, info
+        As in :class:`ExchangeWorkspace`.
+    counts
+        int64 (4,): the exchange kernel's counts.
+    x0
+        float64 (nx,): the initial-state perturbation.
+    seen
+        bool (rows, N nc + (N+1) ncs): the visited working sets (grown on demand).
+    """
+
+    dims: tuple[int, int, int, int, int]
+    nWc: np.ndarray
+    nWb: np.ndarray
+    Zbuf: np.ndarray
+    info: np.ndarray
+    counts: np.ndarray
+    x0: np.ndarray
+    seen: np.ndarray
+
+    @classmethod
+    def of(cls, N: int, nx: int, nu: int, nc: int, ncs: int) -> _Scratch:
+        """The calling thread's scratch for these dimensions (allocated when they change)."""
+        dims = (N, nx, nu, nc, ncs)
+        sc: _Scratch | None = getattr(_LOCAL, "scratch", None)
+        if sc is None or sc.dims != dims:
+            nz = nx + 1 + nu
+            sc = cls(dims, np.empty((N, nc), np.bool_), np.empty((N + 1, ncs), np.bool_),
+                     np.empty((nz, nz)), np.zeros(4, np.int64), np.zeros(4, np.int64),
+                     np.empty(nx), np.empty((0, N * nc + (N + 1) * ncs), np.bool_))
+            _LOCAL.scratch = sc
+        return sc
+
+    def seen_rows(self, rows: int) -> np.ndarray:
+        """``seen`` with at least ``rows`` rows (contents of new rows undefined)."""
+        if self.seen.shape[0] < rows:
+            self.seen = np.empty((max(rows, 2 * self.seen.shape[0]), self.seen.shape[1]),
+                                 np.bool_)
+        return self.seen
+
+
+_LOCAL = threading.local()
 
 
 def compiled_exchange(
@@ -211,18 +267,19 @@ def compiled_exchange(
     BPF, BPG, CH, BPI, bstat, worst = bp.BPF, bp.BPG, bp.CH, bp.BPI, bp.status, bp.worst
     info, Zbuf, nWc, nWb = ws.info, ws.Zbuf, ws.nWc, ws.nWb
     thr = float(rank)
-    width = N * nc + (N + 1) * ncs
+    scratch = _Scratch.of(N, nx, nu, nc, ncs)
     # one row per visited working set (rows from counts[3] on are written before read)
-    seen_buf = np.empty((max(limit, solves) + 2 + len(seen), width), np.bool_)
+    seen_buf = scratch.seen_rows(max(limit, solves) + 2 + len(seen))
     for i, key in enumerate(seen):
         seen_buf[i] = np.frombuffer(key, dtype=np.bool_)
-    counts = np.array([solves, adds, drops, len(seen)], np.int64)
+    counts = scratch.counts
+    counts[0], counts[1], counts[2], counts[3] = solves, adds, drops, len(seen)
     dx = np.empty((N + 1, nx))
     du = np.empty((N, nu))
     dlam = np.empty((N + 1, nx))
     dmu = np.empty((N, nc))
     dmub = np.empty((N + 1, ncs))
-    x0 = np.empty(nx)
+    x0 = scratch.x0
     x0[...] = dx0
     status = "ended"
     viol = 0.0
