@@ -156,7 +156,7 @@ def test_scratch_shared_by_qps_is_not_kept_by_results() -> None:
     fwd_before = a.fac.forward(dx0).dx.copy()
     b = _solve(second, on=True)
     assert b.status == "optimal"
-    for x, y in zip(before, _snapshot(a)):
+    for x, y in zip(before, _snapshot(a), strict=True):
         assert np.array_equal(x, y)
     assert np.array_equal(fwd_before, a.fac.forward(dx0).dx)
     # and the second QP is the one the reference loop solves

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -191,8 +192,9 @@ def solve_qp(
     tests (2.78) and multiplier checks are O(N (n + m) (nc + ncs)).
     """
     Wc, Wb = it.Wc.copy(), it.Wb.copy()
+    # (the given working sets are not changed while the loop runs: no copy for the start)
     loop = _Loop(Wc, Wb, Iterate(it.x, it.u, it.lam, it.mu, it.mub, Wc, Wb),
-                 start=(it.Wc.copy(), it.Wb.copy()))
+                 start=(it.Wc, it.Wb))
     loop.seen.add(loop.key())
     dx0 = x0 - it.x[0]
     if options.strategy == "exchange":
@@ -219,12 +221,10 @@ def _exchange_phase(
     if (options.compiled_exchange and base.N > 0 and base.nu > 0 and loop.solves < limit
             and not loop.force_project and compiled.enabled()):
         # the same solves on the compiled kernels without objects (compiled/qp.py); this
-        # loop takes over
-        # at a working set the kernel hands back
-        from ..compiled.qp import compiled_exchange
-
-        end = compiled_exchange(lin, dx0, base, Wc, Wb, loop.seen, loop.solves, loop.adds,
-                                loop.drops, limit, tol, feas, options.tolerance.rank)
+        # loop takes over at a working set the kernel hands back
+        end = _compiled_qp().compiled_exchange(
+            lin, dx0, base, Wc, Wb, loop.seen, loop.solves, loop.adds, loop.drops, limit, tol,
+            feas, options.tolerance.rank)
         loop.solves, loop.adds, loop.drops, loop.seen = end.solves, end.adds, end.drops, end.seen
         if end.status == "optimal":
             return loop.outcome("optimal", sol=end.sol, fac=end.fac)
@@ -379,6 +379,18 @@ def _primal_phase(
             if key in loop.seen:
                 loop.bland = True
             loop.seen.add(key)
+
+
+def _compiled_qp() -> Any:
+    """:mod:`controllers.nmpc.compiled.qp` (imported on first use, then kept)."""
+    if not _COMPILED_QP:
+        from ..compiled import qp
+
+        _COMPILED_QP.append(qp)
+    return _COMPILED_QP[0]
+
+
+_COMPILED_QP: list[Any] = []
 
 
 def first_only(

@@ -55,7 +55,7 @@ from robustsets.validation import check_choice, tolerance_argument
 from .. import compiled
 from ..problem import Linearization, OptimalControlProblem
 from ..result import NMPCResult
-from .active_set import QPOptions, QPOutcome, solve_qp
+from .active_set import QPOptions, QPOutcome, _compiled_qp, solve_qp
 from .eqp import EQPData, build_eqp, project_hessians
 from .globalization import (
     ARMIJO,
@@ -850,15 +850,3 @@ def _step_kernels() -> Any:
 
 
 _STEP_KERNELS: list[Any] = []
-
-
-def _compiled_qp() -> Any:
-    """:mod:`controllers.nmpc.compiled.qp` (imported on first use)."""
-    if not _COMPILED_QP:
-        from ..compiled import qp
-
-        _COMPILED_QP.append(qp)
-    return _COMPILED_QP[0]
-
-
-_COMPILED_QP: list[Any] = []
