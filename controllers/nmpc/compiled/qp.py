@@ -20,6 +20,10 @@ repeated working set, an inconsistent linearisation or the solve limit ends the 
 in the reference.  The reference loop stays the definition; the tests compare the two
 on random problems and the cases.
 
+:func:`multiplier_gradients` gives the QP gradients of
+``ActiveSetSQP._qp_data`` (without the inequality multipliers' terms) in one kernel call
+(:func:`.qp_kernels.multiplier_gradients`) instead of the reference's NumPy expressions.
+
 Cost: O(N (n + m)^3) per solve, as the stage kernels, plus four or five kernel calls from
 Python per solve (one more per run of back-propagated stages and one for their
 multipliers) and O(N (n + m)^2) of
