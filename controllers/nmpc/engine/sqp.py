@@ -60,7 +60,7 @@ from robustsets.validation import check_choice, tolerance_argument
 from .. import compiled
 from ..problem import Linearization, OptimalControlProblem
 from ..result import NMPCResult
-from .active_set import QPOptions, QPOutcome, solve_qp
+from .active_set import QPOptions, QPOutcome, _compiled_qp, solve_qp
 from .eqp import EQPData, build_eqp, project_hessians
 from .fallbacks import lp_step, restoration_failure, restore
 from .globalization import InertiaCorrection
@@ -435,6 +435,9 @@ class ActiveSetSQP:
         increment.  The Hessians keep the current multipliers.
         """
         data = build_eqp(lin, it)
+        if compiled.enabled():  # the same terms in one kernel call (compiled/qp.py)
+            data.hx, data.hu = _compiled_qp().multiplier_gradients(lin, it.mu, it.mub)
+            return data
         hu = lin.Hu
         hx = lin.hx
         if self.ocp.nc and it.mu.any():
