@@ -86,7 +86,7 @@ def test_child_covers_what_a_pendulum_mpc_calls():
     assert rep.engine == "child", rep.error
     assert rep.engine_seconds > 0 and rep.engine_cpu_seconds > 0
     assert ocp.model.kernels.mod is not None  # the model was built in this process
-    child = set(rep.compiled) | set(rep.loaded)
+    child = set(rep.compiled) | set(rep.loaded) | set(rep.here)
     # what a pendulum MPC calls, in a fresh interpreter (this one has run other tests,
     # whose kernels would count as the MPC's): the signatures it compiled or loaded
     code = _MPC_IN_A_FRESH_PROCESS.format(testdir=str(Path(__file__).resolve().parent))
@@ -155,3 +155,13 @@ def test_a_bad_problem_given_to_finish_stops_the_started_child(tmp_path, monkeyp
 def test_start_names_a_bad_engine_mode():
     with pytest.raises(InvalidInputError, match="engine"):
         warmup.EngineWarmUp.start("fast")
+
+
+def test_back_propagation_is_warmed_only_for_problems_that_can_need_it():
+    # pendulum_ocp has a cart-position state row: working rows can outnumber the input
+    assert warmup.can_back_propagate(pendulum_ocp(N=4))
+    assert not warmup.can_back_propagate(pendulum_ocp(N=4, cart_max=None))  # bounds only
+    assert warmup._warm_back_propagation((pendulum_ocp(N=4, cart_max=None),)) == ()
+    if compiled.enabled():
+        names = warmup._warm_back_propagation((pendulum_ocp(N=4),))
+        assert "back_propagation_kernels.chain" in names

@@ -18,7 +18,10 @@ caller builds the model kernels of the problems it names and linearises each onc
 linearisation compiles ``gradient_kernels`` here: ``linearize`` calls it only for a
 model with compiled kernels, which the child's model (kept on its NumPy path, so that
 the child compiles no model) is not; it is also the shorter of the two paths.  When both
-are done the caller's first solve loads the engine kernels from the disk cache.
+are done the caller's first solve loads the engine kernels from the disk cache.  The
+back-propagated stage kernels (:mod:`.back_propagation_kernels`) are compiled in the
+caller after its model builds, and only for problems that can need them
+(:func:`can_back_propagate`): the child's compile is the longer path already.
 
 Nothing starts it implicitly: a solve never spawns a process.  The explicit call, the
 bench's warm-up (bench/_nmpc_warm.py) and the test session's warm-up (tests/conftest.py)
@@ -52,7 +55,7 @@ from robustsets.errors import InvalidInputError
 
 from . import cache_dir, enabled, numba
 
-__all__ = ["WarmUpReport", "EngineWarmUp", "warm_up", "engine_kernel_modules"]
+__all__ = ["WarmUpReport", "EngineWarmUp", "warm_up", "engine_kernel_modules", "can_back_propagate"]
 
 #: the values of :func:`warm_up`'s ``engine`` argument
 ENGINE_MODES = ("auto", "always", "never")
@@ -81,6 +84,9 @@ class WarmUpReport:
         did not reach (compiled at their first call in the caller, if it needs them); when
         the child loaded from the cache, also the helpers compiled into the kernels it
         loaded.
+    here
+        Engine kernels compiled (or loaded) in the caller instead: the back-propagated
+        stage kernels, when a problem can need them (:func:`can_back_propagate`).
     engine_import_seconds, engine_problem_seconds
         Of ``engine_seconds``: the child's interpreter start and imports, and building its
         small problem (the rest is its solves, i.e. the engine kernels' compile or load).
@@ -98,6 +104,7 @@ class WarmUpReport:
     compiled: tuple[str, ...] = ()
     loaded: tuple[str, ...] = ()
     unused: tuple[str, ...] = ()
+    here: tuple[str, ...] = ()
     engine_import_seconds: float = 0.0
     engine_problem_seconds: float = 0.0
     model_seconds: tuple[float, ...] = field(default_factory=tuple)
@@ -154,8 +161,11 @@ def _marker() -> Path:
 
 def _small_problem() -> tuple[Any, Any]:
     """The built-in problem whose solves call the engine kernels: a damped pendulum with
-    input bounds (active at the start) and a speed bound, N = 8 (one problem: the kernels
-    have one signature each, whatever the shapes and active sets)."""
+    input bounds (active at the start), N = 8 (one problem: the kernels have one signature
+    each, whatever the shapes and active sets).  No state row: with one, the working rows
+    of a stage can outnumber its input and the solves would compile the back-propagated
+    stage kernels too, which only such problems need (the caller warms them for those,
+    :func:`can_back_propagate`)."""
     import numpy as np
 
     from .. import OptimalControlProblem, ops
@@ -172,10 +182,7 @@ def _small_problem() -> tuple[Any, Any]:
     def bounds(x: Any, u: Any) -> Any:
         return np.array([u[0] - 0.5, -u[0] - 0.5])
 
-    def speed(x: Any) -> Any:
-        return np.array([-x[1] - 0.6])
-
-    return OptimalControlProblem(2, 1, 8, dyn, cost, term, bounds, speed), np.array([1.0, 0.0])
+    return OptimalControlProblem(2, 1, 8, dyn, cost, term, bounds), np.array([1.0, 0.0])
 
 
 def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
@@ -196,11 +203,6 @@ def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
         res = inpa.solve(x0)
         for _ in range(3):  # warm steps: the shift and the NE correction
             res = inpa.step(res.x[1] + np.array([0.01, -0.01]))
-        # the back-propagated stage kernels: this problem never has two working rows on
-        # one input, DC/DC-type problems do (compiled at their first such stage otherwise)
-        from .back_propagation import warm_back_propagation
-
-        warm_back_propagation()
         compiled, loaded, unused = [], [], []
         for name, disp in _dispatchers():
             stats = disp.stats
@@ -267,6 +269,40 @@ def _check_timeout(timeout: Any, where: str) -> None:
     if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not (
             math.isfinite(timeout) and timeout > 0):
         raise InvalidInputError(f"{where}: timeout must be a positive number, got {timeout!r}")
+
+
+def can_back_propagate(problem: Any) -> bool:
+    """True when a working set of ``problem`` can hold more rows at one stage than it has
+    inputs, so that its recursion meets back-propagated stages (Remark 2.1.7): state rows
+    (``ncs > 0``), or more mixed rows than the two bounds of each input (``nc > 2 nu``).
+
+    Parameters
+    ----------
+    problem
+        An :class:`~controllers.nmpc.OptimalControlProblem`.
+
+    Returns
+    -------
+    bool
+        The test above; O(1).
+    """
+    return bool(problem.ncs > 0 or problem.nc > 2 * problem.nu)
+
+
+def _warm_back_propagation(problems: tuple[Any, ...]) -> tuple[str, ...]:
+    """Compile (or load) the back-propagated stage kernels here when one of ``problems``
+    can need them; the names of the kernels that then have a signature in this process.
+
+    They are compiled in the caller, after its model builds, not in the child: the child's
+    engine compile is the longer path, and a problem without such stages (the pendulum
+    with input bounds) never calls them."""
+    if not any(can_back_propagate(p) for p in problems):
+        return ()
+    from .back_propagation import warm_back_propagation
+
+    warm_back_propagation()
+    return tuple(name for name, disp in _dispatchers()
+                 if name.startswith("back_propagation_kernels.") and disp.signatures)
 
 
 class EngineWarmUp:
@@ -381,6 +417,7 @@ class EngineWarmUp:
             return WarmUpReport("off", model_seconds=tuple(0.0 for _ in problems),
                                 seconds=time.perf_counter() - self.t0)
         model_seconds = tuple(_build_model(p) for p in problems)
+        parent = _warm_back_propagation(problems)
         if self.proc is None:
             return WarmUpReport(self.mode, model_seconds=model_seconds,
                                 seconds=time.perf_counter() - self.t0)
@@ -400,8 +437,9 @@ class EngineWarmUp:
                 self._marker.touch()
             except OSError:
                 pass
+        unused = tuple(n for n in got["unused"] if n not in parent)
         return WarmUpReport("child", compiled=tuple(got["compiled"]),
-                            loaded=tuple(got["loaded"]), unused=tuple(got["unused"]),
+                            loaded=tuple(got["loaded"]), unused=unused, here=parent,
                             engine_import_seconds=max(0.0, float(got["entered"]) - self.started),
                             engine_problem_seconds=float(got["problem_seconds"]), **common)
 
