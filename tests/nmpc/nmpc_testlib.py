@@ -11,6 +11,13 @@ from controllers.nmpc.engine.eqp import EQPData
 from controllers.nmpc.engine.factorization import StageKind
 
 
+def assert_close(a: np.ndarray, b: np.ndarray, name: str, rel: float = 1e-12) -> None:
+    """max|a - b| <= rel * max(1, max|b|), with the error in the message."""
+    scale = max(1.0, float(np.abs(b).max(initial=0.0)))
+    err = float(np.abs(a - b).max(initial=0.0))
+    assert err <= rel * scale, f"{name}: {err:.3e} > {rel:.0e} * {scale:.3g}"
+
+
 def determined(fac) -> set[int]:
     """The stages a (compiled) factorisation solved as DETERMINED."""
     return set(np.flatnonzero(fac.kinds == StageKind.DETERMINED).tolist())

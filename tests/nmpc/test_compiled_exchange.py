@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from nmpc_testlib import dense_eqp_solve, random_eqp
+from nmpc_testlib import assert_close, dense_eqp_solve, random_eqp
 
 from controllers.nmpc import ActiveSetSQP, compiled
 from controllers.nmpc.compiled import qp as qp_driver
@@ -35,12 +35,6 @@ from robustsets.tolerance import DEFAULT
 pytestmark = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
 )
-
-
-def _close(a: np.ndarray, b: np.ndarray, name: str, rel: float = 1e-12) -> None:
-    scale = max(1.0, float(np.abs(b).max(initial=0.0)))
-    err = float(np.abs(a - b).max(initial=0.0))
-    assert err <= rel * scale, f"{name}: {err:.3e} > {rel:.0e} * {scale:.3g}"
 
 
 def _factorize(data: Any, force_project: bool = False) -> tuple[Any, bool]:
@@ -85,13 +79,13 @@ def _same_outcome(a: Any, b: Any) -> None:
         assert a.sol is None
         return
     for f in ("dx", "du", "dlam", "dmu", "dmub"):
-        _close(getattr(a.sol, f), getattr(b.sol, f), f)
-    _close(a.fac.K, b.fac.K, "K")
-    _close(a.fac.kff, b.fac.kff, "kff")
-    _close(a.fac.Sa, b.fac.Sa, "Sa")
+        assert_close(getattr(a.sol, f), getattr(b.sol, f), f)
+    assert_close(a.fac.K, b.fac.K, "K")
+    assert_close(a.fac.kff, b.fac.kff, "kff")
+    assert_close(a.fac.Sa, b.fac.Sa, "Sa")
     assert np.array_equal(a.fac.kinds, b.fac.kinds)
     if a.point is not None:
-        _close(a.point[0], b.point[0], "point dx")
+        assert_close(a.point[0], b.point[0], "point dx")
 
 
 class _Counter:
@@ -134,7 +128,7 @@ def test_kernel_solutions_satisfy_the_qp_optimality_conditions(monkeypatch):
         assert regular
         for name, a, b in (("dx", out.sol.dx, dx), ("du", out.sol.du, du),
                            ("dlam", out.sol.dlam, dlam), ("dmu", out.sol.dmu, dmu)):
-            _close(a, b, name, 1e-8)
+            assert_close(a, b, name, 1e-8)
         cval = (lin.C + np.einsum("kij,kj->ki", lin.Cx, out.sol.dx[:-1])
                 + np.einsum("kij,kj->ki", lin.Cu, out.sol.du))
         assert cval[~out.work.Wc].max(initial=-1.0) <= 1e-9
@@ -237,4 +231,4 @@ def test_cases_closed_loops_agree(case, kind, monkeypatch):
         assert (a.iterations, a.status) == (b.iterations, b.status)
         assert np.array_equal(a.active, b.active)
         for f in ("x", "u", "lam", "mu", "mubar"):
-            _close(getattr(a, f), getattr(b, f), f)
+            assert_close(getattr(a, f), getattr(b, f), f)

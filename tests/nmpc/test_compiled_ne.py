@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from nmpc_testlib import pendulum_ocp, random_eqp, ship_ocp
+from nmpc_testlib import assert_close, pendulum_ocp, random_eqp, ship_ocp
 
 from controllers.nmpc import InPASQP, compiled
 from controllers.nmpc.engine.inpa import reference_ne_rollout, shifted_ne_rollout
@@ -23,12 +23,6 @@ from robustsets.tolerance import DEFAULT
 pytestmark = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
 )
-
-
-def _close(a: np.ndarray, b: np.ndarray, name: str, rel: float = 1e-12) -> None:
-    scale = max(1.0, float(np.abs(b).max(initial=0.0)))
-    err = float(np.abs(a - b).max(initial=0.0))
-    assert err <= rel * scale, f"{name}: {err:.3e} > {rel:.0e} * {scale:.3g}"
 
 
 def _independent(fac, dx0):
@@ -59,8 +53,8 @@ def test_random_factorizations(seed, N, nx, nu):
     b = reference_ne_rollout(fac, dx0)
     c = _independent(fac, dx0)
     for name, x, y, z in (("dx", a[0], b[0], c[0]), ("du", a[1], b[1], c[1])):
-        _close(x, y, name)
-        _close(x, z, name + " (independent)", 1e-10)
+        assert_close(x, y, name)
+        assert_close(x, z, name + " (independent)", 1e-10)
 
 
 @pytest.mark.parametrize("case", ["pendulum", "ship"])
@@ -91,4 +85,4 @@ def test_mpc_loops_same_iterates(case):
     assert len(a) == len(b)
     for ta, tb in zip(a, b, strict=True):
         for xa, xb in zip(ta, tb, strict=True):
-            _close(xa, xb, "iterate")
+            assert_close(xa, xb, "iterate")

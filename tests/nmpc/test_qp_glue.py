@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from nmpc_testlib import assert_close
 from test_compiled_exchange import _qp, _solve
 
 from controllers.nmpc import ActiveSetSQP, compiled
@@ -32,12 +33,6 @@ from controllers.nmpc.engine.iterate import Iterate
 pytestmark = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
 )
-
-
-def _close(a: np.ndarray, b: np.ndarray, name: str, rel: float = 1e-12) -> None:
-    scale = max(1.0, float(np.abs(b).max(initial=0.0)))
-    err = float(np.abs(a - b).max(initial=0.0))
-    assert err <= rel * scale, f"{name}: {err:.3e} > {rel:.0e} * {scale:.3g}"
 
 
 def _random_lin(rng: np.random.Generator, N: int, nx: int, nu: int, nc: int, ncs: int
@@ -107,8 +102,8 @@ def test_multiplier_gradients_match_reference(seed: int, N: int, nx: int, nu: in
     ix, iu = _independent(lin, mu, mub)
     for got, ref, ind, name in ((hx, rx, ix, "hx"), (hu, ru, iu, "hu")):
         assert got.shape == ref.shape
-        _close(got, ref, f"{name} vs reference")
-        _close(got, ind, f"{name} vs matrix-vector formula", rel=1e-11)
+        assert_close(got, ref, f"{name} vs reference")
+        assert_close(got, ind, f"{name} vs matrix-vector formula", rel=1e-11)
     # a zero correction returns the linearisation's own array, as the reference does
     mixed = nc > 0 and bool(mu.any())
     state = ncs > 0 and bool(mub[1:].any())
@@ -117,7 +112,7 @@ def test_multiplier_gradients_match_reference(seed: int, N: int, nx: int, nu: in
 
 
 def test_qp_data_compiled_equals_reference_on_pendulum() -> None:
-    from nmpc_testlib import pendulum_ocp
+    from nmpc_testlib import assert_close, pendulum_ocp
 
     ocp = pendulum_ocp(N=12)
     solver = ActiveSetSQP(ocp, tol=1e-8)
@@ -134,8 +129,8 @@ def test_qp_data_compiled_equals_reference_on_pendulum() -> None:
     fast = solver._qp_data(lin, it)
     with compiled.disabled():
         ref = solver._qp_data(lin, it)
-    _close(fast.hu, ref.hu, "hu")
-    _close(fast.hx, ref.hx, "hx")
+    assert_close(fast.hu, ref.hu, "hu")
+    assert_close(fast.hx, ref.hx, "hx")
     assert not np.array_equal(fast.hu, lin.Hu)  # (the correction is not trivial)
 
 
@@ -162,7 +157,7 @@ def test_scratch_shared_by_qps_is_not_kept_by_results() -> None:
     # and the second QP is the one the reference loop solves
     ref = _solve(second, on=False)
     assert (ref.work.Wc == b.work.Wc).all() and (ref.work.Wb == b.work.Wb).all()
-    _close(b.sol.du, ref.sol.du, "du")
+    assert_close(b.sol.du, ref.sol.du, "du")
 
 
 def test_scratch_is_per_thread() -> None:
