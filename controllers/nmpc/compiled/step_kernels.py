@@ -32,7 +32,7 @@ __all__ = ["add_violated", "abs_maxima"]
 
 @_njit
 def add_violated(C, Wc, Cb, Wb, tol):
-    """Wc |= C > tol; Wb |= C̄ > tol on nodes 1..N (node 0 is fixed by x(0)), in place.
+    """``Wc |= C > tol``; ``Wb |= C̄ > tol`` on nodes 1..N (node 0 is fixed by x(0)), in place.
 
     Parameters
     ----------
