@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 from nmpc_testlib import pendulum_ocp, ship_ocp
 
 from controllers.nmpc import ActiveSetSQP, InPASQP, compiled
-from controllers.nmpc.engine import sqp as sqp_module
 from controllers.nmpc.engine.iterate import Direction, Iterate
+from controllers.nmpc.engine.line_search import multiplier_maxima
 from controllers.nmpc.engine.workspace import SQPWorkspace
 from robustsets.errors import NotConvergedError
 
@@ -125,11 +125,11 @@ def test_add_violated_and_penalty_maxima_against_numpy(seed, nc, ncs):
     ref = (float(np.abs(it.lam + full.dlam).max()),
            float(np.abs(full.dmu).max()) if nc else 0.0,
            float(np.abs(full.dmub).max()) if ncs else 0.0)
-    assert sqp_module._multiplier_maxima(it, full) == ref
+    assert multiplier_maxima(it, full) == ref
     with compiled.disabled():
-        assert sqp_module._multiplier_maxima(it, full) == ref
+        assert multiplier_maxima(it, full) == ref
     full.dmu[...] = np.nan  # NumPy's max propagates NaN; so must the kernel
-    got = sqp_module._multiplier_maxima(it, full)
+    got = multiplier_maxima(it, full)
     assert (np.isnan(got[1]) if nc else got[1] == 0.0) and got[0] == ref[0]
 
 

@@ -67,9 +67,7 @@ from .globalization import InertiaCorrection
 from .initialization import INITIALIZATIONS
 from .iterate import Direction, Iterate
 from .kkt import kkt_components, kkt_residual
-from .line_search import filter_search, merit_line_search
-from .line_search import multiplier_maxima as _multiplier_maxima
-from .line_search import step_kernels as _step_kernels
+from .line_search import filter_search, merit_line_search, multiplier_maxima, step_kernels
 from .mpc_start import (
     cold_iterate,
     result_iterate,
@@ -78,8 +76,7 @@ from .mpc_start import (
     solver_workspace,
 )
 from .outcome import finish_run
-from .progress import Progress as _Progress
-from .progress import record
+from .progress import Progress, record
 from .recursion import Factorization, StepSolution, factorize
 from .restoration import RestorationResult
 from .workspace import SQPWorkspace
@@ -486,7 +483,7 @@ class ActiveSetSQP:
         return fac, True
 
     # ------------------------------------------------------------------ the iteration
-    def _linearization(self, it: Iterate, prog: _Progress) -> Linearization:
+    def _linearization(self, it: Iterate, prog: Progress) -> Linearization:
         """The linearisation at the iterate (the one the line search made, if any)."""
         t0 = time.perf_counter()
         if prog.cached is not None:
@@ -500,7 +497,7 @@ class ActiveSetSQP:
         """Violated non-working constraints join the working set (in place)."""
         tol = self.tol
         if compiled.enabled():  # (the kernel accepts any memory layout)
-            _step_kernels().add_violated(lin.C, it.Wc, lin.Cb, it.Wb, tol)
+            step_kernels().add_violated(lin.C, it.Wc, lin.Cb, it.Wb, tol)
             return
         if self.ocp.nc:
             newc = (lin.C > tol) & ~it.Wc
@@ -519,17 +516,17 @@ class ActiveSetSQP:
         return lp_step(self, lin, qp, it, x0)
 
     def _line_search(self, lin: Linearization, it: Iterate, step: Direction,
-                     x0: np.ndarray, res_now: float, prog: _Progress
+                     x0: np.ndarray, res_now: float, prog: Progress
                      ) -> tuple[Iterate | None, float]:
         """ℓ1 merit line search along the QP step (:func:`.line_search.merit_line_search`)."""
         return merit_line_search(self, lin, it, step, x0, res_now, prog)
 
     def _filter_search(self, lin: Linearization, it: Iterate, step: Direction,
-                       x0: np.ndarray, prog: _Progress) -> tuple[Iterate | None, float]:
+                       x0: np.ndarray, prog: Progress) -> tuple[Iterate | None, float]:
         """globalization="filter" (:func:`.line_search.filter_search`)."""
         return filter_search(self, lin, it, step, x0, prog)
 
-    def _restore(self, it: Iterate, x0: np.ndarray, max_iter: int, prog: _Progress
+    def _restore(self, it: Iterate, x0: np.ndarray, max_iter: int, prog: Progress
                  ) -> RestorationResult:
         """The feasibility-restoration phase from ``it`` (:func:`.fallbacks.restore`)."""
         return restore(self, it, x0, max_iter, prog)
@@ -555,7 +552,7 @@ class ActiveSetSQP:
         tol = self.tol
         t_start = time.perf_counter()
         max_iter = self.max_iter if cap is None else cap
-        prog = _Progress()
+        prog = Progress()
         status, message = "max_iter", ""
         lin: Linearization | None = None
         comp: dict[str, float] = {}
@@ -602,7 +599,7 @@ class ActiveSetSQP:
             full, step = self._qp_direction(it, qp)
             it = Iterate(it.x, it.u, it.lam, it.mu, it.mub, qp.work.Wc, qp.work.Wb)
             # penalty parameter of the merit function above the new multipliers
-            lam_max, mu_max, mub_max = _multiplier_maxima(it, full)
+            lam_max, mu_max, mub_max = multiplier_maxima(it, full)
             new_mult = max(lam_max, mu_max if ocp.nc else 0.0, mub_max if ocp.ncs else 0.0)
             prog.rho = max(prog.rho, 1.5 * new_mult + 1.0)
             t0 = time.perf_counter()
@@ -636,7 +633,7 @@ class ActiveSetSQP:
             return None
 
     def _finish(self, x0: np.ndarray, it: Iterate, lin: Linearization | None,
-                comp: dict[str, float] | None, status: str, message: str, prog: _Progress,
+                comp: dict[str, float] | None, status: str, message: str, prog: Progress,
                 seconds: float) -> NMPCResult:
         """The result of a run, the stored warm start, and the failure policy
         (:func:`.outcome.finish_run`)."""
