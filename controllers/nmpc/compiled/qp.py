@@ -40,15 +40,10 @@ import numpy as np
 
 from ..engine.eqp import EQPData
 from ..engine.factorization import Factorization, StepSolution, TerminalRows
+from ..engine.recursion import StageBlocks
 from ..problem import Linearization
 from .back_propagation import BackPropagation
-from .recursion import (
-    CompiledStages,
-    _bp_kernels,
-    compiled_stage_blocks,
-    stage_buffers,
-)
-from .recursion import _kernels as _stage_kernels
+from .recursion import CompiledStages, stage_buffers
 
 __all__ = ["ExchangeEnd", "ExchangeWorkspace", "compiled_exchange", "multiplier_gradients"]
 
@@ -67,6 +62,24 @@ def _kernels() -> Any:
 
         _KERNELS.append(qp_kernels)
     return _KERNELS[0]
+
+
+def _driver() -> Any:
+    """The compiled exchange phase (:mod:`.exchange_kernels`, compiled or loaded on first
+    use)."""
+    if not _DRIVER:
+        from . import exchange_kernels
+
+        _DRIVER.append(exchange_kernels)
+    return _DRIVER[0]
+
+
+_DRIVER: list[Any] = []
+#: :func:`.exchange_kernels.exchange_phase`'s return codes as ExchangeEnd statuses
+_STATUS = ("optimal", "ended", "not_convex", "handoff")
+_SOLVED = 0  # (exchange_kernels.SOLVED, without importing numba here)
+#: the key of the compiled stage blocks in EQPData.cached (as factorize_compiled's)
+_BLOCKS_KEY = ("compiled stage blocks", True)
 
 
 def _f64(a: Any) -> np.ndarray:
@@ -180,6 +193,8 @@ class _Scratch:
         int64 (4,): the exchange kernel's counts.
     x0
         float64 (nx,): the initial-state perturbation.
+    out
+        float64 (2,): the exchange-phase kernel's initial violation and flag.
     seen
         bool (rows, N nc + (N+1) ncs): the visited working sets (grown on demand).
     """
@@ -191,6 +206,7 @@ class _Scratch:
     info: np.ndarray
     counts: np.ndarray
     x0: np.ndarray
+    out: np.ndarray
     seen: np.ndarray
 
     @classmethod
@@ -202,7 +218,7 @@ class _Scratch:
             nz = nx + 1 + nu
             sc = cls(dims, np.empty((N, nc), np.bool_), np.empty((N + 1, ncs), np.bool_),
                      np.empty((nz, nz)), np.zeros(4, np.int64), np.zeros(4, np.int64),
-                     np.empty(nx), np.empty((0, N * nc + (N + 1) * ncs), np.bool_))
+                     np.empty(nx), np.zeros(2), np.empty((0, N * nc + (N + 1) * ncs), np.bool_))
             _LOCAL.scratch = sc
         return sc
 
@@ -257,19 +273,25 @@ def compiled_exchange(
     ``"none"``): this path never convexifies, it hands a Z_uu that is not positive
     definite to the reference.  Cost: see the module.
     """
-    kern = _kernels()
-    stage = _stage_kernels()
+    drv = _DRIVER[0] if _DRIVER else _driver()
     fx = base.fx
     N, nx, nu = fx.shape[0], fx.shape[1], base.fu.shape[2]
     nc, ncs = base.Cx.shape[1], base.Cbx.shape[1]
-    blocks, fwd = base.cached(("compiled stage blocks", True),
-                              lambda: compiled_stage_blocks(base, True))
-    ws = ExchangeWorkspace.build(lin, base)
-    Ga, Ha, Ca, Cba = blocks.Ga, blocks.Ha, blocks.Ca, blocks.Cba
-    S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = ws.stages
-    bp = ws.bp
-    BPF, BPG, CH, BPI, bstat, worst = bp.BPF, bp.BPG, bp.CH, bp.BPI, bp.status, bp.worst
-    info, Zbuf, nWc, nWb = ws.info, ws.Zbuf, ws.nWc, ws.nWb
+    n1 = nx + 1
+    nz = n1 + nu
+    # the stage blocks are shared with the reference path's solves of this QP (the
+    # cache of factorize_compiled): filled by the kernel when they are not there yet
+    cached = base.lookup(_BLOCKS_KEY)
+    fill = cached is None
+    if fill:
+        blocks = StageBlocks(np.empty((N, n1, nz)), np.empty((N, nz, nz)),
+                             np.empty((N, nc, nz)), np.empty((N, ncs, nz)), True)
+        fwd = (_f64(fx), _f64(base.fu), _f64(base.d))
+    else:
+        blocks, fwd = cached
+    S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = stage_buffers(N, nx, nu)
+    bp = BackPropagation.allocate(N, nx, nu, nc, ncs)
+    BPI = bp.BPI
     thr = float(rank)
     scratch = _Scratch.of(N, nx, nu, nc, ncs)
     # one row per visited working set (rows from counts[3] on are written before read)
@@ -285,78 +307,43 @@ def compiled_exchange(
     dmub = np.empty((N + 1, ncs))
     x0 = scratch.x0
     x0[...] = dx0
-    status = "ended"
-    viol = 0.0
-    while counts[0] < limit:
-        # the backward run of factorize_compiled without convexification; a working set
-        # it cannot take alone goes back to the reference loop unsolved
-        code = stage.setup(Wc, Wb, ws.S_N, ws.hx, True, S_N, s_N, SB, tau, pd, kind)
-        worst[0] = 0.0
-        BPI[N, 3] = 0
-        if code & 1 and _bp_kernels().terminal(Wb, ws.Cbx, ws.cb, True, thr, CH, BPF, BPI,
-                                               worst) < 0:
-            status = "handoff"  # non-finite terminal rows: the reference's errors
-            break
-        if code > 1:
-            if nu > 2:  # the batched NumPy determined rule: the reference loop
-                status = "handoff"
-                break
-            stage.determined(Wc, Ca, thr, kind, rowidx, R)
-        info[:] = 0
-        k = N - 1
-        rows_in = BPI[N, 3] > 0
-        back_propagated = bool(code & 1)  # (terminal rows, or a chain below)
-        while k >= 0:
-            if not rows_in:
-                k = stage.backward(k, Ga, Ha, SB, KA, Zuu, tau, pd, kind, Wc, Wb, Ca, R,
-                                   rowidx, Zbuf, False, 0.0, thr, info)
-                if k < 0:  # -1: done; below: a Z_uu that is not positive definite
-                    break
-            back_propagated = True
-            _bp_kernels().chain(k, Ga, Ha, Ca, Cba, Wc, Wb, SB, KA, Zuu, tau, pd, kind, BPF,
-                                BPG, CH, BPI, thr, bstat, worst)
-            if bstat[0] != 0:  # a stage for the reference routine (and its messages)
-                k = -2
-                break
-            k = int(bstat[1])
-            rows_in = False
-        if k != -1:  # below -1: a Z_uu that is not positive definite (-2: for the chain)
-            status = "not_convex" if k < -2 else "handoff"
-            break
-        counts[0] += 1
-        dmu.fill(0.0)
-        dmub.fill(0.0)
-        stage.forward(KA, *fwd, SB, S_N, s_N, kind, R, rowidx, True, x0, dx, du, dlam, dmu)
-        if back_propagated:
-            _bp_kernels().multipliers(kind, BPF, CH, BPI, True, dx, dlam, dmu, dmub)
-        viol = _initial_violation(CH, BPI, x0) if kind[0] == 3 and BPI[0, 3] > 0 else 0.0
-        if worst[0] > tol or viol > tol:
-            break  # an inconsistent linearisation: the reference's end of the phase
-        code = kern.exchange(ws.C, ws.Cx, ws.Cu, ws.Cb, ws.Cbx, Wc, Wb, dx, du, dmu, dmub,
-                             float(tol), float(feas), seen_buf, counts, nWc, nWb)
-        if code != kern.EXCHANGED:
-            status = "optimal" if code == kern.OPTIMAL else "ended"
-            break
-    if status == "optimal":  # (the loop is over: the visited sets are not needed)
-        keys = seen
+    qp_arrays = (*fwd, _f64(base.Hxx), _f64(base.Hxu), _f64(base.Huu), _f64(base.hx),
+                 _f64(base.hu), _f64(base.Cx), _f64(base.Cu), _f64(base.c), _f64(base.Cbx),
+                 _f64(base.cb), _f64(base.S_N), blocks.Ga, blocks.Ha, blocks.Ca, blocks.Cba,
+                 _f64(lin.C), _f64(lin.Cx), _f64(lin.Cu), _f64(lin.Cb), _f64(lin.Cbx), x0,
+                 float(tol), float(feas), thr, int(limit), S_N, s_N, SB, KA, Zuu, tau, pd,
+                 kind, R, rowidx)
+    # the whole phase in one compiled call (exchange_kernels); without the back-propagated
+    # stage kernels when no working set can need them (warmup.can_back_propagate's rule)
+    if ncs > 0 or nc > 2 * nu:
+        code = drv.exchange_phase(fill, *qp_arrays, bp.BPF, bp.BPG, bp.CH, BPI, bp.status,
+                                  bp.worst, scratch.Zbuf, scratch.info, dx, du, dlam, dmu,
+                                  dmub, Wc, Wb, seen_buf, counts, scratch.nWc, scratch.nWb,
+                                  scratch.out)
     else:
+        code = drv.exchange_phase_free(fill, *qp_arrays, scratch.Zbuf, scratch.info, dx, du,
+                                       dlam, dmu, dmub, Wc, Wb, seen_buf, counts,
+                                       scratch.nWc, scratch.nWb)
+    if fill:
+        base.cached(_BLOCKS_KEY, lambda: (blocks, fwd))
+    if code != _SOLVED:
         keys = {seen_buf[i].tobytes() for i in range(int(counts[3]))}
-    end = ExchangeEnd(status, int(counts[0]), int(counts[1]), int(counts[2]), keys)
-    if status == "optimal":
-        if BPI[N, 3] > 0 or BPI[N, 2] > 0:
-            term = bp.terminal(S_N, s_N)
-        else:
-            term = TerminalRows(S_N, s_N, np.zeros((0, nx)), _EMPTY, _EMPTY_2D, _EMPTY_IDX)
-        n1 = nx + 1
-        end.fac = Factorization(
-            K=KA[:, :, :nx], kff=KA[:, :, nx], Sa=SB[:N, : n1 * n1].reshape(N, n1, n1),
-            Zuu=Zuu, tau=tau, reduced_pd=pd, kinds=kind, solved={}, terminal=term,
-            data=base.with_working_set(Wc, Wb), inconsistent=float(worst[0]),
-            regularized=False,
-            backend=CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr, bp),
-        )
-        end.sol = StepSolution(dx, du, dlam, dmu, dmub, viol)
-    return end
+        return ExchangeEnd(_STATUS[code], int(counts[0]), int(counts[1]), int(counts[2]),
+                           keys)
+    # a KKT point of the QP: its Factorization and StepSolution (the loop is over, so the
+    # visited sets are not needed: ``seen`` is returned as it came)
+    if BPI[N, 3] > 0 or BPI[N, 2] > 0:
+        term = bp.terminal(S_N, s_N)
+    else:
+        term = TerminalRows(S_N, s_N, np.zeros((0, nx)), _EMPTY, _EMPTY_2D, _EMPTY_IDX)
+    fac = Factorization(
+        KA[:, :, :nx], KA[:, :, nx], SB[:N, : n1 * n1].reshape(N, n1, n1), Zuu, tau, pd,
+        kind, {}, term, base.with_working_set(Wc, Wb), float(bp.worst[0]), False,
+        CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr, bp))
+    # (the kernel's test summed in index order; the value reported is the reference's)
+    viol = _initial_violation(bp.CH, BPI, x0) if kind[0] == 3 and BPI[0, 3] > 0 else 0.0
+    return ExchangeEnd("optimal", int(counts[0]), int(counts[1]), int(counts[2]), seen, fac,
+                       StepSolution(dx, du, dlam, dmu, dmub, viol))
 
 
 def multiplier_gradients(

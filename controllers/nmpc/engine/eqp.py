@@ -123,6 +123,21 @@ class EQPData:
             self._derived[key] = build()
         return self._derived[key]  # type: ignore[no-any-return]
 
+    def lookup(self, key: Any) -> Any:
+        """The derived data stored under ``key`` by :meth:`cached`, or None.
+
+        Parameters
+        ----------
+        key
+            A hashable name of the derived quantity.
+
+        Returns
+        -------
+        object or None
+            The stored value (nothing is built); O(1).
+        """
+        return self._derived.get(key)
+
     def with_working_set(self, Wc: np.ndarray, Wb: np.ndarray) -> EQPData:
         """The same QP with other working sets (the derived data is shared).
 
