@@ -33,7 +33,7 @@ from typing import Any
 
 from . import numba as _numba
 from .back_propagation_kernels import chain, multipliers, terminal
-from .qp_kernels import EXCHANGED, OPTIMAL, exchange
+from .qp_kernels import EXCHANGED, OPTIMAL, _remember, exchange
 from .recursion_kernels import backward, determined, forward, prepare, setup
 
 _nb: Any = _numba()
@@ -100,7 +100,8 @@ def exchange_phase(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb
     Wc, Wb
         The loop's working sets (bool, changed in place by the exchanges).
     seen, counts, nWc, nWb
-        As :func:`.qp_kernels.exchange` (``counts[0]``, the solves, is updated here).
+        As :func:`.qp_kernels.exchange` (``counts[0]``, the solves, is updated here); with
+        ``counts[3] = 0`` the start working sets are stored as the first visited row.
     out
         float64 (2,) output: the initial violation of the last solve (index order) and
         1.0 when some stage of it was back-propagated (else 0.0).
@@ -120,6 +121,9 @@ def exchange_phase(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb
     if fill:
         prepare(fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, True, Ga, Ha, Ca,
                 Cba)
+    if counts[3] == 0:  # the start counts as visited (as in the reference loop)
+        _remember(seen, 0, Wc, Wb)
+        counts[3] = 1
     out[0] = 0.0
     out[1] = 0.0
     while counts[0] < limit:
@@ -211,6 +215,9 @@ def exchange_phase_free(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cb
     if fill:
         prepare(fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, True, Ga, Ha, Ca,
                 Cba)
+    if counts[3] == 0:  # the start counts as visited (as in the reference loop)
+        _remember(seen, 0, Wc, Wb)
+        counts[3] = 1
     while counts[0] < limit:
         code = setup(Wc, Wb, S_N_in, hx, True, S_N, s_N, SB, tau, pd, kind)
         if code & 1:  # working state rows at N: the back-propagated kernels' job

@@ -82,6 +82,10 @@ _SOLVED = 0  # (exchange_kernels.SOLVED, without importing numba here)
 _BLOCKS_KEY = ("compiled stage blocks", True)
 
 
+_asc = np.ascontiguousarray
+_F8 = np.dtype(np.float64)  # (a dtype object: ascontiguousarray's fastest argument)
+
+
 def _f64(a: Any) -> np.ndarray:
     """``a`` as a C-contiguous float64 array (no copy when it is one already)."""
     return np.ascontiguousarray(a, dtype=np.float64)
@@ -197,6 +201,8 @@ class _Scratch:
         float64 (2,): the exchange-phase kernel's initial violation and flag.
     seen
         bool (rows, N nc + (N+1) ncs): the visited working sets (grown on demand).
+    idle
+        The read-only back-propagation buffers of :meth:`idle_bp` (made on first use).
     """
 
     dims: tuple[int, int, int, int, int]
@@ -208,6 +214,7 @@ class _Scratch:
     x0: np.ndarray
     out: np.ndarray
     seen: np.ndarray
+    idle: BackPropagation | None = None
 
     @classmethod
     def of(cls, N: int, nx: int, nu: int, nc: int, ncs: int) -> _Scratch:
@@ -221,6 +228,16 @@ class _Scratch:
                      np.empty(nx), np.zeros(2), np.empty((0, N * nc + (N + 1) * ncs), np.bool_))
             _LOCAL.scratch = sc
         return sc
+
+    def idle_bp(self) -> BackPropagation:
+        """Zero, read-only back-propagation buffers of these dimensions (shared by the
+        results of the QPs without back-propagated stages)."""
+        if self.idle is None:
+            self.idle = BackPropagation.allocate(*self.dims)
+            for a in (self.idle.BPF, self.idle.BPG, self.idle.CH, self.idle.BPI,
+                      self.idle.status, self.idle.worst):
+                a.flags.writeable = False
+        return self.idle
 
     def seen_rows(self, rows: int) -> np.ndarray:
         """``seen`` with at least ``rows`` rows (contents of new rows undefined)."""
@@ -252,7 +269,8 @@ def compiled_exchange(
     Wc, Wb
         The loop's working sets: C-contiguous bool, changed in place.
     seen
-        The working sets visited so far (the reference's keys).
+        The working sets visited so far (the reference's keys); empty: only the start
+        ``Wc``/``Wb`` (the kernel records it, without a key built here).
     solves, adds, drops
         The loop's counts so far.
     limit
@@ -286,17 +304,20 @@ def compiled_exchange(
     if fill:
         blocks = StageBlocks(np.empty((N, n1, nz)), np.empty((N, nz, nz)),
                              np.empty((N, nc, nz)), np.empty((N, ncs, nz)), True)
-        fwd = (_f64(fx), _f64(base.fu), _f64(base.d))
+        fwd = (_asc(fx, _F8), _asc(base.fu, _F8), _asc(base.d, _F8))
     else:
         blocks, fwd = cached
     S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = stage_buffers(N, nx, nu)
-    bp = BackPropagation.allocate(N, nx, nu, nc, ncs)
+    full = ncs > 0 or nc > 2 * nu  # (warmup.can_back_propagate's rule)
+    scratch = _Scratch.of(N, nx, nu, nc, ncs)
+    # without back-propagated stages nothing writes or reads these buffers (all zero,
+    # read-only): the thread's shared set serves
+    bp = BackPropagation.allocate(N, nx, nu, nc, ncs) if full else scratch.idle_bp()
     BPI = bp.BPI
     thr = float(rank)
-    scratch = _Scratch.of(N, nx, nu, nc, ncs)
     # one row per visited working set (rows from counts[3] on are written before read)
     seen_buf = scratch.seen_rows(max(limit, solves) + 2 + len(seen))
-    for i, key in enumerate(seen):
+    for i, key in enumerate(seen):  # (the kernel adds the start when ``seen`` is empty)
         seen_buf[i] = np.frombuffer(key, dtype=np.bool_)
     counts = scratch.counts
     counts[0], counts[1], counts[2], counts[3] = solves, adds, drops, len(seen)
@@ -307,15 +328,16 @@ def compiled_exchange(
     dmub = np.empty((N + 1, ncs))
     x0 = scratch.x0
     x0[...] = dx0
-    qp_arrays = (*fwd, _f64(base.Hxx), _f64(base.Hxu), _f64(base.Huu), _f64(base.hx),
-                 _f64(base.hu), _f64(base.Cx), _f64(base.Cu), _f64(base.c), _f64(base.Cbx),
-                 _f64(base.cb), _f64(base.S_N), blocks.Ga, blocks.Ha, blocks.Ca, blocks.Cba,
-                 _f64(lin.C), _f64(lin.Cx), _f64(lin.Cu), _f64(lin.Cb), _f64(lin.Cbx), x0,
-                 float(tol), float(feas), thr, int(limit), S_N, s_N, SB, KA, Zuu, tau, pd,
-                 kind, R, rowidx)
+    a, F8 = _asc, _F8
+    qp_arrays = (*fwd, a(base.Hxx, F8), a(base.Hxu, F8), a(base.Huu, F8), a(base.hx, F8),
+                 a(base.hu, F8), a(base.Cx, F8), a(base.Cu, F8), a(base.c, F8),
+                 a(base.Cbx, F8), a(base.cb, F8), a(base.S_N, F8), blocks.Ga, blocks.Ha,
+                 blocks.Ca, blocks.Cba, a(lin.C, F8), a(lin.Cx, F8), a(lin.Cu, F8),
+                 a(lin.Cb, F8), a(lin.Cbx, F8), x0, float(tol), float(feas), thr, int(limit),
+                 S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx)
     # the whole phase in one compiled call (exchange_kernels); without the back-propagated
-    # stage kernels when no working set can need them (warmup.can_back_propagate's rule)
-    if ncs > 0 or nc > 2 * nu:
+    # stage kernels when no working set can need them
+    if full:
         code = drv.exchange_phase(fill, *qp_arrays, bp.BPF, bp.BPG, bp.CH, BPI, bp.status,
                                   bp.worst, scratch.Zbuf, scratch.info, dx, du, dlam, dmu,
                                   dmub, Wc, Wb, seen_buf, counts, scratch.nWc, scratch.nWb,
@@ -335,7 +357,7 @@ def compiled_exchange(
     if BPI[N, 3] > 0 or BPI[N, 2] > 0:
         term = bp.terminal(S_N, s_N)
     else:
-        term = TerminalRows(S_N, s_N, np.zeros((0, nx)), _EMPTY, _EMPTY_2D, _EMPTY_IDX)
+        term = TerminalRows(S_N, s_N, _no_rows(nx), _EMPTY, _EMPTY_2D, _EMPTY_IDX)
     fac = Factorization(
         KA[:, :, :nx], KA[:, :, nx], SB[:N, : n1 * n1].reshape(N, n1, n1), Zuu, tau, pd,
         kind, {}, term, base.with_working_set(Wc, Wb), float(bp.worst[0]), False,
@@ -369,10 +391,24 @@ def multiplier_gradients(
     hx, hu = lin.hx, lin.Hu
     hx_out = np.empty(hx.shape)
     hu_out = np.empty(hu.shape)
-    code = _kernels().multiplier_gradients(_f64(hx), _f64(hu), _f64(lin.Cx), _f64(lin.Cu),
-                                           _f64(lin.Cbx), _f64(mu), _f64(mub), hx_out,
+    a, F8 = _asc, _F8
+    code = _kernels().multiplier_gradients(a(hx, F8), a(hu, F8), a(lin.Cx, F8), a(lin.Cu, F8),
+                                           a(lin.Cbx, F8), a(mu, F8), a(mub, F8), hx_out,
                                            hu_out)
     return (hx_out if code & 2 else hx), (hu_out if code & 1 else hu)
+
+
+def _no_rows(nx: int) -> np.ndarray:
+    """A shared read-only (0, nx) array: the rows of a stage without any."""
+    rows = _NO_ROWS.get(nx)
+    if rows is None:
+        rows = np.zeros((0, nx))
+        rows.flags.writeable = False
+        _NO_ROWS[nx] = rows
+    return rows
+
+
+_NO_ROWS: dict[int, np.ndarray] = {}
 
 
 def _initial_violation(CH: np.ndarray, BPI: np.ndarray, x0: np.ndarray) -> float:

@@ -195,9 +195,10 @@ def solve_qp(
     # (the given working sets are not changed while the loop runs: no copy for the start)
     loop = _Loop(Wc, Wb, Iterate(it.x, it.u, it.lam, it.mu, it.mub, Wc, Wb),
                  start=(it.Wc, it.Wb))
-    loop.seen.add(loop.key())
     dx0 = x0 - it.x[0]
-    if options.strategy == "exchange":
+    if options.strategy != "exchange":
+        loop.seen.add(loop.key())
+    else:
         done = _exchange_phase(ocp, lin, dx0, base, budget, options, factorize, loop)
         if done is not None:
             return done
@@ -218,10 +219,12 @@ def _exchange_phase(
     Wc, Wb = loop.Wc, loop.Wb
     limit = min(budget - 1, options.exchange_limit)
     ended = False
-    if (options.compiled_exchange and base.N > 0 and base.nu > 0 and loop.solves < limit
+    if not (options.compiled_exchange and base.N > 0 and base.nu > 0 and loop.solves < limit
             and not loop.force_project and compiled.enabled()):
-        # the same solves on the compiled kernels without objects (compiled/qp.py); this
-        # loop takes over at a working set the kernel hands back
+        loop.seen.add(loop.key())
+    else:
+        # the same solves in one compiled call (compiled/qp.py; it records the start as
+        # visited); this loop takes over at a working set the kernel hands back
         end = _compiled_qp().compiled_exchange(
             lin, dx0, base, Wc, Wb, loop.seen, loop.solves, loop.adds, loop.drops, limit, tol,
             feas, options.tolerance.rank)

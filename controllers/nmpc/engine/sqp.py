@@ -449,11 +449,19 @@ class ActiveSetSQP:
         return data
 
     def _qp_options(self) -> QPOptions:
-        return QPOptions(tol=self.tol, tolerance=self.tolerance, strategy=self.strategy,
+        # (built again only when one of the attributes it reads changed)
+        key = (self.tol, self.tolerance, self.strategy, self.exchange_limit, self.multi_add,
+               self.multi_drop, self.block_tol, self.convexify)
+        kept = self.__dict__.get("_qp_options_kept")
+        if kept is not None and kept[0] == key:
+            return kept[1]  # type: ignore[no-any-return]
+        opts = QPOptions(tol=self.tol, tolerance=self.tolerance, strategy=self.strategy,
                          exchange_limit=self.exchange_limit, multi_add=self.multi_add,
                          multi_drop=self.multi_drop, block_tol=self.block_tol,
                          compiled_exchange=self.convexify in ("auto", "none"),
                          project_on_failure=self.convexify == "auto")
+        self.__dict__["_qp_options_kept"] = (key, opts)
+        return opts
 
     def _qp(self, lin: Linearization, it: Iterate, x0: np.ndarray, budget: int) -> QPOutcome:
         """The QP (2.75)/(2.79) at one linearisation, by the working-set loop."""
