@@ -62,9 +62,10 @@ def _initial_violation(CH, q, x0):
 
 @_njit
 def exchange_phase(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, S_N_in, Ga,
-                   Ha, Ca, Cba, C, Cx, Cu, Cb, lCbx, x0, tol, feas, thr, limit, S_N, s_N, SB, KA,
-                   Zall, tau, pd, kind, R, rowidx, BPF, BPG, CH, BPI, bstat, worst, Zbuf,
-                   info, dx, du, dlam, dmu, dmub, Wc, Wb, seen, counts, nWc, nWb, out):
+                   Ha, Ca, Cba, C, Cx, Cu, Cb, lCbx, x0, tol, feas, thr, limit, affine,
+                   convexify, reg, S_N, s_N, SB, KA, Zall, tau, pd, kind, R, rowidx, BPF, BPG,
+                   CH, BPI, bstat, worst, Zbuf, info, dx, du, dlam, dmu, dmub, Wc, Wb, seen,
+                   counts, nWc, nWb, out):
     """The exchange phase of one QP from the working sets ``Wc``/``Wb``.
 
     Parameters
@@ -88,6 +89,10 @@ def exchange_phase(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb
         Relative rank threshold.
     limit
         The phase's solve limit.
+    affine, convexify, reg
+        True, False and 0.0 (the affine terms on, no convexification): run-time values,
+        because the literal constants would give the stage kernels a second compiled
+        signature (``Literal[bool]``) beside the one the reference path's solves use.
     S_N, s_N, SB, KA, Zall, tau, pd, kind, R, rowidx
         The stage buffers (:func:`~controllers.nmpc.compiled.recursion.stage_buffers`).
     BPF, BPG, CH, BPI, bstat, worst
@@ -119,18 +124,18 @@ def exchange_phase(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb
     N = KA.shape[0]
     nu = KA.shape[1]
     if fill:
-        prepare(fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, True, Ga, Ha, Ca,
+        prepare(fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, affine, Ga, Ha, Ca,
                 Cba)
     if counts[3] == 0:  # the start counts as visited (as in the reference loop)
-        _remember(seen, 0, Wc, Wb)
+        _remember(seen, counts[3], Wc, Wb)
         counts[3] = 1
     out[0] = 0.0
     out[1] = 0.0
     while counts[0] < limit:
-        code = setup(Wc, Wb, S_N_in, hx, True, S_N, s_N, SB, tau, pd, kind)
+        code = setup(Wc, Wb, S_N_in, hx, affine, S_N, s_N, SB, tau, pd, kind)
         worst[0] = 0.0
         BPI[N, 3] = 0
-        if code & 1 and terminal(Wb, Cbx, cb, True, thr, CH, BPF, BPI, worst) < 0:
+        if code & 1 and terminal(Wb, Cbx, cb, affine, thr, CH, BPF, BPI, worst) < 0:
             return HANDOFF  # non-finite terminal rows: the reference's errors
         if code > 1:
             if nu > 2:  # the batched NumPy determined rule: the reference loop
@@ -144,7 +149,7 @@ def exchange_phase(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb
         while k >= 0:
             if not rows_in:
                 k = backward(k, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx,
-                             Zbuf, False, 0.0, thr, info)
+                             Zbuf, convexify, reg, thr, info)
                 if k < 0:  # -1: done; below: a Z_uu that is not positive definite
                     break
             back_propagated = True
@@ -164,9 +169,9 @@ def exchange_phase(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb
         for i in range(dmub.shape[0]):
             for j in range(dmub.shape[1]):
                 dmub[i, j] = 0.0
-        forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, True, x0, dx, du, dlam, dmu)
+        forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, affine, x0, dx, du, dlam, dmu)
         if back_propagated:
-            multipliers(kind, BPF, CH, BPI, True, dx, dlam, dmu, dmub)
+            multipliers(kind, BPF, CH, BPI, affine, dx, dlam, dmu, dmub)
         viol = 0.0
         if kind[0] == 3 and BPI[0, 3] > 0:
             viol = _initial_violation(CH, BPI[0, 3], x0)
@@ -183,9 +188,10 @@ def exchange_phase(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb
 
 @_njit
 def exchange_phase_free(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, S_N_in,
-                        Ga, Ha, Ca, Cba, C, Cx, Cu, Cb, lCbx, x0, tol, feas, thr, limit, S_N, s_N,
-                        SB, KA, Zall, tau, pd, kind, R, rowidx, Zbuf, info, dx, du, dlam,
-                        dmu, dmub, Wc, Wb, seen, counts, nWc, nWb):
+                        Ga, Ha, Ca, Cba, C, Cx, Cu, Cb, lCbx, x0, tol, feas, thr, limit,
+                        affine, convexify, reg, S_N, s_N, SB, KA, Zall, tau, pd, kind, R,
+                        rowidx, Zbuf, info, dx, du, dlam, dmu, dmub, Wc, Wb, seen, counts, nWc,
+                        nWb):
     """:func:`exchange_phase` for a problem without back-propagated stages.
 
     For problems whose working sets cannot hold more rows at a stage than it has inputs
@@ -198,7 +204,7 @@ def exchange_phase_free(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cb
     ----------
     fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, S_N_in
         As :func:`exchange_phase`.
-    Ga, Ha, Ca, Cba, C, Cx, Cu, Cb, lCbx, x0, tol, feas, thr, limit
+    Ga, Ha, Ca, Cba, C, Cx, Cu, Cb, lCbx, x0, tol, feas, thr, limit, affine, convexify, reg
         As :func:`exchange_phase` (``Cbx`` also gives the exchange's state rows).
     S_N, s_N, SB, KA, Zall, tau, pd, kind, R, rowidx, Zbuf, info
         As :func:`exchange_phase`.
@@ -213,13 +219,13 @@ def exchange_phase_free(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cb
     N = KA.shape[0]
     nu = KA.shape[1]
     if fill:
-        prepare(fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, True, Ga, Ha, Ca,
+        prepare(fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cbx, cb, affine, Ga, Ha, Ca,
                 Cba)
     if counts[3] == 0:  # the start counts as visited (as in the reference loop)
-        _remember(seen, 0, Wc, Wb)
+        _remember(seen, counts[3], Wc, Wb)
         counts[3] = 1
     while counts[0] < limit:
-        code = setup(Wc, Wb, S_N_in, hx, True, S_N, s_N, SB, tau, pd, kind)
+        code = setup(Wc, Wb, S_N_in, hx, affine, S_N, s_N, SB, tau, pd, kind)
         if code & 1:  # working state rows at N: the back-propagated kernels' job
             return HANDOFF
         if code > 1:
@@ -229,7 +235,7 @@ def exchange_phase_free(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cb
         for i in range(info.shape[0]):
             info[i] = 0
         k = backward(N - 1, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbuf,
-                     False, 0.0, thr, info)
+                     convexify, reg, thr, info)
         if k != -1:  # k >= 0: a back-propagated stage; below -1: Z_uu not PD
             return NOT_CONVEX if k < -1 else HANDOFF
         counts[0] += 1
@@ -239,7 +245,7 @@ def exchange_phase_free(fill, fx, fu, d, Hxx, Hxu, Huu, hx, hu, qCx, qCu, qc, Cb
         for i in range(dmub.shape[0]):
             for j in range(dmub.shape[1]):
                 dmub[i, j] = 0.0
-        forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, True, x0, dx, du, dlam, dmu)
+        forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, affine, x0, dx, du, dlam, dmu)
         code = exchange(C, Cx, Cu, Cb, lCbx, Wc, Wb, dx, du, dmu, dmub, tol, feas, seen,
                         counts, nWc, nWb)
         if code != EXCHANGED:

@@ -334,7 +334,7 @@ def compiled_exchange(
                  a(base.Cbx, F8), a(base.cb, F8), a(base.S_N, F8), blocks.Ga, blocks.Ha,
                  blocks.Ca, blocks.Cba, a(lin.C, F8), a(lin.Cx, F8), a(lin.Cu, F8),
                  a(lin.Cb, F8), a(lin.Cbx, F8), x0, float(tol), float(feas), thr, int(limit),
-                 S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx)
+                 True, False, 0.0, S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx)
     # the whole phase in one compiled call (exchange_kernels); without the back-propagated
     # stage kernels when no working set can need them
     if full:
