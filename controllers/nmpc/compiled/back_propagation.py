@@ -192,9 +192,7 @@ def warm_back_propagation() -> None:
     working terminal row of a process, which can fall inside a timed MPC step; a warm-up
     calls this first.  It factorises and solves a two-stage QP whose stage 1 holds two
     rows on one input and whose terminal state row works (one signature of ``chain``,
-    ``terminal`` and ``multipliers``; the kernels take float64/bool/int64 arrays only),
-    and runs one solve of it through the exchange-phase kernel that calls them
-    (:func:`.exchange_kernels.exchange_phase`).
+    ``terminal`` and ``multipliers``; the kernels take float64/bool/int64 arrays only).
 
     Returns
     -------
@@ -219,11 +217,3 @@ def warm_back_propagation() -> None:
     data.Cx[1, 1, 0] = -1.0
     fac = factorize_compiled(data, DEFAULT, False, 1e-8, True, False)
     fac.forward(np.zeros(nx))  # (the multiplier kernel)
-    # the exchange phase's kernel with these stages (qp.compiled_exchange on this QP)
-    from types import SimpleNamespace
-
-    from .qp import compiled_exchange
-
-    lin = SimpleNamespace(C=data.c, Cx=data.Cx, Cu=data.Cu, Cb=data.cb, Cbx=data.Cbx)
-    compiled_exchange(lin, np.zeros(nx), data, data.Wc.copy(), data.Wb.copy(), set(), 0,  # type: ignore[arg-type]
-                      0, 0, 1, 1e-9, 1e-9, DEFAULT.rank)

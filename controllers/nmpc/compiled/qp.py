@@ -43,7 +43,8 @@ from ..engine.factorization import Factorization, StepSolution, TerminalRows
 from ..engine.recursion import StageBlocks
 from ..problem import Linearization
 from .back_propagation import BackPropagation
-from .recursion import CompiledStages, stage_buffers
+from .recursion import CompiledStages, _bp_kernels, stage_buffers
+from .recursion import _kernels as _recursion_kernels
 
 __all__ = ["ExchangeEnd", "ExchangeWorkspace", "compiled_exchange", "multiplier_gradients"]
 
@@ -64,20 +65,6 @@ def _kernels() -> Any:
     return _KERNELS[0]
 
 
-def _driver() -> Any:
-    """The compiled exchange phase (:mod:`.exchange_kernels`, compiled or loaded on first
-    use)."""
-    if not _DRIVER:
-        from . import exchange_kernels
-
-        _DRIVER.append(exchange_kernels)
-    return _DRIVER[0]
-
-
-_DRIVER: list[Any] = []
-#: :func:`.exchange_kernels.exchange_phase`'s return codes as ExchangeEnd statuses
-_STATUS = ("optimal", "ended", "not_convex", "handoff")
-_SOLVED = 0  # (exchange_kernels.SOLVED, without importing numba here)
 #: the key of the compiled stage blocks in EQPData.cached (as factorize_compiled's)
 _BLOCKS_KEY = ("compiled stage blocks", True)
 
@@ -197,8 +184,6 @@ class _Scratch:
         int64 (4,): the exchange kernel's counts.
     x0
         float64 (nx,): the initial-state perturbation.
-    out
-        float64 (2,): the exchange-phase kernel's initial violation and flag.
     seen
         bool (rows, N nc + (N+1) ncs): the visited working sets (grown on demand).
     idle
@@ -212,7 +197,6 @@ class _Scratch:
     info: np.ndarray
     counts: np.ndarray
     x0: np.ndarray
-    out: np.ndarray
     seen: np.ndarray
     idle: BackPropagation | None = None
 
@@ -225,7 +209,7 @@ class _Scratch:
             nz = nx + 1 + nu
             sc = cls(dims, np.empty((N, nc), np.bool_), np.empty((N + 1, ncs), np.bool_),
                      np.empty((nz, nz)), np.zeros(4, np.int64), np.zeros(4, np.int64),
-                     np.empty(nx), np.zeros(2), np.empty((0, N * nc + (N + 1) * ncs), np.bool_))
+                     np.empty(nx), np.empty((0, N * nc + (N + 1) * ncs), np.bool_))
             _LOCAL.scratch = sc
         return sc
 
@@ -291,14 +275,14 @@ def compiled_exchange(
     ``"none"``): this path never convexifies, it hands a Z_uu that is not positive
     definite to the reference.  Cost: see the module.
     """
-    drv = _DRIVER[0] if _DRIVER else _driver()
+    stage = _recursion_kernels()
     fx = base.fx
     N, nx, nu = fx.shape[0], fx.shape[1], base.fu.shape[2]
     nc, ncs = base.Cx.shape[1], base.Cbx.shape[1]
     n1 = nx + 1
     nz = n1 + nu
     # the stage blocks are shared with the reference path's solves of this QP (the
-    # cache of factorize_compiled): filled by the kernel when they are not there yet
+    # cache of factorize_compiled): filled here when they are not there yet
     cached = base.lookup(_BLOCKS_KEY)
     fill = cached is None
     if fill:
@@ -317,7 +301,7 @@ def compiled_exchange(
     thr = float(rank)
     # one row per visited working set (rows from counts[3] on are written before read)
     seen_buf = scratch.seen_rows(max(limit, solves) + 2 + len(seen))
-    for i, key in enumerate(seen):  # (the kernel adds the start when ``seen`` is empty)
+    for i, key in enumerate(seen):
         seen_buf[i] = np.frombuffer(key, dtype=np.bool_)
     counts = scratch.counts
     counts[0], counts[1], counts[2], counts[3] = solves, adds, drops, len(seen)
@@ -329,29 +313,30 @@ def compiled_exchange(
     x0 = scratch.x0
     x0[...] = dx0
     a, F8 = _asc, _F8
+    # (fx, fu, d, Hxx, Hxu, Huu, hx, hu, Cx, Cu, c, Cbx, cb) of the QP, S(N), the stage
+    # blocks, the linearisation's constraint values and rows, and the stage buffers
     qp_arrays = (*fwd, a(base.Hxx, F8), a(base.Hxu, F8), a(base.Huu, F8), a(base.hx, F8),
                  a(base.hu, F8), a(base.Cx, F8), a(base.Cu, F8), a(base.c, F8),
                  a(base.Cbx, F8), a(base.cb, F8), a(base.S_N, F8), blocks.Ga, blocks.Ha,
                  blocks.Ca, blocks.Cba, a(lin.C, F8), a(lin.Cx, F8), a(lin.Cu, F8),
-                 a(lin.Cb, F8), a(lin.Cbx, F8), x0, float(tol), float(feas), thr, int(limit),
-                 True, False, 0.0, S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx)
-    # the whole phase in one compiled call (exchange_kernels); without the back-propagated
-    # stage kernels when no working set can need them
-    if full:
-        code = drv.exchange_phase(fill, *qp_arrays, bp.BPF, bp.BPG, bp.CH, BPI, bp.status,
-                                  bp.worst, scratch.Zbuf, scratch.info, dx, du, dlam, dmu,
-                                  dmub, Wc, Wb, seen_buf, counts, scratch.nWc, scratch.nWb,
-                                  scratch.out)
-    else:
-        code = drv.exchange_phase_free(fill, *qp_arrays, scratch.Zbuf, scratch.info, dx, du,
-                                       dlam, dmu, dmub, Wc, Wb, seen_buf, counts,
-                                       scratch.nWc, scratch.nWb)
+                 a(lin.Cb, F8), a(lin.Cbx, F8), x0, S_N, s_N, SB, KA, Zuu, tau, pd, kind, R,
+                 rowidx)
+    if fill:  # (the stage blocks of compiled_stage_blocks, into the QP's cache below)
+        stage.prepare(*qp_arrays[:13], True, blocks.Ga, blocks.Ha, blocks.Ca, blocks.Cba)
+    if not seen:  # the start counts as visited (solve_qp's loop has it in its keys)
+        off = N * nc
+        row = seen_buf[0]
+        row[:off] = Wc.reshape(-1)
+        row[off:] = Wb.reshape(-1)
+        counts[3] = 1
+    status, bp = _solves(stage, qp_arrays, bp, full, scratch, dx, du, dlam, dmu, dmub, Wc,
+                         Wb, seen_buf, counts, float(tol), float(feas), thr, int(limit))
+    BPI = bp.BPI
     if fill:
         base.cached(_BLOCKS_KEY, lambda: (blocks, fwd))
-    if code != _SOLVED:
+    if status != "optimal":
         keys = {seen_buf[i].tobytes() for i in range(int(counts[3]))}
-        return ExchangeEnd(_STATUS[code], int(counts[0]), int(counts[1]), int(counts[2]),
-                           keys)
+        return ExchangeEnd(status, int(counts[0]), int(counts[1]), int(counts[2]), keys)
     # a KKT point of the QP: its Factorization and StepSolution (the loop is over, so the
     # visited sets are not needed: ``seen`` is returned as it came)
     if BPI[N, 3] > 0 or BPI[N, 2] > 0:
@@ -362,10 +347,78 @@ def compiled_exchange(
         KA[:, :, :nx], KA[:, :, nx], SB[:N, : n1 * n1].reshape(N, n1, n1), Zuu, tau, pd,
         kind, {}, term, base.with_working_set(Wc, Wb), float(bp.worst[0]), False,
         CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr, bp))
-    # (the kernel's test summed in index order; the value reported is the reference's)
     viol = _initial_violation(bp.CH, BPI, x0) if kind[0] == 3 and BPI[0, 3] > 0 else 0.0
     return ExchangeEnd("optimal", int(counts[0]), int(counts[1]), int(counts[2]), seen, fac,
                        StepSolution(dx, du, dlam, dmu, dmub, viol))
+
+
+def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, full: bool,
+            scratch: _Scratch, dx: np.ndarray, du: np.ndarray, dlam: np.ndarray,
+            dmu: np.ndarray, dmub: np.ndarray, Wc: np.ndarray, Wb: np.ndarray,
+            seen: np.ndarray, counts: np.ndarray, tol: float, feas: float, thr: float,
+            limit: int) -> tuple[str, BackPropagation]:
+    """The solves and exchanges of :func:`compiled_exchange` on the stage kernels; returns
+    the end's status and the back-propagation buffers of the last solve (``bp`` itself,
+    or real ones made at the first back-propagated stage when ``bp`` is the idle set)."""
+    (fx, fu, d, _Hxx, _Hxu, _Huu, hx, _hu, _qCx, _qCu, _qc, Cbx, cb, S_N_in, Ga, Ha, Ca,
+     Cba, C, Cx, Cu, Cb, lCbx, x0, S_N, s_N, SB, KA, Zuu, tau, pd, kind, R,
+     rowidx) = qp_arrays
+    kern = _kernels()
+    N, nu = KA.shape[0], KA.shape[1]
+    Zbuf, info = scratch.Zbuf, scratch.info
+    while counts[0] < limit:
+        # the backward run of factorize_compiled without convexification; a working set
+        # it cannot take alone goes back to the reference loop unsolved
+        code = stage.setup(Wc, Wb, S_N_in, hx, True, S_N, s_N, SB, tau, pd, kind)
+        if full:
+            bp.worst[0] = 0.0
+            bp.BPI[N, 3] = 0
+        if code & 1 and _bp_kernels().terminal(Wb, Cbx, cb, True, thr, bp.CH, bp.BPF, bp.BPI,
+                                               bp.worst) < 0:
+            return "handoff", bp  # non-finite terminal rows: the reference's errors
+        if code > 1:
+            if nu > 2:  # the batched NumPy determined rule: the reference loop
+                return "handoff", bp
+            stage.determined(Wc, Ca, thr, kind, rowidx, R)
+        info[:] = 0
+        k = N - 1
+        rows_in = bool(code & 1) and bp.BPI[N, 3] > 0
+        back_propagated = bool(code & 1)  # (terminal rows, or a chain below)
+        while k >= 0:
+            if not rows_in:
+                k = stage.backward(k, Ga, Ha, SB, KA, Zuu, tau, pd, kind, Wc, Wb, Ca, R,
+                                   rowidx, Zbuf, False, 0.0, thr, info)
+                if k < 0:  # -1: done; below: a Z_uu that is not positive definite
+                    break
+            if not full:  # the first back-propagated stage of this QP: real buffers
+                bp = BackPropagation.allocate(*scratch.dims)
+                full = True
+            back_propagated = True
+            _bp_kernels().chain(k, Ga, Ha, Ca, Cba, Wc, Wb, SB, KA, Zuu, tau, pd, kind,
+                                bp.BPF, bp.BPG, bp.CH, bp.BPI, thr, bp.status, bp.worst)
+            if bp.status[0] != 0:  # a stage for the reference routine (and its messages)
+                k = -2
+                break
+            k = int(bp.status[1])
+            rows_in = False
+        if k != -1:  # below -1: a Z_uu that is not positive definite (-2: for the chain)
+            return ("not_convex" if k < -2 else "handoff"), bp
+        counts[0] += 1
+        dmu.fill(0.0)
+        dmub.fill(0.0)
+        stage.forward(KA, fx, fu, d, SB, S_N, s_N, kind, R, rowidx, True, x0, dx, du, dlam,
+                      dmu)
+        if back_propagated:
+            _bp_kernels().multipliers(kind, bp.BPF, bp.CH, bp.BPI, True, dx, dlam, dmu, dmub)
+        viol = (_initial_violation(bp.CH, bp.BPI, x0) if kind[0] == 3 and bp.BPI[0, 3] > 0
+                else 0.0)
+        if bp.worst[0] > tol or viol > tol:
+            return "ended", bp  # an inconsistent linearisation: the reference's end
+        code = kern.exchange(C, Cx, Cu, Cb, lCbx, Wc, Wb, dx, du, dmu, dmub, tol, feas, seen,
+                             counts, scratch.nWc, scratch.nWb)
+        if code != kern.EXCHANGED:
+            return ("optimal" if code == kern.OPTIMAL else "ended"), bp
+    return "ended", bp
 
 
 def multiplier_gradients(
