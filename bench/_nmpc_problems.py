@@ -4,11 +4,12 @@ Each :class:`LoopProblem` is written once -- right-hand side, stage and terminal
 :mod:`controllers.nmpc.ops` and element arithmetic, so the same Python functions evaluate
 on numbers, on sympy symbols (our tracing) and on CasADi ``SX`` elements -- and turned into
 
-* :meth:`LoopProblem.ocp`: an :class:`~controllers.nmpc.OptimalControlProblem` (RK4, one
-  step per sample; input bounds as mixed constraints ``C(x, u) <= 0`` at k = 0..N-1,
+* :meth:`LoopProblem.ocp`: an :class:`~controllers.nmpc.OptimalControlProblem` (one RK4
+  or explicit-Euler step per sample, :attr:`LoopProblem.method`; input bounds as mixed
+  constraints ``C(x, u) <= 0`` at k = 0..N-1,
   state bounds as ``Cbar(x) <= 0`` at k = 1..N);
 * :func:`casadi_nlp`: the multiple-shooting NLP of the *same* per-step problem for CasADi
-  (the same RK4 step, the same costs; the input and state bounds as simple bounds
+  (the same RK4 or Euler step, the same costs; the input and state bounds as simple bounds
   ``lbx/ubx`` on the same stages, the initial state as the parameter ``p``).
 
 The closed loop (bench/nmpc_loop_bench.py) drives :meth:`LoopProblem.plant` -- the model
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from cases.ship_steering import GLOBALIZATIONS, ship_ode
 from controllers.nmpc import OptimalControlProblem, integrate, ops
 
 #: input gain of the plant relative to the model (10 % plant mismatch)
@@ -53,6 +55,10 @@ class LoopProblem:
     kicks: dict[int, np.ndarray] = field(default_factory=dict)
     #: cold-start rule of the off-line k = 0 solve (the solvers' ``initialization``)
     initialization: str = "auto"
+    #: the model's discretisation, one step per sample: "rk4" or "euler"
+    method: str = "rk4"
+    #: further options of our two solvers (e.g. the ship's globalisation)
+    options: dict[str, str] = field(default_factory=dict)
 
     def ocp(self) -> OptimalControlProblem:
         """The per-step problem as an OptimalControlProblem (traced, generated derivatives)."""
@@ -72,7 +78,7 @@ class LoopProblem:
 
         return OptimalControlProblem.from_continuous(
             self.nx, self.nu, self.N, self.ode, self.stage_cost, self.terminal_cost,
-            cons, state, dt=self.dt, method="rk4")
+            cons, state, dt=self.dt, method=self.method)
 
     def plant(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The true system: input gain :data:`MISMATCH`, four RK4 substeps per sample."""
@@ -161,9 +167,32 @@ def unicycle(N: int = 25, dt: float = 0.1) -> LoopProblem:
         kicks={20: np.array([0.0, 0.8, 0.0]), 40: np.array([0.0, -0.8, 0.0])})
 
 
+# ------------------------------------------------------------------------------- the ship
+def ship(N: int = 140, dt: float = 0.1) -> LoopProblem:
+    """The ship-steering problem of the NMPC bench's "ship MPC step N=140" row, in a loop.
+
+    The per-step problem of ``bench/nmpc_bench.py::ship_ocp`` -- (2.87)-(2.90), explicit
+    Euler with T = 0.1 min, stage cost 0.1 u_r^2 + 10 (u_t^2 + 0.01^2)^{3/4}, terminal cost
+    2000 |p|^2, 0.02 <= u_r <= 0.61, |u_t| <= 0.215 -- with this module's plant (10 %
+    weaker inputs, RK4 substeps of the ODE, so the Euler model is a second mismatch) and
+    kicks of the heading at steps 20 and 40.  The largest problem of the loop bench
+    (5 states, 2 inputs, N = 140).  Our solvers use the ship case's "filter" options
+    (inertia convexification, filter line search): with the default merit line search
+    the k = 0 solve from the rollout needs 889 QP solves and a step of the loop 2373."""
+    return LoopProblem(
+        "ship steering", 5, 2, N, dt, ship_ode,
+        lambda x, u: 0.1 * u[0] ** 2 + 10.0 * ops.smooth_pow_abs(u[1], 1.5, 1e-2),
+        lambda x: 2000.0 * (x[0] ** 2 + x[1] ** 2),
+        np.array([0.02, -0.215]), np.array([0.61, 0.215]),
+        np.array([3.0, 0.0, np.pi / 3, 0.0, 0.25]),
+        kicks={20: np.array([0.0, 0.0, 0.3, 0.0, 0.0]),
+               40: np.array([0.0, 0.0, -0.3, 0.0, 0.0])},
+        method="euler", options=dict(GLOBALIZATIONS["filter"]))
+
+
 def problems() -> list[LoopProblem]:
-    """The three problem classes of issue 18, in the order of its table."""
-    return [van_der_pol(), cart_pole(), unicycle()]
+    """The three problem classes of issue 18, in the order of its table, then the ship."""
+    return [van_der_pol(), cart_pole(), unicycle(), ship()]
 
 
 # ----------------------------------------------------------------- CasADi transcription
@@ -171,7 +200,8 @@ def casadi_nlp(p: LoopProblem) -> dict[str, Any]:
     """The multiple-shooting NLP of ``p``'s per-step problem for CasADi.
 
     Variables w = (x_0, u_0, x_1, u_1, ..., x_N), constraints g = (x_0 - p,
-    F(x_k, u_k) - x_{k+1} for k < N) = 0 with F one RK4 step of ``p.ode``; the bounds of
+    F(x_k, u_k) - x_{k+1} for k < N) = 0 with F one RK4 step of ``p.ode`` (one Euler step
+    when ``p.method`` is "euler"); the bounds of
     u_k (k < N) and of x_k (k >= 1) as ``lbx/ubx``.  Returns the ``nlp`` dict and the
     ``lbx, ubx, lbg, ubg`` arrays (NumPy)."""
     import casadi as ca
@@ -184,11 +214,14 @@ def casadi_nlp(p: LoopProblem) -> dict[str, Any]:
     X, U = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
     xe, ue = [X[i] for i in range(nx)], [U[i] for i in range(nu)]
     ode = ca.Function("ode", [X, U], [ca.vertcat(*p.ode(xe, ue))])
-    k1 = ode(X, U)
-    k2 = ode(X + dt / 2 * k1, U)
-    k3 = ode(X + dt / 2 * k2, U)
-    k4 = ode(X + dt * k3, U)
-    F = ca.Function("F", [X, U], [X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    if p.method == "euler":
+        F = ca.Function("F", [X, U], [X + dt * ode(X, U)])
+    else:
+        k1 = ode(X, U)
+        k2 = ode(X + dt / 2 * k1, U)
+        k3 = ode(X + dt / 2 * k2, U)
+        k4 = ode(X + dt * k3, U)
+        F = ca.Function("F", [X, U], [X + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
     L = ca.Function("L", [X, U], [p.stage_cost(xe, ue)])
     Phi = ca.Function("Phi", [X], [p.terminal_cost(xe)])
     P = ca.SX.sym("p", nx)

@@ -20,6 +20,7 @@ import numpy as np
 
 from bench._nmpc_warm import warm_kernels
 from cases.inverted_pendulum import BENCH_Q, X_UP, benchmark_ocp, pendulum_ode
+from cases.ship_steering import ship_ode
 from controllers.nmpc import ActiveSetSQP, InPASQP, OptimalControlProblem, compiled, integrate, ops
 
 XR = X_UP
@@ -29,18 +30,6 @@ DT = 0.1
 def pendulum_ocp(N: int) -> OptimalControlProblem:
     """The tests' and benchmarks' pendulum problem (no state constraint)."""
     return benchmark_ocp(N)
-
-
-def ship_ode(x: Any, u: Any) -> Any:
-    a, b, c, r1, f, W = 1.084, 0.62, 3.553, -0.0375, 0.86, 0.067
-    turn = r1 * x[3]
-    return np.array([
-        x[4] * ops.cos(x[2]) - turn * ops.sin(x[2]),
-        x[4] * ops.sin(x[2]) + turn * ops.cos(x[2]),
-        x[3],
-        -a * x[3] - b * x[3] ** 3 + c * u[0],
-        -f * x[4] - W * x[3] ** 2 + u[1],
-    ])
 
 
 def ship_ocp(N: int = 140, dt: float = 0.1) -> OptimalControlProblem:

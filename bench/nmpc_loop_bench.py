@@ -1,8 +1,9 @@
-"""MPC loops of the three problem classes of issue 18 against CasADi (same per-step problem).
+"""MPC loops of the three problem classes of issue 18 and the ship against CasADi.
 
 Problems (bench/_nmpc_problems.py): a Van der Pol oscillator with a state bound (N = 20),
-a force-limited cart-pole (N = 30) and a unicycle tracking a circle with two inputs
-(N = 25); 10 % weaker input gain in the plant, state kicks at steps 20 and 40, 60 steps.
+a force-limited cart-pole (N = 30), a unicycle tracking a circle with two inputs
+(N = 25) and the ship steering problem of the NMPC bench (5 states, 2 inputs, N = 140);
+10 % weaker input gain in the plant, state kicks at steps 20 and 40, 60 steps.
 
 Per step, all four solvers solve the *same* problem at the *same* measured state: the
 plant is driven by InPA-SQP's input, and each solver warm-starts from its own previous
@@ -37,6 +38,8 @@ from controllers.nmpc import ActiveSetSQP, InPASQP, NMPCResult
 AGREE = 1e-6
 STEPS = 60
 TOL = 1e-8
+#: problems with a longer horizon run their loop once in quick mode
+LONG_HORIZON = 100
 OURS = ("InPASQP", "ActiveSetSQP")
 PEERS = ("CasADi sqpmethod+qrqp", "CasADi IPOPT (warm)")
 
@@ -45,9 +48,9 @@ class _Ours:
     """One of our solvers in the loop: ``step`` at the measured state."""
 
     def __init__(self, cls: type, ocp: Any, init: NMPCResult | None, x0: np.ndarray,
-                 initialization: str) -> None:
+                 initialization: str, options: dict[str, str]) -> None:
         self.solver = cls(ocp, tol=TOL, max_iter=500, raise_on_failure=False,
-                          initialization=initialization)
+                          initialization=initialization, **options)
         res = self.solver.solve(x0, warm_start=init) if init is not None else self.solver.solve(x0)
         self.first = res
 
@@ -117,9 +120,9 @@ def _active(res: NMPCResult) -> bool:
 def _one_run(p: LoopProblem, ocp: Any, peers: tuple[dict[str, Any], dict[str, Any]] | str,
              steps: int) -> dict[str, Any]:
     """One pass of the closed loop with fresh solvers (the off-line k = 0 solve untimed)."""
-    inpa = _Ours(InPASQP, ocp, None, p.x0, p.initialization)
+    inpa = _Ours(InPASQP, ocp, None, p.x0, p.initialization, p.options)
     runners: dict[str, Any] = {OURS[0]: inpa, OURS[1]: _Ours(ActiveSetSQP, ocp, inpa.first, p.x0,
-                                                              p.initialization)}
+                                                              p.initialization, p.options)}
     if not isinstance(peers, str):
         made, data = peers
         for name, solver in made.items():
@@ -209,12 +212,13 @@ def _rows(p: LoopProblem, r: dict[str, Any], steps: int) -> list[dict[str, Any]]
 
 
 def run(quick: bool = False) -> list[dict[str, Any]]:
-    """Rows of the three MPC loops (see the module docstring).
+    """Rows of the four MPC loops (see the module docstring).
 
     Parameters
     ----------
     quick
-        Three repeats of each loop instead of five (about 15 s with warm caches).
+        Three repeats of each loop instead of five, one of the ship's (N = 140 >
+        :data:`LONG_HORIZON`): about 1 min with warm caches.
 
     Returns
     -------
@@ -224,7 +228,10 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     """
     rows: list[dict[str, Any]] = []
     for p in problems():
-        rows += _rows(p, loop(p, STEPS, 3 if quick else 5), STEPS)
+        repeats = 3 if quick else 5
+        if quick and p.N > LONG_HORIZON:
+            repeats = 1
+        rows += _rows(p, loop(p, STEPS, repeats), STEPS)
     return rows
 
 

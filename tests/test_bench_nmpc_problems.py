@@ -21,7 +21,8 @@ def _w(p, xs, us):
     return np.concatenate([np.concatenate([xs[k], us[k]]) for k in range(p.N)] + [xs[p.N]])
 
 
-@pytest.mark.parametrize("make", [P.van_der_pol, P.cart_pole, P.unicycle])
+@pytest.mark.parametrize("make", [P.van_der_pol, P.cart_pole, P.unicycle,
+                                  lambda: P.ship(N=12)])
 def test_casadi_transcription_is_our_problem(make):
     p = make()
     ocp = p.ocp()
@@ -34,7 +35,7 @@ def test_casadi_transcription_is_our_problem(make):
         xs = np.asarray(ocp.simulate(p.x0, us))
         w = _w(p, xs, us)
         J, g = (np.asarray(v).ravel() for v in f(w, p.x0))
-        assert np.abs(g).max() <= 1e-9  # same RK4 step, same initial-state constraint
+        assert np.abs(g).max() <= 1e-9  # same RK4/Euler step, same initial-state constraint
         J_ours = sum(float(p.stage_cost(xs[k], us[k])) for k in range(p.N))
         J_ours += float(p.terminal_cost(xs[p.N]))
         assert J[0] == pytest.approx(J_ours, rel=1e-12, abs=1e-12)
