@@ -204,12 +204,9 @@ def casadi_nlp(p: LoopProblem) -> dict[str, Any]:
     when ``p.method`` is "euler"); the bounds of
     u_k (k < N) and of x_k (k >= 1) as ``lbx/ubx``.  Returns the ``nlp`` dict and the
     ``lbx, ubx, lbg, ubg`` arrays (NumPy)."""
-    import casadi as ca
+    from bench._casadi_ocp import casadi_module
 
-    try:  # the models call NumPy on SX values: keep CasADi's legacy result types
-        ca.GlobalOptions.setNumpyMode(-1)  # (silently; casadi >= 3.8 warns otherwise)
-    except AttributeError:
-        pass
+    ca = casadi_module()
     nx, nu, N, dt = p.nx, p.nu, p.N, p.dt
     X, U = ca.SX.sym("x", nx), ca.SX.sym("u", nu)
     xe, ue = [X[i] for i in range(nx)], [U[i] for i in range(nu)]

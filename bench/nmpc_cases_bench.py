@@ -6,7 +6,9 @@ steps of the loop (per-step medians over repeated identical runs, the protocol o
 records the verification: both chapter-2 solvers give the same closed loop (and the
 case's constraint holds); the SciPy SLSQP reference is timed on the same problems as
 a peer.  The DC/DC rows state the per-step time against the 150 µs / 300 µs sampling
-budgets of 3.1.
+budgets of 3.1; CasADi sqpmethod+qrqp and warm IPOPT solve the same DC/DC problem
+(bench/_casadi_ocp.py) at the states InPA-SQP's loop measured, and their rows say the
+largest difference of their phase shift from InPA-SQP's.
 
 Every model's compiled kernels are built (or loaded from the disk cache) and every solver
 has run once before its timed loop (:func:`bench._nmpc_warm.warm_kernels` and an untimed
@@ -22,6 +24,9 @@ from typing import Any
 import numpy as np
 
 from bench._nmpc_warm import warm_kernels
+
+#: largest difference of an applied input from InPA-SQP's that counts as "the same input"
+AGREE = 1e-6
 
 
 def _row(case: str, library: str, secs: np.ndarray | None, ok: bool, note: str) -> dict[str, Any]:
@@ -102,6 +107,49 @@ def _dcdc(quick: bool) -> list[dict[str, Any]]:
                              f"{np.median(secs)/budget:.1f}x; over budget in "
                              f"{np.mean(secs > budget)*100:.0f}% of steps; "
                              f"mean iterations {np.mean(run.log.iterations[1:]):.2f}"))
+            if kind == "inpa":
+                inpa_run = run
+        peers = _dcdc_peers(s, inpa_run, f"dcdc overload Ts={sampling} N=10")
+        inpa_row = rows[-2]
+        for peer in peers:
+            if peer["median_s"]:
+                inpa_row["note"] += (f"; InPA/{peer['library'].split()[1]} "
+                                     f"{inpa_row['median_s'] / peer['median_s']:.2f}")
+        rows += peers
+    return rows
+
+
+def _dcdc_peers(s: Any, run: Any, case: str) -> list[dict[str, Any]]:
+    """CasADi sqpmethod+qrqp and warm IPOPT on the DC/DC problem at the states InPA-SQP's
+    loop measured (the observer's estimates), each warm-started from its own shifted
+    solution, right after InPA-SQP's loop (not interleaved with it: the case's loop is
+    one closed loop); the rows give the largest difference of the applied phase shift β
+    from InPA-SQP's."""
+    from bench._casadi_ocp import CasadiPeer, solvers
+    from cases import dcdc_converter as dc
+
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return [_row(case, "casadi", None, False, "casadi not installed -- skipped")]
+    ocp, u_nom = dc.make_ocp(s)
+    states = np.column_stack([run.i_hat - 25.0, run.v_hat - dc.CONVERTER["Vref"]])
+    made, data = solvers(ocp, s.tol)
+    budget = dc.SAMPLING[s.sampling]
+    rows = []
+    for name, solver in made.items():
+        peer = CasadiPeer(ocp, solver, data, states[0])
+        out = [peer.step(x) for x in states[1:]]
+        beta = np.clip(u_nom + np.array([u[0] for u, _, _ in out]), 0.0, 1.0)
+        diff = float(np.abs(beta - run.beta[1:]).max())
+        secs = np.array(peer.seconds)
+        fails = sum(not ok for _, _, ok in out)
+        rows.append(_row(case, name, secs, bool(diff <= AGREE and fails == 0),
+                         f"budget {budget*1e6:.0f} us: median/budget = "
+                         f"{np.median(secs)/budget:.1f}x; iterations/step "
+                         f"{np.nanmean([i for _, i, _ in out]):.2f}; not converged {fails}; "
+                         f"at InPA-SQP's states, max |beta - beta(InPA)| {diff:.1e} "
+                         f"({'agrees' if diff <= AGREE else 'DISAGREES'} to {AGREE:g})"))
     return rows
 
 

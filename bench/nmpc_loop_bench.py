@@ -26,10 +26,11 @@ from __future__ import annotations
 
 import sys
 import time
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
+from bench._casadi_ocp import IPOPT, SQPMETHOD, nlpsols
 from bench._nmpc_problems import LoopProblem, casadi_nlp, casadi_shift, problems
 from bench._nmpc_warm import warm_kernels
 from controllers.nmpc import ActiveSetSQP, InPASQP, NMPCResult
@@ -41,7 +42,7 @@ TOL = 1e-8
 #: problems with a longer horizon run their loop once in quick mode
 LONG_HORIZON = 100
 OURS = ("InPASQP", "ActiveSetSQP")
-PEERS = ("CasADi sqpmethod+qrqp", "CasADi IPOPT (warm)")
+PEERS = (SQPMETHOD, IPOPT)
 
 
 class _Ours:
@@ -90,25 +91,11 @@ class _Casadi:
 
 def _casadi_solvers(p: LoopProblem) -> tuple[dict[str, Any], dict[str, Any]] | str:
     try:
-        import casadi as ca
+        import casadi  # noqa: F401
     except ImportError:
         return "casadi not installed"
     data = casadi_nlp(p)
-    nlp = data["nlp"]
-    made = {
-        PEERS[0]: ca.nlpsol("sq", "sqpmethod", nlp, cast(Any, {
-            "qpsol": "qrqp", "print_time": False, "print_header": False,
-            "print_iteration": False, "print_status": False, "error_on_fail": False,
-            "max_iter": 200, "tol_pr": TOL, "tol_du": TOL,
-            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
-                              "error_on_fail": False}})),
-        PEERS[1]: ca.nlpsol("ip", "ipopt", nlp, cast(Any, {
-            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-            "error_on_fail": False, "ipopt.tol": TOL, "ipopt.max_iter": 500,
-            "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
-            "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})),
-    }
-    return made, data
+    return nlpsols(data["nlp"], TOL), data
 
 
 def _active(res: NMPCResult) -> bool:

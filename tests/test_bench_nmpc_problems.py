@@ -61,3 +61,59 @@ def test_shift_moves_every_stage_block_by_one():
     np.testing.assert_array_equal(w2[-s:], w[-s:])  # last stage repeated
     np.testing.assert_array_equal(lx2, -w2)
     np.testing.assert_array_equal(lg2[: p.nx * p.N], lg[p.nx:])
+
+
+def _case_problems():
+    from cases import dcdc_converter as dc
+    from cases.inverted_pendulum import benchmark_ocp
+
+    return [("dcdc", lambda: dc.make_ocp(dc.DCDCSetup())[0]),
+            ("pendulum", lambda: benchmark_ocp(6)),
+            ("van der pol (state rows)", lambda: P.van_der_pol(N=5).ocp())]
+
+
+@pytest.mark.parametrize("name,make", _case_problems())
+def test_generic_transcription_is_the_problem(name, make):
+    """bench/_casadi_ocp.py: along our rollout the defects vanish, the objective is our
+    cost, and the inequality rows are our constraint values (mixed k < N, state 1..N)."""
+    from bench import _casadi_ocp as C
+
+    ocp = make()
+    d = C.casadi_nlp_of(ocp)
+    nlp = d["nlp"]
+    f = ca.Function("f", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]])
+    rng = np.random.default_rng(2)
+    x0 = rng.normal(size=ocp.nx) * 0.3
+    us = rng.normal(size=(ocp.N, ocp.nu)) * 0.3
+    xs = np.asarray(ocp.simulate(x0, us))
+    J, g = (np.asarray(v).ravel() for v in f(C.stacked(xs, us), x0))
+    n_eq = ocp.nx * (ocp.N + 1)
+    assert np.abs(g[:n_eq]).max() <= 1e-9
+    J_ours = sum(float(ocp.stage_cost(xs[k], us[k])) for k in range(ocp.N))
+    J_ours += float(ocp.terminal_cost(xs[ocp.N]))
+    assert J[0] == pytest.approx(J_ours, rel=1e-12, abs=1e-12)
+    rows = []
+    for k in range(ocp.N):
+        if ocp.constraints is not None:
+            rows += list(np.ravel(ocp.constraints(xs[k], us[k])))
+        if ocp.state_constraints is not None:
+            rows += list(np.ravel(ocp.state_constraints(xs[k + 1])))
+    np.testing.assert_allclose(g[n_eq:], rows, rtol=1e-12, atol=1e-12)
+    assert d["rows"] * ocp.N == len(rows)
+    assert np.all(d["lbg"][:n_eq] == 0) and np.all(np.isneginf(d["lbg"][n_eq:]))
+
+
+def test_generic_shift_moves_stage_blocks_and_row_blocks():
+    from bench import _casadi_ocp as C
+
+    ocp = P.van_der_pol(N=4).ocp()
+    rows = 3  # two input rows and the state row per stage
+    s, nx, N = ocp.nx + ocp.nu, ocp.nx, ocp.N
+    w = np.arange(N * s + nx, dtype=float)
+    lg = np.arange(nx * (N + 1) + rows * N, dtype=float)
+    w2, lg2 = C.shift(ocp, rows, w, lg)
+    np.testing.assert_array_equal(w2[: (N - 1) * s + nx], w[s:])
+    n_eq = nx * (N + 1)
+    np.testing.assert_array_equal(lg2[: n_eq - nx], lg[nx:n_eq])
+    np.testing.assert_array_equal(lg2[n_eq: n_eq + rows * (N - 1)], lg[n_eq + rows:])
+    np.testing.assert_array_equal(lg2[-rows:], lg[-rows:])
