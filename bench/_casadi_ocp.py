@@ -170,3 +170,28 @@ def stacked(x: np.ndarray, u: np.ndarray) -> np.ndarray:
     """``w = (x_0, u_0, ..., x_N)`` from state (N+1, n) and input (N, m) trajectories."""
     N = u.shape[0]
     return np.concatenate([np.concatenate([x[k], u[k]]) for k in range(N)] + [x[N]])
+
+
+def peer_loops(ocp: OptimalControlProblem, states: np.ndarray, x0: np.ndarray,
+               w0: np.ndarray | None, tol: float) -> dict[str, dict[str, Any]] | str:
+    """Both peers (:func:`solvers`) in an MPC loop of ``ocp`` at the measured ``states``.
+
+    Each first solves (untimed) at ``x0`` from ``w0`` (e.g. our off-line solution,
+    :func:`stacked`; zeros when None), then steps at every row of ``states`` from its own
+    shifted solution.  Returns per peer ``times``, ``iters``, ``u`` (u_0 per step) and
+    ``fails``; or a message when casadi is not installed."""
+    try:
+        import casadi  # noqa: F401
+    except ImportError:
+        return "casadi not installed (pip install casadi) -- skipped"
+    made, data = solvers(ocp, tol)
+    out: dict[str, dict[str, Any]] = {}
+    for name, solver in made.items():
+        peer = CasadiPeer(ocp, solver, data, x0, w0)
+        steps = [peer.step(x) for x in states]
+        out[name] = {"times": np.array(peer.seconds),
+                     "iters": np.array([i for _, i, _ in steps]),
+                     "u": np.array([u for u, _, _ in steps]),
+                     "fails": sum(not ok for _, _, ok in steps)}
+    return out
+

@@ -117,6 +117,8 @@ def bench_ship(N: int = 140, steps: int = 20) -> dict[str, Any]:
                                                  initial=init) for c in (InPASQP, ActiveSetSQP)}
     out["offline"] = {"seconds": offline_s, "iterations": init.iterations,
                       "sqp_iterations": init.extra.get("sqp_iterations")}
+    out["init"] = init
+    out["ocp"] = ocp
     return out
 
 
@@ -310,6 +312,29 @@ def pendulum_comparison(N: int, steps: int) -> tuple[dict[str, Any], dict[str, A
     return r, bench_casadi(N, steps, states=r["InPASQP"]["x"], u_ref=r["InPASQP"]["u"])
 
 
+def _ship_peers(r: dict[str, Any]) -> list[dict[str, Any]]:
+    """CasADi sqpmethod+qrqp and warm IPOPT on the ship problem (bench/_casadi_ocp.py) at
+    the states InPA-SQP's loop measured, both first solving from the off-line solution."""
+    from bench._casadi_ocp import peer_loops, stacked
+
+    case, inpa, init = "ship MPC step N=140", r["InPASQP"], r["init"]
+    peers = peer_loops(r["ocp"], inpa["x"], init.x[0], stacked(init.x, init.u), 1e-6)
+    if isinstance(peers, str):
+        return [{"case": case, "library": "casadi", "median_s": None, "p95_s": None,
+                 "ok": False, "note": peers}]
+    rows = []
+    for name, rr in peers.items():
+        d = float(np.abs(rr["u"] - inpa["u"]).max())
+        rows.append({"case": case, "library": name, "median_s": float(np.median(rr["times"])),
+                     "p95_s": float(np.percentile(rr["times"], 95)),
+                     "ok": bool(d <= AGREE and rr["fails"] == 0), "max_u_diff": d,
+                     "note": f"iterations/step {np.nanmean(rr['iters']):.2f}; not converged "
+                             f"{rr['fails']}; at InPA-SQP's states, max |u0 - u0(InPA)| "
+                             f"{d:.1e} ({'agrees' if d <= AGREE else 'DISAGREES'} to "
+                             f"{AGREE:g})"})
+    return rows
+
+
 def run(quick: bool = False) -> list[dict[str, Any]]:
     """Benchmark rows for ``python -m bench`` (see the module docstring)."""
     steps = 15 if quick else 40
@@ -338,9 +363,13 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
                                           f"{AGREE:g})"})
         loop[0]["note"] += "; " + _ratio_note(t_inpa, others)
         rows += loop + peer_rows + _numpy_path_rows(case, N, steps)
-    ship = _loop_rows("ship MPC step N=140", bench_ship(140, 10 if quick else 20))
-    ship[0]["note"] += "; " + _ratio_note(ship[0]["median_s"], {"SQP": ship[1]["median_s"]})
-    rows += ship
+    rs = bench_ship(140, 10 if quick else 20)
+    ship = _loop_rows("ship MPC step N=140", rs)
+    peers = _ship_peers(rs)
+    ship[0]["note"] += "; " + _ratio_note(
+        ship[0]["median_s"], {"SQP": ship[1]["median_s"],
+                              **{p["library"].split()[1]: p["median_s"] for p in peers}})
+    rows += ship + peers
     sc = bench_scaling((10, 30, 100) if quick else (10, 30, 100, 300, 1000))
     for N, t, t2 in zip(sc["N"], sc["per_iteration"], sc["per_sqp_iteration"], strict=True):
         rows.append({"case": f"pendulum time per QP solve N={N}", "library": "controllers",

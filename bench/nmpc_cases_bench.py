@@ -125,29 +125,24 @@ def _dcdc_peers(s: Any, run: Any, case: str) -> list[dict[str, Any]]:
     solution, right after InPA-SQP's loop (not interleaved with it: the case's loop is
     one closed loop); the rows give the largest difference of the applied phase shift β
     from InPA-SQP's."""
-    from bench._casadi_ocp import CasadiPeer, solvers
+    from bench._casadi_ocp import peer_loops
     from cases import dcdc_converter as dc
 
-    try:
-        import casadi  # noqa: F401
-    except ImportError:
-        return [_row(case, "casadi", None, False, "casadi not installed -- skipped")]
     ocp, u_nom = dc.make_ocp(s)
     states = np.column_stack([run.i_hat - 25.0, run.v_hat - dc.CONVERTER["Vref"]])
-    made, data = solvers(ocp, s.tol)
+    peers = peer_loops(ocp, states[1:], states[0], None, s.tol)
+    if isinstance(peers, str):
+        return [_row(case, "casadi", None, False, peers)]
     budget = dc.SAMPLING[s.sampling]
     rows = []
-    for name, solver in made.items():
-        peer = CasadiPeer(ocp, solver, data, states[0])
-        out = [peer.step(x) for x in states[1:]]
-        beta = np.clip(u_nom + np.array([u[0] for u, _, _ in out]), 0.0, 1.0)
+    for name, r in peers.items():
+        beta = np.clip(u_nom + r["u"][:, 0], 0.0, 1.0)
         diff = float(np.abs(beta - run.beta[1:]).max())
-        secs = np.array(peer.seconds)
-        fails = sum(not ok for _, _, ok in out)
-        rows.append(_row(case, name, secs, bool(diff <= AGREE and fails == 0),
+        secs = r["times"]
+        rows.append(_row(case, name, secs, bool(diff <= AGREE and r["fails"] == 0),
                          f"budget {budget*1e6:.0f} us: median/budget = "
                          f"{np.median(secs)/budget:.1f}x; iterations/step "
-                         f"{np.nanmean([i for _, i, _ in out]):.2f}; not converged {fails}; "
+                         f"{np.nanmean(r['iters']):.2f}; not converged {r['fails']}; "
                          f"at InPA-SQP's states, max |beta - beta(InPA)| {diff:.1e} "
                          f"({'agrees' if diff <= AGREE else 'DISAGREES'} to {AGREE:g})"))
     return rows
