@@ -6,9 +6,10 @@ steps of the loop (per-step medians over repeated identical runs, the protocol o
 records the verification: both chapter-2 solvers give the same closed loop (and the
 case's constraint holds); the SciPy SLSQP reference is timed on the same problems as
 a peer.  The DC/DC rows state the per-step time against the 150 µs / 300 µs sampling
-budgets of 3.1; CasADi sqpmethod+qrqp and warm IPOPT solve the same DC/DC problem
-(bench/_casadi_ocp.py) at the states InPA-SQP's loop measured, and their rows say the
-largest difference of their phase shift from InPA-SQP's.
+budgets of 3.1.  For the pendulum, ship and DC/DC loops CasADi sqpmethod+qrqp and warm
+IPOPT solve the same per-step problem (bench/_casadi_ocp.py) at the states InPA-SQP's
+loop measured, after that loop; their rows say the largest difference of their input
+from InPA-SQP's, and InPA-SQP's row the ratios of the medians.
 
 Every model's compiled kernels are built (or loaded from the disk cache) and every solver
 has run once before its timed loop (:func:`bench._nmpc_warm.warm_kernels` and an untimed
@@ -59,6 +60,8 @@ def _pendulum(quick: bool) -> list[dict[str, Any]]:
                          f"mean {np.mean(secs[1:]) * 1e3:.2f} ms/step (the thesis compares "
                          f"averages); mean iterations {np.mean(its[1:]):.2f}; total "
                          f"{np.sum(secs):.3f} s"))
+    inpa = runs["inpa"]
+    rows += _peer_rows(rows[0], ocp, inpa.x[:-1], inpa.u.reshape(len(inpa.u), -1), s.tol, {})
     return rows
 
 
@@ -81,6 +84,39 @@ def _ship(quick: bool) -> list[dict[str, Any]]:
             secs, its = res[kind]
             rows.append(_row(f"ship steering T={ts} N={s.N} ({s.steps} steps)", lib, secs[1:],
                              same, f"mean iterations {np.mean(its[1:]):.2f}"))
+        inpa = runs["inpa"]
+        rows += _peer_rows(rows[-2], ocp, inpa.x[:-1], inpa.u, s.tol,
+                           ss.GLOBALIZATIONS[s.globalization])
+    return rows
+
+
+def _peer_rows(inpa_row: dict[str, Any], ocp: Any, states: np.ndarray, u_ref: np.ndarray,
+               tol: float, options: dict[str, str]) -> list[dict[str, Any]]:
+    """CasADi sqpmethod+qrqp and warm IPOPT (bench/_casadi_ocp.py) at the states of
+    InPA-SQP's closed loop (``states[k]``, where it applied ``u_ref[k]``), after that loop.
+
+    Both first solve at ``states[0]`` from InPA-SQP's k = 0 solution (recomputed,
+    untimed, with the case's ``options``), then step at ``states[1:]`` from their own
+    shifted solutions; the InPA row's note gains the ratios of the medians."""
+    from bench._casadi_ocp import peer_loops, stacked
+    from controllers.nmpc import InPASQP
+
+    case = inpa_row["case"]
+    first = InPASQP(ocp, tol=tol, max_iter=1000, raise_on_failure=False, **options).solve(
+        states[0])
+    peers = peer_loops(ocp, states[1:], states[0], stacked(first.x, first.u), tol)
+    if isinstance(peers, str):
+        return [_row(case, "casadi", None, False, peers)]
+    rows = []
+    for name, r in peers.items():
+        d = float(np.abs(r["u"] - u_ref[1:]).max())
+        rows.append(_row(case, name, r["times"], bool(d <= AGREE and r["fails"] == 0),
+                         f"iterations/step {np.nanmean(r['iters']):.2f}; not converged "
+                         f"{r['fails']}; at InPA-SQP's states, max |u0 - u0(InPA)| {d:.1e} "
+                         f"({'agrees' if d <= AGREE else 'DISAGREES'} to {AGREE:g})"))
+        if rows[-1]["median_s"] and inpa_row["median_s"]:
+            inpa_row["note"] += (f"; InPA/{name.split()[1]} "
+                                 f"{inpa_row['median_s'] / rows[-1]['median_s']:.2f}")
     return rows
 
 
