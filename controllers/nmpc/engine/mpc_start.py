@@ -6,7 +6,8 @@ the solver's :class:`~controllers.nmpc.engine.workspace.SQPWorkspace` that the s
 solution does not use), the appended stage with the last feedback gain :math:`K^*(N-1)`.
 A warm start copies a given result; a cold start follows
 :mod:`~controllers.nmpc.engine.initialization`; the SQP baseline rolls the inputs out
-from the measured state.  The solver's methods (``step``, ``_workspace``,
+from the measured state unless that rollout has the higher :math:`\ell_1` merit (an
+open-loop unstable plant: then the shifted states are kept, :func:`rollout`).  The solver's methods (``step``, ``_workspace``,
 ``_iterate_from_result``, ``_cold_iterate``, ``_prepare``) call these functions;
 :class:`~controllers.nmpc.InPASQP` overrides the methods of its own start.
 """
@@ -28,7 +29,7 @@ if TYPE_CHECKING:
     from .sqp import ActiveSetSQP
 
 __all__ = ["shifted_start", "solver_workspace", "result_iterate", "cold_iterate",
-           "rollout"]
+           "rollout", "merit_penalty"]
 
 
 def shifted_start(solver: ActiveSetSQP, last: Iterate) -> Iterate:
@@ -135,8 +136,29 @@ def cold_iterate(solver: ActiveSetSQP, x0: np.ndarray, u_init: Any) -> tuple[Ite
     return it, start.kind
 
 
+def merit_penalty(it: Iterate) -> float:
+    r"""The :math:`\ell_1` merit penalty that the iterate's multipliers call for.
+
+    Parameters
+    ----------
+    it
+        The iterate (its co-states λ and multipliers μ, μ̄).
+
+    Returns
+    -------
+    float
+        :math:`\rho = 1.5\max(\|\lambda\|_\infty, \|\mu\|_\infty, \|\bar\mu\|_\infty) + 1`,
+        the rule by which the SQP iteration raises its penalty after each QP
+        (:meth:`~controllers.nmpc.engine.sqp.ActiveSetSQP._run`), here from the stored
+        multipliers; above every multiplier, so that :math:`\phi_\rho` is an exact
+        penalty function near the stored solution.  O(N (n + m + l)).
+    """
+    big = max(float(np.abs(a).max()) if a.size else 0.0 for a in (it.lam, it.mu, it.mub))
+    return 1.5 * big + 1.0
+
+
 def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
-    """The SQP baseline's start: the inputs rolled out from x0, so x(0) = x0 and (2.3) hold.
+    r"""The SQP baseline's start: the inputs rolled out from x0, unless the rollout diverges.
 
     Parameters
     ----------
@@ -150,12 +172,40 @@ def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
     Returns
     -------
     Iterate
-        ``it`` with the rolled-out states, or with only x(0) = x0 when the rollout is not
-        finite; O(N) model steps.
+        ``it`` with x(0) = x0 and either the rolled-out states
+        :math:`x(k+1) = f(x(k), u(k))` (the thesis's baseline: (2.3) hold and
+        :math:`\delta x_0 = x_0 - x(0) = 0`), or its own states
+        :math:`x(1..N)` kept (the shifted multiple-shooting start; the defect
+        :math:`f(x_0, u(0)) - x(1)` goes to the first QP).
+
+    Notes
+    -----
+    The rollout is kept when its :math:`\ell_1` merit is not above the kept states',
+
+    .. math::
+
+        J(x^r, u) + \rho\,\theta(x^r, u) \le J(\hat x, u) + \rho\,\theta(\hat x, u),
+
+    with θ the violation of :meth:`OptimalControlProblem.merit_parts` (dynamics, x(0) =
+    x0, constraints), :math:`\hat x` the iterate's states with x(0) = x0, and ρ of
+    :func:`merit_penalty`: the function the line search judges points by, so the start
+    is the better of the two by the solver's own measure.  Near a solution the rollout
+    wins to first order (its change of J is about :math:`\lambda(0)^T\delta x_0`,
+    below :math:`\rho\|\delta x_0\|_1`); on an open-loop unstable plant over a long
+    horizon the open-loop inputs applied from a perturbed state drive the rollout far
+    from the prediction (the bench's cart-pole, N = 30: the pole falls over and turns,
+    J 0.56 -> 217, and the SQP then takes 100s of QP solves to the pole-down minimum or
+    another local one), and the shifted states are kept.  A rollout that is not finite
+    is never kept.  Cost: O(N) model steps and two merit evaluations (no derivatives).
     """
-    x = ocp.simulate(x0, it.u)
-    if np.isfinite(x).all():
+    with np.errstate(over="ignore", invalid="ignore"):
+        x = ocp.simulate(x0, it.u)
+    it.x[0] = x0
+    if not np.isfinite(x).all():
+        return it
+    rho = merit_penalty(it)
+    J_r, theta_r = ocp.merit_parts(x, it.u, x0)
+    J_s, theta_s = ocp.merit_parts(it.x, it.u, x0)
+    if J_r + rho * theta_r <= J_s + rho * theta_s:
         it.x = x
-    else:
-        it.x[0] = x0
     return it
