@@ -7,8 +7,9 @@ solution does not use), the appended stage with the last feedback gain :math:`K^
 A warm start copies a given result; a cold start follows
 :mod:`~controllers.nmpc.engine.initialization`; the SQP baseline rolls the inputs out
 from the measured state unless that rollout has the higher :math:`\ell_1` merit (an
-open-loop unstable plant: then the shifted states are kept, :func:`rollout`).  The solver's methods (``step``, ``_workspace``,
-``_iterate_from_result``, ``_cold_iterate``, ``_prepare``) call these functions;
+open-loop unstable plant: then the shifted states are kept, :func:`rollout`).  The
+solver's methods (``step``, ``_workspace``, ``_iterate_from_result``, ``_cold_iterate``,
+``_prepare``) call these functions;
 :class:`~controllers.nmpc.InPASQP` overrides the methods of its own start.
 """
 
