@@ -138,4 +138,4 @@ def test_start_has_the_smaller_merit(cart, dx):
     out = rollout(ocp, x_meas, it)
     got = _merit(ocp, out.x, out.u, x_meas, rho)
     assert got == pytest.approx(min(cand), rel=1e-9, abs=1e-12)
-    assert out.x[0] == pytest.approx(x_meas, abs=0.0)
+    np.testing.assert_array_equal(out.x[0], x_meas)

@@ -194,9 +194,10 @@ def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
     wins to first order (its change of J is about :math:`\lambda(0)^T\delta x_0`,
     below :math:`\rho\|\delta x_0\|_1`); on an open-loop unstable plant over a long
     horizon the open-loop inputs applied from a perturbed state drive the rollout far
-    from the prediction (the bench's cart-pole, N = 30: the pole falls over and turns,
-    J 0.56 -> 217, and the SQP then takes 100s of QP solves to the pole-down minimum or
-    another local one), and the shifted states are kept.  A rollout that is not finite
+    from the prediction, and the shifted states are kept (the bench's cart-pole loop,
+    N = 30, first step: a prediction error of 0.06 rad/s turns the pole over, up to 8.6
+    rad, rollout J = 8.0e3 against J = 0.50 and θ = 0.12 (ρ = 10) kept; from the
+    rollout the SQP took 402 QP solves, and at later steps ended in pole-down minima).  A rollout that is not finite
     is never kept.  Cost: O(N) model steps and two merit evaluations (no derivatives).
     """
     with np.errstate(over="ignore", invalid="ignore"):
