@@ -197,8 +197,9 @@ def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
     from the prediction, and the shifted states are kept (the bench's cart-pole loop,
     N = 30, first step: a prediction error of 0.06 rad/s turns the pole over, up to 8.6
     rad, rollout J = 8.0e3 against J = 0.50 and θ = 0.12 (ρ = 10) kept; from the
-    rollout the SQP took 402 QP solves, and at later steps ended in pole-down minima).  A rollout that is not finite
-    is never kept.  Cost: O(N) model steps and two merit evaluations (no derivatives).
+    rollout the SQP took 402 QP solves, and at later steps ended in pole-down minima).
+    A rollout that is not finite is never kept.  Cost: O(N) model steps (the rollout,
+    as before) and two merit evaluations (no derivatives).
     """
     with np.errstate(over="ignore", invalid="ignore"):
         x = ocp.simulate(x0, it.u)
