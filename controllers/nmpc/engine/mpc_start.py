@@ -190,9 +190,12 @@ def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
     with θ the violation of :meth:`OptimalControlProblem.merit_parts` (dynamics, x(0) =
     x0, constraints), :math:`\hat x` the iterate's states with x(0) = x0, and ρ of
     :func:`merit_penalty`: the function the line search judges points by, so the start
-    is the better of the two by the solver's own measure.  Near a solution the rollout
-    wins to first order (its change of J is about :math:`\lambda(0)^T\delta x_0`,
-    below :math:`\rho\|\delta x_0\|_1`); on an open-loop unstable plant over a long
+    is the better of the two by the solver's own measure.  For a small prediction error
+    the rollout wins to first order: :math:`\hat x` has the defect
+    :math:`d = f(x_0, u(0)) - x(1)`, the shifted states are nearly stationary (the
+    principle of optimality, up to the appended stage), so the rollout, :math:`\hat x`
+    plus the response to d, changes J by about :math:`\lambda(1)^T d`, less than
+    :math:`\rho\|d\|_1`.  On an open-loop unstable plant over a long
     horizon the open-loop inputs applied from a perturbed state drive the rollout far
     from the prediction, and the shifted states are kept (the bench's cart-pole loop,
     N = 30, first step: a prediction error of 0.06 rad/s turns the pole over, up to 8.6
