@@ -73,7 +73,7 @@ def test_sqp_residual_histories(case):
     b_hist = []
     from controllers.nmpc.engine import sqp as sqp_module
 
-    real = sqp_module.kkt_components
+    real = sqp_module.add_violated_and_components
 
     def reference(*args):
         with compiled.disabled():
@@ -81,11 +81,11 @@ def test_sqp_residual_histories(case):
         b_hist.append(out)
         return out
 
-    sqp_module.kkt_components = reference
+    sqp_module.add_violated_and_components = reference
     try:
         b = ActiveSetSQP(ocp, tol=1e-9).solve(x0)
     finally:
-        sqp_module.kkt_components = real
+        sqp_module.add_violated_and_components = real
     assert b_hist
     assert a.history == b.history
     _same(a.kkt_components, b.kkt_components)

@@ -21,6 +21,7 @@ from nmpc_testlib import pendulum_ocp, ship_ocp
 
 from controllers.nmpc import ActiveSetSQP, InPASQP, compiled
 from controllers.nmpc.engine.iterate import Direction, Iterate
+from controllers.nmpc.engine.kkt import add_violated_and_components
 from controllers.nmpc.engine.line_search import multiplier_maxima
 from controllers.nmpc.engine.workspace import SQPWorkspace
 from robustsets.errors import NotConvergedError
@@ -107,17 +108,19 @@ def test_add_violated_and_penalty_maxima_against_numpy(seed, nc, ncs):
     it = _random_iterate(rng, N, nx, nu, nc, ncs)
     lin = type("Lin", (), {})()
     lin.C, lin.Cb = rng.standard_normal((N, nc)), rng.standard_normal((N + 1, ncs))
+    lin.Hu, lin.hx = rng.standard_normal((N, nu)), rng.standard_normal((N + 1, nx))
+    lin.defect = rng.standard_normal((N, nx))
     Wc = it.Wc | (lin.C > tol)
     Wb = it.Wb.copy()
     Wb[1:] |= lin.Cb[1:] > tol
-    solver = ActiveSetSQP(OCP, tol=tol)
     for off in (False, True):
         w = Iterate(it.x, it.u, it.lam, it.mu, it.mub, it.Wc.copy(), it.Wb.copy())
+        args = (lin, w.x, w.x[0], w.mu, w.mub, w.Wc, w.Wb, tol)
         if off:
             with compiled.disabled():
-                solver._add_violated(lin, w)
+                add_violated_and_components(*args)
         else:
-            solver._add_violated(lin, w)
+            add_violated_and_components(*args)
         np.testing.assert_array_equal(w.Wc, Wc)
         np.testing.assert_array_equal(w.Wb, Wb)
     d = _random_iterate(rng, N, nx, nu, nc, ncs)
@@ -207,11 +210,6 @@ def test_the_kernels_take_non_contiguous_arrays():
 
     rng = np.random.default_rng(1)
     C, Cb = rng.standard_normal((5, 6))[:, ::2], rng.standard_normal((6, 4))[:, ::2]
-    Wc, Wb = np.zeros((5, 6), bool)[:, ::2], np.zeros((6, 4), bool)[:, ::2]
-    step_kernels.add_violated(C, Wc, Cb, Wb, 0.2)
-    np.testing.assert_array_equal(Wc, C > 0.2)
-    np.testing.assert_array_equal(Wb[1:], Cb[1:] > 0.2)
-    assert not Wb[0].any()
     lam, dlam = rng.standard_normal((6, 6))[:, ::2], rng.standard_normal((6, 3))
     got = step_kernels.abs_maxima(lam, dlam, C, Cb)
     assert got == (np.abs(lam + dlam).max(), np.abs(C).max(), np.abs(Cb).max())

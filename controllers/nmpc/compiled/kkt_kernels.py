@@ -6,6 +6,12 @@ reference takes with one NumPy call each, with NumPy's semantics: a NaN anywhere
 reduction makes it NaN.  A maximum does not depend on the order of its terms, so the
 values are the reference's exactly.
 
+The same call can first let the violated non-working constraints join the working sets
+(``Wc |= C > add_tol``, ``Wb[1:] |= C-bar[1:] > add_tol``), which the SQP iteration
+does just before its KKT test on the same arrays; ``add_tol = inf`` adds nothing (a
+comparison with a NaN is false, as in the reference).  The reductions do not read the
+working sets, so the order of the two does not matter.
+
 Cost: O(N (n + m + l)), one pass over each array.
 """
 
@@ -38,7 +44,7 @@ def _max_abs(A, r0):
 
 
 @_njit
-def kkt_reductions(Hu, hx, xs0, x0, defect, C, mu, Cb, mub, out):
+def kkt_reductions(Hu, hx, xs0, x0, defect, C, mu, Cb, mub, Wc, Wb, add_tol, out):
     """The max-reductions of :func:`~controllers.nmpc.engine.kkt.kkt_components`.
 
     Parameters
@@ -51,10 +57,25 @@ def kkt_reductions(Hu, hx, xs0, x0, defect, C, mu, Cb, mub, out):
         Mixed constraint values and multipliers (N, nc).
     Cb, mub
         State constraint values and multipliers (N+1, ncs); row 0 is not used.
+    Wc, Wb
+        Working sets (bool, the shapes of C and C-bar): ``Wc |= C > add_tol`` and
+        ``Wb[1:] |= Cb[1:] > add_tol``, in place (node 0 is fixed by x(0)).
+    add_tol
+        Violation threshold of that update (``inf``: no update).
     out
         float64 (10,): max|H_u|, max|hx|, max|x(0) - x0|, max|defect|, max C, max -μ,
         max|μ C|, max C̄[1:], max -μ̄[1:], max|μ̄ C̄|[1:] (-inf for no entries).
     """
+    if Wc.shape != C.shape or Wb.shape != Cb.shape:
+        raise ValueError("kkt_reductions: the working sets' shapes do not match the values")
+    for k in range(C.shape[0]):
+        for i in range(C.shape[1]):
+            if C[k, i] > add_tol:
+                Wc[k, i] = True
+    for k in range(1, Cb.shape[0]):
+        for i in range(Cb.shape[1]):
+            if Cb[k, i] > add_tol:
+                Wb[k, i] = True
     out[0] = _max_abs(Hu, 0)
     out[1] = _max_abs(hx, 0)
     m = -np.inf

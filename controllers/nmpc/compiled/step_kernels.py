@@ -5,15 +5,20 @@ module imports numba.  Each kernel does what a handful of small NumPy calls do i
 reference path -- one call instead of six to eight -- with results bitwise those of the
 reference (comparisons, and maxima, which do not depend on the order):
 
-* :func:`add_violated`: violated non-working constraints join the working set;
 * :func:`abs_maxima`: the three max-norms of the merit penalty's lower bound.
+
+(The working-set update of the violated constraints, once a kernel here, is done by
+:func:`~controllers.nmpc.compiled.kkt_kernels.kkt_reductions` in the same pass as the
+KKT test that follows it: one kernel call and one compile fewer.)
 
 Cost: O(N (nx + nc + ncs)) each, no allocation.  Compile cost matters here (the kernels
 are compiled once per machine, ``cache=True``): each kernel is one function with its
 loops written out (no helper functions, whose every dtype is another compile).  The MPC
 shift's row moves and the line search's trial point stay in NumPy, written into the
 workspace's buffers: kernels for them saved ~5 us per shift or trial and took ~0.6 s
-each to compile (measured, see the report of issue 18).
+each to compile (measured, see the report of issue 18; measured again on the DC/DC
+shift, where the kernel call with the layout checks that keep it to one signature took
+as long as the slice copies it replaced).
 """
 
 from __future__ import annotations
@@ -27,32 +32,7 @@ from . import numba as _numba
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
 
-__all__ = ["add_violated", "abs_maxima"]
-
-
-@_njit
-def add_violated(C, Wc, Cb, Wb, tol):
-    """``Wc |= C > tol``; ``Wb |= C̄ > tol`` on nodes 1..N (node 0 is fixed by x(0)), in place.
-
-    Parameters
-    ----------
-    C, Wc
-        Mixed-constraint values (N, nc) and their working set (bool, updated).
-    Cb, Wb
-        State-constraint values (N+1, ncs) and their working set (bool, updated).
-    tol
-        Violation threshold.
-    """
-    if Wc.shape != C.shape or Wb.shape != Cb.shape:
-        raise ValueError("add_violated: the working sets' shapes do not match the values")
-    for k in range(C.shape[0]):
-        for i in range(C.shape[1]):
-            if C[k, i] > tol:
-                Wc[k, i] = True
-    for k in range(1, Cb.shape[0]):
-        for i in range(Cb.shape[1]):
-            if Cb[k, i] > tol:
-                Wb[k, i] = True
+__all__ = ["abs_maxima"]
 
 
 @_njit

@@ -137,10 +137,10 @@ class InPASQP(ActiveSetSQP):
         ocp = self.ocp
         if not (self.ne_warm_start and shift and fac is not None and fac.N == ocp.N):
             return it
+        if compiled.enabled():
+            return _compiled_ne_correction(self, fac, it, x0)
         dx0 = x0 - it.x[0]
         data = fac.data
-        if compiled.enabled():
-            return _compiled_ne_correction(self, fac, it, dx0)
 
         def sh(a: np.ndarray) -> np.ndarray:
             return np.concatenate([a[1:], a[-1:]], axis=0)
@@ -182,12 +182,13 @@ class InPASQP(ActiveSetSQP):
 
 
 def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
-                            dx0: np.ndarray) -> Iterate:
+                            x0: np.ndarray) -> Iterate:
     """:meth:`InPASQP._prepare_step` after its checks, on the compiled kernel.
 
-    The rollout goes to the solver's workspace, the factorisation's arrays come from the
-    workspace's cache (the same object over the steps that solve no QP), and x, u, λ are
-    corrected in place (the kernel reads and writes each entry once)."""
+    δx(0) = x0 - x̂(0) and the rollout go to the solver's workspace, the factorisation's
+    arrays come from the workspace's cache (the same object over the steps that solve no
+    QP), and x, u, λ are corrected in place (the kernel reads and writes each entry
+    once)."""
     if not _KERNEL:  # imported on first use: importing the kernels imports numba
         from ..compiled.ne_kernels import ne_correction
 
@@ -198,16 +199,12 @@ def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
     a = ws.ne_arguments(fac)
     Cv = ocp.model.stage_constraints(it.x[:-1], it.u) if ocp.nc else ws.no_c
     Cb = ocp.model.state_values(it.x) if ocp.ncs else ws.no_cb
-
-    def f(v: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(v, dtype=np.float64)
-
-    x0 = ws.ne_dx0
-    x0[...] = dx0
+    f = _f64
+    dx0 = np.subtract(x0, it.x[0], out=ws.ne_dx0)
     x, u, lam = f(it.x), f(it.u), f(it.lam)
     alpha = kernel(a.fx, a.fu, a.K, a.Sa, a.S_N, a.Cx, a.Cu, f(Cv),
                    np.ascontiguousarray(it.Wc, dtype=np.bool_), a.Cbx, f(Cb),
-                   np.ascontiguousarray(it.Wb, dtype=np.bool_), x0,
+                   np.ascontiguousarray(it.Wb, dtype=np.bool_), dx0,
                    float(solver.tolerance.zero), bool(solver.ne_costates), x, u, lam,
                    ws.ne_dx, ws.ne_du, x, u, lam)
     if alpha > 0.0:  # (NaN: a non-finite rollout leaves the iterate as it is)
@@ -215,6 +212,11 @@ def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
         if solver.ne_costates:
             it.lam = lam
     return it
+
+
+def _f64(v: np.ndarray) -> np.ndarray:
+    """``v`` as a C-contiguous float64 array (itself when it is one)."""
+    return np.ascontiguousarray(v, dtype=np.float64)
 
 
 _KERNEL: list[Any] = []  # the compiled kernel once imported

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -9,7 +10,7 @@ import numpy as np
 from .. import compiled
 from ..problem import Linearization
 
-__all__ = ["kkt_components", "kkt_residual"]
+__all__ = ["kkt_components", "kkt_residual", "add_violated_and_components"]
 
 
 def kkt_components(
@@ -48,7 +49,80 @@ def kkt_components(
     reductions; the values are the same (a maximum does not depend on the order).
     """
     if compiled.enabled():
-        return _components_from(_compiled_reductions(lin, x, x0, mu, mubar), lin)
+        return _components_from(_compiled_reductions(lin, x, x0, mu, mubar, None, None,
+                                                     math.inf), lin)
+    return _reference_components(lin, x, x0, mu, mubar)
+
+
+def add_violated_and_components(
+    lin: Linearization,
+    x: np.ndarray,
+    x0: np.ndarray,
+    mu: np.ndarray,
+    mubar: np.ndarray,
+    Wc: np.ndarray,
+    Wb: np.ndarray,
+    tol: float,
+) -> dict[str, float]:
+    r"""The working sets gain the violated constraints; then :func:`kkt_components`.
+
+    Parameters
+    ----------
+    lin
+        Linearisation at the iterate.
+    x
+        States of the iterate (N+1, nx).
+    x0
+        Initial state of the problem.
+    mu, mubar
+        Multipliers of the mixed (N, nc) and state (N+1, ncs) constraints.
+    Wc, Wb
+        Working sets of the iterate (bool, the shapes of ``mu`` and ``mubar``), updated in
+        place: :math:`W_c \leftarrow W_c \cup \{C_j > tol\}` and
+        :math:`W_b \leftarrow W_b \cup \{\bar C_j(k) > tol,\ k \ge 1\}` (node 0 is fixed
+        by x(0)).
+    tol
+        Violation threshold of the update.
+
+    Returns
+    -------
+    dict
+        :func:`kkt_components` at the iterate (the reductions do not read the working
+        sets, so the update's place before them changes nothing).
+
+    Notes
+    -----
+    The two steps that start every SQP iteration
+    (:class:`~controllers.nmpc.engine.sqp.ActiveSetSQP`).  Cost O(N (n + m + l)); with
+    the compiled path on, one kernel call
+    (:func:`controllers.nmpc.compiled.kkt_kernels.kkt_reductions`) does both.
+    """
+    if compiled.enabled():
+        if _kernel_bools(Wc) and _kernel_bools(Wb):
+            return _components_from(_compiled_reductions(lin, x, x0, mu, mubar, Wc, Wb,
+                                                         float(tol)), lin)
+        _reference_add(lin, Wc, Wb, tol)  # (working sets of another dtype or layout)
+        return kkt_components(lin, x, x0, mu, mubar)
+    _reference_add(lin, Wc, Wb, tol)
+    return _reference_components(lin, x, x0, mu, mubar)
+
+
+def _reference_add(lin: Linearization, Wc: np.ndarray, Wb: np.ndarray, tol: float) -> None:
+    """The working-set update of :func:`add_violated_and_components` in NumPy."""
+    if lin.C.size:
+        newc = (lin.C > tol) & ~Wc
+        if newc.any():
+            Wc |= newc
+    if lin.Cb.size:
+        newb = (lin.Cb > tol) & ~Wb
+        newb[0] = False
+        if newb.any():
+            Wb |= newb
+
+
+def _reference_components(lin: Linearization, x: np.ndarray, x0: np.ndarray,
+                          mu: np.ndarray, mubar: np.ndarray) -> dict[str, float]:
+    """:func:`kkt_components` in NumPy (the reference)."""
     comp = {
         "stationarity_u": float(np.abs(lin.Hu).max()) if lin.Hu.size else 0.0,
         "stationarity_x": float(np.abs(lin.hx).max()) if lin.hx.size else 0.0,
@@ -76,8 +150,11 @@ _KERNEL: list[Any] = []  # the compiled kernel once imported (a per-call import 
 
 
 def _compiled_reductions(lin: Linearization, x: np.ndarray, x0: np.ndarray, mu: np.ndarray,
-                         mubar: np.ndarray) -> np.ndarray:
-    """The ten max-reductions of :func:`kkt_components` from the compiled kernel."""
+                         mubar: np.ndarray, Wc: np.ndarray | None, Wb: np.ndarray | None,
+                         add_tol: float) -> np.ndarray:
+    """The ten max-reductions of :func:`kkt_components` from the compiled kernel, after
+    ``Wc |= C > add_tol``, ``Wb[1:] |= Cb[1:] > add_tol`` (working sets None: no update,
+    ``add_tol`` is then inf)."""
     if not _KERNEL:  # imported on first use: importing the kernels imports numba
         from ..compiled.kkt_kernels import kkt_reductions as kernel
 
@@ -85,15 +162,40 @@ def _compiled_reductions(lin: Linearization, x: np.ndarray, x0: np.ndarray, mu: 
     kkt_reductions = _KERNEL[0]
     f = _f64
     out = np.empty(10)
+    C, Cb = lin.C, lin.Cb
+    if Wc is None or Wb is None:  # (add_tol is inf: the kernel writes no entry of these)
+        Wc, Wb = _no_working_sets(C.shape, Cb.shape)
     if "merit_sums" in getattr(lin, "extra", ()):
         # made by the compiled driver: its arrays are C-contiguous float64 (an array of
         # another layout would only cost a compile of another kernel signature)
-        kkt_reductions(lin.Hu, lin.hx, f(x[0]), f(x0), lin.defect, lin.C, f(mu), lin.Cb,
-                       f(mubar), out)
+        kkt_reductions(lin.Hu, lin.hx, f(x[0]), f(x0), lin.defect, C, f(mu), Cb,
+                       f(mubar), Wc, Wb, add_tol, out)
     else:
-        kkt_reductions(f(lin.Hu), f(lin.hx), f(x[0]), f(x0), f(lin.defect), f(lin.C), f(mu),
-                       f(lin.Cb), f(mubar), out)
+        kkt_reductions(f(lin.Hu), f(lin.hx), f(x[0]), f(x0), f(lin.defect), f(C), f(mu),
+                       f(Cb), f(mubar), Wc, Wb, add_tol, out)
     return out
+
+
+def _kernel_bools(W: Any) -> bool:
+    """Whether the kernel can update ``W`` in place: a C-contiguous writeable bool array
+    (the solvers' working sets are; a converted copy would drop the update)."""
+    return (type(W) is np.ndarray and W.dtype.char == "?" and W.flags.c_contiguous
+            and W.flags.writeable)
+
+
+_NO_W: dict[tuple[tuple[int, ...], tuple[int, ...]], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _no_working_sets(c_shape: tuple[int, ...], cb_shape: tuple[int, ...]
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """All-False working sets of the given shapes, kept per shape pair for the calls with
+    ``add_tol = inf`` (which write none of their entries; writeable all the same, as a
+    read-only array would be another kernel signature to compile)."""
+    key = (c_shape, cb_shape)
+    got = _NO_W.get(key)
+    if got is None:
+        got = _NO_W[key] = (np.zeros(c_shape, np.bool_), np.zeros(cb_shape, np.bool_))
+    return got
 
 
 def _f64(a: Any) -> np.ndarray:

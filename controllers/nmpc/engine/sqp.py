@@ -66,8 +66,8 @@ from .fallbacks import lp_step, restoration_failure, restore
 from .globalization import InertiaCorrection
 from .initialization import INITIALIZATIONS
 from .iterate import Direction, Iterate
-from .kkt import kkt_components, kkt_residual
-from .line_search import filter_search, merit_line_search, multiplier_maxima, step_kernels
+from .kkt import add_violated_and_components, kkt_residual
+from .line_search import filter_search, merit_line_search, multiplier_maxima
 from .mpc_start import (
     cold_iterate,
     result_iterate,
@@ -370,7 +370,10 @@ class ActiveSetSQP:
 
     def _workspace(self) -> SQPWorkspace:
         """The solver's buffers for its problem's dimensions
-        (:func:`.mpc_start.solver_workspace`)."""
+        (:func:`.mpc_start.solver_workspace`; its O(1) case, the same problem, inline)."""
+        ws = self._ws
+        if ws is not None and self._ws_problem is self.ocp:
+            return ws
         return solver_workspace(self)
 
     # ------------------------------------------------------------------ starts
@@ -418,7 +421,7 @@ class ActiveSetSQP:
                 viol += float(np.maximum(lin.C, 0.0).sum())
             if ocp.ncs:
                 viol += float(np.maximum(lin.Cb[1:], 0.0).sum())
-        if not np.isfinite(J + viol):
+        if not math.isfinite(J + viol):
             return np.inf, np.inf
         return J, viol
 
@@ -493,22 +496,6 @@ class ActiveSetSQP:
         prog.timing["evaluate"] += time.perf_counter() - t0
         return lin
 
-    def _add_violated(self, lin: Linearization, it: Iterate) -> None:
-        """Violated non-working constraints join the working set (in place)."""
-        tol = self.tol
-        if compiled.enabled():  # (the kernel accepts any memory layout)
-            step_kernels().add_violated(lin.C, it.Wc, lin.Cb, it.Wb, tol)
-            return
-        if self.ocp.nc:
-            newc = (lin.C > tol) & ~it.Wc
-            if newc.any():
-                it.Wc |= newc
-        if self.ocp.ncs:
-            newb = (lin.Cb > tol) & ~it.Wb
-            newb[0] = False
-            if newb.any():
-                it.Wb |= newb
-
     def _lp_step(self, lin: Linearization, qp: QPOutcome, it: Iterate, x0: np.ndarray
                  ) -> bool:
         """Appendix A's LP step, in place; False when the LP is infeasible
@@ -558,8 +545,9 @@ class ActiveSetSQP:
         comp: dict[str, float] = {}
         while True:
             lin = self._linearization(it, prog)
-            self._add_violated(lin, it)
-            comp = kkt_components(lin, it.x, x0, it.mu, it.mub)
+            # violated constraints join the working set, then the KKT test (one pass)
+            comp = add_violated_and_components(lin, it.x, x0, it.mu, it.mub, it.Wc, it.Wb,
+                                               tol)
             res_now = kkt_residual(comp)
             prog.history.append(res_now)
             if not math.isfinite(res_now):

@@ -98,6 +98,12 @@ class SQPWorkspace:
     slot_ids
         The ids of each slot's seven arrays (set at construction; the slots never rebind
         them), the busy test of :meth:`free_slot`.
+    slot_of
+        The same ids mapped to their slot's index (the test in one dictionary lookup per
+        array; a slot's arrays stay alive with the workspace, so no other live array has
+        one of these ids).
+    shapes
+        The seven arrays' shapes of a slot (the test of :meth:`fits`).
     """
 
     dims: tuple[int, int, int, int, int]
@@ -109,10 +115,14 @@ class SQPWorkspace:
     no_cb: np.ndarray
     ne_args: NEArguments | None = field(default=None)
     slot_ids: tuple[frozenset[int], ...] = field(init=False, repr=False)
+    slot_of: dict[int, int] = field(init=False, repr=False)
+    shapes: tuple[tuple[int, ...], ...] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         """Record the ids of every slot's arrays (the slots never rebind them)."""
         self.slot_ids = tuple(frozenset(map(id, _arrays(s))) for s in self.slots)
+        self.slot_of = {i: n for n, ids in enumerate(self.slot_ids) for i in ids}
+        self.shapes = tuple(a.shape for a in _arrays(self.slots[0]))
 
     @classmethod
     def for_dims(cls, N: int, nx: int, nu: int, nc: int, ncs: int) -> SQPWorkspace:
@@ -151,13 +161,16 @@ class SQPWorkspace:
         -------
         Iterate
             A new :class:`Iterate` over the buffer's arrays (rebinding its fields leaves
-            the buffer intact).  O(1): two sets of seven ids.
+            the buffer intact).  O(1): at most fourteen dictionary lookups.
         """
-        used = set(map(id, _arrays(busy))) if busy is not None else set()
-        if stored is not None:
-            used.update(map(id, _arrays(stored)))
-        for s, ids in zip(self.slots, self.slot_ids, strict=True):
-            if ids.isdisjoint(used):
+        get = self.slot_of.get
+        taken: set[int | None] = set()
+        for it in (busy, stored):
+            if it is not None:  # (an array of no slot maps to None)
+                taken.update((get(id(it.x)), get(id(it.u)), get(id(it.lam)), get(id(it.mu)),
+                              get(id(it.mub)), get(id(it.Wc)), get(id(it.Wb))))
+        for n, s in enumerate(self.slots):
+            if n not in taken:
                 return Iterate(s.x, s.u, s.lam, s.mu, s.mub, s.Wc, s.Wb)
         raise AssertionError("SQPWorkspace: no free buffer")  # pragma: no cover
 
@@ -174,11 +187,8 @@ class SQPWorkspace:
         bool
             True when every one of its seven arrays has its buffer's shape; O(1).
         """
-        s = self.slots[0]
-        return (it.x.shape == s.x.shape and it.u.shape == s.u.shape
-                and it.lam.shape == s.lam.shape and it.mu.shape == s.mu.shape
-                and it.mub.shape == s.mub.shape and it.Wc.shape == s.Wc.shape
-                and it.Wb.shape == s.Wb.shape)
+        return (it.x.shape, it.u.shape, it.lam.shape, it.mu.shape, it.mub.shape,
+                it.Wc.shape, it.Wb.shape) == self.shapes
 
     def ne_arguments(self, fac: Any) -> NEArguments:
         """The :class:`NEArguments` of ``fac``, cached while ``fac`` stays the same object.
