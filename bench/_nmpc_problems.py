@@ -180,10 +180,10 @@ def ship(N: int = 140, dt: float = 0.1) -> LoopProblem:
     (inertia convexification, filter line search): with the default merit line search
     the k = 0 solve from the rollout needs 889 QP solves and a step of the loop 2373.
     The problem is not convex and has several local minima: after the kick at step 40
-    every solver still converges, but warm-started from different iterates they reach
-    different KKT points (measured: InPA-SQP's cost at the same state above IPOPT's by up
-    to 0.24 of ~75-90 and above ActiveSetSQP's by up to 0.16), so the rows' input
-    agreement to 1e-6 is not expected there."""
+    every solver still converges, but warm-started from different iterates IPOPT reaches
+    other KKT points than our two solvers (measured: InPA-SQP's cost at the same state
+    above IPOPT's by up to 0.24 of ~75-90), so IPOPT's input agreement to 1e-6 is not
+    expected there."""
     return LoopProblem(
         "ship steering", 5, 2, N, dt, ship_ode,
         lambda x, u: 0.1 * u[0] ** 2 + 10.0 * ops.smooth_pow_abs(u[1], 1.5, 1e-2),

@@ -21,7 +21,9 @@ when that LP is infeasible too, by the feasibility-restoration phase of
 
 :class:`ActiveSetSQP` starts an MPC step from the shifted previous solution rolled out
 from the measured state (the thesis's SQP baseline, "x0 - x(0) = 0, H_u ≠ 0", with the
-shifted working set and multipliers); :class:`~controllers.nmpc.InPASQP` starts from
+shifted working set and multipliers), unless that rollout has the higher ℓ1 merit than
+the shifted states with x(0) = x0 -- on an unstable plant it can diverge -- which it
+then keeps (:func:`.mpc_start.rollout`); :class:`~controllers.nmpc.InPASQP` starts from
 the shifted solution plus its neighboring-extremal correction and lets the first step
 carry the rest of δx0.
 
@@ -391,7 +393,8 @@ class ActiveSetSQP:
         return self._prepare(x0, it)
 
     def _prepare(self, x0: np.ndarray, it: Iterate) -> Iterate:
-        """SQP baseline: roll the (shifted) inputs out from x0 (:func:`.mpc_start.rollout`)."""
+        """SQP baseline: the (shifted) inputs rolled out from x0, or the shifted states
+        when that rollout has the higher merit (:func:`.mpc_start.rollout`)."""
         return rollout(self.ocp, x0, it)
 
     # ------------------------------------------------------------------ merit function
