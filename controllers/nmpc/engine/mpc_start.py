@@ -6,8 +6,10 @@ the solver's :class:`~controllers.nmpc.engine.workspace.SQPWorkspace` that the s
 solution does not use), the appended stage with the last feedback gain :math:`K^*(N-1)`.
 A warm start copies a given result; a cold start follows
 :mod:`~controllers.nmpc.engine.initialization`; the SQP baseline rolls the inputs out
-from the measured state.  The solver's methods (``step``, ``_workspace``,
-``_iterate_from_result``, ``_cold_iterate``, ``_prepare``) call these functions;
+from the measured state unless that rollout has the higher :math:`\ell_1` merit (an
+open-loop unstable plant: then the shifted states are kept, :func:`rollout`).  The
+solver's methods (``step``, ``_workspace``, ``_iterate_from_result``, ``_cold_iterate``,
+``_prepare``) call these functions;
 :class:`~controllers.nmpc.InPASQP` overrides the methods of its own start.
 """
 
@@ -28,7 +30,7 @@ if TYPE_CHECKING:
     from .sqp import ActiveSetSQP
 
 __all__ = ["shifted_start", "solver_workspace", "result_iterate", "cold_iterate",
-           "rollout"]
+           "rollout", "merit_penalty"]
 
 
 def shifted_start(solver: ActiveSetSQP, last: Iterate) -> Iterate:
@@ -135,8 +137,29 @@ def cold_iterate(solver: ActiveSetSQP, x0: np.ndarray, u_init: Any) -> tuple[Ite
     return it, start.kind
 
 
+def merit_penalty(it: Iterate) -> float:
+    r"""The :math:`\ell_1` merit penalty that the iterate's multipliers call for.
+
+    Parameters
+    ----------
+    it
+        The iterate (its co-states λ and multipliers μ, μ̄).
+
+    Returns
+    -------
+    float
+        :math:`\rho = 1.5\max(\|\lambda\|_\infty, \|\mu\|_\infty, \|\bar\mu\|_\infty) + 1`,
+        the rule by which the SQP iteration raises its penalty after each QP
+        (:meth:`~controllers.nmpc.engine.sqp.ActiveSetSQP._run`), here from the stored
+        multipliers; above every multiplier, so that :math:`\phi_\rho` is an exact
+        penalty function near the stored solution.  O(N (n + m + l)).
+    """
+    big = max(float(np.abs(a).max()) if a.size else 0.0 for a in (it.lam, it.mu, it.mub))
+    return 1.5 * big + 1.0
+
+
 def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
-    """The SQP baseline's start: the inputs rolled out from x0, so x(0) = x0 and (2.3) hold.
+    r"""The SQP baseline's start: the inputs rolled out from x0, unless the rollout diverges.
 
     Parameters
     ----------
@@ -150,12 +173,45 @@ def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
     Returns
     -------
     Iterate
-        ``it`` with the rolled-out states, or with only x(0) = x0 when the rollout is not
-        finite; O(N) model steps.
+        ``it`` with x(0) = x0 and either the rolled-out states
+        :math:`x(k+1) = f(x(k), u(k))` (the thesis's baseline: (2.3) hold and
+        :math:`\delta x_0 = x_0 - x(0) = 0`), or its own states
+        :math:`x(1..N)` kept (the shifted multiple-shooting start; the defect
+        :math:`f(x_0, u(0)) - x(1)` goes to the first QP).
+
+    Notes
+    -----
+    The rollout is kept when its :math:`\ell_1` merit is not above the kept states',
+
+    .. math::
+
+        J(x^r, u) + \rho\,\theta(x^r, u) \le J(\hat x, u) + \rho\,\theta(\hat x, u),
+
+    with θ the violation of :meth:`OptimalControlProblem.merit_parts` (dynamics, x(0) =
+    x0, constraints), :math:`\hat x` the iterate's states with x(0) = x0, and ρ of
+    :func:`merit_penalty`: the function the line search judges points by, so the start
+    is the better of the two by the solver's own measure.  For a small prediction error
+    the rollout wins to first order: :math:`\hat x` has the defect
+    :math:`d = f(x_0, u(0)) - x(1)`, the shifted states are nearly stationary (the
+    principle of optimality, up to the appended stage), so the rollout, :math:`\hat x`
+    plus the response to d, changes J by about :math:`\lambda(1)^T d`, less than
+    :math:`\rho\|d\|_1`.  On an open-loop unstable plant over a long
+    horizon the open-loop inputs applied from a perturbed state drive the rollout far
+    from the prediction, and the shifted states are kept (the bench's cart-pole loop,
+    N = 30, first step: a prediction error of 0.06 rad/s turns the pole over, up to 8.6
+    rad, rollout J = 8.0e3 against J = 0.50 and θ = 0.12 (ρ = 10) kept; from the
+    rollout the SQP took 402 QP solves, and at later steps ended in pole-down minima).
+    A rollout that is not finite is never kept.  Cost: O(N) model steps (the rollout,
+    as before) and two merit evaluations (no derivatives).
     """
-    x = ocp.simulate(x0, it.u)
-    if np.isfinite(x).all():
+    with np.errstate(over="ignore", invalid="ignore"):
+        x = ocp.simulate(x0, it.u)
+    it.x[0] = x0
+    if not np.isfinite(x).all():
+        return it
+    rho = merit_penalty(it)
+    J_r, theta_r = ocp.merit_parts(x, it.u, x0)
+    J_s, theta_s = ocp.merit_parts(it.x, it.u, x0)
+    if J_r + rho * theta_r <= J_s + rho * theta_s:
         it.x = x
-    else:
-        it.x[0] = x0
     return it

@@ -21,7 +21,9 @@ when that LP is infeasible too, by the feasibility-restoration phase of
 
 :class:`ActiveSetSQP` starts an MPC step from the shifted previous solution rolled out
 from the measured state (the thesis's SQP baseline, "x0 - x(0) = 0, H_u ≠ 0", with the
-shifted working set and multipliers); :class:`~controllers.nmpc.InPASQP` starts from
+shifted working set and multipliers), unless that rollout has the higher ℓ1 merit than
+the shifted states with x(0) = x0 -- on an unstable plant it can diverge -- which it
+then keeps (:func:`.mpc_start.rollout`); :class:`~controllers.nmpc.InPASQP` starts from
 the shifted solution plus its neighboring-extremal correction and lets the first step
 carry the rest of δx0.
 
@@ -66,8 +68,8 @@ from .fallbacks import lp_step, restoration_failure, restore
 from .globalization import InertiaCorrection
 from .initialization import INITIALIZATIONS
 from .iterate import Direction, Iterate
-from .kkt import kkt_components, kkt_residual
-from .line_search import filter_search, merit_line_search, multiplier_maxima, step_kernels
+from .kkt import add_violated_and_components, kkt_residual
+from .line_search import filter_search, merit_line_search, multiplier_maxima
 from .mpc_start import (
     cold_iterate,
     result_iterate,
@@ -370,7 +372,10 @@ class ActiveSetSQP:
 
     def _workspace(self) -> SQPWorkspace:
         """The solver's buffers for its problem's dimensions
-        (:func:`.mpc_start.solver_workspace`)."""
+        (:func:`.mpc_start.solver_workspace`; its O(1) case, the same problem, inline)."""
+        ws = self._ws
+        if ws is not None and self._ws_problem is self.ocp:
+            return ws
         return solver_workspace(self)
 
     # ------------------------------------------------------------------ starts
@@ -388,7 +393,8 @@ class ActiveSetSQP:
         return self._prepare(x0, it)
 
     def _prepare(self, x0: np.ndarray, it: Iterate) -> Iterate:
-        """SQP baseline: roll the (shifted) inputs out from x0 (:func:`.mpc_start.rollout`)."""
+        """SQP baseline: the (shifted) inputs rolled out from x0, or the shifted states
+        when that rollout has the higher merit (:func:`.mpc_start.rollout`)."""
         return rollout(self.ocp, x0, it)
 
     # ------------------------------------------------------------------ merit function
@@ -418,7 +424,7 @@ class ActiveSetSQP:
                 viol += float(np.maximum(lin.C, 0.0).sum())
             if ocp.ncs:
                 viol += float(np.maximum(lin.Cb[1:], 0.0).sum())
-        if not np.isfinite(J + viol):
+        if not math.isfinite(J + viol):
             return np.inf, np.inf
         return J, viol
 
@@ -501,22 +507,6 @@ class ActiveSetSQP:
         prog.timing["evaluate"] += time.perf_counter() - t0
         return lin
 
-    def _add_violated(self, lin: Linearization, it: Iterate) -> None:
-        """Violated non-working constraints join the working set (in place)."""
-        tol = self.tol
-        if compiled.enabled():  # (the kernel accepts any memory layout)
-            step_kernels().add_violated(lin.C, it.Wc, lin.Cb, it.Wb, tol)
-            return
-        if self.ocp.nc:
-            newc = (lin.C > tol) & ~it.Wc
-            if newc.any():
-                it.Wc |= newc
-        if self.ocp.ncs:
-            newb = (lin.Cb > tol) & ~it.Wb
-            newb[0] = False
-            if newb.any():
-                it.Wb |= newb
-
     def _lp_step(self, lin: Linearization, qp: QPOutcome, it: Iterate, x0: np.ndarray
                  ) -> bool:
         """Appendix A's LP step, in place; False when the LP is infeasible
@@ -566,8 +556,9 @@ class ActiveSetSQP:
         comp: dict[str, float] = {}
         while True:
             lin = self._linearization(it, prog)
-            self._add_violated(lin, it)
-            comp = kkt_components(lin, it.x, x0, it.mu, it.mub)
+            # violated constraints join the working set, then the KKT test (one pass)
+            comp = add_violated_and_components(lin, it.x, x0, it.mu, it.mub, it.Wc, it.Wb,
+                                               tol)
             res_now = kkt_residual(comp)
             prog.history.append(res_now)
             if not math.isfinite(res_now):
