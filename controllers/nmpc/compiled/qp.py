@@ -2,8 +2,8 @@ r"""The exchange phase of the working-set loop on the compiled kernels, without 
 
 :func:`compiled_exchange` runs the solves of the exchange phase of
 :func:`controllers.nmpc.engine.active_set.solve_qp` on preallocated buffers
-(:class:`ExchangeWorkspace`, one per QP, whose work arrays that no result keeps are
-shared by the QPs of a thread): per working set the
+(fresh stage, back-propagation and solution arrays per QP; the work arrays that no
+result keeps are shared by the QPs of a thread, :class:`_Scratch`): per working set the
 stage kernels of the backward and forward runs (:mod:`.recursion_kernels`, as
 :func:`~controllers.nmpc.compiled.recursion.factorize_compiled` calls them, without
 convexification), the back-propagated stages and terminal rows
@@ -24,10 +24,20 @@ on random problems and the cases.
 ``ActiveSetSQP._qp_data`` (without the inequality multipliers' terms) in one kernel call
 (:func:`.qp_kernels.multiplier_gradients`) instead of the reference's NumPy expressions.
 
+Why not one compiled call per QP: :mod:`.qp_kernels` records the measurement (the
+cold-compile cost of a kernel that calls the stage kernels is far larger than the few
+microseconds per solve it saves).  What the Python side does per QP instead: the stage
+blocks are filled by one ``prepare`` call into the QP's cache (read by the reference
+path's later solves of the same QP), the start working set is recorded as visited in
+the buffer (no bytes key unless the phase hands back), a problem without state rows and
+with at most 2 nu mixed rows starts on shared read-only back-propagation buffers (real
+ones are made at its first back-propagated stage), and the result objects share
+read-only empty arrays.
+
 Cost: O(N (n + m)^3) per solve, as the stage kernels, plus four or five kernel calls from
 Python per solve (one more per run of back-propagated stages and one for their
-multipliers) and O(N (n + m)^2) of
-preparation per QP (the stage blocks, shared with the reference path's solves).
+multipliers) and O(N (n + m)^2) of preparation per QP (the stage blocks, shared with the
+reference path's solves).
 """
 
 from __future__ import annotations
@@ -112,6 +122,9 @@ class ExchangeEnd:
 @dataclass
 class ExchangeWorkspace:
     """The buffers of the compiled exchange phase of one QP (kept with its EQPData).
+
+    :func:`compiled_exchange` allocates the same buffers itself (without this object and
+    the constraint arrays' copies); the class stays for callers that hold them.
 
     Attributes
     ----------

@@ -12,9 +12,27 @@ the test whether the new working sets were met before.
 
 It calls no other compiled function on purpose: numba links a callee's code into the
 caller's module and optimises it again, so a kernel that called the stage kernels of
-:mod:`.recursion_kernels` would cost their compile time a second time (measured: about
-10 s more of cold compile on 2 cores); the driver calls the stage kernels from Python
-instead, a few microseconds per solve.
+:mod:`.recursion_kernels` would cost their compile time a second time; the driver calls
+the stage kernels from Python instead, a few microseconds per solve.  Measured in
+session 7 (issue 18; cold caches, CPU seconds of the engine warm-up's solves, then of
+``warm_back_propagation``; 2 cores, load 2-4), for the whole exchange phase of a QP as
+one compiled call:
+
+* linked callees (a driver kernel calling setup, determined, backward, chain, forward,
+  multipliers, exchange; a second one without the back-propagated stage kernels for
+  problems that cannot need them): 23.1 -> 29.6 s and 13.4 -> 22.3 s, i.e. +6.5 s for
+  a pendulum MPC and +15 s with back-propagated stages, for 5-9 us less per QP than the
+  Python loop (about 70 against 78 us for a DC/DC or pendulum one-solve QP);
+* the stage kernels inlined at numba-IR level (``inline="always"``) into the driver:
+  worse (33.0 s, and 46.4 s with back-propagated stages), because the reference path's
+  solves (the primal phase, the solution factorisation) still call them standalone, so
+  they are compiled twice;
+* first-class functions (a cfunc or dispatcher passed to the driver): cacheable, but the
+  conversion of the function object at each call from Python costs 18 us (cfunc) or
+  115 us (dispatcher) per function, more than a whole QP.
+
+So the exchange phase stays a Python loop around these kernels
+(:func:`controllers.nmpc.compiled.qp.compiled_exchange`).
 
 Cost: O(N (nc + ncs) n) for the constraint values plus O(S N (nc + ncs)) for the
 repetition test after S solves.
