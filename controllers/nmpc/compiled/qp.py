@@ -337,10 +337,7 @@ def compiled_exchange(
     if fill:  # (the stage blocks of compiled_stage_blocks, into the QP's cache below)
         stage.prepare(*qp_arrays[:13], True, blocks.Ga, blocks.Ha, blocks.Ca, blocks.Cba)
     if not seen:  # the start counts as visited (solve_qp's loop has it in its keys)
-        off = N * nc
-        row = seen_buf[0]
-        row[:off] = Wc.reshape(-1)
-        row[off:] = Wb.reshape(-1)
+        _kernels()._remember(seen_buf, 0, Wc, Wb)
         counts[3] = 1
     status, bp = _solves(stage, qp_arrays, bp, full, scratch, dx, du, dlam, dmu, dmub, Wc,
                          Wb, seen_buf, counts, float(tol), float(feas), thr, int(limit))
