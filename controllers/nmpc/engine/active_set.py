@@ -223,8 +223,9 @@ def _exchange_phase(
             and not loop.force_project and compiled.enabled()):
         loop.seen.add(loop.key())
     else:
-        # the same solves in one compiled call (compiled/qp.py; it records the start as
-        # visited); this loop takes over at a working set the kernel hands back
+        # the same solves on the compiled kernels without objects (compiled/qp.py, which
+        # records the start as visited); this loop takes over at a working set the
+        # kernels hand back
         end = _compiled_qp().compiled_exchange(
             lin, dx0, base, Wc, Wb, loop.seen, loop.solves, loop.adds, loop.drops, limit, tol,
             feas, options.tolerance.rank)
