@@ -11,8 +11,7 @@ import numpy as np
 
 from robustsets import Polytope, ProjectedPolytope, Zonotope
 
-#: the set types the pictures draw
-AnySet = Polytope | Zonotope | ProjectedPolytope
+from .problems import AnySet
 
 
 def keep_coordinates(S: AnySet, dims: Sequence[int]) -> AnySet:
