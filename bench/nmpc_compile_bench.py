@@ -5,13 +5,14 @@ Each row runs a fresh interpreter with *empty* ``NUMBA_CACHE_DIR`` and
 pendulum problem of the bench (cases.inverted_pendulum.benchmark_ocp, N = 20), prepares
 it, and runs one InPA-SQP solve with three MPC steps and one ActiveSetSQP solve; the row's
 time is the wall time of that interpreter, the note gives its CPU seconds (with the
-warm-up's child, which it waits for), the load average when it started, and which
-kernels were compiled where; a ``warm_up`` row is ok when the measured process itself
-compiled no engine kernel but the gradient kernel (which the warm-up compiles there).
+warm-up's child, which it waits for; and split into the child's and the measured
+process's), the load average when it started, and which kernels were compiled where; a
+``warm_up`` row is ok when the solves after the warm-up compiled no engine kernel.
 
 * ``warm_up``: :class:`controllers.nmpc.compiled.warmup.EngineWarmUp` started before
-  the problem is built -- the engine kernels compile in a child process while the
-  caller traces the model and builds its kernels (two cores);
+  the problem is built -- a child process compiles the engine kernels' signature table
+  from the top while the caller traces the model, builds its kernels and then compiles
+  the table from the bottom (two cores);
 * ``one process`` (full run only): the model kernels built first, then the engine
   kernels at the first solve, one after the other (what happens without the warm-up).
 """
@@ -43,6 +44,7 @@ def _cold_child(mode: str) -> None:  # pragma: no cover - runs in the measured i
     from controllers.nmpc.compiled import warmup
 
     job = warmup.EngineWarmUp.start() if mode == "warm_up" else None
+    t_start = time.perf_counter() - t0
     ocp = benchmark_ocp(20)  # tracing and code generation: beside the child's compile
     t_problem = time.perf_counter() - t0
     report = None
@@ -51,6 +53,8 @@ def _cold_child(mode: str) -> None:  # pragma: no cover - runs in the measured i
     else:
         ocp.model.kernels.build()
     t_prepared = time.perf_counter() - t0
+    cpu_prepared = time.process_time()
+    before = {n for n, d in warmup._dispatchers() if sum(d.stats.cache_misses.values())}
     x0 = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
     solver = InPASQP(ocp, raise_on_failure=False)
     res = solver.solve(x0)
@@ -58,10 +62,14 @@ def _cold_child(mode: str) -> None:  # pragma: no cover - runs in the measured i
         res = solver.step(res.x[1] + 0.01)
     ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
     here = [n for n, d in warmup._dispatchers() if sum(d.stats.cache_misses.values())]
-    out: dict[str, Any] = {"problem_s": t_problem, "prepared_s": t_prepared,
-                           "total_s": time.perf_counter() - t0, "compiled_here": here}
+    out: dict[str, Any] = {"start_s": t_start, "problem_s": t_problem,
+                           "prepared_s": t_prepared, "total_s": time.perf_counter() - t0,
+                           "cpu_prepared_s": cpu_prepared, "cpu_here_s": time.process_time(),
+                           "compiled_here": here,
+                           "compiled_in_solves": sorted(set(here) - before)}
     if report is not None:
         out.update(engine=report.engine, child_s=report.engine_seconds,
+                   caller_share=list(report.here), table_errors=list(report.table_errors),
                    child_import_s=report.engine_import_seconds,
                    child_problem_s=report.engine_problem_seconds,
                    child_cpu_s=report.engine_cpu_seconds, child_compiled=list(report.compiled),
@@ -107,20 +115,22 @@ def _row(mode: str, r: dict[str, Any]) -> dict[str, Any]:
             f"average {r['load']:.2f} at the start, {os.cpu_count()} cores; ")
     if mode == "warm_up":
         note += (f"engine kernels in a child process: {r.get('child_s', 0):.1f} s wall "
-                 f"({r.get('child_import_s', 0):.1f} s imports, "
-                 f"{r.get('child_problem_s', 0):.1f} s its small problem), "
+                 f"({r.get('child_import_s', 0):.1f} s imports), "
                  f"{r.get('child_cpu_s', 0):.1f} s CPU, {len(r.get('child_compiled', []))} "
-                 f"kernels ({', '.join(r.get('child_compiled', []))}); model kernels here "
-                 f"{sum(r.get('model_s', [0])):.1f} s (after tracing "
-                 f"{r.get('problem_s', 0):.1f} s); ")
+                 f"kernels ({', '.join(r.get('child_compiled', []))}); measured process "
+                 f"{r.get('cpu_here_s', 0):.1f} s CPU: model kernels "
+                 f"{sum(r.get('model_s', [0])):.1f} s (after tracing, done at "
+                 f"{r.get('problem_s', 0):.1f} s), its share of the engine table "
+                 f"({', '.join(r.get('caller_share', []))}); ")
     here = r.get("compiled_here", [])
-    # with the warm-up the caller compiles only the gradient kernel (in finish, on purpose)
-    ok = mode != "warm_up" or all(n.startswith("gradient_kernels.") for n in here)
+    late = r.get("compiled_in_solves", here)
+    # with the warm-up the solves after it compile nothing
+    ok = mode != "warm_up" or (not late and not r.get("table_errors"))
     note += (f"engine kernels compiled in the measured process: {len(here)}"
-             + (f" ({', '.join(here)})" if here else "")
+             + (f", {len(late)} of them in the solves ({', '.join(late)})" if late else "")
              + f"; target <= {TARGET_S:g} s wall on 2 cores")
     return {"case": case, "library": lib, "median_s": r["wall_s"], "p95_s": r["wall_s"],
-            "ok": ok, "note": note + ("" if ok else "; the child left kernels to the caller"),
+            "ok": ok, "note": note + ("" if ok else "; the solves compiled kernels"),
             "cpu_s": r["cpu_s"], "load": r["load"]}
 
 

@@ -106,7 +106,7 @@ def test_child_covers_what_a_pendulum_mpc_calls():
 
 
 def _fake_child(code: str, started: list | None = None):
-    def start() -> subprocess.Popen[str]:
+    def start(*_args: object) -> subprocess.Popen[str]:
         proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True)
         if started is not None:

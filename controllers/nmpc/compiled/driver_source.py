@@ -41,7 +41,7 @@ _HA = {HA!r}  # h a_ij (tuples: compile-time constants, no global arrays)
 _HB = {HB!r}  # h b_i
 
 
-@_jit
+@_jit_inner
 def rk_sweep(X, U, Y, XK):
     K = U.shape[0]  # X may hold one more row (a whole trajectory, as in merit)
     ks = np.zeros((_S, _NX))

@@ -232,9 +232,11 @@ class ModelKernels:
     def _warmup(self, mod: Any) -> None:
         """Compile (or load) the kernels an SQP step calls, once on K = 1 zeros: the
         linearisation and merit drivers, and the stacked loops of the constraint values
-        and the shift (InPA's warm start, the terminal co-state).  The other loops and the
-        stand-alone Runge-Kutta drivers (``CompiledModel.stage_first`` etc.) compile at
-        their first call."""
+        and the shift (InPA's warm start, the terminal co-state); the state-constraint
+        loops only for a model with state constraints (ncs > 0: the solvers call them
+        only then, measured on the pendulum MPC).  The other loops and the stand-alone
+        Runge-Kutta drivers (``CompiledModel.stage_first`` etc.) compile at their first
+        call."""
         m = self.model
         nx, nu, nc, ncs = m.nx, m.nu, m.nc, m.ncs
         X, U = np.zeros((2, nx)), np.zeros((1, nu))
@@ -243,9 +245,10 @@ class ModelKernels:
                                  np.zeros((2, ncs)))
             lin[-1]()
             self.merit(mod, X, U, np.zeros(nx))
-            self.state_full(mod, X, np.zeros((2, ncs)))
             self.terminal(mod, X, True)
-            self.state_values(mod, X)
+            if ncs:
+                self.state_full(mod, X, np.zeros((2, ncs)))
+                self.state_values(mod, X)
             if m.integrator is None:
                 self.discrete(mod, X[:1], U, None, None)
             else:

@@ -85,7 +85,9 @@ def module_header() -> str:
         "import math\n"
         "import numpy as np\n"
         "import numba as _nb\n\n"
-        "_jit = _nb.njit(cache=True, error_model='numpy', fastmath=False)\n\n"
+        "_jit = _nb.njit(cache=True, error_model='numpy', fastmath=False)\n"
+        "_jit_inner = _nb.njit(cache=True, error_model='numpy', fastmath=False,\n"
+        "                      no_cpython_wrapper=True, no_cfunc_wrapper=True)\n\n"
     )
 
 
@@ -168,7 +170,7 @@ def kernel_source(plan: KernelPlan, point: bool | None) -> str:
         return "\n".join(lines) + "\n\n"
     if point:
         params = [p for a in anames + outs for p in (a, f"_r{a}")]
-        lines = ["@_jit", f"def pt_{plan.name}({', '.join(params)}):"]
+        lines = ["@_jit_inner", f"def pt_{plan.name}({', '.join(params)}):"]
         lines += _body(plan, [f"_r{a}" for a in anames], [f"_r{o}" for o in outs], "    ")
         lines.append("    return 0")
     else:

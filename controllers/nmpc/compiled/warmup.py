@@ -1,4 +1,5 @@
-"""Cold compile on two cores: the engine's kernels in a child process, the model's here.
+"""Cold compile on two cores: the engine's kernels shared between a child process and
+this one, the model's here.
 
 numba compiles a ``cache=True`` kernel at its first call and writes it to its disk cache;
 later processes load it (milliseconds).  On a machine that never ran the engine, the first
@@ -11,28 +12,31 @@ solve of a pendulum MPC compiles two independent groups, one after the other, on
 * the *model* kernels (:class:`~controllers.nmpc.compiled.model_backend.ModelKernels`),
   generated per model.
 
-:func:`warm_up` compiles the two groups at the same time: a child interpreter (a fresh
-``python`` process, never a fork of the caller) solves a small built-in problem, which
-compiles every engine kernel those solves call and writes numba's disk cache, while the
-caller builds the model kernels of the problems it names and linearises each once.  The
+:func:`warm_up` compiles them on two cores.  The engine kernels' signatures are a
+recorded table (:data:`~.engine_signatures.SIGNATURES`, heaviest first), so they compile
+without a solve: a child interpreter (a fresh ``python`` process, never a fork of the
+caller, importing only numba and the kernel modules) compiles the table from the top and
+writes numba's disk cache, while the caller builds the model kernels of the problems it
+names, linearises each once, and then compiles the table from the bottom.  Each row is
+claimed first (an exclusive file in a directory of this warm-up), so no kernel compiles
+twice and the two meet where their work is balanced, whatever the models cost.  The
 linearisation compiles ``gradient_kernels`` here: ``linearize`` calls it only for a
-model with compiled kernels, which the child's model (kept on its NumPy path, so that
-the child compiles no model) is not; it is also the shorter of the two paths.  When both
-are done the caller's first solve loads the engine kernels from the disk cache.  The
-back-propagated stage kernels (:mod:`.back_propagation_kernels`) are compiled in the
-caller after its model builds, and only for problems that can need them
-(:func:`can_back_propagate`): the child's compile is the longer path already.
+model with compiled kernels.  When both are done the caller's first solve loads the
+child's kernels from the disk cache.  The back-propagated stage kernels
+(:mod:`.back_propagation_kernels`) are compiled in the caller after its model builds, and
+only for problems that can need them (:func:`can_back_propagate`).
 
 Nothing starts it implicitly: a solve never spawns a process.  The explicit call, the
 bench's warm-up (bench/_nmpc_warm.py) and the test session's warm-up (tests/conftest.py)
 use it.  A marker file in :func:`~controllers.nmpc.compiled.cache_dir`, named by a hash of
-the engine kernel sources, the numba version and ``NUMBA_CACHE_DIR``, says that the child
-ran to the end on this machine; ``engine="auto"`` then skips the child (deleting the cache
-directory or numba's cache is safe: the kernels are compiled again on demand; with the
-marker left behind, at the first solve, in the caller's process).
+the engine kernel sources, the signature table, the numba version and ``NUMBA_CACHE_DIR``,
+says that the warm-up ran to the end on this machine; ``engine="auto"`` then skips the
+child (deleting the cache directory or numba's cache is safe: the kernels are compiled
+again on demand; with the marker left behind, at the first solve, in the caller's
+process).
 
-Cost: the child's wall time (interpreter start, imports, compile or load of the engine
-kernels) runs beside the model builds; :func:`warm_up` returns after both.
+Cost: the child's wall time (interpreter start, imports of numba and the kernel modules,
+its share of the table) runs beside the model builds; :func:`warm_up` returns after both.
 """
 
 from __future__ import annotations
@@ -43,15 +47,15 @@ import json
 import math
 import os
 import pkgutil
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-from robustsets.errors import InvalidInputError
 
 from . import cache_dir, enabled, numba
 
@@ -60,6 +64,15 @@ __all__ = ["WarmUpReport", "EngineWarmUp", "warm_up", "engine_kernel_modules", "
 #: the values of :func:`warm_up`'s ``engine`` argument
 ENGINE_MODES = ("auto", "always", "never")
 _RESULT = "RS_WARMUP_RESULT "
+_CLAIMS_ENV = "_RS_WARMUP_CLAIMS"  # the claim directory, passed to the child
+
+
+def _invalid(message: str) -> Exception:
+    """An InvalidInputError (imported here: the child, which imports this module, does
+    not import robustsets and the SciPy it pulls in)."""
+    from robustsets.errors import InvalidInputError
+
+    return InvalidInputError(message)
 
 
 @dataclass(frozen=True)
@@ -80,22 +93,29 @@ class WarmUpReport:
         Engine kernels (``module.function``) the child compiled, and those it loaded from
         numba's disk cache.
     unused
-        Engine kernels with no signature in the child: on an empty cache, those its solves
-        did not reach (compiled at their first call in the caller, if it needs them); when
-        the child loaded from the cache, also the helpers compiled into the kernels it
-        loaded.
+        Engine kernels with no signature in the child and not in ``here``: the helpers
+        compiled into the table's kernels (on an empty cache numba compiles them inside
+        their callers, and when those load from the cache not at all) and kernels no row
+        of the table names (compiled at their first call in the caller, if it needs
+        them).
     here
-        Engine kernels compiled (or loaded) in the caller instead: the back-propagated
-        stage kernels, when a problem can need them (:func:`can_back_propagate`).
+        Engine kernels compiled (or loaded) in the caller: its share of the table (the
+        rows it claimed from the bottom after its model builds), and the back-propagated
+        stage kernels when a problem can need them (:func:`can_back_propagate`).
     engine_import_seconds, engine_problem_seconds
-        Of ``engine_seconds``: the child's interpreter start and imports, and building its
-        small problem (the rest is its solves, i.e. the engine kernels' compile or load).
+        Of ``engine_seconds``: the child's interpreter start and imports, and building a
+        problem (0: the child compiles from the signature table, without a problem; the
+        rest is its share of the table, i.e. the engine kernels' compile or load).
     model_seconds
         Seconds to build (compile or load) the model kernels of each problem, in order.
     seconds
         Wall time of the whole call.
     error
         The child's error message when ``engine == "failed"``, else ``""``.
+    table_errors
+        One message per row of the signature table that failed to compile, in either
+        process (the table is out of date with a kernel; that kernel compiles at its
+        first call instead).
     """
 
     engine: str
@@ -110,6 +130,7 @@ class WarmUpReport:
     model_seconds: tuple[float, ...] = field(default_factory=tuple)
     seconds: float = 0.0
     error: str = ""
+    table_errors: tuple[str, ...] = ()
 
 
 def engine_kernel_modules() -> list[str]:
@@ -148,10 +169,10 @@ def _dispatchers() -> list[tuple[str, Any]]:
 def _marker() -> Path:
     """Marker of a completed engine warm-up, named by what decides numba's cache entries."""
     key = hashlib.sha256()
-    for name in engine_kernel_modules():
+    here = Path(__file__).resolve().parent
+    for name in [*engine_kernel_modules(), f"{__package__}.engine_signatures"]:
         key.update(name.encode())
-        key.update((Path(__file__).resolve().parent / f"{name.rsplit('.', 1)[1]}.py")
-                   .read_bytes())
+        key.update((here / f"{name.rsplit('.', 1)[1]}.py").read_bytes())
     nb = numba()
     key.update(str(getattr(nb, "__version__", "")).encode())
     key.update(os.environ.get("NUMBA_CACHE_DIR", "").encode())
@@ -185,35 +206,54 @@ def _small_problem() -> tuple[Any, Any]:
     return OptimalControlProblem(2, 1, 8, dyn, cost, term, bounds), np.array([1.0, 0.0])
 
 
+def _small_problem_solves() -> None:
+    """The solves whose engine kernel calls the signature table records
+    (:func:`~.engine_signatures.record`): an ActiveSetSQP solve, an InPA-SQP solve and
+    three warm steps (the shift and the NE correction) of :func:`_small_problem`, its
+    model kept on the NumPy path (so that no model kernel compiles)."""
+    import numpy as np
+
+    from .. import ActiveSetSQP, InPASQP
+
+    ocp, x0 = _small_problem()
+    ocp.model.jit_after = sys.maxsize
+    ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
+    inpa = InPASQP(ocp, raise_on_failure=False)
+    res = inpa.solve(x0)
+    for _ in range(3):
+        res = inpa.step(res.x[1] + np.array([0.01, -0.01]))
+
+
+def _claimer(directory: str) -> Any:
+    """``claim(i)``: True when this process created the claim file of table row ``i`` in
+    ``directory`` (atomic: exactly one process gets each row)."""
+
+    def claim(i: int) -> bool:
+        try:
+            os.close(os.open(os.path.join(directory, str(i)),
+                             os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return False
+        return True
+
+    return claim
+
+
 def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
-    """The child: solve the small problem (the engine kernels compile or load), print a
-    JSON result line (see :data:`_RESULT`)."""
-    entered, t0 = time.time(), time.perf_counter()  # the package is imported by now
+    """The child: compile the signature table from the top, claiming each row in the
+    directory named by ``$_RS_WARMUP_CLAIMS``; print a JSON result line (see
+    :data:`_RESULT`)."""
+    entered, t0 = time.time(), time.perf_counter()  # the kernel modules' package is imported
     try:
-        import numpy as np
+        from .engine_signatures import SIGNATURES, compile_entries
 
-        from .. import ActiveSetSQP, InPASQP
-
-        t1 = time.perf_counter()
-        ocp, x0 = _small_problem()
-        ocp.model.jit_after = sys.maxsize  # the model stays on its NumPy path here
-        t_problem = time.perf_counter() - t1
-        ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
-        inpa = InPASQP(ocp, raise_on_failure=False)
-        res = inpa.solve(x0)
-        for _ in range(3):  # warm steps: the shift and the NE correction
-            res = inpa.step(res.x[1] + np.array([0.01, -0.01]))
-        compiled, loaded, unused = [], [], []
-        for name, disp in _dispatchers():
-            stats = disp.stats
-            if sum(stats.cache_misses.values()):
-                compiled.append(name)
-            elif sum(stats.cache_hits.values()):
-                loaded.append(name)
-            elif not disp.signatures:
-                unused.append(name)
-        out: dict[str, Any] = {"compiled": compiled, "loaded": loaded, "unused": unused,
-                               "problem_seconds": t_problem}
+        claims = os.environ.get(_CLAIMS_ENV)
+        compiled, loaded, failed = compile_entries(
+            SIGNATURES, _claimer(claims) if claims else None)
+        unused = [name for name, disp in _dispatchers() if not disp.signatures]
+        out: dict[str, Any] = {"compiled": sorted(set(compiled)),
+                               "loaded": sorted(set(loaded)), "unused": unused,
+                               "failed": failed, "problem_seconds": 0.0}
     except BaseException as exc:
         out = {"error": f"{type(exc).__name__}: {exc}"}
     # wall clock (time.time) at entry and exit, compared with the parent's at the start;
@@ -224,12 +264,32 @@ def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
     sys.stdout.flush()
 
 
-def _start_child() -> subprocess.Popen[str]:
-    """A fresh interpreter running :func:`_child_main`, with this package importable."""
+# The child's program.  It imports the kernel modules without running
+# controllers/nmpc/__init__.py (which imports the solvers, sympy and, through robustsets,
+# SciPy: about 1-2 s of the child's critical path): a bare package object stands in for
+# ``controllers.nmpc``, so that ``controllers.nmpc.compiled`` and its kernel modules load
+# from their files under their own names (the names and files numba's disk cache keys on).
+_CHILD_CODE = """
+import os, sys, types
+import controllers
+_pkg = types.ModuleType("controllers.nmpc")
+_pkg.__path__ = [os.path.join(os.path.dirname(controllers.__file__), "nmpc")]
+sys.modules["controllers.nmpc"] = _pkg
+from {module} import _child_main
+_child_main()
+"""
+
+
+def _start_child(claims: str | None = None) -> subprocess.Popen[str]:
+    """A fresh interpreter running :func:`_child_main`, with this package importable and
+    ``claims`` (the claim directory, or None: compile every row) in its environment."""
     root = str(Path(__file__).resolve().parents[3])
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
-    code = f"from {__name__} import _child_main; _child_main()"
+    env.pop(_CLAIMS_ENV, None)
+    if claims is not None:
+        env[_CLAIMS_ENV] = claims
+    code = _CHILD_CODE.format(module=__name__)
     return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
 
@@ -268,7 +328,7 @@ def _build_model(p: Any) -> float:
 def _check_timeout(timeout: Any, where: str) -> None:
     if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not (
             math.isfinite(timeout) and timeout > 0):
-        raise InvalidInputError(f"{where}: timeout must be a positive number, got {timeout!r}")
+        raise _invalid(f"{where}: timeout must be a positive number, got {timeout!r}")
 
 
 def can_back_propagate(problem: Any) -> bool:
@@ -307,7 +367,8 @@ def _warm_back_propagation(problems: tuple[Any, ...]) -> tuple[str, ...]:
 
 class EngineWarmUp:
     """An engine warm-up in progress: the child started by :meth:`start`, waited for by
-    :meth:`finish` (which first builds the models' kernels here).
+    :meth:`finish` (which first builds the models' kernels here, then compiles the rows
+    of the engine signature table the child has not reached).
 
     Use it to start the child *before* the problems exist, so that their tracing and
     code generation (seconds for a pendulum) also run beside the engine compile::
@@ -326,12 +387,17 @@ class EngineWarmUp:
         The child process, or None.
     t0
         ``time.perf_counter()`` at the start.
+    claims
+        The directory where the child and :meth:`finish` claim rows of the signature
+        table (removed by :meth:`finish`), or None: the child compiles every row.
     """
 
-    def __init__(self, mode: str, proc: subprocess.Popen[str] | None, t0: float) -> None:
+    def __init__(self, mode: str, proc: subprocess.Popen[str] | None, t0: float,
+                 claims: str | None = None) -> None:
         self.mode = mode
         self.proc = proc
         self.t0 = t0
+        self.claims = claims
         self.started = time.time()  # wall clock, compared with the child's
         self._marker = _marker() if mode == "child" else None
 
@@ -358,8 +424,7 @@ class EngineWarmUp:
         """
         t0 = time.perf_counter()
         if engine not in ENGINE_MODES:
-            raise InvalidInputError(
-                f"warm_up: engine must be one of {ENGINE_MODES}, got {engine!r}")
+            raise _invalid(f"warm_up: engine must be one of {ENGINE_MODES}, got {engine!r}")
         if not enabled():
             return cls("off", None, t0)
         if engine == "never":
@@ -367,7 +432,13 @@ class EngineWarmUp:
         if engine == "auto" and _marker().exists():
             return cls("cached", None, t0)
         wall0 = time.time()  # wall clock, compared with the child's
-        job = cls("child", _start_child(), t0)
+        claims = tempfile.mkdtemp(prefix="rs-warmup-claims-")
+        try:
+            proc = _start_child(claims)
+        except BaseException:
+            shutil.rmtree(claims, ignore_errors=True)
+            raise
+        job = cls("child", proc, t0, claims)
         job.started = wall0
         return job
 
@@ -406,23 +477,30 @@ class EngineWarmUp:
         try:
             for i, p in enumerate(problems):
                 if not isinstance(p, OptimalControlProblem):
-                    raise InvalidInputError(
+                    raise _invalid(
                         f"warm_up: problems[{i}] must be an OptimalControlProblem, got "
                         f"{type(p).__name__}")
             _check_timeout(timeout, "warm_up")
-        except InvalidInputError:
+        except Exception:
             self._stop()
             raise
         if self.mode == "off":
             return WarmUpReport("off", model_seconds=tuple(0.0 for _ in problems),
                                 seconds=time.perf_counter() - self.t0)
-        model_seconds = tuple(_build_model(p) for p in problems)
-        parent = _warm_back_propagation(problems)
+        try:
+            model_seconds = tuple(_build_model(p) for p in problems)
+            share, failed_here = self._compile_share()
+            parent = tuple(sorted(set(share))) + tuple(
+                n for n in _warm_back_propagation(problems) if n not in share)
+        except BaseException:
+            self._stop()
+            raise
         if self.proc is None:
             return WarmUpReport(self.mode, model_seconds=model_seconds,
                                 seconds=time.perf_counter() - self.t0)
         got = _child_result(self.proc, timeout)
         self.proc = None
+        self._drop_claims()
         ended = float(got.get("ended", time.time()))
         common: dict[str, Any] = {"engine_seconds": max(0.0, ended - self.started),
                                   "engine_cpu_seconds": float(got.get("cpu_seconds", 0.0)),
@@ -438,16 +516,40 @@ class EngineWarmUp:
             except OSError:
                 pass
         unused = tuple(n for n in got["unused"] if n not in parent)
+        errors = tuple(got.get("failed", ())) + tuple(failed_here)
+        if errors:
+            warnings.warn(f"warm_up: {len(errors)} rows of the engine signature table did "
+                          f"not compile (first: {errors[0]}); those kernels compile at "
+                          "their first call instead", RuntimeWarning, stacklevel=2)
         return WarmUpReport("child", compiled=tuple(got["compiled"]),
                             loaded=tuple(got["loaded"]), unused=unused, here=parent,
                             engine_import_seconds=max(0.0, float(got["entered"]) - self.started),
-                            engine_problem_seconds=float(got["problem_seconds"]), **common)
+                            engine_problem_seconds=float(got["problem_seconds"]),
+                            table_errors=errors, **common)
+
+    def _compile_share(self) -> tuple[list[str], list[str]]:
+        """Compile the rows of the signature table the child has not claimed, from the
+        bottom (the cheap end), until a row the child holds; the kernels compiled or
+        loaded here and the messages of rows that failed."""
+        if self.claims is None or self.proc is None:
+            return [], []
+        from .engine_signatures import SIGNATURES, compile_entries
+
+        compiled, loaded, failed = compile_entries(SIGNATURES, _claimer(self.claims),
+                                                   reverse=True)
+        return compiled + loaded, failed
+
+    def _drop_claims(self) -> None:
+        if self.claims is not None:
+            shutil.rmtree(self.claims, ignore_errors=True)
+            self.claims = None
 
     def _stop(self) -> None:
         if self.proc is not None:
             self.proc.kill()
             self.proc.communicate()
             self.proc = None
+        self._drop_claims()
 
 
 def warm_up(*problems: Any, engine: str = "auto", timeout: float = 900.0) -> WarmUpReport:
@@ -499,12 +601,12 @@ def warm_up(*problems: Any, engine: str = "auto", timeout: float = 900.0) -> War
     """
     _check_timeout(timeout, "warm_up")
     if engine not in ENGINE_MODES:  # before any problem check starts a child
-        raise InvalidInputError(f"warm_up: engine must be one of {ENGINE_MODES}, got {engine!r}")
+        raise _invalid(f"warm_up: engine must be one of {ENGINE_MODES}, got {engine!r}")
     from ..problem import OptimalControlProblem
 
     for i, p in enumerate(problems):
         if not isinstance(p, OptimalControlProblem):
-            raise InvalidInputError(
+            raise _invalid(
                 f"warm_up: problems[{i}] must be an OptimalControlProblem, got "
                 f"{type(p).__name__}")
     return EngineWarmUp.start(engine).finish(*problems, timeout=timeout)

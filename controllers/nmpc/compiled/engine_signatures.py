@@ -1,0 +1,305 @@
+"""The engine kernels' compiled signatures: what the warm-up compiles, and in which order.
+
+The engine kernels (:func:`~controllers.nmpc.compiled.warmup.engine_kernel_modules`) are
+called from Python with C-contiguous writable float64/bool/int arrays and Python scalars,
+so each is compiled for one numba signature whatever the model, horizon or active set.
+:data:`SIGNATURES` lists them: the kernels a solve calls from Python (its *roots*; the
+helpers they call compile inside them), each with its signature in numba's string syntax
+and the CPU seconds its cold compile took (callees included) when the table was recorded.
+The rows are sorted by that cost, heaviest first: the warm-up's child compiles from the
+top and its caller from the bottom (:func:`compile_entries`), so that they meet where
+their work is balanced.
+
+The table is recorded, not written by hand::
+
+    python -m controllers.nmpc.compiled.engine_signatures
+
+compiles the solves of the warm-up's small problem (an ActiveSetSQP solve, an InPA-SQP
+solve and three steps) in a fresh interpreter with an empty numba cache and prints the
+table's source; ``tests/nmpc/test_engine_signatures.py`` fails when a kernel's arguments
+change without the table (the solves then call a root or a signature it does not list).
+
+Cost: :func:`compile_entries` one numba compile (seconds) or disk-cache load
+(milliseconds) per row; :func:`record` a cold compile of every engine kernel.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["SIGNATURES", "Entry", "signature_text", "compile_entries", "record",
+           "table_source"]
+
+#: ``(module.function, signature, seconds)``: a root kernel, its argument types in numba's
+#: signature syntax, and its measured cold-compile CPU seconds (callees included)
+Entry = tuple[str, str, float]
+
+_PACKAGE = "controllers.nmpc.compiled"  # (not from __name__: "__main__" as a command)
+
+# recorded by ``python -m controllers.nmpc.compiled.engine_signatures`` (see the module
+# docstring); do not edit by hand
+SIGNATURES: tuple[Entry, ...] = (
+    ('recursion_kernels.backward',
+     "(int64, float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, :, ::1], float64[:, :, ::1], float64[::1], boolean[::1], int8[::1], "
+     "boolean[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
+     "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1])",
+     12.79),
+    ('ne_kernels.ne_correction',
+     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
+     "float64[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "boolean[:, ::1], float64[::1], float64, boolean, float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1])",
+     3.41),
+    ('recursion_kernels.determined',
+     "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
+     "float64[:, :, ::1])",
+     2.66),
+    ('qp_kernels.exchange',
+     "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
+     "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
+     1.98),
+    ('recursion_kernels.prepare',
+     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
+     "float64[:, ::1], boolean, float64[:, :, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, :, ::1])",
+     1.18),
+    ('recursion_kernels.forward',
+     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
+     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1])",
+     1.07),
+    ('kkt_kernels.kkt_reductions',
+     "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1])",
+     0.73),
+    ('qp_kernels.multiplier_gradients',
+     "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1])",
+     0.65),
+    ('step_kernels.abs_maxima',
+     "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
+     0.52),
+    ('recursion_kernels.setup',
+     "(boolean[:, ::1], boolean[:, ::1], float64[:, ::1], float64[:, ::1], boolean, "
+     "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], boolean[::1], "
+     "int8[::1])",
+     0.5),
+    ('step_kernels.add_violated',
+     "(float64[:, ::1], boolean[:, ::1], float64[:, ::1], boolean[:, ::1], float64)",
+     0.29),
+)
+
+
+def signature_text(args: Sequence[Any]) -> str:
+    """numba's signature syntax for argument types, e.g. ``(int64, float64[:, ::1])``.
+
+    Parameters
+    ----------
+    args
+        numba types of the arguments.
+
+    Returns
+    -------
+    str
+        The text :func:`numba.core.sigutils.normalize_signature` reads back to ``args``
+        (a tuple display: one argument is written ``(int64,)``).
+
+    Raises
+    ------
+    ValueError
+        For a type the engine never passes (an array that is not C-contiguous, writable
+        and aligned; anything but arrays, booleans, integers and floats): such a signature
+        could not be restated in the table.
+    """
+    from numba import types
+
+    def one(t: Any) -> str:
+        if isinstance(t, types.Array):
+            if t.layout != "C" or not t.mutable or not t.aligned or t.ndim < 1:
+                raise ValueError(f"no table syntax for the array type {t}")
+            dims = ", ".join([":"] * (t.ndim - 1) + ["::1"])
+            return f"{one(t.dtype)}[{dims}]"
+        if t == types.boolean:
+            return "boolean"
+        if isinstance(t, (types.Integer, types.Float)) and not isinstance(t, types.Literal):
+            return str(t)
+        raise ValueError(f"no table syntax for the type {t}")
+
+    texts = [one(t) for t in args]
+    return "(" + ", ".join(texts) + ("," if len(texts) == 1 else "") + ")"  # a tuple
+
+
+def _dispatcher(name: str) -> Any:
+    module, attr = name.split(".")
+    return getattr(importlib.import_module(f"{_PACKAGE}.{module}"), attr)
+
+
+def compile_entries(entries: Sequence[Entry], claim: Callable[[int], bool] | None = None,
+                    reverse: bool = False) -> tuple[list[str], list[str], list[str]]:
+    """Compile (or load from numba's disk cache) the rows of the table, in order.
+
+    Parameters
+    ----------
+    entries
+        Table rows (:data:`SIGNATURES`).
+    claim
+        ``claim(i)`` is asked before row ``i``: True means "compile it here", False that
+        another process has taken it -- and, since the two walk the table from opposite
+        ends, every row beyond it: the walk stops there.  None compiles every row.
+    reverse
+        Walk from the last row to the first.
+
+    Returns
+    -------
+    tuple of three lists
+        Kernels (``module.function``) compiled here, those loaded from the disk cache,
+        and one message per row that failed (a table out of date with a kernel: that
+        kernel then compiles at its first call, as without the warm-up).
+    """
+    from numba.core.sigutils import normalize_signature
+
+    compiled: list[str] = []
+    loaded: list[str] = []
+    failed: list[str] = []
+    order = range(len(entries) - 1, -1, -1) if reverse else range(len(entries))
+    for i in order:
+        if claim is not None and not claim(i):
+            break
+        name, sig, _ = entries[i]
+        try:
+            disp = _dispatcher(name)
+            misses = sum(disp.stats.cache_misses.values())
+            # a tuple of types, as a call passes it: numba's disk cache keys an entry on
+            # the signature object given to compile (a string would key it apart)
+            disp.compile(tuple(normalize_signature(sig)[0]))
+        except Exception as exc:  # numba's typing errors have many classes
+            failed.append(f"{name}{sig}: {type(exc).__name__}: {str(exc)[:300]}")
+            continue
+        (compiled if sum(disp.stats.cache_misses.values()) > misses else loaded).append(name)
+    return compiled, loaded, failed
+
+
+def record() -> list[Entry]:
+    """The table's rows from the small problem's solves, run here.
+
+    Returns
+    -------
+    list of Entry
+        Every engine kernel signature the solves called from Python, sorted by cold
+        compile CPU seconds (heaviest first; 0 for a signature this process loaded from
+        the disk cache, so record with an empty ``NUMBA_CACHE_DIR``, as the command line
+        does).
+
+    Notes
+    -----
+    A root is a compile of an engine kernel that starts while no other compile runs (or a
+    disk-cache load, which only a call from Python makes).  Run it in a fresh interpreter:
+    signatures compiled before are not seen.  Cost: the solves, i.e. a cold compile of
+    the engine kernels (about 20 s of CPU).
+    """
+    from numba.core import event
+
+    from .warmup import _dispatchers, _small_problem_solves
+
+    names = {id(d): n for n, d in _dispatchers()}
+    depth: list[Any] = []
+    found: dict[tuple[str, str], float] = {}
+
+    class _Roots(event.Listener):
+        def on_start(self, ev: Any) -> None:
+            depth.append((ev.data["dispatcher"], ev.data["args"], time.process_time()))
+
+        def on_end(self, ev: Any) -> None:
+            disp, args, t0 = depth.pop()
+            if not depth and id(disp) in names:
+                key = (names[id(disp)], signature_text(args))
+                found[key] = found.get(key, 0.0) + time.process_time() - t0
+
+    listener = _Roots()
+    event.register("numba:compile", listener)
+    try:
+        _small_problem_solves()
+    finally:
+        event.unregister("numba:compile", listener)
+    for n, d in _dispatchers():
+        for sig in d.stats.cache_hits:
+            found.setdefault((n, signature_text(sig)), 0.0)
+    rows = [(n, s, round(t, 2)) for (n, s), t in found.items()]
+    return sorted(rows, key=lambda r: (-r[2], r[0], r[1]))
+
+
+def table_source(rows: Sequence[Entry]) -> str:
+    """The Python source of :data:`SIGNATURES` for ``rows``.
+
+    Parameters
+    ----------
+    rows
+        Table rows (from :func:`record`).
+
+    Returns
+    -------
+    str
+        ``SIGNATURES: tuple[Entry, ...] = (...)``, one row per line group.
+    """
+    lines = ["SIGNATURES: tuple[Entry, ...] = ("]
+    for name, sig, sec in rows:
+        parts, depth, cur = [], 0, ""
+        for ch in sig[1:-1]:  # the arguments: split at the commas outside brackets
+            depth += (ch == "[") - (ch == "]")
+            if ch == "," and depth == 0:
+                parts.append(cur.strip())
+                cur = ""
+            else:
+                cur += ch
+        if cur.strip():
+            parts.append(cur.strip())
+        lines.append(f"    ({name!r},")
+        line = '     "('
+        for j, p in enumerate(parts):
+            piece = p + (", " if j < len(parts) - 1 else "")
+            if len(line) + len(piece) > 86:
+                lines.append(line + '"')
+                line = '     "'
+            line += piece
+        lines.append(line + ("," if len(parts) == 1 else "") + ')",')
+        lines.append(f"     {sec!r}),")
+    lines.append(")")
+    return "\n".join(lines) + "\n"
+
+
+def _record_cold() -> list[Entry]:
+    """:func:`record` in a fresh interpreter with empty numba and model caches."""
+    with tempfile.TemporaryDirectory() as nb, tempfile.TemporaryDirectory() as rs:
+        root = str(Path(__file__).resolve().parents[3])
+        env = {**os.environ, "NUMBA_CACHE_DIR": nb, "ROBUSTSETS_CACHE_DIR": rs,
+               "PYTHONPATH": os.pathsep.join([root, *filter(None, [os.environ.get(
+                   "PYTHONPATH")])])}
+        env.pop("ROBUSTSETS_JIT", None)
+        code = (f"import json; from {_PACKAGE}.engine_signatures import record; "
+                "print('RS_ROWS ' + json.dumps(record()))")
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             env=env, check=True, timeout=1800).stdout
+    line = next(ln for ln in out.splitlines() if ln.startswith("RS_ROWS "))
+    return [tuple(r) for r in json.loads(line[len("RS_ROWS "):])]  # type: ignore[misc]
+
+
+if __name__ == "__main__":  # pragma: no cover - the maintenance command
+    sys.stdout.write(table_source(_record_cold()))
