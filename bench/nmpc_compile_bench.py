@@ -44,7 +44,7 @@ def _cold_child(mode: str) -> None:  # pragma: no cover - runs in the measured i
     from controllers.nmpc.compiled import warmup
 
     job = warmup.EngineWarmUp.start() if mode == "warm_up" else None
-    t_start = time.perf_counter() - t0
+    t_start, cpu_start = time.perf_counter() - t0, time.process_time()
     ocp = benchmark_ocp(20)  # tracing and code generation: beside the child's compile
     t_problem = time.perf_counter() - t0
     report = None
@@ -62,7 +62,8 @@ def _cold_child(mode: str) -> None:  # pragma: no cover - runs in the measured i
         res = solver.step(res.x[1] + 0.01)
     ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
     here = [n for n, d in warmup._dispatchers() if sum(d.stats.cache_misses.values())]
-    out: dict[str, Any] = {"start_s": t_start, "problem_s": t_problem,
+    out: dict[str, Any] = {"start_s": t_start, "cpu_start_s": cpu_start,
+                           "problem_s": t_problem,
                            "prepared_s": t_prepared, "total_s": time.perf_counter() - t0,
                            "cpu_prepared_s": cpu_prepared, "cpu_here_s": time.process_time(),
                            "compiled_here": here,
@@ -105,6 +106,26 @@ def cold_run(mode: str) -> dict[str, Any]:
     return {"wall_s": wall, "cpu_s": cpu, "load": load, **got}
 
 
+def critical_cpu(r: dict[str, Any]) -> float:
+    """The longer of the two processes' paths in CPU seconds: the measured process's whole
+    CPU time, or its CPU time until the child started plus the child's plus its own after
+    the warm-up (the solves).  On two free cores this is the wall time; on a shared
+    machine the wall time also holds the waits for a core.
+
+    Parameters
+    ----------
+    r
+        A :func:`cold_run` result of the ``warm_up`` mode.
+
+    Returns
+    -------
+    float
+        Seconds.
+    """
+    after = r["cpu_here_s"] - r["cpu_prepared_s"]
+    return max(r["cpu_here_s"], r["cpu_start_s"] + r.get("child_cpu_s", 0.0) + after)
+
+
 def _row(mode: str, r: dict[str, Any]) -> dict[str, Any]:
     case = "cold compile, pendulum MPC N=20 (empty caches)"
     lib = f"robustsets ({mode})"
@@ -113,6 +134,9 @@ def _row(mode: str, r: dict[str, Any]) -> dict[str, Any]:
                 "note": f"the measured interpreter failed: {r['error']}"}
     note = (f"wall {r['wall_s']:.1f} s, CPU {r['cpu_s']:.1f} s (children included), load "
             f"average {r['load']:.2f} at the start, {os.cpu_count()} cores; ")
+    if mode == "warm_up" and "cpu_here_s" in r:
+        note += (f"critical path {critical_cpu(r):.1f} CPU s (the wall time on two free "
+                 "cores); ")
     if mode == "warm_up":
         note += (f"engine kernels in a child process: {r.get('child_s', 0):.1f} s wall "
                  f"({r.get('child_import_s', 0):.1f} s imports), "
