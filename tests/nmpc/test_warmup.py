@@ -165,3 +165,45 @@ def test_back_propagation_is_warmed_only_for_problems_that_can_need_it():
     if compiled.enabled():
         names = warmup._warm_back_propagation((pendulum_ocp(N=4),))
         assert "back_propagation_kernels.chain" in names
+
+
+@needs_numba
+def test_the_caller_compiles_the_rows_the_child_leaves(monkeypatch):
+    """A child that claims no row (it reports at once): the caller compiles (here: loads
+    from the session's cache) the whole signature table from the bottom, and removes the
+    claim directory."""
+    from controllers.nmpc.compiled.engine_signatures import SIGNATURES
+
+    result = json.dumps({"compiled": [], "loaded": [], "unused": [], "failed": [],
+                         "problem_seconds": 0.0, "entered": 0.0, "ended": 0.0,
+                         "cpu_seconds": 0.0})
+    monkeypatch.setattr(warmup, "_start_child", _fake_child(
+        f"print({warmup._RESULT + result!r})"))
+    job = warmup.EngineWarmUp.start("always")
+    claims = job.claims
+    assert claims is not None and Path(claims).is_dir()
+    rep = job.finish()
+    assert rep.engine == "child" and rep.table_errors == ()
+    assert {name for name, _, _ in SIGNATURES} <= set(rep.here)
+    assert job.claims is None and not Path(claims).exists()
+
+
+_CHILD_IMPORTS = """
+import json, sys
+from controllers.nmpc.compiled import warmup
+for name in warmup.engine_kernel_modules():
+    __import__(name)
+import controllers.nmpc.compiled.engine_signatures
+print(json.dumps(sorted(m for m in ("sympy", "robustsets", "controllers.nmpc.engine",
+                                   "controllers.nmpc.problem") if m in sys.modules)))
+"""
+
+
+def test_the_child_imports_only_numba_and_the_kernel_modules():
+    """The child's program (before its last line) with every kernel module imported:
+    neither the solvers, sympy nor robustsets are loaded (they would cost the child
+    ~1-2 s; numba itself imports SciPy when it is installed)."""
+    head = warmup._CHILD_CODE.split("from {module}")[0]
+    out = subprocess.run([sys.executable, "-c", head + _CHILD_IMPORTS], capture_output=True,
+                         text=True, timeout=300, check=True)
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == []

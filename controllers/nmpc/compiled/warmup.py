@@ -180,50 +180,6 @@ def _marker() -> Path:
     return cache_dir() / f"_rs_engine_{key.hexdigest()[:20]}"
 
 
-def _small_problem() -> tuple[Any, Any]:
-    """The built-in problem whose solves call the engine kernels: a damped pendulum with
-    input bounds (active at the start), N = 8 (one problem: the kernels have one signature
-    each, whatever the shapes and active sets).  No state row: with one, the working rows
-    of a stage can outnumber its input and the solves would compile the back-propagated
-    stage kernels too, which only such problems need (the caller warms them for those,
-    :func:`can_back_propagate`)."""
-    import numpy as np
-
-    from .. import OptimalControlProblem, ops
-
-    def dyn(x: Any, u: Any) -> Any:
-        return np.array([x[0] + 0.1 * x[1], x[1] + 0.1 * (-ops.sin(x[0]) - 0.2 * x[1] + u[0])])
-
-    def cost(x: Any, u: Any) -> Any:
-        return x[0] * x[0] + 0.1 * x[1] * x[1] + 0.01 * u[0] * u[0]
-
-    def term(x: Any) -> Any:
-        return 10.0 * (x[0] * x[0] + x[1] * x[1])
-
-    def bounds(x: Any, u: Any) -> Any:
-        return np.array([u[0] - 0.5, -u[0] - 0.5])
-
-    return OptimalControlProblem(2, 1, 8, dyn, cost, term, bounds), np.array([1.0, 0.0])
-
-
-def _small_problem_solves() -> None:
-    """The solves whose engine kernel calls the signature table records
-    (:func:`~.engine_signatures.record`): an ActiveSetSQP solve, an InPA-SQP solve and
-    three warm steps (the shift and the NE correction) of :func:`_small_problem`, its
-    model kept on the NumPy path (so that no model kernel compiles)."""
-    import numpy as np
-
-    from .. import ActiveSetSQP, InPASQP
-
-    ocp, x0 = _small_problem()
-    ocp.model.jit_after = sys.maxsize
-    ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
-    inpa = InPASQP(ocp, raise_on_failure=False)
-    res = inpa.solve(x0)
-    for _ in range(3):
-        res = inpa.step(res.x[1] + np.array([0.01, -0.01]))
-
-
 def _claimer(directory: str) -> Any:
     """``claim(i)``: True when this process created the claim file of table row ``i`` in
     ``directory`` (atomic: exactly one process gets each row)."""
