@@ -19,14 +19,6 @@ last bits of library functions (``math`` vs NumPy ufuncs) and of BLAS sums, abou
 relative.  (Unrolling the Runge-Kutta stages at generation time was tried: no faster at
 run time, ``rk_first`` compiled ~40 % slower.)
 
-Compile cost (measured on the pendulum, issue 18): the point kernels and ``rk_sweep``
-are compiled without CPython wrappers (only the drivers call them), and ``rk_first`` and
-the ``cost_first`` loop it calls are inlined by numba (``inline='always'``) into
-``lin_first``, their one caller in an SQP step, so they are not compiled and optimised on
-their own as well; a call from Python (``CompiledModel.stage_first``) still compiles
-``rk_first`` at its first call.  Inlining ``rk_sweep`` too (three callers) compiled
-slower.
-
 The drivers are generated per model (dimensions and the tableau as constants).  Passing
 the kernels to one shared driver module as numba first-class functions was tried: it
 compiles the drivers once per machine, but a first-class function built from a
@@ -92,7 +84,7 @@ def rk_values(X, U, Y, XK, have, Lv, Cv):
     return 0
 
 
-@_jit_inline
+@_jit
 def rk_first(X, U, Y, XK, have, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu):
     K = X.shape[0]
     if not have:

@@ -178,8 +178,7 @@ class ModelKernels:
         parts = [gen.module_header()]
         parts += [gen.kernel_source(cast(Any, k).plan, point=True) for k in loops + points]
         parts += [gen.kernel_source(cast(Any, k).plan, point=False) for k in loops]
-        parts += [gen.kernel_source(cast(Any, k).plan, point=None, inline=True)
-                  for k in inline]
+        parts += [gen.kernel_source(cast(Any, k).plan, point=None) for k in inline]
         if m.integrator is not None:
             A, b = m.tableau
             parts.append(drivers.rk_source(A, b, m.h, m.substeps, m.nx, m.nu))

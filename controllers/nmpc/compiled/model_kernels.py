@@ -87,9 +87,7 @@ def module_header() -> str:
         "import numba as _nb\n\n"
         "_jit = _nb.njit(cache=True, error_model='numpy', fastmath=False)\n"
         "_jit_inner = _nb.njit(cache=True, error_model='numpy', fastmath=False,\n"
-        "                      no_cpython_wrapper=True, no_cfunc_wrapper=True)\n"
-        "_jit_inline = _nb.njit(cache=True, error_model='numpy', fastmath=False,\n"
-        "                       inline='always')\n\n"
+        "                      no_cpython_wrapper=True, no_cfunc_wrapper=True)\n\n"
     )
 
 
@@ -140,7 +138,7 @@ def _body(plan: KernelPlan, rows: Sequence[str], out_rows: Sequence[str],
     return lines
 
 
-def kernel_source(plan: KernelPlan, point: bool | None, inline: bool = False) -> str:
+def kernel_source(plan: KernelPlan, point: bool | None) -> str:
     """numba source of one kernel.
 
     Parameters
@@ -154,24 +152,18 @@ def kernel_source(plan: KernelPlan, point: bool | None, inline: bool = False) ->
         loops over the rows of the inputs calling ``pt_name`` (so the expressions are
         compiled once, in the point kernel, whichever of the two is called first).
         None: ``name`` as for False, with the expressions inline (no point kernel).
-    inline
-        With ``point=None``: numba inlines the kernel into the one driver that calls it
-        (``inline='always'``), so it is not compiled on its own (a call from Python
-        still compiles it as usual).
 
     Returns
     -------
     str
-        Python source of one jitted function (point kernels are compiled without a
-        CPython wrapper: only the drivers call them); O(size of the CSE result) for a
-        point kernel, O(number of arguments) for a loop.
+        Python source of one ``@_jit`` function; O(size of the CSE result) for a point
+        kernel, O(number of arguments) for a loop.
     """
     anames = [a for a, _ in plan.args]
     outs = [f"_o{i}" for i in range(len(plan.shapes))]
     if point is None:  # a loop with the expressions inline (a plan no driver evaluates
         # pointwise: one function to compile instead of two)
-        lines = ["@_jit_inline" if inline else "@_jit",
-                 f"def {plan.name}({', '.join(anames + outs)}):"]
+        lines = ["@_jit", f"def {plan.name}({', '.join(anames + outs)}):"]
         lines.append(f"    for _k in range({anames[0]}.shape[0]):")
         lines += _body(plan, ["_k"] * len(anames), ["_k"] * len(outs), "        ")
         lines.append("    return 0")
