@@ -19,6 +19,12 @@ last bits of library functions (``math`` vs NumPy ufuncs) and of BLAS sums, abou
 relative.  (Unrolling the Runge-Kutta stages at generation time was tried: no faster at
 run time, ``rk_first`` compiled ~40 % slower.)
 
+Compile cost (measured on the pendulum, issue 18): the point kernels and ``rk_sweep``
+are compiled without CPython wrappers (only the drivers call them).  numba-inlining
+``rk_first`` and its ``cost_first`` loop into ``lin_first`` (``inline='always'``: not
+compiled on their own too) saved ~0.6 s of the model build but made the cache-loaded
+``lin_first`` ~1.7 us slower per call at N = 20, so they stay separate functions.
+
 The drivers are generated per model (dimensions and the tableau as constants).  Passing
 the kernels to one shared driver module as numba first-class functions was tried: it
 compiles the drivers once per machine, but a first-class function built from a
