@@ -10,9 +10,9 @@ process's), the load average when it started, and which kernels were compiled wh
 ``warm_up`` row is ok when the solves after the warm-up compiled no engine kernel.
 
 * ``warm_up``: :class:`controllers.nmpc.compiled.warmup.EngineWarmUp` started before
-  the problem is built -- a child process compiles the engine kernels' signature table
-  from the top while the caller traces the model, builds its kernels and then compiles
-  the table from the bottom (two cores);
+  the problem is built -- a child process compiles rows of the engine kernels' signature
+  table (heaviest first) while the caller traces the model, builds its kernels and then
+  takes the rows left (two cores);
 * ``one process`` (full run only): the model kernels built first, then the engine
   kernels at the first solve, one after the other (what happens without the warm-up).
 """

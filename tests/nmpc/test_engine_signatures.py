@@ -78,43 +78,36 @@ def test_the_table_is_sorted_heaviest_first_and_names_engine_kernels():
 
 
 def test_claims_split_the_table_between_two_walkers(tmp_path):
-    """The child's walk from the top and the caller's from the bottom, racing on one
-    claim directory: every row is claimed exactly once, each side holds one contiguous
-    end of the table."""
-    n = 40
-    got: dict[str, list[int]] = {"top": [], "bottom": []}
+    """The child and the caller, racing on one claim directory and each taking the next
+    row nobody holds: every row is claimed exactly once."""
+    n = 60
+    got: dict[str, list[int]] = {"child": [], "caller": []}
 
-    def walk(side: str, order: range) -> None:
+    def walk(side: str) -> None:
         claim = warmup._claimer(str(tmp_path))
-        for i in order:
-            if not claim(i):
-                break
-            got[side].append(i)
+        got[side] += [i for i in range(n) if claim(i)]
 
-    a = threading.Thread(target=walk, args=("top", range(n)))
-    b = threading.Thread(target=walk, args=("bottom", range(n - 1, -1, -1)))
-    a.start()
-    b.start()
-    a.join()
-    b.join()
-    top, bottom = got["top"], got["bottom"]
-    assert sorted(top + bottom) == list(range(n))
-    assert top == list(range(len(top))) and bottom == list(range(n - 1, len(top) - 1, -1))
+    threads = [threading.Thread(target=walk, args=(side,)) for side in got]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(got["child"] + got["caller"]) == list(range(n))
 
 
 @needs_numba
-def test_compile_entries_stops_at_a_claimed_row_and_reports_a_stale_one():
+def test_compile_entries_skips_claimed_rows_and_reports_a_stale_one():
     name, sig, sec = es.SIGNATURES[-1]  # the cheapest kernel: compiled or loaded here
     stale = (name, "(float64, float64, float64, float64, float64, float64)", 0.0)
     asked: list[int] = []
 
     def claim(i: int) -> bool:
         asked.append(i)
-        return i != 0
+        return i != 1  # "the other process" holds row 1
 
-    compiled_, loaded, failed = es.compile_entries(
-        [stale, (name, sig, sec), stale], claim, reverse=True)
-    assert asked == [2, 1, 0]  # from the bottom, up to the row "the other side" holds
+    compiled_, loaded, failed = es.compile_entries([stale, (name, sig, sec), (name, sig, sec)],
+                                                   claim)
+    assert asked == [0, 1, 2]
     assert compiled_ + loaded == [name]
     assert len(failed) == 1 and failed[0].startswith(name + "(float64")
     assert es.compile_entries([], None) == ([], [], [])

@@ -170,8 +170,8 @@ def test_back_propagation_is_warmed_only_for_problems_that_can_need_it():
 @needs_numba
 def test_the_caller_compiles_the_rows_the_child_leaves(monkeypatch):
     """A child that claims no row (it reports at once): the caller compiles (here: loads
-    from the session's cache) the whole signature table from the bottom, and removes the
-    claim directory."""
+    from the session's cache) the whole signature table, and removes the claim
+    directory."""
     from controllers.nmpc.compiled.engine_signatures import SIGNATURES
 
     result = json.dumps({"compiled": [], "loaded": [], "unused": [], "failed": [],

@@ -6,9 +6,10 @@ so each is compiled for one numba signature whatever the model, horizon or activ
 :data:`SIGNATURES` lists them: the kernels a solve calls from Python (its *roots*; the
 helpers they call compile inside them), each with its signature in numba's string syntax
 and the CPU seconds its cold compile took (callees included) when the table was recorded.
-The rows are sorted by that cost, heaviest first: the warm-up's child compiles from the
-top and its caller from the bottom (:func:`compile_entries`), so that they meet where
-their work is balanced.
+The rows are sorted by that cost, heaviest first: the warm-up's child and its caller (once
+its models are built) each take the heaviest row nobody has taken yet
+(:func:`compile_entries` with a claim), so the two finish within about the cost of the
+lightest rows of each other (longest-processing-time-first scheduling).
 
 The table is recorded, not written by hand::
 
@@ -152,8 +153,8 @@ def _dispatcher(name: str) -> Any:
     return getattr(importlib.import_module(f"{_PACKAGE}.{module}"), attr)
 
 
-def compile_entries(entries: Sequence[Entry], claim: Callable[[int], bool] | None = None,
-                    reverse: bool = False) -> tuple[list[str], list[str], list[str]]:
+def compile_entries(entries: Sequence[Entry], claim: Callable[[int], bool] | None = None
+                    ) -> tuple[list[str], list[str], list[str]]:
     """Compile (or load from numba's disk cache) the rows of the table, in order.
 
     Parameters
@@ -162,10 +163,7 @@ def compile_entries(entries: Sequence[Entry], claim: Callable[[int], bool] | Non
         Table rows (:data:`SIGNATURES`).
     claim
         ``claim(i)`` is asked before row ``i``: True means "compile it here", False that
-        another process has taken it -- and, since the two walk the table from opposite
-        ends, every row beyond it: the walk stops there.  None compiles every row.
-    reverse
-        Walk from the last row to the first.
+        another process has taken it (the row is skipped).  None compiles every row.
 
     Returns
     -------
@@ -179,10 +177,9 @@ def compile_entries(entries: Sequence[Entry], claim: Callable[[int], bool] | Non
     compiled: list[str] = []
     loaded: list[str] = []
     failed: list[str] = []
-    order = range(len(entries) - 1, -1, -1) if reverse else range(len(entries))
-    for i in order:
+    for i in range(len(entries)):
         if claim is not None and not claim(i):
-            break
+            continue
         name, sig, _ = entries[i]
         try:
             disp = _dispatcher(name)

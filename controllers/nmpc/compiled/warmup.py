@@ -15,11 +15,11 @@ solve of a pendulum MPC compiles two independent groups, one after the other, on
 :func:`warm_up` compiles them on two cores.  The engine kernels' signatures are a
 recorded table (:data:`~.engine_signatures.SIGNATURES`, heaviest first), so they compile
 without a solve: a child interpreter (a fresh ``python`` process, never a fork of the
-caller, importing only numba and the kernel modules) compiles the table from the top and
+caller, importing only numba and the kernel modules) compiles rows of the table and
 writes numba's disk cache, while the caller builds the model kernels of the problems it
-names, linearises each once, and then compiles the table from the bottom.  Each row is
-claimed first (an exclusive file in a directory of this warm-up), so no kernel compiles
-twice and the two meet where their work is balanced, whatever the models cost.  The
+names, linearises each once, and then compiles rows too.  Each takes the heaviest row
+nobody has claimed yet (a claim is an exclusive file in a directory of this warm-up), so
+no kernel compiles twice and the two finish together, whatever the models cost.  The
 linearisation compiles ``gradient_kernels`` here: ``linearize`` calls it only for a
 model with compiled kernels.  When both are done the caller's first solve loads the
 child's kernels from the disk cache.  The back-propagated stage kernels
@@ -100,7 +100,7 @@ class WarmUpReport:
         them).
     here
         Engine kernels compiled (or loaded) in the caller: its share of the table (the
-        rows it claimed from the bottom after its model builds), and the back-propagated
+        rows it claimed after its model builds), and the back-propagated
         stage kernels when a problem can need them (:func:`can_back_propagate`).
     engine_import_seconds, engine_problem_seconds
         Of ``engine_seconds``: the child's interpreter start and imports, and building a
@@ -196,8 +196,8 @@ def _claimer(directory: str) -> Any:
 
 
 def _child_main() -> None:  # pragma: no cover - runs in the child interpreter
-    """The child: compile the signature table from the top, claiming each row in the
-    directory named by ``$_RS_WARMUP_CLAIMS``; print a JSON result line (see
+    """The child: compile the rows of the signature table it claims in the directory named
+    by ``$_RS_WARMUP_CLAIMS`` (heaviest first); print a JSON result line (see
     :data:`_RESULT`)."""
     entered, t0 = time.time(), time.perf_counter()  # the kernel modules' package is imported
     try:
@@ -484,15 +484,14 @@ class EngineWarmUp:
                             table_errors=errors, **common)
 
     def _compile_share(self) -> tuple[list[str], list[str]]:
-        """Compile the rows of the signature table the child has not claimed, from the
-        bottom (the cheap end), until a row the child holds; the kernels compiled or
-        loaded here and the messages of rows that failed."""
+        """Compile the rows of the signature table the child has not claimed, each time
+        the heaviest one left; the kernels compiled or loaded here and the messages of
+        rows that failed."""
         if self.claims is None or self.proc is None:
             return [], []
         from .engine_signatures import SIGNATURES, compile_entries
 
-        compiled, loaded, failed = compile_entries(SIGNATURES, _claimer(self.claims),
-                                                   reverse=True)
+        compiled, loaded, failed = compile_entries(SIGNATURES, _claimer(self.claims))
         return compiled + loaded, failed
 
     def _drop_claims(self) -> None:
