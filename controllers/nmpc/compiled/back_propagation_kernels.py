@@ -191,7 +191,7 @@ def _stage(k, Z, E, p1, p2, nx, nu, thr_rel, SB, KA, Zall, BPF, BPG, CH, BPI, fo
         rhs = np.empty((nr, n1))
         _matmul_tn(V0, ZVC, rhs)
         sol = np.empty((nr, n1))
-        _cho_solve(L, rhs, sol)
+        _cho_solve(L, rhs[:, :], sol)  # ("A" layout: _cho_solve's one signature)
         V0s = np.empty((nu, n1))
         _matmul(V0, sol, V0s)
         for u in range(nu):

@@ -54,7 +54,7 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[:, :, ::1], float64[:, :, ::1], float64[::1], boolean[::1], int8[::1], "
      "boolean[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1])",
-     12.79),
+     10.48),
     ('ne_kernels.ne_correction',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
@@ -62,50 +62,51 @@ SIGNATURES: tuple[Entry, ...] = (
      "boolean[:, ::1], float64[::1], float64, boolean, float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1])",
-     3.41),
+     3.17),
     ('recursion_kernels.determined',
      "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
      "float64[:, :, ::1])",
-     2.66),
-    ('qp_kernels.exchange',
-     "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
-     "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
-     "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
-     1.98),
+     1.37),
     ('recursion_kernels.prepare',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, ::1], boolean, float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1])",
-     1.18),
+     1.36),
+    ('qp_kernels.exchange',
+     "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
+     "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
+     1.24),
+    ('kkt_kernels.kkt_reductions',
+     "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "boolean[:, ::1], boolean[:, ::1], float64, float64[::1])",
+     1.03),
     ('recursion_kernels.forward',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
      "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1])",
-     1.07),
-    ('kkt_kernels.kkt_reductions',
-     "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1])",
-     0.73),
+     1.0),
     ('qp_kernels.multiplier_gradients',
      "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1])",
-     0.65),
-    ('step_kernels.abs_maxima',
-     "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
-     0.52),
+     0.64),
+    ('qp_kernels._remember',
+     "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
+     0.41),
     ('recursion_kernels.setup',
      "(boolean[:, ::1], boolean[:, ::1], float64[:, ::1], float64[:, ::1], boolean, "
      "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], boolean[::1], "
      "int8[::1])",
-     0.5),
-    ('step_kernels.add_violated',
-     "(float64[:, ::1], boolean[:, ::1], float64[:, ::1], boolean[:, ::1], float64)",
-     0.29),
+     0.39),
+    ('step_kernels.abs_maxima',
+     "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
+     0.3),
 )
 
 

@@ -25,11 +25,13 @@ from . import numba as _numba
 
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
+# helpers only kkt_reductions calls: no CPython or cfunc wrapper
+_inner = _nb.njit(cache=True, fastmath=False, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 __all__ = ["kkt_reductions"]
 
 
-@_njit
+@_inner
 def _max_abs(A, r0):
     """max |A[r0:]| (NaN if any entry is NaN); -inf for no entries."""
     m = -np.inf

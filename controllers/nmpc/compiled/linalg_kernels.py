@@ -22,7 +22,9 @@ import numpy as np
 from . import numba as _numba
 
 _nb: Any = _numba()
-_inline = _nb.njit(cache=True, fastmath=False)  # (numba-level inlining costs compile time)
+# (numba-level inlining costs compile time); only kernels call these, so no CPython or
+# cfunc wrapper is compiled for them
+_inline = _nb.njit(cache=True, fastmath=False, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 __all__: list[str] = []  # helpers of the kernel modules, imported by name
 

@@ -21,7 +21,8 @@ from . import numba as _numba
 from .linalg_kernels import _cho_solve, _cholesky, _matmul, _matmul_tn
 
 _nb: Any = _numba()
-_njit = _nb.njit(cache=True, fastmath=False)
+# only the backward kernels call these: no CPython or cfunc wrapper
+_njit = _nb.njit(cache=True, fastmath=False, no_cpython_wrapper=True, no_cfunc_wrapper=True)
 
 __all__: list[str] = []  # helpers of the kernel modules, imported by name
 
@@ -104,7 +105,7 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
     rhs = np.empty((nr, n1))
     _matmul_tn(V0, ZVC, rhs)
     sol = np.empty((nr, n1))
-    _cho_solve(L, rhs, sol)
+    _cho_solve(L, rhs[:, :], sol)  # ("A" layout: _cho_solve's one signature)
     VC = np.empty((nu, n1))
     _matmul(Vr, Ct, VC)
     V0s = np.empty((nu, n1))

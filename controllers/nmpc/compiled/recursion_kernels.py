@@ -236,7 +236,8 @@ def determined(Wc, Ca, thr_rel, kind, rowidx, R):
             for m in range(n1):
                 R[k, 0, m] = Ex[0, m] / e
         else:
-            _lu_solve(Eu, Ex, R[k, :, :n1], False)
+            # ("A" layout and a run-time flag: one compiled signature of _lu_solve)
+            _lu_solve(Eu, Ex[:, :], R[k, :, :n1], np.bool_(False))
             for i in range(nu):
                 for m in range(n1):
                     R[k, i, m] = -R[k, i, m]
@@ -392,7 +393,7 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
                 for u in range(nu):
                     for v in range(nu):
                         Eu[u, v] = R[k, u, oE + n1 + v]
-                _lu_solve(Eu, R[k, :, oW:oW + n1], R[k, :, oO:oO + n1], True)
+                _lu_solve(Eu, R[k, :, oW:oW + n1], R[k, :, oO:oO + n1], np.bool_(True))
                 for u in range(nu):
                     for m in range(n1):
                         R[k, u, oO + m] = -R[k, u, oO + m]
