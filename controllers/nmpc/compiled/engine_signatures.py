@@ -37,7 +37,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["SIGNATURES", "Entry", "signature_text", "compile_entries", "record",
+__all__ = ["SIGNATURES", "signature_text", "compile_entries", "record",
            "table_source"]
 
 #: ``(module.function, signature, seconds)``: a root kernel, its argument types in numba's
