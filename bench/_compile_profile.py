@@ -104,19 +104,12 @@ def _model() -> None:
 
 
 def _all() -> None:
-    import numpy as np
-
+    from bench.nmpc_compile_bench import pendulum_mpc
     from cases.inverted_pendulum import benchmark_ocp
-    from controllers.nmpc import ActiveSetSQP, InPASQP
 
     ocp = benchmark_ocp(20)
     ocp.model.kernels.build()
-    x0 = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
-    solver = InPASQP(ocp, raise_on_failure=False)
-    res = solver.solve(x0)
-    for _ in range(3):
-        res = solver.step(res.x[1] + 0.01)
-    ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
+    pendulum_mpc(ocp)
 
 
 def main(mode: str, top: int = 40) -> None:

@@ -34,13 +34,24 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 20.0
 
 
+def pendulum_mpc(ocp: Any) -> None:
+    """The measured solves: one InPA-SQP solve and three MPC steps, one ActiveSetSQP solve."""
+    import numpy as np
+
+    from controllers.nmpc import ActiveSetSQP, InPASQP
+
+    x0 = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
+    solver = InPASQP(ocp, raise_on_failure=False)
+    res = solver.solve(x0)
+    for _ in range(3):
+        res = solver.step(res.x[1] + 0.01)
+    ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
+
+
 def _cold_child(mode: str) -> None:  # pragma: no cover - runs in the measured interpreter
     """The measured program (``mode``: "warm_up" or "one process"); prints one JSON line."""
     t0 = time.perf_counter()
-    import numpy as np
-
     from cases.inverted_pendulum import benchmark_ocp
-    from controllers.nmpc import ActiveSetSQP, InPASQP
     from controllers.nmpc.compiled import warmup
 
     job = warmup.EngineWarmUp.start() if mode == "warm_up" else None
@@ -55,12 +66,7 @@ def _cold_child(mode: str) -> None:  # pragma: no cover - runs in the measured i
     t_prepared = time.perf_counter() - t0
     cpu_prepared = time.process_time()
     before = {n for n, d in warmup._dispatchers() if sum(d.stats.cache_misses.values())}
-    x0 = np.array([np.pi - 0.5, 0.0, 0.3, 0.0])
-    solver = InPASQP(ocp, raise_on_failure=False)
-    res = solver.solve(x0)
-    for _ in range(3):
-        res = solver.step(res.x[1] + 0.01)
-    ActiveSetSQP(ocp, raise_on_failure=False).solve(x0)
+    pendulum_mpc(ocp)
     here = [n for n, d in warmup._dispatchers() if sum(d.stats.cache_misses.values())]
     out: dict[str, Any] = {"start_s": t_start, "cpu_start_s": cpu_start,
                            "problem_s": t_problem,
