@@ -318,10 +318,15 @@ class OptimalControlProblem:
         Returns
         -------
         numpy.ndarray
-            States (K+1, nx); O(K) scalar model steps.
+            States (K+1, nx); O(K) scalar model steps: for a generated model
+            (:meth:`CompiledModel.rollout`) one compiled call when the compiled kernels
+            are on (the same operations as the Python loop of ``dynamics_point``, the
+            reference), else that loop.
         """
         x0 = self.check_state(x0)
         ua = np.asarray(u, dtype=float).reshape(-1, self.nu)
+        if isinstance(self.model, CompiledModel):
+            return self.model.rollout(x0, ua)
         x = np.empty((ua.shape[0] + 1, self.nx))
         x[0] = x0
         step = self.model.dynamics_point

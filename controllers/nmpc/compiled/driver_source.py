@@ -4,7 +4,12 @@ evaluations an SQP iteration needs, each one compiled call.
 The kernels of :mod:`.model_kernels` evaluate one stage of the generated expressions;
 the drivers printed here chain them over a whole horizon:
 
-* ``rk_sweep`` / ``rk_values`` -- stage points and x+ (the rollout), plus L and C;
+* ``rk_sweep`` / ``rk_values`` -- stage points and x+ (one RK step from every row of
+  a stacked X), plus L and C;
+* ``rollout`` -- the sequential rollout x(k+1) = f(x(k), u(k)) of
+  ``OptimalControlProblem.simulate`` (the RK variant calls ``pt_ode_values``, the
+  discrete one ``pt_dyn_values``, a point kernel of f alone): the operations of the
+  scalar ``math`` reference (``CompiledModel.dynamics_point``) in the same order;
 * ``rk_first`` -- the same plus the forward-mode Jacobians of x+ (the tape of stage
   Jacobians is kept for the second pass) and the first derivatives of L and C;
 * ``rk_second`` -- the reverse (second-order adjoint) sweep giving the Hessian of
@@ -226,13 +231,44 @@ def rk_second(X, U, Y, DY, GX, LAM, MU, HXX, HXU, HUU):
                 HUU[k, a, c] = (t[_NX + a, _NX + c] + t[_NX + c, _NX + a]) * 0.5
     return 0
 
+
+@_jit
+def rollout(x0, U, X):
+    # the sequential rollout of CompiledModel._rk_point, the same operations in the same
+    # order: y_i = (x + h a_i0 k_0) + h a_i1 k_1 ..., then x += h b_i k_i one i at a time
+    K = U.shape[0]
+    ks = np.zeros((_S, _NX))  # zero entries of g are never written: they stay zero
+    ys = np.empty((_S, _NX))
+    xk = np.empty(_NX)
+    for c in range(_NX):
+        xk[c] = x0[c]
+        X[0, c] = xk[c]
+    for k in range(K):
+        for sub in range(_NSUB):
+            for i in range(_S):
+                for c in range(_NX):
+                    v = xk[c]
+                    for j in range(i):
+                        hij = _HA[i][j]
+                        if hij != 0.0:
+                            v = v + hij * ks[j, c]
+                    ys[i, c] = v
+                pt_ode_values(ys, i, U, k, ks, i)
+            for i in range(_S):
+                for c in range(_NX):
+                    xk[c] = xk[c] + _HB[i] * ks[i, c]
+        for c in range(_NX):
+            X[k + 1, c] = xk[c]
+    return 0
+
 """
 
 
 def rk_source(A: Sequence[Sequence[float]], b: Sequence[float], h: float, substeps: int,
               nx: int, nu: int) -> str:
-    """numba source of the Runge-Kutta drivers ``rk_sweep``, ``rk_values``, ``rk_first`` and
-    ``rk_second`` for one tableau, step and dimension (see the module docstring).
+    """numba source of the Runge-Kutta drivers ``rk_sweep``, ``rk_values``, ``rk_first``,
+    ``rk_second`` and ``rollout`` for one tableau, step and dimension (see the module
+    docstring).
 
     Parameters
     ----------
@@ -416,6 +452,17 @@ def merit(X, U, x0, out):
 {merit_rest}
     return 0
 
+
+@_jit
+def rollout(x0, U, X):
+    # X zero-filled by the caller: the zero entries of f are never written
+    K = U.shape[0]
+    for c in range(_NX):
+        X[0, c] = x0[c]
+    for k in range(K):
+        pt_dyn_values(X, k, U, k, X, k + 1)  # reads row k before writing row k + 1
+    return 0
+
 """
 
 
@@ -455,7 +502,10 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest:
       ``rk_second`` turns into the Hessians (the reverse sweep; the caller adds ``G``
       at k >= 1), so the first-order call does not pay for them;
     * ``merit(X, U, x0, out)``: ``out = (J, l1 violation)`` of the merit function (the
-      rollout of the dynamics, the costs, the constraints; no derivatives).
+      rollout of the dynamics, the costs, the constraints; no derivatives);
+    * ``rollout(x0, U, X)`` (discrete; the RK one is in :func:`rk_source`): the states
+      X (N+1, nx) of x(0) = x0, x(k+1) = f(x(k), u(k)) by the point kernel
+      ``pt_dyn_values`` (X zero-filled by the caller).
 
     Sums run in index order (the NumPy reference sums pairwise: the values agree to
     rounding, ~1e-16 relative per term).  Cost O(N), one pass.

@@ -168,7 +168,7 @@ class ModelKernels:
         inline = []
         if m.integrator is None:
             loops += [g["stage_values"], g["stage_full"]]
-            points = []
+            points = [g["dyn_values"]]  # (only the rollout driver evaluates it)
         else:
             loops += [g["cost_values"]]
             inline = [g["cost_first"]]  # (only rk_first evaluates it, as a loop)
@@ -231,7 +231,7 @@ class ModelKernels:
 
     def _warmup(self, mod: Any) -> None:
         """Compile (or load) the kernels an SQP step calls, once on K = 1 zeros: the
-        linearisation and merit drivers, and the stacked loops of the constraint values
+        linearisation, merit and rollout drivers, and the stacked loops of the constraint values
         and the shift (InPA's warm start, the terminal co-state); the state-constraint
         loops only for a model with state constraints (ncs > 0: the solvers call them
         only then, measured on the pendulum MPC).  The other loops and the stand-alone
@@ -245,6 +245,7 @@ class ModelKernels:
                                  np.zeros((2, ncs)))
             lin[-1]()
             self.merit(mod, X, U, np.zeros(nx))
+            self.rollout(mod, np.zeros(nx), U)
             self.terminal(mod, X, True)
             if ncs:
                 self.state_full(mod, X, np.zeros((2, ncs)))
@@ -359,6 +360,29 @@ class ModelKernels:
         mod.merit(f64(x), f64(u), f64(x0), out)
         J, viol = out.tolist()
         return J, viol
+
+    def rollout(self, mod: Any, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        r"""Compiled ``CompiledModel.rollout``: :math:`x(0) = x_0,\ x(k+1) = f(x(k), u(k))`.
+
+        Parameters
+        ----------
+        mod
+            The kernel module (from :meth:`module`).
+        x0
+            Initial state (nx,).
+        U
+            Inputs (K, nu), float64.
+
+        Returns
+        -------
+        numpy.ndarray
+            States (K+1, nx), fresh.  Cost O(K): one driver call (``rollout`` of
+            :mod:`.driver_source`), K (times RK stages and sub-steps) point-kernel
+            evaluations of f, one allocation.
+        """
+        X = np.zeros((U.shape[0] + 1, self.model.nx))
+        mod.rollout(f64(x0), f64(U), X)
+        return X
 
     def trajectory(self, N: int, x: Any, u: Any, *more: Any) -> bool:
         """True when ``x``, ``u`` (and ``lam``, ``mu``, ``mub``) are float64 arrays of the

@@ -71,6 +71,17 @@ class _Printer(PythonCodePrinter):
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         return expr.name
 
+    def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
+        # numba evaluates ``b**n`` for an integer literal n by repeated multiplication
+        # (x**3 as x*x*x: 2 roundings), where NumPy's reference kernels (``numpy.power``)
+        # and the Python ``math`` rollout call libm's pow: ``math.pow`` gives their
+        # numbers (measured: x**3 differed in 26 % of random x, math.pow in none).  n = 2
+        # and n = -1 stay products/quotients: NumPy computes those as x*x and 1/x too.
+        e = expr.exp
+        if e.is_Integer and int(e) not in (2, -1):
+            return f"math.pow({self._print(expr.base)}, {float(int(e))!r})"
+        return super()._print_Pow(expr, rational=rational)
+
 
 def module_header() -> str:
     """Imports and the decorator shared by every generated module.

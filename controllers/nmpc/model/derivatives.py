@@ -155,6 +155,9 @@ class CompiledModel:
                 ],
             )
             self._dyn_point = generate_point("dyn_point", [("x", xs), ("u", us)], t.f)
+            # f alone, for the compiled rollout (its point kernel; the CSE of f alone, as
+            # dyn_point's, not the one shared with L and C of stage_values)
+            self._dyn_values = generate("dyn_values", stage_args, [((nx,), t.f, False)])
         else:
             method, dt, substeps = integrator
             if method not in TABLEAUS:
@@ -229,7 +232,7 @@ class CompiledModel:
         """The generated NumPy kernels by name (each with its ``source`` and ``plan``)."""
         names = ["state_values", "state_full", "terminal_values", "terminal_full"]
         if self.integrator is None:
-            names += ["stage_values", "stage_full"]
+            names += ["stage_values", "stage_full", "dyn_values"]
         else:
             names += ["ode_values", "ode_jac", "ode_hess_z", "cost_values", "cost_first",
                       "cost_hess_z"]
@@ -580,6 +583,38 @@ class CompiledModel:
             The next state (nx,).
         """
         return np.asarray(self._dyn_point(x, u), dtype=float)
+
+    def rollout(self, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        r"""The states of :math:`x(0) = x_0,\ x(k+1) = f(x(k), u(k))`, k < K.
+
+        Parameters
+        ----------
+        x0
+            Initial state (nx,), float.
+        U
+            Inputs (K, nu), float.
+
+        Returns
+        -------
+        numpy.ndarray
+            States (K+1, nx).  Cost O(K) scalar model steps: one compiled call (the
+            ``rollout`` driver of :mod:`controllers.nmpc.compiled.driver_source`) when the
+            compiled kernels are on, else a Python loop of :meth:`dynamics_point` (the
+            reference); the same operations in the same order, so the same numbers up to
+            the library functions (``math`` in Python vs numba's, see the tests).  On
+            overflow the compiled call gives inf/NaN entries as NumPy would, where the
+            reference can raise ``OverflowError`` (``math.exp``, ``**``) or ``ValueError``
+            (``math.sqrt`` of a negative number).
+        """
+        mod = self.kernels.module()
+        if mod is not None and self.kernels.stacked((U, self.nu)) and x0.shape == (self.nx,):
+            return self.kernels.rollout(mod, x0, U)
+        x = np.empty((U.shape[0] + 1, self.nx))
+        x[0] = x0
+        step = self.dynamics_point
+        for k in range(U.shape[0]):
+            x[k + 1] = step(x[k], U[k])
+        return x
 
 
 
