@@ -68,6 +68,10 @@ class KernelPlan:
 
 
 class _Printer(PythonCodePrinter):
+    def __init__(self, libm_pow: bool = False):
+        super().__init__()
+        self.libm_pow = libm_pow
+
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         return expr.name
 
@@ -77,8 +81,10 @@ class _Printer(PythonCodePrinter):
         # and the Python ``math`` rollout call libm's pow: ``math.pow`` gives their
         # numbers (measured: x**3 differed in 26 % of random x, math.pow in none).  n = 2
         # and n = -1 stay products/quotients: NumPy computes those as x*x and 1/x too.
+        # Only in the kernels of f itself (libm_pow): a pow call costs ~50 ns, which in
+        # the Hessian kernels made a cart-pole linearisation 15 % slower (measured).
         e = expr.exp
-        if e.is_Integer and int(e) not in (2, -1):
+        if self.libm_pow and e.is_Integer and int(e) not in (2, -1):
             return f"math.pow({self._print(expr.base)}, {float(int(e))!r})"
         return super()._print_Pow(expr, rational=rational)
 
@@ -111,7 +117,7 @@ def _index(shape: tuple[int, ...], flat: int) -> tuple[int, ...]:
 
 
 def _body(plan: KernelPlan, rows: Sequence[str], out_rows: Sequence[str],
-          indent: str) -> list[str]:
+          indent: str, libm_pow: bool = False) -> list[str]:
     """Statements computing every output entry of one stage.
 
     ``rows[a]`` is the row index expression of input ``a``; output ``oi`` is written at
@@ -119,7 +125,7 @@ def _body(plan: KernelPlan, rows: Sequence[str], out_rows: Sequence[str],
     call): outputs come from ``numpy.zeros``, and a scratch buffer that only this kernel
     writes stays zero there.  (Fewer statements also compile faster.)
     """
-    pr = _Printer()
+    pr = _Printer(libm_pow)
     lines: list[str] = []
     for (aname, syms), row in zip(plan.args, rows, strict=True):
         for j, s in enumerate(syms):
@@ -149,7 +155,7 @@ def _body(plan: KernelPlan, rows: Sequence[str], out_rows: Sequence[str],
     return lines
 
 
-def kernel_source(plan: KernelPlan, point: bool | None) -> str:
+def kernel_source(plan: KernelPlan, point: bool | None, libm_pow: bool = False) -> str:
     """numba source of one kernel.
 
     Parameters
@@ -163,6 +169,11 @@ def kernel_source(plan: KernelPlan, point: bool | None) -> str:
         loops over the rows of the inputs calling ``pt_name`` (so the expressions are
         compiled once, in the point kernel, whichever of the two is called first).
         None: ``name`` as for False, with the expressions inline (no point kernel).
+    libm_pow
+        Print integer powers other than 2 and -1 as ``math.pow`` (libm's pow, as NumPy and
+        Python's ``**`` compute them) instead of numba's repeated multiplication: for
+        the kernels of f (``ode_values``, ``dyn_values``), so that the compiled rollout
+        gives the reference's numbers bitwise.
 
     Returns
     -------
@@ -182,7 +193,8 @@ def kernel_source(plan: KernelPlan, point: bool | None) -> str:
     if point:
         params = [p for a in anames + outs for p in (a, f"_r{a}")]
         lines = ["@_jit_inner", f"def pt_{plan.name}({', '.join(params)}):"]
-        lines += _body(plan, [f"_r{a}" for a in anames], [f"_r{o}" for o in outs], "    ")
+        lines += _body(plan, [f"_r{a}" for a in anames], [f"_r{o}" for o in outs], "    ",
+                       libm_pow)
         lines.append("    return 0")
     else:
         call = ", ".join(p for a in anames + outs for p in (a, "_k"))
