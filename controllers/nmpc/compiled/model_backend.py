@@ -100,7 +100,7 @@ class ModelKernels:
         self.failed = False
         self._sweep: dict[str, Any] = {}
         self._shapes: dict[int, tuple[tuple[int, int], ...]] = {}  # trajectory shapes by N
-        self._spans: dict[Any, Any] = {}  # layouts of the blocks of _views by key
+        self._tape_shapes: dict[int, Any] = {}  # tape layout by N
 
     def module(self) -> Any:
         """The module of compiled kernels when the compiled path is on, else None.
@@ -284,20 +284,20 @@ class ModelKernels:
             the Hamiltonian with :math:`\bar\mu^T\bar C_{xx}` added at k >= 1 (for a
             Runge-Kutta model the reverse sweep runs when it is called, on private copies
             of the inputs).  Cost O(N): one driver call (``lin_first`` / ``lin_full`` of
-            :func:`~.model_kernels.eval_source`) and one or two fresh zeroed blocks (the
-            outputs are C-contiguous views of one block, never shared with another call;
-            the RK tape is a second block, the Hessians of ``hessians()`` a third).
+            :func:`~.model_kernels.eval_source`) and about twenty array allocations.
         """
         m = self.model
-        N, nx, nu, ncs = u.shape[0], m.nx, m.nu, m.ncs
+        N, nx, nu, nc, ncs = u.shape[0], m.nx, m.nu, m.nc, m.ncs
+        z = np.zeros
         x, u, lam, mu, mub = f64(x), f64(u), f64(lam), f64(mu), f64(mub)
-        rk = m.integrator is not None
-        # every output (and for lin_full the Hessians and G) as views of one fresh block
-        views = self._views(("lin", N), lambda: self._lin_dims(N, not rk))
-        out, scal = views[:17], views[17]
-        if not rk:
-            H = views[18:21]
-            mod.lin_full(x, u, lam, mu, mub, *out, *H, views[21], scal)
+        out = (z((N, nx)), z(N), z((N, nc)), z((N, nx, nx)), z((N, nx, nu)), z((N, nx)),
+               z((N, nu)), z((N, nc, nx)), z((N, nc, nu)), z((N + 1, ncs)),
+               z((N + 1, ncs, nx)), z((1, nx)), z((1, nx, nx)), z((nx, nx)), z((N, nu)),
+               z((N + 1, nx)), z((N, nx)))
+        scal = z(5)
+        if m.integrator is None:
+            H = (z((N, nx, nx)), z((N, nx, nu)), z((N, nu, nu)))
+            mod.lin_full(x, u, lam, mu, mub, *out, *H, z((N + 1, nx, nx)), scal)
 
             def hessians() -> tuple[np.ndarray, ...]:
                 return H
@@ -307,44 +307,13 @@ class ModelKernels:
 
             def hessians() -> tuple[np.ndarray, ...]:
                 Y, DY, GX, G, XC, UC, LC, MC = tape
-                H = self._views(("hess", N), lambda: ((N, nx, nx), (N, nx, nu), (N, nu, nu)))
+                H = (z((N, nx, nx)), z((N, nx, nu)), z((N, nu, nu)))
                 mod.rk_second(XC, UC, Y, DY, GX, LC, MC, *H)
                 if ncs:  # (G = 0 without state constraints)
                     H[0][1:] += G[1:N]
                 return H
         PX = out[11]
         return (*out[:11], PX[0], *out[13:], scal, hessians)
-
-    def _lin_dims(self, N: int, discrete: bool) -> tuple[tuple[int, ...], ...]:
-        """Shapes of the outputs of ``lin_first`` / ``lin_full`` in their argument order
-        (the 17 arrays of a linearisation, ``scal``; for ``lin_full`` also Hxx, Hxu, Huu
-        and G)."""
-        m = self.model
-        nx, nu, nc, ncs = m.nx, m.nu, m.nc, m.ncs
-        dims: tuple[tuple[int, ...], ...] = (
-            (N, nx), (N,), (N, nc), (N, nx, nx), (N, nx, nu), (N, nx), (N, nu), (N, nc, nx),
-            (N, nc, nu), (N + 1, ncs), (N + 1, ncs, nx), (1, nx), (1, nx, nx), (nx, nx),
-            (N, nu), (N + 1, nx), (N, nx), (5,))
-        if discrete:
-            dims += ((N, nx, nx), (N, nx, nu), (N, nu, nu), (N + 1, nx, nx))
-        return dims
-
-    def _views(self, key: Any, dims: Any) -> tuple[np.ndarray, ...]:
-        """Zeroed C-contiguous arrays of the shapes ``dims()`` as views of ONE fresh block
-        (one allocation instead of one per array; the layout is cached by ``key``).  The
-        block is new at every call, so no array handed out before is ever written again
-        (QP data and factorisations keep references to linearisation arrays)."""
-        spans = self._spans.get(key)
-        if spans is None:
-            lst, a = [], 0
-            for d in dims():
-                n = int(np.prod(d))
-                lst.append((a, a + n, d))
-                a += n
-            spans = (a, tuple(lst))
-            self._spans[key] = spans
-        block = np.zeros(spans[0])
-        return tuple(block[a:b].reshape(d) for a, b, d in spans[1])
 
     def _tape(self, N: int) -> tuple[np.ndarray, ...]:
         """Zeroed tape of ``lin_first`` as views of one block: stage points, their
@@ -354,10 +323,20 @@ class ModelKernels:
         fault it in again at every call, 512 page faults, 2.5x the time.)"""
         m = self.model
         nx, nu, nc = m.nx, m.nu, m.nc
-        rows = m.substeps * len(m.tableau[1]) * N
-        return self._views(("tape", N), lambda: (
-            (rows, nx), (rows, nx, nx + nu), (rows, nx, nx), (N + 1, nx, nx), (N, nx),
-            (N, nu), (N, nx), (N, nc)))
+        shapes = self._tape_shapes.get(N)
+        if shapes is None:
+            rows = m.substeps * len(m.tableau[1]) * N
+            dims = ((rows, nx), (rows, nx, nx + nu), (rows, nx, nx), (N + 1, nx, nx),
+                    (N, nx), (N, nu), (N, nx), (N, nc))
+            spans, a = [], 0
+            for d in dims:
+                n = int(np.prod(d))
+                spans.append((a, a + n, d))
+                a += n
+            shapes = (a, tuple(spans))
+            self._tape_shapes[N] = shapes
+        block = np.zeros(shapes[0])
+        return tuple(block[a:b].reshape(d) for a, b, d in shapes[1])
 
     def merit(self, mod: Any, x: np.ndarray, u: np.ndarray, x0: np.ndarray
               ) -> tuple[float, float]:
