@@ -81,8 +81,8 @@ class _Printer(PythonCodePrinter):
         # and the Python ``math`` rollout call libm's pow: ``math.pow`` gives their
         # numbers (measured: x**3 differed in 26 % of random x, math.pow in none).  n = 2
         # and n = -1 stay products/quotients: NumPy computes those as x*x and 1/x too.
-        # Only in the kernels of f itself (libm_pow): a pow call costs ~50 ns, which in
-        # the Hessian kernels made a cart-pole linearisation 15 % slower (measured).
+        # Only in the kernels of f itself (libm_pow): in every kernel it made the
+        # cart-pole's second-order linearisation 5-10 % slower at N = 100 (measured).
         e = expr.exp
         if self.libm_pow and e.is_Integer and int(e) not in (2, -1):
             return f"math.pow({self._print(expr.base)}, {float(int(e))!r})"
