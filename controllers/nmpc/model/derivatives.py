@@ -607,7 +607,8 @@ class CompiledModel:
             (``math.sqrt`` of a negative number).
         """
         mod = self.kernels.module()
-        if mod is not None and self.kernels.stacked((U, self.nu)) and x0.shape == (self.nx,):
+        if (mod is not None and self.kernels.stacked((U, self.nu)) and type(x0) is np.ndarray
+                and x0.dtype.char == "d" and x0.shape == (self.nx,)):
             return self.kernels.rollout(mod, x0, U)
         x = np.empty((U.shape[0] + 1, self.nx))
         x[0] = x0
