@@ -6,8 +6,9 @@ The driver performs the reference's operations in the same order with the same p
 expressions, so the states are bitwise equal on random inputs (hypothesis) of models with
 RK4 (one and two sub-steps), Euler (the ship: a cube, printed as ``math.pow`` for numba)
 and discrete dynamics, with and without state rows.  The one stated exception: x**2 and
-1/x, which numba and NumPy compute as a product and a quotient where Python's ``**``
-calls libm's pow (at most one rounding apart, ~0.1 % of values): there 1e-15 relative.
+1/x, which numba (and NumPy) compute as a product and a quotient where Python's ``**``
+calls libm's pow (one rounding apart in ~0.1 % of random x, measured; in the model here
+no state differed in 200 rollouts of 30 steps): there 1e-15 relative per step.
 Also: the same errors on bad input on both paths, inf/NaN where the reference overflows.
 """
 
