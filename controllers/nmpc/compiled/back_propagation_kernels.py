@@ -41,7 +41,8 @@ from typing import Any
 import numpy as np
 
 from . import numba as _numba
-from .linalg_kernels import _cho_solve, _cholesky, _matmul, _matmul_tn, _stage_z
+from .linalg_kernels import _matmul, _matmul_tn, _stage_z
+from .null_space_kernels import _reduced_gains
 
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
@@ -162,55 +163,13 @@ def _stage(k, Z, E, p1, p2, nx, nu, thr_rel, SB, KA, Zall, BPF, BPG, CH, BPI, fo
                 for m in range(p - r):
                     acc += U0[i, m] * Bw[m, j]
                 BPF[k, i, oB + j] = acc
+    # δu = V_r u_r + V_0 w, u_r = -(C~_x δx + c~), w from (2.27); μ~ = Ma [δx; 1] (2.65)
     Zs = np.empty((nu, nu))
     Zua = np.empty((nu, n1))
-    for u in range(nu):
-        for v in range(nu):
-            Zs[u, v] = 0.5 * (Z[n1 + u, n1 + v] + Z[n1 + v, n1 + u])
-        for m in range(n1):
-            Zua[u, m] = Z[n1 + u, m]
     Ka = np.empty((nu, n1))
-    VC = np.empty((nu, n1))
-    _matmul(Vr, Ct, VC)
-    if nu > r:  # δu = V_r u_r + V_0 w, u_r = -(C~_x δx + c~): w from (2.27)
-        nr = nu - r
-        T1 = np.empty((nr, nu))
-        _matmul_tn(V0, Zs, T1)
-        Zr = np.empty((nr, nr))
-        _matmul(T1, V0, Zr)
-        L = np.empty((nr, nr))
-        if not _cholesky(Zr, L):
-            return REFERENCE
-        ZV = np.empty((nu, r))
-        _matmul(Zs, Vr, ZV)
-        ZVC = np.empty((nu, n1))
-        _matmul(ZV, Ct, ZVC)
-        for u in range(nu):
-            for m in range(n1):
-                ZVC[u, m] = Zua[u, m] - ZVC[u, m]
-        rhs = np.empty((nr, n1))
-        _matmul_tn(V0, ZVC, rhs)
-        sol = np.empty((nr, n1))
-        _cho_solve(L, rhs[:, :], sol)  # ("A" layout: _cho_solve's one signature)
-        V0s = np.empty((nu, n1))
-        _matmul(V0, sol, V0s)
-        for u in range(nu):
-            for m in range(n1):
-                Ka[u, m] = -VC[u, m] - V0s[u, m]
-    else:
-        for u in range(nu):
-            for m in range(n1):
-                Ka[u, m] = -VC[u, m]
-    ZK = np.empty((nu, n1))
-    _matmul(Zs, Ka, ZK)
-    for u in range(nu):
-        for m in range(n1):
-            ZK[u, m] += Zua[u, m]
-    Ma = np.empty((r, n1))  # μ~ = Ma [δx; 1] = -V_r^T (Z_uu Ka + Z_ua) (2.65)
-    _matmul_tn(Vr, ZK, Ma)
-    for i in range(r):
-        for m in range(n1):
-            Ma[i, m] = -Ma[i, m]
+    Ma = np.empty((r, n1))
+    if not _reduced_gains(Z, Vr, V0, Ct, Zs, Zua, Ka, Ma):
+        return REFERENCE
     # [S | T] = Z[x, :] + Z_ux^T Ka + C~_x^T Ma (2.26), (2.77)
     Zux = np.empty((nu, nx))
     for u in range(nu):

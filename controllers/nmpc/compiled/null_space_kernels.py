@@ -27,6 +27,69 @@ _njit = _nb.njit(cache=True, fastmath=False, no_cpython_wrapper=True, no_cfunc_w
 __all__: list[str] = []  # helpers of the kernel modules, imported by name
 
 @_njit
+def _reduced_gains(Z, Vr, V0, Ct, Zs, Zua, Ka, Ma):
+    r"""The gains and row multipliers of a stage whose rows fix :math:`V_r^T\delta u`.
+
+    With :math:`\delta u = V_r u_r + V_0 w`, :math:`u_r = -(\tilde C_x \delta x +
+    \tilde c)` (2.24) and w from the reduced Hessian :math:`V_0^T Z_{uu} V_0` (2.27):
+    ``Ka`` = [K | kff] = -V_r C~ - V_0 (V_0^T Z_uu V_0)^{-1} V_0^T (Z_ua - Z_uu V_r C~)
+    (just -V_r C~ when V_0 is empty) and ``Ma`` = -V_r^T (Z_uu Ka + Z_ua), the multipliers
+    μ~ = Ma [δx; 1] (2.65).  Also writes ``Zs`` (the symmetrised Z_uu) and ``Zua``
+    (the rows of u of Z, columns [x | 1]).  Returns False, with Ka and Ma not written,
+    when the reduced Hessian is not positive definite.  Shared by the null-space stage
+    and the back-propagated stage (the same operation order in both)."""
+    nu = Vr.shape[0]
+    r = Vr.shape[1]
+    nr = V0.shape[1]
+    n1 = Ct.shape[1]
+    for u in range(nu):
+        for v in range(nu):
+            Zs[u, v] = 0.5 * (Z[n1 + u, n1 + v] + Z[n1 + v, n1 + u])
+        for m in range(n1):
+            Zua[u, m] = Z[n1 + u, m]
+    VC = np.empty((nu, n1))
+    _matmul(Vr, Ct, VC)
+    if nr > 0:
+        T1 = np.empty((nr, nu))
+        _matmul_tn(V0, Zs, T1)
+        Zr = np.empty((nr, nr))
+        _matmul(T1, V0, Zr)
+        L = np.empty((nr, nr))
+        if not _cholesky(Zr, L):
+            return False
+        ZV = np.empty((nu, r))
+        _matmul(Zs, Vr, ZV)
+        ZVC = np.empty((nu, n1))
+        _matmul(ZV, Ct, ZVC)
+        for u in range(nu):
+            for m in range(n1):
+                ZVC[u, m] = Zua[u, m] - ZVC[u, m]
+        rhs = np.empty((nr, n1))
+        _matmul_tn(V0, ZVC, rhs)
+        sol = np.empty((nr, n1))
+        _cho_solve(L, rhs[:, :], sol)  # ("A" layout: _cho_solve's one signature)
+        V0s = np.empty((nu, n1))
+        _matmul(V0, sol, V0s)
+        for u in range(nu):
+            for m in range(n1):
+                Ka[u, m] = -VC[u, m] - V0s[u, m]
+    else:
+        for u in range(nu):
+            for m in range(n1):
+                Ka[u, m] = -VC[u, m]
+    ZK = np.empty((nu, n1))
+    _matmul(Zs, Ka, ZK)
+    for u in range(nu):
+        for m in range(n1):
+            ZK[u, m] += Zua[u, m]
+    _matmul_tn(Vr, ZK, Ma)
+    for i in range(r):
+        for m in range(n1):
+            Ma[i, m] = -Ma[i, m]
+    return True
+
+
+@_njit
 def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
     """Stage k with p < nu working mixed rows of full rank and no other rows: the
     null-space solution of :func:`recursion._constrained_stage` (SVD of C_u, Cholesky
@@ -83,47 +146,10 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
     _matmul_tn(Ar, Ex, Ct)
     Zs = np.empty((nu, nu))
     Zua = np.empty((nu, n1))
-    for u in range(nu):
-        for v in range(nu):
-            Zs[u, v] = 0.5 * (Z[n1 + u, n1 + v] + Z[n1 + v, n1 + u])
-        for m in range(n1):
-            Zua[u, m] = Z[n1 + u, m]
-    T1 = np.empty((nr, nu))
-    _matmul_tn(V0, Zs, T1)
-    Zr = np.empty((nr, nr))
-    _matmul(T1, V0, Zr)
-    L = np.empty((nr, nr))
-    if not _cholesky(Zr, L):
+    Ka = np.empty((nu, n1))
+    Ma = np.empty((p, n1))
+    if not _reduced_gains(Z, Vr, V0, Ct, Zs, Zua, Ka, Ma):
         return 1 if convexify else 2
-    ZV = np.empty((nu, p))
-    _matmul(Zs, Vr, ZV)
-    ZVC = np.empty((nu, n1))
-    _matmul(ZV, Ct, ZVC)
-    for u in range(nu):
-        for m in range(n1):
-            ZVC[u, m] = Zua[u, m] - ZVC[u, m]
-    rhs = np.empty((nr, n1))
-    _matmul_tn(V0, ZVC, rhs)
-    sol = np.empty((nr, n1))
-    _cho_solve(L, rhs[:, :], sol)  # ("A" layout: _cho_solve's one signature)
-    VC = np.empty((nu, n1))
-    _matmul(Vr, Ct, VC)
-    V0s = np.empty((nu, n1))
-    _matmul(V0, sol, V0s)
-    Ka = np.empty((nu, n1))  # [K | kff] = -Vr C~ - V0 sol
-    for u in range(nu):
-        for m in range(n1):
-            Ka[u, m] = -VC[u, m] - V0s[u, m]
-    ZK = np.empty((nu, n1))
-    _matmul(Zs, Ka, ZK)
-    for u in range(nu):
-        for m in range(n1):
-            ZK[u, m] += Zua[u, m]
-    Ma = np.empty((p, n1))  # μ~ = Ma [δx; 1] = -Vr^T ZK [δx; 1] (2.65)
-    _matmul_tn(Vr, ZK, Ma)
-    for i in range(p):
-        for m in range(n1):
-            Ma[i, m] = -Ma[i, m]
     # [S | T] = Z[x, :] + Z_ux^T Ka + C~_x^T Ma (2.26), (2.77); rows x of the n1 rows
     ZKa = np.empty((n1, n1))
     _matmul_tn(Zua, Ka, ZKa)
