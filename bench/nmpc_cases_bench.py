@@ -107,17 +107,28 @@ def _peer_rows(inpa_row: dict[str, Any], ocp: Any, states: np.ndarray, u_ref: np
     peers = peer_loops(ocp, states[1:], states[0], stacked(first.x, first.u), tol)
     if isinstance(peers, str):
         return [_row(case, "casadi", None, False, peers)]
-    rows = []
-    for name, r in peers.items():
-        d = float(np.abs(r["u"] - u_ref[1:]).max())
-        rows.append(_row(case, name, r["times"], bool(d <= AGREE and r["fails"] == 0),
-                         f"iterations/step {np.nanmean(r['iters']):.2f}; not converged "
-                         f"{r['fails']}; at InPA-SQP's states, max |u0 - u0(InPA)| {d:.1e} "
-                         f"({'agrees' if d <= AGREE else 'DISAGREES'} to {AGREE:g})"))
-        if rows[-1]["median_s"] and inpa_row["median_s"]:
-            inpa_row["note"] += (f"; InPA/{name.split()[1]} "
-                                 f"{inpa_row['median_s'] / rows[-1]['median_s']:.2f}")
+    rows = [_peer_row(case, name, r, float(np.abs(r["u"] - u_ref[1:]).max()), "u0 - u0(InPA)")
+            for name, r in peers.items()]
+    _add_ratios(inpa_row, rows)
     return rows
+
+
+def _peer_row(case: str, name: str, r: dict[str, Any], diff: float, label: str,
+              prefix: str = "") -> dict[str, Any]:
+    """The row of one peer loop of :func:`bench._casadi_ocp.peer_loops` whose largest
+    input difference from InPA-SQP's is ``diff`` (``label`` names that difference)."""
+    return _row(case, name, r["times"], bool(diff <= AGREE and r["fails"] == 0),
+                f"{prefix}iterations/step {np.nanmean(r['iters']):.2f}; not converged "
+                f"{r['fails']}; at InPA-SQP's states, max |{label}| {diff:.1e} "
+                f"({'agrees' if diff <= AGREE else 'DISAGREES'} to {AGREE:g})")
+
+
+def _add_ratios(inpa_row: dict[str, Any], peers: list[dict[str, Any]]) -> None:
+    """InPA-SQP's row note gains "InPA/<peer> t_InPA / t_peer" for every timed peer row."""
+    for peer in peers:
+        if peer["median_s"] and inpa_row["median_s"]:
+            inpa_row["note"] += (f"; InPA/{peer['library'].split()[1]} "
+                                 f"{inpa_row['median_s'] / peer['median_s']:.2f}")
 
 
 def _dcdc(quick: bool) -> list[dict[str, Any]]:
@@ -146,11 +157,7 @@ def _dcdc(quick: bool) -> list[dict[str, Any]]:
             if kind == "inpa":
                 inpa_run = run
         peers = _dcdc_peers(s, inpa_run, f"dcdc overload Ts={sampling} N=10")
-        inpa_row = rows[-2]
-        for peer in peers:
-            if peer["median_s"]:
-                inpa_row["note"] += (f"; InPA/{peer['library'].split()[1]} "
-                                     f"{inpa_row['median_s'] / peer['median_s']:.2f}")
+        _add_ratios(rows[-2], peers)  # (rows[-2]: this sampling's InPA-SQP row)
         rows += peers
     return rows
 
@@ -174,13 +181,9 @@ def _dcdc_peers(s: Any, run: Any, case: str) -> list[dict[str, Any]]:
     for name, r in peers.items():
         beta = np.clip(u_nom + r["u"][:, 0], 0.0, 1.0)
         diff = float(np.abs(beta - run.beta[1:]).max())
-        secs = r["times"]
-        rows.append(_row(case, name, secs, bool(diff <= AGREE and r["fails"] == 0),
-                         f"budget {budget*1e6:.0f} us: median/budget = "
-                         f"{np.median(secs)/budget:.1f}x; iterations/step "
-                         f"{np.nanmean(r['iters']):.2f}; not converged {r['fails']}; "
-                         f"at InPA-SQP's states, max |beta - beta(InPA)| {diff:.1e} "
-                         f"({'agrees' if diff <= AGREE else 'DISAGREES'} to {AGREE:g})"))
+        rows.append(_peer_row(case, name, r, diff, "beta - beta(InPA)",
+                              f"budget {budget*1e6:.0f} us: median/budget = "
+                              f"{np.median(r['times'])/budget:.1f}x; "))
     return rows
 
 
