@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from .sqp import ActiveSetSQP
 
 __all__ = ["merit_line_search", "filter_search", "cost_slope", "multiplier_maxima",
-           "MAX_HALVINGS"]
+           "exact_penalty", "MAX_HALVINGS"]
 
 #: merit line search: halvings before giving up (the Armijo constant and the smallest
 #: step length are the globalization module's, shared by both line searches)
@@ -173,6 +173,26 @@ def cost_slope(lin: Linearization, step: Direction) -> float:
     dx = step.dx
     return (float(np.vdot(lin.Lx, dx[:-1])) + float(np.vdot(lin.Lu, step.du))
             + float(np.vdot(lin.Phix, dx[-1])))
+
+
+def exact_penalty(multiplier_max: float) -> float:
+    r"""The ℓ1 merit function's penalty for multipliers of magnitude up to ``multiplier_max``.
+
+    Parameters
+    ----------
+    multiplier_max
+        :math:`\max(\|\lambda\|_\infty, \|\mu\|_\infty, \|\bar\mu\|_\infty)`.
+
+    Returns
+    -------
+    float
+        :math:`
+ho = 1.5 m + 1`, above every multiplier, so that :math:`\phi_
+ho` is an
+        exact penalty function near a KKT point with those multipliers; the SQP
+        iteration raises its ρ to at least this after each QP.  O(1).
+    """
+    return 1.5 * multiplier_max + 1.0
 
 
 def multiplier_maxima(it: Iterate, full: Direction) -> tuple[float, float, float]:

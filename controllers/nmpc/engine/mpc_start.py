@@ -23,6 +23,7 @@ from ..problem import OptimalControlProblem
 from ..result import NMPCResult
 from .initialization import cold_start
 from .iterate import Iterate
+from .line_search import exact_penalty
 from .multipliers import adjoint_costates
 from .workspace import SQPWorkspace
 
@@ -150,12 +151,13 @@ def merit_penalty(it: Iterate) -> float:
     float
         :math:`\rho = 1.5\max(\|\lambda\|_\infty, \|\mu\|_\infty, \|\bar\mu\|_\infty) + 1`,
         the rule by which the SQP iteration raises its penalty after each QP
-        (:meth:`~controllers.nmpc.engine.sqp.ActiveSetSQP._run`), here from the stored
+        (:func:`.line_search.exact_penalty`, applied in
+        :meth:`~controllers.nmpc.engine.sqp.ActiveSetSQP._run`), here from the stored
         multipliers; above every multiplier, so that :math:`\phi_\rho` is an exact
         penalty function near the stored solution.  O(N (n + m + l)).
     """
     big = max(float(np.abs(a).max()) if a.size else 0.0 for a in (it.lam, it.mu, it.mub))
-    return 1.5 * big + 1.0
+    return exact_penalty(big)
 
 
 def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:

@@ -69,7 +69,7 @@ from .globalization import InertiaCorrection
 from .initialization import INITIALIZATIONS
 from .iterate import Direction, Iterate
 from .kkt import add_violated_and_components, kkt_residual
-from .line_search import filter_search, merit_line_search, multiplier_maxima
+from .line_search import exact_penalty, filter_search, merit_line_search, multiplier_maxima
 from .mpc_start import (
     cold_iterate,
     result_iterate,
@@ -600,7 +600,7 @@ class ActiveSetSQP:
             # penalty parameter of the merit function above the new multipliers
             lam_max, mu_max, mub_max = multiplier_maxima(it, full)
             new_mult = max(lam_max, mu_max if ocp.nc else 0.0, mub_max if ocp.ncs else 0.0)
-            prog.rho = max(prog.rho, 1.5 * new_mult + 1.0)
+            prog.rho = max(prog.rho, exact_penalty(new_mult))
             t0 = time.perf_counter()
             trial, alpha = self._line_search(lin, it, step, x0, res_now, prog)
             prog.timing["line_search"] += time.perf_counter() - t0
