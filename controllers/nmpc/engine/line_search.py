@@ -186,9 +186,7 @@ def exact_penalty(multiplier_max: float) -> float:
     Returns
     -------
     float
-        :math:`
-ho = 1.5 m + 1`, above every multiplier, so that :math:`\phi_
-ho` is an
+        :math:`\rho = 1.5 m + 1`, above every multiplier, so that :math:`\phi_\rho` is an
         exact penalty function near a KKT point with those multipliers; the SQP
         iteration raises its ρ to at least this after each QP.  O(1).
     """
