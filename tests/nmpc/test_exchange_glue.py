@@ -149,12 +149,3 @@ def test_qp_options_follow_the_solver_attributes():
     solver.convexify = "project"
     third = solver._qp_options()
     assert not third.compiled_exchange and not third.project_on_failure
-
-
-def test_exchange_workspace_still_builds():
-    """The public ExchangeWorkspace (no longer used by compiled_exchange) keeps working:
-    its buffers have the layouts of stage_buffers and BackPropagation.allocate."""
-    ocp, lin, it, x0, data = _qp(5, 4, 2, 1, 2, 1)
-    ws = qp_driver.ExchangeWorkspace.build(lin, data)
-    assert ws.stages[2].shape == (5, 3 * 3 + 1) and ws.bp.BPI.shape == (5, 5 + 2 + 2 + 1)
-    assert np.array_equal(ws.C, lin.C) and ws.Zbuf.shape == (4, 4)

@@ -2,8 +2,10 @@ r"""The exchange phase of the working-set loop on the compiled kernels, without 
 
 :func:`compiled_exchange` runs the solves of the exchange phase of
 :func:`controllers.nmpc.engine.active_set.solve_qp` on preallocated buffers
-(fresh stage, back-propagation and solution arrays per QP; the work arrays that no
-result keeps are shared by the QPs of a thread, :class:`_Scratch`): per working set the
+(the stage, back-propagation and solution arrays that the result keeps come from a
+per-thread set that no earlier result refers to any more, :mod:`.qp_buffers`; the work
+arrays that no result keeps are shared by the QPs of a thread, :class:`_Scratch`): per
+working set the
 stage kernels of the backward and forward runs (:mod:`.recursion_kernels`, as
 :func:`~controllers.nmpc.compiled.recursion.factorize_compiled` calls them, without
 convexification), the back-propagated stages and terminal rows
@@ -31,8 +33,9 @@ blocks are filled by one ``prepare`` call into the QP's cache (read by the refer
 path's later solves of the same QP), the start working set is recorded as visited in
 the buffer (no bytes key unless the phase hands back), a problem without state rows and
 with at most 2 nu mixed rows starts on shared read-only back-propagation buffers (real
-ones are made at its first back-propagated stage), and the result objects share
-read-only empty arrays.
+ones are made at its first back-propagated stage), the result objects share
+read-only empty arrays, and the back-propagation buffers are zeroed again, reset per
+solve and read for the result only when a kernel wrote them in this QP.
 
 Cost: O(N (n + m)^3) per solve, as the stage kernels, plus four or five kernel calls from
 Python per solve (one more per run of back-propagated stages and one for their
@@ -43,27 +46,22 @@ reference path's solves).
 from __future__ import annotations
 
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from ..engine.eqp import EQPData
-from ..engine.factorization import Factorization, StepSolution, TerminalRows
-from ..engine.recursion import StageBlocks
+from ..engine.factorization import Factorization, StepSolution
 from ..problem import Linearization
 from .back_propagation import BackPropagation
-from .recursion import CompiledStages, _bp_kernels, stage_buffers
+from .qp_buffers import QPBuffers, take
+from .recursion import CompiledStages, _bp_kernels
 from .recursion import _kernels as _recursion_kernels
 
-__all__ = ["ExchangeEnd", "ExchangeWorkspace", "compiled_exchange", "multiplier_gradients"]
+__all__ = ["ExchangeEnd", "compiled_exchange", "multiplier_gradients"]
 
 _KERNELS: list[Any] = []
-_EMPTY = np.zeros(0)
-_EMPTY_2D = np.zeros((0, 0))
-_EMPTY_IDX = np.zeros(0, np.intp)
-for _a in (_EMPTY, _EMPTY_2D, _EMPTY_IDX):
-    _a.flags.writeable = False
 
 
 def _kernels() -> Any:
@@ -81,11 +79,6 @@ _BLOCKS_KEY = ("compiled stage blocks", True)
 
 _asc = np.ascontiguousarray
 _F8 = np.dtype(np.float64)  # (a dtype object: ascontiguousarray's fastest argument)
-
-
-def _f64(a: Any) -> np.ndarray:
-    """``a`` as a C-contiguous float64 array (no copy when it is one already)."""
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 @dataclass
@@ -119,69 +112,6 @@ class ExchangeEnd:
     sol: StepSolution | None = None
 
 
-@dataclass
-class ExchangeWorkspace:
-    """The buffers of the compiled exchange phase of one QP (kept with its EQPData).
-
-    :func:`compiled_exchange` allocates the same buffers itself (without this object and
-    the constraint arrays' copies); the class stays for callers that hold them.
-
-    Attributes
-    ----------
-    stages
-        The stage buffers of :func:`~controllers.nmpc.compiled.recursion.stage_buffers`.
-    bp
-        The back-propagated stages' buffers.
-    C, Cx, Cu, Cb, Cbx, cb, S_N, hx
-        The constraint rows and values of the linearisation, the QP's state-row values,
-        S(N) and the gradients, as C-contiguous float64.
-    nWc, nWb, Zbuf, info
-        Work arrays of the exchange and backward kernels.
-    """
-
-    stages: tuple[np.ndarray, ...]
-    bp: BackPropagation
-    C: np.ndarray
-    Cx: np.ndarray
-    Cu: np.ndarray
-    Cb: np.ndarray
-    Cbx: np.ndarray
-    cb: np.ndarray
-    S_N: np.ndarray
-    hx: np.ndarray
-    nWc: np.ndarray
-    nWb: np.ndarray
-    Zbuf: np.ndarray
-    info: np.ndarray
-
-    @classmethod
-    def build(cls, lin: Linearization, base: EQPData) -> ExchangeWorkspace:
-        """The workspace of the QP ``base`` at ``lin``.
-
-        Parameters
-        ----------
-        lin
-            The linearisation (constraint rows and values).
-        base
-            The QP data.
-
-        Returns
-        -------
-        ExchangeWorkspace
-            O(N (n + m)(nc + ncs + n + m)) of allocation; the work arrays ``nWc``,
-            ``nWb``, ``Zbuf``, ``info`` are the calling thread's :class:`_Scratch` of
-            these dimensions (no result refers to them, so the QPs of a thread share
-            them).
-        """
-        N, nx, nu = base.N, base.nx, base.nu
-        nc, ncs = base.Cx.shape[1], base.Cbx.shape[1]
-        scratch = _Scratch.of(N, nx, nu, nc, ncs)
-        return cls(stage_buffers(N, nx, nu), BackPropagation.allocate(N, nx, nu, nc, ncs),
-                   _f64(lin.C), _f64(lin.Cx), _f64(lin.Cu), _f64(lin.Cb), _f64(lin.Cbx),
-                   _f64(base.cb), _f64(base.S_N), _f64(base.hx), scratch.nWc, scratch.nWb,
-                   scratch.Zbuf, scratch.info)
-
-
 @dataclass(eq=False)
 class _Scratch:
     """Work arrays of :func:`compiled_exchange` that no result refers to, kept per thread
@@ -192,7 +122,8 @@ class _Scratch:
     dims
         (N, nx, nu, nc, ncs).
     nWc, nWb, Zbuf, info
-        As in :class:`ExchangeWorkspace`.
+        Work arrays of the exchange kernel (the next working sets) and of the backward
+        kernel (a stage's Z block, its status words).
     counts
         int64 (4,): the exchange kernel's counts.
     x0
@@ -201,6 +132,8 @@ class _Scratch:
         bool (rows, N nc + (N+1) ncs): the visited working sets (grown on demand).
     idle
         The read-only back-propagation buffers of :meth:`idle_bp` (made on first use).
+    pool
+        The kept result buffers of these dimensions (:mod:`.qp_buffers`).
     """
 
     dims: tuple[int, int, int, int, int]
@@ -212,6 +145,7 @@ class _Scratch:
     x0: np.ndarray
     seen: np.ndarray
     idle: BackPropagation | None = None
+    pool: list[QPBuffers] = field(default_factory=list)
 
     @classmethod
     def of(cls, N: int, nx: int, nu: int, nc: int, ncs: int) -> _Scratch:
@@ -292,55 +226,60 @@ def compiled_exchange(
     fx = base.fx
     N, nx, nu = fx.shape[0], fx.shape[1], base.fu.shape[2]
     nc, ncs = base.Cx.shape[1], base.Cbx.shape[1]
-    n1 = nx + 1
-    nz = n1 + nu
+    full = ncs > 0 or nc > 2 * nu  # (warmup.can_back_propagate's rule)
+    scratch = _Scratch.of(N, nx, nu, nc, ncs)
+    # the arrays the result keeps: a set of the thread's that no earlier result refers
+    # to any more (qp_buffers), else new ones
+    buf = take(scratch.pool, scratch.dims, full)
     # the stage blocks are shared with the reference path's solves of this QP (the
     # cache of factorize_compiled): filled here when they are not there yet
     cached = base.lookup(_BLOCKS_KEY)
     fill = cached is None
     if fill:
-        blocks = StageBlocks(np.empty((N, n1, nz)), np.empty((N, nz, nz)),
-                             np.empty((N, nc, nz)), np.empty((N, ncs, nz)), True)
+        blocks = buf.blocks
         fwd = (_asc(fx, _F8), _asc(base.fu, _F8), _asc(base.d, _F8))
     else:
         blocks, fwd = cached
-    S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = stage_buffers(N, nx, nu)
-    full = ncs > 0 or nc > 2 * nu  # (warmup.can_back_propagate's rule)
-    scratch = _Scratch.of(N, nx, nu, nc, ncs)
+    S_N, s_N, SB, KA, Zuu, tau, pd, kind, R, rowidx = buf.stages
     # without back-propagated stages nothing writes or reads these buffers (all zero,
     # read-only): the thread's shared set serves
-    bp = BackPropagation.allocate(N, nx, nu, nc, ncs) if full else scratch.idle_bp()
-    BPI = bp.BPI
+    bp = buf.bp if buf.bp is not None else scratch.idle_bp()
     thr = float(rank)
     # one row per visited working set (rows from counts[3] on are written before read)
-    seen_buf = scratch.seen_rows(max(limit, solves) + 2 + len(seen))
+    rows = max(limit, solves) + 2 + len(seen)
+    seen_buf = scratch.seen if scratch.seen.shape[0] >= rows else scratch.seen_rows(rows)
     for i, key in enumerate(seen):
         seen_buf[i] = np.frombuffer(key, dtype=np.bool_)
     counts = scratch.counts
     counts[0], counts[1], counts[2], counts[3] = solves, adds, drops, len(seen)
-    dx = np.empty((N + 1, nx))
-    du = np.empty((N, nu))
-    dlam = np.empty((N + 1, nx))
-    dmu = np.empty((N, nc))
-    dmub = np.empty((N + 1, ncs))
+    dx, du, dlam, dmu, dmub = buf.solution
     x0 = scratch.x0
     x0[...] = dx0
     a, F8 = _asc, _F8
     # (fx, fu, d, Hxx, Hxu, Huu, hx, hu, Cx, Cu, c, Cbx, cb) of the QP, S(N), the stage
     # blocks, the linearisation's constraint values and rows, and the stage buffers
+    qCx, qCu, qc, qCbx, qcb = (a(base.Cx, F8), a(base.Cu, F8), a(base.c, F8),
+                               a(base.Cbx, F8), a(base.cb, F8))
+    # (the SQP's QP shares the linearisation's rows and values: converted once)
+    lC = qc if lin.C is base.c else a(lin.C, F8)
+    lCx = qCx if lin.Cx is base.Cx else a(lin.Cx, F8)
+    lCu = qCu if lin.Cu is base.Cu else a(lin.Cu, F8)
+    lCb = qcb if lin.Cb is base.cb else a(lin.Cb, F8)
+    lCbx = qCbx if lin.Cbx is base.Cbx else a(lin.Cbx, F8)
     qp_arrays = (*fwd, a(base.Hxx, F8), a(base.Hxu, F8), a(base.Huu, F8), a(base.hx, F8),
-                 a(base.hu, F8), a(base.Cx, F8), a(base.Cu, F8), a(base.c, F8),
-                 a(base.Cbx, F8), a(base.cb, F8), a(base.S_N, F8), blocks.Ga, blocks.Ha,
-                 blocks.Ca, blocks.Cba, a(lin.C, F8), a(lin.Cx, F8), a(lin.Cu, F8),
-                 a(lin.Cb, F8), a(lin.Cbx, F8), x0, S_N, s_N, SB, KA, Zuu, tau, pd, kind, R,
-                 rowidx)
+                 a(base.hu, F8), qCx, qCu, qc, qCbx, qcb, a(base.S_N, F8), blocks.Ga,
+                 blocks.Ha, blocks.Ca, blocks.Cba, lC, lCx, lCu, lCb, lCbx, x0, S_N, s_N, SB,
+                 KA, Zuu, tau, pd, kind, R, rowidx)
     if fill:  # (the stage blocks of compiled_stage_blocks, into the QP's cache below)
         stage.prepare(*qp_arrays[:13], True, blocks.Ga, blocks.Ha, blocks.Ca, blocks.Cba)
     if not seen:  # the start counts as visited (solve_qp's loop has it in its keys)
         _kernels()._remember(seen_buf, 0, Wc, Wb)
         counts[3] = 1
-    status, bp = _solves(stage, qp_arrays, bp, full, scratch, dx, du, dlam, dmu, dmub, Wc,
-                         Wb, seen_buf, counts, float(tol), float(feas), thr, int(limit))
+    buf.written = True  # (until _solves says that no kernel wrote the bp buffers)
+    status, bp, written = _solves(stage, qp_arrays, bp, full, scratch, dx, du, dlam, dmu,
+                                  dmub, Wc, Wb, seen_buf, counts, float(tol), float(feas),
+                                  thr, int(limit))
+    buf.written = written
     BPI = bp.BPI
     if fill:
         base.cached(_BLOCKS_KEY, lambda: (blocks, fwd))
@@ -349,15 +288,18 @@ def compiled_exchange(
         return ExchangeEnd(status, int(counts[0]), int(counts[1]), int(counts[2]), keys)
     # a KKT point of the QP: its Factorization and StepSolution (the loop is over, so the
     # visited sets are not needed: ``seen`` is returned as it came)
-    if BPI[N, 3] > 0 or BPI[N, 2] > 0:
+    # (bp buffers no kernel wrote are zero: no terminal rows, no back-propagated stage)
+    if written and (BPI[N, 3] > 0 or BPI[N, 2] > 0):
         term = bp.terminal(S_N, s_N)
     else:
-        term = TerminalRows(S_N, s_N, _no_rows(nx), _EMPTY, _EMPTY_2D, _EMPTY_IDX)
+        term = buf.no_rows  # (S_N, s_N and shared empty rows)
+    K, kff, Sa = buf.gains
     fac = Factorization(
-        KA[:, :, :nx], KA[:, :, nx], SB[:N, : n1 * n1].reshape(N, n1, n1), Zuu, tau, pd,
-        kind, {}, term, base.with_working_set(Wc, Wb), float(bp.worst[0]), False,
+        K, kff, Sa, Zuu, tau, pd, kind, {}, term, base.with_working_set(Wc, Wb),
+        float(bp.worst[0]) if written else 0.0, False,
         CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr, bp))
-    viol = _initial_violation(bp.CH, BPI, x0) if kind[0] == 3 and BPI[0, 3] > 0 else 0.0
+    viol = (_initial_violation(bp.CH, BPI, x0)
+            if written and kind[0] == 3 and BPI[0, 3] > 0 else 0.0)
     return ExchangeEnd("optimal", int(counts[0]), int(counts[1]), int(counts[2]), seen, fac,
                        StepSolution(dx, du, dlam, dmu, dmub, viol))
 
@@ -366,31 +308,36 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
             scratch: _Scratch, dx: np.ndarray, du: np.ndarray, dlam: np.ndarray,
             dmu: np.ndarray, dmub: np.ndarray, Wc: np.ndarray, Wb: np.ndarray,
             seen: np.ndarray, counts: np.ndarray, tol: float, feas: float, thr: float,
-            limit: int) -> tuple[str, BackPropagation]:
+            limit: int) -> tuple[str, BackPropagation, bool]:
     """The solves and exchanges of :func:`compiled_exchange` on the stage kernels; returns
-    the end's status and the back-propagation buffers of the last solve (``bp`` itself,
-    or real ones made at the first back-propagated stage when ``bp`` is the idle set)."""
+    the end's status, the back-propagation buffers of the last solve (``bp`` itself, or
+    real ones made at the first back-propagated stage when ``bp`` is the idle set) and
+    whether a kernel wrote them (else they are still all zero, as on entry)."""
     (fx, fu, d, _Hxx, _Hxu, _Huu, hx, _hu, _qCx, _qCu, _qc, Cbx, cb, S_N_in, Ga, Ha, Ca,
      Cba, C, Cx, Cu, Cb, lCbx, x0, S_N, s_N, SB, KA, Zuu, tau, pd, kind, R,
      rowidx) = qp_arrays
     kern = _kernels()
     N, nu = KA.shape[0], KA.shape[1]
     Zbuf, info = scratch.Zbuf, scratch.info
+    written = False  # (bp is zero until the terminal or chain kernel writes it)
     while counts[0] < limit:
         # the backward run of factorize_compiled without convexification; a working set
         # it cannot take alone goes back to the reference loop unsolved
         code = stage.setup(Wc, Wb, S_N_in, hx, True, S_N, s_N, SB, tau, pd, kind)
-        if full:
+        if written:  # (no terminal rows until the terminal kernel finds some again)
             bp.worst[0] = 0.0
+            bp.BPI[N, 2] = 0
             bp.BPI[N, 3] = 0
-        if code & 1 and _bp_kernels().terminal(Wb, Cbx, cb, True, thr, bp.CH, bp.BPF, bp.BPI,
-                                               bp.worst) < 0:
-            return "handoff", bp  # non-finite terminal rows: the reference's errors
+        if code & 1:
+            written = True
+            if _bp_kernels().terminal(Wb, Cbx, cb, True, thr, bp.CH, bp.BPF, bp.BPI,
+                                      bp.worst) < 0:
+                return "handoff", bp, written  # non-finite terminal rows: the reference's
         if code > 1:
             if nu > 2:  # the batched NumPy determined rule: the reference loop
-                return "handoff", bp
+                return "handoff", bp, written
             stage.determined(Wc, Ca, thr, kind, rowidx, R)
-        info[:] = 0
+        info.fill(0)
         k = N - 1
         rows_in = bool(code & 1) and bp.BPI[N, 3] > 0
         back_propagated = bool(code & 1)  # (terminal rows, or a chain below)
@@ -403,7 +350,7 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
             if not full:  # the first back-propagated stage of this QP: real buffers
                 bp = BackPropagation.allocate(*scratch.dims)
                 full = True
-            back_propagated = True
+            back_propagated = written = True
             _bp_kernels().chain(k, Ga, Ha, Ca, Cba, Wc, Wb, SB, KA, Zuu, tau, pd, kind,
                                 bp.BPF, bp.BPG, bp.CH, bp.BPI, thr, bp.status, bp.worst)
             if bp.status[0] != 0:  # a stage for the reference routine (and its messages)
@@ -412,7 +359,7 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
             k = int(bp.status[1])
             rows_in = False
         if k != -1:  # below -1: a Z_uu that is not positive definite (-2: for the chain)
-            return ("not_convex" if k < -2 else "handoff"), bp
+            return ("not_convex" if k < -2 else "handoff"), bp, written
         counts[0] += 1
         dmu.fill(0.0)
         dmub.fill(0.0)
@@ -420,15 +367,16 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
                       dmu)
         if back_propagated:
             _bp_kernels().multipliers(kind, bp.BPF, bp.CH, bp.BPI, True, dx, dlam, dmu, dmub)
-        viol = (_initial_violation(bp.CH, bp.BPI, x0) if kind[0] == 3 and bp.BPI[0, 3] > 0
-                else 0.0)
-        if bp.worst[0] > tol or viol > tol:
-            return "ended", bp  # an inconsistent linearisation: the reference's end
+        # (stage 0 is back-propagated only when the chain ran in this solve)
+        viol = (_initial_violation(bp.CH, bp.BPI, x0)
+                if back_propagated and kind[0] == 3 and bp.BPI[0, 3] > 0 else 0.0)
+        if written and (bp.worst[0] > tol or viol > tol):
+            return "ended", bp, written  # an inconsistent linearisation: the reference's
         code = kern.exchange(C, Cx, Cu, Cb, lCbx, Wc, Wb, dx, du, dmu, dmub, tol, feas, seen,
                              counts, scratch.nWc, scratch.nWb)
         if code != kern.EXCHANGED:
-            return ("optimal" if code == kern.OPTIMAL else "ended"), bp
-    return "ended", bp
+            return ("optimal" if code == kern.OPTIMAL else "ended"), bp, written
+    return "ended", bp, written
 
 
 def multiplier_gradients(
@@ -459,19 +407,6 @@ def multiplier_gradients(
                                            a(lin.Cbx, F8), a(mu, F8), a(mub, F8), hx_out,
                                            hu_out)
     return (hx_out if code & 2 else hx), (hu_out if code & 1 else hu)
-
-
-def _no_rows(nx: int) -> np.ndarray:
-    """A shared read-only (0, nx) array: the rows of a stage without any."""
-    rows = _NO_ROWS.get(nx)
-    if rows is None:
-        rows = np.zeros((0, nx))
-        rows.flags.writeable = False
-        _NO_ROWS[nx] = rows
-    return rows
-
-
-_NO_ROWS: dict[int, np.ndarray] = {}
 
 
 def _initial_violation(CH: np.ndarray, BPI: np.ndarray, x0: np.ndarray) -> float:

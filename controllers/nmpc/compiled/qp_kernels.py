@@ -13,8 +13,8 @@ the test whether the new working sets were met before.
 It calls no other compiled function on purpose: numba links a callee's code into the
 caller's module and optimises it again, so a kernel that called the stage kernels of
 :mod:`.recursion_kernels` would cost their compile time a second time; the driver calls
-the stage kernels from Python instead, a few microseconds per solve.  Measured in
-session 7 (issue 18; cold caches, CPU seconds of the engine warm-up's solves, then of
+the stage kernels from Python instead, a few microseconds per solve.  Measured for
+issue 18 (cold caches, CPU seconds of the engine warm-up's solves, then of
 ``warm_back_propagation``; 2 cores, load 2-4), for the whole exchange phase of a QP as
 one compiled call:
 

@@ -219,8 +219,9 @@ def _exchange_phase(
     Wc, Wb = loop.Wc, loop.Wb
     limit = min(budget - 1, options.exchange_limit)
     ended = False
-    if not (options.compiled_exchange and base.N > 0 and base.nu > 0 and loop.solves < limit
-            and not loop.force_project and compiled.enabled()):
+    # (N > 0 and nu > 0 read from the shapes: EQPData.N and .nu)
+    if not (options.compiled_exchange and base.fx.shape[0] > 0 and base.fu.shape[2] > 0
+            and loop.solves < limit and not loop.force_project and compiled.enabled()):
         loop.seen.add(loop.key())
     else:
         # the same solves on the compiled kernels without objects (compiled/qp.py, which
@@ -230,8 +231,9 @@ def _exchange_phase(
             lin, dx0, base, Wc, Wb, loop.seen, loop.solves, loop.adds, loop.drops, limit, tol,
             feas, options.tolerance.rank)
         loop.solves, loop.adds, loop.drops, loop.seen = end.solves, end.adds, end.drops, end.seen
-        if end.status == "optimal":
-            return loop.outcome("optimal", sol=end.sol, fac=end.fac)
+        if end.status == "optimal":  # (QPOutcome's fields in order: loop.outcome's)
+            return QPOutcome("optimal", loop.solves, loop.work, end.sol, end.fac, loop.adds,
+                             loop.drops, loop.bland)
         # a working set whose QP is not convex: the loop's own try would fail the same way
         # (then project, or end the phase), so it is not repeated
         not_convex = end.status == "not_convex"

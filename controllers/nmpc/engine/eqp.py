@@ -152,13 +152,15 @@ class EQPData:
             A new object sharing every array except the working sets; O(1).
         """
         new = object.__new__(type(self))  # shallow: the arrays and derived data are shared
-        new.__dict__.update(self.__dict__)
-        new.Wc = Wc
-        new.Wb = Wb
+        fields = self.__dict__.copy()  # (one copy, then two keys: faster than update)
+        fields["Wc"] = Wc
+        fields["Wb"] = Wb
+        new.__dict__ = fields
         return new
 
 
-def build_eqp(lin: Linearization, it: Iterate, affine: bool = True) -> EQPData:
+def build_eqp(lin: Linearization, it: Iterate, affine: bool = True,
+              gradients: tuple[np.ndarray, np.ndarray] | None = None) -> EQPData:
     """QP data (2.75)/(2.79) at a linearisation for the iterate's working set.
 
     Parameters
@@ -169,6 +171,9 @@ def build_eqp(lin: Linearization, it: Iterate, affine: bool = True) -> EQPData:
         The iterate (its working sets are used).
     affine
         Keep the affine terms h, d, c (False: the homogeneous NE problem (2.9)-(2.14)).
+    gradients
+        (h_x, h_u) to use instead of the linearisation's ``hx`` and ``Hu`` (with
+        ``affine``; the SQP's gradients without the inequality multipliers' terms).
 
     Returns
     -------
@@ -176,16 +181,16 @@ def build_eqp(lin: Linearization, it: Iterate, affine: bool = True) -> EQPData:
         The QP; the arrays of ``lin`` are shared, not copied (O(1) without the affine
         terms' zero arrays).
     """
-    N, nx = lin.fx.shape[0], lin.fx.shape[1]
     if affine:
-        hx, hu, d, c, cb = lin.hx, lin.Hu, lin.defect, lin.C, lin.Cb
+        hx, hu = (lin.hx, lin.Hu) if gradients is None else gradients
+        d, c, cb = lin.defect, lin.C, lin.Cb
     else:
+        N, nx = lin.fx.shape[0], lin.fx.shape[1]
         hx, hu, d = np.zeros_like(lin.hx), np.zeros_like(lin.Hu), np.zeros((N, nx))
         c, cb = np.zeros_like(lin.C), np.zeros_like(lin.Cb)
-    return EQPData(
-        fx=lin.fx, fu=lin.fu, Hxx=lin.Hxx, Hxu=lin.Hxu, Huu=lin.Huu, S_N=lin.Sxx_N,
-        hx=hx, hu=hu, d=d, Cx=lin.Cx, Cu=lin.Cu, c=c, Cbx=lin.Cbx, cb=cb, Wc=it.Wc, Wb=it.Wb,
-    )
+    # (positional: the field order of EQPData)
+    return EQPData(lin.fx, lin.fu, lin.Hxx, lin.Hxu, lin.Huu, lin.Sxx_N, hx, hu, d, lin.Cx,
+                   lin.Cu, c, lin.Cbx, cb, it.Wc, it.Wb)
 
 
 def project_hessians(data: EQPData, regularization: float) -> EQPData:
