@@ -10,7 +10,12 @@ the last one repeated.  Each entry is summed in index order.
 :meth:`controllers.nmpc.engine.inpa.InPASQP._prepare_step` after its model evaluations: the
 rollout, the largest step length that keeps the linearised non-working constraints
 feasible (2.1.5) and the update of x, u and λ -- one call instead of about twenty NumPy
-calls.
+calls.  InPA-SQP's MPC step has it first move the rows of λ, μ, μ̄ and the working sets
+by one stage (``shift``: the elementwise copies of
+:meth:`~controllers.nmpc.engine.iterate.Iterate.shifted_into`), so that the start of a
+step is one kernel call after its model evaluations.  (One kernel with a flag, not a
+second one calling it: a kernel that calls another compiles and optimises the callee
+again inside itself, +1.2-1.4 CPU s of cold compile measured for this pair.)
 
 Cost: O(N nx (nx + nu) nu) for the maps and O(N nx (nx + nu)) for the rollout;
 :func:`ne_correction` adds O(N (nc + ncs)(nx + nu) + N nx^2).
@@ -72,38 +77,50 @@ def ne_rollout(fx, fu, K, dx0, dx, du):
 
 
 @_njit
-def ne_correction(fx, fu, K, Sa, S_N, Cx, Cu, Cv, Wc, Cbx, Cb, Wb, dx0, zero, costates,
-                  x, u, lam, dx, du, xo, uo, lamo):
-    """The NE correction of a warm start: rollout, step length, update (see the module).
+def ne_correction(shift, lam_p, mu_p, mub_p, Wc_p, Wb_p, lam_N, fx, fu, K, Sa, S_N, Cx, Cu,
+                  Cv, Cbx, Cb, dx0, zero, costates, x, u, lam, mu, mub, Wc, Wb, dx, du):
+    """The NE correction of a warm start: (shift,) rollout, step length, update (see the
+    module).
 
     Parameters
     ----------
+    shift
+        First move the rows of λ, μ, μ̄ and the working sets by one stage:
+        o(k) = a(k+1), the last row repeated, from ``lam_p``, ``mu_p``, ``mub_p``,
+        ``Wc_p``, ``Wb_p`` into ``lam``, ``mu``, ``mub``, ``Wc``, ``Wb``, with
+        λ(N) = ``lam_N`` (the copies of ``Iterate.shifted_into``).  False: those
+        outputs already hold the shifted iterate (the seven inputs are not read).
+    lam_p, mu_p, mub_p, Wc_p, Wb_p
+        The stored solution's λ (N+1, nx), μ (N, nc), μ̄ (N+1, ncs) and working sets.
+    lam_N
+        λ(N) of the shifted iterate (nx,).
     fx, fu, K
         As :func:`ne_rollout` (the previous solve's QP Jacobians and gains).
     Sa, S_N
         Its :math:`S_a(k)` (N, nx+1, nx+1) and S(N) (nx, nx).
     Cx, Cu
         Its mixed-constraint Jacobians (N, nc, nx), (N, nc, nu).
-    Cv, Wc
-        C at the shifted iterate (N, nc) and its working set (N, nc) bool.
+    Cv
+        C at the shifted states and inputs (N, nc).
     Cbx
         Its state-constraint Jacobians (N+1, ncs, nx).
-    Cb, Wb
-        C̄ at the shifted iterate (N+1, ncs) and its working set (node 0 not used).
+    Cb
+        C̄ at the shifted states (N+1, ncs).
     dx0
         δx(0), (nx,).
     zero
         ``Tolerance.zero``: rates dC <= zero do not limit the step.
     costates
         Also correct λ by δλ(k) = S(k) δx(k) (the last S repeated).
-    x, u, lam
-        The shifted iterate (N+1, nx), (N, nu), (N+1, nx).
+    x, u
+        The shifted states and inputs (N+1, nx), (N, nu); corrected in place to
+        x + α δx, u + α δu (only when α > 0).
+    lam, mu, mub, Wc, Wb
+        The shifted λ (N+1, nx), μ, μ̄ and working sets (N, nc), (N+1, ncs) bool (node 0
+        of Wb not used); written by the shift, then λ corrected in place to
+        λ + α S δx (only when α > 0 and with ``costates``).
     dx, du
         Outputs: the rollout (N+1, nx), (N, nu).
-    xo, uo, lamo
-        Outputs: x + α δx, u + α δu, λ + α S δx (written only when α > 0; ``lamo`` only
-        with ``costates``).  They may be ``x``, ``u``, ``lam`` themselves (an in-place
-        correction: each entry is read once, just before it is written).
 
     Returns
     -------
@@ -112,13 +129,30 @@ def ne_correction(fx, fu, K, Sa, S_N, Cx, Cu, Cv, Wc, Cbx, Cb, Wb, dx0, zero, co
         dC(k) = C_x(s) δx(k) + C_u(s) δu(k) and dC̄(k) = C̄_x(s) δx(k) of the shifted
         stages s = min(k + 1, N - 1) (nodes: min(k + 1, N)), candidates being the
         non-working rows with dC > zero and C <= 0 (node 0 excluded); NaN when the
-        rollout is not finite (nothing is written to the iterate outputs then).
+        rollout is not finite (x, u and λ are left as shifted then).  Each entry of x,
+        u and λ is read once, just before it is written.
     """
     N = fx.shape[0]
     nx = fx.shape[1]
     nu = fu.shape[2]
     nc = Cx.shape[1]
     ncs = Cbx.shape[1]
+    if shift:
+        for k in range(N):  # λ(k) = λ(k+1), k < N; λ(N) given
+            for i in range(nx):
+                lam[k, i] = lam_p[k + 1, i]
+        for i in range(nx):
+            lam[N, i] = lam_N[i]
+        for k in range(N):  # (N, .) rows: o(k) = a(min(k+1, N-1))
+            s = k + 1 if k + 1 < N else N - 1
+            for r in range(mu.shape[1]):
+                mu[k, r] = mu_p[s, r]
+                Wc[k, r] = Wc_p[s, r]
+        for k in range(N + 1):  # (N+1, .) rows: o(k) = a(min(k+1, N))
+            s = k + 1 if k + 1 < N + 1 else N
+            for r in range(mub.shape[1]):
+                mub[k, r] = mub_p[s, r]
+                Wb[k, r] = Wb_p[s, r]
     ne_rollout(fx, fu, K, dx0, dx, du)
     for k in range(N + 1):
         for i in range(nx):
@@ -174,10 +208,10 @@ def ne_correction(fx, fu, K, Sa, S_N, Cx, Cu, Cv, Wc, Cbx, Cb, Wb, dx0, zero, co
     if alpha > 0.0:
         for k in range(N + 1):
             for i in range(nx):
-                xo[k, i] = x[k, i] + alpha * dx[k, i]
+                x[k, i] = x[k, i] + alpha * dx[k, i]
         for k in range(N):
             for j in range(nu):
-                uo[k, j] = u[k, j] + alpha * du[k, j]
+                u[k, j] = u[k, j] + alpha * du[k, j]
         if costates:
             for k in range(N + 1):
                 for i in range(nx):
@@ -187,5 +221,6 @@ def ne_correction(fx, fu, K, Sa, S_N, Cx, Cu, Cv, Wc, Cbx, Cb, Wb, dx0, zero, co
                             acc += Sa[k + 1, i, j] * dx[k, j]
                         else:
                             acc += S_N[i, j] * dx[k, j]
-                    lamo[k, i] = lam[k, i] + alpha * acc
+                    lam[k, i] = lam[k, i] + alpha * acc
     return alpha
+

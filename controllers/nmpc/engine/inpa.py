@@ -10,6 +10,7 @@ from .. import compiled
 from .factorization import Factorization
 from .iterate import Iterate
 from .sqp import ActiveSetSQP
+from .workspace import SQPWorkspace
 
 __all__ = ["InPASQP", "shifted_ne_rollout", "reference_ne_rollout"]
 
@@ -119,6 +120,21 @@ class InPASQP(ActiveSetSQP):
         """Keep the predicted trajectory: the perturbation x0 - x(0) enters (2.79)."""
         return it
 
+    def _start_step(self, x0: np.ndarray, last: Iterate, shift: bool
+                    ) -> tuple[Iterate, np.ndarray]:
+        """The shifted start with its NE correction (:meth:`_prepare_step`); with the
+        compiled path on and the correction to make, the shift and the correction in one
+        kernel call after the model evaluations (:func:`_compiled_shifted_start`: the same
+        numbers as :meth:`~controllers.nmpc.ActiveSetSQP._start_step` with this class's
+        :meth:`_prepare_step`, which it then does not call; that pair is the reference)."""
+        fac = self._last_fac
+        if (shift and self.ne_warm_start and fac is not None and fac.N == self.ocp.N
+                and compiled.enabled()):
+            ws = self._workspace()
+            if ws.fits(last):
+                return _compiled_shifted_start(self, fac, ws, last, x0)
+        return super()._start_step(x0, last, shift)
+
     def _prepare_step(self, x0: np.ndarray, it: Iterate, shift: bool) -> Iterate:
         """Shifted previous solution plus its neighboring-extremal correction (2.84)-(2.86).
 
@@ -189,11 +205,7 @@ def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
     arrays come from the workspace's cache (the same object over the steps that solve no
     QP), and x, u, λ are corrected in place (the kernel reads and writes each entry
     once)."""
-    if not _KERNEL:  # imported on first use: importing the kernels imports numba
-        from ..compiled.ne_kernels import ne_correction
-
-        _KERNEL.append(ne_correction)
-    kernel = _KERNEL[0]
+    kernel = _ne_kernel()
     ocp = solver.ocp
     ws = solver._workspace()
     a = ws.ne_arguments(fac)
@@ -202,11 +214,14 @@ def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
     f = _f64
     dx0 = np.subtract(x0, it.x[0], out=ws.ne_dx0)
     x, u, lam = f(it.x), f(it.u), f(it.lam)
-    alpha = kernel(a.fx, a.fu, a.K, a.Sa, a.S_N, a.Cx, a.Cu, f(Cv),
-                   np.ascontiguousarray(it.Wc, dtype=np.bool_), a.Cbx, f(Cb),
-                   np.ascontiguousarray(it.Wb, dtype=np.bool_), dx0,
-                   float(solver.tolerance.zero), bool(solver.ne_costates), x, u, lam,
-                   ws.ne_dx, ws.ne_du, x, u, lam)
+    # (shift=False: the rows are shifted already; the kernel reads none of the first six
+    # arrays and writes neither μ, μ̄ nor the working sets)
+    mu, mub = f(it.mu), f(it.mub)
+    Wc = np.ascontiguousarray(it.Wc, dtype=np.bool_)
+    Wb = np.ascontiguousarray(it.Wb, dtype=np.bool_)
+    alpha = kernel(False, lam, mu, mub, Wc, Wb, lam[-1], a.fx, a.fu, a.K, a.Sa, a.S_N,
+                   a.Cx, a.Cu, f(Cv), a.Cbx, f(Cb), dx0, float(solver.tolerance.zero),
+                   bool(solver.ne_costates), x, u, lam, mu, mub, Wc, Wb, ws.ne_dx, ws.ne_du)
     if alpha > 0.0:  # (NaN: a non-finite rollout leaves the iterate as it is)
         it.x, it.u = x, u
         if solver.ne_costates:
@@ -214,9 +229,55 @@ def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
     return it
 
 
+def _compiled_shifted_start(solver: InPASQP, fac: Factorization, ws: SQPWorkspace,
+                            last: Iterate, x0: np.ndarray) -> tuple[Iterate, np.ndarray]:
+    """``ActiveSetSQP._start_step`` (shift, then :meth:`InPASQP._prepare_step`) on the
+    compiled kernel ``ne_correction`` with its ``shift``.
+
+    The same operations on the same values in this order: the new last stage
+    (:meth:`Iterate.shift_tail`: input, model step, terminal co-state), the shifted
+    states and inputs written into a free workspace buffer (NumPy slice copies), the
+    constraint values there, δx(0) = x0 - x̂(0); then one kernel call moves the rows of
+    λ, μ, μ̄ and the working sets (the copies ``shifted_into`` makes) and makes the NE
+    correction of ``_compiled_ne_correction`` in place.  Returns (iterate, x̂(0))."""
+    ocp = solver.ocp
+    model = ocp.model
+    out = ws.free_slot(None, last)
+    u_last, x_last, lam_last = last.shift_tail(
+        ocp, fac.K[-1] if solver.shift_feedback else None, solver.shift_costates)
+    x, u = out.x, out.u
+    x[:-1] = last.x[1:]
+    x[-1] = x_last
+    u[:-1] = last.u[1:]
+    u[-1] = u_last
+    predicted = x[0].copy()
+    Cv = model.stage_constraints(x[:-1], u) if ocp.nc else ws.no_c
+    Cb = model.state_values(x) if ocp.ncs else ws.no_cb
+    dx0 = np.subtract(x0, x[0], out=ws.ne_dx0)
+    a = ws.ne_arguments(fac)
+    # C-contiguous float64/bool (the arrays themselves when they are: one signature)
+    c, f8, b1 = np.ascontiguousarray, np.float64, np.bool_
+    _ne_kernel()(True, c(last.lam, f8), c(last.mu, f8), c(last.mub, f8), c(last.Wc, b1),
+                 c(last.Wb, b1), c(lam_last, f8), a.fx, a.fu, a.K, a.Sa, a.S_N, a.Cx,
+                 a.Cu, c(Cv, f8), a.Cbx, c(Cb, f8), dx0, float(solver.tolerance.zero),
+                 bool(solver.ne_costates), x, u, out.lam, out.mu, out.mub, out.Wc, out.Wb,
+                 ws.ne_dx, ws.ne_du)
+    return out, predicted
+
+
 def _f64(v: np.ndarray) -> np.ndarray:
     """``v`` as a C-contiguous float64 array (itself when it is one)."""
     return np.ascontiguousarray(v, dtype=np.float64)
+
+
+def _ne_kernel() -> Any:
+    """The compiled kernel ``ne_correction``, imported on first use (importing the kernels
+    imports numba)."""
+    if not _KERNEL:
+        from ..compiled.ne_kernels import ne_correction
+
+        _KERNEL.append(ne_correction)
+    return _KERNEL[0]
 
 
 _KERNEL: list[Any] = []  # the compiled kernel once imported

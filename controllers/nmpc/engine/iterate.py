@@ -6,10 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.derivatives import CompiledModel
 from ..problem import OptimalControlProblem
 from ..result import NMPCResult
 
-__all__ = ["Iterate", "Direction"]
+__all__ = ["Iterate", "Direction", "model_step"]
 
 
 @dataclass
@@ -181,12 +182,13 @@ class Iterate:
         Iterate
             A new Iterate over ``out``'s arrays: o(k) = a(k+1), the last row repeated,
             then the new last input, state and (with ``tail``) λ(N) as in
-            :meth:`shifted`.  O(N n) plus the model evaluations (at most fourteen slice
-            copies, eleven with ``gain`` and ``tail``; no allocation of the seven arrays).
+            :meth:`shifted` (:meth:`shift_tail`).  O(N n) plus the model evaluations
+            (eleven slice copies and the three rows of the new stage; no allocation of
+            the seven arrays).
         """
         x, u, lam, mub = out.x, out.u, out.lam, out.mub
-        # stages 1..N become 0..N-1, the last one repeated; the last rows of x, of λ (with
-        # ``tail``) and of u (with ``gain``) are written below, so not copied here
+        # stages 1..N become 0..N-1, the last one repeated; the last rows of x, u and λ
+        # are the new stage's (:meth:`shift_tail`), written below, so not copied here
         x[:-1] = self.x[1:]
         u[:-1] = self.u[1:]
         lam[:-1] = self.lam[1:]
@@ -194,20 +196,48 @@ class Iterate:
             if a.size:  # (a problem without C or C̄ has empty multipliers)
                 o[:-1] = a[1:]
                 o[-1] = a[-1]
-        if not tail:
-            lam[-1] = self.lam[-1]
+        u[-1], x[-1], lam[-1] = self.shift_tail(ocp, gain, tail)
+        return Iterate(x, u, lam, out.mu, mub, out.Wc, out.Wb)
+
+    def shift_tail(self, ocp: OptimalControlProblem, gain: np.ndarray | None, tail: bool
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""The last input, state and co-state of the shifted iterate (see :meth:`shifted`).
+
+        Parameters
+        ----------
+        ocp
+            The problem (its model's step and terminal derivatives).
+        gain
+            K*(N-1) or None.
+        tail
+            Recompute the terminal co-state.
+
+        Returns
+        -------
+        tuple
+            (u(N-1), x(N), λ(N)) of the shifted iterate:
+            :math:`u(N-1) = u(N-1) + K (x(N) - x(N-1))` (u(N-1) itself without ``gain``),
+            :math:`x(N) = f(x(N), u(N-1))` from the old x(N), and with ``tail``
+            :math:`\lambda(N) = \Phi_x(x(N)) + \bar C_x(N)^T \bar\mu(N)` at the new
+            x(N) (the old λ(N) without; the C̄ term only when μ̄(N) has a non-zero entry:
+            for μ̄(N) = 0 it adds exact zeros, so λ(N) is the same number -- up to the
+            sign of an exact zero -- for a finite C̄_x).  Arrays that may be views of
+            this iterate's.  O(n m) plus one model step (:func:`model_step`), one
+            terminal and (with μ̄(N) ≠ 0) one state-constraint evaluation.
+        """
         if gain is None:
-            u[-1] = self.u[-1]
+            u_last = self.u[-1]
         else:
             prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
-            u[-1] = self.u[-1] + gain @ (self.x[-1] - prev)
-        x[-1] = ocp.model.dynamics_point(self.x[-1], u[-1])
-        if tail:
-            lamN = ocp.model.terminal_full(x[-1:])[1][0]
-            if ocp.ncs:
-                lamN = lamN + ocp.model.state_full(x[-1:], mub[-1:])[1][0].T @ mub[-1]
-            lam[-1] = lamN
-        return Iterate(x, u, lam, out.mu, mub, out.Wc, out.Wb)
+            u_last = self.u[-1] + gain @ (self.x[-1] - prev)
+        X = model_step(ocp, self.x[-1], u_last)  # (1, nx): the new x(N)
+        if not tail:
+            return u_last, X[0], self.lam[-1]
+        lamN = ocp.model.terminal_full(X)[1][0]
+        mubN = self.mub[-1]
+        if ocp.ncs and np.count_nonzero(mubN):  # (μ̄(N) = 0: a zero term, not evaluated)
+            lamN = lamN + ocp.model.state_full(X, self.mub[-1:])[1][0].T @ mubN
+        return u_last, X[0], lamN
 
 
 @dataclass
@@ -225,3 +255,28 @@ class Direction:
     dlam: np.ndarray
     dmu: np.ndarray
     dmub: np.ndarray
+
+
+def model_step(ocp: OptimalControlProblem, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """One step of the model, :math:`f(x, u)`, as a (1, nx) array.
+
+    Parameters
+    ----------
+    ocp
+        The problem.
+    x, u
+        State (nx,) and input (nu,), float64.
+
+    Returns
+    -------
+    numpy.ndarray
+        f(x, u), shape (1, nx).  A generated model takes its one-stage rollout
+        (:meth:`~controllers.nmpc.model.derivatives.CompiledModel.rollout`: one compiled
+        call with the compiled path on, the same operations as ``dynamics_point``, which
+        it runs with the compiled path off); any other model its ``dynamics_point``.
+        O(1) model evaluations.
+    """
+    model = ocp.model
+    if isinstance(model, CompiledModel):
+        return model.rollout(x, u.reshape(1, -1))[1:]
+    return model.dynamics_point(x, u).reshape(1, -1)

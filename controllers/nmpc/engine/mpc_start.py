@@ -8,9 +8,11 @@ A warm start copies a given result; a cold start follows
 :mod:`~controllers.nmpc.engine.initialization`; the SQP baseline rolls the inputs out
 from the measured state unless that rollout has the higher :math:`\ell_1` merit (an
 open-loop unstable plant: then the shifted states are kept, :func:`rollout`).  The
-solver's methods (``step``, ``_workspace``, ``_iterate_from_result``, ``_cold_iterate``,
-``_prepare``) call these functions;
-:class:`~controllers.nmpc.InPASQP` overrides the methods of its own start.
+solver's methods (``step`` through ``_start_step``, ``_workspace``,
+``_iterate_from_result``, ``_cold_iterate``, ``_prepare``) call these functions;
+:class:`~controllers.nmpc.InPASQP` overrides the methods of its own start (with the
+compiled path on, its ``_start_step`` makes the shift's row copies inside the kernel of
+its NE correction).
 """
 
 from __future__ import annotations
@@ -19,11 +21,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .. import compiled
 from ..problem import OptimalControlProblem
 from ..result import NMPCResult
 from .initialization import cold_start
 from .iterate import Iterate
-from .line_search import exact_penalty
+from .line_search import exact_penalty, step_kernels
 from .multipliers import adjoint_costates
 from .workspace import SQPWorkspace
 
@@ -154,9 +157,17 @@ def merit_penalty(it: Iterate) -> float:
         (:func:`.line_search.exact_penalty`, applied in
         :meth:`~controllers.nmpc.engine.sqp.ActiveSetSQP._run`), here from the stored
         multipliers; above every multiplier, so that :math:`\phi_\rho` is an exact
-        penalty function near the stored solution.  O(N (n + m + l)).
+        penalty function near the stored solution.  O(N (n + m + l)); with the compiled
+        path on, the maxima by the kernel of :func:`.line_search.multiplier_maxima` (the
+        same numbers, NaN propagated as NumPy's max).
     """
-    big = max(float(np.abs(a).max()) if a.size else 0.0 for a in (it.lam, it.mu, it.mub))
+    if compiled.enabled():  # the three maxima in one kernel call: max|0 + λ| = max|λ|
+        c, f8 = np.ascontiguousarray, np.float64
+        lam = c(it.lam, f8)
+        big = max(float(m) for m in step_kernels().abs_maxima(
+            np.zeros(lam.shape), lam, c(it.mu, f8), c(it.mub, f8)))
+    else:
+        big = max(float(np.abs(a).max()) if a.size else 0.0 for a in (it.lam, it.mu, it.mub))
     return exact_penalty(big)
 
 
