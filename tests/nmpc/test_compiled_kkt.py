@@ -73,19 +73,19 @@ def test_sqp_residual_histories(case):
     b_hist = []
     from controllers.nmpc.engine import sqp as sqp_module
 
-    real = sqp_module.add_violated_and_components
+    real = sqp_module.kkt_test
 
-    def reference(*args):
+    def reference(*args, **kw):
         with compiled.disabled():
-            out = real(*args)
+            out = real(*args, **kw)
         b_hist.append(out)
         return out
 
-    sqp_module.add_violated_and_components = reference
+    sqp_module.kkt_test = reference
     try:
         b = ActiveSetSQP(ocp, tol=1e-9).solve(x0)
     finally:
-        sqp_module.add_violated_and_components = real
+        sqp_module.kkt_test = real
     assert b_hist
     assert a.history == b.history
     _same(a.kkt_components, b.kkt_components)

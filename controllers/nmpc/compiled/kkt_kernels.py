@@ -1,4 +1,4 @@
-"""Compiled (numba) reductions of the KKT residual ‖Λ‖ (2.83).
+r"""Compiled (numba) reductions of the KKT residual ‖Λ‖ (2.83).
 
 Driven by :func:`controllers.nmpc.engine.kkt.kkt_components`; importing this module
 imports numba.  :func:`kkt_reductions` computes the ten max-reductions that the
@@ -11,6 +11,15 @@ The same call can first let the violated non-working constraints join the workin
 does just before its KKT test on the same arrays; ``add_tol = inf`` adds nothing (a
 comparison with a NaN is false, as in the reference).  The reductions do not read the
 working sets, so the order of the two does not matter.
+
+The same call also assembles what the SQP iteration reads (entries 0-8 of ``out``; the
+reductions themselves follow in 9-18): the seven components of ``kkt_components`` (an
+empty part is 0), the residual ‖Λ‖ as their maximum in that order (a later value replaces
+an earlier one only when it is greater, as Python's ``max`` does, so a NaN component
+stays where it is taken), and :math:`\|x(0) - x_0\|_1` summed in NumPy's order (below
+8 states NumPy's pairwise sum is one running sum; from 8 on the caller sums in NumPy),
+the x(0) part of the ℓ1 merit violation.  These are bitwise the values the Python
+assembly computed before.
 
 Cost: O(N (n + m + l)), one pass over each array.
 """
@@ -65,11 +74,17 @@ def kkt_reductions(Hu, hx, xs0, x0, defect, C, mu, Cb, mub, Wc, Wb, add_tol, out
     add_tol
         Violation threshold of that update (``inf``: no update).
     out
-        float64 (10,): max|H_u|, max|hx|, max|x(0) - x0|, max|defect|, max C, max -μ,
-        max|μ C|, max C̄[1:], max -μ̄[1:], max|μ̄ C̄|[1:] (-inf for no entries).
+        float64 (19,): [0:7] the components stationarity_u, stationarity_x, initial,
+        dynamics, primal, dual, complementarity of ``kkt_components``; [7] their
+        maximum ‖Λ‖; [8] sum|x(0) - x0| (see the module; NaN for 8 states or more,
+        which the caller sums itself); [9:19] the reductions
+        max|H_u|, max|hx|, max|x(0) - x0|, max|defect|, max C, max -μ, max|μ C|,
+        max C̄[1:], max -μ̄[1:], max|μ̄ C̄|[1:] (-inf for no entries).
     """
     if Wc.shape != C.shape or Wb.shape != Cb.shape:
         raise ValueError("kkt_reductions: the working sets' shapes do not match the values")
+    if out.shape[0] < 19:
+        raise ValueError("kkt_reductions: out needs 19 entries")
     for k in range(C.shape[0]):
         for i in range(C.shape[1]):
             if C[k, i] > add_tol:
@@ -78,8 +93,9 @@ def kkt_reductions(Hu, hx, xs0, x0, defect, C, mu, Cb, mub, Wc, Wb, add_tol, out
         for i in range(Cb.shape[1]):
             if Cb[k, i] > add_tol:
                 Wb[k, i] = True
-    out[0] = _max_abs(Hu, 0)
-    out[1] = _max_abs(hx, 0)
+    r = 9  # the reductions from out[9]
+    out[r] = _max_abs(Hu, 0)
+    out[r + 1] = _max_abs(hx, 0)
     m = -np.inf
     for i in range(x0.shape[0]):
         a = abs(xs0[i] - x0[i])
@@ -88,15 +104,15 @@ def kkt_reductions(Hu, hx, xs0, x0, defect, C, mu, Cb, mub, Wc, Wb, add_tol, out
             break
         if a > m:
             m = a
-    out[2] = m
-    out[3] = _max_abs(defect, 0)
-    for t in range(4, 10):
+    out[r + 2] = m
+    out[r + 3] = _max_abs(defect, 0)
+    for t in range(r + 4, r + 10):
         out[t] = -np.inf
     for part in range(2):
         V = C if part == 0 else Cb
         W = mu if part == 0 else mub
         r0 = 0 if part == 0 else 1
-        o = 4 if part == 0 else 7
+        o = r + 4 if part == 0 else r + 7
         for k in range(r0, V.shape[0]):
             for j in range(V.shape[1]):
                 v = V[k, j]
@@ -114,3 +130,37 @@ def kkt_reductions(Hu, hx, xs0, x0, defect, C, mu, Cb, mub, Wc, Wb, add_tol, out
                     out[o + 2] = np.nan
                 elif p > out[o + 2]:
                     out[o + 2] = p
+    # the components, in the order and with the empty-part rules of kkt_components;
+    # "if b > a: a = b" is Python's max(a, b) (a NaN a stays, a NaN b is passed over)
+    out[0] = out[r] if Hu.size else 0.0
+    out[1] = out[r + 1] if hx.size else 0.0
+    out[2] = out[r + 2]
+    out[3] = out[r + 3] if defect.size else 0.0
+    primal = dual = compl = 0.0
+    for part in range(2):
+        if (C.size if part == 0 else (Cb.shape[1] and Cb.shape[0] > 1)):
+            o = r + 4 if part == 0 else r + 7
+            if out[o] > primal:
+                primal = out[o]
+            if out[o + 1] > dual:
+                dual = out[o + 1]
+            if out[o + 2] > compl:
+                compl = out[o + 2]
+    out[4] = primal if not 0.0 > primal else 0.0
+    out[5] = dual if not 0.0 > dual else 0.0
+    out[6] = compl
+    res = out[0]
+    for t in range(1, 7):
+        if out[t] > res:
+            res = out[t]
+    out[7] = res
+    # sum |x(0) - x0| in NumPy's order: below 8 terms NumPy's pairwise summation is one
+    # running sum from 0 (from 8 terms on it keeps eight running sums; not done here, to
+    # keep the compile short: NaN, and the caller sums those itself)
+    t1 = 0.0
+    if x0.shape[0] < 8:  # (engine.kkt._KERNEL_SUM_STATES: the caller sums the others)
+        for i in range(x0.shape[0]):
+            t1 += abs(xs0[i] - x0[i])
+    else:
+        t1 = np.nan
+    out[8] = t1

@@ -6,6 +6,11 @@ reference path -- one call instead of six to eight -- with results bitwise those
 reference (comparisons, and maxima, which do not depend on the order):
 
 * :func:`abs_maxima`: the three max-norms of the merit penalty's lower bound.
+* :func:`full_step_into`: the line search's first trial point (α = 1) written into a
+  workspace buffer: five element-wise sums and two working-set copies in one call (the
+  sums are exact IEEE additions, bitwise NumPy's ``np.add``).
+* :func:`zero_off_working_set`: the accepted full step's μ zeroed off the working set in
+  place (the values of ``np.where(Wc, mu, 0.0)``).
 
 (The working-set update of the violated constraints, once a kernel here, is done by
 :func:`~controllers.nmpc.compiled.kkt_kernels.kkt_reductions` in the same pass as the
@@ -14,11 +19,15 @@ KKT test that follows it: one kernel call and one compile fewer.)
 Cost: O(N (nx + nc + ncs)) each, no allocation.  Compile cost matters here (the kernels
 are compiled once per machine, ``cache=True``): each kernel is one function with its
 loops written out (no helper functions, whose every dtype is another compile).  The MPC
-shift's row moves and the line search's trial point stay in NumPy, written into the
-workspace's buffers: kernels for them saved ~5 us per shift or trial and took ~0.6 s
-each to compile (measured, see the report of issue 18; measured again on the DC/DC
-shift, where the kernel call with the layout checks that keep it to one signature took
-as long as the slice copies it replaced).
+shift's row moves stay in NumPy, written into the workspace's buffers: a kernel for them
+saved ~5 us per shift and took ~0.6 s to compile (measured, see the report of issue 18;
+measured again on the DC/DC shift, where the kernel call with the layout checks that
+keep it to one signature took as long as the slice copies it replaced).  The trial point
+at α = 1 is a kernel (issue 18): the line search's seven NumPy calls were a fifth
+of its glue, and its arrays are the solver's own (C-contiguous float64 and bool by
+construction), so the call needs no layout checks; other step lengths stay in NumPy
+(:meth:`~controllers.nmpc.engine.iterate.Iterate.advanced_into`), whose ``a + α δa``
+is two roundings that a compiled loop might fuse.
 """
 
 from __future__ import annotations
@@ -32,7 +41,7 @@ from . import numba as _numba
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
 
-__all__ = ["abs_maxima"]
+__all__ = ["abs_maxima", "full_step_into", "zero_off_working_set"]
 
 
 @_njit
@@ -74,3 +83,74 @@ def abs_maxima(lam, dlam, dmu, dmub):
             if not v <= c and not np.isnan(c):
                 c = v
     return a, b, c
+
+
+@_njit
+def full_step_into(x, u, lam, mu, mub, Wc, Wb, dx, du, dlam, dmu, dmub, ox, ou, olam, omu,
+                   omub, oWc, oWb):
+    """The iterate moved by the full step, written into the ``o*`` buffers.
+
+    Parameters
+    ----------
+    x, u, lam, mu, mub
+        The iterate's states (N+1, nx), inputs (N, nu), co-states (N+1, nx) and
+        multipliers (N, nc), (N+1, ncs).
+    Wc, Wb
+        Its working sets (bool, the multipliers' shapes).
+    dx, du, dlam, dmu, dmub
+        The step (the shapes of x, u, lam, mu, mub).
+    ox, ou, olam, omu, omub, oWc, oWb
+        Outputs of the same shapes, sharing no array with the inputs: ``ox = x + dx``,
+        ..., ``omub = mub + dmub`` (element-wise, exact IEEE sums as ``np.add``),
+        ``oWc = Wc``, ``oWb = Wb`` (copied).
+
+    Returns
+    -------
+    None
+        Raises ValueError when a shape differs.
+    """
+    if (dx.shape != x.shape or ox.shape != x.shape or lam.shape != x.shape
+            or Wc.shape != mu.shape or Wb.shape != mub.shape or du.shape != u.shape
+            or ou.shape != u.shape or dlam.shape != lam.shape or olam.shape != lam.shape
+            or dmu.shape != mu.shape or omu.shape != mu.shape or dmub.shape != mub.shape
+            or omub.shape != mub.shape or oWc.shape != Wc.shape or oWb.shape != Wb.shape):
+        raise ValueError("full_step_into: the iterate, step and buffer differ in shape")
+    for k in range(x.shape[0]):
+        for i in range(x.shape[1]):
+            ox[k, i] = x[k, i] + dx[k, i]
+            olam[k, i] = lam[k, i] + dlam[k, i]
+    for k in range(u.shape[0]):
+        for i in range(u.shape[1]):
+            ou[k, i] = u[k, i] + du[k, i]
+    for k in range(mu.shape[0]):
+        for i in range(mu.shape[1]):
+            omu[k, i] = mu[k, i] + dmu[k, i]
+            oWc[k, i] = Wc[k, i]
+    for k in range(mub.shape[0]):
+        for i in range(mub.shape[1]):
+            omub[k, i] = mub[k, i] + dmub[k, i]
+            oWb[k, i] = Wb[k, i]
+
+
+@_njit
+def zero_off_working_set(mu, Wc):
+    """``mu[~Wc] = 0`` in place: the values of ``np.where(Wc, mu, 0.0)``.
+
+    Parameters
+    ----------
+    mu
+        Multipliers (N, nc), overwritten.
+    Wc
+        The working set (bool, the shape of ``mu``).
+
+    Returns
+    -------
+    None
+        Raises ValueError when the shapes differ.
+    """
+    if Wc.shape != mu.shape:
+        raise ValueError("zero_off_working_set: mu and Wc differ in shape")
+    for k in range(mu.shape[0]):
+        for i in range(mu.shape[1]):
+            if not Wc[k, i]:
+                mu[k, i] = 0.0

@@ -1,4 +1,11 @@
-"""KKT residual ‖Λ‖ of (2.83), extended to infeasible iterates."""
+"""KKT residual ‖Λ‖ of (2.83), extended to infeasible iterates.
+
+:func:`kkt_components` and :func:`kkt_residual` are the reference definitions;
+:func:`kkt_test` is the SQP iteration's stopping test -- the working-set update, the
+components, ‖Λ‖ and the x(0) part of the ℓ1 merit violation as one float vector (one
+kernel call with the compiled path on), the components' dict made once per run
+(:func:`components_of`).
+"""
 
 from __future__ import annotations
 
@@ -10,7 +17,22 @@ import numpy as np
 from .. import compiled
 from ..problem import Linearization
 
-__all__ = ["kkt_components", "kkt_residual", "add_violated_and_components"]
+__all__ = ["kkt_components", "kkt_residual", "add_violated_and_components", "kkt_test",
+           "components_of", "COMPONENTS", "RESIDUAL", "INITIAL_L1"]
+
+#: the names of the components of :func:`kkt_components`, in the order of its dict and
+#: of the first entries of a :func:`kkt_test` vector
+COMPONENTS = ("stationarity_u", "stationarity_x", "initial", "dynamics", "primal", "dual",
+              "complementarity")
+#: the entry of a :func:`kkt_test` vector holding ‖Λ‖ (:func:`kkt_residual`)
+RESIDUAL = 7
+#: the entry of a :func:`kkt_test` vector holding :math:`\|x(0) - x_0\|_1`
+INITIAL_L1 = 8
+#: length of the kernel's output vector (the entries above, then its ten reductions)
+_VECTOR_SIZE = 19
+#: below this many states the kernel sums :math:`\|x(0) - x_0\|_1` itself, in NumPy's
+#: order (NumPy's pairwise sum is one running sum below 8 terms; ``kkt_reductions``)
+_KERNEL_SUM_STATES = 8
 
 
 def kkt_components(
@@ -49,8 +71,8 @@ def kkt_components(
     reductions; the values are the same (a maximum does not depend on the order).
     """
     if compiled.enabled():
-        return _components_from(_compiled_reductions(lin, x, x0, mu, mubar, None, None,
-                                                     math.inf), lin)
+        return components_of(_compiled_reductions(lin, x, x0, mu, mubar, None, None,
+                                                  math.inf))
     return _reference_components(lin, x, x0, mu, mubar)
 
 
@@ -92,19 +114,109 @@ def add_violated_and_components(
 
     Notes
     -----
-    The two steps that start every SQP iteration
-    (:class:`~controllers.nmpc.engine.sqp.ActiveSetSQP`).  Cost O(N (n + m + l)); with
+    :func:`kkt_test` as a dict (:func:`components_of`).  Cost O(N (n + m + l)); with
     the compiled path on, one kernel call
     (:func:`controllers.nmpc.compiled.kkt_kernels.kkt_reductions`) does both.
     """
+    return components_of(kkt_test(lin, x, x0, mu, mubar, Wc, Wb, tol))
+
+
+def kkt_test(
+    lin: Linearization,
+    x: np.ndarray,
+    x0: np.ndarray,
+    mu: np.ndarray,
+    mubar: np.ndarray,
+    Wc: np.ndarray,
+    Wb: np.ndarray,
+    tol: float,
+    *,
+    own_arrays: bool = False,
+) -> np.ndarray:
+    r"""The stopping test that starts every SQP iteration, as one float vector.
+
+    The working sets gain the violated constraints,
+    :math:`W_c \leftarrow W_c \cup \{C_j > tol\}`,
+    :math:`W_b \leftarrow W_b \cup \{\bar C_j(k) > tol,\ k \ge 1\}` (in place), and
+    the vector holds the components of :func:`kkt_components` at the iterate, the
+    residual ‖Λ‖ and :math:`\|x(0) - x_0\|_1` (the x(0) part of the ℓ1 merit
+    violation, for the line search that follows).
+
+    Parameters
+    ----------
+    lin
+        Linearisation at the iterate.
+    x
+        States of the iterate (N+1, nx).
+    x0
+        Initial state of the problem.
+    mu, mubar
+        Multipliers of the mixed (N, nc) and state (N+1, ncs) constraints.
+    Wc, Wb
+        Working sets of the iterate (bool, the shapes of ``mu`` and ``mubar``), updated
+        in place.
+    tol
+        Violation threshold of the update.
+    own_arrays
+        True from the SQP iteration: ``x``, ``mu``, ``mubar`` are C-contiguous float64
+        and ``Wc``, ``Wb`` writeable C-contiguous bool arrays (the solver's own:
+        copies, workspace buffers, results of NumPy operations) and ``x0`` is such a
+        vector, so a compiled linearisation's test calls the kernel without the layout
+        checks (an array of another layout would cost a compile of another kernel
+        signature, not a wrong value).  False (default): every array is checked and
+        converted where needed.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64, at least 9 entries: ``v[0:7]`` the components in the order of
+        :data:`COMPONENTS`, ``v[RESIDUAL]`` = :func:`kkt_residual` of them (their
+        maximum, the first of equal ones; a NaN component taken first stays),
+        ``v[INITIAL_L1]`` = ``np.abs(x[0] - x0).sum()``; further entries (the compiled
+        kernel's reductions) are scratch.  The same values as
+        :func:`add_violated_and_components`, :func:`kkt_residual` and that sum, bitwise.
+
+    Notes
+    -----
+    Cost O(N (n + m + l)); with the compiled path on, one kernel call
+    (:func:`controllers.nmpc.compiled.kkt_kernels.kkt_reductions`), and no dict: the
+    result's dict is made once per run (:func:`components_of`).
+    """
     if compiled.enabled():
+        if own_arrays and "merit_sums" in lin.extra and len(x0) < _KERNEL_SUM_STATES:
+            # the iteration's hot path: one kernel call on the arrays as they are
+            out = np.empty(_VECTOR_SIZE)
+            (_KERNEL[0] if _KERNEL else _kernel())(
+                lin.Hu, lin.hx, x[0], x0, lin.defect, lin.C, mu, lin.Cb, mubar, Wc, Wb,
+                tol, out)
+            return out
         if _kernel_bools(Wc) and _kernel_bools(Wb):
-            return _components_from(_compiled_reductions(lin, x, x0, mu, mubar, Wc, Wb,
-                                                         float(tol)), lin)
+            return _compiled_reductions(lin, x, x0, mu, mubar, Wc, Wb, float(tol))
         _reference_add(lin, Wc, Wb, tol)  # (working sets of another dtype or layout)
-        return kkt_components(lin, x, x0, mu, mubar)
+        return _compiled_reductions(lin, x, x0, mu, mubar, None, None, math.inf)
     _reference_add(lin, Wc, Wb, tol)
-    return _reference_components(lin, x, x0, mu, mubar)
+    comp = _reference_components(lin, x, x0, mu, mubar)
+    return np.array([*comp.values(), kkt_residual(comp),
+                     np.abs(np.asarray(x)[0] - x0).sum()], dtype=np.float64)
+
+
+def components_of(v: np.ndarray) -> dict[str, float]:
+    """The components of a :func:`kkt_test` vector as the dict of :func:`kkt_components`.
+
+    Parameters
+    ----------
+    v
+        A :func:`kkt_test` vector.
+
+    Returns
+    -------
+    dict
+        ``{name: v[i]}`` for the names of :data:`COMPONENTS` in order (Python floats);
+        O(1).
+    """
+    c = v.tolist()  # (a literal: a third of the time of dict(zip(...)))
+    return {"stationarity_u": c[0], "stationarity_x": c[1], "initial": c[2],
+            "dynamics": c[3], "primal": c[4], "dual": c[5], "complementarity": c[6]}
 
 
 def _reference_add(lin: Linearization, Wc: np.ndarray, Wb: np.ndarray, tol: float) -> None:
@@ -152,16 +264,13 @@ _KERNEL: list[Any] = []  # the compiled kernel once imported (a per-call import 
 def _compiled_reductions(lin: Linearization, x: np.ndarray, x0: np.ndarray, mu: np.ndarray,
                          mubar: np.ndarray, Wc: np.ndarray | None, Wb: np.ndarray | None,
                          add_tol: float) -> np.ndarray:
-    """The ten max-reductions of :func:`kkt_components` from the compiled kernel, after
-    ``Wc |= C > add_tol``, ``Wb[1:] |= Cb[1:] > add_tol`` (working sets None: no update,
-    ``add_tol`` is then inf)."""
-    if not _KERNEL:  # imported on first use: importing the kernels imports numba
-        from ..compiled.kkt_kernels import kkt_reductions as kernel
-
-        _KERNEL.append(kernel)
-    kkt_reductions = _KERNEL[0]
+    """The :func:`kkt_test` vector from the compiled kernel (its 19 entries: the
+    components, ‖Λ‖, the x(0) sum, the ten max-reductions), after ``Wc |= C > add_tol``,
+    ``Wb[1:] |= Cb[1:] > add_tol`` (working sets None: no update, ``add_tol`` is then
+    inf)."""
+    kkt_reductions = _KERNEL[0] if _KERNEL else _kernel()
     f = _f64
-    out = np.empty(10)
+    out = np.empty(_VECTOR_SIZE)
     C, Cb = lin.C, lin.Cb
     if Wc is None or Wb is None:  # (add_tol is inf: the kernel writes no entry of these)
         Wc, Wb = _no_working_sets(C.shape, Cb.shape)
@@ -173,14 +282,25 @@ def _compiled_reductions(lin: Linearization, x: np.ndarray, x0: np.ndarray, mu: 
     else:
         kkt_reductions(f(lin.Hu), f(lin.hx), f(x[0]), f(x0), f(lin.defect), f(C), f(mu),
                        f(Cb), f(mubar), Wc, Wb, add_tol, out)
+    if len(x0) >= _KERNEL_SUM_STATES:  # (the kernel summed it, in NumPy's order)
+        out[INITIAL_L1] = np.abs(np.asarray(x)[0] - x0).sum()
     return out
+
+
+def _kernel() -> Any:
+    """The compiled kernel, imported on first use (importing the kernels imports numba)."""
+    if not _KERNEL:
+        from ..compiled.kkt_kernels import kkt_reductions as kernel
+
+        _KERNEL.append(kernel)
+    return _KERNEL[0]
 
 
 def _kernel_bools(W: Any) -> bool:
     """Whether the kernel can update ``W`` in place: a C-contiguous writeable bool array
     (the solvers' working sets are; a converted copy would drop the update)."""
-    return (type(W) is np.ndarray and W.dtype.char == "?" and W.flags.c_contiguous
-            and W.flags.writeable)
+    # (``flags.carray``: C-contiguous, aligned -- every bool array is -- and writeable)
+    return type(W) is np.ndarray and W.dtype.char == "?" and W.flags.carray
 
 
 _NO_W: dict[tuple[tuple[int, ...], tuple[int, ...]], tuple[np.ndarray, np.ndarray]] = {}
@@ -204,27 +324,6 @@ def _f64(a: Any) -> np.ndarray:
     if type(a) is np.ndarray and a.dtype.char == "d" and a.flags.c_contiguous:
         return a
     return np.ascontiguousarray(a, dtype=np.float64)
-
-
-def _components_from(r: np.ndarray, lin: Linearization) -> dict[str, float]:
-    """:func:`kkt_components` assembled from the reductions ``r`` (the same expressions:
-    Python's ``max`` keeps its first argument unless the second is greater)."""
-    v = r.tolist()
-    comp = {
-        "stationarity_u": v[0] if lin.Hu.size else 0.0,
-        "stationarity_x": v[1] if lin.hx.size else 0.0,
-        "initial": v[2],
-        "dynamics": v[3] if lin.defect.size else 0.0,
-    }
-    primal = dual = compl = 0.0
-    if lin.C.size:
-        primal, dual, compl = max(primal, v[4]), max(dual, v[5]), max(compl, v[6])
-    if lin.Cb.shape[1] and lin.Cb.shape[0] > 1:
-        primal, dual, compl = max(primal, v[7]), max(dual, v[8]), max(compl, v[9])
-    comp["primal"] = max(primal, 0.0)
-    comp["dual"] = max(dual, 0.0)
-    comp["complementarity"] = compl
-    return comp
 
 
 def kkt_residual(components: dict[str, float]) -> float:

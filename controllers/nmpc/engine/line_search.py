@@ -8,7 +8,10 @@ the merit function :math:`\phi = J + \rho\,\|c\|_1` (violation of the dynamics, 
 it reduces :math:`\|\Lambda\|` by a tenth (Maratos safeguard; its linearisation is kept
 for the next iteration).  ``globalization="filter"`` tries the filter line search of
 :mod:`~controllers.nmpc.engine.globalization` first.  The trial points are written into
-the solver's workspace buffers when the shapes fit.
+the solver's workspace buffers when the shapes fit (the full step, α = 1, by one compiled
+call with the compiled path on: :func:`full_step_into`), and φ(0)'s
+:math:`\|x(0) - x_0\|_1` is the iteration's KKT test's
+(:func:`~controllers.nmpc.engine.kkt.kkt_test`, the same sum).
 
 The functions take the solver (:class:`~controllers.nmpc.engine.sqp.ActiveSetSQP`) whose
 methods ``_line_search``/``_filter_search`` call them.
@@ -25,14 +28,14 @@ from .. import compiled
 from ..problem import Linearization
 from .globalization import ARMIJO, MIN_STEP, Filter, corrected_direction, filter_line_search
 from .iterate import Direction, Iterate
-from .kkt import kkt_components, kkt_residual
+from .kkt import INITIAL_L1, kkt_components, kkt_residual
 from .progress import Progress
 
 if TYPE_CHECKING:
     from .sqp import ActiveSetSQP
 
 __all__ = ["merit_line_search", "filter_search", "cost_slope", "multiplier_maxima",
-           "exact_penalty", "MAX_HALVINGS"]
+           "exact_penalty", "full_step_into", "drop_inactive_multipliers", "MAX_HALVINGS"]
 
 #: merit line search: halvings before giving up (the Armijo constant and the smallest
 #: step length are the globalization module's, shared by both line searches)
@@ -70,7 +73,6 @@ def merit_line_search(solver: ActiveSetSQP, lin: Linearization, it: Iterate, ste
         evaluation per trial, plus one linearisation and KKT test when the full step is
         rejected.
     """
-    ocp = solver.ocp
     alpha = 1.0
     if not solver.line_search:
         return it.advanced(step, alpha), alpha
@@ -79,24 +81,30 @@ def merit_line_search(solver: ActiveSetSQP, lin: Linearization, it: Iterate, ste
         if trial is not None:
             return trial, alpha
     J0, viol0 = (prog.merit_parts if prog.merit_at is it.x
-                 else solver._merit_parts_from(lin, it, x0))
-    phi0 = J0 + prog.rho * viol0
-    D = cost_slope(lin, step) - prog.rho * viol0  # directional derivative of the merit
+                 else solver._merit_parts_from(lin, it, x0, _initial_l1(prog, it)))
+    rho = prog.rho
+    phi0 = J0 + rho * viol0
+    D = cost_slope(lin, step) - rho * viol0  # directional derivative of the merit
     ws = solver._workspace()
     buf = ws.free_slot(it, solver._last_iterate) if ws.fits(it) else None
+    merit_parts = solver._merit_parts
     for ls in range(MAX_HALVINGS):
         # the trial point x + α δx, ... (written into a buffer when the shapes fit)
-        trial = it.advanced(step, alpha) if buf is None else it.advanced_into(
-            step, alpha, buf)
-        prog.merit_parts = solver._merit_parts(trial, x0)
+        if buf is None:
+            trial = it.advanced(step, alpha)
+        elif alpha == 1.0 and compiled.enabled():
+            trial = full_step_into(it, step, buf)
+        else:
+            trial = it.advanced_into(step, alpha, buf)
+        parts = prog.merit_parts = merit_parts(trial, x0)
         prog.merit_at = trial.x
-        phi = prog.merit_parts[0] + prog.rho * prog.merit_parts[1]
+        phi = parts[0] + rho * parts[1]
         if math.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(D, 0.0):
             return trial, alpha
         if ls == 0:
             # accept a full step that reduces ||Lambda|| (Maratos safeguard)
-            tl = ocp.linearize(trial.x, trial.u, trial.lam, trial.mu, trial.mub,
-                               second_order=False)
+            tl = solver.ocp.linearize(trial.x, trial.u, trial.lam, trial.mu, trial.mub,
+                                      second_order=False)
             rt = kkt_residual(kkt_components(tl, trial.x, x0, trial.mu, trial.mub))
             if np.isfinite(rt) and rt < 0.9 * res_now:
                 prog.cached = tl
@@ -105,6 +113,42 @@ def merit_line_search(solver: ActiveSetSQP, lin: Linearization, it: Iterate, ste
         if alpha < MIN_STEP:
             break
     return None, alpha
+
+
+def _initial_l1(prog: Progress, it: Iterate) -> float | None:
+    r""":math:`\|x(0) - x_0\|_1` at ``it`` from the run's last KKT test, when that test was
+    taken at ``it.x`` (the same array; nothing writes an iterate's x in place), else None."""
+    test = prog.test
+    if test is None or prog.test_at is not it.x:
+        return None
+    return test.item(INITIAL_L1)  # type: ignore[no-any-return]
+
+
+def full_step_into(it: Iterate, step: Direction, buf: Iterate) -> Iterate:
+    """:meth:`Iterate.advanced_into` at α = 1 in one compiled call.
+
+    Parameters
+    ----------
+    it
+        The iterate.
+    step
+        The primal-dual direction (the shapes of ``it``).
+    buf
+        A workspace buffer of those shapes sharing no array with ``it`` or ``step``.
+
+    Returns
+    -------
+    Iterate
+        A new Iterate over ``buf``'s arrays holding x + δx, u + δu, λ + δλ, μ + δμ,
+        μ̄ + δμ̄ and copies of the working sets: bitwise the values of
+        ``it.advanced_into(step, 1.0, buf)`` (exact sums), from one kernel call
+        (:func:`controllers.nmpc.compiled.step_kernels.full_step_into`) instead of
+        seven NumPy calls.  O(N (n + m + l)).
+    """
+    step_kernels().full_step_into(it.x, it.u, it.lam, it.mu, it.mub, it.Wc, it.Wb, step.dx,
+                                  step.du, step.dlam, step.dmu, step.dmub, buf.x, buf.u,
+                                  buf.lam, buf.mu, buf.mub, buf.Wc, buf.Wb)
+    return Iterate(buf.x, buf.u, buf.lam, buf.mu, buf.mub, buf.Wc, buf.Wb)
 
 
 def filter_search(solver: ActiveSetSQP, lin: Linearization, it: Iterate, step: Direction,
@@ -134,7 +178,7 @@ def filter_search(solver: ActiveSetSQP, lin: Linearization, it: Iterate, step: D
         (None, α) when no trial was acceptable to the filter (the merit search follows).
     """
     current = (prog.merit_parts if prog.merit_at is it.x
-               else solver._merit_parts_from(lin, it, x0))
+               else solver._merit_parts_from(lin, it, x0, _initial_l1(prog, it)))
     grad = cost_slope(lin, step)
     if prog.filter is None:
         prog.filter = Filter()
@@ -173,6 +217,31 @@ def cost_slope(lin: Linearization, step: Direction) -> float:
     dx = step.dx
     return (float(np.vdot(lin.Lx, dx[:-1])) + float(np.vdot(lin.Lu, step.du))
             + float(np.vdot(lin.Phix, dx[-1])))
+
+
+def drop_inactive_multipliers(it: Iterate, in_place: bool) -> None:
+    """μ := 0 off the working set after a full step (the QP's zero multipliers leave it).
+
+    Parameters
+    ----------
+    it
+        The accepted iterate (``it.mu`` replaced or overwritten).
+    in_place
+        The caller's proof that nothing else holds ``it.mu`` (the merit search's trial
+        without a Maratos linearisation, whose Hessians are evaluated from it later).
+
+    Returns
+    -------
+    None
+        ``it.mu = np.where(it.Wc, it.mu, 0.0)``, a new array; with ``in_place`` and the
+        compiled path on, the same values written into ``it.mu`` by one kernel call
+        (:func:`~controllers.nmpc.compiled.step_kernels.zero_off_working_set`).
+        O(N nc).
+    """
+    if in_place and compiled.enabled():
+        step_kernels().zero_off_working_set(it.mu, it.Wc)
+    else:
+        it.mu = np.where(it.Wc, it.mu, 0.0)
 
 
 def exact_penalty(multiplier_max: float) -> float:

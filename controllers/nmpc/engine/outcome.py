@@ -17,7 +17,7 @@ from robustsets.errors import InfeasibleError, NotConvergedError
 from ..problem import Linearization
 from ..result import NMPCResult
 from .iterate import Iterate
-from .kkt import kkt_components, kkt_residual
+from .kkt import RESIDUAL, components_of, kkt_components, kkt_residual
 from .progress import Progress
 
 if TYPE_CHECKING:
@@ -27,7 +27,7 @@ __all__ = ["finish_run"]
 
 
 def finish_run(solver: ActiveSetSQP, x0: np.ndarray, it: Iterate, lin: Linearization | None,
-               comp: dict[str, float] | None, status: str, message: str, prog: Progress,
+               test: np.ndarray | None, status: str, message: str, prog: Progress,
                seconds: float) -> NMPCResult:
     """The result of a run, the stored warm start, and the failure policy.
 
@@ -39,9 +39,10 @@ def finish_run(solver: ActiveSetSQP, x0: np.ndarray, it: Iterate, lin: Lineariza
         The initial state of the problem.
     it
         The final iterate.
-    lin, comp
-        The linearisation and KKT components at ``it`` (a converged run has them; else
-        None and they are evaluated here, one linearisation).
+    lin, test
+        The linearisation and the KKT test's vector at ``it``
+        (:func:`~controllers.nmpc.engine.kkt.kkt_test`; a converged run has them; else
+        None and the components are evaluated here, one linearisation).
     status, message
         How the iteration ended.
     prog
@@ -67,16 +68,19 @@ def finish_run(solver: ActiveSetSQP, x0: np.ndarray, it: Iterate, lin: Lineariza
         On any other failure with ``raise_on_failure``.
     """
     ocp = solver.ocp
-    if comp is None or lin is None:  # (a converged run has them at its final iterate)
+    if test is None or lin is None:  # (a converged run has them at its final iterate)
         lin = ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub, second_order=False)
         comp = kkt_components(lin, it.x, x0, it.mu, it.mub)
+        residual = kkt_residual(comp)
+    else:
+        comp, residual = components_of(test), test.item(RESIDUAL)
     fac = prog.fac
     converged = status == "converged"
     method = solver.method
     res = NMPCResult(
         u=it.u.copy(), x=it.x.copy(), lam=it.lam.copy(), mu=it.mu.copy(),
         mubar=it.mub.copy(), active=it.Wc.copy(), active_state=it.Wb.copy(),
-        iterations=prog.iterations, kkt_residual=kkt_residual(comp), kkt_components=comp,
+        iterations=prog.iterations, kkt_residual=residual, kkt_components=comp,
         converged=converged, status=status, message=message, objective=lin.objective,
         seconds=seconds, timing=prog.timing, history=prog.history, x0=x0.copy(),
         method=method, gains=fac.gains if fac is not None else None,

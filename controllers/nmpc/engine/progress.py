@@ -21,7 +21,7 @@ __all__ = ["Progress", "record"]
 
 @dataclass(slots=True)
 class Progress:
-    """Book-keeping of one :meth:`ActiveSetSQP._run` (times, counters, trace).
+    r"""Book-keeping of one :meth:`ActiveSetSQP._run` (times, counters, trace).
 
     Attributes
     ----------
@@ -48,6 +48,10 @@ class Progress:
         Feasibility-restoration phases and their LPs.
     filter
         The filter of ``globalization="filter"`` (created at the first line search).
+    test, test_at
+        The last KKT test's vector (:func:`~controllers.nmpc.engine.kkt.kkt_test`) and
+        the states it was taken at (the line search reuses its
+        :math:`\|x(0) - x_0\|_1` while the iterate's x is that array).
     """
 
     timing: dict[str, float] = field(
@@ -66,6 +70,8 @@ class Progress:
     restorations: int = 0
     restoration_lps: int = 0
     filter: Filter | None = None
+    test: np.ndarray | None = None
+    test_at: np.ndarray | None = None
 
 
 def record(prog: Progress, solves: int, adds: int, drops: int, alpha: float) -> None:

@@ -68,8 +68,14 @@ from .fallbacks import lp_step, restoration_failure, restore
 from .globalization import InertiaCorrection
 from .initialization import INITIALIZATIONS
 from .iterate import Direction, Iterate
-from .kkt import add_violated_and_components, kkt_residual
-from .line_search import exact_penalty, filter_search, merit_line_search, multiplier_maxima
+from .kkt import RESIDUAL, kkt_test
+from .line_search import (
+    drop_inactive_multipliers,
+    exact_penalty,
+    filter_search,
+    merit_line_search,
+    multiplier_maxima,
+)
 from .mpc_start import (
     cold_iterate,
     result_iterate,
@@ -352,11 +358,7 @@ class ActiveSetSQP:
         if self._last_iterate is None:
             return self.solve(x0)
         self._start = "warm"
-        # the shifted start (:mod:`.mpc_start`), or the stored solution as it is
-        it = (shifted_start(self, self._last_iterate) if shift
-              else self._last_iterate.copy())
-        predicted = it.x[0].copy()
-        it = self._prepare_step(x0, it, shift)
+        it, predicted = self._start_step(x0, self._last_iterate, shift)
         res = self._run(x0, it)
         res.predicted_x0 = predicted
         res.dx0 = x0 - predicted
@@ -388,6 +390,14 @@ class ActiveSetSQP:
         it, self._start = cold_iterate(self, x0, u_init)
         return it
 
+    def _start_step(self, x0: np.ndarray, last: Iterate, shift: bool
+                    ) -> tuple[Iterate, np.ndarray]:
+        """(initial iterate, predicted x̂(0)) of an MPC step from the stored solution
+        ``last``: shifted (:mod:`.mpc_start`) or as it is, then :meth:`_prepare_step`."""
+        it = shifted_start(self, last) if shift else last.copy()
+        predicted = it.x[0].copy()
+        return self._prepare_step(x0, it, shift), predicted
+
     def _prepare_step(self, x0: np.ndarray, it: Iterate, shift: bool) -> Iterate:
         """Initial iterate of an MPC step from the (shifted) previous solution."""
         return self._prepare(x0, it)
@@ -404,22 +414,26 @@ class ActiveSetSQP:
         return self.ocp.merit_parts(it.x, it.u, x0)
 
     def _merit_parts_from(
-        self, lin: Linearization, it: Iterate, x0: np.ndarray
+        self, lin: Linearization, it: Iterate, x0: np.ndarray,
+        initial_l1: float | None = None,
     ) -> tuple[float, float]:
         """:meth:`_merit_parts` from the linearisation at the iterate (no evaluation); a
-        compiled linearisation carries the sums of its defects and violations."""
+        compiled linearisation carries the sums of its defects and violations, and
+        ``initial_l1``, when given, is ``np.abs(it.x[0] - x0).sum()`` (the KKT test's)."""
         ocp = self.ocp
         J = lin.objective
+        if initial_l1 is None:
+            initial_l1 = np.abs(it.x[0] - x0).sum()
         sums = lin.extra.get("merit_sums")
         if sums is not None:
             s_defect, s_c, s_cb = sums
-            viol = float(np.abs(it.x[0] - x0).sum() + s_defect)
+            viol = float(initial_l1 + s_defect)
             if ocp.nc:
                 viol += s_c
             if ocp.ncs:
                 viol += s_cb
         else:
-            viol = float(np.abs(it.x[0] - x0).sum() + np.abs(lin.defect).sum())
+            viol = float(initial_l1 + np.abs(lin.defect).sum())
             if ocp.nc:
                 viol += float(np.maximum(lin.C, 0.0).sum())
             if ocp.ncs:
@@ -437,10 +451,10 @@ class ActiveSetSQP:
         multipliers of the working set, whatever the working set is; λ stays an
         increment.  The Hessians keep the current multipliers.
         """
-        data = build_eqp(lin, it)
         if compiled.enabled():  # the same terms in one kernel call (compiled/qp.py)
-            data.hx, data.hu = _compiled_qp().multiplier_gradients(lin, it.mu, it.mub)
-            return data
+            return build_eqp(lin, it, True,
+                             _compiled_qp().multiplier_gradients(lin, it.mu, it.mub))
+        data = build_eqp(lin, it)
         hu = lin.Hu
         hx = lin.hx
         if self.ocp.nc and it.mu.any():
@@ -553,14 +567,17 @@ class ActiveSetSQP:
         prog = Progress()
         status, message = "max_iter", ""
         lin: Linearization | None = None
-        comp: dict[str, float] = {}
+        test = None
+        # (the iterate's arrays are the solver's own, C-contiguous, and so is this x0)
+        x0c = x0 if x0.flags.c_contiguous else np.ascontiguousarray(x0)
         while True:
             lin = self._linearization(it, prog)
             # violated constraints join the working set, then the KKT test (one pass)
-            comp = add_violated_and_components(lin, it.x, x0, it.mu, it.mub, it.Wc, it.Wb,
-                                               tol)
-            res_now = kkt_residual(comp)
+            test = kkt_test(lin, it.x, x0c, it.mu, it.mub, it.Wc, it.Wb, tol,
+                            own_arrays=True)
+            res_now = test.item(RESIDUAL)
             prog.history.append(res_now)
+            prog.test, prog.test_at = test, it.x
             if not math.isfinite(res_now):
                 status, message = "numerical_error", "non-finite values along the iterate"
                 break
@@ -611,9 +628,12 @@ class ActiveSetSQP:
                 break
             it = trial
             if alpha == 1.0 and ocp.nc:
-                # the QP's zero multipliers leave the working set exactly
-                it.mu = np.where(it.Wc, it.mu, 0.0)
-        return self._finish(x0, it, lin, comp if status == "converged" else None, status,
+                # the QP's zero multipliers leave the working set exactly; in place when
+                # nothing else holds μ: the merit search's trial (a workspace buffer or
+                # fresh arrays) without a Maratos linearisation, which holds it
+                drop_inactive_multipliers(it, prog.cached is None and
+                                          self.globalization == "merit")
+        return self._finish(x0, it, lin, test if status == "converged" else None, status,
                             message, prog, time.perf_counter() - t_start)
 
     def _solution_factorization(self, lin: Linearization, it: Iterate
@@ -632,8 +652,8 @@ class ActiveSetSQP:
             return None
 
     def _finish(self, x0: np.ndarray, it: Iterate, lin: Linearization | None,
-                comp: dict[str, float] | None, status: str, message: str, prog: Progress,
+                test: np.ndarray | None, status: str, message: str, prog: Progress,
                 seconds: float) -> NMPCResult:
         """The result of a run, the stored warm start, and the failure policy
         (:func:`.outcome.finish_run`)."""
-        return finish_run(self, x0, it, lin, comp, status, message, prog, seconds)
+        return finish_run(self, x0, it, lin, test, status, message, prog, seconds)
