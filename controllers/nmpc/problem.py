@@ -21,6 +21,7 @@ import numpy as np
 
 from robustsets.errors import DimensionMismatchError, InvalidInputError
 
+from .compiled.model_backend import f64
 from .model.callable_model import CallableModel
 from .model.derivatives import CompiledModel, compile_model
 from .model.linearization import (
@@ -35,6 +36,8 @@ __all__ = ["OptimalControlProblem", "Linearization", "DerivativeCheck", "integra
 
 #: placeholder of the Hessians of a first-order linearisation (computed on first access)
 _NOT_YET = np.zeros(0)
+#: an instance without ``__init__`` (the compiled linearisation fills its dictionary)
+_new_object = object.__new__
 
 
 class OptimalControlProblem:
@@ -324,7 +327,9 @@ class OptimalControlProblem:
             reference), else that loop.
         """
         x0 = self.check_state(x0)
-        ua = np.asarray(u, dtype=float).reshape(-1, self.nu)
+        ua = np.asarray(u, dtype=float)
+        if ua.ndim != 2 or ua.shape[1] != self.nu:  # (a (K, nu) array is used as it is)
+            ua = ua.reshape(-1, self.nu)
         if isinstance(self.model, CompiledModel):
             return self.model.rollout(x0, ua)
         x = np.empty((ua.shape[0] + 1, self.nx))
@@ -392,8 +397,15 @@ class OptimalControlProblem:
         """
         m = self.model
         kernels, mod = self._kernels()
-        if (mod is not None and kernels.trajectory(self.N, x, u)
-                and type(x0) is np.ndarray and x0.shape == (self.nx,)):
+        if mod is not None and type(x0) is np.ndarray and x0.shape == self._state_shape:
+            if not kernels.ready_pair(self.N, x, u):  # (usually ready: no copies)
+                if kernels.trajectory(self.N, x, u):
+                    x, u = f64(x), f64(u)
+                else:
+                    mod = None
+        else:
+            mod = None
+        if mod is not None:
             J, viol = kernels.merit(mod, x, u, x0)
         else:
             F, Lv, Cv = m.stage_values(x[:-1], u)
@@ -460,8 +472,13 @@ class OptimalControlProblem:
             NumPy kernel (the reference, :meth:`_linearize_reference`).
         """
         kernels, mod = self._kernels()
-        if mod is not None and kernels.trajectory(self.N, x, u, lam, mu, mubar):
-            return self._linearize_compiled(kernels, mod, x, u, lam, mu, mubar, second_order)
+        if mod is not None:
+            if kernels.ready(self.N, x, u, lam, mu, mubar):  # (the usual case: no copies)
+                return self._linearize_compiled(kernels, mod, x, u, lam, mu, mubar,
+                                                second_order)
+            if kernels.trajectory(self.N, x, u, lam, mu, mubar):
+                return self._linearize_compiled(kernels, mod, f64(x), f64(u), f64(lam),
+                                                f64(mu), f64(mubar), second_order)
         return self._linearize_reference(x, u, lam, mu, mubar, second_order)
 
     def _kernels(self) -> tuple[Any, Any]:
@@ -474,24 +491,30 @@ class OptimalControlProblem:
                             second_order: bool) -> Linearization:
         """:meth:`linearize` by the model's compiled driver (the same quantities as the
         reference, to rounding); ``extra["merit_sums"]`` keeps the l1 sums of the defects
-        and of the constraint violations for the merit function."""
+        and of the constraint violations for the merit function.
+
+        The :class:`Linearization` is filled as the dataclass's ``__init__`` fills it (the
+        same instance dictionary, field by field in field order; without second order
+        the Hessian fields are left out and ``_hessians`` computes them on first access,
+        see ``Linearization.__getattr__``), without the ``__init__`` call and its 22
+        keyword arguments (1.1 instead of 2.8 us; measured, issue 18)."""
         (F, Lv, Cv, fx, fu, Lx, Lu, Cx, Cu, Cb, Cbx, Phix, Sxx_N, Hu, hx, defect, scal,
          hessians) = kernels.linearize(mod, x, u, lam, mu, mubar)
-        Phi, objective, s_defect, s_c, s_cb = scal.tolist()
+        Phi, objective, s_defect, s_c, s_cb = scal
+        lin = _new_object(Linearization)
         if second_order:
             Hxx, Hxu, Huu = hessians()
+            lin.__dict__.update(
+                F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Hxx=Hxx,
+                Hxu=Hxu, Huu=Huu, Cb=Cb, Cbx=Cbx, Phi=Phi, Phix=Phix, Sxx_N=Sxx_N, Hu=Hu,
+                hx=hx, defect=defect, objective=objective,
+                extra={"merit_sums": (s_defect, s_c, s_cb)})
         else:
-            Hxx = Hxu = Huu = _NOT_YET
-        lin = Linearization(
-            F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Hxx=Hxx, Hxu=Hxu,
-            Huu=Huu, Cb=Cb, Cbx=Cbx, Phi=Phi, Phix=Phix, Sxx_N=Sxx_N, Hu=Hu, hx=hx,
-            defect=defect, objective=objective,
-            extra={"merit_sums": (s_defect, s_c, s_cb)},
-        )
-        if not second_order:
-            d = lin.__dict__
-            del d["Hxx"], d["Hxu"], d["Huu"]
-            d["_hessians"] = hessians
+            lin.__dict__.update(
+                F=F, L=Lv, C=Cv, fx=fx, fu=fu, Lx=Lx, Lu=Lu, Cx=Cx, Cu=Cu, Cb=Cb, Cbx=Cbx,
+                Phi=Phi, Phix=Phix, Sxx_N=Sxx_N, Hu=Hu, hx=hx, defect=defect,
+                objective=objective, extra={"merit_sums": (s_defect, s_c, s_cb)},
+                _hessians=hessians)
         return lin
 
     def _linearize_reference(self, x: np.ndarray, u: np.ndarray, lam: np.ndarray,

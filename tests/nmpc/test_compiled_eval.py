@@ -18,9 +18,14 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from nmpc_testlib import LINEARIZATION_FIELDS as FIELDS
+from nmpc_testlib import discrete_ocp as _discrete
+from nmpc_testlib import discrete_unconstrained_ocp as _discrete_unconstrained
 from nmpc_testlib import pendulum_ocp, ship_ocp
+from nmpc_testlib import random_point as _point
+from nmpc_testlib import rk4_substeps_ocp as _rk4_substeps
 
-from controllers.nmpc import ActiveSetSQP, OptimalControlProblem, compiled, ops
+from controllers.nmpc import ActiveSetSQP, OptimalControlProblem, compiled
 from controllers.nmpc.engine.iterate import Iterate
 from controllers.nmpc.engine.kkt import kkt_components
 from robustsets.errors import DimensionMismatchError, InvalidInputError
@@ -28,42 +33,6 @@ from robustsets.errors import DimensionMismatchError, InvalidInputError
 pytestmark = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
 )
-
-FIELDS = ("F", "L", "C", "fx", "fu", "Lx", "Lu", "Cx", "Cu", "Hxx", "Hxu", "Huu", "Cb",
-          "Cbx", "Phix", "Sxx_N", "Hu", "hx", "defect")
-
-
-def _discrete(N=4):
-    """Discrete dynamics, nu = 2, mixed and state constraints (lin_full)."""
-    return OptimalControlProblem(
-        2, 2, N,
-        dynamics=lambda x, u: np.array([x[0] + 0.1 * x[1] * u[1],
-                                        0.9 * x[1] + 0.2 * ops.sin(x[0]) + u[0]]),
-        stage_cost=lambda x, u: x @ x + u[0] ** 2 + 0.5 * u[1] ** 2 + x[0] * u[1],
-        terminal_cost=lambda x: 2.0 * x @ x + ops.cos(x[1]),
-        constraints=lambda x, u: np.array([u[0] - 1.0, x[0] * u[1] - 0.5]),
-        state_constraints=lambda x: np.array([x[1] ** 2 - 1.0]),
-    )
-
-
-def _discrete_unconstrained(N=4):
-    """Discrete dynamics without any constraints (nc = ncs = 0)."""
-    return OptimalControlProblem(
-        1, 1, N, dynamics=lambda x, u: np.array([x[0] + 0.1 * ops.tanh(u[0])]),
-        stage_cost=lambda x, u: x[0] ** 2 + u[0] ** 2, terminal_cost=lambda x: x[0] ** 4,
-    )
-
-
-def _rk4_substeps(N=5):
-    """RK4 with 2 sub-steps, a state constraint, no mixed constraint (nc = 0)."""
-    return OptimalControlProblem.from_continuous(
-        2, 1, N, lambda x, u: np.array([x[1], -ops.sin(x[0]) + u[0] * x[1]]),
-        stage_cost=lambda x, u: x @ x + 0.1 * u[0] ** 2,
-        terminal_cost=lambda x: 5.0 * x @ x,
-        state_constraints=lambda x: np.array([x[0] * x[1] - 1.0, -x[0] - 2.0]),
-        dt=0.2, method="rk4", substeps=2,
-    )
-
 
 MODELS = {
     "pendulum-rk4-ncs": lambda: pendulum_ocp(N=6),  # nc = 2, ncs = 1
@@ -82,14 +51,6 @@ def _ocp(name: str, N: int) -> OptimalControlProblem:
         ocp.model.jit_after = 0
         _BUILT[name] = ocp
     return _BUILT[name].with_horizon(N)
-
-
-def _point(ocp, seed, scale=1.0):
-    rng = np.random.default_rng(seed)
-    N, nx, nu, nc, ncs = ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs
-    return (scale * 0.5 * rng.standard_normal((N + 1, nx)),
-            scale * 0.5 * rng.standard_normal((N, nu)), rng.standard_normal((N + 1, nx)),
-            np.abs(rng.standard_normal((N, nc))), np.abs(rng.standard_normal((N + 1, ncs))))
 
 
 def _close(a, b, name):

@@ -312,10 +312,13 @@ _NCS = {ncs}
 # defects, then J and the l1 sums of the merit function
 _LIN_REST = """
     z = K * 0  # a non-literal 0: one compiled signature of the point kernels
+    PX = PHIX.reshape((1, _NX))  # (a view: the point kernel writes rows)
+    PXX = np.zeros((1, _NX, _NX))
+    phi = np.zeros(1)
     if _NCS:
         for k in range(K + 1):
             pt_state_full(X, k, MUB, k, Cb, k, Cbx, k, G, k)
-    pt_terminal_full(X, K, scal, z, PX, z, PXX, z)
+    pt_terminal_full(X, K, phi, z, PX, z, PXX, z)
     for a in range(_NX):
         for c in range(_NX):
             SXX[a, c] = PXX[0, a, c] + G[K, a, c]
@@ -323,24 +326,24 @@ _LIN_REST = """
     v = 0.0
     for k in range(K):
         v += Lv[k]
-    scal[1] = v + scal[0]
+    objective = v + phi[0]
     v = 0.0
     for k in range(K):
         for c in range(_NX):
             v += abs(defect[k, c])
-    scal[2] = v
+    s_defect = v
     v = 0.0
     for k in range(K):
         for c in range(_NC):
             w = Cv[k, c]
             v += 0.0 if w < 0.0 else w  # max(w, 0) keeping NaN, as numpy.maximum
-    scal[3] = v
+    s_c = v
     v = 0.0
     for k in range(1, K + 1):
         for c in range(_NCS):
             w = Cb[k, c]
             v += 0.0 if w < 0.0 else w
-    scal[4] = v
+    s_cb = v
 """
 
 # out = (J, |x(0) - x0|_1 + w + vc + sum_k>=1 max(C-bar(x_k), 0)) after the stage loop of
@@ -348,7 +351,7 @@ _LIN_REST = """
 _MERIT_REST = """
     p1 = np.zeros(1)
     pt_terminal_values(X, K, p1, z)
-    out[0] = J + p1[0]
+    J = J + p1[0]
     v = 0.0
     for c in range(_NX):
         v += abs(X[0, c] - x0[c])
@@ -364,14 +367,13 @@ _MERIT_REST = """
                 v = cb[0, c]
                 s += 0.0 if v < 0.0 else v
         viol += s
-    out[1] = viol
 """
 
 _EVAL_RK = """
 
 @_jit
-def lin_first(X, U, LAM, MU, MUB, F, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, Cb, Cbx, PX, PXX,
-              SXX, Hu, hx, defect, Y, DY, GX, G, XC, UC, LC, MC, scal):
+def lin_first(X, U, LAM, MU, MUB, F, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, Cb, Cbx, PHIX, SXX,
+              Hu, hx, defect, Y, DY, GX, G, XC, UC, LC, MC):
     # the tape for rk_second: Y, DY, GX of rk_first, G, and private copies of x(k),
     # u(k), lambda(k+1), mu(k)
     K = U.shape[0]
@@ -385,11 +387,11 @@ def lin_first(X, U, LAM, MU, MUB, F, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, Cb, Cbx, PX
             MC[k, c] = MU[k, c]
     rk_first(XC, UC, Y, F, False, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu)
 {rest}
-    return 0
+    return phi[0], objective, s_defect, s_c, s_cb
 
 
 @_jit
-def merit(X, U, x0, out):
+def merit(X, U, x0):
     K = U.shape[0]
     z = K * 0
     Y = np.zeros((_NSUB * _S * K, _NX))
@@ -410,16 +412,17 @@ def merit(X, U, x0, out):
         for c in range(_NX):
             w += abs(XK[k, c] - X[k + 1, c])
 {merit_rest}
-    return 0
+    return J, viol
 
 """
 
 _EVAL_DISCRETE = """
 
 @_jit
-def lin_full(X, U, LAM, MU, MUB, F, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, Cb, Cbx, PX, PXX, SXX,
-             Hu, hx, defect, HXX, HXU, HUU, G, scal):
+def lin_full(X, U, LAM, MU, MUB, F, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, Cb, Cbx, PHIX, SXX,
+             Hu, hx, defect, HXX, HXU, HUU):
     K = U.shape[0]
+    G = np.zeros((K + 1, _NX, _NX))  # the Hessians of mubar^T C-bar at the nodes
     for k in range(K):
         pt_stage_full(X, k, U, k, LAM, k + 1, MU, k, F, k, Lv, k, Cv, k, FX, k, FU, k, Lx, k,
                       Lu, k, Cx, k, Cu, k, HXX, k, HXU, k, HUU, k)
@@ -428,11 +431,11 @@ def lin_full(X, U, LAM, MU, MUB, F, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, Cb, Cbx, PX,
         for a in range(_NX):
             for c in range(_NX):
                 HXX[k, a, c] += G[k, a, c]
-    return 0
+    return phi[0], objective, s_defect, s_c, s_cb
 
 
 @_jit
-def merit(X, U, x0, out):
+def merit(X, U, x0):
     K = U.shape[0]
     z = K * 0
     f1 = np.zeros((1, _NX))
@@ -450,7 +453,7 @@ def merit(X, U, x0, out):
         for c in range(_NX):
             w += abs(f1[0, c] - X[k + 1, c])
 {merit_rest}
-    return 0
+    return J, viol
 
 
 @_jit
@@ -495,13 +498,20 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest:
     * ``lin_first`` (RK) / ``lin_full`` (discrete): from the trajectory ``X`` (N+1, nx),
       ``U``, ``LAM`` (N+1, nx), ``MU``, ``MUB`` (N+1, ncs) every array of
       :class:`~controllers.nmpc.problem.Linearization` except the Hessians (which
-      ``lin_full`` writes too, with :math:`\bar\mu^T\bar C_{xx}` added for k >= 1),
-      ``scal = (Phi, J, sum|f - x_+|, sum max(C, 0), sum_{k>=1} max(C-bar, 0))``; the RK
-      variant also fills the tape (``Y, DY, GX`` of ``rk_first``, the Hessians ``G`` of
-      :math:`\bar\mu^T\bar C` at the nodes, copies of x(k), u(k), λ(k+1), μ(k)) that
-      ``rk_second`` turns into the Hessians (the reverse sweep; the caller adds ``G``
-      at k >= 1), so the first-order call does not pay for them;
-    * ``merit(X, U, x0, out)``: ``out = (J, l1 violation)`` of the merit function (the
+      ``lin_full`` writes too, with :math:`\bar\mu^T\bar C_{xx}` added for k >= 1);
+      they return ``(Phi, J, sum|f - x_+|, sum max(C, 0), sum_{k>=1} max(C-bar, 0))``
+      as floats.  The RK variant also fills the tape (``Y, DY, GX`` of ``rk_first``,
+      the Hessians ``G`` of :math:`\bar\mu^T\bar C` at the nodes, copies of x(k), u(k),
+      λ(k+1), μ(k)) that ``rk_second`` turns into the Hessians (the reverse sweep; the
+      caller adds ``G`` at k >= 1), so the first-order call does not pay for them.
+      Scratch arrays (Φ_xx, ``G`` of ``lin_full``) are allocated inside: each array
+      argument costs ~0.07 us of numba dispatch, each array returned to Python ~0.5 us
+      of boxing (measured), so the caller allocates only what it keeps.  (The tape as
+      one flat block sliced inside the drivers, with a ``lin_second`` for the Hessians,
+      was measured: ~2 us less per linearisation at N = 20, but the slicing function
+      and ``lin_second`` took ~1.1 s more CPU to compile per RK model, against the
+      20 s cold-compile budget of issue 18; not adopted);
+    * ``merit(X, U, x0)``: ``(J, l1 violation)`` of the merit function as floats (the
       rollout of the dynamics, the costs, the constraints; no derivatives);
     * ``rollout(x0, U, X)`` (discrete; the RK one is in :func:`rk_source`): the states
       X (N+1, nx) of x(0) = x0, x(k+1) = f(x(k), u(k)) by the point kernel

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from .. import compiled as switch
+from .model_loops import _F64, StackedLoops, f64
 
 if TYPE_CHECKING:
     from ..model.derivatives import CompiledModel
@@ -25,22 +26,8 @@ if TYPE_CHECKING:
 __all__ = ["ModelKernels", "f64", "generator_digest"]
 
 
-def f64(a: np.ndarray) -> np.ndarray:
-    """``a`` as a writeable C-contiguous float64 array (no copy when it is one).
-
-    Parameters
-    ----------
-    a
-        An array.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``a`` itself or a float64 copy, so that every kernel sees one numba signature.
-    """
-    if a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
-        return a
-    return np.array(a, dtype=np.float64, order="C")
+#: ``linearize``'s tape above this size is one block split into views (see ``_tape``)
+_TAPE_BLOCK_BYTES = 64 * 1024
 
 
 _GEN_DIGEST: list[str] = []
@@ -72,8 +59,13 @@ def generator_digest() -> str:
     return _GEN_DIGEST[0]
 
 
-class ModelKernels:
+class ModelKernels(StackedLoops):
     """The compiled kernels of one model, built on first use (see :meth:`module`).
+
+    The drivers of a whole trajectory (:meth:`linearize`, :meth:`merit`,
+    :meth:`rollout`) and the input checks are here; the stacked per-kernel loops
+    (``stage_values``, ``state_values``, ... ) come from
+    :class:`~.model_loops.StackedLoops`.
 
     Parameters
     ----------
@@ -100,7 +92,7 @@ class ModelKernels:
         self.failed = False
         self._sweep: dict[str, Any] = {}
         self._shapes: dict[int, tuple[tuple[int, int], ...]] = {}  # trajectory shapes by N
-        self._tape_shapes: dict[int, Any] = {}  # tape layout by N
+        self._lin_plans: dict[int, Any] = {}  # allocation plans of linearize by N
 
     def module(self) -> Any:
         """The module of compiled kernels when the compiled path is on, else None.
@@ -268,10 +260,10 @@ class ModelKernels:
         mod
             The kernel module (from :meth:`module`).
         x, u
-            States (N+1, nx) and inputs (N, nu), float64 of these shapes (see
-            :meth:`trajectory`).
+            States (N+1, nx) and inputs (N, nu).
         lam, mu, mub
-            Co-states (N+1, nx), multipliers (N, nc) and (N+1, ncs).
+            Co-states (N+1, nx), multipliers (N, nc) and (N+1, ncs); all five as
+            :meth:`ready` asks (the caller converts with :func:`f64` otherwise).
 
         Returns
         -------
@@ -280,51 +272,56 @@ class ModelKernels:
             scal, hessians)``: the fields of
             :class:`~controllers.nmpc.problem.Linearization` (fresh C-contiguous
             float64 arrays), ``scal = (Phi, J, sum|defect|, sum max(C, 0),
-            sum_{k>=1} max(C-bar, 0))`` and ``hessians()`` returning (Hxx, Hxu, Huu) of
-            the Hamiltonian with :math:`\bar\mu^T\bar C_{xx}` added at k >= 1 (for a
-            Runge-Kutta model the reverse sweep runs when it is called, on private copies
-            of the inputs).  Cost O(N): one driver call (``lin_first`` / ``lin_full`` of
-            :func:`~.model_kernels.eval_source`) and about twenty array allocations.
+            sum_{k>=1} max(C-bar, 0))`` (floats) and ``hessians()`` returning
+            (Hxx, Hxu, Huu) of the Hamiltonian with :math:`\bar\mu^T\bar C_{xx}` added
+            at k >= 1 (for a Runge-Kutta model the reverse sweep ``rk_second`` runs when
+            it is called, on the tape: private copies of the inputs).  Cost O(N): one
+            driver call (``lin_first`` / ``lin_full`` of
+            :func:`~.model_kernels.eval_source`) and 16 array allocations (19 for a
+            discrete model; plus the tape's eight, or one block of them, for a
+            Runge-Kutta model).
         """
-        m = self.model
-        N, nx, nu, nc, ncs = u.shape[0], m.nx, m.nu, m.nc, m.ncs
+        plan = self._lin_plans.get(u.shape[0])
+        if plan is None:
+            plan = self._lin_plan(u.shape[0])
+        shapes, tape_shapes, hshapes = plan
         z = np.zeros
-        x, u, lam, mu, mub = f64(x), f64(u), f64(lam), f64(mu), f64(mub)
-        out = (z((N, nx)), z(N), z((N, nc)), z((N, nx, nx)), z((N, nx, nu)), z((N, nx)),
-               z((N, nu)), z((N, nc, nx)), z((N, nc, nu)), z((N + 1, ncs)),
-               z((N + 1, ncs, nx)), z((1, nx)), z((1, nx, nx)), z((nx, nx)), z((N, nu)),
-               z((N + 1, nx)), z((N, nx)))
-        scal = z(5)
-        if m.integrator is None:
-            H = (z((N, nx, nx)), z((N, nx, nu)), z((N, nu, nu)))
-            mod.lin_full(x, u, lam, mu, mub, *out, *H, z((N + 1, nx, nx)), scal)
+        (sF, sL, sC, sFX, sFU, sLx, sLu, sCx, sCu, sCb, sCbx, sPx, sSxx, sHu, shx,
+         sdef) = shapes
+        out = (z(sF), z(sL), z(sC), z(sFX), z(sFU), z(sLx), z(sLu), z(sCx), z(sCu),
+               z(sCb), z(sCbx), z(sPx), z(sSxx), z(sHu), z(shx), z(sdef))
+        if tape_shapes is None:  # discrete dynamics: the Hessians in the same call
+            H = (z(hshapes[0]), z(hshapes[1]), z(hshapes[2]))
+            scal = mod.lin_full(x, u, lam, mu, mub, *out, *H)
 
             def hessians() -> tuple[np.ndarray, ...]:
                 return H
         else:
-            tape = self._tape(N)
-            mod.lin_first(x, u, lam, mu, mub, *out, *tape, scal)
+            tape = self._tape(tape_shapes)
+            scal = mod.lin_first(x, u, lam, mu, mub, *out, *tape)
+            N, ncs = u.shape[0], self.model.ncs
 
             def hessians() -> tuple[np.ndarray, ...]:
                 Y, DY, GX, G, XC, UC, LC, MC = tape
-                H = (z((N, nx, nx)), z((N, nx, nu)), z((N, nu, nu)))
+                H = (z(hshapes[0]), z(hshapes[1]), z(hshapes[2]))
                 mod.rk_second(XC, UC, Y, DY, GX, LC, MC, *H)
                 if ncs:  # (G = 0 without state constraints)
                     H[0][1:] += G[1:N]
                 return H
-        PX = out[11]
-        return (*out[:11], PX[0], *out[13:], scal, hessians)
+        return (*out, scal, hessians)
 
-    def _tape(self, N: int) -> tuple[np.ndarray, ...]:
-        """Zeroed tape of ``lin_first`` as views of one block: stage points, their
-        Jacobians, the ODE Jacobians, the Hessians of mubar^T C-bar, private copies of
-        x(k), u(k), lambda(k+1), mu(k).  (One block, not eight arrays: at N = 1000 eight
-        fresh arrays per call made the C allocator hand 2 MB back to the system and
-        fault it in again at every call, 512 page faults, 2.5x the time.)"""
+    def _lin_plan(self, N: int) -> tuple[Any, ...]:
+        """The allocation plan of :meth:`linearize` at horizon N (computed once per N):
+        the shapes of the 16 output arrays in the order of the driver's arguments, the
+        tape's layout (None for a discrete model, which has no tape; see :meth:`_tape`)
+        and the shapes of the three Hessians."""
         m = self.model
-        nx, nu, nc = m.nx, m.nu, m.nc
-        shapes = self._tape_shapes.get(N)
-        if shapes is None:
+        nx, nu, nc, ncs = m.nx, m.nu, m.nc, m.ncs
+        shapes = ((N, nx), (N,), (N, nc), (N, nx, nx), (N, nx, nu), (N, nx), (N, nu),
+                  (N, nc, nx), (N, nc, nu), (N + 1, ncs), (N + 1, ncs, nx), (nx,),
+                  (nx, nx), (N, nu), (N + 1, nx), (N, nx))
+        tape: Any = None
+        if m.integrator is not None:
             rows = m.substeps * len(m.tableau[1]) * N
             dims = ((rows, nx), (rows, nx, nx + nu), (rows, nx, nx), (N + 1, nx, nx),
                     (N, nx), (N, nu), (N, nx), (N, nc))
@@ -333,10 +330,27 @@ class ModelKernels:
                 n = int(np.prod(d))
                 spans.append((a, a + n, d))
                 a += n
-            shapes = (a, tuple(spans))
-            self._tape_shapes[N] = shapes
-        block = np.zeros(shapes[0])
-        return tuple(block[a:b].reshape(d) for a, b, d in shapes[1])
+            # small tapes as eight arrays (eight allocations cost less than one block
+            # and eight views: ~1.6 against ~4.9 us at N = 20), large ones as one block
+            tape = dims if 8 * a <= _TAPE_BLOCK_BYTES else (a, tuple(spans))
+        plan = (shapes, tape, ((N, nx, nx), (N, nx, nu), (N, nu, nu)))
+        self._lin_plans[N] = plan
+        return plan
+
+    @staticmethod
+    def _tape(layout: Any) -> tuple[np.ndarray, ...]:
+        """Zeroed tape of ``lin_first``: stage points, their Jacobians, the ODE Jacobians,
+        the Hessians of mubar^T C-bar, private copies of x(k), u(k), lambda(k+1), mu(k).
+        Eight arrays when small; above ``_TAPE_BLOCK_BYTES`` views of one block (at
+        N = 1000 eight fresh arrays per call made the C allocator hand 2 MB back to the
+        system and fault it in again at every call, 512 page faults, 2.5x the time).
+        The same numba types either way (C-contiguous float64 arrays)."""
+        z = np.zeros
+        if type(layout[0]) is tuple:
+            a, b, c, d, e, f, g, h = layout
+            return (z(a), z(b), z(c), z(d), z(e), z(f), z(g), z(h))
+        block = z(layout[0])
+        return tuple(block[a:b].reshape(d) for a, b, d in layout[1])
 
     def merit(self, mod: Any, x: np.ndarray, u: np.ndarray, x0: np.ndarray
               ) -> tuple[float, float]:
@@ -347,7 +361,8 @@ class ModelKernels:
         mod
             The kernel module (from :meth:`module`).
         x, u
-            States (N+1, nx) and inputs (N, nu), float64 of these shapes.
+            States (N+1, nx) and inputs (N, nu), as :meth:`ready_pair` asks (the caller
+            converts with :func:`f64` otherwise).
         x0
             The initial state (nx,).
 
@@ -357,11 +372,10 @@ class ModelKernels:
             :math:`(J, \|x(0) - x_0\|_1 + \sum_k \|f(x_k, u_k) - x_{k+1}\|_1
             + \sum_k \|\max(C_k, 0)\|_1 + \sum_{k\ge1} \|\max(\bar C_k, 0)\|_1)`
             as floats (possibly non-finite).  Cost O(N): the rollout of the dynamics
-            and the cost and constraint values in one driver call, no derivatives.
+            and the cost and constraint values in one driver call that returns the two
+            numbers, no derivatives.
         """
-        out = np.empty(2)
-        mod.merit(f64(x), f64(u), f64(x0), out)
-        J, viol = out.tolist()
+        J, viol = mod.merit(x, u, f64(x0))
         return J, viol
 
     def rollout(self, mod: Any, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -372,9 +386,10 @@ class ModelKernels:
         mod
             The kernel module (from :meth:`module`).
         x0
-            Initial state (nx,).
+            Initial state (nx,), as :func:`f64` returns it.
         U
-            Inputs (K, nu), float64.
+            Inputs (K, nu), as :meth:`ready_rows` asks (the caller converts with
+            :func:`f64` otherwise).
 
         Returns
         -------
@@ -384,7 +399,7 @@ class ModelKernels:
             evaluations of f, one allocation.
         """
         X = np.zeros((U.shape[0] + 1, self.model.nx))
-        mod.rollout(f64(x0), f64(U), X)
+        mod.rollout(x0, U, X)
         return X
 
     def trajectory(self, N: int, x: Any, u: Any, *more: Any) -> bool:
@@ -408,13 +423,106 @@ class ModelKernels:
         """
         shapes = self._shapes.get(N)
         if shapes is None:
-            m = self.model
-            shapes = ((N + 1, m.nx), (N, m.nu), (N + 1, m.nx), (N, m.nc), (N + 1, m.ncs))
-            self._shapes[N] = shapes
+            shapes = self._trajectory_shapes(N)
         for a, shape in zip((x, u, *more), shapes, strict=False):
             if type(a) is not np.ndarray or a.dtype.char != "d" or a.shape != shape:
                 return False
         return True
+
+    def ready(self, N: int, x: Any, u: Any, lam: Any, mu: Any, mub: Any) -> bool:
+        """True when the five arrays of a linearisation can go to the driver as they are:
+        each an ``numpy.ndarray`` of native float64, C-contiguous, aligned and writeable
+        (``flags.carray``: what :func:`f64` would return without a copy), of the shape
+        :meth:`trajectory` asks for.
+
+        Parameters
+        ----------
+        N
+            Horizon length.
+        x, u, lam, mu, mub
+            States (N+1, nx), inputs (N, nu), co-states (N+1, nx), multipliers (N, nc)
+            and (N+1, ncs).
+
+        Returns
+        -------
+        bool
+            Whether all five pass; False sends the caller to :meth:`trajectory` and
+            :func:`f64` (the same verdict on shapes and dtype char, with copies where
+            needed).  O(1): the checks of :meth:`trajectory` and :func:`f64` in one
+            expression (~1 us less than the two, measured at N = 20, issue 18).
+        """
+        shapes = self._shapes.get(N)
+        if shapes is None:
+            shapes = self._trajectory_shapes(N)
+        nd, d = np.ndarray, _F64
+        return (type(x) is nd and type(u) is nd and type(lam) is nd and type(mu) is nd
+                and type(mub) is nd
+                and (x.shape, u.shape, lam.shape, mu.shape, mub.shape) == shapes
+                and x.dtype is d and u.dtype is d and lam.dtype is d and mu.dtype is d
+                and mub.dtype is d and x.flags.carray and u.flags.carray
+                and lam.flags.carray and mu.flags.carray and mub.flags.carray)
+
+    @staticmethod
+    def ready_rows(X: Any, width: int, U: Any = None, width_u: int = 0) -> bool:
+        """True when a stacked ``X`` (K, width) -- and ``U`` (K, width_u) when given -- can
+        go to a compiled loop as it is: :meth:`stacked`'s verdict for C-contiguous,
+        aligned, writeable native float64 arrays (``flags.carray``), for which
+        :func:`f64` would make no copy.
+
+        Parameters
+        ----------
+        X
+            Stacked states (K, width).
+        width
+            Its row width.
+        U
+            Optional stacked inputs (K, width_u) with the same K.
+        width_u
+            Their row width.
+
+        Returns
+        -------
+        bool
+            Whether all checks pass (False: the caller takes :meth:`stacked` and
+            :func:`f64`); O(1).
+        """
+        nd, d = np.ndarray, _F64
+        if (type(X) is not nd or X.dtype is not d or len(X.shape) != 2
+                or X.shape[1] != width or not X.flags.carray):
+            return False
+        if U is None:
+            return True
+        return (type(U) is nd and U.dtype is d and U.shape == (X.shape[0], width_u)
+                and U.flags.carray)
+
+    def ready_pair(self, N: int, x: Any, u: Any) -> bool:
+        """:meth:`ready` for the states (N+1, nx) and inputs (N, nu) alone.
+
+        Parameters
+        ----------
+        N
+            Horizon length.
+        x, u
+            States and inputs.
+
+        Returns
+        -------
+        bool
+            Whether both can go to a driver as they are; O(1).
+        """
+        shapes = self._shapes.get(N)
+        if shapes is None:
+            shapes = self._trajectory_shapes(N)
+        nd, d = np.ndarray, _F64
+        return (type(x) is nd and type(u) is nd and x.shape == shapes[0]
+                and u.shape == shapes[1] and x.dtype is d and u.dtype is d
+                and x.flags.carray and u.flags.carray)
+
+    def _trajectory_shapes(self, N: int) -> tuple[tuple[int, int], ...]:
+        m = self.model
+        shapes = ((N + 1, m.nx), (N, m.nu), (N + 1, m.nx), (N, m.nc), (N + 1, m.ncs))
+        self._shapes[N] = shapes
+        return shapes
 
     @staticmethod
     def stacked(*pairs: tuple[Any, int]) -> bool:
@@ -440,215 +548,3 @@ class ModelKernels:
                 return False
             K = sh[0]
         return True
-
-    def discrete(self, mod: Any, X: np.ndarray, U: np.ndarray, LAM: np.ndarray | None,
-                      MU: np.ndarray | None) -> tuple[np.ndarray, ...]:
-        """Stage values, and with multipliers the derivatives, of a discrete-time model.
-
-        Parameters
-        ----------
-        mod
-            The kernel module (from :meth:`module`).
-        X, U
-            Stacked states and inputs.
-        LAM, MU
-            Multipliers, or None for the values only.
-
-        Returns
-        -------
-        tuple
-            As ``CompiledModel.stage_values`` (multipliers None) or ``stage_full``.
-        """
-        K, nx, nu, nc = X.shape[0], self.model.nx, self.model.nu, self.model.nc
-        X, U = f64(X), f64(U)
-        F, Lv, Cv = np.zeros((K, nx)), np.zeros(K), np.zeros((K, nc))
-        if LAM is None or MU is None:
-            mod.stage_values(X, U, F, Lv, Cv)
-            return F, Lv, Cv
-        out = (F, Lv, Cv, np.zeros((K, nx, nx)), np.zeros((K, nx, nu)), np.zeros((K, nx)),
-               np.zeros((K, nu)), np.zeros((K, nc, nx)), np.zeros((K, nc, nu)),
-               np.zeros((K, nx, nx)), np.zeros((K, nx, nu)), np.zeros((K, nu, nu)))
-        mod.stage_full(X, U, f64(LAM), f64(MU), *out)
-        return out
-
-    def state_values(self, mod: Any, X: np.ndarray) -> np.ndarray:
-        """Compiled ``CompiledModel.state_values``.
-
-        Parameters
-        ----------
-        mod
-            The kernel module (from :meth:`module`).
-        X
-            Stacked states.
-
-        Returns
-        -------
-        numpy.ndarray
-            (K, ncs).
-        """
-        out = np.zeros((X.shape[0], self.model.ncs))
-        mod.state_values(f64(X), out)
-        return out
-
-    def state_full(self, mod: Any, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
-        """Compiled ``CompiledModel.state_full``.
-
-        Parameters
-        ----------
-        mod
-            The kernel module (from :meth:`module`).
-        X
-            Stacked states.
-        MUB
-            State-constraint multipliers.
-
-        Returns
-        -------
-        tuple
-            (Cbar, Cbar_x, Hessian of μ̄ᵀC̄).
-        """
-        K, nx, ncs = X.shape[0], self.model.nx, self.model.ncs
-        out = (np.zeros((K, ncs)), np.zeros((K, ncs, nx)), np.zeros((K, nx, nx)))
-        mod.state_full(f64(X), f64(MUB), *out)
-        return out
-
-    def terminal(self, mod: Any, X: np.ndarray, full: bool) -> tuple[np.ndarray, ...]:
-        """Compiled terminal cost (and derivatives).
-
-        Parameters
-        ----------
-        mod
-            The kernel module (from :meth:`module`).
-        X
-            Stacked states.
-        full
-            Also the gradient and Hessian.
-
-        Returns
-        -------
-        tuple
-            (Phi,) or (Phi, Phi_x, Phi_xx).
-        """
-        K, nx = X.shape[0], self.model.nx
-        X = f64(X)
-        if not full:
-            P = np.zeros(K)
-            mod.terminal_values(X, P)
-            return (P,)
-        out = (np.zeros(K), np.zeros((K, nx)), np.zeros((K, nx, nx)))
-        mod.terminal_full(X, *out)
-        return out
-
-    def _sweep_cached(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, ...] | None:
-        """Stage points and x+ of the last compiled sweep when it was at (X, U).
-
-        The point is compared by its float64 bytes (a tenth of the time of ``==``); where
-        that differs from ``==`` (signed zeros, NaN) the sweep is recomputed or reused
-        with the same numbers either way."""
-        c = self._sweep
-        key = c.get("key")
-        if key is not None and key == self._key(X, U):
-            return c["Y"], c["XK"]
-        return None
-
-    @staticmethod
-    def _key(X: np.ndarray, U: np.ndarray) -> tuple[Any, ...]:
-        return (X.shape, U.shape, np.asarray(X, dtype=np.float64).tobytes(),
-                np.asarray(U, dtype=np.float64).tobytes())
-
-    def _rk_values(self, mod: Any, X: np.ndarray, U: np.ndarray,
-                       hit: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, ...]:
-        K = X.shape[0]
-        X, U = f64(X), f64(U)
-        Lv, Cv = np.zeros(K), np.zeros((K, self.model.nc))
-        if hit is None:
-            Y = np.zeros((self.model.substeps * len(self.model.tableau[1]) * K, self.model.nx))
-            XK = np.zeros((K, self.model.nx))
-        else:
-            Y, XK = hit
-        mod.rk_values(X, U, Y, XK, hit is not None, Lv, Cv)
-        return XK, Lv, Cv, Y
-
-    def _rk_first(self, mod: Any, X: np.ndarray, U: np.ndarray,
-                      hit: tuple[np.ndarray, ...] | None) -> tuple[Any, ...]:
-        K, nx, nu, nc = X.shape[0], self.model.nx, self.model.nu, self.model.nc
-        X, U = f64(X), f64(U)
-        rows = self.model.substeps * len(self.model.tableau[1]) * K
-        if hit is None:
-            Y, XK = np.zeros((rows, nx)), np.zeros((K, nx))
-        else:
-            Y, XK = hit
-        FX, FU = np.zeros((K, nx, nx)), np.zeros((K, nx, nu))
-        DY, GX = np.zeros((rows, nx, nx + nu)), np.zeros((rows, nx, nx))
-        Lv, Cv, Lx, Lu = np.zeros(K), np.zeros((K, nc)), np.zeros((K, nx)), np.zeros((K, nu))
-        Cx, Cu = np.zeros((K, nc, nx)), np.zeros((K, nc, nu))
-        mod.rk_first(X, U, Y, XK, hit is not None, FX, FU, DY, GX, Lv, Cv, Lx, Lu, Cx, Cu)
-        return XK, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, (X, U, Y, XK, DY, GX)
-
-    def _rk_second(self, mod: Any, X: np.ndarray, U: np.ndarray, tape: tuple[Any, ...],
-                       LAM: np.ndarray, MU: np.ndarray) -> tuple[np.ndarray, ...]:
-        K, nx, nu = X.shape[0], self.model.nx, self.model.nu
-        Xt, Ut, Y, _, DY, GX = tape
-        out = (np.zeros((K, nx, nx)), np.zeros((K, nx, nu)), np.zeros((K, nu, nu)))
-        mod.rk_second(Xt, Ut, Y, DY, GX, f64(LAM), f64(MU), *out)
-        return out
-
-    def stage_values(self, mod: Any, X: np.ndarray, U: np.ndarray
-                          ) -> tuple[np.ndarray, ...]:
-        """Compiled ``CompiledModel.stage_values`` (the RK sweep is cached by its point).
-
-        Parameters
-        ----------
-        mod
-            The kernel module (from :meth:`module`).
-        X, U
-            Stacked states and inputs.
-
-        Returns
-        -------
-        tuple
-            (F, L, C).
-        """
-        if self.model.integrator is None:
-            return self.discrete(mod, X, U, None, None)
-        hit = self._sweep_cached(X, U)
-        XK, Lv, Cv, Y = self._rk_values(mod, X, U, hit)
-        if hit is None:
-            c = self._sweep
-            c["key"], c["Y"], c["XK"] = self._key(X, U), Y, XK
-        return XK.copy(), Lv, Cv
-
-    def stage_first(self, mod: Any, X: np.ndarray, U: np.ndarray, LAM: np.ndarray,
-                         MU: np.ndarray) -> tuple[Any, ...]:
-        """Compiled ``CompiledModel.stage_first``.
-
-        Parameters
-        ----------
-        mod
-            The kernel module (from :meth:`module`).
-        X, U
-            Stacked states and inputs.
-        LAM, MU
-            Multipliers.
-
-        Returns
-        -------
-        tuple
-            (F, L, C, fx, fu, Lx, Lu, Cx, Cu, hessians) with ``hessians()`` the compiled
-            reverse sweep.
-        """
-        if self.model.integrator is None:
-            r = self.discrete(mod, X, U, LAM, MU)
-            return (*r[:9], lambda: r[9:])
-        # private copies: the second-order pass may run after the caller's arrays have
-        # been reused
-        X, U = np.array(X, dtype=float), np.array(U, dtype=float)
-        LAM, MU = np.array(LAM, dtype=float), np.array(MU, dtype=float)
-        hit = self._sweep_cached(X, U)
-        *first, tape = self._rk_first(mod, X, U, hit)
-        if hit is None:
-            c = self._sweep
-            c["key"], c["Y"], c["XK"] = self._key(X, U), tape[2], tape[3]
-        first[0] = first[0].copy()
-        return (*first, lambda: self._rk_second(mod, X, U, tape, LAM, MU))
-

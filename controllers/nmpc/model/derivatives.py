@@ -481,18 +481,15 @@ class CompiledModel:
         numpy.ndarray
             (K, nc).
         """
-        mod = self.kernels.module()
-        if mod is not None and not self.kernels.stacked((X, self.nx), (U, self.nu)):
-            mod = None
-        if self.integrator is not None:
-            if mod is not None:
-                K = X.shape[0]
-                Lv, Cv = np.zeros(K), np.zeros((K, self.nc))
-                mod.cost_values(f64(X), f64(U), Lv, Cv)
-                return Cv
-            return self._cost_values(X, U)[1]
+        kernels = self.kernels
+        mod = kernels.module()
         if mod is not None:
-            return self.kernels.discrete(mod, X, U, None, None)[2]
+            if kernels.ready_rows(X, self.nx, U, self.nu):  # (the usual case: no copies)
+                return kernels.stage_constraints(mod, X, U)
+            if kernels.stacked((X, self.nx), (U, self.nu)):
+                return kernels.stage_constraints(mod, f64(X), f64(U))
+        if self.integrator is not None:
+            return self._cost_values(X, U)[1]
         return self._stage_values(X, U)[2]
 
     def state_values(self, X: np.ndarray) -> np.ndarray:
@@ -508,9 +505,13 @@ class CompiledModel:
         numpy.ndarray
             (K, ncs).
         """
-        mod = self.kernels.module() if self.ncs else None  # ncs = 0: NumPy's zeros are faster
-        if mod is not None and self.kernels.stacked((X, self.nx)):
-            return self.kernels.state_values(mod, X)
+        kernels = self.kernels
+        mod = kernels.module() if self.ncs else None  # ncs = 0: NumPy's zeros are faster
+        if mod is not None:
+            if kernels.ready_rows(X, self.nx):  # (the usual case: no copy)
+                return kernels.state_values(mod, X)
+            if kernels.stacked((X, self.nx)):
+                return kernels.state_values(mod, f64(X))
         return self._state_values(X)[0]
 
     def state_full(self, X: np.ndarray, MUB: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -606,10 +607,14 @@ class CompiledModel:
             reference can raise ``OverflowError`` (``math.exp``, ``**``) or ``ValueError``
             (``math.sqrt`` of a negative number).
         """
-        mod = self.kernels.module()
-        if (mod is not None and self.kernels.stacked((U, self.nu)) and type(x0) is np.ndarray
-                and x0.dtype.char == "d" and x0.shape == (self.nx,)):
-            return self.kernels.rollout(mod, x0, U)
+        kernels = self.kernels
+        mod = kernels.module()
+        if (mod is not None and type(x0) is np.ndarray and x0.dtype.char == "d"
+                and x0.shape == (self.nx,)):
+            if kernels.ready_rows(U, self.nu) and x0.flags.carray and x0.dtype.isnative:
+                return kernels.rollout(mod, x0, U)  # (the usual case: no copies)
+            if kernels.stacked((U, self.nu)):
+                return kernels.rollout(mod, f64(x0), f64(U))
         x = np.empty((U.shape[0] + 1, self.nx))
         x[0] = x0
         step = self.dynamics_point
