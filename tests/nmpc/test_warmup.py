@@ -207,3 +207,41 @@ def test_the_child_imports_only_numba_and_the_kernel_modules():
     out = subprocess.run([sys.executable, "-c", head + _CHILD_IMPORTS], capture_output=True,
                          text=True, timeout=300, check=True)
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
+
+
+#: a fresh interpreter: warm_up, then the table rows whose signature is in this process
+_LOADED_BY_WARM_UP = """
+import json, sys
+sys.path.insert(0, {testdir!r})
+from numba.core.sigutils import normalize_signature
+from nmpc_testlib import pendulum_ocp
+from controllers.nmpc.compiled import warmup
+from controllers.nmpc.compiled.engine_signatures import SIGNATURES, _dispatcher
+before = [name for name, sig, _ in SIGNATURES
+          if tuple(normalize_signature(sig)[0]) in _dispatcher(name).overloads]
+rep = warmup.warm_up(pendulum_ocp(N=10), engine={engine!r})
+after = [name for name, sig, _ in SIGNATURES
+         if tuple(normalize_signature(sig)[0]) in _dispatcher(name).overloads]
+print(json.dumps({{"engine": rep.engine, "before": before, "after": after,
+                  "here": list(rep.here)}}))
+"""
+
+
+@needs_numba
+@pytest.mark.parametrize("engine", ["auto", "always"])
+def test_warm_up_leaves_every_table_row_loaded_in_the_caller(engine):
+    # "auto" after the warm-ups above: the marker exists ("cached", no child); "always":
+    # a child, whose rows the caller then loads from the disk cache
+    from controllers.nmpc.compiled.engine_signatures import SIGNATURES
+
+    warmup.warm_up(engine="always")  # (the disk cache and the marker, for "auto")
+    code = _LOADED_BY_WARM_UP.format(testdir=str(Path(__file__).resolve().parent),
+                                     engine=engine)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=900, check=True)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["engine"] == ("cached" if engine == "auto" else "child")
+    rows = sorted({name for name, _, _ in SIGNATURES})
+    assert got["before"] == []  # nothing loaded before the call, in a fresh process
+    assert sorted(set(got["after"])) == rows
+    assert set(rows) <= set(got["here"])

@@ -54,59 +54,70 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[:, :, ::1], float64[:, :, ::1], float64[::1], boolean[::1], int8[::1], "
      "boolean[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1])",
-     10.48),
+     11.39),
     ('ne_kernels.ne_correction',
-     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], "
-     "float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
-     "float64[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, ::1], "
-     "boolean[:, ::1], float64[::1], float64, boolean, float64[:, ::1], "
+     "(boolean, float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
+     "boolean[:, ::1], float64[::1], float64[:, :, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[::1], float64, boolean, float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
+     "boolean[:, ::1], float64[:, ::1], float64[:, ::1])",
+     2.62),
+    ('qp_kernels.exchange',
+     "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
+     "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
+     1.4),
+    ('kkt_kernels.kkt_reductions',
+     "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[:, ::1])",
-     3.17),
-    ('recursion_kernels.determined',
-     "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
-     "float64[:, :, ::1])",
-     1.37),
+     "boolean[:, ::1], boolean[:, ::1], float64, float64[::1])",
+     1.27),
     ('recursion_kernels.prepare',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, ::1], boolean, float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1])",
-     1.36),
-    ('qp_kernels.exchange',
-     "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
-     "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
-     "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
-     1.24),
-    ('kkt_kernels.kkt_reductions',
-     "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
+     1.15),
+    ('recursion_kernels.determined',
+     "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
+     "float64[:, :, ::1])",
+     1.11),
+    ('step_kernels.full_step_into',
+     "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-     "boolean[:, ::1], boolean[:, ::1], float64, float64[::1])",
-     1.03),
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], boolean[:, ::1], boolean[:, ::1])",
+     1.07),
     ('recursion_kernels.forward',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
      "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1])",
-     1.0),
+     1.04),
     ('qp_kernels.multiplier_gradients',
      "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1])",
-     0.64),
-    ('qp_kernels._remember',
-     "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
-     0.41),
+     0.63),
     ('recursion_kernels.setup',
      "(boolean[:, ::1], boolean[:, ::1], float64[:, ::1], float64[:, ::1], boolean, "
      "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], boolean[::1], "
      "int8[::1])",
-     0.39),
+     0.4),
     ('step_kernels.abs_maxima',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
      0.3),
+    ('qp_kernels._remember',
+     "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
+     0.29),
+    ('step_kernels.zero_off_working_set',
+     "(float64[:, ::1], boolean[:, ::1])",
+     0.15),
 )
 
 

@@ -100,8 +100,10 @@ class WarmUpReport:
         them).
     here
         Engine kernels compiled (or loaded) in the caller: its share of the table (the
-        rows it claimed after its model builds), and the back-propagated
-        stage kernels when a problem can need them (:func:`can_back_propagate`).
+        rows it claimed after its model builds), the child's rows loaded from the disk
+        cache once the child is done (every row in the ``"cached"`` mode), and the
+        back-propagated stage kernels when a problem can need them
+        (:func:`can_back_propagate`).
     engine_import_seconds, engine_problem_seconds
         Of ``engine_seconds``: the child's interpreter start and imports, and building a
         problem (0: the child compiles from the signature table, without a problem; the
@@ -287,6 +289,18 @@ def _check_timeout(timeout: Any, where: str) -> None:
         raise _invalid(f"{where}: timeout must be a positive number, got {timeout!r}")
 
 
+def _load_table() -> tuple[str, ...]:
+    """Every row of the engine signature table compiled or loaded in this process (from
+    numba's disk cache: 20-60 ms per kernel in a fresh process, nothing for a row already
+    here), so that no first call of an engine kernel -- e.g. the first QP of an MPC loop
+    -- loads one inside a timed step; the kernels' names, sorted.  A row that fails is
+    left to its first call (the child's or the caller's share already reported it)."""
+    from .engine_signatures import SIGNATURES, compile_entries
+
+    compiled, loaded, _ = compile_entries(SIGNATURES)
+    return tuple(sorted(set(compiled + loaded)))
+
+
 def can_back_propagate(problem: Any) -> bool:
     """True when a working set of ``problem`` can hold more rows at one stage than it has
     inputs, so that its recursion meets back-propagated stages (Remark 2.1.7): state rows
@@ -452,11 +466,14 @@ class EngineWarmUp:
             self._stop()
             raise
         if self.proc is None:
-            return WarmUpReport(self.mode, model_seconds=model_seconds,
+            here = _load_table() if self.mode == "cached" else ()
+            return WarmUpReport(self.mode, model_seconds=model_seconds, here=here,
                                 seconds=time.perf_counter() - self.t0)
         got = _child_result(self.proc, timeout)
         self.proc = None
         self._drop_claims()
+        if "error" not in got:  # the child's rows, from the disk cache into this process
+            parent += tuple(n for n in _load_table() if n not in parent)
         ended = float(got.get("ended", time.time()))
         common: dict[str, Any] = {"engine_seconds": max(0.0, ended - self.started),
                                   "engine_cpu_seconds": float(got.get("cpu_seconds", 0.0)),
@@ -511,9 +528,12 @@ def warm_up(*problems: Any, engine: str = "auto", timeout: float = 900.0) -> War
     """Compile the engine's kernels in a child process while this one builds the models'.
 
     After the call, a solve of any of ``problems`` compiles nothing: its model kernels
-    are built here, the engine kernels sit in numba's disk cache (written by the child)
-    and load at the first solve.  With the compiled path off it does nothing.  The same
-    as ``EngineWarmUp.start(engine).finish(*problems, timeout=timeout)``; start the
+    are built here, the engine kernels of the signature table are in numba's disk cache
+    (written by the child) and loaded into this process (also when an earlier warm-up
+    compiled them: ``"cached"``), so that no kernel loads inside a timed step -- the
+    first QP step of an MPC loop would otherwise pay 20-60 ms per kernel.  With the
+    compiled path off it does nothing.  The same as
+    ``EngineWarmUp.start(engine).finish(*problems, timeout=timeout)``; start the
     :class:`EngineWarmUp` before building the problems to overlap their tracing too.
 
     Parameters
