@@ -255,3 +255,56 @@ def scipy_single_shooting(ocp, x0, u_guess):
                  constraints=[{"type": "ineq", "fun": cons}],
                  options={"ftol": 1e-13, "maxiter": 500})
     return r.x.reshape(N, nu), r
+
+
+#: the fields of a Linearization that are arrays
+LINEARIZATION_FIELDS = ("F", "L", "C", "fx", "fu", "Lx", "Lu", "Cx", "Cu", "Hxx", "Hxu", "Huu",
+                        "Cb", "Cbx", "Phix", "Sxx_N", "Hu", "hx", "defect")
+
+
+def discrete_ocp(N: int = 4):
+    """Discrete dynamics, nu = 2, mixed and state constraints (the ``lin_full`` driver)."""
+    from controllers.nmpc import OptimalControlProblem
+
+    return OptimalControlProblem(
+        2, 2, N,
+        dynamics=lambda x, u: np.array([x[0] + 0.1 * x[1] * u[1],
+                                        0.9 * x[1] + 0.2 * ops.sin(x[0]) + u[0]]),
+        stage_cost=lambda x, u: x @ x + u[0] ** 2 + 0.5 * u[1] ** 2 + x[0] * u[1],
+        terminal_cost=lambda x: 2.0 * x @ x + ops.cos(x[1]),
+        constraints=lambda x, u: np.array([u[0] - 1.0, x[0] * u[1] - 0.5]),
+        state_constraints=lambda x: np.array([x[1] ** 2 - 1.0]),
+    )
+
+
+def discrete_unconstrained_ocp(N: int = 4):
+    """Discrete dynamics without any constraints (nc = ncs = 0)."""
+    from controllers.nmpc import OptimalControlProblem
+
+    return OptimalControlProblem(
+        1, 1, N, dynamics=lambda x, u: np.array([x[0] + 0.1 * ops.tanh(u[0])]),
+        stage_cost=lambda x, u: x[0] ** 2 + u[0] ** 2, terminal_cost=lambda x: x[0] ** 4,
+    )
+
+
+def rk4_substeps_ocp(N: int = 5):
+    """RK4 with 2 sub-steps and two state rows, no mixed constraint (nc = 0)."""
+    from controllers.nmpc import OptimalControlProblem
+
+    return OptimalControlProblem.from_continuous(
+        2, 1, N, lambda x, u: np.array([x[1], -ops.sin(x[0]) + u[0] * x[1]]),
+        stage_cost=lambda x, u: x @ x + 0.1 * u[0] ** 2,
+        terminal_cost=lambda x: 5.0 * x @ x,
+        state_constraints=lambda x: np.array([x[0] * x[1] - 1.0, -x[0] - 2.0]),
+        dt=0.2, method="rk4", substeps=2,
+    )
+
+
+def random_point(ocp, seed, scale=1.0):
+    """A random (x, u, λ, μ ≥ 0, μ̄ ≥ 0) of ``ocp``'s shapes (states and inputs scaled by
+    ``scale``), for evaluating a linearisation away from any solution."""
+    rng = np.random.default_rng(seed)
+    N, nx, nu, nc, ncs = ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs
+    return (scale * 0.5 * rng.standard_normal((N + 1, nx)),
+            scale * 0.5 * rng.standard_normal((N, nu)), rng.standard_normal((N + 1, nx)),
+            np.abs(rng.standard_normal((N, nc))), np.abs(rng.standard_normal((N + 1, ncs))))

@@ -65,11 +65,32 @@ class BackPropagation:
         BackPropagation
             With ``pmax = nc + nx + ncs`` rows per stage; O(N pmax (n + m)).
         """
+        (bpf, bpg, ch, worst), (bpi, status) = cls.shapes(N, nx, nu, nc, ncs)
+        return cls(np.zeros(bpf), np.zeros(bpg), np.zeros(ch), np.zeros(bpi, np.int64),
+                   np.zeros(status, np.int64), np.zeros(worst))
+
+    @staticmethod
+    def shapes(N: int, nx: int, nu: int, nc: int, ncs: int
+               ) -> tuple[tuple[tuple[int, ...], ...], tuple[tuple[int, ...], ...]]:
+        """The buffers' shapes: the one statement of their layout.
+
+        Parameters
+        ----------
+        N : int
+            Horizon.
+        nx, nu, nc, ncs : int
+            State, input, mixed-row and state-row dimensions.
+
+        Returns
+        -------
+        tuple
+            ``((BPF, BPG, CH, worst), (BPI, status))``: the shapes of the float64 and of
+            the int64 buffers, with ``pmax = nc + nx + ncs`` rows per stage; O(1).
+        """
         n1 = nx + 1
         pmax = nc + nx + ncs
-        BPI = np.zeros((N + 1, 5 + pmax), np.int64)
-        return cls(np.zeros((N + 1, pmax, n1 + nx + nu)), np.zeros((N, nu, nu + 2 * n1)),
-                   np.zeros((N + 1, nx, n1)), BPI, np.zeros(2, np.int64), np.zeros(1))
+        return (((N + 1, pmax, n1 + nx + nu), (N, nu, nu + 2 * n1), (N + 1, nx, n1), (1,)),
+                ((N + 1, 5 + pmax), (2,)))
 
     def sent_rows(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         r""":math:`(\hat C_x(k), \hat c(k))`: the rows stage k sends to k-1 (k = N: the

@@ -173,8 +173,9 @@ class Factorization:
     K, kff
         Gains :math:`K^*(k)` (N, nu, nx) and affine parts k(k) (N, nu) ((2.47), (2.76)).
     Sa
-        Augmented value functions :math:`[[S(k), T(k)], [T(k)^T, 0]]`, (N, nx+1, nx+1)
-        ((2.26), (2.77)).
+        Augmented value functions :math:`[[S(k), T(k)], [T(k)^T, \cdot]]`, (N, nx+1,
+        nx+1) ((2.26), (2.77)); the corner entry is read by nobody (0 on the NumPy path,
+        the value function's constant on the compiled path).
     Zuu
         :math:`Z_{uu}(k)` (2.25), (N, nu, nu).
     tau
