@@ -27,3 +27,14 @@ def time_call(fn: Callable[[], object], repeats: int) -> tuple[float, float, obj
         out = fn()
         ts.append(time.perf_counter() - t0)
     return float(np.median(ts)), float(np.percentile(ts, 95)), out
+
+
+def fastest(fn: Callable[[], object], n: int) -> float:
+    """The shortest of ``n`` timed calls of ``fn``, in seconds (a per-call cost without the
+    machine's noise; ``fn`` must not change what the next call does)."""
+    best = np.inf
+    for _ in range(n):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return float(best)

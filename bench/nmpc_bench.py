@@ -1,6 +1,8 @@
 """Benchmark of the chapter-2 NMPC solvers (InPA-SQP vs active-set SQP, N scaling, CasADi).
 
-Run ``python bench/nmpc_bench.py`` (add ``--quick`` for fewer steps).  Prints markdown
+Run ``python bench/nmpc_bench.py`` (add ``--quick`` for fewer steps; the N = 20 loop,
+issue 18's ratio target, keeps its 40 steps: a 15-step median falls in the swing-up
+transient and moved between 0.53 and 0.91 of sqpmethod across runs).  Prints markdown
 tables: per-step time (median, p95), iterations and ‖Λ‖ at exit for InPA-SQP and
 ActiveSetSQP on the same formulation with the same shifted warm start (SQP: inputs
 rolled out from the measured state, no NE correction), time per iteration versus N
@@ -335,11 +337,16 @@ def _ship_peers(r: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
+def _pendulum_steps(N: int, quick: bool) -> int:
+    """Closed-loop steps of the pendulum rows: 40, or 15 in quick mode except at N = 20."""
+    return 15 if quick and N != 20 else 40
+
+
 def run(quick: bool = False) -> list[dict[str, Any]]:
     """Benchmark rows for ``python -m bench`` (see the module docstring)."""
-    steps = 15 if quick else 40
     rows: list[dict[str, Any]] = []
     for N in PENDULUM_N:
+        steps = _pendulum_steps(N, quick)
         r, casadi = pendulum_comparison(N, steps)
         case = f"pendulum MPC step N={N}"
         loop = _loop_rows(case, r)
@@ -383,7 +390,6 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     quick = "--quick" in argv
-    steps = 15 if quick else 40
     print("## InPA-SQP vs active-set SQP (same formulation, tol 1e-6 on ||Lambda||)\n")
     print(f"compiled kernels (numba): {'on' if compiled.enabled() else 'off'}\n")
     print("Both methods start from the same off-line k = 0 solution; SQP gets the shifted "
@@ -394,7 +400,7 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|---|---|---|---|")
     ratios: dict[str, dict[str, float | None]] = {}
     for N in PENDULUM_N:
-        r, casadi = pendulum_comparison(N, steps)
+        r, casadi = pendulum_comparison(N, _pendulum_steps(N, quick))
         for m in ("InPASQP", "ActiveSetSQP"):
             print(_row(f"pendulum N={N} {m}", r[m]))
         t_inpa = float(np.median(r["InPASQP"]["times"]))

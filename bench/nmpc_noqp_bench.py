@@ -28,8 +28,10 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from bench._nmpc_warm import warm_kernels
+from bench._timing import fastest
 from controllers.nmpc import InPASQP, OptimalControlProblem, compiled
 from controllers.nmpc.engine import sqp as sqp_module
+from controllers.nmpc.engine.iterate import model_step
 from controllers.nmpc.engine.mpc_start import shifted_start
 
 A = np.array([[1.05, 0.1, 0.0], [0.0, 0.98, 0.1], [0.02, 0.0, 0.9]])
@@ -45,14 +47,6 @@ def _lq_problem(N: int) -> OptimalControlProblem:
         lambda x: x @ P @ x)
 
 
-def _fastest(f: Any, n: int) -> float:
-    best = np.inf
-    for _ in range(n):
-        t = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - t)
-    return float(best)
-
 
 def _parts(solver: InPASQP, x: np.ndarray, n: int) -> dict[str, float]:
     """Seconds of the parts of one no-QP step at the solver's stored solution (minimum of
@@ -63,11 +57,12 @@ def _parts(solver: InPASQP, x: np.ndarray, n: int) -> dict[str, float]:
     m = ocp.model
     parts = {
         "step": lambda: _restore_after(solver, lambda: solver.step(x)),
-        "shift": lambda: shifted_start(solver, last),
-        "shift+NE": lambda: solver._prepare_step(x, shifted_start(solver, last), True),
+        # what step runs before its iteration: the shift and the NE correction (one
+        # kernel call after the model evaluations on the compiled path)
+        "start": lambda: solver._start_step(x, last, True),
         "model.linearize": lambda: ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub,
                                                  second_order=False),
-        "model.shift": lambda: (m.dynamics_point(last.x[-1], last.u[-1]),
+        "model.shift": lambda: (model_step(ocp, last.x[-1], last.u[-1]),
                                 m.terminal_full(last.x[-1:])),
         "model.ne": lambda: (m.stage_constraints(it.x[:-1], it.u) if ocp.nc else None,
                              m.state_values(it.x) if ocp.ncs else None),
@@ -75,7 +70,7 @@ def _parts(solver: InPASQP, x: np.ndarray, n: int) -> dict[str, float]:
 
     @compiled.pinned
     def run() -> dict[str, float]:
-        return {k: _fastest(f, n) for k, f in parts.items()}
+        return {k: fastest(f, n) for k, f in parts.items()}
 
     return run()
 
@@ -96,8 +91,8 @@ def _note(p: dict[str, float], qps: int) -> str:
     return (f"one step {us['step']:.0f} us = model {model:.0f} us (linearize "
             f"{us['model.linearize']:.0f}, shift's f and Phi_x {us['model.shift']:.0f}, NE "
             f"ratio-test constraints {us['model.ne']:.0f}) + engine {us['step'] - model:.0f} "
-            f"us (shift {us['shift'] - us['model.shift']:.0f}, NE "
-            f"{us['shift+NE'] - us['shift'] - us['model.ne']:.0f}, KKT test, result); "
+            f"us (shift and NE correction "
+            f"{us['start'] - us['model.shift'] - us['model.ne']:.0f}, KKT test, result); "
             f"{qps} QP solves in the timed steps; target <= 30 us")
 
 
