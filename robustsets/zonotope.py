@@ -12,16 +12,21 @@ The exact polytope of a zonotope has up to ``2·C(p, n−1)`` facets and is form
 Zonotopes are immutable values, like :class:`~robustsets.polytope.Polytope`; every
 operation returns a new set.  ``==`` is set equality (decided without an LP for two
 zonotopes: a zonotope determines its merged, sign-normalised generator multiset).
+
+The class keeps the public methods, which check their arguments and state the
+mathematics; the operators (``+``, ``-``, ``@``, ``*``, ``==``) are the mixin
+:mod:`robustsets._zonotope_algebra`, and the algorithms on the arrays are
+:mod:`robustsets._zonotope_conversion` and :mod:`robustsets._zonotope_geometry`.
 """
 
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any
 
 import numpy as np
 
+from ._zonotope_algebra import ZonotopeAlgebra
 from ._zonotope_conversion import low_dim_vertices, reduced_generators, zonotope_hrep
 from ._zonotope_geometry import (
     contained_points,
@@ -48,11 +53,7 @@ REDUCTION_METHODS = ("girard", "pca")
 _SCHEMA_VERSION = 1
 
 
-def _is_vector_like(x: Any) -> bool:
-    return isinstance(x, (np.ndarray, list, tuple, numbers.Real))
-
-
-class Zonotope:
+class Zonotope(ZonotopeAlgebra):
     r"""Zonotope ``Z = {c + G ξ : ‖ξ‖_∞ <= 1} ⊂ R^n`` (immutable).
 
     Parameters
@@ -353,62 +354,6 @@ class Zonotope:
         return bool(self.contains(x))
 
     # ------------------------------------------------------------------ set algebra
-    def __add__(self, other: Any) -> Any:
-        if isinstance(other, Zonotope):
-            check_dims("minkowski_sum", ("Z", self.dim), ("other", other.dim))
-            return Zonotope._trusted(self._c + other._c, np.hstack([self._G, other._G]),
-                                     self._tol)
-        if isinstance(other, Polytope):
-            check_dims("minkowski_sum", ("Z", self.dim), ("P", other.dim))
-            return other + self.to_polytope()
-        if _is_vector_like(other):
-            v = as_vector("other", other, size=self.dim)
-            return Zonotope._trusted(self._c + v, self._G, self._tol)
-        return NotImplemented
-
-    __radd__ = __add__
-
-    def __sub__(self, other: Any) -> Any:
-        if isinstance(other, (Zonotope, Polytope)):
-            check_dims("pontryagin_difference", ("Z", self.dim), ("other", other.dim))
-            from .operations import pontryagin_difference
-            return pontryagin_difference(self.to_polytope(), other)
-        if _is_vector_like(other):
-            v = as_vector("other", other, size=self.dim)
-            return Zonotope._trusted(self._c - v, self._G, self._tol)
-        return NotImplemented
-
-    def __rsub__(self, other: Any) -> Any:
-        if isinstance(other, Polytope):
-            check_dims("pontryagin_difference", ("P", other.dim), ("Z", self.dim))
-            from .operations import pontryagin_difference
-            return pontryagin_difference(other, self)
-        return NotImplemented
-
-    def __rmatmul__(self, M: Any) -> Any:
-        if not _is_vector_like(M) or isinstance(M, numbers.Real):
-            return NotImplemented
-        M = as_matrix("M", M, cols=self.dim)
-        return Zonotope._trusted(M @ self._c, M @ self._G, self._tol)
-
-    def __matmul__(self, M: Any) -> Any:
-        raise TypeError("Z @ M is not defined; use M @ Z for the image {M x : x in Z}")
-
-    def __mul__(self, s: Any) -> Any:
-        if isinstance(s, np.ndarray) and s.ndim == 0:
-            s = float(s)
-        if not isinstance(s, numbers.Real) or isinstance(s, bool):
-            return NotImplemented
-        s = float(s)
-        if not math.isfinite(s):
-            raise InvalidInputError(f"scale: s must be finite; got {s}")
-        return Zonotope._trusted(s * self._c, s * self._G, self._tol)
-
-    __rmul__ = __mul__
-
-    def __neg__(self) -> Zonotope:
-        return Zonotope._trusted(-self._c, self._G, self._tol)
-
     def linear_map(self, M: Any) -> Zonotope:
         """Image ``{M x : x ∈ Z} = Zonotope(M c, M G)``.
 
