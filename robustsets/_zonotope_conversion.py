@@ -3,12 +3,15 @@
 The algorithms behind :meth:`Zonotope.reduce <robustsets.zonotope.Zonotope.reduce>`
 (Girard's and the PCA box of the removed generators), :meth:`Zonotope.to_polytope
 <robustsets.zonotope.Zonotope.to_polytope>` (the facets of a zonotope from its
-generators) and :attr:`Zonotope.vertices <robustsets.zonotope.Zonotope.vertices>` in
-affine dimension up to 2 (the angular walk).  The methods check the arguments, state the
-mathematics and costs, and build the result objects; these functions take the centre
-``c`` (n,), the generators ``G`` (n, p) and the tolerance.
+generators), :attr:`Zonotope.vertices <robustsets.zonotope.Zonotope.vertices>` in
+affine dimension up to 2 (the angular walk) and :meth:`Zonotope.from_polytope
+<robustsets.zonotope.Zonotope.from_polytope>` (centre and generators of a parallelotope).
+The methods check the arguments, state the mathematics and costs, and build the result
+objects; these functions take the centre ``c`` (n,), the generators ``G`` (n, p) (or
+the Polytope) and the tolerance.
 
-Siblings: :mod:`robustsets.zonotope` (the value type) and
+Siblings: :mod:`robustsets.zonotope` (the value type),
+:mod:`robustsets._zonotope_algebra` (its operators) and
 :mod:`robustsets._zonotope_geometry` (range bases, merging of parallel generators, facet
 normals, parallelotopes).
 """
@@ -16,14 +19,25 @@ normals, parallelotopes).
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._zonotope_geometry import complement, facet_normals, merge_parallel, range_basis
-from .errors import InvalidInputError
+from ._zonotope_geometry import (
+    complement,
+    facet_normals,
+    merge_parallel,
+    parallelotope,
+    range_basis,
+)
+from .errors import EmptySetError, InvalidInputError
 from .tolerance import Tolerance
 
-__all__ = ["reduced_generators", "zonotope_hrep", "low_dim_vertices"]
+if TYPE_CHECKING:
+    from .polytope import Polytope
+
+__all__ = ["reduced_generators", "zonotope_hrep", "low_dim_vertices",
+           "parallelotope_generators"]
 
 
 def reduced_generators(G: np.ndarray, order: float, method: str, tol: Tolerance
@@ -111,3 +125,31 @@ def low_dim_vertices(c: np.ndarray, G: np.ndarray, tol: Tolerance) -> np.ndarray
         pts = start[:, None] + np.hstack([np.zeros((2, 1)), steps[:, :-1]])
         return c + (Q @ pts).T
     return None
+
+
+def parallelotope_generators(P: Polytope, t: Tolerance) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (n,) and generators (n, p) of a parallelotope P (see ``Zonotope.from_polytope``).
+
+    The stored inequalities are tried first, the minimal H-form only when they are not
+    a parallelotope.  ``P`` being a Polytope is checked by the caller.  Raises
+    EmptySetError for an empty P and InvalidInputError when P is not a full-dimensional
+    box or parallelotope.
+    """
+    for minimal in (False, True):
+        if not minimal and not P.has_hrep:
+            continue
+        if minimal and P.is_empty:     # the stored rows of a parallelotope need no test
+            raise EmptySetError("from_polytope: P is empty")
+        A, b, Aeq, _ = P.hrep(minimal=minimal)    # the minimal form only if needed
+        if Aeq.shape[0]:
+            continue
+        got = parallelotope(A, b, t)
+        if got is not None:
+            N, lo, up = got
+            Ninv = np.linalg.inv(N)
+            half = 0.5 * (up - lo)
+            keep = half > t.zero
+            return Ninv @ (0.5 * (lo + up)), (Ninv * half)[:, keep]
+    raise InvalidInputError(
+        "from_polytope: P is not a full-dimensional box or parallelotope "
+        "(2n facets in opposite pairs); only those are zonotopes in general")

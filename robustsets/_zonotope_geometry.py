@@ -1,12 +1,15 @@
 """Geometry kernels of :class:`~robustsets.zonotope.Zonotope` (arrays in, arrays out).
 
-Range bases, merging of parallel generators, the equality test of generator multisets,
-membership by the ℓ1-distance LP, facet normals of a full-dimensional zonotope, and
-recognition of parallelotopes among H-descriptions.  Everything is exact up to floating
-point; thresholds come from the :class:`~robustsets.tolerance.Tolerance`.
+Range bases, merging of parallel generators, the equality test of two zonotopes (centres
+and generator multisets), membership by the ℓ1-distance LP, facet normals of a
+full-dimensional zonotope, and recognition of parallelotopes among H-descriptions.
+Everything is exact up to floating point; thresholds come from the
+:class:`~robustsets.tolerance.Tolerance`.
 
-Siblings: :mod:`robustsets.zonotope` (the value type, whose methods call these kernels)
-and :mod:`robustsets._zonotope_conversion` (order reduction, H-form and vertices).
+Siblings: :mod:`robustsets.zonotope` (the value type, whose methods call these kernels),
+:mod:`robustsets._zonotope_algebra` (its operators) and
+:mod:`robustsets._zonotope_conversion` (order reduction, H-form, vertices, parallelotope
+generators).
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from .lp import LinearProgram
 from .tolerance import Tolerance
 
 __all__ = ["range_basis", "complement", "merge_parallel", "same_generators",
-           "contained_points", "facet_normals", "parallelotope"]
+           "same_zonotope", "contained_points", "facet_normals", "parallelotope"]
 
 
 def range_basis(G: np.ndarray, tol: Tolerance) -> np.ndarray:
@@ -90,6 +93,22 @@ def same_generators(G1: np.ndarray, G2: np.ndarray, tol: Tolerance, atol: float)
             return False
         free[j] = False
     return True
+
+
+def same_zonotope(c1: np.ndarray, G1: np.ndarray, c2: np.ndarray, G2: np.ndarray,
+                  tol: Tolerance) -> bool:
+    """Whether ``c1 ⊕ G1 [−1, 1]^p`` and ``c2 ⊕ G2 [−1, 1]^q`` are equal (see ``Zonotope.equals``).
+
+    The margin is ``tol.equality · max(1, ‖c1‖_∞, max |G1_ij|)`` (scaled to the first
+    zonotope); the centres must agree within it, then the generators by
+    :func:`same_generators`.  O(p² n), no LP.
+    """
+    scale = max(1.0, float(np.max(np.abs(c1), initial=0.0)),
+                float(np.max(np.abs(G1), initial=0.0)))
+    atol = tol.equality * scale
+    if not np.allclose(c1, c2, rtol=0.0, atol=atol):
+        return False
+    return same_generators(G1, G2, tol, atol)
 
 
 def contained_points(c: np.ndarray, G: np.ndarray, X: np.ndarray, t: Tolerance

@@ -27,15 +27,19 @@ from typing import Any
 import numpy as np
 
 from ._zonotope_algebra import ZonotopeAlgebra
-from ._zonotope_conversion import low_dim_vertices, reduced_generators, zonotope_hrep
+from ._zonotope_conversion import (
+    low_dim_vertices,
+    parallelotope_generators,
+    reduced_generators,
+    zonotope_hrep,
+)
 from ._zonotope_geometry import (
     contained_points,
     merge_parallel,
-    parallelotope,
     range_basis,
-    same_generators,
+    same_zonotope,
 )
-from .errors import EmptySetError, InvalidInputError
+from .errors import InvalidInputError
 from .io import zonotope_from_dict
 from .polytope import Polytope
 from .tolerance import Tolerance, resolve
@@ -179,24 +183,8 @@ class Zonotope(ZonotopeAlgebra):
             raise InvalidInputError(
                 f"from_polytope: P must be a Polytope; got {type(P).__name__}")
         t = resolve(tolerance) if tolerance is not None else P.tolerance
-        for minimal in (False, True):
-            if not minimal and not P.has_hrep:
-                continue
-            if minimal and P.is_empty:     # the stored rows of a parallelotope need no test
-                raise EmptySetError("from_polytope: P is empty")
-            A, b, Aeq, _ = P.hrep(minimal=minimal)    # the minimal form only if needed
-            if Aeq.shape[0]:
-                continue
-            got = parallelotope(A, b, t)
-            if got is not None:
-                N, lo, up = got
-                Ninv = np.linalg.inv(N)
-                half = 0.5 * (up - lo)
-                keep = half > t.zero
-                return cls(Ninv @ (0.5 * (lo + up)), (Ninv * half)[:, keep], tolerance=t)
-        raise InvalidInputError(
-            "from_polytope: P is not a full-dimensional box or parallelotope "
-            "(2n facets in opposite pairs); only those are zonotopes in general")
+        c, G = parallelotope_generators(P, t)
+        return cls(c, G, tolerance=t)
 
     # ------------------------------------------------------------------ data
     @property
@@ -417,22 +405,7 @@ class Zonotope(ZonotopeAlgebra):
             raise InvalidInputError(
                 f"equals: other must be a Zonotope or Polytope; got {type(other).__name__}")
         check_dims("equals", ("Z", self.dim), ("other", other.dim))
-        scale = max(1.0, float(np.max(np.abs(self._c), initial=0.0)),
-                    float(np.max(np.abs(self._G), initial=0.0)))
-        atol = t.equality * scale
-        if not np.allclose(self._c, other._c, rtol=0.0, atol=atol):
-            return False
-        return same_generators(self._G, other._G, t, atol)
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, (Zonotope, Polytope)):
-            return NotImplemented
-        return other.dim == self.dim and self.equals(other)
-
-    def __ne__(self, other: object) -> bool:
-        if not isinstance(other, (Zonotope, Polytope)):
-            return NotImplemented
-        return not self == other
+        return same_zonotope(self._c, self._G, other._c, other._G, t)
 
     # ------------------------------------------------------------------ reduction
     def reduce(self, order: float, *, method: str = "girard") -> Zonotope:
