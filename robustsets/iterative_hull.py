@@ -286,10 +286,10 @@ def _shadow_points(oracle: HullOracle, tol: Tolerance, eps_of
     ``(Z, a, β, vertex indices)``, or None.
 
     The image is the convex hull of the returned points (the walk certifies the support
-    function in every direction, see :meth:`DenseSimplex.shadow`).  None when the walk
-    does not apply (see :meth:`LinearProgram.shadow_vertices`) or the points do not
-    span a polygon of width above the LP accuracy ``ε`` (a flat image goes through the
-    affine-hull step instead)."""
+    function in every direction, see :func:`robustsets._simplex_shadow.shadow_walk`).
+    None when the walk does not apply (see :meth:`LinearProgram.shadow_vertices`) or the
+    points do not span a polygon of width above the LP accuracy ``ε`` (a flat image goes
+    through the affine-hull step instead)."""
     L = oracle.L
     X = oracle.lp.shadow_vertices(L[0], L[1])
     if X is None:

@@ -40,7 +40,8 @@ HiGHS status is mapped explicitly (optimal, infeasible, unbounded; anything else
 :class:`~robustsets.errors.SolverError`).
 
 :meth:`LinearProgram.shadow_vertices` exposes the dense simplex's shadow-vertex walk
-(2-D images of the feasible set, used by projection to 2-D).
+(:mod:`robustsets._simplex_shadow`: 2-D images of the feasible set, used by projection
+to 2-D).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ import numpy as np
 
 from ._simplex import DenseSimplex
 from ._simplex_batch import maximize_batch as _dense_batch
+from ._simplex_shadow import shadow_walk as _dense_shadow
 from .errors import NumericalError, SolverError
 from .tolerance import Tolerance, resolve
 from .validation import tolerance_argument
@@ -270,13 +272,14 @@ class LinearProgram:
 
         Notes
         -----
-        The shadow-vertex walk of the dense simplex (:meth:`DenseSimplex.shadow`): the
-        rows returned are feasible points (checked like every LP answer) whose images
-        ``(c1·x, c2·x)`` are the vertices of the 2-D image of the feasible set, in
-        angular order.  The walk certifies the support function in every direction, so
-        the 2-D image is the convex hull of the images of these points.  None when the
-        dense simplex does not apply or cannot finish or certify (unbounded or
-        infeasible system, pivot cap, failed check); callers then use LPs.
+        The shadow-vertex walk of the dense simplex
+        (:func:`~robustsets._simplex_shadow.shadow_walk`): the rows returned are feasible
+        points (checked like every LP answer) whose images ``(c1·x, c2·x)`` are the
+        vertices of the 2-D image of the feasible set, in angular order.  The walk
+        certifies the support function in every direction, so the 2-D image is the
+        convex hull of the images of these points.  None when the dense simplex does not
+        apply or cannot finish or certify (unbounded or infeasible system, pivot cap,
+        failed check); callers then use LPs.
         """
         fast = self._fast
         if fast is None or not fast.usable:
@@ -284,7 +287,7 @@ class LinearProgram:
         c1 = np.asarray(c1, dtype=float).reshape(self.n)
         c2 = np.asarray(c2, dtype=float).reshape(self.n)
         N = self._N
-        Z = fast.shadow(c1 if N is None else c1 @ N, c2 if N is None else c2 @ N)
+        Z = _dense_shadow(fast, c1 if N is None else c1 @ N, c2 if N is None else c2 @ N)
         if Z is None:
             return None
         X = Z if N is None else self._x0 + Z @ N.T
