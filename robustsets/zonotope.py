@@ -12,25 +12,34 @@ The exact polytope of a zonotope has up to ``2·C(p, n−1)`` facets and is form
 Zonotopes are immutable values, like :class:`~robustsets.polytope.Polytope`; every
 operation returns a new set.  ``==`` is set equality (decided without an LP for two
 zonotopes: a zonotope determines its merged, sign-normalised generator multiset).
+
+The class keeps the public methods, which check their arguments and state the
+mathematics; the operators (``+``, ``-``, ``@``, ``*``, ``==``) are the mixin
+:mod:`robustsets._zonotope_algebra`, and the algorithms on the arrays are
+:mod:`robustsets._zonotope_conversion` and :mod:`robustsets._zonotope_geometry`.
 """
 
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any
 
 import numpy as np
 
-from ._zonotope_conversion import low_dim_vertices, reduced_generators, zonotope_hrep
+from ._zonotope_algebra import ZonotopeAlgebra
+from ._zonotope_conversion import (
+    low_dim_vertices,
+    parallelotope_generators,
+    reduced_generators,
+    zonotope_hrep,
+)
 from ._zonotope_geometry import (
     contained_points,
     merge_parallel,
-    parallelotope,
     range_basis,
-    same_generators,
+    same_zonotope,
 )
-from .errors import EmptySetError, InvalidInputError
+from .errors import InvalidInputError
 from .io import zonotope_from_dict
 from .polytope import Polytope
 from .tolerance import Tolerance, resolve
@@ -48,11 +57,7 @@ REDUCTION_METHODS = ("girard", "pca")
 _SCHEMA_VERSION = 1
 
 
-def _is_vector_like(x: Any) -> bool:
-    return isinstance(x, (np.ndarray, list, tuple, numbers.Real))
-
-
-class Zonotope:
+class Zonotope(ZonotopeAlgebra):
     r"""Zonotope ``Z = {c + G ξ : ‖ξ‖_∞ <= 1} ⊂ R^n`` (immutable).
 
     Parameters
@@ -178,24 +183,8 @@ class Zonotope:
             raise InvalidInputError(
                 f"from_polytope: P must be a Polytope; got {type(P).__name__}")
         t = resolve(tolerance) if tolerance is not None else P.tolerance
-        for minimal in (False, True):
-            if not minimal and not P.has_hrep:
-                continue
-            if minimal and P.is_empty:     # the stored rows of a parallelotope need no test
-                raise EmptySetError("from_polytope: P is empty")
-            A, b, Aeq, _ = P.hrep(minimal=minimal)    # the minimal form only if needed
-            if Aeq.shape[0]:
-                continue
-            got = parallelotope(A, b, t)
-            if got is not None:
-                N, lo, up = got
-                Ninv = np.linalg.inv(N)
-                half = 0.5 * (up - lo)
-                keep = half > t.zero
-                return cls(Ninv @ (0.5 * (lo + up)), (Ninv * half)[:, keep], tolerance=t)
-        raise InvalidInputError(
-            "from_polytope: P is not a full-dimensional box or parallelotope "
-            "(2n facets in opposite pairs); only those are zonotopes in general")
+        c, G = parallelotope_generators(P, t)
+        return cls(c, G, tolerance=t)
 
     # ------------------------------------------------------------------ data
     @property
@@ -353,62 +342,6 @@ class Zonotope:
         return bool(self.contains(x))
 
     # ------------------------------------------------------------------ set algebra
-    def __add__(self, other: Any) -> Any:
-        if isinstance(other, Zonotope):
-            check_dims("minkowski_sum", ("Z", self.dim), ("other", other.dim))
-            return Zonotope._trusted(self._c + other._c, np.hstack([self._G, other._G]),
-                                     self._tol)
-        if isinstance(other, Polytope):
-            check_dims("minkowski_sum", ("Z", self.dim), ("P", other.dim))
-            return other + self.to_polytope()
-        if _is_vector_like(other):
-            v = as_vector("other", other, size=self.dim)
-            return Zonotope._trusted(self._c + v, self._G, self._tol)
-        return NotImplemented
-
-    __radd__ = __add__
-
-    def __sub__(self, other: Any) -> Any:
-        if isinstance(other, (Zonotope, Polytope)):
-            check_dims("pontryagin_difference", ("Z", self.dim), ("other", other.dim))
-            from .operations import pontryagin_difference
-            return pontryagin_difference(self.to_polytope(), other)
-        if _is_vector_like(other):
-            v = as_vector("other", other, size=self.dim)
-            return Zonotope._trusted(self._c - v, self._G, self._tol)
-        return NotImplemented
-
-    def __rsub__(self, other: Any) -> Any:
-        if isinstance(other, Polytope):
-            check_dims("pontryagin_difference", ("P", other.dim), ("Z", self.dim))
-            from .operations import pontryagin_difference
-            return pontryagin_difference(other, self)
-        return NotImplemented
-
-    def __rmatmul__(self, M: Any) -> Any:
-        if not _is_vector_like(M) or isinstance(M, numbers.Real):
-            return NotImplemented
-        M = as_matrix("M", M, cols=self.dim)
-        return Zonotope._trusted(M @ self._c, M @ self._G, self._tol)
-
-    def __matmul__(self, M: Any) -> Any:
-        raise TypeError("Z @ M is not defined; use M @ Z for the image {M x : x in Z}")
-
-    def __mul__(self, s: Any) -> Any:
-        if isinstance(s, np.ndarray) and s.ndim == 0:
-            s = float(s)
-        if not isinstance(s, numbers.Real) or isinstance(s, bool):
-            return NotImplemented
-        s = float(s)
-        if not math.isfinite(s):
-            raise InvalidInputError(f"scale: s must be finite; got {s}")
-        return Zonotope._trusted(s * self._c, s * self._G, self._tol)
-
-    __rmul__ = __mul__
-
-    def __neg__(self) -> Zonotope:
-        return Zonotope._trusted(-self._c, self._G, self._tol)
-
     def linear_map(self, M: Any) -> Zonotope:
         """Image ``{M x : x ∈ Z} = Zonotope(M c, M G)``.
 
@@ -472,22 +405,7 @@ class Zonotope:
             raise InvalidInputError(
                 f"equals: other must be a Zonotope or Polytope; got {type(other).__name__}")
         check_dims("equals", ("Z", self.dim), ("other", other.dim))
-        scale = max(1.0, float(np.max(np.abs(self._c), initial=0.0)),
-                    float(np.max(np.abs(self._G), initial=0.0)))
-        atol = t.equality * scale
-        if not np.allclose(self._c, other._c, rtol=0.0, atol=atol):
-            return False
-        return same_generators(self._G, other._G, t, atol)
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, (Zonotope, Polytope)):
-            return NotImplemented
-        return other.dim == self.dim and self.equals(other)
-
-    def __ne__(self, other: object) -> bool:
-        if not isinstance(other, (Zonotope, Polytope)):
-            return NotImplemented
-        return not self == other
+        return same_zonotope(self._c, self._G, other._c, other._G, t)
 
     # ------------------------------------------------------------------ reduction
     def reduce(self, order: float, *, method: str = "girard") -> Zonotope:
