@@ -51,8 +51,6 @@ import numpy as np
 
 from .tolerance import Tolerance
 
-_MIN = np.minimum.reduce  # without the ndarray.min wrapper (hot loop)
-
 __all__ = ["DenseSimplex", "REFACTOR", "DEGENERATE_SWITCH", "CACHE", "WARM_CAP"]
 
 #: pivots between two recomputations of the explicit basis inverse

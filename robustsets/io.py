@@ -253,7 +253,7 @@ def zonotope_from_dict(d: Any, where: str = "") -> Zonotope:
     FileFormatError
         A field is missing or malformed.
     """
-    from .zonotope import _SCHEMA_VERSION as ZONO_VERSION
+    from .zonotope import SCHEMA_VERSION as ZONO_VERSION
     from .zonotope import Zonotope
 
     if not isinstance(d, dict):

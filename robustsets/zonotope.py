@@ -45,7 +45,7 @@ from .polytope import Polytope
 from .tolerance import Tolerance, resolve
 from .validation import as_matrix, as_points, as_vector, check_choice, check_dims
 
-__all__ = ["Zonotope", "MAX_FACET_CANDIDATES", "REDUCTION_METHODS"]
+__all__ = ["Zonotope", "MAX_FACET_CANDIDATES", "REDUCTION_METHODS", "SCHEMA_VERSION"]
 
 #: :meth:`Zonotope.to_polytope` refuses (without ``force=True``) when the number of
 #: facet candidates ``C(p, r−1)`` (p merged generators, r = affine dimension) exceeds this
@@ -54,7 +54,8 @@ MAX_FACET_CANDIDATES = 20000
 #: the order-reduction methods of :meth:`Zonotope.reduce`
 REDUCTION_METHODS = ("girard", "pca")
 
-_SCHEMA_VERSION = 1
+#: version of the dictionary written by :meth:`Zonotope.to_dict`
+SCHEMA_VERSION = 1
 
 
 class Zonotope(ZonotopeAlgebra):
@@ -551,7 +552,7 @@ class Zonotope(ZonotopeAlgebra):
         -----
         O(n p); floats round-trip exactly through :func:`robustsets.save`.
         """
-        return {"type": "Zonotope", "schema_version": _SCHEMA_VERSION, "dim": self.dim,
+        return {"type": "Zonotope", "schema_version": SCHEMA_VERSION, "dim": self.dim,
                 "center": [float(x) for x in self._c],
                 "generators": [[float(x) for x in row] for row in self._G]}
 
