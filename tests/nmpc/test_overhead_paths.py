@@ -8,7 +8,7 @@ from nmpc_testlib import determined, random_eqp
 
 from controllers.nmpc import compiled
 from controllers.nmpc.engine.recursion import factorize, reference_factorize
-from controllers.nmpc.model.derivatives import _weighted_sum
+from controllers.nmpc.model.runge_kutta import _weighted_sum
 from robustsets.tolerance import DEFAULT
 
 
