@@ -2,6 +2,7 @@
 
 ``recursion``    EQP data, the backward run (factorisation) and the forward run (2.20)-(2.27)
 ``sqp``          the iterate, the active-set QP loop and the SQP iteration (2.2.1)
+``subproblem``   the QP of one SQP linearisation: data, options, convexified backward run
 ``inpa``         InPA-SQP (2.2.2) and its MPC step (2.2.3)
 ``ne``           neighboring-extremal updates and the path algorithm (2.1)
 ``multipliers``  co-states and Lagrange multipliers from a primal solution

@@ -34,9 +34,11 @@ stored solution; each result holds its own copies.  A first solve that converges
 without a QP (e.g. at a steady state) still leaves the gains of one backward run at its
 solution, so the next step gets its NE correction.
 
-Modules by role: this one holds the solver (options, ``solve``/``step``, the QP of one
-linearisation, the iteration ``_run``); the starts and the MPC shift are in
-:mod:`~controllers.nmpc.engine.mpc_start`, the merit and filter line searches in
+Modules by role: this one holds the solver (options, ``solve``/``step``, the iteration
+``_run``); the QP of one linearisation (its data, the options of the working-set loop,
+the backward run under the convexification rule) is the mixin
+:class:`~controllers.nmpc.engine.subproblem.QPSubproblem`, the starts and the MPC shift
+are in :mod:`~controllers.nmpc.engine.mpc_start`, the merit and filter line searches in
 :mod:`~controllers.nmpc.engine.line_search`, the LP step and the restoration phase in
 :mod:`~controllers.nmpc.engine.fallbacks`, the run's book-keeping in
 :mod:`~controllers.nmpc.engine.progress` and its result in
@@ -48,22 +50,19 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
-from robustsets.errors import (
-    InvalidInputError,
-    NumericalError,
-)
+from robustsets.errors import InvalidInputError
 from robustsets.tolerance import Tolerance, resolve
 from robustsets.validation import check_choice, tolerance_argument
 
 from .. import compiled
 from ..problem import Linearization, OptimalControlProblem
 from ..result import NMPCResult
-from .active_set import QPOptions, QPOutcome, _compiled_qp, solve_qp
-from .eqp import EQPData, build_eqp, project_hessians
+from .active_set import QPOutcome
+from .eqp import build_eqp, project_hessians
 from .fallbacks import lp_step, restoration_failure, restore
 from .globalization import InertiaCorrection
 from .initialization import INITIALIZATIONS
@@ -85,8 +84,9 @@ from .mpc_start import (
 )
 from .outcome import finish_run
 from .progress import Progress, record
-from .recursion import Factorization, StepSolution, factorize
+from .recursion import Factorization
 from .restoration import RestorationResult
+from .subproblem import QPSubproblem
 from .workspace import SQPWorkspace
 
 __all__ = ["ActiveSetSQP", "Iterate", "build_eqp", "project_hessians"]
@@ -102,7 +102,7 @@ def _count(name: str, value: Any) -> int:
     return value
 
 
-class ActiveSetSQP:
+class ActiveSetSQP(QPSubproblem):
     r"""Active-set SQP with the closed-form QP solution (2.74)-(2.78).
 
     Parameters
@@ -442,74 +442,6 @@ class ActiveSetSQP:
             return np.inf, np.inf
         return J, viol
 
-    # ------------------------------------------------------------------ the QP
-    def _qp_data(self, lin: Linearization, it: Iterate) -> EQPData:
-        """QP data (2.75)/(2.79) whose gradient omits the inequality multipliers.
-
-        H_u and the x-stationarity terms are taken without C_u^T μ, C_x^T μ and
-        C̄_x^T μ̄, so the multipliers returned by the recursion are the QP's own (total)
-        multipliers of the working set, whatever the working set is; λ stays an
-        increment.  The Hessians keep the current multipliers.
-        """
-        if compiled.enabled():  # the same terms in one kernel call (compiled/qp.py)
-            return build_eqp(lin, it, True,
-                             _compiled_qp().multiplier_gradients(lin, it.mu, it.mub))
-        data = build_eqp(lin, it)
-        hu = lin.Hu
-        hx = lin.hx
-        if self.ocp.nc and it.mu.any():
-            hu = hu - np.einsum("kij,ki->kj", lin.Cu, it.mu)
-            hx = hx.copy()
-            hx[1 : self.ocp.N] -= np.einsum("kij,ki->kj", lin.Cx[1:], it.mu[1:])
-        if self.ocp.ncs and it.mub[1:].any():
-            hx = hx.copy() if hx is lin.hx else hx
-            hx[1:] -= np.einsum("kij,ki->kj", lin.Cbx[1:], it.mub[1:])
-        data.hu = hu
-        data.hx = hx
-        return data
-
-    def _qp_options(self) -> QPOptions:
-        # (built again only when one of the attributes it reads changed)
-        key = (self.tol, self.tolerance, self.strategy, self.exchange_limit, self.multi_add,
-               self.multi_drop, self.block_tol, self.convexify)
-        kept = self.__dict__.get("_qp_options_kept")
-        if kept is not None and kept[0] == key:
-            return kept[1]  # type: ignore[no-any-return]
-        opts = QPOptions(tol=self.tol, tolerance=self.tolerance, strategy=self.strategy,
-                         exchange_limit=self.exchange_limit, multi_add=self.multi_add,
-                         multi_drop=self.multi_drop, block_tol=self.block_tol,
-                         compiled_exchange=self.convexify in ("auto", "none"),
-                         project_on_failure=self.convexify == "auto")
-        self.__dict__["_qp_options_kept"] = (key, opts)
-        return opts
-
-    def _qp(self, lin: Linearization, it: Iterate, x0: np.ndarray, budget: int) -> QPOutcome:
-        """The QP (2.75)/(2.79) at one linearisation, by the working-set loop."""
-        return solve_qp(self.ocp, lin, it, x0, self._qp_data(lin, it), budget,
-                        self._qp_options(), self._factorize)
-
-    def _factorize(self, data: EQPData, force_project: bool = False
-                   ) -> tuple[Factorization, bool]:
-        """Backward run under the convexification rule; returns (factorisation, projected)."""
-        mode, pol, reg = self.convexify, self.tolerance, self.regularization
-        if mode == "inertia":
-            return self._inertia.factorize(data, pol, reg), False
-        if mode in ("auto", "none") and not force_project:
-            try:
-                return factorize(data, pol, convexify=False, regularization=reg,
-                                 reuse=True), False
-            except NumericalError:
-                if mode == "none":
-                    raise
-        if mode == "reduced" and not force_project:
-            return factorize(data, pol, convexify=True, regularization=reg, reuse=True), False
-        # the projection depends on the Hessians only, the same for every solve of one
-        # QP: computed once per QP and kept with the QP's derived data
-        proj = data.cached(("projected", reg), lambda: project_hessians(data, reg))
-        fac = factorize(proj.with_working_set(data.Wc, data.Wb), pol, convexify=True,
-                        regularization=reg, reuse=True)
-        return fac, True
-
     # ------------------------------------------------------------------ the iteration
     def _linearization(self, it: Iterate, prog: Progress) -> Linearization:
         """The linearisation at the iterate (the one the line search made, if any)."""
@@ -547,13 +479,6 @@ class ActiveSetSQP:
                              ) -> tuple[str, str]:
         """(status, message) of a failed restoration (:func:`.fallbacks.restoration_failure`)."""
         return restoration_failure(self, rest, x0, max_iter)
-
-    def _qp_direction(self, it: Iterate, qp: QPOutcome) -> tuple[Direction, Direction]:
-        """(QP solution, primal-dual direction from the iterate) of a QP outcome."""
-        sol = cast(StepSolution, qp.sol)  # "optimal" and "budget" outcomes carry one
-        dx, du = qp.point if qp.point is not None else (sol.dx, sol.du)
-        full = Direction(dx, du, sol.dlam, sol.dmu, sol.dmub)
-        return full, Direction(dx, du, sol.dlam, sol.dmu - it.mu, sol.dmub - it.mub)
 
     #: one entry of the trace and the working-set change count (:func:`.progress.record`)
     _record = staticmethod(record)
@@ -635,21 +560,6 @@ class ActiveSetSQP:
                                           self.globalization == "merit")
         return self._finish(x0, it, lin, test if status == "converged" else None, status,
                             message, prog, time.perf_counter() - t_start)
-
-    def _solution_factorization(self, lin: Linearization, it: Iterate
-                                ) -> Factorization | None:
-        r"""The backward run (2.20)-(2.27) at a converged iterate that solved no QP.
-
-        The gains :math:`K^*(k)` (2.47) and :math:`S(k)` of the QP (2.75) at the solution
-        with its working set: the neighboring-extremal feedback of Theorem 2.1.2 that the
-        next MPC step's shift and NE correction use (section 2.2.3).  None when the
-        factorisation fails (a non-convex reduced Hessian under ``convexify="none"``).
-        Cost: one backward run, O(N (n + m)^3), paid only when no previous gains exist.
-        """
-        try:
-            return self._factorize(self._qp_data(lin, it))[0]
-        except NumericalError:
-            return None
 
     def _finish(self, x0: np.ndarray, it: Iterate, lin: Linearization | None,
                 test: np.ndarray | None, status: str, message: str, prog: Progress,
