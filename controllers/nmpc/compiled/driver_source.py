@@ -63,7 +63,7 @@ def rk_sweep(X, U, Y, XK):
         for sub in range(_NSUB):
             for i in range(_S):
                 row = (sub * _S + i) * K + k
-                # y_i = x + sum_j h a_ij k_j, skipping zero a_ij (derivatives._stage_point)
+                # y_i = x + sum_j h a_ij k_j, skipping zero a_ij (runge_kutta._stage_point)
                 for c in range(_NX):
                     first = True
                     v = 0.0

@@ -1,6 +1,7 @@
-"""Numba source for the kernels of :class:`~controllers.nmpc.derivatives.CompiledModel`.
+"""Numba source for the kernels of
+:class:`~controllers.nmpc.model.derivatives.CompiledModel`.
 
-The NumPy code generator of :mod:`controllers.nmpc.derivatives` keeps, for every kernel,
+The NumPy code generator of :mod:`controllers.nmpc.model.codegen` keeps, for every kernel,
 its *plan*: the common subexpressions and reduced expressions of sympy's CSE and, for
 every output entry, whether it is one of those expressions, a constant, a mirrored
 (symmetric) entry or zero.  This module prints the same plan as scalar ``math`` code for

@@ -12,10 +12,11 @@ subexpression elimination the expressions are printed as NumPy code that evaluat
 ``(K, ...)`` arrays), plus a scalar ``math`` version of the dynamics for sequential
 simulation.  Nothing symbolic happens after construction.
 
-When numba is available (see :mod:`._jit`), a model that is evaluated often (more than
-``jit_after`` times, see :class:`CompiledModel`) switches to the same expressions
-compiled as loops over the stages, with the Runge-Kutta chain of a continuous model in
-compiled code as well (:mod:`._derivatives_jit`); the NumPy code stays the reference.
+When numba is available (see :mod:`controllers.nmpc.compiled`), a model that is
+evaluated often (more than ``jit_after`` times, see :class:`CompiledModel`) switches to
+the same expressions compiled as loops over the stages, with the Runge-Kutta chain of a
+continuous model in compiled code as well
+(:mod:`controllers.nmpc.compiled.model_backend`); the NumPy code stays the reference.
 The NumPy Runge-Kutta chain of a continuous model (the discrete dynamics and its exact
 derivatives by the chain rule) is :mod:`.runge_kutta`, a mixin of :class:`CompiledModel`.
 
