@@ -21,14 +21,21 @@ the dissertation's examples).
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cases.ship_steering import GLOBALIZATIONS, ship_ode
 from controllers.nmpc import OptimalControlProblem, integrate, ops
+
+# the cart-pole's right-hand side is the robustness tests' (one model, as
+# bench/nmpc_robustness_bench.py reads it)
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "nmpc"))
+from robustness_problems import cart_ode
 
 #: input gain of the plant relative to the model (10 % plant mismatch)
 MISMATCH = 0.9
@@ -106,17 +113,7 @@ def van_der_pol(N: int = 20, dt: float = 0.2) -> LoopProblem:
 
 
 # ------------------------------------------------------------------------------ cart-pole
-CART = {"mc": 1.0, "mp": 0.1, "l": 0.5, "g": 9.81}
 CART_W = (1.0, 10.0, 0.1, 0.1)
-
-
-def _cart_ode(x: Any, u: Any) -> Any:
-    mc, mp, ll, g = CART["mc"], CART["mp"], CART["l"], CART["g"]
-    s, c = ops.sin(x[1]), ops.cos(x[1])
-    tmp = (u[0] + mp * ll * x[3] * x[3] * s) / (mc + mp)
-    thdd = (g * s - c * tmp) / (ll * (4.0 / 3.0 - mp * c * c / (mc + mp)))
-    pdd = tmp - mp * ll * thdd * c / (mc + mp)
-    return np.array([x[2], x[3], pdd, thdd])
 
 
 def _cart_quad(x: Any) -> Any:
@@ -131,7 +128,7 @@ def cart_pole(N: int = 30, dt: float = 0.1) -> LoopProblem:
     (every node at x0): from the rollout of u = 0 the pole falls and local solvers find
     the pole-down minimum (tests/nmpc/robustness_problems.py, cart_pole)."""
     return LoopProblem(
-        "cart-pole |F| <= 4", 4, 1, N, dt, _cart_ode,
+        "cart-pole |F| <= 4", 4, 1, N, dt, cart_ode,
         lambda x, u: dt * (_cart_quad(x) + 0.01 * u[0] * u[0]),
         lambda x: 10.0 * _cart_quad(x),
         np.array([-4.0]), np.array([4.0]), np.array([0.0, 0.2, 0.0, 0.0]),

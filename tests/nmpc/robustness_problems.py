@@ -153,7 +153,10 @@ def van_der_pol(bound: float = -0.4, N: int = 20, T: float = 10.0
 CART = {"mc": 1.0, "mp": 0.1, "l": 0.5, "g": 9.81, "fmax": 4.0}
 
 
-def _cart_ode(x: Any, u: Any) -> Any:
+def cart_ode(x: Any, u: Any) -> Any:
+    """Cart-pole right-hand side (cart position, pole angle from upright, their rates;
+    force input), written with :mod:`controllers.nmpc.ops` so that it traces, evaluates
+    and transcribes to CasADi (bench/_nmpc_problems.py uses it too)."""
     mc, mp, ll, g = CART["mc"], CART["mp"], CART["l"], CART["g"]
     s, c = ops.sin(x[1]), ops.cos(x[1])
     tmp = (u[0] + mp * ll * x[3] * x[3] * s) / (mc + mp)
@@ -173,7 +176,7 @@ def cart_pole(N: int = 20, dt: float = 0.1) -> tuple[OptimalControlProblem, np.n
     fmax = CART["fmax"]
     W = np.diag([1.0, 10.0, 0.1, 0.1])
     ocp = OptimalControlProblem.from_continuous(
-        4, 1, N, _cart_ode,
+        4, 1, N, cart_ode,
         stage_cost=lambda x, u: dt * (x @ W @ x + 0.01 * u @ u),
         terminal_cost=lambda x: 10.0 * (x @ W @ x),
         constraints=lambda x, u: np.array([u[0] - fmax, -u[0] - fmax]), dt=dt)

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from robustness_problems import _cart_ode, cart_pole, nlp_reference
+from robustness_problems import cart_ode, cart_pole, nlp_reference
 
 from controllers.nmpc import ActiveSetSQP, InPASQP, integrate
 from controllers.nmpc.engine.iterate import Iterate
@@ -31,7 +31,7 @@ GAIN = 0.9
 
 def _plant(x: np.ndarray, u: np.ndarray, dt: float = 0.1) -> np.ndarray:
     """The cart-pole with a 10 % weaker input, four RK4 substeps per sample."""
-    return np.asarray(integrate(lambda xx, uu: _cart_ode(xx, GAIN * uu), x, u, dt, "rk4", 4),
+    return np.asarray(integrate(lambda xx, uu: cart_ode(xx, GAIN * uu), x, u, dt, "rk4", 4),
                       float)
 
 
