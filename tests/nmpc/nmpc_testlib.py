@@ -2,13 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
+from types import SimpleNamespace
+from typing import Any
+
 import numpy as np
 
 from cases.inverted_pendulum import benchmark_ocp
 from cases.inverted_pendulum import pendulum_ode as pendulum_ode  # re-exported for the tests
 from controllers.nmpc import ops
+from controllers.nmpc.engine.active_set import QPOptions, solve_qp
 from controllers.nmpc.engine.eqp import EQPData
 from controllers.nmpc.engine.factorization import StageKind
+from controllers.nmpc.engine.iterate import Iterate
+from controllers.nmpc.engine.recursion import factorize
+from robustsets.tolerance import DEFAULT
 
 
 def assert_close(a: np.ndarray, b: np.ndarray, name: str, rel: float = 1e-12) -> None:
@@ -308,3 +316,61 @@ def random_point(ocp, seed, scale=1.0):
     return (scale * 0.5 * rng.standard_normal((N + 1, nx)),
             scale * 0.5 * rng.standard_normal((N, nu)), rng.standard_normal((N + 1, nx)),
             np.abs(rng.standard_normal((N, nc))), np.abs(rng.standard_normal((N + 1, ncs))))
+
+
+# ------------------------------------------------ random QPs of the working-set loop
+def _none_rule(data: Any, force_project: bool = False) -> tuple[Any, bool]:
+    """The SQP's "none" rule: the QP as it is (NumericalError when not convex)."""
+    return factorize(data, DEFAULT, convexify=False, regularization=1e-8, reuse=True), False
+
+
+def random_qp_args(seed: int, N: int, nx: int, nu: int, nc: int, ncs: int,
+                   bounds: bool = False):
+    """A random convex QP with violated linearised rows, as solve_qp's arguments
+    (``bounds``: the mixed rows are input bounds |δu_i + u_i| <= b_i, nc = 2 nu)."""
+    rng = np.random.default_rng(seed)
+    data = random_eqp(rng, N, nx, nu, nc, ncs)
+    if bounds:
+        assert nc == 2 * nu
+        data.Cx[...] = 0.0
+        data.Cu[...] = np.concatenate([np.eye(nu), -np.eye(nu)])
+        data.c[...] = -rng.uniform(0.05, 1.0, (N, nc))
+    lin = SimpleNamespace(C=data.c.copy(), Cx=data.Cx, Cu=data.Cu, Cb=data.cb.copy(),
+                          Cbx=data.Cbx)
+    ocp = SimpleNamespace(N=N, nx=nx, nu=nu, nc=nc, ncs=ncs)
+    x = rng.standard_normal((N + 1, nx))
+    it = Iterate(x, np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nc)),
+                 np.zeros((N + 1, ncs)), np.zeros((N, nc), bool),
+                 np.zeros((N + 1, ncs), bool))
+    x0 = x[0] + 0.3 * rng.standard_normal(nx)
+    return ocp, lin, it, x0, data
+
+
+def solve_random_qp(args: tuple[Any, ...], on: bool, budget: int = 60,
+                    strategy: str = "exchange") -> Any:
+    """solve_qp on :func:`random_qp_args` with the compiled loops on or off (the "none"
+    convexification rule)."""
+    ocp, lin, it, x0, data = args
+    opts = QPOptions(tol=1e-9, tolerance=DEFAULT, compiled_exchange=on,
+                     project_on_failure=False, strategy=strategy)  # (the "none" rule)
+    fresh = dataclasses.replace(data, Wc=data.Wc.copy(), Wb=data.Wb.copy())  # own cache
+    return solve_qp(ocp, lin, it, x0, fresh, budget, opts, _none_rule)
+
+
+def same_qp_outcome(a: Any, b: Any) -> None:
+    """Assert two QPOutcomes agree: status, counts and working sets exactly, the solution
+    and gains to 1e-12 (relative)."""
+    assert (a.status, a.solves, a.adds, a.drops, a.bland) == (
+        b.status, b.solves, b.adds, b.drops, b.bland)
+    assert np.array_equal(a.work.Wc, b.work.Wc) and np.array_equal(a.work.Wb, b.work.Wb)
+    if b.sol is None:
+        assert a.sol is None
+        return
+    for f in ("dx", "du", "dlam", "dmu", "dmub"):
+        assert_close(getattr(a.sol, f), getattr(b.sol, f), f)
+    assert_close(a.fac.K, b.fac.K, "K")
+    assert_close(a.fac.kff, b.fac.kff, "kff")
+    assert_close(a.fac.Sa, b.fac.Sa, "Sa")
+    assert np.array_equal(a.fac.kinds, b.fac.kinds)
+    if a.point is not None:
+        assert_close(a.point[0], b.point[0], "point dx")

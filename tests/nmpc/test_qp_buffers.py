@@ -251,7 +251,10 @@ def test_dropped_results_sets_are_reused(monkeypatch):
         if seed < 2:
             kept.append(out)  # two results held for the whole run
         del out
-    assert 1 <= len(made) <= 3  # the two kept sets and one that all the others reuse
+    # the two kept sets and one that all the others reuse, and one more while a QP whose
+    # exchange phase hands over to the compiled primal phase holds two (its stage blocks,
+    # cached in the QP's data and kept by its factorisation, and the primal solves')
+    assert 1 <= len(made) <= 4
     assert len(_pool(8, 3, 1, 2, 1)) <= qp_buffers.KEPT
     for _ in range(3 * qp_buffers.KEPT):  # results kept: new sets, the pool stays bounded
         kept.append(_solve(_qp(1, 8, 3, 1, 2, 1), True))

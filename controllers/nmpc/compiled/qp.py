@@ -1,4 +1,4 @@
-r"""The exchange phase of the working-set loop on the compiled kernels, without objects.
+r"""The working-set loop's solves on the compiled kernels, without objects.
 
 :func:`compiled_exchange` runs the solves of the exchange phase of
 :func:`controllers.nmpc.engine.active_set.solve_qp` on preallocated buffers
@@ -21,6 +21,11 @@ the reference loop unsolved (with the counts and the visited working sets); a
 repeated working set, an inconsistent linearisation or the solve limit ends the phase as
 in the reference.  The reference loop stays the definition; the tests compare the two
 on random problems and the cases.
+
+:func:`compiled_primal` runs the solves of the primal phase the same way, each followed
+by the reference loop's own step (the ratio test (2.78), the QP point and the working
+sets, NumPy code shared by both paths); a working set the kernels cannot take alone, or
+an inconsistent linearisation, goes back to the reference loop unsolved.
 
 :func:`multiplier_gradients` gives the QP gradients of
 ``ActiveSetSQP._qp_data`` (without the inequality multipliers' terms) in one kernel call
@@ -46,6 +51,7 @@ reference path's solves).
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -59,7 +65,7 @@ from .qp_buffers import QPBuffers, take
 from .recursion import CompiledStages, _bp_kernels
 from .recursion import _kernels as _recursion_kernels
 
-__all__ = ["ExchangeEnd", "compiled_exchange", "multiplier_gradients"]
+__all__ = ["ExchangeEnd", "compiled_exchange", "compiled_primal", "multiplier_gradients"]
 
 _KERNELS: list[Any] = []
 
@@ -100,7 +106,8 @@ class ExchangeEnd:
         The visited working sets as the reference's keys (``Wc.tobytes() +
         Wb.tobytes()``); on an ``"optimal"`` end (the loop is over) the set passed in.
     fac, sol
-        The factorisation and solution of an ``"optimal"`` end, else None.
+        The factorisation and solution of an ``"optimal"`` end (and of the primal phase's
+        ``"budget"`` end: its last solve), else None.
     """
 
     status: str
@@ -222,6 +229,70 @@ def compiled_exchange(
     ``"none"``): this path never convexifies, it hands a Z_uu that is not positive
     definite to the reference.  Cost: see the module.
     """
+    return _run_phase(lin, dx0, base, Wc, Wb, seen, solves, adds, drops, limit, tol, feas,
+                      rank, None)
+
+
+def compiled_primal(
+    lin: Linearization, dx0: np.ndarray, base: EQPData, Wc: np.ndarray, Wb: np.ndarray,
+    solves: int, budget: int, tol: float, rank: float,
+    update: Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray], bool],
+) -> ExchangeEnd:
+    r"""The solves of the primal phase of one QP (2.2.1) on the compiled kernels.
+
+    Parameters
+    ----------
+    lin, dx0, base
+        As :func:`compiled_exchange`.
+    Wc, Wb
+        The loop's working sets (C-contiguous bool; ``update`` changes them).
+    solves
+        The loop's solves so far.
+    budget
+        The solve budget of the QP: past it the phase ends with its last solution (the
+        first working set is solved in any case).
+    tol
+        Threshold of an inconsistent linearisation.
+    rank
+        ``tolerance.rank``.
+    update
+        ``update(dx, du, dmu, dmub) -> solved``: the reference loop's step after a solve
+        (the ratio test, the QP point and the working sets; the arrays are this phase's
+        buffers, overwritten by the next solve).
+
+    Returns
+    -------
+    ExchangeEnd
+        ``"optimal"`` or ``"budget"`` with the factorisation and solution of the last
+        solve, or ``"handoff"``/``"not_convex"``: the reference loop continues at the
+        current working set, not solved here (a working set the kernels cannot take
+        alone, as in :func:`compiled_exchange`, or an inconsistent linearisation, whose
+        ``"degenerate"`` end the reference gives with its own factorisation).  Its
+        ``adds``, ``drops`` and ``seen`` are not this phase's (``update`` keeps those).
+
+    Notes
+    -----
+    The update stays the reference's NumPy code
+    (:func:`~controllers.nmpc.engine.active_set._primal_update`).  A compiled update
+    (the same arithmetic as one kernel) was measured for issue 18 on the DC/DC overload
+    loop, in a slow phase of the 2-core VM: the primal phases of two solves took 459 us
+    on the reference loop, 314 us with these compiled solves and 121 us with the update
+    compiled too, but that kernel's cold compile took 5.9-7.7 CPU s (the exchange kernel:
+    2.7-3.0 s), which the cold compile of a pendulum MPC (18.2 s of the 20 s target)
+    cannot take.  Cost per solve: that of :func:`compiled_exchange`'s, plus the update's
+    NumPy expressions.
+    """
+    return _run_phase(lin, dx0, base, Wc, Wb, set(), solves, 0, 0, budget, tol, tol, rank,
+                      update)
+
+
+def _run_phase(
+    lin: Linearization, dx0: np.ndarray, base: EQPData, Wc: np.ndarray, Wb: np.ndarray,
+    seen: set[bytes], solves: int, adds: int, drops: int, limit: int, tol: float,
+    feas: float, rank: float, update: Callable[..., bool] | None,
+) -> ExchangeEnd:
+    """:func:`compiled_exchange` (``update`` None) or :func:`compiled_primal` (``update``
+    its step after a solve, ``limit`` its budget)."""
     stage = _recursion_kernels()
     fx = base.fx
     N, nx, nu = fx.shape[0], fx.shape[1], base.fu.shape[2]
@@ -278,16 +349,17 @@ def compiled_exchange(
     buf.written = True  # (until _solves says that no kernel wrote the bp buffers)
     status, bp, written = _solves(stage, qp_arrays, bp, full, scratch, dx, du, dlam, dmu,
                                   dmub, Wc, Wb, seen_buf, counts, float(tol), float(feas),
-                                  thr, int(limit))
+                                  thr, int(limit), update)
     buf.written = written
     BPI = bp.BPI
     if fill:
         base.cached(_BLOCKS_KEY, lambda: (blocks, fwd))
-    if status != "optimal":
+    if status not in ("optimal", "budget"):
         keys = {seen_buf[i].tobytes() for i in range(int(counts[3]))}
         return ExchangeEnd(status, int(counts[0]), int(counts[1]), int(counts[2]), keys)
-    # a KKT point of the QP: its Factorization and StepSolution (the loop is over, so the
-    # visited sets are not needed: ``seen`` is returned as it came)
+    # a KKT point of the QP, or the primal phase's last solve within its budget: its
+    # Factorization and StepSolution (the loop is over, so the visited sets are not
+    # needed: ``seen`` is returned as it came)
     # (bp buffers no kernel wrote are zero: no terminal rows, no back-propagated stage)
     if written and (BPI[N, 3] > 0 or BPI[N, 2] > 0):
         term = bp.terminal(S_N, s_N)
@@ -300,7 +372,7 @@ def compiled_exchange(
         CompiledStages(SB, KA, kind, R, rowidx, blocks, fwd, thr, bp))
     viol = (_initial_violation(bp.CH, BPI, x0)
             if written and kind[0] == 3 and BPI[0, 3] > 0 else 0.0)
-    return ExchangeEnd("optimal", int(counts[0]), int(counts[1]), int(counts[2]), seen, fac,
+    return ExchangeEnd(status, int(counts[0]), int(counts[1]), int(counts[2]), seen, fac,
                        StepSolution(dx, du, dlam, dmu, dmub, viol))
 
 
@@ -308,11 +380,14 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
             scratch: _Scratch, dx: np.ndarray, du: np.ndarray, dlam: np.ndarray,
             dmu: np.ndarray, dmub: np.ndarray, Wc: np.ndarray, Wb: np.ndarray,
             seen: np.ndarray, counts: np.ndarray, tol: float, feas: float, thr: float,
-            limit: int) -> tuple[str, BackPropagation, bool]:
-    """The solves and exchanges of :func:`compiled_exchange` on the stage kernels; returns
-    the end's status, the back-propagation buffers of the last solve (``bp`` itself, or
-    real ones made at the first back-propagated stage when ``bp`` is the idle set) and
-    whether a kernel wrote them (else they are still all zero, as on entry)."""
+            limit: int, update: Callable[..., bool] | None = None
+            ) -> tuple[str, BackPropagation, bool]:
+    """The solves and exchanges of :func:`compiled_exchange` (``update`` None), or the
+    solves and updates of :func:`compiled_primal` (``limit`` the budget: the first
+    working set is solved whatever the count), on the stage kernels; returns the end's
+    status, the back-propagation buffers of the last solve (``bp`` itself, or real ones
+    made at the first back-propagated stage when ``bp`` is the idle set) and whether a
+    kernel wrote them (else they are still all zero, as on entry)."""
     (fx, fu, d, _Hxx, _Hxu, _Huu, hx, _hu, _qCx, _qCu, _qc, Cbx, cb, S_N_in, Ga, Ha, Ca,
      Cba, C, Cx, Cu, Cb, lCbx, x0, S_N, s_N, SB, KA, Zuu, tau, pd, kind, R,
      rowidx) = qp_arrays
@@ -320,7 +395,9 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
     N, nu = KA.shape[0], KA.shape[1]
     Zbuf, info = scratch.Zbuf, scratch.info
     written = False  # (bp is zero until the terminal or chain kernel writes it)
-    while counts[0] < limit:
+    first = update is not None  # (the primal phase solves its start in any case)
+    while counts[0] < limit or first:
+        first = False
         # the backward run of factorize_compiled without convexification; a working set
         # it cannot take alone goes back to the reference loop unsolved
         code = stage.setup(Wc, Wb, S_N_in, hx, True, S_N, s_N, SB, tau, pd, kind)
@@ -371,12 +448,19 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
         viol = (_initial_violation(bp.CH, bp.BPI, x0)
                 if back_propagated and kind[0] == 3 and bp.BPI[0, 3] > 0 else 0.0)
         if written and (bp.worst[0] > tol or viol > tol):
-            return "ended", bp, written  # an inconsistent linearisation: the reference's
+            if update is None:
+                return "ended", bp, written  # an inconsistent linearisation: the reference's
+            counts[0] -= 1  # (the reference solves it again for its "degenerate" end)
+            return "handoff", bp, written
+        if update is not None:
+            if update(dx, du, dmu, dmub):
+                return "optimal", bp, written
+            continue
         code = kern.exchange(C, Cx, Cu, Cb, lCbx, Wc, Wb, dx, du, dmu, dmub, tol, feas, seen,
                              counts, scratch.nWc, scratch.nWb)
         if code != kern.EXCHANGED:
             return ("optimal" if code == kern.OPTIMAL else "ended"), bp, written
-    return "ended", bp, written
+    return ("ended" if update is None else "budget"), bp, written
 
 
 def multiplier_gradients(

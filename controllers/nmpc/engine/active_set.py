@@ -17,6 +17,13 @@ Every working set is one equality-constrained QP, solved by the recursion
 It ends when no multiplier is negative (the QP is solved), when the budget of solves
 is used, or when the working set's linearisation is inconsistent (Appendix A: the
 caller then takes the LP (A.1)).
+
+With the compiled kernels on (and a convexification rule that first tries the QP as it
+is), the solves of both phases run on the compiled stage kernels
+(:mod:`controllers.nmpc.compiled.qp`): the exchange phase with its exchange kernel, the
+primal phase with this module's step after each solve (:func:`_primal_update`, the same
+code for both paths); the loops below stay the definition and take over at any working
+set the kernels hand back.
 """
 
 from __future__ import annotations
@@ -300,18 +307,27 @@ def _primal_phase(
 ) -> QPOutcome:
     """The primal active-set method of 2.2.1 from the QP point 0 (see the module)."""
     tol = options.tol
-    zero = options.tolerance.zero
     N = ocp.N
     Wc, Wb = loop.Wc, loop.Wb
-    pdx = np.zeros((N + 1, ocp.nx))  # the QP point
-    pdu = np.zeros((N, ocp.nu))
-    Cp = lin.C.copy()  # linearised constraint values at the QP point
-    Cbp = lin.Cb.copy()
+    # the QP point and the linearised constraint values there
+    point = (np.zeros((N + 1, ocp.nx)), np.zeros((N, ocp.nu)), lin.C.copy(), lin.Cb.copy())
     sol: StepSolution | None = None
     fac: Factorization | None = None
+    if (options.compiled_exchange and N > 0 and ocp.nu > 0 and not loop.force_project
+            and compiled.enabled()):
+        # the same solves on the compiled kernels (compiled/qp.py), each followed by this
+        # module's update; this loop goes on at a working set they hand back, not solved
+        end = _compiled_qp().compiled_primal(
+            lin, dx0, base, Wc, Wb, loop.solves, budget, tol, options.tolerance.rank,
+            lambda dx, du, dmu, dmub: _primal_update(ocp, lin, dx, du, dmu, dmub, point,
+                                                     options, loop))
+        loop.solves = end.solves
+        if end.status in ("optimal", "budget"):
+            return loop.outcome(end.status, sol=end.sol, fac=end.fac,
+                                point=point[:2] if end.status == "budget" else None)
     while True:
         if loop.solves >= budget and sol is not None:
-            return loop.outcome("budget", sol=sol, fac=fac, point=(pdx, pdu))
+            return loop.outcome("budget", sol=sol, fac=fac, point=point[:2])
         try:
             fac, projected = factorize(base.with_working_set(Wc, Wb), loop.force_project)
         except NumericalError as exc:
@@ -321,70 +337,91 @@ def _primal_phase(
         sol = fac.forward(dx0)
         if sol.initial_violation > tol or fac.inconsistent > tol:
             return loop.outcome("degenerate", fac=fac)
-        ddx = sol.dx - pdx
-        ddu = sol.du - pdu
-        # ratio test (2.78): the largest step towards the solution that keeps the
-        # non-working linearised constraints feasible
-        alpha_b = 1.0
-        ratio_c = ratio_b = None
-        dC = dB = None
-        if ocp.nc:
-            dC = np.einsum("kij,kj->ki", lin.Cx, ddx[:-1]) + np.einsum("kij,kj->ki", lin.Cu,
-                                                                       ddu)
-            cand = (~Wc) & (dC > zero)
-            if cand.any():
-                ratio_c = np.where(cand, -Cp / np.where(cand, dC, 1.0), np.inf)
-                alpha_b = min(alpha_b, max(float(ratio_c.min()), 0.0))
-        if ocp.ncs:
-            dB = np.einsum("kij,kj->ki", lin.Cbx, ddx)
-            cand = (~Wb) & (dB > zero)
-            cand[0] = False
-            if cand.any():
-                ratio_b = np.where(cand, -Cbp / np.where(cand, dB, 1.0), np.inf)
-                alpha_b = min(alpha_b, max(float(ratio_b.min()), 0.0))
-        changed = False
-        if alpha_b < 1.0:  # blocked: move to the blocking constraints, add them
-            pdx += alpha_b * ddx
-            pdu += alpha_b * ddu
-            if dC is not None:
-                Cp += alpha_b * dC
-            if dB is not None:
-                Cbp += alpha_b * dB
-            reach = alpha_b + options.block_tol * max(1.0, alpha_b)
-            add_c = (ratio_c <= reach) if ratio_c is not None else None
-            add_b = (ratio_b <= reach) if ratio_b is not None else None
-            if loop.bland or not options.multi_add:
-                add_c, add_b = first_only(add_c, add_b, ratio_c, ratio_b, loop.bland)
-            for W, add in ((Wc, add_c), (Wb, add_b)):
-                if add is not None and add.any():
-                    W |= add
-                    loop.adds += int(np.count_nonzero(add))
-                    changed = True
-        else:  # full step: drop the working constraints with negative multipliers
-            pdx, pdu = sol.dx, sol.du
-            if dC is not None:
-                Cp += dC
-            if dB is not None:
-                Cbp += dB
-            neg_c = Wc & (sol.dmu < -tol) if ocp.nc else None
-            neg_b = Wb & (sol.dmub < -tol) if ocp.ncs else None
-            if neg_b is not None:
-                neg_b[0] = False
-            if loop.bland or not options.multi_drop:
-                neg_c, neg_b = first_only(neg_c, neg_b, sol.dmu if ocp.nc else None,
-                                          sol.dmub if ocp.ncs else None, loop.bland)
-            for W, neg in ((Wc, neg_c), (Wb, neg_b)):
-                if neg is not None and neg.any():
-                    W &= ~neg
-                    loop.drops += int(np.count_nonzero(neg))
-                    changed = True
-            if not changed:
-                return loop.outcome("optimal", sol=sol, fac=fac)
-        if changed:
-            key = loop.key()
-            if key in loop.seen:
-                loop.bland = True
-            loop.seen.add(key)
+        if _primal_update(ocp, lin, sol.dx, sol.du, sol.dmu, sol.dmub, point, options, loop):
+            return loop.outcome("optimal", sol=sol, fac=fac)
+
+
+def _primal_update(
+    ocp: OptimalControlProblem, lin: Linearization, dx: np.ndarray, du: np.ndarray,
+    dmu: np.ndarray, dmub: np.ndarray,
+    point: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], options: QPOptions,
+    loop: _Loop,
+) -> bool:
+    """One step of the primal method after the solve (dx, du, dmu, dmub) of the loop's
+    working sets: the ratio test (2.78) from the QP point ``point = (pdx, pdu, Cp, Cbp)``
+    (updated in place), then the constraints added at a blocked step or dropped at a full
+    one (the loop's working sets and counts updated); True when the QP is solved (a full
+    step that drops nothing)."""
+    tol = options.tol
+    zero = options.tolerance.zero
+    Wc, Wb = loop.Wc, loop.Wb
+    pdx, pdu, Cp, Cbp = point
+    ddx = dx - pdx
+    ddu = du - pdu
+    # ratio test (2.78): the largest step towards the solution that keeps the
+    # non-working linearised constraints feasible
+    alpha_b = 1.0
+    ratio_c = ratio_b = None
+    dC = dB = None
+    if ocp.nc:
+        dC = np.einsum("kij,kj->ki", lin.Cx, ddx[:-1]) + np.einsum("kij,kj->ki", lin.Cu,
+                                                                   ddu)
+        cand = (~Wc) & (dC > zero)
+        if cand.any():
+            ratio_c = np.where(cand, -Cp / np.where(cand, dC, 1.0), np.inf)
+            alpha_b = min(alpha_b, max(float(ratio_c.min()), 0.0))
+    if ocp.ncs:
+        dB = np.einsum("kij,kj->ki", lin.Cbx, ddx)
+        cand = (~Wb) & (dB > zero)
+        cand[0] = False
+        if cand.any():
+            ratio_b = np.where(cand, -Cbp / np.where(cand, dB, 1.0), np.inf)
+            alpha_b = min(alpha_b, max(float(ratio_b.min()), 0.0))
+    changed = False
+    if alpha_b < 1.0:  # blocked: move to the blocking constraints, add them
+        pdx += alpha_b * ddx
+        pdu += alpha_b * ddu
+        if dC is not None:
+            Cp += alpha_b * dC
+        if dB is not None:
+            Cbp += alpha_b * dB
+        reach = alpha_b + options.block_tol * max(1.0, alpha_b)
+        add_c = (ratio_c <= reach) if ratio_c is not None else None
+        add_b = (ratio_b <= reach) if ratio_b is not None else None
+        if loop.bland or not options.multi_add:
+            add_c, add_b = first_only(add_c, add_b, ratio_c, ratio_b, loop.bland)
+        for W, add in ((Wc, add_c), (Wb, add_b)):
+            if add is not None and add.any():
+                W |= add
+                loop.adds += int(np.count_nonzero(add))
+                changed = True
+    else:  # full step: drop the working constraints with negative multipliers
+        pdx[...] = dx
+        pdu[...] = du
+        if dC is not None:
+            Cp += dC
+        if dB is not None:
+            Cbp += dB
+        neg_c = Wc & (dmu < -tol) if ocp.nc else None
+        neg_b = Wb & (dmub < -tol) if ocp.ncs else None
+        if neg_b is not None:
+            neg_b[0] = False
+        if loop.bland or not options.multi_drop:
+            neg_c, neg_b = first_only(neg_c, neg_b, dmu if ocp.nc else None,
+                                      dmub if ocp.ncs else None, loop.bland)
+        for W, neg in ((Wc, neg_c), (Wb, neg_b)):
+            if neg is not None and neg.any():
+                W &= ~neg
+                loop.drops += int(np.count_nonzero(neg))
+                changed = True
+        if not changed:
+            return True
+    if changed:
+        key = loop.key()
+        if key in loop.seen:
+            loop.bland = True
+        loop.seen.add(key)
+    return False
 
 
 def _compiled_qp() -> Any:
