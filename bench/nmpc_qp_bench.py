@@ -8,8 +8,9 @@ each recorded QP is solved again ``repeats`` times and its time is the minimum, 
 the machine's noise and the model layer's lazy Hessian evaluation (done in the loop's
 first call) stay out.  ``median_s``/``p95_s`` are over the recorded QPs; the note gives
 the number of QPs, the working-set solves per QP, and the median of the QPs with one
-solve.  ``ok``: every repeated QP ends as in the loop (status, solves, working sets,
-δx and δu bitwise).
+solve, and the QPs that reach the primal phase (after the exchange phase ends: the
+DC/DC loop's slowest steps).  ``ok``: every repeated QP ends as in the loop (status,
+solves, working sets, δx and δu bitwise).
 
 Loops: Van der Pol N = 20 (the loop bench's problem, InPA-SQP, 60 steps), the DC/DC
 converter's overload scenario at 150 µs (N = 10, InPA-SQP), the pendulum case at N = 20
@@ -28,6 +29,7 @@ import numpy as np
 
 from bench._nmpc_warm import warm_kernels
 from controllers.nmpc import InPASQP, compiled
+from controllers.nmpc.engine import active_set
 from controllers.nmpc.engine import sqp as sqp_module
 
 
@@ -60,16 +62,30 @@ def _end(out: Any) -> tuple[Any, ...]:
             None if sol is None else sol.dx.tobytes(), None if sol is None else sol.du.tobytes())
 
 
-def _replay(calls: list[tuple[Any, ...]], repeats: int) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Seconds per QP (minimum of ``repeats``), solves per QP, and whether every repeat
-    ended as in the loop."""
-    times, solves, same = [], [], True
+def _replay(calls: list[tuple[Any, ...]], repeats: int
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """Seconds per QP (minimum of ``repeats``), solves per QP, whether the QP reached the
+    primal phase (its first run), and whether every repeat ended as in the loop."""
+    times, solves, primal, same = [], [], [], True
+    entered: list[bool] = []
+    real_primal = active_set._primal_phase
+
+    def spy(*args: Any) -> Any:
+        entered.append(True)
+        return real_primal(*args)
 
     @compiled.pinned
     def one(solver: Any, lin: Any, it: Any, x0: np.ndarray, budget: int) -> Any:
         return solver._qp(lin, it, x0, budget)
 
     for solver, lin, it, x0, budget, end in calls:
+        entered.clear()
+        active_set._primal_phase = spy  # (one untimed run tells the phase)
+        try:
+            same = same and _end(one(solver, lin, it, x0, budget)) == end
+        finally:
+            active_set._primal_phase = real_primal
+        primal.append(bool(entered))
         best = np.inf
         for _ in range(repeats):
             t = time.perf_counter()
@@ -79,7 +95,7 @@ def _replay(calls: list[tuple[Any, ...]], repeats: int) -> tuple[np.ndarray, np.
             del out
         times.append(best)
         solves.append(end[1])
-    return np.array(times), np.array(solves), same
+    return np.array(times), np.array(solves), np.array(primal, bool), same
 
 
 def _van_der_pol(steps: int) -> None:
@@ -150,16 +166,20 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
     for name, loop in loops:
         with _Recorder() as rec:
             loop()
-        t, solves, same = _replay(rec.calls, repeats)
+        t, solves, primal, same = _replay(rec.calls, repeats)
         one = t[solves == 1]
+        note = f"{t.size} QPs, {solves.mean():.2f} working-set solves per QP"
+        if one.size:
+            note += f"; QPs with one solve: median {np.median(one) * 1e6:.1f} us"
+        if primal.any():
+            note += (f"; {int(primal.sum())} reach the primal phase: median "
+                     f"{np.median(t[primal]) * 1e6:.1f} us, "
+                     f"{solves[primal].mean():.2f} solves")
         rows.append({
             "case": f"time per QP (ActiveSetSQP._qp), {name}", "library": "controllers",
             "median_s": float(np.median(t)), "p95_s": float(np.percentile(t, 95)),
             "ok": bool(same),
-            "note": (f"{t.size} QPs, {solves.mean():.2f} working-set solves per QP; QPs with "
-                     f"one solve: median {np.median(one) * 1e6:.1f} us" if one.size else
-                     f"{t.size} QPs, {solves.mean():.2f} working-set solves per QP")
-                    + ("" if same else "; a repeated QP ended differently from the loop"),
+            "note": note + ("" if same else "; a repeated QP ended differently from the loop"),
         })
     return rows
 
