@@ -6,7 +6,8 @@ Called by :func:`.recursion_kernels.backward`; importing this module imports num
 working mixed rows have full rank and that receives no rows and holds no state rows:
 the SVD of C_u, :math:`\tilde C_a = \Sigma^{-1} U^T E_a` (2.24) and the Cholesky factor
 of the reduced Hessian :math:`V_0^T Z_{uu} V_0` (2.27), with the same operation order as
-the reference (products summed in index order).
+the reference (products summed in index order); the SVD is :func:`.svd_kernels._svd`
+where the reference calls LAPACK's gesdd (the products kept are basis-free).
 
 Cost: O((n + m)^3) per stage.
 """
@@ -19,6 +20,7 @@ import numpy as np
 
 from . import numba as _numba
 from .linalg_kernels import _cho_solve, _cholesky, _matmul, _matmul_tn
+from .svd_kernels import _svd
 
 _nb: Any = _numba()
 # only the backward kernels call these: no CPython or cfunc wrapper
@@ -94,7 +96,8 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
     """Stage k with p < nu working mixed rows of full rank and no other rows: the
     null-space solution of :func:`recursion._constrained_stage` (SVD of C_u, Cholesky
     of the reduced Hessian).  Returns 0 when done, 1 when the stage needs the NumPy
-    path (rank-deficient rows, non-finite rows, a reduced Hessian to convexify) and
+    path (rank-deficient rows, non-finite rows, an SVD that did not converge, a reduced
+    Hessian to convexify) and
     2 when the reduced Hessian is not positive definite and ``convexify`` is off."""
     nz = Z.shape[0]
     nu = KA.shape[1]
@@ -126,7 +129,11 @@ def _row_stage(k, Wc, Ca, Z, thr_rel, convexify, SB, KA, Zall, R, rowidx):
             if m != nx and abs(v) > amax:
                 amax = abs(v)
     thr = thr_rel * (amax if amax > 1.0 else 1.0)
-    U, sig, Vt = np.linalg.svd(Eu)
+    U = np.empty((p, p))
+    sig = np.empty(p)
+    Vt = np.empty((nu, nu))
+    if not _svd(Eu, U, sig, Vt):  # E_u = U Σ V^T (p < nu)
+        return 1
     for i in range(p):
         if not sig[i] > thr:
             return 1  # dependent rows: Ĉ_x(k) is not empty
