@@ -6,8 +6,8 @@ k+1, working state rows at interior stages and at N.  Random working sets that f
 those stages (hypothesis) are factorised on the compiled path and inside
 ``compiled.disabled()``: K, k, [S | T], Z_uu to 1e-12, the forward run's δx, δu, δλ, δμ,
 δμ̄ to 1e-11 (they pass through the SVDs), the inconsistency, Ĉ_x(0) and every stage's
-multiplier map (the SVDs differ -- gesdd against .svd_kernels -- so singular vectors are
-compared as spans and products that do not depend on their signs or basis);
+multiplier map (singular vectors are compared as spans and products that do not depend
+on their signs or basis: the compiled null-space stages use .svd_kernels, not gesdd);
 independently, a regular working set's step is the dense KKT solve of the same QP.  The
 compiled exchange phase keeps such QPs in its kernels (no hand-back).
 """
@@ -80,9 +80,10 @@ def test_back_propagated_stages_match_numpy(seed, N, nx, nu, nc, ncs, dense, aff
     if isinstance(ref, str):  # a reduced Hessian that is not positive definite
         assert fac == ref
         return
-    # Two backward-stable SVDs agree to eps times the problem's amplification: the growth
-    # of Z_uu along the backward run (up to 1e7 for these random problems) bounds it
-    # (measured: difference / growth <= 4.3e-14 over 400 problems).
+    # Two backward-stable SVDs (the compiled null-space stages use .svd_kernels) agree to
+    # eps times the problem's amplification: the growth of Z_uu along the backward run
+    # (up to 1e7 for these random problems) bounds it (measured with .svd_kernels in all
+    # compiled stages: difference / growth <= 4.3e-14 over 400 problems).
     amp = max(1.0, float(np.abs(ref.Zuu).max()) / max(1.0, float(np.abs(data.Huu).max())))
 
     def close(a, b, name, rel):
@@ -91,7 +92,10 @@ def test_back_propagated_stages_match_numpy(seed, N, nx, nu, nc, ncs, dense, aff
     for name in ("K", "kff", "Zuu", "tau"):
         close(getattr(fac, name), getattr(ref, name), name, 1e-12)
     close(fac.Sa[:, :-1], ref.Sa[:, :-1], "[S | T]", 1e-12)
-    assert fac.inconsistent == pytest.approx(ref.inconsistent, rel=1e-9, abs=1e-12)
+    # (the residual of dependent rows: O(1) when they are inconsistent, rounding -- up to
+    # 1.5e-10 seen, in either path -- when they are consistent; the QPs compare it with
+    # tolerances >= 1e-9)
+    assert fac.inconsistent == pytest.approx(ref.inconsistent, rel=1e-9, abs=1e-9)
     bp = fac.kinds == StageKind.BACK_PROPAGATED  # (the reference has no DETERMINED or
     assert not (bp & (ref.kinds != StageKind.BACK_PROPAGATED)).any()  # NULL_SPACE kinds)
     assert not fac.solved  # every back-propagated stage was taken by the kernel

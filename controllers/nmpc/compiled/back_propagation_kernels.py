@@ -13,14 +13,11 @@ SVD :math:`E_u = U \Sigma V^T`, rank r by ``thr_rel`` times the row scale, the r
 null-space solve with a Cholesky factor of :math:`V_0^T Z_{uu} V_0`.  :func:`terminal`
 is (2.20)'s terminal rows, :func:`multipliers` these stages' part of the forward run.
 Same formulas and operation order as the reference (products summed in index order), so
-the results agree to rounding; the SVDs are :func:`.svd_kernels._svd` (QR and Jacobi, for
-these small matrices several times cheaper than a LAPACK call) where the reference calls
-gesdd: the singular vectors may differ in sign and in the basis of a repeated singular
-value, the products the stages keep do not.
+the results agree to rounding; the SVDs are LAPACK's (gesdd) in both paths.
 
 It is a module of its own, called from Python between runs of
 :func:`.recursion_kernels.backward`, so that a problem that never has such a stage
-never compiles it.
+never compiles it (the SVDs are the dearest code to compile).
 
 Buffer layouts (besides those of :mod:`controllers.nmpc.compiled.recursion`), with
 ``pmax = nc + nx + ncs``:
@@ -46,7 +43,6 @@ import numpy as np
 from . import numba as _numba
 from .linalg_kernels import _matmul, _matmul_tn, _stage_z
 from .null_space_kernels import _reduced_gains
-from .svd_kernels import _svd
 
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
@@ -61,21 +57,16 @@ DONE, REFERENCE = 0, 1
 def _orthonormal_rows(M, v, thr, Chat, chat, B):
     """(2.23)'s re-orthonormalisation (the reference ``orthonormal_rows``): SVD M = W s Y^T,
     q = #(s > thr); Ĉ = Y_q^T, ĉ = W_q^T v / s_q, B = W_q / s_q.  Writes Chat[:q],
-    chat[:q], B[:, :q]; returns (q, max |v - W_q W_q^T v|), q = -1 when the SVD did not
-    converge (nothing written)."""
+    chat[:q], B[:, :q]; returns (q, max |v - W_q W_q^T v|)."""
     p = M.shape[0]
     if p == 0:
         return 0, 0.0
-    n = M.shape[1]
-    W = np.empty((p, p))
-    s = np.empty(min(p, n))
-    Yt = np.empty((n, n))
-    if not _svd(M, W, s, Yt):
-        return -1, 0.0
+    W, s, Yt = np.linalg.svd(M, full_matrices=False)
     q = 0
     for i in range(s.shape[0]):
         if s[i] > thr:
             q += 1
+    n = M.shape[1]
     for i in range(q):
         for j in range(n):
             Chat[i, j] = Yt[i, j]
@@ -102,9 +93,8 @@ def _orthonormal_rows(M, v, thr, Chat, chat, B):
 @_njit
 def _stage(k, Z, E, p1, p2, nx, nu, thr_rel, SB, KA, Zall, BPF, BPG, CH, BPI, fout):
     """One back-propagated stage from Z(k) and its rows E (p, nz); returns DONE, REFERENCE
-    (non-finite rows, an SVD that did not converge or a reduced Hessian that is not
-    positive definite: the reference routine takes the stage) -- the buffers of stage k
-    are written on DONE only."""
+    (non-finite rows or a reduced Hessian that is not positive definite: the reference
+    routine takes the stage) -- the buffers of stage k are written on DONE only."""
     n1 = nx + 1
     nz = n1 + nu
     p = E.shape[0]
@@ -124,11 +114,7 @@ def _stage(k, Z, E, p1, p2, nx, nu, thr_rel, SB, KA, Zall, BPF, BPG, CH, BPI, fo
             Ea[i, m] = E[i, m]
         for m in range(nu):
             Eu[i, m] = E[i, n1 + m]
-    U = np.empty((p, p))
-    sig = np.empty(min(p, nu))
-    Vt = np.empty((nu, nu))
-    if not _svd(Eu, U, sig, Vt):  # E_u = U Σ V^T
-        return REFERENCE
+    U, sig, Vt = np.linalg.svd(Eu, full_matrices=True)
     r = 0
     for i in range(sig.shape[0]):
         if sig[i] > thr:
@@ -164,8 +150,6 @@ def _stage(k, Z, E, p1, p2, nx, nu, thr_rel, SB, KA, Zall, BPF, BPG, CH, BPI, fo
         chat = np.empty(p - r)
         Bw = np.empty((p - r, p - r))
         q, incons = _orthonormal_rows(Mx, vx, thr, Chat, chat, Bw)
-        if q < 0:
-            return REFERENCE
         if incons > fout[0]:  # (Python's max: a NaN residual does not replace)
             fout[0] = incons
         for i in range(q):
@@ -362,8 +346,8 @@ def terminal(Wb, Cbx, cb, affine, thr_rel, CH, BPF, BPI, fout):
     Returns
     -------
     int
-        q, the number of rows sent to stage N-1; -1 for non-finite rows or an SVD that
-        did not converge (the reference routine takes them, nothing written).
+        q, the number of rows sent to stage N-1; -1 for non-finite rows (the reference
+        routine takes them, nothing written).
     """
     N = Wb.shape[0] - 1
     ncs = Wb.shape[1]
@@ -391,8 +375,6 @@ def terminal(Wb, Cbx, cb, affine, thr_rel, CH, BPF, BPI, fout):
     chat = np.empty(pb)
     B = np.empty((pb, pb))
     q, incons = _orthonormal_rows(M, v, thr, Chat, chat, B)
-    if q < 0:
-        return -1
     fout[0] = incons
     for i in range(q):
         for j in range(nx):

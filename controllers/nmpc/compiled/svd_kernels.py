@@ -1,12 +1,12 @@
-r"""A singular value decomposition for the small matrices of the compiled stage kernels.
+r"""A singular value decomposition for the small matrices of the compiled null-space stage.
 
-The back-propagated and null-space stages split their working rows with an SVD,
-:math:`E_u = U \Sigma V^T` (2.21)-(2.24), and re-orthonormalise the rows they send to
-k-1 with another (2.23).  These matrices are tiny (a few rows, one to four columns), so
-LAPACK's gesdd behind ``np.linalg.svd`` spends most of its time on the call itself: the
-copies to Fortran order, the workspace query and the allocation of its outputs (3-6 µs a
-call where the arithmetic is a few hundred flops).  :func:`_svd` does the same
-decomposition in place, in two classical steps:
+The NULL_SPACE stage (:mod:`.null_space_kernels`: fewer working rows than inputs) splits
+its rows with an SVD, :math:`E_u = U \Sigma V^T` (2.21)-(2.24), inside the backward
+kernel.  These matrices are tiny (one to three rows, two to four columns), so LAPACK's
+gesdd behind ``np.linalg.svd`` spends most of its time on the call itself: the copies to
+Fortran order, the workspace query and the allocation of its outputs (2.7-4.9 µs a call
+where the arithmetic is a few hundred flops; this one takes 0.4-1.6 µs).  :func:`_svd`
+does the same decomposition in place, in two classical steps:
 
 1. Householder QR of the matrix (of its transpose when it is wide):
    :math:`A = Q \begin{bmatrix} R \\ 0 \end{bmatrix}` with Q orthogonal, formed
@@ -17,16 +17,21 @@ decomposition in place, in two classical steps:
    the right, until a sweep leaves every off-diagonal entry below
    ``4 eps ||R||_F`` (Golub & Van Loan 8.6.3, Kogbetliantz 1955).  U and V are products
    of rotations, so they stay orthogonal when R is singular -- the null-space columns
-   the stages need (U_0, V_0) come out without a completion step.
+   the stage needs (V_0) come out without a completion step.
 
 The singular values are accurate to a few ulps of :math:`\|A\|_F` (the absolute
 accuracy gesdd has), so the rank decisions :math:`\sigma_i > thr` of the stages agree
 with the reference's except for singular values within rounding of the threshold.  The
 singular vectors are a basis of the same spaces; their signs and, for repeated singular
-values, the basis within the space may differ from gesdd's, which the stages do not
-depend on: they use U_r Σ_r^{-1} U_r^T-type products and the spans of U_0, V_0.  The
-reference path (:mod:`controllers.nmpc.engine.recursion`) keeps ``np.linalg.svd``; the
-tests compare both on random and rank-deficient matrices.
+values, the basis within the space may differ from gesdd's, which the stage does not
+depend on: it keeps U_r Σ_r^{-1}-weighted products and the span of V_0.  The reference
+path (:mod:`controllers.nmpc.engine.recursion`) keeps ``np.linalg.svd``; the tests
+compare both on random and rank-deficient matrices.
+
+The back-propagated stages (:mod:`.back_propagation_kernels`) keep gesdd: there this
+routine made a call 30 µs cheaper (64 -> 34 µs for nine stages) but their first compile
+6.6 s dearer (12.2 -> 18.8 s: it is linked into two SVD sites and two entry points),
+and such stages are rare in the measured loops (5 chains in the DC/DC loop's 133 steps).
 
 Plain compiled helpers (no CPython wrapper), linked into the kernels that call them;
 importing this module imports numba.  Cost: O(m^2 n) for the QR of an m x n matrix
