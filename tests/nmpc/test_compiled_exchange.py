@@ -145,9 +145,8 @@ def _run_case(name: str, kind: str) -> None:
     elif name == "ship":
         from cases import ship_steering as ss
 
-        # the "merit" setting projects the stage Hessians (convexify="auto"), the path the
-        # compiled exchange phase takes; the case's default inertia shift keeps the
-        # reference loop (tests/nmpc/test_globalization.py)
+        # the "merit" setting projects the stage Hessians (convexify="auto"); the case's
+        # default inertia shift on the compiled loops: tests/nmpc/test_compiled_inertia.py
         s = ss.ShipSetup(N=40, steps=3, globalization="merit")
         ss.simulate(s, kind, ss.make_ocp(s))
     elif name == "dcdc":

@@ -166,7 +166,7 @@ class InertiaCorrection:
         :math:`\delta` by :math:`\kappa_+` (starting at :math:`\delta_0`).  Cost: one
         backward run O(N (n + m)^3) per trial shift.
         """
-        state = data.cached(("inertia",), self._start)
+        state = self._state(data)
         while True:
             delta = state["delta"]
             model = data if delta == 0.0 else data.cached(
@@ -180,6 +180,26 @@ class InertiaCorrection:
                 if delta > _DELTA_MAX:
                     raise
                 state["delta"] = self.last = delta
+
+    def start_of(self, data: EQPData) -> float:
+        r"""The shift the QP ``data`` has now: the one it started from (set at this
+        call when none of its working sets was factorised yet) or the one it grew to.
+
+        Parameters
+        ----------
+        data
+            The QP (any of its working sets: they share the derived data).
+
+        Returns
+        -------
+        float
+            :math:`\delta`; O(1).
+        """
+        return self._state(data)["delta"]
+
+    def _state(self, data: EQPData) -> dict[str, float]:
+        """The QP's shift record, made by :meth:`_start` at the first use for the QP."""
+        return data.cached(("inertia",), self._start)
 
     def _start(self) -> dict[str, float]:
         """The shift a new QP starts from (decreased from the last one)."""

@@ -97,8 +97,9 @@ class QPSubproblem:
         opts = QPOptions(tol=self.tol, tolerance=self.tolerance, strategy=self.strategy,
                          exchange_limit=self.exchange_limit, multi_add=self.multi_add,
                          multi_drop=self.multi_drop, block_tol=self.block_tol,
-                         compiled_exchange=self.convexify in ("auto", "none"),
-                         project_on_failure=self.convexify == "auto")
+                         compiled_exchange=self.convexify in ("auto", "none", "inertia"),
+                         project_on_failure=self.convexify == "auto",
+                         unshifted=self._unshifted if self.convexify == "inertia" else None)
         self.__dict__["_qp_options_kept"] = (key, opts)
         return opts
 
@@ -106,6 +107,11 @@ class QPSubproblem:
         """The QP (2.75)/(2.79) at one linearisation, by the working-set loop."""
         return solve_qp(self.ocp, lin, it, x0, self._qp_data(lin, it), budget,
                         self._qp_options(), self._factorize)
+
+    def _unshifted(self, data: EQPData) -> bool:
+        """Whether the QP ``data`` has no inertia shift (its first ``_factorize`` would try
+        the exact Hessians); sets the QP's starting shift as that call would."""
+        return self._inertia.start_of(data) == 0.0
 
     def _factorize(self, data: EQPData, force_project: bool = False
                    ) -> tuple[Factorization, bool]:
