@@ -1,15 +1,17 @@
 """The compiled working-set loops under the inertia rule (``convexify="inertia"``).
 
-While a QP has no shift, the inertia rule's solves are the exact Hessians' solves, which
-the compiled exchange and primal phases make (controllers/nmpc/compiled/qp.py); at the
-first working set whose Z_uu is not positive definite the kernels hand the QP back and
-the loop's own factorisation shifts it, and the QP's later solves stay in the loop.
-Random QPs whose stage Hessians are indefinite at some stages (so some working sets are
-not convex and the shift grows inside the QP) and convex ones are solved with the
-compiled loops on and off: the same outcome (status, counts, working sets), the same
-solution and gains to 1e-12 and the same shift record; the ship case's closed loop with
-its default "filter" settings (inertia, filter line search) gives the same results step
-by step with the kernels taking part.
+The inertia rule solves each working set of a QP with the QP's current shift δ (the
+exact Hessians at δ = 0) and grows δ at a working set that is not convex.  The compiled
+exchange and primal phases (controllers/nmpc/compiled/qp.py) solve the QP with its
+current shift (``QPOptions.shifted``); at a working set whose Z_uu is not positive
+definite they hand the QP back and the loop's own factorisation shifts further.  Random
+QPs whose stage Hessians are indefinite at some stages (so some working sets are not
+convex and the shift grows inside the QP) and convex ones, starting unshifted or with
+the shift of an earlier QP, are solved with the compiled loops on and off: the same
+outcome (status, counts, working sets), the same solution and gains to 1e-12 and the
+same shift record; the ship case's closed loop with its default "filter" settings
+(inertia, filter line search) gives the same results step by step with the kernels
+taking part.
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ def _solve(args, on: bool, last: float, strategy: str):
     inertia = InertiaCorrection(last)
     opts = QPOptions(tol=1e-9, tolerance=DEFAULT, strategy=strategy, compiled_exchange=on,
                      project_on_failure=False,
-                     unshifted=lambda d: inertia.start_of(d) == 0.0)
+                     shifted=inertia.shifted)
 
     def fz(d, force_project=False):
         return inertia.factorize(d, DEFAULT, 1e-8), False
@@ -81,10 +83,8 @@ def test_inertia_rule_on_the_compiled_loops_is_the_loops(seed, N, nx, nu, indefi
         b, last_b = _solve(args, False, last, strategy)
     same_qp_outcome(a, b)
     assert last_a == last_b  # the same shift record for the next QP
-    if last == 0.0 and strategy == "exchange":
-        assert ends.ends  # the compiled phase took part (the QP started unshifted)
-    if last > 0.0:  # 1e-3 decays to a shift >= delta_0: the loop's own solves only
-        assert not ends.ends
+    if strategy == "exchange":  # the compiled phase took part, on the exact Hessians
+        assert ends.ends  # or (last = 1e-3: a starting shift 2e-4 >= delta_0) shifted ones
 
 
 def test_not_convex_working_sets_go_back_to_the_shifting_loop(monkeypatch):

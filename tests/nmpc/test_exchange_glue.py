@@ -149,7 +149,7 @@ def test_qp_options_follow_the_solver_attributes():
     solver.convexify = "project"
     third = solver._qp_options()
     assert not third.compiled_exchange and not third.project_on_failure
-    solver.convexify = "inertia"  # the compiled solves while a QP is unshifted
+    solver.convexify = "inertia"  # the compiled solves with the QP's current shift
     fourth = solver._qp_options()
-    assert fourth.compiled_exchange and fourth.unshifted is not None
-    assert third.unshifted is None and first.unshifted is None
+    assert fourth.compiled_exchange and fourth.shifted is not None
+    assert third.shifted is None and first.shifted is None

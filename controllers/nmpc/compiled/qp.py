@@ -16,7 +16,8 @@ per solve.  A solved QP becomes the same Factorization and
 :class:`~controllers.nmpc.engine.factorization.StepSolution` that factorize_compiled and
 its forward run give; a working set the kernels cannot take alone (a Z_uu or reduced
 Z_uu that is not positive definite -- ``"not_convex"`` for the stage kernels' Z_uu, so
-the loop projects at once, or under the inertia rule shifts the QP and goes on --,
+the loop projects at once, or under the inertia rule -- whose QP with its current
+shift the kernels solve -- shifts further and goes on --,
 non-finite rows, nu > 2 determined stages) goes back to the reference loop unsolved
 (with the counts and the visited working sets); a
 repeated working set, an inconsistent linearisation or the solve limit ends the phase as

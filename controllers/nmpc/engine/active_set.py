@@ -72,23 +72,24 @@ class QPOptions:
         (:func:`~controllers.nmpc.compiled.qp.compiled_exchange`), and the primal
         phase's solves on the compiled stage kernels, when the compiled path is on.
         Only valid when ``factorize`` first tries each working set without
-        convexification (the SQP's ``"auto"``, ``"none"`` and -- while ``unshifted``
-        says so -- ``"inertia"`` rules): the kernels hand every Z_uu that is not
+        convexification (the SQP's ``"auto"`` and ``"none"`` rules), or with the shift
+        ``shifted`` gives (``"inertia"``): the kernels hand every Z_uu that is not
         positive definite back to this loop.
     project_on_failure
         What ``factorize`` does when the QP as it is fails (with ``compiled_exchange``):
         True -- it projects the Hessians (``"auto"``), so after the kernel found a Z_uu
         that is not positive definite the loop asks for the projection at once; False
         -- it raises (``"none"``), so the exchange phase ends there, as the loop's own
-        failed solve would end it.  Not read when ``unshifted`` is given.
-    unshifted
+        failed solve would end it.  Not read when ``shifted`` is given.
+    shifted
         For a ``factorize`` that shifts the Hessians of a QP until the working set's
         QP is convex and keeps the shift for the QP's later solves (the ``"inertia"``
-        rule): ``unshifted(base)`` says whether the QP ``base`` has no shift (yet), and
-        sets the QP's starting shift as ``factorize``'s first call would.  The compiled
-        solves run only while it is True, and a Z_uu they find not positive definite
-        goes to this loop's ``factorize`` (which shifts) instead of ending the phase.
-        None: ``factorize`` keeps no such state.
+        rule): ``shifted(base)`` is the QP ``base`` with the shift ``factorize`` applies
+        now (``base`` itself without one; the first call for a QP sets its starting
+        shift, as ``factorize``'s first call would).  The compiled solves solve that QP,
+        and a Z_uu they find not positive definite goes to this loop's ``factorize``
+        (which shifts further) instead of ending the phase.  None: ``factorize`` keeps
+        no such state.
     """
 
     tol: float
@@ -100,10 +101,10 @@ class QPOptions:
     block_tol: float = 1e-8
     compiled_exchange: bool = False
     project_on_failure: bool = True
-    unshifted: Callable[[EQPData], bool] | None = None
+    shifted: Callable[[EQPData], EQPData] | None = None
 
-    def compiled_for(self, base: EQPData) -> bool:
-        """Whether the compiled solves may take the QP ``base`` now.
+    def current(self, base: EQPData) -> EQPData:
+        """The QP the compiled solves take for ``base`` now.
 
         Parameters
         ----------
@@ -112,11 +113,11 @@ class QPOptions:
 
         Returns
         -------
-        bool
-            ``compiled_exchange`` and, with ``unshifted``, a QP without a shift (the
-            first call for a QP sets its starting shift); O(1).
+        EQPData
+            ``shifted(base)``, or ``base`` without ``shifted``; O(1) (the shifted QP
+            is built once per QP and shift).
         """
-        return self.compiled_exchange and (self.unshifted is None or self.unshifted(base))
+        return base if self.shifted is None else self.shifted(base)
 
 
 @dataclass
@@ -255,24 +256,23 @@ def _exchange_phase(
     ended = False
     # (N > 0 and nu > 0 read from the shapes: EQPData.N and .nu)
     if not (options.compiled_exchange and base.fx.shape[0] > 0 and base.fu.shape[2] > 0
-            and loop.solves < limit and not loop.force_project and compiled.enabled()
-            and options.compiled_for(base)):
+            and loop.solves < limit and not loop.force_project and compiled.enabled()):
         loop.seen.add(loop.key())
     else:
         # the same solves on the compiled kernels without objects (compiled/qp.py, which
         # records the start as visited); this loop takes over at a working set the
         # kernels hand back
         end = _compiled_qp().compiled_exchange(
-            lin, dx0, base, Wc, Wb, loop.seen, loop.solves, loop.adds, loop.drops, limit, tol,
-            feas, options.tolerance.rank)
+            lin, dx0, options.current(base), Wc, Wb, loop.seen, loop.solves, loop.adds,
+            loop.drops, limit, tol, feas, options.tolerance.rank)
         loop.solves, loop.adds, loop.drops, loop.seen = end.solves, end.adds, end.drops, end.seen
         if end.status == "optimal":  # (QPOutcome's fields in order: loop.outcome's)
             return QPOutcome("optimal", loop.solves, loop.work, end.sol, end.fac, loop.adds,
                              loop.drops, loop.bland)
         # a working set whose QP is not convex: the loop's own try would fail the same way
         # (then project, or end the phase), so it is not repeated -- unless factorize
-        # shifts the Hessians (``unshifted``): then the loop goes on with its shift
-        not_convex = end.status == "not_convex" and options.unshifted is None
+        # shifts the Hessians (``shifted``): then the loop goes on with a larger shift
+        not_convex = end.status == "not_convex" and options.shifted is None
         loop.force_project = not_convex and options.project_on_failure
         ended = end.status == "ended" or (not_convex and not options.project_on_failure)
     while not ended and loop.solves < limit:
@@ -343,11 +343,12 @@ def _primal_phase(
     sol: StepSolution | None = None
     fac: Factorization | None = None
     if (options.compiled_exchange and N > 0 and ocp.nu > 0 and not loop.force_project
-            and compiled.enabled() and options.compiled_for(base)):
+            and compiled.enabled()):
         # the same solves on the compiled kernels (compiled/qp.py), each followed by this
         # module's update; this loop goes on at a working set they hand back, not solved
         end = _compiled_qp().compiled_primal(
-            lin, dx0, base, Wc, Wb, loop.solves, budget, tol, options.tolerance.rank,
+            lin, dx0, options.current(base), Wc, Wb, loop.solves, budget, tol,
+            options.tolerance.rank,
             lambda dx, du, dmu, dmub: _primal_update(ocp, lin, dx, du, dmu, dmub, point,
                                                      options, loop))
         loop.solves = end.solves

@@ -169,8 +169,7 @@ class InertiaCorrection:
         state = self._state(data)
         while True:
             delta = state["delta"]
-            model = data if delta == 0.0 else data.cached(
-                ("inertia", delta), functools.partial(shifted_hessians, data, delta))
+            model = self.shifted(data)
             try:
                 return factorize(model.with_working_set(data.Wc, data.Wb), tolerance,
                                  convexify=False, regularization=regularization,
@@ -181,21 +180,28 @@ class InertiaCorrection:
                     raise
                 state["delta"] = self.last = delta
 
-    def start_of(self, data: EQPData) -> float:
-        r"""The shift the QP ``data`` has now: the one it started from (set at this
-        call when none of its working sets was factorised yet) or the one it grew to.
+    def shifted(self, data: EQPData) -> EQPData:
+        r"""The QP ``data`` with its current shift: :math:`\delta = 0` returns ``data``
+        itself, else :func:`shifted_hessians` (built once per QP and shift).
 
         Parameters
         ----------
         data
-            The QP (any of its working sets: they share the derived data).
+            The QP (any of its working sets: they share the derived data).  Its shift
+            record is made at this call when none of its working sets was factorised
+            yet (the shift it starts from).
 
         Returns
         -------
-        float
-            :math:`\delta`; O(1).
+        EQPData
+            The shifted QP (with ``data``'s working sets only when δ = 0: the
+            working-set loop sets its own); O(1) after the first call for a shift.
         """
-        return self._state(data)["delta"]
+        delta = self._state(data)["delta"]
+        if delta == 0.0:
+            return data
+        return data.cached(("inertia", delta), functools.partial(shifted_hessians, data,
+                                                                 delta))
 
     def _state(self, data: EQPData) -> dict[str, float]:
         """The QP's shift record, made by :meth:`_start` at the first use for the QP."""

@@ -99,7 +99,7 @@ class QPSubproblem:
                          multi_drop=self.multi_drop, block_tol=self.block_tol,
                          compiled_exchange=self.convexify in ("auto", "none", "inertia"),
                          project_on_failure=self.convexify == "auto",
-                         unshifted=self._unshifted if self.convexify == "inertia" else None)
+                         shifted=self._inertia_shifted if self.convexify == "inertia" else None)
         self.__dict__["_qp_options_kept"] = (key, opts)
         return opts
 
@@ -108,10 +108,10 @@ class QPSubproblem:
         return solve_qp(self.ocp, lin, it, x0, self._qp_data(lin, it), budget,
                         self._qp_options(), self._factorize)
 
-    def _unshifted(self, data: EQPData) -> bool:
-        """Whether the QP ``data`` has no inertia shift (its first ``_factorize`` would try
-        the exact Hessians); sets the QP's starting shift as that call would."""
-        return self._inertia.start_of(data) == 0.0
+    def _inertia_shifted(self, data: EQPData) -> EQPData:
+        """The QP ``data`` with the inertia shift its ``_factorize`` applies now (the
+        first call for a QP sets its starting shift, as that call would)."""
+        return self._inertia.shifted(data)
 
     def _factorize(self, data: EQPData, force_project: bool = False
                    ) -> tuple[Factorization, bool]:
