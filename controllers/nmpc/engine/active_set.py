@@ -255,10 +255,12 @@ def _exchange_phase(
     limit = min(budget - 1, options.exchange_limit)
     ended = False
     # (N > 0 and nu > 0 read from the shapes: EQPData.N and .nu)
-    if not (options.compiled_exchange and base.fx.shape[0] > 0 and base.fu.shape[2] > 0
-            and loop.solves < limit and not loop.force_project and compiled.enabled()):
+    kernels = (options.compiled_exchange and base.fx.shape[0] > 0 and base.fu.shape[2] > 0
+               and compiled.enabled())
+    if not (kernels and loop.solves < limit and not loop.force_project):
         loop.seen.add(loop.key())
-    else:
+        kernels = False
+    while kernels:
         # the same solves on the compiled kernels without objects (compiled/qp.py, which
         # records the start as visited); this loop takes over at a working set the
         # kernels hand back
@@ -271,50 +273,25 @@ def _exchange_phase(
                              loop.drops, loop.bland)
         # a working set whose QP is not convex: the loop's own try would fail the same way
         # (then project, or end the phase), so it is not repeated -- unless factorize
-        # shifts the Hessians (``shifted``): then the loop goes on with a larger shift
-        not_convex = end.status == "not_convex" and options.shifted is None
+        # shifts the Hessians (``shifted``): then this loop solves that working set with
+        # a larger shift, makes its exchange and hands the next working set back to the
+        # kernels (with the QP's new shift)
+        resume = end.status == "not_convex" and options.shifted is not None
+        not_convex = end.status == "not_convex" and not resume
         loop.force_project = not_convex and options.project_on_failure
         ended = end.status == "ended" or (not_convex and not options.project_on_failure)
+        if not resume or loop.solves >= limit:
+            break
+        step = _exchange_step(ocp, lin, dx0, base, options, factorize, loop)
+        if isinstance(step, QPOutcome):
+            return step
+        ended = not step
+        kernels = step and loop.solves < limit
     while not ended and loop.solves < limit:
-        try:
-            fac, projected = factorize(base.with_working_set(Wc, Wb), loop.force_project)
-        except NumericalError:
-            break
-        loop.solves += 1
-        loop.force_project = loop.force_project or projected
-        sol = fac.forward(dx0)
-        if sol.initial_violation > tol or fac.inconsistent > tol:
-            break
-        vin_c = vout_c = vin_b = vout_b = None
-        if ocp.nc:  # linearised constraint values at the solution
-            cval = (lin.C + np.einsum("kij,kj->ki", lin.Cx, sol.dx[:-1])
-                    + np.einsum("kij,kj->ki", lin.Cu, sol.du))
-            vin_c = (~Wc) & (cval > feas)
-            vout_c = Wc & (sol.dmu < -tol)
-        if ocp.ncs:
-            bval = lin.Cb + np.einsum("kij,kj->ki", lin.Cbx, sol.dx)
-            vin_b = (~Wb) & (bval > feas)
-            vout_b = Wb & (sol.dmub < -tol)
-            vin_b[0] = vout_b[0] = False
-        n_in = sum(int(np.count_nonzero(v)) for v in (vin_c, vin_b) if v is not None)
-        n_out = sum(int(np.count_nonzero(v)) for v in (vout_c, vout_b) if v is not None)
-        if not (n_in or n_out):
-            return loop.outcome("optimal", sol=sol, fac=fac)
-        nWc, nWb = Wc.copy(), Wb.copy()
-        if vin_c is not None and vout_c is not None:
-            nWc |= vin_c
-            nWc &= ~vout_c
-        if vin_b is not None and vout_b is not None:
-            nWb |= vin_b
-            nWb &= ~vout_b
-        key = nWc.tobytes() + nWb.tobytes()
-        if key in loop.seen:
-            break
-        loop.seen.add(key)
-        loop.adds += n_in
-        loop.drops += n_out
-        Wc[...] = nWc
-        Wb[...] = nWb
+        step = _exchange_step(ocp, lin, dx0, base, options, factorize, loop)
+        if isinstance(step, QPOutcome):
+            return step
+        ended = not step
     # a start for the primal phase: the constraints active at the QP point 0 (violated
     # ones stay in) and those of the given working set.  (A given working constraint
     # that is inactive at 0 is held as an equality of the target, which the path from
@@ -327,6 +304,58 @@ def _exchange_phase(
         Wb &= (lin.Cb >= -feas) | start_b
     loop.seen = {loop.key()}
     return None
+
+
+def _exchange_step(
+    ocp: OptimalControlProblem, lin: Linearization, dx0: np.ndarray, base: EQPData,
+    options: QPOptions, factorize: _Factorize, loop: _Loop,
+) -> QPOutcome | bool:
+    """One solve of the exchange phase at the loop's working set and its exchange: the
+    outcome at a KKT point of the QP, True when the loop moved to a new working set,
+    False when the phase ends (a failed or degenerate solve, a repeated working set)."""
+    tol = options.tol
+    feas = max(tol, options.tolerance.feasibility)
+    Wc, Wb = loop.Wc, loop.Wb
+    try:
+        fac, projected = factorize(base.with_working_set(Wc, Wb), loop.force_project)
+    except NumericalError:
+        return False
+    loop.solves += 1
+    loop.force_project = loop.force_project or projected
+    sol = fac.forward(dx0)
+    if sol.initial_violation > tol or fac.inconsistent > tol:
+        return False
+    vin_c = vout_c = vin_b = vout_b = None
+    if ocp.nc:  # linearised constraint values at the solution
+        cval = (lin.C + np.einsum("kij,kj->ki", lin.Cx, sol.dx[:-1])
+                + np.einsum("kij,kj->ki", lin.Cu, sol.du))
+        vin_c = (~Wc) & (cval > feas)
+        vout_c = Wc & (sol.dmu < -tol)
+    if ocp.ncs:
+        bval = lin.Cb + np.einsum("kij,kj->ki", lin.Cbx, sol.dx)
+        vin_b = (~Wb) & (bval > feas)
+        vout_b = Wb & (sol.dmub < -tol)
+        vin_b[0] = vout_b[0] = False
+    n_in = sum(int(np.count_nonzero(v)) for v in (vin_c, vin_b) if v is not None)
+    n_out = sum(int(np.count_nonzero(v)) for v in (vout_c, vout_b) if v is not None)
+    if not (n_in or n_out):
+        return loop.outcome("optimal", sol=sol, fac=fac)
+    nWc, nWb = Wc.copy(), Wb.copy()
+    if vin_c is not None and vout_c is not None:
+        nWc |= vin_c
+        nWc &= ~vout_c
+    if vin_b is not None and vout_b is not None:
+        nWb |= vin_b
+        nWb &= ~vout_b
+    key = nWc.tobytes() + nWb.tobytes()
+    if key in loop.seen:
+        return False
+    loop.seen.add(key)
+    loop.adds += n_in
+    loop.drops += n_out
+    Wc[...] = nWc
+    Wb[...] = nWb
+    return True
 
 
 def _primal_phase(
