@@ -6,7 +6,7 @@ steps of the loop (per-step medians over repeated identical runs, the protocol o
 records the verification: both chapter-2 solvers give the same closed loop (and the
 case's constraint holds); the SciPy SLSQP reference is timed on the same problems as
 a peer.  The DC/DC rows state the per-step time against the 150 µs / 300 µs sampling
-budgets of 3.1.  For the pendulum, ship and DC/DC loops CasADi sqpmethod+qrqp and warm
+budgets of 3.1.  For every case's loop CasADi sqpmethod+qrqp and warm
 IPOPT solve the same per-step problem (bench/_casadi_ocp.py) at the states InPA-SQP's
 loop measured, after that loop; their rows say the largest difference of their input
 from InPA-SQP's, and InPA-SQP's row the ratios of the medians.
@@ -204,6 +204,10 @@ def _model_ship(quick: bool) -> list[dict[str, Any]]:
         rows.append(_row(case, "robustsets InPASQP",
                          np.array(lp.log.seconds[1:]), ok,
                          f"budget 10 ms; mean iterations {np.mean(lp.log.iterations[1:]):.2f}"))
+        inpa_row = rows[-1]
+        # the states InPA-SQP's solver saw (no observation delay in these scenarios)
+        assert s.delay_steps == 0
+        seen = np.array([ms.to_mpc_state(lp.x[k]) for k in range(len(lp.delta))])
         # peer: SLSQP on the same sequence of states
         ref = SLSQPReference(ocp, tol=1e-12)
         secs, agree = [], True
@@ -216,6 +220,7 @@ def _model_ship(quick: bool) -> list[dict[str, Any]]:
         rows.append(_row(case, "scipy SLSQP",
                          np.array(secs), bool(agree), "same states as the InPASQP loop; "
                          "u0 agreement within 1e-3 rad"))
+        rows += _peer_rows(inpa_row, ocp, seen, lp.delta[:, None], s.tol, {})
     return rows
 
 
