@@ -256,38 +256,33 @@ def _exchange_phase(
     ended = False
     # (N > 0 and nu > 0 read from the shapes: EQPData.N and .nu)
     kernels = (options.compiled_exchange and base.fx.shape[0] > 0 and base.fu.shape[2] > 0
-               and compiled.enabled())
-    if not (kernels and loop.solves < limit and not loop.force_project):
+               and compiled.enabled() and loop.solves < limit and not loop.force_project)
+    if not kernels:
         loop.seen.add(loop.key())
-        kernels = False
-    while kernels:
-        # the same solves on the compiled kernels without objects (compiled/qp.py, which
-        # records the start as visited); this loop takes over at a working set the
-        # kernels hand back
-        end = _compiled_qp().compiled_exchange(
-            lin, dx0, options.current(base), Wc, Wb, loop.seen, loop.solves, loop.adds,
-            loop.drops, limit, tol, feas, options.tolerance.rank)
-        loop.solves, loop.adds, loop.drops, loop.seen = end.solves, end.adds, end.drops, end.seen
-        if end.status == "optimal":  # (QPOutcome's fields in order: loop.outcome's)
-            return QPOutcome("optimal", loop.solves, loop.work, end.sol, end.fac, loop.adds,
-                             loop.drops, loop.bland)
-        # a working set whose QP is not convex: the loop's own try would fail the same way
-        # (then project, or end the phase), so it is not repeated -- unless factorize
-        # shifts the Hessians (``shifted``): then this loop solves that working set with
-        # a larger shift, makes its exchange and hands the next working set back to the
-        # kernels (with the QP's new shift)
-        resume = end.status == "not_convex" and options.shifted is not None
-        not_convex = end.status == "not_convex" and not resume
-        loop.force_project = not_convex and options.project_on_failure
-        ended = end.status == "ended" or (not_convex and not options.project_on_failure)
-        if not resume or loop.solves >= limit:
-            break
-        step = _exchange_step(ocp, lin, dx0, base, options, factorize, loop)
-        if isinstance(step, QPOutcome):
-            return step
-        ended = not step
-        kernels = step and loop.solves < limit
     while not ended and loop.solves < limit:
+        if kernels:
+            # the same solves on the compiled kernels without objects (compiled/qp.py,
+            # which records the start as visited); this loop takes over at a working set
+            # the kernels hand back
+            end = _compiled_qp().compiled_exchange(
+                lin, dx0, options.current(base), Wc, Wb, loop.seen, loop.solves, loop.adds,
+                loop.drops, limit, tol, feas, options.tolerance.rank)
+            loop.solves, loop.adds, loop.drops = end.solves, end.adds, end.drops
+            loop.seen = end.seen
+            if end.status == "optimal":  # (QPOutcome's fields in order: loop.outcome's)
+                return QPOutcome("optimal", loop.solves, loop.work, end.sol, end.fac,
+                                 loop.adds, loop.drops, loop.bland)
+            # a working set whose QP is not convex: the loop's own try would fail the same
+            # way (then project, or end the phase), so it is not repeated -- unless
+            # factorize shifts the Hessians (``shifted``): then this loop solves that
+            # working set with a larger shift, makes its exchange and hands the next
+            # working set back to the kernels (with the QP's new shift)
+            kernels = end.status == "not_convex" and options.shifted is not None
+            not_convex = end.status == "not_convex" and not kernels
+            loop.force_project = not_convex and options.project_on_failure
+            ended = end.status == "ended" or (not_convex and not options.project_on_failure)
+            if ended or loop.solves >= limit:
+                break
         step = _exchange_step(ocp, lin, dx0, base, options, factorize, loop)
         if isinstance(step, QPOutcome):
             return step
