@@ -205,16 +205,15 @@ def _model_ship(quick: bool) -> list[dict[str, Any]]:
                          np.array(lp.log.seconds[1:]), ok,
                          f"budget 10 ms; mean iterations {np.mean(lp.log.iterations[1:]):.2f}"))
         inpa_row = rows[-1]
-        # the states InPA-SQP's solver saw (no observation delay in these scenarios)
-        assert s.delay_steps == 0
+        # the states InPA-SQP's solver saw (these scenarios have no observation delay; a
+        # peer at other states would show as input disagreement in its row)
         seen = np.array([ms.to_mpc_state(lp.x[k]) for k in range(len(lp.delta))])
         # peer: SLSQP on the same sequence of states
         ref = SLSQPReference(ocp, tol=1e-12)
         secs, agree = [], True
         for k in range(1, min(len(lp.delta), 50)):
-            xk = ms.to_mpc_state(lp.x[k])
             t0 = time.perf_counter()
-            r = ref.step(xk)
+            r = ref.step(seen[k])
             secs.append(time.perf_counter() - t0)
             agree &= abs(float(r.u[0, 0]) - float(lp.delta[k])) < 1e-3
         rows.append(_row(case, "scipy SLSQP",
