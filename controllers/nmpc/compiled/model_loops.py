@@ -57,7 +57,7 @@ class StackedLoops:
     _sweep: dict[str, Any]  # the last compiled Runge-Kutta sweep (see _sweep_cached)
 
     def discrete(self, mod: Any, X: np.ndarray, U: np.ndarray, LAM: np.ndarray | None,
-                      MU: np.ndarray | None) -> tuple[np.ndarray, ...]:
+                 MU: np.ndarray | None) -> tuple[np.ndarray, ...]:
         """Stage values, and with multipliers the derivatives, of a discrete-time model.
 
         Parameters
@@ -201,7 +201,7 @@ class StackedLoops:
                 np.asarray(U, dtype=np.float64).tobytes())
 
     def _rk_values(self, mod: Any, X: np.ndarray, U: np.ndarray,
-                       hit: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, ...]:
+                   hit: tuple[np.ndarray, ...] | None) -> tuple[np.ndarray, ...]:
         K = X.shape[0]
         X, U = f64(X), f64(U)
         Lv, Cv = np.zeros(K), np.zeros((K, self.model.nc))
@@ -214,7 +214,7 @@ class StackedLoops:
         return XK, Lv, Cv, Y
 
     def _rk_first(self, mod: Any, X: np.ndarray, U: np.ndarray,
-                      hit: tuple[np.ndarray, ...] | None) -> tuple[Any, ...]:
+                  hit: tuple[np.ndarray, ...] | None) -> tuple[Any, ...]:
         K, nx, nu, nc = X.shape[0], self.model.nx, self.model.nu, self.model.nc
         X, U = f64(X), f64(U)
         rows = self.model.substeps * len(self.model.tableau[1]) * K
@@ -230,7 +230,7 @@ class StackedLoops:
         return XK, Lv, Cv, FX, FU, Lx, Lu, Cx, Cu, (X, U, Y, XK, DY, GX)
 
     def _rk_second(self, mod: Any, X: np.ndarray, U: np.ndarray, tape: tuple[Any, ...],
-                       LAM: np.ndarray, MU: np.ndarray) -> tuple[np.ndarray, ...]:
+                   LAM: np.ndarray, MU: np.ndarray) -> tuple[np.ndarray, ...]:
         K, nx, nu = X.shape[0], self.model.nx, self.model.nu
         Xt, Ut, Y, _, DY, GX = tape
         out = (np.zeros((K, nx, nx)), np.zeros((K, nx, nu)), np.zeros((K, nu, nu)))
@@ -263,7 +263,7 @@ class StackedLoops:
         return XK.copy(), Lv, Cv
 
     def stage_first(self, mod: Any, X: np.ndarray, U: np.ndarray, LAM: np.ndarray,
-                         MU: np.ndarray) -> tuple[Any, ...]:
+                    MU: np.ndarray) -> tuple[Any, ...]:
         """Compiled ``CompiledModel.stage_first``.
 
         Parameters
