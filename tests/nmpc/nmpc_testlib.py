@@ -374,3 +374,32 @@ def same_qp_outcome(a: Any, b: Any) -> None:
     assert np.array_equal(a.fac.kinds, b.fac.kinds)
     if a.point is not None:
         assert_close(a.point[0], b.point[0], "point dx")
+
+
+# --------------------------------------------- the step start's and NE tests' stand-ins
+def fake_factorization(rng: np.random.Generator, ocp: Any, scale_c: float) -> Any:
+    """A random stand-in for a previous solve's factorisation, with the fields the shift
+    and the NE correction read (QP Jacobians, gains, [S | T], S(N), the closed loop);
+    ``scale_c`` scales the constraint Jacobians."""
+    N, nx, nu, nc, ncs = ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs
+    r = rng.standard_normal
+    data = SimpleNamespace(fx=0.5 * r((N, nx, nx)), fu=r((N, nx, nu)),
+                           Cx=scale_c * r((N, nc, nx)), Cu=scale_c * r((N, nc, nu)),
+                           Cbx=scale_c * r((N + 1, ncs, nx)))
+    K = 0.3 * r((N, nu, nx))
+    Sa = r((N, nx + 1, nx + 1))
+    return SimpleNamespace(data=data, K=K, Sa=Sa, S_N=r((nx, nx)), N=N,
+                           closed_loop_maps=lambda: data.fx + data.fu @ K)
+
+
+def scalar_model_derivatives() -> dict[str, Any]:
+    """User derivatives of the scalar model x+ = x + 0.1 sin(u), cost x^2 + u^2, terminal
+    cost x^2 (the ``derivatives=`` of a problem with a CallableModel)."""
+    return {
+        "f_x": lambda x, u: np.eye(1), "f_u": lambda x, u: np.array([[0.1 * np.cos(u[0])]]),
+        "L_x": lambda x, u: 2 * x, "L_u": lambda x, u: 2 * u, "L_xx": lambda x, u: 2 * np.eye(1),
+        "L_xu": lambda x, u: np.zeros((1, 1)), "L_uu": lambda x, u: 2 * np.eye(1),
+        "Phi_x": lambda x: 2 * x, "Phi_xx": lambda x: 2 * np.eye(1),
+        "f_hess": lambda x, u, lam: (np.zeros((1, 1)), np.zeros((1, 1)),
+                                     np.array([[-0.1 * np.sin(u[0]) * lam[0]]])),
+    }

@@ -7,13 +7,12 @@ prepared iterates of every step of InPA-SQP closed loops, to 1e-12."""
 from __future__ import annotations
 
 import copy
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from nmpc_testlib import pendulum_ocp, ship_ocp
+from nmpc_testlib import fake_factorization, pendulum_ocp, ship_ocp
 
 from controllers.nmpc import InPASQP, compiled
 
@@ -33,18 +32,6 @@ def _both(solver, x0, it):
     return a, b
 
 
-def _fake_fac(rng, ocp, scale_c):
-    N, nx, nu, nc, ncs = ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs
-    r = rng.standard_normal
-    data = SimpleNamespace(fx=0.5 * r((N, nx, nx)), fu=r((N, nx, nu)),
-                           Cx=scale_c * r((N, nc, nx)), Cu=scale_c * r((N, nc, nu)),
-                           Cbx=scale_c * r((N + 1, ncs, nx)))
-    K = 0.3 * r((N, nu, nx))
-    Sa = r((N, nx + 1, nx + 1))
-    return SimpleNamespace(data=data, K=K, Sa=Sa, S_N=r((nx, nx)), N=N,
-                           closed_loop_maps=lambda: data.fx + data.fu @ K)
-
-
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), costates=st.booleans(),
        scale_c=st.sampled_from([0.0, 1.0, 100.0]), dx_scale=st.sampled_from([0.0, 0.1, 10.0]),
@@ -54,7 +41,7 @@ def test_random_factorizations(seed, costates, scale_c, dx_scale, working):
     ocp = OCP
     solver = InPASQP(ocp, tol=1e-8)
     solver.ne_costates = costates
-    solver._last_fac = _fake_fac(rng, ocp, scale_c)
+    solver._last_fac = fake_factorization(rng, ocp, scale_c)
     N, nx = ocp.N, ocp.nx
     it = solver._cold_iterate(np.zeros(nx), None)
     it.x = 0.2 * rng.standard_normal((N + 1, nx))
@@ -69,7 +56,7 @@ def test_random_factorizations(seed, costates, scale_c, dx_scale, working):
 def test_non_finite_rollout_leaves_the_iterate():
     rng = np.random.default_rng(1)
     solver = InPASQP(OCP, tol=1e-8)
-    fac = _fake_fac(rng, OCP, 1.0)
+    fac = fake_factorization(rng, OCP, 1.0)
     fac.K[2, 0, 0] = np.inf
     solver._last_fac = fac
     it = solver._cold_iterate(np.zeros(OCP.nx), None)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from nmpc_testlib import pendulum_ocp, ship_ocp
+from nmpc_testlib import pendulum_ocp, scalar_model_derivatives, ship_ocp
 
 from controllers.nmpc import ActiveSetSQP, OptimalControlProblem, integrate, ops
 from robustsets.errors import DimensionMismatchError, InvalidInputError
@@ -20,14 +20,7 @@ def test_exact_derivatives_pass_the_checker(make):
 
 def test_checker_detects_wrong_derivatives():
     f = lambda x, u: np.array([x[0] + 0.1 * ops.sin(u[0])])  # noqa: E731
-    good = {
-        "f_x": lambda x, u: np.eye(1), "f_u": lambda x, u: np.array([[0.1 * np.cos(u[0])]]),
-        "L_x": lambda x, u: 2 * x, "L_u": lambda x, u: 2 * u, "L_xx": lambda x, u: 2 * np.eye(1),
-        "L_xu": lambda x, u: np.zeros((1, 1)), "L_uu": lambda x, u: 2 * np.eye(1),
-        "Phi_x": lambda x: 2 * x, "Phi_xx": lambda x: 2 * np.eye(1),
-        "f_hess": lambda x, u, lam: (np.zeros((1, 1)), np.zeros((1, 1)),
-                                     np.array([[-0.1 * np.sin(u[0]) * lam[0]]])),
-    }
+    good = scalar_model_derivatives()
     args = (1, 1, 5, f, lambda x, u: x @ x + u @ u, lambda x: x @ x)
     traced = OptimalControlProblem(*args)
     user = OptimalControlProblem(*args, derivatives=good)

@@ -27,13 +27,12 @@ from __future__ import annotations
 
 import copy
 import types
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from nmpc_testlib import pendulum_ocp, ship_ocp
+from nmpc_testlib import fake_factorization, pendulum_ocp, scalar_model_derivatives, ship_ocp
 
 from controllers.nmpc import ActiveSetSQP, InPASQP, OptimalControlProblem, compiled
 from controllers.nmpc.engine.iterate import Iterate, model_step
@@ -51,14 +50,7 @@ SHIP = ship_ocp(N=5)  # Euler (a discrete generated model); mixed rows only
 def _user_ocp():
     """A model with user derivatives (CallableModel: no generated rollout)."""
     f = lambda x, u: np.array([x[0] + 0.1 * np.sin(u[0])])  # noqa: E731
-    d = {
-        "f_x": lambda x, u: np.eye(1), "f_u": lambda x, u: np.array([[0.1 * np.cos(u[0])]]),
-        "L_x": lambda x, u: 2 * x, "L_u": lambda x, u: 2 * u, "L_xx": lambda x, u: 2 * np.eye(1),
-        "L_xu": lambda x, u: np.zeros((1, 1)), "L_uu": lambda x, u: 2 * np.eye(1),
-        "Phi_x": lambda x: 2 * x, "Phi_xx": lambda x: 2 * np.eye(1),
-        "f_hess": lambda x, u, lam: (np.zeros((1, 1)), np.zeros((1, 1)),
-                                     np.array([[-0.1 * np.sin(u[0]) * lam[0]]])),
-    }
+    d = scalar_model_derivatives()
     return OptimalControlProblem(1, 1, 5, f, lambda x, u: x @ x + u @ u, lambda x: x @ x,
                                  derivatives=d)
 
@@ -167,17 +159,6 @@ def _arrays(it):
     return (it.x, it.u, it.lam, it.mu, it.mub, it.Wc, it.Wb)
 
 
-def _fake_fac(rng, ocp, scale_c):
-    N, nx, nu, nc, ncs = ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs
-    r = rng.standard_normal
-    data = SimpleNamespace(fx=0.5 * r((N, nx, nx)), fu=r((N, nx, nu)),
-                           Cx=scale_c * r((N, nc, nx)), Cu=scale_c * r((N, nc, nu)),
-                           Cbx=scale_c * r((N + 1, ncs, nx)))
-    K = 0.3 * r((N, nu, nx))
-    return SimpleNamespace(data=data, K=K, Sa=r((N, nx + 1, nx + 1)), S_N=r((nx, nx)), N=N,
-                           closed_loop_maps=lambda: data.fx + data.fu @ K)
-
-
 def _stored(rng, ocp, working, mub_end_zero):
     N, nx, nu, nc, ncs = ocp.N, ocp.nx, ocp.nu, ocp.nc, ocp.ncs
     r = rng.standard_normal
@@ -230,7 +211,7 @@ def test_inpa_start_equals_reference_and_previous_code(seed, problem, costates, 
     solver = InPASQP(ocp, tol=1e-8)
     solver.ne_costates, solver.shift_feedback, solver.shift_costates = (costates, feedback,
                                                                          tail)
-    solver._last_fac = _fake_fac(rng, ocp, scale_c)
+    solver._last_fac = fake_factorization(rng, ocp, scale_c)
     last = _stored(rng, ocp, working, mub_end_zero)
     x0 = last.x[1] + dx_scale * rng.standard_normal(ocp.nx)
     _check(*_three_starts(solver, x0, last))
@@ -246,7 +227,7 @@ def test_sqp_start_equals_reference_and_previous_code(seed, problem, feedback, d
     ocp = PROBLEMS[problem]
     solver = ActiveSetSQP(ocp, tol=1e-8)
     solver.shift_feedback = feedback
-    solver._last_fac = _fake_fac(rng, ocp, 1.0)
+    solver._last_fac = fake_factorization(rng, ocp, 1.0)
     last = _stored(rng, ocp, 0.3, mub_end_zero)
     last.x *= 0.1
     x0 = last.x[1] + dx_scale * rng.standard_normal(ocp.nx)
@@ -259,7 +240,7 @@ def test_inpa_start_without_a_correction_to_make():
     rng = np.random.default_rng(3)
     for case in ("no_fac", "other_N", "off", "no_shift"):
         solver = InPASQP(PEND, tol=1e-8)
-        fac = _fake_fac(rng, PEND, 1.0)
+        fac = fake_factorization(rng, PEND, 1.0)
         if case == "other_N":
             fac.N = PEND.N + 1
         solver._last_fac = None if case == "no_fac" else fac
@@ -276,7 +257,7 @@ def test_inpa_start_without_a_correction_to_make():
 def test_non_finite_rollout_leaves_the_shifted_iterate():
     rng = np.random.default_rng(1)
     solver = InPASQP(PEND, tol=1e-8)
-    fac = _fake_fac(rng, PEND, 1.0)
+    fac = fake_factorization(rng, PEND, 1.0)
     fac.K[2, 0, 0] = np.inf
     solver._last_fac = fac
     last = _stored(rng, PEND, 0.3, False)
@@ -294,7 +275,7 @@ def test_stored_arrays_of_other_dtypes_and_layouts():
     same start as from the float64/bool C-contiguous copies."""
     rng = np.random.default_rng(7)
     solver = InPASQP(PEND, tol=1e-8)
-    solver._last_fac = _fake_fac(rng, PEND, 1.0)
+    solver._last_fac = fake_factorization(rng, PEND, 1.0)
     last = _stored(rng, PEND, 0.4, False)
     odd = Iterate(last.x.copy(), last.u.copy(), np.asfortranarray(last.lam),
                   last.mu.astype(np.float32), np.repeat(last.mub, 2, axis=1)[:, ::2],
