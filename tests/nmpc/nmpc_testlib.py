@@ -403,3 +403,27 @@ def scalar_model_derivatives() -> dict[str, Any]:
         "f_hess": lambda x, u, lam: (np.zeros((1, 1)), np.zeros((1, 1)),
                                      np.array([[-0.1 * np.sin(u[0]) * lam[0]]])),
     }
+
+
+# ------------------------------------------- generated models that compile at once
+#: builders of the generated models the compiled-evaluation tests run over (several
+#: integrators, constraint kinds and discrete models)
+GENERATED_MODELS: dict[str, Any] = {
+    "pendulum-rk4-ncs": lambda: pendulum_ocp(N=6),  # nc = 2, ncs = 1
+    "pendulum-rk4-ncs0": lambda: pendulum_ocp(N=6, cart_max=None),
+    "ship-euler": lambda: ship_ocp(N=5),
+    "rk4-2substeps-nc0": rk4_substeps_ocp,
+    "discrete": discrete_ocp,
+    "discrete-unconstrained": discrete_unconstrained_ocp,
+}
+_GENERATED: dict[str, Any] = {}
+
+
+def generated_ocp(name: str, N: int, builders: dict[str, Any] = GENERATED_MODELS) -> Any:
+    """The problem ``builders[name]`` at horizon N, its model compiling at the first
+    evaluation (``jit_after = 0``); built once per name and process."""
+    if name not in _GENERATED:
+        ocp = builders[name]()
+        ocp.model.jit_after = 0
+        _GENERATED[name] = ocp
+    return _GENERATED[name].with_horizon(N)

@@ -18,12 +18,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from nmpc_testlib import GENERATED_MODELS, generated_ocp
 from nmpc_testlib import LINEARIZATION_FIELDS as FIELDS
-from nmpc_testlib import discrete_ocp as _discrete
-from nmpc_testlib import discrete_unconstrained_ocp as _discrete_unconstrained
-from nmpc_testlib import pendulum_ocp, ship_ocp
 from nmpc_testlib import random_point as _point
-from nmpc_testlib import rk4_substeps_ocp as _rk4_substeps
 
 from controllers.nmpc import ActiveSetSQP, OptimalControlProblem, compiled
 from controllers.nmpc.engine.iterate import Iterate
@@ -34,23 +31,11 @@ pytestmark = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
 )
 
-MODELS = {
-    "pendulum-rk4-ncs": lambda: pendulum_ocp(N=6),  # nc = 2, ncs = 1
-    "pendulum-rk4-ncs0": lambda: pendulum_ocp(N=6, cart_max=None),
-    "ship-euler": lambda: ship_ocp(N=5),
-    "rk4-2substeps-nc0": _rk4_substeps,
-    "discrete": _discrete,
-    "discrete-unconstrained": _discrete_unconstrained,
-}
-_BUILT: dict[str, OptimalControlProblem] = {}
+MODELS = GENERATED_MODELS
 
 
 def _ocp(name: str, N: int) -> OptimalControlProblem:
-    if name not in _BUILT:
-        ocp = MODELS[name]()
-        ocp.model.jit_after = 0
-        _BUILT[name] = ocp
-    return _BUILT[name].with_horizon(N)
+    return generated_ocp(name, N)
 
 
 def _close(a, b, name):

@@ -25,12 +25,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from nmpc_testlib import GENERATED_MODELS, generated_ocp
 from nmpc_testlib import LINEARIZATION_FIELDS as FIELDS
-from nmpc_testlib import discrete_ocp as _discrete
-from nmpc_testlib import discrete_unconstrained_ocp as _discrete_unconstrained
-from nmpc_testlib import pendulum_ocp, ship_ocp
 from nmpc_testlib import random_point as _point
-from nmpc_testlib import rk4_substeps_ocp as _rk4_substeps
 
 from controllers.nmpc import OptimalControlProblem, compiled, ops
 from controllers.nmpc.model.linearization import Linearization, hamiltonian_gradients
@@ -51,24 +48,11 @@ def _euler_state_rows(N=5):
     )
 
 
-MODELS = {
-    "pendulum-rk4-ncs": lambda: pendulum_ocp(N=6),  # nc = 2, ncs = 1
-    "pendulum-rk4-ncs0": lambda: pendulum_ocp(N=6, cart_max=None),
-    "ship-euler": lambda: ship_ocp(N=5),
-    "euler-3substeps-rows": _euler_state_rows,
-    "rk4-2substeps-nc0": _rk4_substeps,
-    "discrete": _discrete,
-    "discrete-unconstrained": _discrete_unconstrained,
-}
-_BUILT: dict[str, OptimalControlProblem] = {}
+MODELS = {**GENERATED_MODELS, "euler-3substeps-rows": _euler_state_rows}
 
 
 def _ocp(name: str, N: int) -> OptimalControlProblem:
-    if name not in _BUILT:
-        ocp = MODELS[name]()
-        ocp.model.jit_after = 0
-        _BUILT[name] = ocp
-    return _BUILT[name].with_horizon(N)
+    return generated_ocp(name, N, MODELS)
 
 
 def _same(a, b, what):
