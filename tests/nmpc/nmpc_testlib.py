@@ -335,6 +335,15 @@ def random_qp_args(seed: int, N: int, nx: int, nu: int, nc: int, ncs: int,
         data.Cx[...] = 0.0
         data.Cu[...] = np.concatenate([np.eye(nu), -np.eye(nu)])
         data.c[...] = -rng.uniform(0.05, 1.0, (N, nc))
+    return qp_args_of(rng, data, 0.3)
+
+
+def qp_args_of(rng: np.random.Generator, data: EQPData, x0_noise: float):
+    """solve_qp's (ocp, lin, it, x0, data) for the QP ``data``: its rows and values as the
+    linearisation, a random iterate with empty working sets and zero multipliers, and x0
+    its x(0) plus ``x0_noise`` times a standard normal vector."""
+    N, nx, nu = data.fx.shape[0], data.fx.shape[1], data.fu.shape[2]
+    nc, ncs = data.Cx.shape[1], data.Cbx.shape[1]
     lin = SimpleNamespace(C=data.c.copy(), Cx=data.Cx, Cu=data.Cu, Cb=data.cb.copy(),
                           Cbx=data.Cbx)
     ocp = SimpleNamespace(N=N, nx=nx, nu=nu, nc=nc, ncs=ncs)
@@ -342,7 +351,7 @@ def random_qp_args(seed: int, N: int, nx: int, nu: int, nc: int, ncs: int,
     it = Iterate(x, np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nc)),
                  np.zeros((N + 1, ncs)), np.zeros((N, nc), bool),
                  np.zeros((N + 1, ncs), bool))
-    x0 = x[0] + 0.3 * rng.standard_normal(nx)
+    x0 = x[0] + x0_noise * rng.standard_normal(nx)
     return ocp, lin, it, x0, data
 
 

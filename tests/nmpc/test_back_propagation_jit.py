@@ -15,19 +15,17 @@ compiled exchange phase keeps such QPs in its kernels (no hand-back).
 from __future__ import annotations
 
 import dataclasses
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from nmpc_testlib import dense_eqp_solve, random_eqp
+from nmpc_testlib import dense_eqp_solve, qp_args_of, random_eqp
 
 from controllers.nmpc import compiled
 from controllers.nmpc.compiled import qp as qp_driver
 from controllers.nmpc.engine.active_set import QPOptions, solve_qp
 from controllers.nmpc.engine.factorization import StageKind
-from controllers.nmpc.engine.iterate import Iterate
 from controllers.nmpc.engine.recursion import factorize
 from robustsets.errors import NumericalError
 from robustsets.tolerance import DEFAULT
@@ -194,14 +192,7 @@ def test_exchange_phase_keeps_back_propagated_stages_compiled(monkeypatch):
         data.c[:, 2] = -5.0
         ks = rng.choice(N, 2, replace=False)
         data.c[ks, 2] = data.c[ks, 0] - 0.01  # b2 close to b0 at two stages
-        lin = SimpleNamespace(C=data.c.copy(), Cx=data.Cx, Cu=data.Cu, Cb=data.cb.copy(),
-                              Cbx=data.Cbx)
-        ocp = SimpleNamespace(N=N, nx=nx, nu=nu, nc=nc, ncs=ncs)
-        x = rng.standard_normal((N + 1, nx))
-        it = Iterate(x, np.zeros((N, nu)), np.zeros((N + 1, nx)), np.zeros((N, nc)),
-                     np.zeros((N + 1, ncs)), np.zeros((N, nc), bool),
-                     np.zeros((N + 1, ncs), bool))
-        x0 = x[0] + 0.05 * rng.standard_normal(nx)
+        ocp, lin, it, x0, _ = qp_args_of(rng, data, 0.05)
         out = []
         for on in (True, False):
             fresh = dataclasses.replace(data, Wc=data.Wc.copy(), Wb=data.Wb.copy())
