@@ -1,5 +1,5 @@
 """The compiled evaluation drivers (compiled/driver_source.py: ``lin_first`` with ``rk_second``,
-``lin_full``, ``merit``) against the NumPy reference (``compiled.disabled()``).
+``lin_full``, ``merit``, ``shift_tail``) against the NumPy reference (``compiled.disabled()``).
 
 ``OptimalControlProblem.linearize`` (first and second order), ``merit_parts``, the
 merit parts from a linearisation, the KKT components of a compiled linearisation and
@@ -169,6 +169,48 @@ def test_kkt_components_of_compiled_linearization(name):
     assert got.keys() == ref.keys()
     for k in ref:
         _close(got[k], ref[k], k)
+
+
+def _shift_by_calls(model, X, U):
+    """What ``CompiledModel.shift_values`` replaces: the one-stage rollout, Φ_x and the
+    stacked constraint loops, each its own model call."""
+    X = X.copy()
+    X[-1] = model.rollout(X[-2], U[-1:])[1]
+    return X, (model.terminal_full(X[-1:])[1][0], model.stage_constraints(X[:-1], U),
+               model.state_values(X))
+
+
+@settings(max_examples=25, deadline=None)
+@given(name=st.sampled_from(sorted(MODELS)), N=st.sampled_from([1, 2, 7]),
+       seed=st.integers(0, 10**6), bad=st.sampled_from([None, np.nan, 1e200]))
+def test_shift_values_match_the_model_calls(name, N, seed, bad):
+    """The shift driver gives the numbers of the four compiled model calls it replaces
+    bitwise (the same point kernels, NaN and inf where they have them), and the NumPy
+    reference's to 1e-12; the new last state is written into X."""
+    ocp = _ocp(name, N)
+    x, u, *_ = _point(ocp, seed)
+    if bad is not None:
+        x[-2, 0] = bad
+    model = ocp.model
+    with np.errstate(all="ignore"):
+        X = x.copy()
+        got = model.shift_values(X, u)
+        want_x, want = _shift_by_calls(model, x, u)
+    np.testing.assert_array_equal(X, want_x)
+    for a, b in zip(got, want, strict=True):
+        assert a.flags.c_contiguous and a.dtype == np.float64
+        np.testing.assert_array_equal(a, b)
+    if bad is not None:  # (the scalar reference may raise OverflowError there)
+        return
+    with compiled.disabled():
+        ref_x, ref = _shift_by_calls(model, x, u)
+        X_ref = x.copy()
+        ref_fused = model.shift_values(X_ref, u)
+    np.testing.assert_array_equal(X_ref, ref_x)
+    _close(X, ref_x, f"{name} x(N)")
+    for a, r, rf in zip(got, ref, ref_fused, strict=True):
+        np.testing.assert_array_equal(rf, r)  # (the NumPy path: the calls themselves)
+        _close(a, r, f"{name} shift")
 
 
 def test_other_shapes_take_the_reference_path():

@@ -16,7 +16,10 @@ the drivers printed here chain them over a whole horizon:
   λᵀx+ + L + μᵀC in z = (x, u);
 * ``lin_first`` (``lin_full`` for discrete-time dynamics) and
   ``merit`` -- a whole linearisation, and the merit function's two parts
-  (:func:`eval_source`).
+  (:func:`eval_source`);
+* ``shift_tail`` -- the model evaluations of an MPC step's shifted start: the new last
+  state, the terminal gradient there, the constraint values along the shifted
+  trajectory (:func:`eval_source`).
 
 The arithmetic follows the NumPy path of ``CompiledModel`` operation by operation (the
 same printed expressions, the same order of the Runge-Kutta sums); differences are the
@@ -469,6 +472,48 @@ def rollout(x0, U, X):
 """
 
 
+# the new last node of a shifted trajectory and the values the NE correction's ratio
+# tests read, after the caller has written X[:K] (x(1..N) of the previous solution) and U
+# (its u(1..N-1) and the new u(N-1)): X[K] = f(X[K-1], U[K-1]) by the rollout driver on
+# copies (the numbers of OptimalControlProblem's one-stage model step), Phi_x(X[K]),
+# C(X[k], U[k]) for k < K and C-bar(X[k]) for k <= K (outputs zero-filled by the caller)
+_SHIFT = """
+
+@_jit
+def shift_tail(X, U, PHIX, Cv, Cb):
+    K = U.shape[0]
+    z = K * 0
+    x1 = np.empty(_NX)
+    u1 = np.empty((1, _NU))
+    X1 = np.zeros((2, _NX))
+    for c in range(_NX):
+        x1[c] = X[K - 1, c]
+    for c in range(_NU):
+        u1[0, c] = U[K - 1, c]
+    rollout(x1, u1, X1)
+    for c in range(_NX):
+        X[K, c] = X1[1, c]
+    phi = np.zeros(1)
+    PXX = np.zeros((1, _NX, _NX))
+    pt_terminal_full(X, K, phi, z, PHIX.reshape((1, _NX)), z, PXX, z)
+{stage_c}
+    if _NCS:
+        for k in range(K + 1):
+            pt_state_values(X, k, Cb, k)
+    return 0
+"""
+
+# C(x_k, u_k) into row k of Cv, by the point kernel the stacked stage_constraints loop
+# evaluates (L, and f for a discrete model, into scratch rows)
+_SHIFT_C_RK = """    l1 = np.zeros(1)
+    for k in range(K):
+        pt_cost_values(X, k, U, k, l1, z, Cv, k)"""
+_SHIFT_C_DISCRETE = """    f1 = np.zeros((1, _NX))
+    l1 = np.zeros(1)
+    for k in range(K):
+        pt_stage_values(X, k, U, k, f1, z, l1, z, Cv, k)"""
+
+
 def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest: str) -> str:
     r"""numba source of the evaluation drivers of one model: a linearisation and the merit
     values along a whole trajectory, each one compiled call.
@@ -515,7 +560,14 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest:
       rollout of the dynamics, the costs, the constraints; no derivatives);
     * ``rollout(x0, U, X)`` (discrete; the RK one is in :func:`rk_source`): the states
       X (N+1, nx) of x(0) = x0, x(k+1) = f(x(k), u(k)) by the point kernel
-      ``pt_dyn_values`` (X zero-filled by the caller).
+      ``pt_dyn_values`` (X zero-filled by the caller);
+    * ``shift_tail(X, U, PHIX, Cv, Cb)``: the model evaluations of an MPC step's shifted
+      start in one call -- from a shifted trajectory whose rows X[:N] and U the caller
+      wrote, the new last state X[N] = f(X[N-1], U[N-1]) (by ``rollout``, the numbers of
+      the one-stage model step), :math:`\Phi_x(x(N))` into ``PHIX`` (nx,), C (N, nc) and
+      :math:`\bar C` (N+1, ncs) along the whole trajectory (the point kernels of the
+      stacked loops ``stage_constraints`` and ``state_values`` evaluate; outputs
+      zero-filled by the caller).
 
     Sums run in index order (the NumPy reference sums pairwise: the values agree to
     rounding, ~1e-16 relative per term).  Cost O(N), one pass.
@@ -524,4 +576,5 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest:
     head = ("from controllers.nmpc.compiled.gradient_kernels import (\n"
             f"    hamiltonian_gradients as _gradients)  # source {gradients_digest}\n")
     body = (_EVAL_RK if rk else _EVAL_DISCRETE).replace("{rest}", _LIN_REST.rstrip("\n"))
+    body += _SHIFT.replace("{stage_c}", _SHIFT_C_RK if rk else _SHIFT_C_DISCRETE)
     return head + consts + body.replace("{merit_rest}", _MERIT_REST.rstrip("\n"))

@@ -226,12 +226,12 @@ class ModelKernels(StackedLoops):
 
     def _warmup(self, mod: Any) -> None:
         """Compile (or load) the kernels an SQP step calls, once on K = 1 zeros: the
-        linearisation, merit and rollout drivers, and the stacked loops of the constraint values
-        and the shift (InPA's warm start, the terminal co-state); the state-constraint
-        loops only for a model with state constraints (ncs > 0: the solvers call them
-        only then, measured on the pendulum MPC).  The other loops and the stand-alone
-        Runge-Kutta drivers (``CompiledModel.stage_first`` etc.) compile at their first
-        call."""
+        linearisation, merit, rollout and shift drivers, and the stacked loops of the
+        constraint values and the shift (the start of an ActiveSetSQP step, the terminal
+        co-state); the state-constraint loops only for a model with state constraints
+        (ncs > 0: the solvers call them only then, measured on the pendulum MPC).  The
+        other loops and the stand-alone Runge-Kutta drivers (``CompiledModel.stage_first``
+        etc.) compile at their first call."""
         m = self.model
         nx, nu, nc, ncs = m.nx, m.nu, m.nc, m.ncs
         X, U = np.zeros((2, nx)), np.zeros((1, nu))
@@ -241,6 +241,7 @@ class ModelKernels(StackedLoops):
             lin[-1]()
             self.merit(mod, X, U, np.zeros(nx))
             self.rollout(mod, np.zeros(nx), U)
+            self.shift_values(mod, X.copy(), U)
             self.terminal(mod, X, True)
             if ncs:
                 self.state_full(mod, X, np.zeros((2, ncs)))
@@ -401,6 +402,32 @@ class ModelKernels(StackedLoops):
         X = np.zeros((U.shape[0] + 1, self.model.nx))
         mod.rollout(x0, U, X)
         return X
+
+    def shift_values(self, mod: Any, X: np.ndarray, U: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""Compiled ``CompiledModel.shift_values``: the new last state of a shifted
+        trajectory and the values along it, one call.
+
+        Parameters
+        ----------
+        mod
+            The kernel module (from :meth:`module`).
+        X, U
+            States (N+1, nx) and inputs (N, nu), as :meth:`ready_pair` asks; X[N] is
+            written.
+
+        Returns
+        -------
+        tuple
+            :math:`(\Phi_x(x(N)))` (nx,), C (N, nc), :math:`\bar C` (N+1, ncs)), fresh.
+            Cost O(N): one driver call (``shift_tail`` of :mod:`.driver_source`) and three
+            allocations, instead of the four model calls of the stacked loops.
+        """
+        m = self.model
+        N = U.shape[0]
+        phix, Cv, Cb = np.zeros(m.nx), np.zeros((N, m.nc)), np.zeros((N + 1, m.ncs))
+        mod.shift_tail(X, U, phix, Cv, Cb)
+        return phix, Cv, Cb
 
     def trajectory(self, N: int, x: Any, u: Any, *more: Any) -> bool:
         """True when ``x``, ``u`` (and ``lam``, ``mu``, ``mub``) are float64 arrays of the

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from .. import compiled
+from ..model.derivatives import CompiledModel
 from .factorization import Factorization
 from .iterate import Iterate
 from .sqp import ActiveSetSQP
@@ -234,25 +235,34 @@ def _compiled_shifted_start(solver: InPASQP, fac: Factorization, ws: SQPWorkspac
     """``ActiveSetSQP._start_step`` (shift, then :meth:`InPASQP._prepare_step`) on the
     compiled kernel ``ne_correction`` with its ``shift``.
 
-    The same operations on the same values in this order: the new last stage
-    (:meth:`Iterate.shift_tail`: input, model step, terminal co-state), the shifted
-    states and inputs written into a free workspace buffer (NumPy slice copies), the
-    constraint values there, δx(0) = x0 - x̂(0); then one kernel call moves the rows of
-    λ, μ, μ̄ and the working sets (the copies ``shifted_into`` makes) and makes the NE
-    correction of ``_compiled_ne_correction`` in place.  Returns (iterate, x̂(0))."""
+    The same operations on the same values: the shifted states and inputs written into a
+    free workspace buffer (NumPy slice copies), its new last stage
+    (:meth:`Iterate.shift_tail`: input, model step, terminal co-state) and the
+    constraint values there -- for a generated model the model step, Φ_x and the
+    constraint values in one call (``CompiledModel.shift_values``: the same point
+    kernels) --, δx(0) = x0 - x̂(0); then one kernel call moves the rows of λ, μ, μ̄ and
+    the working sets (the copies ``shifted_into`` makes) and makes the NE correction of
+    ``_compiled_ne_correction`` in place.  Returns (iterate, x̂(0))."""
     ocp = solver.ocp
     model = ocp.model
     out = ws.free_slot(None, last)
-    u_last, x_last, lam_last = last.shift_tail(
-        ocp, fac.K[-1] if solver.shift_feedback else None, solver.shift_costates)
+    gain = fac.K[-1] if solver.shift_feedback else None
     x, u = out.x, out.u
     x[:-1] = last.x[1:]
-    x[-1] = x_last
     u[:-1] = last.u[1:]
-    u[-1] = u_last
+    if isinstance(model, CompiledModel):
+        # x(N), Φ_x(x(N)) and the constraint values in one model call
+        u[-1] = last.shifted_input(gain)
+        phix, Cv, Cb = model.shift_values(x, u)
+        lam_last = (last.terminal_costate(ocp, x[-1:], phix) if solver.shift_costates
+                    else last.lam[-1])
+    else:
+        u_last, x_last, lam_last = last.shift_tail(ocp, gain, solver.shift_costates)
+        x[-1] = x_last
+        u[-1] = u_last
+        Cv = model.stage_constraints(x[:-1], u) if ocp.nc else ws.no_c
+        Cb = model.state_values(x) if ocp.ncs else ws.no_cb
     predicted = x[0].copy()
-    Cv = model.stage_constraints(x[:-1], u) if ocp.nc else ws.no_c
-    Cb = model.state_values(x) if ocp.ncs else ws.no_cb
     dx0 = np.subtract(x0, x[0], out=ws.ne_dx0)
     a = ws.ne_arguments(fac)
     # C-contiguous float64/bool (the arrays themselves when they are: one signature)

@@ -225,19 +225,55 @@ class Iterate:
             this iterate's.  O(n m) plus one model step (:func:`model_step`), one
             terminal and (with μ̄(N) ≠ 0) one state-constraint evaluation.
         """
-        if gain is None:
-            u_last = self.u[-1]
-        else:
-            prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
-            u_last = self.u[-1] + gain @ (self.x[-1] - prev)
+        u_last = self.shifted_input(gain)
         X = model_step(ocp, self.x[-1], u_last)  # (1, nx): the new x(N)
         if not tail:
             return u_last, X[0], self.lam[-1]
-        lamN = ocp.model.terminal_full(X)[1][0]
+        return u_last, X[0], self.terminal_costate(ocp, X, ocp.model.terminal_full(X)[1][0])
+
+    def shifted_input(self, gain: np.ndarray | None) -> np.ndarray:
+        r"""The last input of the shifted iterate (see :meth:`shift_tail`).
+
+        Parameters
+        ----------
+        gain
+            K*(N-1) or None.
+
+        Returns
+        -------
+        numpy.ndarray
+            :math:`u(N-1) + K (x(N) - x(N-1))`, or u(N-1) itself (a view) without
+            ``gain``; (nu,).  O(n m).
+        """
+        if gain is None:
+            return self.u[-1]
+        prev = self.x[-2] if self.x.shape[0] > 1 else self.x[-1]
+        return self.u[-1] + gain @ (self.x[-1] - prev)
+
+    def terminal_costate(self, ocp: OptimalControlProblem, X: np.ndarray,
+                         phix: np.ndarray) -> np.ndarray:
+        r"""λ(N) of the shifted iterate at its new last state (see :meth:`shift_tail`).
+
+        Parameters
+        ----------
+        ocp
+            The problem (its state constraints).
+        X
+            The new x(N) as a (1, nx) array.
+        phix
+            :math:`\Phi_x` there, (nx,).
+
+        Returns
+        -------
+        numpy.ndarray
+            :math:`\Phi_x + \bar C_x(N)^T \bar\mu(N)` with this iterate's μ̄(N); ``phix``
+            itself when μ̄(N) = 0 (the term is not evaluated).  O(n l), plus one
+            state-constraint evaluation when μ̄(N) ≠ 0.
+        """
         mubN = self.mub[-1]
         if ocp.ncs and np.count_nonzero(mubN):  # (μ̄(N) = 0: a zero term, not evaluated)
-            lamN = lamN + ocp.model.state_full(X, self.mub[-1:])[1][0].T @ mubN
-        return u_last, X[0], lamN
+            return phix + ocp.model.state_full(X, self.mub[-1:])[1][0].T @ mubN
+        return phix
 
 
 @dataclass

@@ -396,6 +396,40 @@ class CompiledModel(RungeKuttaChain):
             return self.kernels.terminal(mod, X, True)
         return self._terminal_full(X)
 
+    def shift_values(self, X: np.ndarray, U: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""The model evaluations of a shifted start: its new last state and the values
+        along it.
+
+        Parameters
+        ----------
+        X
+            States (N+1, nx) of the shifted trajectory: rows 0..N-1 written by the caller
+            (x(1..N) of the previous solution); row N is overwritten with
+            :math:`x(N) = f(x(N-1), u(N-1))`.
+        U
+            Inputs (N, nu), the last one the new u(N-1).
+
+        Returns
+        -------
+        tuple
+            :math:`(\Phi_x(x(N))` (nx,), :math:`C(x_k, u_k)` (N, nc),
+            :math:`\bar C(x_k)` (N+1, ncs)), fresh arrays: the numbers of
+            :meth:`rollout` from x(N-1) over one stage, :meth:`terminal_full`,
+            :meth:`stage_constraints` and :meth:`state_values`, which compute them on
+            the NumPy path (the reference).  Cost O(N): with the compiled kernels on
+            and float64 C-contiguous arrays of the horizon's shapes, one driver call
+            (``shift_tail`` of :mod:`controllers.nmpc.compiled.driver_source`) instead
+            of those four evaluations.
+        """
+        kernels = self.kernels
+        mod = kernels.module()
+        if mod is not None and kernels.ready_pair(U.shape[0], X, U):
+            return kernels.shift_values(mod, X, U)
+        X[-1] = self.rollout(X[-2], U[-1:])[1]
+        return (self.terminal_full(X[-1:])[1][0], self.stage_constraints(X[:-1], U),
+                self.state_values(X))
+
     def dynamics_point(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """f(x, u) for one point (scalar code, for sequential simulation).
 
