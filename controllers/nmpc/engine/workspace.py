@@ -24,14 +24,20 @@ from .iterate import Iterate
 
 __all__ = ["SQPWorkspace", "NEArguments"]
 
+_F64 = np.dtype(np.float64)  # (native byte order)
+
 #: iterate buffers: the shifted start and the line search's trial points, each chosen so
 #: as not to share arrays with the current iterate or the stored solution (at most two)
 _SLOTS = 4
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class NEArguments:
     """The previous factorisation's arrays as the NE-correction kernel takes them.
+
+    Built once per factorisation at the start of an MPC step and only read after (a
+    slotted, not a frozen, dataclass: a frozen one's ``__init__`` costs ~2 us more per
+    step, measured).
 
     Attributes
     ----------
@@ -67,7 +73,9 @@ class NEArguments:
         NEArguments
             O(1) when the arrays are contiguous float64, else one copy of each.
         """
-        def f(a: np.ndarray) -> np.ndarray:
+        def f(a: np.ndarray) -> np.ndarray:  # (~0.2 us less than ascontiguousarray's check)
+            if a.dtype is _F64 and a.flags.c_contiguous:
+                return a
             return np.ascontiguousarray(a, dtype=np.float64)
 
         d = fac.data
