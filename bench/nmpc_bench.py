@@ -128,17 +128,22 @@ def bench_scaling(Ns: tuple[int, ...] = (10, 30, 100, 300, 1000)) -> dict[str, A
     """Time per QP solve (one recursion) and per SQP iteration (with the linearisation and
     line search) of a warm re-solve from a perturbed state, best of 3, pendulum, InPASQP.
 
-    (ActiveSetSQP's warm start rolls the old inputs out from the perturbed state; over
-    long horizons the unstable pendulum's rollout diverges and the re-solve is a
-    different, much harder problem, which is not what this table measures.)"""
+    The re-solve starts from the converged solution at the unperturbed state, which the
+    lifted cold start reaches in 5-8 QP solves at every N here.  (The default cold start
+    rolls zero inputs out over the whole horizon: at N = 1000 the unstable pendulum's
+    rollout needs 1620 QP solves, and with the old cap of 400 the "warm" re-solve started
+    from an unconverged point and took 177 SQP iterations with projected Hessians -- a
+    different, much harder problem than this table measures; measured, issue 18.  A cold
+    solve that does not converge raises.  ActiveSetSQP's warm start rolls the old inputs
+    out from the perturbed state, which diverges the same way over long horizons.)"""
     base = pendulum_ocp(10)
-    per_it, per_sqp = [], []
+    per_it, per_sqp, solves = [], [], []
     for N in Ns:
         ocp = base.with_horizon(N)
         warm_kernels(ocp)
-        s = InPASQP(ocp, tol=1e-8, max_iter=400, raise_on_failure=False)
+        s = InPASQP(ocp, tol=1e-8, max_iter=400, initialization="lifted")
         x0 = np.array([np.pi - 0.2, 0.0, 0.1, 0.0])
-        r = s.solve(x0)
+        r = s.solve(x0)  # (raises NotConvergedError when the start is not a solution)
         best = best_sqp = np.inf
         for _ in range(3):
             t = time.perf_counter()
@@ -148,10 +153,11 @@ def bench_scaling(Ns: tuple[int, ...] = (10, 30, 100, 300, 1000)) -> dict[str, A
             best_sqp = min(best_sqp, el / max(r2.extra.get("sqp_iterations", 1), 1))
         per_it.append(best)
         per_sqp.append(best_sqp)
+        solves.append((r.iterations, r2.iterations, r2.extra["sqp_iterations"]))
     slope = float(np.polyfit(np.log(Ns), np.log(per_it), 1)[0])
     slope_sqp = float(np.polyfit(np.log(Ns), np.log(per_sqp), 1)[0])
     return {"N": Ns, "per_iteration": per_it, "per_sqp_iteration": per_sqp,
-            "exponent": slope, "exponent_sqp": slope_sqp}
+            "exponent": slope, "exponent_sqp": slope_sqp, "solves": solves}
 
 
 def bench_casadi(N: int, steps: int = 40, states: np.ndarray | None = None,
@@ -377,13 +383,17 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
         ship[0]["median_s"], {"SQP": ship[1]["median_s"],
                               **{p["library"].split()[1]: p["median_s"] for p in peers}})
     rows += ship + peers
-    sc = bench_scaling((10, 30, 100) if quick else (10, 30, 100, 300, 1000))
-    for N, t, t2 in zip(sc["N"], sc["per_iteration"], sc["per_sqp_iteration"], strict=True):
+    sc = bench_scaling()
+    for N, t, t2, (cold, warm, warm_sqp) in zip(sc["N"], sc["per_iteration"],
+                                                 sc["per_sqp_iteration"], sc["solves"],
+                                                 strict=True):
         rows.append({"case": f"pendulum time per QP solve N={N}", "library": "controllers",
                      "median_s": float(t), "p95_s": None, "ok": True,
                      "note": (f"{t / N * 1e6:.1f} us/stage per QP solve, {t2 * 1e3:.2f} ms per "
                               f"SQP iteration; exponent {sc['exponent']:.2f} "
-                              f"(SQP iteration {sc['exponent_sqp']:.2f})")})
+                              f"(SQP iteration {sc['exponent_sqp']:.2f}); re-solve {warm} QP "
+                              f"solves, {warm_sqp} SQP iterations, from the lifted cold "
+                              f"start's solution ({cold} QP solves)")})
     return rows
 
 
@@ -435,7 +445,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"| {k} | {fmt(v['SQP'])} | {fmt(v['IPOPT'])} | {fmt(v['sqpmethod'])} |")
     print("\n(speed-up = median time of the other method / median time of InPA-SQP)")
     sys.stdout.flush()
-    sc = bench_scaling((10, 30, 100) if quick else (10, 30, 100, 300, 1000))
+    sc = bench_scaling()
     print("\n## Time per iteration vs N (pendulum, InPASQP, warm re-solve, best of 3)\n")
     print("| N | ms/QP solve | us/stage per QP solve | ms/SQP iteration |\n|---|---|---|---|")
     for N, t, t2 in zip(sc["N"], sc["per_iteration"], sc["per_sqp_iteration"], strict=True):
