@@ -12,8 +12,9 @@ loops of such steps:
 
 ``median_s``/``p95_s`` are over the steps of the loop, each step's time the minimum over
 repeated identical loops.  The note splits one step into its parts (each the minimum of
-many calls at one iterate): the model's evaluations (the shift's model step and terminal
-gradient, the linearisation, the constraint values of the NE ratio test) and the engine's
+many calls at one iterate): the model's evaluations (the linearisation, and the one call
+of the start that makes the shift's model step and terminal gradient and the constraint
+values of the NE ratio test) and the engine's
 part (everything else), so the row shows which layer holds the time.  ``ok``: every timed
 step converged with 0 QP solves.
 """
@@ -31,7 +32,6 @@ from bench._nmpc_warm import warm_kernels
 from bench._timing import fastest
 from controllers.nmpc import InPASQP, OptimalControlProblem, compiled
 from controllers.nmpc.engine import sqp as sqp_module
-from controllers.nmpc.engine.iterate import model_step
 from controllers.nmpc.engine.mpc_start import shifted_start
 
 A = np.array([[1.05, 0.1, 0.0], [0.0, 0.98, 0.1], [0.02, 0.0, 0.9]])
@@ -62,10 +62,9 @@ def _parts(solver: InPASQP, x: np.ndarray, n: int) -> dict[str, float]:
         "start": lambda: solver._start_step(x, last, True),
         "model.linearize": lambda: ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub,
                                                  second_order=False),
-        "model.shift": lambda: (model_step(ocp, last.x[-1], last.u[-1]),
-                                m.terminal_full(last.x[-1:])),
-        "model.ne": lambda: (m.stage_constraints(it.x[:-1], it.u) if ocp.nc else None,
-                             m.state_values(it.x) if ocp.ncs else None),
+        # the start's model call: x(N), Phi_x and the NE ratio test's constraint values
+        # (CompiledModel.shift_values, on a copy: it writes the last state)
+        "model.shift": lambda: m.shift_values(it.x.copy(), it.u),
     }
 
     @compiled.pinned
@@ -87,12 +86,12 @@ def _restore_after(solver: InPASQP, f: Any) -> Any:
 
 def _note(p: dict[str, float], qps: int) -> str:
     us = {k: v * 1e6 for k, v in p.items()}
-    model = us["model.linearize"] + us["model.shift"] + us["model.ne"]
+    model = us["model.linearize"] + us["model.shift"]
     return (f"one step {us['step']:.0f} us = model {model:.0f} us (linearize "
-            f"{us['model.linearize']:.0f}, shift's f and Phi_x {us['model.shift']:.0f}, NE "
-            f"ratio-test constraints {us['model.ne']:.0f}) + engine {us['step'] - model:.0f} "
-            f"us (shift and NE correction "
-            f"{us['start'] - us['model.shift'] - us['model.ne']:.0f}, KKT test, result); "
+            f"{us['model.linearize']:.0f}, the shift's x(N), Phi_x and NE ratio-test "
+            f"constraints in one call {us['model.shift']:.0f}) + engine "
+            f"{us['step'] - model:.0f} us (shift and NE correction "
+            f"{us['start'] - us['model.shift']:.0f}, KKT test, result); "
             f"{qps} QP solves in the timed steps; target <= 30 us")
 
 

@@ -6,9 +6,10 @@ new last stage's model step and terminal co-state, and then
 
 * InPA-SQP: the neighboring-extremal correction of the shifted solution (Theorem 2.1.2,
   its step length limited by the linearised non-working constraints, 2.1.5): the model's
-  constraint values at the shifted point and one compiled kernel call
-  (``compiled/ne_kernels.ne_correction``, which also moves the multiplier and
-  working-set rows);
+  constraint values at the shifted point -- for a generated model in the same call as the
+  new last stage's model step and terminal gradient (``CompiledModel.shift_values``) --
+  and one compiled kernel call (``compiled/ne_kernels.ne_correction``, which also moves
+  the multiplier and working-set rows);
 * ActiveSetSQP: the rollout of the shifted inputs from the measured state and the
   comparison of the two ℓ1 merits (``engine/mpc_start.rollout``).
 
@@ -16,9 +17,11 @@ For each loop problem (bench/_nmpc_problems.py: Van der Pol at N = 20, 100, 1000
 cart-pole at N = 30) the closed loop runs as in the loop bench; at every step the start is
 timed on its own (the minimum of repeated calls from the same stored solution, which the
 start never writes), so ``median_s``/``p95_s`` are over the loop's steps.  The note gives
-the model's share (its evaluations timed alone at one step: for InPA-SQP the constraint
-values of the ratio test, which the target excludes, and the shift's model step and
-terminal gradient) and the loop's median step time.
+the model's share (its evaluations timed alone at one step: for InPA-SQP the one model
+call of its start, which the target excludes, and for comparison the four calls it
+replaces -- the shift's model step and terminal gradient, the constraint values of the
+ratio test; for ActiveSetSQP the shift's two calls and its rollout and merits) and the
+loop's median step time.
 """
 
 from __future__ import annotations
@@ -48,9 +51,11 @@ def _model_parts(solver: ActiveSetSQP, x: np.ndarray, n: int) -> dict[str, float
     ocp, last, m = solver.ocp, solver._last_iterate, solver.ocp.model
     it, _ = _start(solver, x)
     X = model_step(ocp, last.x[-1], last.u[-1])
+    Xs = it.x.copy()  # (shift_values writes its last row)
     parts = {"shift": lambda: (model_step(ocp, last.x[-1], last.u[-1]), m.terminal_full(X)),
              "constraints": lambda: (m.stage_constraints(it.x[:-1], it.u) if ocp.nc else None,
                                      m.state_values(it.x) if ocp.ncs else None),
+             "fused": lambda: m.shift_values(Xs, it.u),
              "rollout": lambda: (ocp.simulate(x, it.u), ocp.merit_parts(it.x, it.u, x),
                                  ocp.merit_parts(it.x, it.u, x))}
     return {k: fastest(f, n) for k, f in parts.items()}
@@ -102,10 +107,12 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             t, us = r["starts"], {k: v * 1e6 for k, v in r["model"].items()}
             med = float(np.median(t)) * 1e6
             if cls is InPASQP:
-                what = (f"model: shift's f and Phi_x {us['shift']:.1f} us, ratio-test "
-                        f"constraint values {us['constraints']:.1f} us; start without the "
-                        f"constraint values {med - us['constraints']:.1f} us (target <= 30 "
-                        f"at N = 20)")
+                what = (f"model: x(N), Phi_x and the ratio-test constraint values in one "
+                        f"call (CompiledModel.shift_values) {us['fused']:.1f} us, as four "
+                        f"calls {us['shift'] + us['constraints']:.1f} us (shift's f and "
+                        f"Phi_x {us['shift']:.1f}, constraint values "
+                        f"{us['constraints']:.1f}); start without the model call "
+                        f"{med - us['fused']:.1f} us (target <= 30 at N = 20)")
             else:
                 what = (f"model: shift's f and Phi_x {us['shift']:.1f} us, rollout and two "
                         f"merits {us['rollout']:.1f} us")
