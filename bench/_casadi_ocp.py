@@ -31,6 +31,28 @@ from controllers.nmpc import OptimalControlProblem
 #: the peers' names, as the bench rows print them
 SQPMETHOD, IPOPT = "CasADi sqpmethod+qrqp", "CasADi IPOPT (warm)"
 
+#: IPOPT's ``tol`` relative to the stopping tolerance of our solvers and sqpmethod.  An
+#: interior-point solution holds an active bound at a distance of about mu / z (z its
+#: multiplier), so at the same ``tol`` its inputs miss a weakly active bound by far more
+#: than the active-set solutions do: at tol = 1e-8 (loop bench, inputs u0 against
+#: InPA-SQP's) cart-pole 3.9e-5, unicycle 1.2e-5, Van der Pol 6.8e-7; at 1e-10 1.1e-6,
+#: 8.1e-8, 1.2e-8; at 1e-11 the cart-pole 7.0e-8, for 0.0-1.0 more IPOPT iterations
+#: per step (measured, issue 18).  Issue 18 compares solvers at the same accuracy
+#: (inputs agree to 1e-6), so IPOPT runs 1000 times tighter.
+IPOPT_TIGHTER = 1e-3
+
+
+def ipopt_tol(tol: float) -> float:
+    """IPOPT's ``tol`` for a comparison at our stopping tolerance ``tol``
+    (:data:`IPOPT_TIGHTER` times it)."""
+    return tol * IPOPT_TIGHTER
+
+
+def tol_note(name: str, tol: float) -> str:
+    """The part of a peer row's note that names its tolerance: IPOPT's (see
+    :data:`IPOPT_TIGHTER`) for an IPOPT row, nothing for the others (they run at ``tol``)."""
+    return f"; IPOPT tol {ipopt_tol(tol):g} (ours {tol:g})" if "IPOPT" in name else ""
+
 
 def casadi_module() -> Any:
     """``casadi``, set to keep its legacy NumPy result types (the models call NumPy on SX
@@ -109,7 +131,8 @@ def shift(ocp: OptimalControlProblem, rows: int, w: np.ndarray, lam_g: np.ndarra
 
 def nlpsols(nlp: dict[str, Any], tol: float) -> dict[str, Any]:
     """sqpmethod+qrqp and warm-started IPOPT for the NLP ``nlp`` at tolerance ``tol``
-    (``tol_pr = tol_du = tol``; IPOPT ``tol``, warm start, mu_init 1e-4), silent."""
+    (``tol_pr = tol_du = tol``; IPOPT ``tol`` :func:`ipopt_tol` (tol), warm start,
+    mu_init 1e-4), silent."""
     ca = casadi_module()
     return {
         SQPMETHOD: ca.nlpsol("sq", "sqpmethod", nlp, cast(Any, {
@@ -120,7 +143,7 @@ def nlpsols(nlp: dict[str, Any], tol: float) -> dict[str, Any]:
                               "error_on_fail": False}})),
         IPOPT: ca.nlpsol("ip", "ipopt", nlp, cast(Any, {
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-            "error_on_fail": False, "ipopt.tol": tol, "ipopt.max_iter": 500,
+            "error_on_fail": False, "ipopt.tol": ipopt_tol(tol), "ipopt.max_iter": 500,
             "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
             "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})),
     }

@@ -20,6 +20,7 @@ from typing import Any, cast
 
 import numpy as np
 
+from bench._casadi_ocp import ipopt_tol, tol_note
 from bench._nmpc_warm import warm_kernels
 from cases.inverted_pendulum import BENCH_Q, X_UP, benchmark_ocp, pendulum_ode
 from cases.ship_steering import ship_ode
@@ -209,7 +210,8 @@ def bench_casadi(N: int, steps: int = 40, states: np.ndarray | None = None,
     lbg = ubg = [0.0] * (4 * (N + 1))
     solvers = {
         "CasADi IPOPT (warm)": ca.nlpsol("ip", "ipopt", nlp, cast(Any, {
-            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-6,
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.tol": ipopt_tol(1e-6),
             "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
             "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6})),
         "CasADi sqpmethod+qrqp": ca.nlpsol("sq", "sqpmethod", nlp, cast(Any, {
@@ -339,7 +341,7 @@ def _ship_peers(r: dict[str, Any]) -> list[dict[str, Any]]:
                      "note": f"iterations/step {np.nanmean(rr['iters']):.2f}; not converged "
                              f"{rr['fails']}; at InPA-SQP's states, max |u0 - u0(InPA)| "
                              f"{d:.1e} ({'agrees' if d <= AGREE else 'DISAGREES'} to "
-                             f"{AGREE:g})"})
+                             f"{AGREE:g}){tol_note(name, 1e-6)}"})
     return rows
 
 
@@ -373,7 +375,7 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
                                   "note": f"iterations/step {np.nanmean(rr['iters']):.2f}; "
                                           f"at InPA-SQP's states, max |u0 - u0(InPA)| {d:.1e} "
                                           f"({'agrees' if d <= AGREE else 'DISAGREES'} to "
-                                          f"{AGREE:g})"})
+                                          f"{AGREE:g}){tol_note(m, 1e-6)}"})
         loop[0]["note"] += "; " + _ratio_note(t_inpa, others)
         rows += loop + peer_rows + _numpy_path_rows(case, N, steps)
     rs = bench_ship(140, 10 if quick else 20)

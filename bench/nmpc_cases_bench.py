@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from bench._casadi_ocp import tol_note
 from bench._nmpc_warm import warm_kernels
 
 #: largest difference of an applied input from InPA-SQP's that counts as "the same input"
@@ -107,20 +108,22 @@ def _peer_rows(inpa_row: dict[str, Any], ocp: Any, states: np.ndarray, u_ref: np
     peers = peer_loops(ocp, states[1:], states[0], stacked(first.x, first.u), tol)
     if isinstance(peers, str):
         return [_row(case, "casadi", None, False, peers)]
-    rows = [_peer_row(case, name, r, float(np.abs(r["u"] - u_ref[1:]).max()), "u0 - u0(InPA)")
-            for name, r in peers.items()]
+    rows = [_peer_row(case, name, r, float(np.abs(r["u"] - u_ref[1:]).max()), "u0 - u0(InPA)",
+                      tol) for name, r in peers.items()]
     _add_ratios(inpa_row, rows)
     return rows
 
 
-def _peer_row(case: str, name: str, r: dict[str, Any], diff: float, label: str,
+def _peer_row(case: str, name: str, r: dict[str, Any], diff: float, label: str, tol: float,
               prefix: str = "") -> dict[str, Any]:
-    """The row of one peer loop of :func:`bench._casadi_ocp.peer_loops` whose largest
-    input difference from InPA-SQP's is ``diff`` (``label`` names that difference)."""
+    """The row of one peer loop of :func:`bench._casadi_ocp.peer_loops` at our tolerance
+    ``tol`` whose largest input difference from InPA-SQP's is ``diff`` (``label`` names
+    that difference)."""
     return _row(case, name, r["times"], bool(diff <= AGREE and r["fails"] == 0),
                 f"{prefix}iterations/step {np.nanmean(r['iters']):.2f}; not converged "
                 f"{r['fails']}; at InPA-SQP's states, max |{label}| {diff:.1e} "
-                f"({'agrees' if diff <= AGREE else 'DISAGREES'} to {AGREE:g})")
+                f"({'agrees' if diff <= AGREE else 'DISAGREES'} to {AGREE:g})"
+                f"{tol_note(name, tol)}")
 
 
 def _add_ratios(inpa_row: dict[str, Any], peers: list[dict[str, Any]]) -> None:
@@ -181,7 +184,7 @@ def _dcdc_peers(s: Any, run: Any, case: str) -> list[dict[str, Any]]:
     for name, r in peers.items():
         beta = np.clip(u_nom + r["u"][:, 0], 0.0, 1.0)
         diff = float(np.abs(beta - run.beta[1:]).max())
-        rows.append(_peer_row(case, name, r, diff, "beta - beta(InPA)",
+        rows.append(_peer_row(case, name, r, diff, "beta - beta(InPA)", s.tol,
                               f"budget {budget*1e6:.0f} us: median/budget = "
                               f"{np.median(r['times'])/budget:.1f}x; "))
     return rows

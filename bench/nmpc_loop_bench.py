@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from bench._casadi_ocp import IPOPT, SQPMETHOD, nlpsols
+from bench._casadi_ocp import IPOPT, SQPMETHOD, nlpsols, tol_note
 from bench._nmpc_problems import LoopProblem, casadi_nlp, casadi_shift, problems
 from bench._nmpc_warm import warm_kernels
 from controllers.nmpc import ActiveSetSQP, InPASQP, NMPCResult
@@ -180,7 +180,8 @@ def _rows(p: LoopProblem, r: dict[str, Any], steps: int) -> list[dict[str, Any]]
         note += f"; not converged {int((~rr['ok']).sum())}"
         if name != OURS[0]:
             note += (f"; max |u0 - u0(InPA)| {rr['diff']:.1e} "
-                     f"({'agrees' if agree else 'DISAGREES'} to {AGREE:g})")
+                     f"({'agrees' if agree else 'DISAGREES'} to {AGREE:g})"
+                     f"{tol_note(name, TOL)}")
         else:
             note += (f"; a bound active (InPA's working set) in {r['active_steps']}/{steps} "
                      f"steps; step time = fastest of {r['repeats']} repeats (inputs equal "
