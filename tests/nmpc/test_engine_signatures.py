@@ -48,6 +48,18 @@ def test_signature_text_reads_back_to_the_same_types(spec):
 
 
 @needs_numba
+def test_a_none_argument_has_table_syntax():
+    """backward's ``null_space`` None (a pruned branch) is written ``none`` and reads back."""
+    from numba.core.sigutils import normalize_signature
+
+    types = _types()
+    args = (types.int64, types.float64[:, ::1], types.none)
+    text = es.signature_text(args)
+    assert text == "(int64, float64[:, ::1], none)"
+    assert tuple(normalize_signature(text)[0]) == args
+
+
+@needs_numba
 @pytest.mark.parametrize("make", [
     lambda t: t.Array(t.float64, 2, "A"),
     lambda t: t.Array(t.float64, 2, "F"),

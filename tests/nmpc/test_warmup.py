@@ -13,8 +13,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
-from nmpc_testlib import pendulum_ocp
+from nmpc_testlib import pendulum_ocp, ship_ocp
 
 from controllers.nmpc import compiled
 from controllers.nmpc.compiled import warmup
@@ -67,7 +68,7 @@ _MPC_IN_A_FRESH_PROCESS = """
 import json, sys
 import numpy as np
 sys.path.insert(0, {testdir!r})
-from nmpc_testlib import pendulum_ocp
+from nmpc_testlib import pendulum_ocp, ship_ocp
 from controllers.nmpc import InPASQP
 from controllers.nmpc.compiled import warmup
 ocp = pendulum_ocp(N=10)
@@ -168,6 +169,30 @@ def test_back_propagation_is_warmed_only_for_problems_that_can_need_it():
 
 
 @needs_numba
+def test_the_null_space_signature_is_warmed_only_for_problems_that_can_need_it():
+    """A single-input problem calls backward's signature without the null-space stage (the
+    table's); a problem with two inputs and mixed rows calls the one with it, which the
+    caller's warm-up compiles (or loads): its solves then add no signature."""
+    from numba import types
+
+    from controllers.nmpc import InPASQP
+    from controllers.nmpc.compiled import recursion_kernels
+
+    single = pendulum_ocp(N=4)
+    assert not warmup.has_null_space_stages(single)
+    assert warmup._warm_null_space((single,)) == ()
+    ship = ship_ocp(N=10)
+    assert warmup.has_null_space_stages(ship)
+    assert warmup._warm_null_space((ship,)) == ("recursion_kernels.backward",)
+    sigs = set(recursion_kernels.backward.signatures)
+    assert any(s[-1] == types.boolean for s in sigs)
+    assert any(s[-1] == types.none for s in sigs)
+    res = InPASQP(ship, raise_on_failure=False).solve(np.array([3.0, 0.0, 1.0, 0.0, 0.25]))
+    assert res.iterations > 0
+    assert set(recursion_kernels.backward.signatures) == sigs
+
+
+@needs_numba
 def test_the_caller_compiles_the_rows_the_child_leaves(monkeypatch):
     """A child that claims no row (it reports at once): the caller compiles (here: loads
     from the session's cache) the whole signature table, and removes the claim
@@ -214,7 +239,7 @@ _LOADED_BY_WARM_UP = """
 import json, sys
 sys.path.insert(0, {testdir!r})
 from numba.core.sigutils import normalize_signature
-from nmpc_testlib import pendulum_ocp
+from nmpc_testlib import pendulum_ocp, ship_ocp
 from controllers.nmpc.compiled import warmup
 from controllers.nmpc.compiled.engine_signatures import SIGNATURES, _dispatcher
 before = [name for name, sig, _ in SIGNATURES

@@ -53,8 +53,8 @@ SIGNATURES: tuple[Entry, ...] = (
      "(int64, float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[::1], boolean[::1], int8[::1], "
      "boolean[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
-     "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1])",
-     11.39),
+     "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1], none)",
+     5.44),
     ('ne_kernels.ne_correction',
      "(boolean, float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[::1], float64[:, :, ::1], float64[:, :, ::1], "
@@ -63,61 +63,61 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[::1], float64, boolean, float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[:, ::1], float64[:, ::1])",
-     2.62),
+     2.3),
     ('qp_kernels.exchange',
      "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
      "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
-     1.4),
+     1.37),
+    ('recursion_kernels.determined',
+     "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
+     "float64[:, :, ::1])",
+     1.19),
     ('kkt_kernels.kkt_reductions',
      "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "boolean[:, ::1], boolean[:, ::1], float64, float64[::1])",
-     1.27),
+     1.04),
     ('recursion_kernels.prepare',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, ::1], boolean, float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1])",
-     1.15),
-    ('recursion_kernels.determined',
-     "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
-     "float64[:, :, ::1])",
-     1.11),
+     0.96),
+    ('recursion_kernels.forward',
+     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
+     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1])",
+     0.7),
     ('step_kernels.full_step_into',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1])",
-     1.07),
-    ('recursion_kernels.forward',
-     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
-     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1])",
-     1.04),
+     0.7),
     ('qp_kernels.multiplier_gradients',
      "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1])",
-     0.63),
+     0.55),
     ('recursion_kernels.setup',
      "(boolean[:, ::1], boolean[:, ::1], float64[:, ::1], float64[:, ::1], boolean, "
      "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], boolean[::1], "
      "int8[::1])",
-     0.4),
-    ('step_kernels.abs_maxima',
-     "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
-     0.3),
+     0.35),
     ('qp_kernels._remember',
      "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
-     0.29),
+     0.26),
+    ('step_kernels.abs_maxima',
+     "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
+     0.25),
     ('step_kernels.zero_off_working_set',
      "(float64[:, ::1], boolean[:, ::1])",
-     0.15),
+     0.13),
 )
 
 
@@ -139,8 +139,8 @@ def signature_text(args: Sequence[Any]) -> str:
     ------
     ValueError
         For a type the engine never passes (an array that is not C-contiguous, writable
-        and aligned; anything but arrays, booleans, integers and floats): such a signature
-        could not be restated in the table.
+        and aligned; anything but arrays, booleans, integers, floats and None): such a
+        signature could not be restated in the table.
     """
     from numba import types
 
@@ -152,6 +152,8 @@ def signature_text(args: Sequence[Any]) -> str:
             return f"{one(t.dtype)}[{dims}]"
         if t == types.boolean:
             return "boolean"
+        if isinstance(t, types.NoneType):  # (an argument whose None prunes a branch)
+            return "none"
         if isinstance(t, (types.Integer, types.Float)) and not isinstance(t, types.Literal):
             return str(t)
         raise ValueError(f"no table syntax for the type {t}")

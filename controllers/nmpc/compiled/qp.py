@@ -396,6 +396,7 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
     kern = _kernels()
     N, nu = KA.shape[0], KA.shape[1]
     Zbuf, info = scratch.Zbuf, scratch.info
+    null_space = stage.null_space_argument(nu, Ca.shape[1])
     written = False  # (bp is zero until the terminal or chain kernel writes it)
     first = update is not None  # (the primal phase solves its start in any case)
     while counts[0] < limit or first:
@@ -423,7 +424,7 @@ def _solves(stage: Any, qp_arrays: tuple[np.ndarray, ...], bp: BackPropagation, 
         while k >= 0:
             if not rows_in:
                 k = stage.backward(k, Ga, Ha, SB, KA, Zuu, tau, pd, kind, Wc, Wb, Ca, R,
-                                   rowidx, Zbuf, False, 0.0, thr, info)
+                                   rowidx, Zbuf, False, 0.0, thr, info, null_space)
                 if k < 0:  # -1: done; below: a Z_uu that is not positive definite
                     break
             if not full:  # the first back-propagated stage of this QP: real buffers

@@ -470,7 +470,8 @@ class _BackwardRun:
                 r = kern.backward(k, blocks.Ga, blocks.Ha, self.SB, self.KA, self.Zuu,
                                   self.tau, self.pd, self.kind, self.Wc, self.Wb, blocks.Ca,
                                   self.R, self.rowidx, Z, self.convexify, self.regularization,
-                                  self.thr_rel, info)
+                                  self.thr_rel, info,
+                                  kern.null_space_argument(data.nu, blocks.Ca.shape[1]))
                 if r == -1:
                     break
                 if r < -1:

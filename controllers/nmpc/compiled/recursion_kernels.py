@@ -39,7 +39,8 @@ from .null_space_kernels import _row_stage
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
 
-__all__ = ["prepare", "setup", "determined", "backward", "stage_z", "forward"]
+__all__ = ["prepare", "setup", "determined", "backward", "null_space_argument", "stage_z",
+           "forward"]
 
 
 @_njit
@@ -267,9 +268,27 @@ def stage_z(k, Ga, Ha, SB, Z):
     _stage_z(Ga, Ha, k, S, T, Z)
 
 
+def null_space_argument(nu: int, nc: int) -> bool | None:
+    """``backward``'s ``null_space`` argument for a QP with ``nu`` inputs and ``nc`` mixed
+    rows per stage: True when a stage can hold fewer working rows than inputs but some
+    (``nu > 1`` and ``nc > 0``), else None (its signature compiles without that route).
+
+    Parameters
+    ----------
+    nu, nc
+        Inputs and mixed rows per stage.
+
+    Returns
+    -------
+    bool or None
+        The argument; O(1).
+    """
+    return True if nu > 1 and nc > 0 else None
+
+
 @_njit
 def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbuf, convexify,
-             reg, thr_rel, info):
+             reg, thr_rel, info, null_space):
     """Backward run from stage k0 (no rows from k0+1) down to the first stage that needs the
     reference stage routine.
 
@@ -291,6 +310,11 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
         Relative rank threshold.
     info
         int64 (4,) status: see Returns.
+    null_space
+        True when a stage can take the null-space route (more than one input and mixed
+        rows: :func:`null_space_argument`), else None.  With None numba prunes that
+        branch, so this signature compiles without the null-space stage and its small
+        SVD (5 instead of 13 CPU s; the route is never taken with one input anyway).
 
     Returns
     -------
@@ -413,8 +437,10 @@ def backward(k0, Ga, Ha, SB, KA, Zall, tau, pd, kind, Wc, Wb, Ca, R, rowidx, Zbu
         if has_c:
             _stage_z(Ga, Ha, k, S, T, Zbuf)
             st = 1
-            if nu > 1:
-                st = _row_stage(k, Wc, Ca, Zbuf, thr_rel, convexify, SB, KA, Zall, R, rowidx)
+            if null_space is not None:  # (a branch numba prunes for None: see above)
+                if nu > 1:
+                    st = _row_stage(k, Wc, Ca, Zbuf, thr_rel, convexify, SB, KA, Zall, R,
+                                    rowidx)
             if st == 0:
                 kind[k] = 2
                 continue

@@ -24,7 +24,10 @@ linearisation compiles ``gradient_kernels`` here: ``linearize`` calls it only fo
 model with compiled kernels.  When both are done the caller's first solve loads the
 child's kernels from the disk cache.  The back-propagated stage kernels
 (:mod:`.back_propagation_kernels`) are compiled in the caller after its model builds, and
-only for problems that can need them (:func:`can_back_propagate`).
+only for problems that can need them (:func:`can_back_propagate`); so is the backward
+kernel's signature with the null-space stage, which only problems with more than one
+input and mixed rows call (:func:`has_null_space_stages`; the table's signature, without
+that stage, compiles in 5 instead of 13 CPU s).
 
 Nothing starts it implicitly: a solve never spawns a process.  The explicit call, the
 bench's warm-up (bench/_nmpc_warm.py) and the test session's warm-up (tests/conftest.py)
@@ -59,7 +62,8 @@ from typing import Any
 
 from . import cache_dir, enabled, numba
 
-__all__ = ["WarmUpReport", "EngineWarmUp", "warm_up", "engine_kernel_modules", "can_back_propagate"]
+__all__ = ["WarmUpReport", "EngineWarmUp", "warm_up", "engine_kernel_modules", "can_back_propagate",
+           "has_null_space_stages"]
 
 #: the values of :func:`warm_up`'s ``engine`` argument
 ENGINE_MODES = ("auto", "always", "never")
@@ -101,9 +105,10 @@ class WarmUpReport:
     here
         Engine kernels compiled (or loaded) in the caller: its share of the table (the
         rows it claimed after its model builds), the child's rows loaded from the disk
-        cache once the child is done (every row in the ``"cached"`` mode), and the
+        cache once the child is done (every row in the ``"cached"`` mode), the
         back-propagated stage kernels when a problem can need them
-        (:func:`can_back_propagate`).
+        (:func:`can_back_propagate`) and the backward kernel's signature with the
+        null-space stage when a problem can need that (:func:`has_null_space_stages`).
     engine_import_seconds, engine_problem_seconds
         Of ``engine_seconds``: the child's interpreter start and imports, and building a
         problem (0: the child compiles from the signature table, without a problem; the
@@ -319,6 +324,53 @@ def can_back_propagate(problem: Any) -> bool:
     return bool(problem.ncs > 0 or problem.nc > 2 * problem.nu)
 
 
+def has_null_space_stages(problem: Any) -> bool:
+    """True when a stage of ``problem`` can hold fewer working mixed rows than inputs but
+    some (``nu > 1`` and ``nc > 0``): its backward runs call the kernel signature with the
+    null-space stage (:func:`~.recursion_kernels.null_space_argument`).
+
+    Parameters
+    ----------
+    problem
+        An :class:`~controllers.nmpc.OptimalControlProblem`.
+
+    Returns
+    -------
+    bool
+        The test above; O(1).
+    """
+    return bool(problem.nu > 1 and problem.nc > 0)
+
+
+def _warm_null_space(problems: tuple[Any, ...]) -> tuple[str, ...]:
+    """Compile (or load) the backward kernel's signature with the null-space stage here
+    when one of ``problems`` can need it (:func:`has_null_space_stages`); the kernel's
+    name when it then has that signature, else ().
+
+    The signature table holds the kernel without that stage (``null_space`` None: the
+    warm-up's single-input problem), which compiles in 5 instead of 13 CPU s; the other
+    signature is the table's with ``null_space`` boolean, compiled in the caller after its
+    model builds, as the back-propagated stage kernels are, and only for the problems
+    that call it."""
+    if not any(has_null_space_stages(p) for p in problems):
+        return ()
+    from numba import types
+    from numba.core.sigutils import normalize_signature
+
+    from .engine_signatures import SIGNATURES, compile_entries, signature_text
+
+    name = "recursion_kernels.backward"
+    rows = [sig for n, sig, _ in SIGNATURES if n == name]
+    if not rows:  # (a table without the kernel: it compiles at its first call)
+        return ()
+    args = list(normalize_signature(rows[0])[0])
+    if not args or args[-1] != types.none:
+        return ()
+    args[-1] = types.boolean
+    compiled, loaded, _ = compile_entries([(name, signature_text(args), 0.0)])
+    return tuple(compiled + loaded)
+
+
 def _warm_back_propagation(problems: tuple[Any, ...]) -> tuple[str, ...]:
     """Compile (or load) the back-propagated stage kernels here when one of ``problems``
     can need them; the names of the kernels that then have a signature in this process.
@@ -460,8 +512,9 @@ class EngineWarmUp:
         try:
             model_seconds = tuple(_build_model(p) for p in problems)
             share, failed_here = self._compile_share()
-            parent = tuple(sorted(set(share))) + tuple(
-                n for n in _warm_back_propagation(problems) if n not in share)
+            parent = tuple(sorted(set(share)))
+            for extra in (_warm_back_propagation(problems), _warm_null_space(problems)):
+                parent += tuple(n for n in extra if n not in parent)
         except BaseException:
             self._stop()
             raise
