@@ -337,9 +337,12 @@ def has_null_space_stages(problem: Any) -> bool:
     Returns
     -------
     bool
-        The test above; O(1).
+        The kernel's own rule, applied to the problem's dimensions (imports the kernels,
+        hence numba); O(1).
     """
-    return bool(problem.nu > 1 and problem.nc > 0)
+    from .recursion_kernels import null_space_argument
+
+    return null_space_argument(problem.nu, problem.nc) is not None
 
 
 def _warm_null_space(problems: tuple[Any, ...]) -> tuple[str, ...]:
