@@ -32,7 +32,11 @@ one compiled call:
   115 us (dispatcher) per function, more than a whole QP.
 
 So the exchange phase stays a Python loop around these kernels
-(:func:`controllers.nmpc.compiled.qp.compiled_exchange`).
+(:func:`controllers.nmpc.compiled.qp.compiled_exchange`).  Those numbers predate the
+single-input signature of ``backward`` without the null-space stage (5.1 instead of
+13.4 CPU s, :func:`~.recursion_kernels.null_space_argument`), most of what such a driver
+linked: the trade-off is worth measuring again against the 4.8 s of the cold-compile
+budget now free.
 
 Cost: O(N (nc + ncs) n) for the constraint values plus O(S N (nc + ncs)) for the
 repetition test after S solves.
