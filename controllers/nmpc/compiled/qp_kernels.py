@@ -32,11 +32,18 @@ one compiled call:
   115 us (dispatcher) per function, more than a whole QP.
 
 So the exchange phase stays a Python loop around these kernels
-(:func:`controllers.nmpc.compiled.qp.compiled_exchange`).  Those numbers predate the
-single-input signature of ``backward`` without the null-space stage (5.1 instead of
-13.4 CPU s, :func:`~.recursion_kernels.null_space_argument`), most of what such a driver
-linked: the trade-off is worth measuring again against the 4.8 s of the cold-compile
-budget now free.
+(:func:`controllers.nmpc.compiled.qp.compiled_exchange`).  Measured again after
+``backward``'s single-input signature lost the null-space stage (5.1 instead of 13.4 CPU
+s, :func:`~.recursion_kernels.null_space_argument`): a driver of the exchange phase for
+the QPs that signature serves (setup, determined, backward, forward, exchange; a working
+set needing more handed back before it is counted; bitwise the same loops) compiled in
+13.0 CPU s against the 9.1 s of those five roots, the cold pendulum compile went from
+15.2 to 16.7 s wall, and the loops' median steps from 358-361 to 335-346 us (DC/DC),
+345-350 to 332-351 us (cart-pole) and 383 to 382-383 us (Van der Pol).  Not adopted: the
+primal phase, the hand-backs and the reference path still call those kernels from
+Python, and compiled only inside the driver they leave the signature table (which lists
+the roots the warm-up loads), so their first direct call would load them in a timed
+step, or the two warm-up processes would compile them twice.
 
 Cost: O(N (nc + ncs) n) for the constraint values plus O(S N (nc + ncs)) for the
 repetition test after S solves.
