@@ -461,6 +461,7 @@ class _BackwardRun:
         Sall = self.SB[:N, : n1 * n1].reshape(N, n1, n1)
         info = np.zeros(4, np.int64)
         Z = np.empty((n1 + data.nu, n1 + data.nu))
+        null_space = kern.null_space_argument(data.nu, blocks.Ca.shape[1])
         solved: dict[int, StageFactor] = {}
         shifted = False
         k = N - 1
@@ -470,8 +471,7 @@ class _BackwardRun:
                 r = kern.backward(k, blocks.Ga, blocks.Ha, self.SB, self.KA, self.Zuu,
                                   self.tau, self.pd, self.kind, self.Wc, self.Wb, blocks.Ca,
                                   self.R, self.rowidx, Z, self.convexify, self.regularization,
-                                  self.thr_rel, info,
-                                  kern.null_space_argument(data.nu, blocks.Ca.shape[1]))
+                                  self.thr_rel, info, null_space)
                 if r == -1:
                     break
                 if r < -1:
