@@ -385,6 +385,25 @@ def same_qp_outcome(a: Any, b: Any) -> None:
         assert_close(a.point[0], b.point[0], "point dx")
 
 
+class PhaseEnds:
+    """Records how every call of one compiled phase of ``controllers.nmpc.compiled.qp``
+    (``"compiled_exchange"`` or ``"compiled_primal"``) ended: its status, in ``ends``.
+    The phase is wrapped through ``monkeypatch`` (undone with it)."""
+
+    def __init__(self, monkeypatch: Any, phase: str = "compiled_exchange") -> None:
+        from controllers.nmpc.compiled import qp as qp_driver
+
+        self.ends: list[str] = []
+        real = getattr(qp_driver, phase)
+
+        def spy(*args: Any, **kw: Any) -> Any:
+            end = real(*args, **kw)
+            self.ends.append(end.status)
+            return end
+
+        monkeypatch.setattr(qp_driver, phase, spy)
+
+
 # --------------------------------------------- the step start's and NE tests' stand-ins
 def fake_factorization(rng: np.random.Generator, ocp: Any, scale_c: float) -> Any:
     """A random stand-in for a previous solve's factorisation, with the fields the shift

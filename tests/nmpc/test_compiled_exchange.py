@@ -22,33 +22,17 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from nmpc_testlib import assert_close, dense_eqp_solve
+from nmpc_testlib import PhaseEnds, assert_close, dense_eqp_solve
 from nmpc_testlib import random_qp_args as _qp
 from nmpc_testlib import same_qp_outcome as _same_outcome
 from nmpc_testlib import solve_random_qp as _solve
 
 from controllers.nmpc import ActiveSetSQP, compiled
-from controllers.nmpc.compiled import qp as qp_driver
 from controllers.nmpc.engine.active_set import QPOptions
 
 pytestmark = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
 )
-
-
-class _Counter:
-    """Wraps compiled_exchange and records how each call ended."""
-
-    def __init__(self, monkeypatch: pytest.MonkeyPatch):
-        self.ends: list[str] = []
-        real = qp_driver.compiled_exchange
-
-        def spy(*args: Any, **kw: Any) -> Any:
-            end = real(*args, **kw)
-            self.ends.append(end.status)
-            return end
-
-        monkeypatch.setattr(qp_driver, "compiled_exchange", spy)
 
 
 @settings(max_examples=40, deadline=None)
@@ -62,7 +46,7 @@ def test_random_qps_same_outcome_as_the_reference_loop(seed, N, nx, nu, nc, ncs)
 def test_kernel_solutions_satisfy_the_qp_optimality_conditions(monkeypatch):
     """The "optimal" ends of the kernel: the dense KKT solution of the final working set,
     feasible linearised rows and non-negative multipliers (an independent check)."""
-    counter = _Counter(monkeypatch)
+    counter = PhaseEnds(monkeypatch)
     checked = 0
     for seed in range(40):
         nu = 1 + seed % 2
@@ -88,7 +72,7 @@ def test_kernel_solutions_satisfy_the_qp_optimality_conditions(monkeypatch):
 def test_every_end_of_the_kernel_occurs_and_matches(monkeypatch):
     """Optimal ends, hand-backs (nu = 3 determined stages) and ended
     phases (repetition or the solve limit) all give the reference's outcome."""
-    counter = _Counter(monkeypatch)
+    counter = PhaseEnds(monkeypatch)
     cases = [(s, 10, 3, 1 + s % 3, 2 * (1 + s % 3), s % 2) for s in range(60)]
     for seed, N, nx, nu, nc, ncs in cases:
         args = _qp(seed, N, nx, nu, nc, ncs, bounds=seed % 4 != 3)
@@ -104,7 +88,7 @@ def test_every_end_of_the_kernel_occurs_and_matches(monkeypatch):
 
 def test_compiled_loop_off_for_projecting_rules(monkeypatch):
     """The "project"/"reduced" rules convexify before the first solve: no kernel call."""
-    counter = _Counter(monkeypatch)
+    counter = PhaseEnds(monkeypatch)
     from nmpc_testlib import pendulum_ocp
 
     ocp = pendulum_ocp(N=10)
@@ -167,7 +151,7 @@ def _run_case(name: str, kind: str) -> None:
 def test_cases_closed_loops_agree(case, kind, monkeypatch):
     with monkeypatch.context() as m:
         on = _record(m, True)
-        counter = _Counter(m)
+        counter = PhaseEnds(m)
         _run_case(case, kind)
     with monkeypatch.context() as m:
         off = _record(m, False)

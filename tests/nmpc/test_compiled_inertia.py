@@ -22,10 +22,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from nmpc_testlib import random_qp_args, same_qp_outcome
+from nmpc_testlib import PhaseEnds, random_qp_args, same_qp_outcome
 
 from controllers.nmpc import ActiveSetSQP, InPASQP, compiled
-from controllers.nmpc.compiled import qp as qp_driver
 from controllers.nmpc.engine.active_set import QPOptions, solve_qp
 from controllers.nmpc.engine.globalization import InertiaCorrection
 from robustsets.tolerance import DEFAULT
@@ -33,21 +32,6 @@ from robustsets.tolerance import DEFAULT
 pytestmark = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
 )
-
-
-class _Ends:
-    """Records the status of every compiled exchange phase."""
-
-    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
-        self.ends: list[str] = []
-        real = qp_driver.compiled_exchange
-
-        def spy(*args, **kw):
-            end = real(*args, **kw)
-            self.ends.append(end.status)
-            return end
-
-        monkeypatch.setattr(qp_driver, "compiled_exchange", spy)
 
 
 def _solve(args, on: bool, last: float, strategy: str):
@@ -78,7 +62,7 @@ def test_inertia_rule_on_the_compiled_loops_is_the_loops(seed, N, nx, nu, indefi
         for k in rng.choice(N, max(1, N // 3), replace=False):
             data.Huu[k] -= 3.0 * np.eye(nu)
     with pytest.MonkeyPatch.context() as m:
-        ends = _Ends(m)
+        ends = PhaseEnds(m)
         a, last_a = _solve(args, True, last, strategy)
         b, last_b = _solve(args, False, last, strategy)
     same_qp_outcome(a, b)
@@ -95,7 +79,7 @@ def test_not_convex_working_sets_go_back_to_the_shifting_loop(monkeypatch):
         args = random_qp_args(seed, 8, 3, 1, 2, 0, bounds=True)
         data = args[4]
         data.Huu[2:5] -= 3.0
-        ends = _Ends(monkeypatch)
+        ends = PhaseEnds(monkeypatch)
         a, last_a = _solve(args, True, 0.0, "exchange")
         b, last_b = _solve(args, False, 0.0, "exchange")
         same_qp_outcome(a, b)
@@ -123,7 +107,7 @@ def _closed_loop(setup, kind: str, ocp, on: bool) -> tuple[list, list[str]]:
         return o if on else dataclasses.replace(o, compiled_exchange=False)
 
     with pytest.MonkeyPatch.context() as m:
-        ends = _Ends(m)
+        ends = PhaseEnds(m)
         m.setattr(ActiveSetSQP, "_finish", rec)
         m.setattr(ActiveSetSQP, "_qp_options", opts)
         ss.simulate(setup, kind, ocp)

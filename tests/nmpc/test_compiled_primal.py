@@ -23,6 +23,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from nmpc_testlib import (
+    PhaseEnds,
     assert_close,
     dense_eqp_solve,
     random_qp_args,
@@ -36,21 +37,6 @@ from controllers.nmpc.compiled import qp as qp_driver
 pytestmark = pytest.mark.skipif(
     not compiled.enabled(), reason="numba is not installed or ROBUSTSETS_JIT=0"
 )
-
-
-class _Spy:
-    """Wraps compiled_primal and records how each call ended."""
-
-    def __init__(self, monkeypatch: pytest.MonkeyPatch):
-        self.ends: list[str] = []
-        real = qp_driver.compiled_primal
-
-        def spy(*args: Any, **kw: Any) -> Any:
-            end = real(*args, **kw)
-            self.ends.append(end.status)
-            return end
-
-        monkeypatch.setattr(qp_driver, "compiled_primal", spy)
 
 
 @settings(max_examples=40, deadline=None)
@@ -68,7 +54,7 @@ def test_every_end_occurs_and_matches(monkeypatch):
     """Optimal and budget ends and hand-backs (nu = 3 determined stages) all give the
     reference's outcome; the optimal ones solve the QP (dense KKT solve of the final
     working set, feasible rows, non-negative multipliers)."""
-    spy = _Spy(monkeypatch)
+    spy = PhaseEnds(monkeypatch, "compiled_primal")
     checked = 0
     for seed in range(60):
         nu = 1 + seed % 3
@@ -108,7 +94,7 @@ def test_dcdc_overload_loop_identical(kind, monkeypatch):
                 load_steps=((0.0, 6.4), (2e-3, 1.6)))
     run = dc.simulate(s, kind)
     states = np.column_stack([run.i_hat - 25.0, run.v_hat - dc.CONVERTER["Vref"]])
-    spy = _Spy(monkeypatch)
+    spy = PhaseEnds(monkeypatch, "compiled_primal")
 
     def loop() -> list[Any]:
         sol = make_solver(kind, dc.make_ocp(s)[0], tol=s.tol)
