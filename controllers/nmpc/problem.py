@@ -421,6 +421,34 @@ class OptimalControlProblem:
             return np.inf, np.inf
         return J, viol
 
+    def merit_entry(self, x: np.ndarray, u: np.ndarray, x0: np.ndarray) -> int:
+        r"""The address of the compiled merit function for a compiled kernel that
+        evaluates :meth:`merit_parts` itself (:mod:`controllers.nmpc.compiled.addresses`).
+
+        Parameters
+        ----------
+        x, u
+            The arrays the kernel will evaluate at: states (N+1, nx) and inputs (N, nu).
+        x0
+            The initial state (nx,).
+
+        Returns
+        -------
+        int
+            The entry point's address when the model's compiled kernels run and ``x``,
+            ``u`` and ``x0`` are C-contiguous float64 arrays of these shapes (the kernel
+            may then read them by address), else 0: the caller uses :meth:`merit_parts`.
+            The parts the entry point gives are those of :meth:`merit_parts`'s compiled
+            branch before its non-finite rule (``(inf, inf)`` when J + violation is not
+            finite), which the caller applies.  O(1).
+        """
+        kernels, mod = self._kernels()
+        if (mod is None or type(x0) is not np.ndarray or x0.shape != self._state_shape
+                or x0.dtype != np.float64 or not x0.flags.c_contiguous
+                or not kernels.ready_pair(self.N, x, u)):
+            return 0
+        return kernels.merit_address(mod)  # type: ignore[no-any-return]
+
     def dynamics_defect(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """f(x_k, u_k) - x_{k+1} along (x, u).
 

@@ -19,7 +19,9 @@ the drivers printed here chain them over a whole horizon:
   (:func:`eval_source`);
 * ``shift_tail`` -- the model evaluations of an MPC step's shifted start: the new last
   state, the terminal gradient there, the constraint values along the shifted
-  trajectory (:func:`eval_source`).
+  trajectory (:func:`eval_source`);
+* ``merit_entry`` -- ``merit`` as a C entry point, which the engine's compiled kernels
+  call by its address (:mod:`.addresses`; :func:`eval_source`).
 
 The arithmetic follows the NumPy path of ``CompiledModel`` operation by operation (the
 same printed expressions, the same order of the Runge-Kutta sums); differences are the
@@ -37,7 +39,10 @@ The drivers are generated per model (dimensions and the tableau as constants).  
 the kernels to one shared driver module as numba first-class functions was tried: it
 compiles the drivers once per machine, but a first-class function built from a
 dispatcher is lowered through a process-specific address, so the per-model entry
-functions could not be cached (recompiled in every process, ~1.5 s).
+functions could not be cached (recompiled in every process, ~1.5 s).  The other way
+round -- an engine kernel calling the model -- works without that cost through a C entry
+point of the model whose address the kernel takes as an integer argument
+(:mod:`.addresses`).
 """
 
 from __future__ import annotations
@@ -514,7 +519,26 @@ _SHIFT_C_DISCRETE = """    f1 = np.zeros((1, _NX))
         pt_stage_values(X, k, U, k, f1, z, l1, z, Cv, k)"""
 
 
-def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest: str) -> str:
+# the merit function's C entry point (addresses.MERIT_ENTRY_SIGNATURE): the engine's
+# compiled kernels call ``merit`` through its address, without being compiled per model
+_MERIT_ENTRY = """
+
+@_nb.cfunc(_MERIT_ENTRY_SIGNATURE, cache=True, error_model='numpy')
+def merit_entry(px, pu, px0, N, nx, nu, pout):
+    if nx != _NX or nu != _NU or N < 0:
+        return -1
+    X = _nb.carray(_float_pointer(px), (N + 1, _NX))
+    U = _nb.carray(_float_pointer(pu), (N, _NU))
+    x0 = _nb.carray(_float_pointer(px0), (_NX,))
+    out = _nb.carray(_float_pointer(pout), (2,))
+    J, viol = merit(X, U, x0)
+    out[0] = J
+    out[1] = viol
+    return 0
+"""
+
+
+def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, callees_digest: str) -> str:
     r"""numba source of the evaluation drivers of one model: a linearisation and the merit
     values along a whole trajectory, each one compiled call.
 
@@ -526,9 +550,10 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest:
         True for a Runge-Kutta discretisation (the drivers chain ``rk_first`` /
         ``rk_second`` / ``rk_sweep`` of :func:`rk_source`, which must be in the same
         module), False for discrete-time dynamics (``pt_stage_full`` / ``pt_stage_values``).
-    gradients_digest
-        Hash of :mod:`.gradient_kernels` (whose kernel the drivers call): written into
-        the source, so that a change there gives a new module file and numba's disk
+    callees_digest
+        Hash of :mod:`.gradient_kernels` (whose kernel the drivers call) and of
+        :mod:`.addresses` (whose intrinsics the merit entry point compiles in): written
+        into the source, so that a change there gives a new module file and numba's disk
         cache of the drivers is not reused stale.
 
     Returns
@@ -567,14 +592,22 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, gradients_digest:
       the one-stage model step), :math:`\Phi_x(x(N))` into ``PHIX`` (nx,), C (N, nc) and
       :math:`\bar C` (N+1, ncs) along the whole trajectory (the point kernels of the
       stacked loops ``stage_constraints`` and ``state_values`` evaluate; outputs
-      zero-filled by the caller).
+      zero-filled by the caller);
+    * ``merit_entry``: ``merit`` as a C entry point (``numba.cfunc``, signature
+      :data:`.addresses.MERIT_ENTRY_SIGNATURE`) on the addresses of X, U, x0 and a (2,)
+      output, for the engine's kernels (:mod:`.addresses`); it returns -1 without
+      reading anything when the dimensions it is given are not the model's.
 
     Sums run in index order (the NumPy reference sums pairwise: the values agree to
     rounding, ~1e-16 relative per term).  Cost O(N), one pass.
     """
     consts = _EVAL_CONSTANTS.format(nx=nx, nu=nu, nc=nc, ncs=ncs)
     head = ("from controllers.nmpc.compiled.gradient_kernels import (\n"
-            f"    hamiltonian_gradients as _gradients)  # source {gradients_digest}\n")
+            f"    hamiltonian_gradients as _gradients)  # sources {callees_digest}\n"
+            "from controllers.nmpc.compiled.addresses import (\n"
+            "    MERIT_ENTRY_SIGNATURE as _MERIT_ENTRY_SIGNATURE,\n"
+            "    float_pointer as _float_pointer)\n")
     body = (_EVAL_RK if rk else _EVAL_DISCRETE).replace("{rest}", _LIN_REST.rstrip("\n"))
     body += _SHIFT.replace("{stage_c}", _SHIFT_C_RK if rk else _SHIFT_C_DISCRETE)
+    body += _MERIT_ENTRY
     return head + consts + body.replace("{merit_rest}", _MERIT_REST.rstrip("\n"))

@@ -54,7 +54,7 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[:, :, ::1], float64[:, :, ::1], float64[::1], boolean[::1], int8[::1], "
      "boolean[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1], none)",
-     5.44),
+     5.22),
     ('ne_kernels.ne_correction',
      "(boolean, float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[::1], float64[:, :, ::1], float64[:, :, ::1], "
@@ -63,61 +63,68 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[::1], float64, boolean, float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[:, ::1], float64[:, ::1])",
-     2.3),
+     2.15),
     ('qp_kernels.exchange',
      "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
      "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
-     1.37),
+     1.21),
     ('recursion_kernels.determined',
      "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
      "float64[:, :, ::1])",
-     1.19),
+     1.11),
     ('kkt_kernels.kkt_reductions',
      "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "boolean[:, ::1], boolean[:, ::1], float64, float64[::1])",
-     1.04),
+     1.06),
+    ('step_kernels.full_step_merit',
+     "(int64, float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[::1], float64[::1])",
+     0.96),
     ('recursion_kernels.prepare',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, ::1], boolean, float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1])",
-     0.96),
-    ('recursion_kernels.forward',
-     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
-     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1])",
-     0.7),
+     0.95),
     ('step_kernels.full_step_into',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1])",
-     0.7),
+     0.71),
+    ('recursion_kernels.forward',
+     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
+     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1])",
+     0.68),
     ('qp_kernels.multiplier_gradients',
      "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1])",
-     0.55),
+     0.58),
     ('recursion_kernels.setup',
      "(boolean[:, ::1], boolean[:, ::1], float64[:, ::1], float64[:, ::1], boolean, "
      "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], boolean[::1], "
      "int8[::1])",
-     0.35),
-    ('qp_kernels._remember',
-     "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
-     0.26),
+     0.34),
     ('step_kernels.abs_maxima',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
+     0.27),
+    ('qp_kernels._remember',
+     "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
      0.25),
     ('step_kernels.zero_off_working_set',
      "(float64[:, ::1], boolean[:, ::1])",
-     0.13),
+     0.12),
 )
 
 
@@ -238,7 +245,8 @@ def _small_problem_solves() -> None:
     """The solves whose engine kernel calls the signature table records
     (:func:`record`): an ActiveSetSQP solve, an InPA-SQP solve and
     three warm steps (the shift and the NE correction) of :func:`_small_problem`, its
-    model kept on the NumPy path (so that no model kernel compiles)."""
+    model kept on the NumPy path (so that no model kernel compiles), then the kernels
+    that only a generated model's solves call (:data:`_BY_ADDRESS`)."""
     import numpy as np
 
     from .. import ActiveSetSQP, InPASQP
@@ -250,6 +258,28 @@ def _small_problem_solves() -> None:
     res = inpa.solve(x0)
     for _ in range(3):
         res = inpa.step(res.x[1] + np.array([0.01, -0.01]))
+    _model_entry_kernels()
+
+
+#: the kernels that call a model's compiled code by address (:mod:`.addresses`), with the
+#: signature of their calls: a solve calls them only with a generated model, whose compile
+#: the recording leaves out, so they are compiled here by signature (the address is an
+#: argument: the same signature for every model)
+_BY_ADDRESS = (
+    ("step_kernels", "full_step_merit",
+     "(int64, " + "float64[:, ::1], " * 5 + "boolean[:, ::1], " * 2 + "float64[:, ::1], " * 10
+     + "boolean[:, ::1], " * 2 + "float64[::1], float64[::1])"),
+)
+
+
+def _model_entry_kernels() -> None:
+    """Compile the :data:`_BY_ADDRESS` kernels for their signatures (the table then lists
+    them as the roots they are in a solve)."""
+    from numba.core.sigutils import normalize_signature
+
+    for module, function, sig in _BY_ADDRESS:
+        kernel = getattr(importlib.import_module(f"{_PACKAGE}.{module}"), function)
+        kernel.compile(tuple(normalize_signature(sig)[0]))
 
 
 def record() -> list[Entry]:

@@ -31,15 +31,17 @@ _TAPE_BLOCK_BYTES = 64 * 1024
 
 
 _GEN_DIGEST: list[str] = []
-_GRAD_DIGEST: list[str] = []
+_CALLEES_DIGEST: list[str] = []
 
 
-def _gradients_digest() -> str:
-    """Hash of the gradient kernel's source, which the generated drivers call."""
-    if not _GRAD_DIGEST:
-        text = (Path(__file__).parent / "gradient_kernels.py").read_bytes()
-        _GRAD_DIGEST.append(hashlib.sha256(text).hexdigest()[:20])
-    return _GRAD_DIGEST[0]
+def _callees_digest() -> str:
+    """Hash of the sources the generated drivers compile in: the gradient kernel and the
+    address intrinsics of the merit entry point."""
+    if not _CALLEES_DIGEST:
+        here = Path(__file__).parent
+        text = (here / "gradient_kernels.py").read_bytes() + (here / "addresses.py").read_bytes()
+        _CALLEES_DIGEST.append(hashlib.sha256(text).hexdigest()[:20])
+    return _CALLEES_DIGEST[0]
 
 
 def generator_digest() -> str:
@@ -178,7 +180,7 @@ class ModelKernels(StackedLoops):
             A, b = m.tableau
             parts.append(drivers.rk_source(A, b, m.h, m.substeps, m.nx, m.nu))
         parts.append(drivers.eval_source(m.nx, m.nu, m.nc, m.ncs, m.integrator is not None,
-                                     _gradients_digest()))
+                                     _callees_digest()))
         try:
             mod = switch.module_from_source("".join(parts), "model")
             self._warmup(mod)
@@ -199,7 +201,7 @@ class ModelKernels(StackedLoops):
         discretisation and the code generator, so it costs no numba import or printing."""
         key = hashlib.sha256()
         key.update(generator_digest().encode())
-        key.update(_gradients_digest().encode())
+        key.update(_callees_digest().encode())
         key.update(repr(self.model.integrator).encode())
         for fun in self.model.generated.values():
             key.update(cast(Any, fun).source.encode())
@@ -378,6 +380,23 @@ class ModelKernels(StackedLoops):
         """
         J, viol = mod.merit(x, u, f64(x0))
         return J, viol
+
+    @staticmethod
+    def merit_address(mod: Any) -> int:
+        """The address of the module's merit entry point (``merit_entry`` of
+        :mod:`.driver_source`), for the engine kernels that call it (:mod:`.addresses`).
+
+        Parameters
+        ----------
+        mod
+            The kernel module (from :meth:`module`).
+
+        Returns
+        -------
+        int
+            A function address, valid in this process only.  O(1).
+        """
+        return int(mod.merit_entry.address)
 
     def rollout(self, mod: Any, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
         r"""Compiled ``CompiledModel.rollout``: :math:`x(0) = x_0,\ x(k+1) = f(x(k), u(k))`.

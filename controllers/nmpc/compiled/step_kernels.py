@@ -9,6 +9,9 @@ reference (comparisons, and maxima, which do not depend on the order):
 * :func:`full_step_into`: the line search's first trial point (α = 1) written into a
   workspace buffer: five element-wise sums and two working-set copies in one call (the
   sums are exact IEEE additions, bitwise NumPy's ``np.add``).
+* :func:`full_step_merit`: the same trial point and the merit function's two parts there
+  in one call: the kernel calls the model's compiled merit function by its address
+  (:mod:`.addresses`), so it is compiled once for every model.
 * :func:`zero_off_working_set`: the accepted full step's μ zeroed off the working set in
   place (the values of ``np.where(Wc, mu, 0.0)``).
 
@@ -37,11 +40,12 @@ from typing import Any
 import numpy as np
 
 from . import numba as _numba
+from .addresses import call_merit
 
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
 
-__all__ = ["abs_maxima", "full_step_into", "zero_off_working_set"]
+__all__ = ["abs_maxima", "full_step_into", "full_step_merit", "zero_off_working_set"]
 
 
 @_njit
@@ -130,6 +134,42 @@ def full_step_into(x, u, lam, mu, mub, Wc, Wb, dx, du, dlam, dmu, dmub, ox, ou, 
         for i in range(mub.shape[1]):
             omub[k, i] = mub[k, i] + dmub[k, i]
             oWb[k, i] = Wb[k, i]
+
+
+@_njit
+def full_step_merit(merit, x, u, lam, mu, mub, Wc, Wb, dx, du, dlam, dmu, dmub, ox, ou,
+                    olam, omu, omub, oWc, oWb, x0, parts):
+    """:func:`full_step_into`, then the merit function's two parts at the trial point, by
+    the model's merit entry point at the address ``merit`` (:mod:`.addresses`).
+
+    Parameters
+    ----------
+    merit
+        The address of the model's ``merit_entry``
+        (``OptimalControlProblem.merit_entry``), int64.
+    x, u, lam, mu, mub, Wc, Wb, dx, du, dlam, dmu, dmub, ox, ou, olam, omu, omub, oWc, oWb
+        As :func:`full_step_into`.
+    x0
+        The initial state (nx,).
+    parts
+        Output (2,): (J, l1 violation) at ``(ox, ou)``, the values of the model's
+        ``merit`` driver (bitwise: the same compiled function on the same arrays).
+
+    Returns
+    -------
+    int
+        0, or -1 when the entry point refused the dimensions (``parts`` not written).
+        Raises ValueError when a shape differs.
+    """
+    if (x0.shape[0] != x.shape[1] or ou.shape[0] + 1 != ox.shape[0] or parts.shape[0] != 2
+            or not (ox.flags.c_contiguous and ou.flags.c_contiguous
+                    and x0.flags.c_contiguous and parts.flags.c_contiguous)):
+        raise ValueError("full_step_merit: x0, the trial point or parts has a wrong shape "
+                         "or is not C-contiguous")
+    full_step_into(x, u, lam, mu, mub, Wc, Wb, dx, du, dlam, dmu, dmub, ox, ou, olam, omu,
+                   omub, oWc, oWb)
+    return call_merit(merit, ox.ctypes.data, ou.ctypes.data, x0.ctypes.data, ou.shape[0],
+                      ox.shape[1], ou.shape[1], parts.ctypes.data)
 
 
 @_njit

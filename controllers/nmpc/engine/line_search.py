@@ -35,7 +35,8 @@ if TYPE_CHECKING:
     from .sqp import ActiveSetSQP
 
 __all__ = ["merit_line_search", "filter_search", "cost_slope", "multiplier_maxima",
-           "exact_penalty", "full_step_into", "drop_inactive_multipliers", "MAX_HALVINGS"]
+           "exact_penalty", "full_step_into", "full_step_merit", "drop_inactive_multipliers",
+           "MAX_HALVINGS"]
 
 #: merit line search: halvings before giving up (the Armijo constant and the smallest
 #: step length are the globalization module's, shared by both line searches)
@@ -90,13 +91,20 @@ def merit_line_search(solver: ActiveSetSQP, lin: Linearization, it: Iterate, ste
     merit_parts = solver._merit_parts
     for ls in range(MAX_HALVINGS):
         # the trial point x + α δx, ... (written into a buffer when the shapes fit)
+        parts = None
         if buf is None:
             trial = it.advanced(step, alpha)
         elif alpha == 1.0 and compiled.enabled():
-            trial = full_step_into(it, step, buf)
+            entry = solver.ocp.merit_entry(buf.x, buf.u, x0)
+            if entry:  # with its merit parts, in one compiled call
+                trial, parts = full_step_merit(it, step, buf, entry, x0)
+            else:
+                trial = full_step_into(it, step, buf)
         else:
             trial = it.advanced_into(step, alpha, buf)
-        parts = prog.merit_parts = merit_parts(trial, x0)
+        if parts is None:
+            parts = merit_parts(trial, x0)
+        prog.merit_parts = parts
         prog.merit_at = trial.x
         phi = parts[0] + rho * parts[1]
         if math.isfinite(phi) and phi <= phi0 + ARMIJO * alpha * min(D, 0.0):
@@ -149,6 +157,44 @@ def full_step_into(it: Iterate, step: Direction, buf: Iterate) -> Iterate:
                                   step.du, step.dlam, step.dmu, step.dmub, buf.x, buf.u,
                                   buf.lam, buf.mu, buf.mub, buf.Wc, buf.Wb)
     return Iterate(buf.x, buf.u, buf.lam, buf.mu, buf.mub, buf.Wc, buf.Wb)
+
+
+def full_step_merit(it: Iterate, step: Direction, buf: Iterate, entry: int, x0: np.ndarray
+                    ) -> tuple[Iterate, tuple[float, float] | None]:
+    """:func:`full_step_into` and the merit function's parts at the trial point, in one
+    compiled call.
+
+    Parameters
+    ----------
+    it, step, buf
+        As :func:`full_step_into`.
+    entry
+        ``ocp.merit_entry(buf.x, buf.u, x0)``, nonzero: the address of the model's
+        compiled merit function, which the kernel calls
+        (:func:`controllers.nmpc.compiled.step_kernels.full_step_merit`).
+    x0
+        The initial state (C-contiguous float64, as ``merit_entry`` asked).
+
+    Returns
+    -------
+    tuple
+        (the trial iterate of :func:`full_step_into`, ``ocp.merit_parts`` there): the
+        same arrays and the same two numbers, bitwise (the same compiled merit driver
+        on the same arrays), with its rule that a non-finite J + violation gives
+        ``(inf, inf)``; the parts are None when the entry point refused the dimensions
+        (the caller evaluates them).  O(N (n + m + l)).
+    """
+    parts = np.empty(2)
+    if step_kernels().full_step_merit(entry, it.x, it.u, it.lam, it.mu, it.mub, it.Wc,
+                                      it.Wb, step.dx, step.du, step.dlam, step.dmu,
+                                      step.dmub, buf.x, buf.u, buf.lam, buf.mu, buf.mub,
+                                      buf.Wc, buf.Wb, x0, parts) != 0:
+        return Iterate(buf.x, buf.u, buf.lam, buf.mu, buf.mub, buf.Wc, buf.Wb), None
+    trial = Iterate(buf.x, buf.u, buf.lam, buf.mu, buf.mub, buf.Wc, buf.Wb)
+    J, viol = parts.item(0), parts.item(1)
+    if not math.isfinite(J + viol):
+        return trial, (np.inf, np.inf)
+    return trial, (J, viol)
 
 
 def filter_search(solver: ActiveSetSQP, lin: Linearization, it: Iterate, step: Direction,

@@ -1,0 +1,120 @@
+r"""Calls from the engine's compiled kernels into a model's generated code, by address.
+
+The engine kernels (:mod:`.step_kernels`, :mod:`.qp_kernels`, ...) are compiled once per
+machine, whatever the model; a model's drivers (:mod:`.driver_source`) are generated and
+compiled per model.  For a compiled kernel to run a model evaluation inside its own loop
+-- the step of issue 18's design, in which an SQP iteration is one call from Python --
+it must call the model's code without being compiled per model.  The ways numba offers
+were measured (a driver calling a 2-state merit function, 2-core machine):
+
+* a model dispatcher passed as an argument is a *type* of its own: the kernel compiles
+  again for every model (and ~7 us of dispatch per call);
+* a dispatcher or a wrapper-address object passed as a first-class function
+  (``types.FunctionType``) keeps one compiled kernel, cached, but boxing the argument
+  costs 33-50 us per call; as a global constant of a per-model function its address is
+  baked into the code, which then cannot be cached (the note in :mod:`.driver_source`);
+* a C entry point of the model (``numba.cfunc``, cached with the model's module) whose
+  address the kernel receives as a plain ``int64`` and calls through
+  :func:`call_merit`: one cached kernel for every model, no per-call boxing (a merit
+  evaluation through the address takes 1.20 us against 1.13 us called directly from
+  Python), and the entry point compiles in ~0.2 s per model because it reuses the
+  driver's compiled signature.
+
+The last is what this module provides: :func:`float_pointer` turns an address into a
+typed pointer for ``numba.carray`` (inside the generated entry points), and
+:func:`call_merit` calls a model's merit entry point (``merit_entry`` of
+:mod:`.driver_source`) with the addresses of C-contiguous float64 arrays.  The entry
+point checks the dimensions it is given against its model's; an address is only valid in
+the process that took it (``CompiledModel.merit_address``), which is why it is an
+argument and never a constant.
+
+Cost: one indirect call; no allocation.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from . import numba as _numba
+
+_nb: Any = _numba()
+
+__all__ = ["float_pointer", "call_merit", "MERIT_ENTRY_SIGNATURE"]
+
+#: the C signature of a model's merit entry point: (address of X (N+1, nx), of U (N, nu),
+#: of x0 (nx,), N, nx, nu, address of the output (2,)) -> 0, or -1 when nx or nu is not
+#: the model's (nothing is read or written then)
+MERIT_ENTRY_SIGNATURE = "int64(int64, int64, int64, int64, int64, int64, int64)"
+
+
+def _float_pointer_intrinsic(typingctx: Any, address: Any) -> Any:
+    """An int64 address as a float64 pointer, for ``numba.carray`` (compiled code only).
+
+    Parameters
+    ----------
+    typingctx
+        numba's typing context (numba passes it; the call is ``float_pointer(address)``).
+    address : int64
+        The address of the first float64 of a C-contiguous array.
+
+    Returns
+    -------
+    CPointer(float64)
+        The same address, typed (an LLVM ``inttoptr``; no check, no cost).
+    """
+    types = _nb.types
+    pointer = types.CPointer(types.float64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return builder.inttoptr(args[0], context.get_value_type(pointer))
+
+    return pointer(types.int64), codegen
+
+
+def _call_merit_intrinsic(typingctx: Any, entry: Any, px: Any, pu: Any, px0: Any, N: Any,
+                          nx: Any, nu: Any, pout: Any) -> Any:
+    """Call a model's merit entry point by its address (compiled code only).
+
+    Parameters
+    ----------
+    typingctx
+        numba's typing context (numba passes it; the call starts at ``entry``).
+    entry : int64
+        The address of the model's ``merit_entry`` (``CompiledModel`` kernels'
+        ``merit_address``), in this process.
+    px, pu, px0 : int64
+        The addresses of X (N+1, nx), U (N, nu) and x0 (nx,): C-contiguous float64
+        (``a.ctypes.data``).
+    N, nx, nu : int64
+        The horizon and the dimensions of those arrays.
+    pout : int64
+        The address of a float64 (2,) output: (J, l1 violation) of the merit function.
+
+    Returns
+    -------
+    int64
+        0, or -1 when ``nx``/``nu`` are not the model's (nothing read or written).  One
+        indirect call of the C signature :data:`MERIT_ENTRY_SIGNATURE`.
+    """
+    from llvmlite import ir
+
+    i64 = _nb.types.int64
+    signature = i64(i64, i64, i64, i64, i64, i64, i64, i64)
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        word = ir.IntType(64)
+        function = ir.FunctionType(word, [word] * 7)
+        target = builder.inttoptr(args[0], function.as_pointer())
+        return builder.call(target, list(args[1:]))
+
+    return signature, codegen
+
+
+#: ``float_pointer(address)``: the int64 ``address`` as a float64 pointer (for
+#: ``numba.carray``); only inside compiled code
+float_pointer = _nb.extending.intrinsic(_float_pointer_intrinsic)
+
+#: ``call_merit(entry, px, pu, px0, N, nx, nu, pout)``: call the merit entry point at the
+#: address ``entry`` (all int64; see :data:`MERIT_ENTRY_SIGNATURE`); only inside compiled
+#: code
+call_merit = _nb.extending.intrinsic(_call_merit_intrinsic)
