@@ -435,14 +435,16 @@ class OptimalControlProblem:
         Returns
         -------
         int
-            The entry point's address when the model's compiled kernels run and ``x``,
+            The entry point's address when the model's compiled kernels are built (this
+            call does not count towards their ``jit_after``) and ``x``,
             ``u`` and ``x0`` are C-contiguous float64 arrays of these shapes (the kernel
             may then read them by address), else 0: the caller uses :meth:`merit_parts`.
             The parts the entry point gives are those of :meth:`merit_parts`'s compiled
             branch before its non-finite rule (``(inf, inf)`` when J + violation is not
             finite), which the caller applies.  O(1).
         """
-        kernels, mod = self._kernels()
+        kernels: Any = getattr(self.model, "kernels", None)  # (a CallableModel has none)
+        mod = kernels.built() if kernels is not None else None  # (no jit_after count)
         if (mod is None or type(x0) is not np.ndarray or x0.shape != self._state_shape
                 or x0.dtype != np.float64 or not x0.flags.c_contiguous
                 or not kernels.ready_pair(self.N, x, u)):

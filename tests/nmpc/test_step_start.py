@@ -116,8 +116,10 @@ def _previous_ne_correction(solver, fac, it, x0):
     mu, mub = f(it.mu), f(it.mub)
     Wc = np.ascontiguousarray(it.Wc, dtype=np.bool_)
     Wb = np.ascontiguousarray(it.Wb, dtype=np.bool_)
-    alpha = ne_correction(False, lam, mu, mub, Wc, Wb, lam[-1], a.fx, a.fu, a.K, a.Sa,
-                          a.S_N, a.Cx, a.Cu, f(Cv), a.Cbx, f(Cb), dx0,
+    # (the kernel's entry argument 0 and its four shift arrays unread: the session-start
+    # signature's arithmetic)
+    alpha = ne_correction(False, 0, x, u, dx0, dx0, lam, mu, mub, Wc, Wb, lam[-1], a.fx,
+                          a.fu, a.K, a.Sa, a.S_N, a.Cx, a.Cu, f(Cv), a.Cbx, f(Cb), dx0,
                           float(solver.tolerance.zero), bool(solver.ne_costates), x, u,
                           lam, mu, mub, Wc, Wb, ws.ne_dx, ws.ne_du)
     if alpha > 0.0:

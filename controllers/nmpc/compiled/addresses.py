@@ -22,10 +22,11 @@ were measured (a driver calling a 2-state merit function, 2-core machine):
 
 The last is what this module provides: :func:`float_pointer` turns an address into a
 typed pointer for ``numba.carray`` (inside the generated entry points), and
-:func:`call_merit` calls a model's merit entry point (``merit_entry`` of
-:mod:`.driver_source`) with the addresses of C-contiguous float64 arrays.  The entry
+:func:`call_entry` calls a model's entry point (``merit_entry``, ``shift_entry`` of
+:mod:`.driver_source`) with the addresses of C-contiguous float64 arrays and their
+dimensions.  The entry
 point checks the dimensions it is given against its model's; an address is only valid in
-the process that took it (``CompiledModel.merit_address``), which is why it is an
+the process that took it (``ModelKernels.merit_address``), which is why it is an
 argument and never a constant.
 
 Cost: one indirect call; no allocation.
@@ -39,12 +40,18 @@ from . import numba as _numba
 
 _nb: Any = _numba()
 
-__all__ = ["float_pointer", "call_merit", "MERIT_ENTRY_SIGNATURE"]
+__all__ = ["float_pointer", "call_entry", "MERIT_ENTRY_SIGNATURE", "SHIFT_ENTRY_SIGNATURE"]
 
 #: the C signature of a model's merit entry point: (address of X (N+1, nx), of U (N, nu),
 #: of x0 (nx,), N, nx, nu, address of the output (2,)) -> 0, or -1 when nx or nu is not
 #: the model's (nothing is read or written then)
 MERIT_ENTRY_SIGNATURE = "int64(int64, int64, int64, int64, int64, int64, int64)"
+
+#: the C signature of a model's shift entry point (the evaluations of a shifted start):
+#: (addresses of X (N+1, nx), U (N, nu), Φ_x (nx,), C (N, nc), C̄ (N+1, ncs), then N,
+#: nx, nu, nc, ncs) -> 0, or -1 when a dimension is not the model's
+SHIFT_ENTRY_SIGNATURE = ("int64(int64, int64, int64, int64, int64, int64, int64, int64, "
+                         "int64, int64)")
 
 
 def _float_pointer_intrinsic(typingctx: Any, address: Any) -> Any:
@@ -71,50 +78,50 @@ def _float_pointer_intrinsic(typingctx: Any, address: Any) -> Any:
     return pointer(types.int64), codegen
 
 
-def _call_merit_intrinsic(typingctx: Any, entry: Any, px: Any, pu: Any, px0: Any, N: Any,
-                          nx: Any, nu: Any, pout: Any) -> Any:
-    """Call a model's merit entry point by its address (compiled code only).
+def _call_entry_intrinsic(typingctx: Any, entry: Any, args: Any) -> Any:
+    """Call a model's entry point by its address (compiled code only).
 
     Parameters
     ----------
     typingctx
-        numba's typing context (numba passes it; the call starts at ``entry``).
+        numba's typing context (numba passes it; the call is ``call_entry(entry, args)``).
     entry : int64
-        The address of the model's ``merit_entry`` (``CompiledModel`` kernels'
-        ``merit_address``), in this process.
-    px, pu, px0 : int64
-        The addresses of X (N+1, nx), U (N, nu) and x0 (nx,): C-contiguous float64
-        (``a.ctypes.data``).
-    N, nx, nu : int64
-        The horizon and the dimensions of those arrays.
-    pout : int64
-        The address of a float64 (2,) output: (J, l1 violation) of the merit function.
+        The address of one of the model's entry points (``merit_entry``, ``shift_entry``
+        of :mod:`.driver_source`; ``ModelKernels.merit_address`` / ``shift_address``), in
+        this process.
+    args : tuple of 64-bit integers
+        The entry point's arguments, in the order of its C signature
+        (:data:`MERIT_ENTRY_SIGNATURE`, :data:`SHIFT_ENTRY_SIGNATURE`): array addresses
+        (``a.ctypes.data`` of C-contiguous float64 arrays) and dimensions.
 
     Returns
     -------
     int64
-        0, or -1 when ``nx``/``nu`` are not the model's (nothing read or written).  One
-        indirect call of the C signature :data:`MERIT_ENTRY_SIGNATURE`.
+        The entry point's return value: 0, or -1 when the dimensions it is given are not
+        its model's (nothing read or written).  One indirect call.
     """
+    types = _nb.types
+    if not (isinstance(args, types.BaseTuple) and all(
+            isinstance(t, types.Integer) and t.bitwidth == 64 for t in args)):
+        return None  # (a typing failure: only 64-bit integers are entry-point arguments)
     from llvmlite import ir
 
-    i64 = _nb.types.int64
-    signature = i64(i64, i64, i64, i64, i64, i64, i64, i64)
+    count = len(args)  # (int64 and uintp, such as ``a.ctypes.data``, are both i64)
 
-    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+    def codegen(context: Any, builder: Any, sig: Any, values: Any) -> Any:
         word = ir.IntType(64)
-        function = ir.FunctionType(word, [word] * 7)
-        target = builder.inttoptr(args[0], function.as_pointer())
-        return builder.call(target, list(args[1:]))
+        function = ir.FunctionType(word, [word] * count)
+        target = builder.inttoptr(values[0], function.as_pointer())
+        return builder.call(target, [builder.extract_value(values[1], i)
+                                     for i in range(count)])
 
-    return signature, codegen
+    return types.int64(types.int64, args), codegen
 
 
 #: ``float_pointer(address)``: the int64 ``address`` as a float64 pointer (for
 #: ``numba.carray``); only inside compiled code
 float_pointer = _nb.extending.intrinsic(_float_pointer_intrinsic)
 
-#: ``call_merit(entry, px, pu, px0, N, nx, nu, pout)``: call the merit entry point at the
-#: address ``entry`` (all int64; see :data:`MERIT_ENTRY_SIGNATURE`); only inside compiled
-#: code
-call_merit = _nb.extending.intrinsic(_call_merit_intrinsic)
+#: ``call_entry(entry, (a1, ..., an))``: call the entry point at the address ``entry``
+#: with the int64 arguments a1..an (see the entry signatures); only inside compiled code
+call_entry = _nb.extending.intrinsic(_call_entry_intrinsic)

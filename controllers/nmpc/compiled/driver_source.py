@@ -20,8 +20,9 @@ the drivers printed here chain them over a whole horizon:
 * ``shift_tail`` -- the model evaluations of an MPC step's shifted start: the new last
   state, the terminal gradient there, the constraint values along the shifted
   trajectory (:func:`eval_source`);
-* ``merit_entry`` -- ``merit`` as a C entry point, which the engine's compiled kernels
-  call by its address (:mod:`.addresses`; :func:`eval_source`).
+* ``merit_entry``, ``shift_entry`` -- ``merit`` and ``shift_tail`` as C entry points,
+  which the engine's compiled kernels call by their addresses (:mod:`.addresses`;
+  :func:`eval_source`).
 
 The arithmetic follows the NumPy path of ``CompiledModel`` operation by operation (the
 same printed expressions, the same order of the Runge-Kutta sums); differences are the
@@ -519,8 +520,10 @@ _SHIFT_C_DISCRETE = """    f1 = np.zeros((1, _NX))
         pt_stage_values(X, k, U, k, f1, z, l1, z, Cv, k)"""
 
 
-# the merit function's C entry point (addresses.MERIT_ENTRY_SIGNATURE): the engine's
-# compiled kernels call ``merit`` through its address, without being compiled per model
+# the C entry points of the merit function and of the shift's evaluations
+# (addresses.MERIT_ENTRY_SIGNATURE, SHIFT_ENTRY_SIGNATURE): the engine's compiled kernels
+# call ``merit`` and ``shift_tail`` through their addresses, without being compiled per
+# model (outputs zero-filled by the caller, as the drivers')
 _MERIT_ENTRY = """
 
 @_nb.cfunc(_MERIT_ENTRY_SIGNATURE, cache=True, error_model='numpy')
@@ -534,6 +537,19 @@ def merit_entry(px, pu, px0, N, nx, nu, pout):
     J, viol = merit(X, U, x0)
     out[0] = J
     out[1] = viol
+    return 0
+
+
+@_nb.cfunc(_SHIFT_ENTRY_SIGNATURE, cache=True, error_model='numpy')
+def shift_entry(px, pu, pphix, pcv, pcb, N, nx, nu, nc, ncs):
+    if nx != _NX or nu != _NU or nc != _NC or ncs != _NCS or N < 1:
+        return -1
+    X = _nb.carray(_float_pointer(px), (N + 1, _NX))
+    U = _nb.carray(_float_pointer(pu), (N, _NU))
+    PHIX = _nb.carray(_float_pointer(pphix), (_NX,))
+    Cv = _nb.carray(_float_pointer(pcv), (N, _NC))
+    Cb = _nb.carray(_float_pointer(pcb), (N + 1, _NCS))
+    shift_tail(X, U, PHIX, Cv, Cb)
     return 0
 """
 
@@ -593,10 +609,12 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, callees_digest: s
       :math:`\bar C` (N+1, ncs) along the whole trajectory (the point kernels of the
       stacked loops ``stage_constraints`` and ``state_values`` evaluate; outputs
       zero-filled by the caller);
-    * ``merit_entry``: ``merit`` as a C entry point (``numba.cfunc``, signature
-      :data:`.addresses.MERIT_ENTRY_SIGNATURE`) on the addresses of X, U, x0 and a (2,)
-      output, for the engine's kernels (:mod:`.addresses`); it returns -1 without
-      reading anything when the dimensions it is given are not the model's.
+    * ``merit_entry``, ``shift_entry``: ``merit`` and ``shift_tail`` as C entry points
+      (``numba.cfunc``, signatures :data:`.addresses.MERIT_ENTRY_SIGNATURE` and
+      :data:`.addresses.SHIFT_ENTRY_SIGNATURE`) on the addresses of their arrays (the
+      merit's two numbers into a (2,) output), for the engine's kernels
+      (:mod:`.addresses`); they return -1 without reading anything when the dimensions
+      they are given are not the model's.
 
     Sums run in index order (the NumPy reference sums pairwise: the values agree to
     rounding, ~1e-16 relative per term).  Cost O(N), one pass.
@@ -606,6 +624,7 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, callees_digest: s
             f"    hamiltonian_gradients as _gradients)  # sources {callees_digest}\n"
             "from controllers.nmpc.compiled.addresses import (\n"
             "    MERIT_ENTRY_SIGNATURE as _MERIT_ENTRY_SIGNATURE,\n"
+            "    SHIFT_ENTRY_SIGNATURE as _SHIFT_ENTRY_SIGNATURE,\n"
             "    float_pointer as _float_pointer)\n")
     body = (_EVAL_RK if rk else _EVAL_DISCRETE).replace("{rest}", _LIN_REST.rstrip("\n"))
     body += _SHIFT.replace("{stage_c}", _SHIFT_C_RK if rk else _SHIFT_C_DISCRETE)

@@ -54,74 +54,75 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[:, :, ::1], float64[:, :, ::1], float64[::1], boolean[::1], int8[::1], "
      "boolean[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1], none)",
-     5.22),
+     5.53),
     ('ne_kernels.ne_correction',
-     "(boolean, float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
+     "(boolean, int64, float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[::1], float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[::1], float64, boolean, float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[:, ::1], float64[:, ::1])",
-     2.15),
+     2.96),
     ('qp_kernels.exchange',
      "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
      "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
-     1.21),
+     1.35),
     ('recursion_kernels.determined',
      "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
      "float64[:, :, ::1])",
-     1.11),
+     1.2),
     ('kkt_kernels.kkt_reductions',
      "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "boolean[:, ::1], boolean[:, ::1], float64, float64[::1])",
-     1.06),
-    ('step_kernels.full_step_merit',
-     "(int64, float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[::1], float64[::1])",
-     0.96),
+     1.12),
     ('recursion_kernels.prepare',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, ::1], boolean, float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1])",
-     0.95),
+     0.97),
+    ('recursion_kernels.forward',
+     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
+     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1])",
+     0.72),
     ('step_kernels.full_step_into',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1])",
-     0.71),
-    ('recursion_kernels.forward',
-     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
-     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1])",
-     0.68),
+     0.72),
+    ('step_kernels.full_step_merit',
+     "(int64, float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[::1], float64[::1])",
+     0.61),
     ('qp_kernels.multiplier_gradients',
      "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1])",
-     0.58),
+     0.59),
     ('recursion_kernels.setup',
      "(boolean[:, ::1], boolean[:, ::1], float64[:, ::1], float64[:, ::1], boolean, "
      "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], boolean[::1], "
      "int8[::1])",
-     0.34),
+     0.35),
     ('step_kernels.abs_maxima',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
      0.27),
     ('qp_kernels._remember',
      "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
-     0.25),
+     0.26),
     ('step_kernels.zero_off_working_set',
      "(float64[:, ::1], boolean[:, ::1])",
      0.12),

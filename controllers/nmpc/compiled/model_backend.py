@@ -127,6 +127,18 @@ class ModelKernels(StackedLoops):
             return None
         return self._build()
 
+    def built(self) -> Any:
+        """The module of compiled kernels when it is built and the compiled path is on,
+        else None -- without counting an evaluation towards ``jit_after`` (the callers
+        that then evaluate through :meth:`module` count it there).
+
+        Returns
+        -------
+        module or None
+            O(1).
+        """
+        return self.mod if self.mod is not None and switch.enabled() else None
+
     def build(self) -> Any:
         """Compile the kernels now (or load them from numba's disk cache), whatever the
         ``jit_after`` threshold says.
@@ -397,6 +409,24 @@ class ModelKernels(StackedLoops):
             A function address, valid in this process only.  O(1).
         """
         return int(mod.merit_entry.address)
+
+    @staticmethod
+    def shift_address(mod: Any) -> int:
+        """The address of the module's shift entry point (``shift_entry`` of
+        :mod:`.driver_source`: :meth:`shift_values`'s driver), for the engine kernels that
+        call it (:mod:`.addresses`).
+
+        Parameters
+        ----------
+        mod
+            The kernel module (from :meth:`module` or :meth:`built`).
+
+        Returns
+        -------
+        int
+            A function address, valid in this process only.  O(1).
+        """
+        return int(mod.shift_entry.address)
 
     def rollout(self, mod: Any, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
         r"""Compiled ``CompiledModel.rollout``: :math:`x(0) = x_0,\ x(k+1) = f(x(k), u(k))`.

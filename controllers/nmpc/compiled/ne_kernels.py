@@ -12,8 +12,10 @@ rollout, the largest step length that keeps the linearised non-working constrain
 feasible (2.1.5) and the update of x, u and λ -- one call instead of about twenty NumPy
 calls.  InPA-SQP's MPC step has it first move the rows of λ, μ, μ̄ and the working sets
 by one stage (``shift``: the elementwise copies of
-:meth:`~controllers.nmpc.engine.iterate.Iterate.shifted_into`), so that the start of a
-step is one kernel call after its model evaluations.  (One kernel with a flag, not a
+:meth:`~controllers.nmpc.engine.iterate.Iterate.shifted_into`), and with a generated model
+also shift the states and inputs and make the model evaluations of the shift itself,
+through the model's shift entry point (``entry``, :mod:`.addresses`), so that the start of
+a step is one kernel call.  (One kernel with a flag, not a
 second one calling it: a kernel that calls another compiles and optimises the callee
 again inside itself, +1.2-1.4 CPU s of cold compile measured for this pair.)
 
@@ -28,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from . import numba as _numba
+from .addresses import call_entry
 
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
@@ -77,10 +80,11 @@ def ne_rollout(fx, fu, K, dx0, dx, du):
 
 
 @_njit
-def ne_correction(shift, lam_p, mu_p, mub_p, Wc_p, Wb_p, lam_N, fx, fu, K, Sa, S_N, Cx, Cu,
-                  Cv, Cbx, Cb, dx0, zero, costates, x, u, lam, mu, mub, Wc, Wb, dx, du):
-    """The NE correction of a warm start: (shift,) rollout, step length, update (see the
-    module).
+def ne_correction(shift, entry, x_p, u_p, u_N, phix, lam_p, mu_p, mub_p, Wc_p, Wb_p, lam_N,
+                  fx, fu, K, Sa, S_N, Cx, Cu, Cv, Cbx, Cb, dx0, zero, costates, x, u, lam,
+                  mu, mub, Wc, Wb, dx, du):
+    """The NE correction of a warm start: (shift, model evaluations,) rollout, step length,
+    update (see the module).
 
     Parameters
     ----------
@@ -90,6 +94,22 @@ def ne_correction(shift, lam_p, mu_p, mub_p, Wc_p, Wb_p, lam_N, fx, fu, K, Sa, S
         ``Wc_p``, ``Wb_p`` into ``lam``, ``mu``, ``mub``, ``Wc``, ``Wb``, with
         λ(N) = ``lam_N`` (the copies of ``Iterate.shifted_into``).  False: those
         outputs already hold the shifted iterate (the seven inputs are not read).
+    entry
+        With ``shift``, the address of the model's shift entry point (``shift_entry``
+        of :mod:`.driver_source`, int64), or 0.  Nonzero: before anything else the
+        kernel shifts the states and inputs, x(k) = ``x_p``(k+1) (k < N),
+        u(k) = ``u_p``(k+1) (k < N-1), u(N-1) = ``u_N``, and the model writes x(N),
+        Φ_x(x(N)) into ``phix``, C into ``Cv`` and C̄ into ``Cb`` (the numbers of
+        ``CompiledModel.shift_values``; the kernel zeroes the three outputs first).  0:
+        ``x``, ``u``, ``Cv`` and ``Cb`` already hold them (``x_p``, ``u_p``, ``u_N``
+        and ``phix`` are not read).
+    x_p, u_p
+        The stored solution's states (N+1, nx) and inputs (N, nu).
+    u_N
+        The shifted iterate's last input (nu,).
+    phix
+        Output (nx,) of the model's Φ_x; ``lam_N`` may be this array (then
+        λ(N) = Φ_x(x(N)), read after the model wrote it).
     lam_p, mu_p, mub_p, Wc_p, Wb_p
         The stored solution's λ (N+1, nx), μ (N, nc), μ̄ (N+1, ncs) and working sets.
     lam_N
@@ -137,6 +157,36 @@ def ne_correction(shift, lam_p, mu_p, mub_p, Wc_p, Wb_p, lam_N, fx, fu, K, Sa, S
     nu = fu.shape[2]
     nc = Cx.shape[1]
     ncs = Cbx.shape[1]
+    if shift and entry != 0:
+        if (x.shape[0] != N + 1 or u.shape[0] != N or x_p.shape != x.shape
+                or u_p.shape != u.shape or u_N.shape[0] != nu or phix.shape[0] != nx
+                or Cv.shape[0] != N or Cb.shape[0] != N + 1
+                or not (x.flags.c_contiguous and u.flags.c_contiguous
+                        and phix.flags.c_contiguous and Cv.flags.c_contiguous
+                        and Cb.flags.c_contiguous)):
+            raise ValueError("ne_correction: the shifted trajectory has a wrong shape or "
+                             "is not C-contiguous")
+        for k in range(N):  # x(k) = x(k+1) of the stored solution, k < N
+            for i in range(nx):
+                x[k, i] = x_p[k + 1, i]
+        for k in range(N - 1):
+            for j in range(nu):
+                u[k, j] = u_p[k + 1, j]
+        for j in range(nu):
+            u[N - 1, j] = u_N[j]
+        for i in range(nx):
+            phix[i] = 0.0
+        for k in range(N):
+            for r in range(nc):
+                Cv[k, r] = 0.0
+        for k in range(N + 1):
+            for r in range(ncs):
+                Cb[k, r] = 0.0
+        # x(N), Φ_x(x(N)), C and C̄ by the model's compiled code (addresses.py)
+        if call_entry(entry, (x.ctypes.data, u.ctypes.data, phix.ctypes.data,
+                              Cv.ctypes.data, Cb.ctypes.data, N, nx, nu, nc, ncs)) != 0:
+            raise ValueError("ne_correction: the model's shift entry point refused the "
+                             "dimensions")
     if shift:
         for k in range(N):  # λ(k) = λ(k+1), k < N; λ(N) given
             for i in range(nx):

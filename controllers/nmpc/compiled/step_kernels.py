@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from . import numba as _numba
-from .addresses import call_merit
+from .addresses import call_entry
 
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
@@ -168,8 +168,8 @@ def full_step_merit(merit, x, u, lam, mu, mub, Wc, Wb, dx, du, dlam, dmu, dmub, 
                          "or is not C-contiguous")
     full_step_into(x, u, lam, mu, mub, Wc, Wb, dx, du, dlam, dmu, dmub, ox, ou, olam, omu,
                    omub, oWc, oWb)
-    return call_merit(merit, ox.ctypes.data, ou.ctypes.data, x0.ctypes.data, ou.shape[0],
-                      ox.shape[1], ou.shape[1], parts.ctypes.data)
+    return call_entry(merit, (ox.ctypes.data, ou.ctypes.data, x0.ctypes.data, ou.shape[0],
+                              ox.shape[1], ou.shape[1], parts.ctypes.data))
 
 
 @_njit

@@ -220,9 +220,12 @@ def _compiled_ne_correction(solver: InPASQP, fac: Factorization, it: Iterate,
     mu, mub = f(it.mu), f(it.mub)
     Wc = np.ascontiguousarray(it.Wc, dtype=np.bool_)
     Wb = np.ascontiguousarray(it.Wb, dtype=np.bool_)
-    alpha = kernel(False, lam, mu, mub, Wc, Wb, lam[-1], a.fx, a.fu, a.K, a.Sa, a.S_N,
-                   a.Cx, a.Cu, f(Cv), a.Cbx, f(Cb), dx0, float(solver.tolerance.zero),
-                   bool(solver.ne_costates), x, u, lam, mu, mub, Wc, Wb, ws.ne_dx, ws.ne_du)
+    # (entry 0: the four arrays after it are not read; C-contiguous float64 for one
+    # signature)
+    alpha = kernel(False, 0, x, u, dx0, dx0, lam, mu, mub, Wc, Wb, lam[-1], a.fx, a.fu, a.K,
+                   a.Sa, a.S_N, a.Cx, a.Cu, f(Cv), a.Cbx, f(Cb), dx0,
+                   float(solver.tolerance.zero), bool(solver.ne_costates), x, u, lam, mu,
+                   mub, Wc, Wb, ws.ne_dx, ws.ne_du)
     if alpha > 0.0:  # (NaN: a non-finite rollout leaves the iterate as it is)
         it.x, it.u = x, u
         if solver.ne_costates:
@@ -248,6 +251,26 @@ def _compiled_shifted_start(solver: InPASQP, fac: Factorization, ws: SQPWorkspac
     out = ws.free_slot(None, last)
     gain = fac.K[-1] if solver.shift_feedback else None
     x, u = out.x, out.u
+    c, f8, b1 = np.ascontiguousarray, np.float64, np.bool_
+    mod = model.kernels.built() if isinstance(model, CompiledModel) else None
+    if mod is not None and not (ocp.ncs and np.count_nonzero(last.mub[-1])):
+        # the row moves, the model's evaluations (by the model's shift entry point) and
+        # the NE correction in one kernel call; λ(N) = Φ_x(x(N)) (μ̄(N) = 0:
+        # ``Iterate.terminal_costate`` without its C̄ term) or the stored λ(N)
+        x_p, u_p = c(last.x, f8), c(last.u, f8)
+        u_N = c(last.shifted_input(gain), f8)
+        phix, Cv, Cb = ws.shift_values
+        predicted = x_p[1].copy()
+        dx0 = np.subtract(x0, x_p[1], out=ws.ne_dx0)
+        a = ws.ne_arguments(fac)
+        lam_p = c(last.lam, f8)
+        _ne_kernel()(True, model.kernels.shift_address(mod), x_p, u_p, u_N, phix, lam_p,
+                     c(last.mu, f8), c(last.mub, f8), c(last.Wc, b1), c(last.Wb, b1),
+                     phix if solver.shift_costates else lam_p[-1], a.fx, a.fu, a.K, a.Sa,
+                     a.S_N, a.Cx, a.Cu, Cv, a.Cbx, Cb, dx0, float(solver.tolerance.zero),
+                     bool(solver.ne_costates), x, u, out.lam, out.mu, out.mub, out.Wc,
+                     out.Wb, ws.ne_dx, ws.ne_du)
+        return out, predicted
     x[:-1] = last.x[1:]
     u[:-1] = last.u[1:]
     if isinstance(model, CompiledModel):
@@ -265,13 +288,13 @@ def _compiled_shifted_start(solver: InPASQP, fac: Factorization, ws: SQPWorkspac
     predicted = x[0].copy()
     dx0 = np.subtract(x0, x[0], out=ws.ne_dx0)
     a = ws.ne_arguments(fac)
-    # C-contiguous float64/bool (the arrays themselves when they are: one signature)
-    c, f8, b1 = np.ascontiguousarray, np.float64, np.bool_
-    _ne_kernel()(True, c(last.lam, f8), c(last.mu, f8), c(last.mub, f8), c(last.Wc, b1),
-                 c(last.Wb, b1), c(lam_last, f8), a.fx, a.fu, a.K, a.Sa, a.S_N, a.Cx,
-                 a.Cu, c(Cv, f8), a.Cbx, c(Cb, f8), dx0, float(solver.tolerance.zero),
-                 bool(solver.ne_costates), x, u, out.lam, out.mu, out.mub, out.Wc, out.Wb,
-                 ws.ne_dx, ws.ne_du)
+    # C-contiguous float64/bool (the arrays themselves when they are: one signature);
+    # entry 0: the rows are shifted and the model evaluated above
+    _ne_kernel()(True, 0, x, u, dx0, dx0, c(last.lam, f8), c(last.mu, f8), c(last.mub, f8),
+                 c(last.Wc, b1), c(last.Wb, b1), c(lam_last, f8), a.fx, a.fu, a.K, a.Sa,
+                 a.S_N, a.Cx, a.Cu, c(Cv, f8), a.Cbx, c(Cb, f8), dx0,
+                 float(solver.tolerance.zero), bool(solver.ne_costates), x, u, out.lam,
+                 out.mu, out.mub, out.Wc, out.Wb, ws.ne_dx, ws.ne_du)
     return out, predicted
 
 

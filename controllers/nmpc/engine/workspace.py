@@ -101,6 +101,10 @@ class SQPWorkspace:
         δx(0) = x0 - x̂(0), (nx,).
     no_c, no_cb
         Empty constraint values (N, 0) and (N+1, 0) for problems without C or C̄.
+    shift_values
+        Φ_x(x(N)) (nx,), C (N, nc) and C̄ (N+1, ncs) of a shifted start whose model
+        evaluations the NE kernel makes (``ne_correction``'s ``entry``); read by nothing
+        after that call.
     ne_args
         The cached :class:`NEArguments` of the last factorisation used (None at first).
     slot_ids
@@ -121,6 +125,7 @@ class SQPWorkspace:
     ne_dx0: np.ndarray
     no_c: np.ndarray
     no_cb: np.ndarray
+    shift_values: tuple[np.ndarray, np.ndarray, np.ndarray]
     ne_args: NEArguments | None = field(default=None)
     slot_ids: tuple[frozenset[int], ...] = field(init=False, repr=False)
     slot_of: dict[int, int] = field(init=False, repr=False)
@@ -153,7 +158,8 @@ class SQPWorkspace:
 
         return cls((N, nx, nu, nc, ncs), tuple(slot() for _ in range(_SLOTS)),
                    np.empty((N + 1, nx)), np.empty((N, nu)), np.empty(nx),
-                   np.zeros((N, 0)), np.zeros((N + 1, 0)))
+                   np.zeros((N, 0)), np.zeros((N + 1, 0)),
+                   (np.zeros(nx), np.zeros((N, nc)), np.zeros((N + 1, ncs))))
 
     def free_slot(self, busy: Iterate | None, stored: Iterate | None) -> Iterate:
         """A buffer that shares no array with ``busy`` or ``stored``.
