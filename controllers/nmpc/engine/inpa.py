@@ -238,22 +238,27 @@ def _compiled_shifted_start(solver: InPASQP, fac: Factorization, ws: SQPWorkspac
     """``ActiveSetSQP._start_step`` (shift, then :meth:`InPASQP._prepare_step`) on the
     compiled kernel ``ne_correction`` with its ``shift``.
 
-    The same operations on the same values: the shifted states and inputs written into a
-    free workspace buffer (NumPy slice copies), its new last stage
-    (:meth:`Iterate.shift_tail`: input, model step, terminal co-state) and the
-    constraint values there -- for a generated model the model step, Φ_x and the
-    constraint values in one call (``CompiledModel.shift_values``: the same point
-    kernels) --, δx(0) = x0 - x̂(0); then one kernel call moves the rows of λ, μ, μ̄ and
-    the working sets (the copies ``shifted_into`` makes) and makes the NE correction of
-    ``_compiled_ne_correction`` in place.  Returns (iterate, x̂(0))."""
+    The same operations on the same values.  With a generated model whose kernels are
+    built, and μ̄(N) = 0 (no C̄ term in λ(N)): one kernel call shifts the states and
+    inputs into a free workspace buffer (the new last input, u(N-1) + K δ, computed
+    here as :meth:`Iterate.shifted_input` does), makes the model evaluations there by
+    the model's shift entry point (x(N), Φ_x, C and C̄: the numbers of
+    ``CompiledModel.shift_values``, into workspace buffers), moves the rows of λ, μ, μ̄
+    and the working sets (λ(N) = Φ_x, or the stored λ(N) without ``shift_costates``)
+    and makes the NE correction of ``_compiled_ne_correction`` in place.  Otherwise the
+    slice copies, the new last stage (:meth:`Iterate.shift_tail`, or one
+    ``shift_values`` call) and the constraint values are made here, and the kernel
+    does the rest.  δx(0) = x0 - x̂(0) in both.  Returns (iterate, x̂(0))."""
     ocp = solver.ocp
     model = ocp.model
     out = ws.free_slot(None, last)
     gain = fac.K[-1] if solver.shift_feedback else None
     x, u = out.x, out.u
     c, f8, b1 = np.ascontiguousarray, np.float64, np.bool_
-    mod = model.kernels.built() if isinstance(model, CompiledModel) else None
-    if mod is not None and not (ocp.ncs and np.count_nonzero(last.mub[-1])):
+    kernels = model.kernels if isinstance(model, CompiledModel) else None
+    mod = kernels.built() if kernels is not None else None
+    if kernels is not None and mod is not None and not (
+            ocp.ncs and np.count_nonzero(last.mub[-1])):
         # the row moves, the model's evaluations (by the model's shift entry point) and
         # the NE correction in one kernel call; λ(N) = Φ_x(x(N)) (μ̄(N) = 0:
         # ``Iterate.terminal_costate`` without its C̄ term) or the stored λ(N)
@@ -264,7 +269,7 @@ def _compiled_shifted_start(solver: InPASQP, fac: Factorization, ws: SQPWorkspac
         dx0 = np.subtract(x0, x_p[1], out=ws.ne_dx0)
         a = ws.ne_arguments(fac)
         lam_p = c(last.lam, f8)
-        _ne_kernel()(True, model.kernels.shift_address(mod), x_p, u_p, u_N, phix, lam_p,
+        _ne_kernel()(True, kernels.shift_address(mod), x_p, u_p, u_N, phix, lam_p,
                      c(last.mu, f8), c(last.mub, f8), c(last.Wc, b1), c(last.Wb, b1),
                      phix if solver.shift_costates else lam_p[-1], a.fx, a.fu, a.K, a.Sa,
                      a.S_N, a.Cx, a.Cu, Cv, a.Cbx, Cb, dx0, float(solver.tolerance.zero),
