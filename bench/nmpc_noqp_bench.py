@@ -58,12 +58,14 @@ def _parts(solver: InPASQP, x: np.ndarray, n: int) -> dict[str, float]:
     parts = {
         "step": lambda: _restore_after(solver, lambda: solver.step(x)),
         # what step runs before its iteration: the shift and the NE correction (one
-        # kernel call after the model evaluations on the compiled path)
+        # kernel call, which makes the model evaluations by the model's shift entry
+        # point, on the compiled path with a generated model)
         "start": lambda: solver._start_step(x, last, True),
         "model.linearize": lambda: ocp.linearize(it.x, it.u, it.lam, it.mu, it.mub,
                                                  second_order=False),
-        # the start's model call: x(N), Phi_x and the NE ratio test's constraint values
-        # (CompiledModel.shift_values, on a copy: it writes the last state)
+        # the start's model evaluations: x(N), Phi_x and the NE ratio test's constraint
+        # values, here as the one driver call from Python that the start's kernel makes
+        # by address (CompiledModel.shift_values, on a copy: it writes the last state)
         "model.shift": lambda: m.shift_values(it.x.copy(), it.u),
     }
 
@@ -89,7 +91,7 @@ def _note(p: dict[str, float], qps: int) -> str:
     model = us["model.linearize"] + us["model.shift"]
     return (f"one step {us['step']:.0f} us = model {model:.0f} us (linearize "
             f"{us['model.linearize']:.0f}, the shift's x(N), Phi_x and NE ratio-test "
-            f"constraints in one call {us['model.shift']:.0f}) + engine "
+            f"constraints {us['model.shift']:.0f}, inside the start's kernel call) + engine "
             f"{us['step'] - model:.0f} us (shift and NE correction "
             f"{us['start'] - us['model.shift']:.0f}, KKT test, result); "
             f"{qps} QP solves in the timed steps; target <= 30 us")

@@ -5,11 +5,11 @@ the measured state, the shift of the stored solution by one stage (2.84)-(2.86) 
 new last stage's model step and terminal co-state, and then
 
 * InPA-SQP: the neighboring-extremal correction of the shifted solution (Theorem 2.1.2,
-  its step length limited by the linearised non-working constraints, 2.1.5): the model's
-  constraint values at the shifted point -- for a generated model in the same call as the
-  new last stage's model step and terminal gradient (``CompiledModel.shift_values``) --
-  and one compiled kernel call (``compiled/ne_kernels.ne_correction``, which also moves
-  the multiplier and working-set rows);
+  its step length limited by the linearised non-working constraints, 2.1.5) with the
+  model's constraint values at the shifted point -- for a generated model all of it in
+  one compiled kernel call (``compiled/ne_kernels.ne_correction``, which moves the rows,
+  calls the model's shift entry point for the new last stage's model step, terminal
+  gradient and the constraint values, and makes the correction);
 * ActiveSetSQP: the rollout of the shifted inputs from the measured state and the
   comparison of the two ℓ1 merits (``engine/mpc_start.rollout``).
 
@@ -17,11 +17,12 @@ For each loop problem (bench/_nmpc_problems.py: Van der Pol at N = 20, 100, 1000
 cart-pole at N = 30) the closed loop runs as in the loop bench; at every step the start is
 timed on its own (the minimum of repeated calls from the same stored solution, which the
 start never writes), so ``median_s``/``p95_s`` are over the loop's steps.  The note gives
-the model's share (its evaluations timed alone at one step: for InPA-SQP the one model
-call of its start, which the target excludes, and for comparison the four calls it
-replaces -- the shift's model step and terminal gradient, the constraint values of the
-ratio test; for ActiveSetSQP the shift's two calls and its rollout and merits) and the
-loop's median step time.
+the model's share (its evaluations timed alone at one step: for InPA-SQP the driver the
+start's kernel calls by address, as one call from Python (``CompiledModel.shift_values``),
+which the target excludes, and for comparison the four calls it replaces -- the shift's
+model step and terminal gradient, the constraint values of the ratio test; for
+ActiveSetSQP the shift's two calls and its rollout and merits) and the loop's median step
+time.
 """
 
 from __future__ import annotations
@@ -107,8 +108,10 @@ def run(quick: bool = False) -> list[dict[str, Any]]:
             t, us = r["starts"], {k: v * 1e6 for k, v in r["model"].items()}
             med = float(np.median(t)) * 1e6
             if cls is InPASQP:
-                what = (f"model: x(N), Phi_x and the ratio-test constraint values in one "
-                        f"call (CompiledModel.shift_values) {us['fused']:.1f} us, as four "
+                what = (f"model: x(N), Phi_x and the ratio-test constraint values inside "
+                        f"the start's one kernel call (by the shift entry point; called "
+                        f"from Python, CompiledModel.shift_values, {us['fused']:.1f} us), as "
+                        f"four "
                         f"calls {us['shift'] + us['constraints']:.1f} us (shift's f and "
                         f"Phi_x {us['shift']:.1f}, constraint values "
                         f"{us['constraints']:.1f}); start without the model call "
