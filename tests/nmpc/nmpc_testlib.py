@@ -416,7 +416,7 @@ def fake_factorization(rng: np.random.Generator, ocp: Any, scale_c: float) -> An
                            Cbx=scale_c * r((N + 1, ncs, nx)))
     K = 0.3 * r((N, nu, nx))
     Sa = r((N, nx + 1, nx + 1))
-    return SimpleNamespace(data=data, K=K, Sa=Sa, S_N=r((nx, nx)), N=N,
+    return SimpleNamespace(data=data, K=K, Sa=Sa, S_N=r((nx, nx)), N=N, backend=None,
                            closed_loop_maps=lambda: data.fx + data.fu @ K)
 
 

@@ -54,78 +54,78 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[:, :, ::1], float64[:, :, ::1], float64[::1], boolean[::1], int8[::1], "
      "boolean[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1], none)",
-     5.53),
+     6.73),
     ('ne_kernels.ne_correction',
      "(boolean, int64, float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[::1], float64[:, :, ::1], float64[:, :, ::1], "
-     "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[::1], float64, boolean, float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[:, ::1], float64[:, ::1])",
-     2.96),
+     4.52),
     ('qp_kernels.exchange',
      "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
      "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
-     1.35),
+     1.99),
     ('recursion_kernels.determined',
      "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
      "float64[:, :, ::1])",
-     1.2),
+     1.48),
     ('kkt_kernels.kkt_reductions',
      "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "boolean[:, ::1], boolean[:, ::1], float64, float64[::1])",
-     1.12),
+     1.38),
     ('recursion_kernels.prepare',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, ::1], boolean, float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1])",
-     0.97),
-    ('recursion_kernels.forward',
-     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
-     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1])",
-     0.72),
+     1.21),
     ('step_kernels.full_step_into',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1])",
-     0.72),
+     1.0),
+    ('qp_kernels.multiplier_gradients',
+     "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1])",
+     0.98),
+    ('recursion_kernels.forward',
+     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
+     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1])",
+     0.89),
     ('step_kernels.full_step_merit',
      "(int64, float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[::1], float64[::1])",
-     0.61),
-    ('qp_kernels.multiplier_gradients',
-     "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
-     "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1])",
-     0.59),
+     0.85),
     ('recursion_kernels.setup',
      "(boolean[:, ::1], boolean[:, ::1], float64[:, ::1], float64[:, ::1], boolean, "
      "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], boolean[::1], "
      "int8[::1])",
-     0.35),
+     0.48),
     ('step_kernels.abs_maxima',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
-     0.27),
+     0.44),
     ('qp_kernels._remember',
      "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
-     0.26),
+     0.3),
     ('step_kernels.zero_off_working_set',
      "(float64[:, ::1], boolean[:, ::1])",
-     0.12),
+     0.17),
 )
 
 

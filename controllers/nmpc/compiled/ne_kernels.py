@@ -47,7 +47,8 @@ def ne_rollout(fx, fu, K, dx0, dx, du):
     fx, fu
         Dynamics Jacobians of the previous solve's QP, (N, nx, nx) and (N, nx, nu).
     K
-        Its gains K*(k), (N, nu, nx).
+        Its gains K*(k), (N, nu, nx) (or wider in the last axis: its first nx columns
+        are read).
     dx0
         δx(0), (nx,).
     dx, du
@@ -115,9 +116,14 @@ def ne_correction(shift, entry, x_p, u_p, u_N, phix, lam_p, mu_p, mub_p, Wc_p, W
     lam_N
         λ(N) of the shifted iterate (nx,).
     fx, fu, K
-        As :func:`ne_rollout` (the previous solve's QP Jacobians and gains).
+        As :func:`ne_rollout` (the previous solve's QP Jacobians and gains; K may be
+        wider than nx in its last axis, as the compiled run's [K k] buffer: only the
+        first nx columns are read).
     Sa, S_N
-        Its :math:`S_a(k)` (N, nx+1, nx+1) and S(N) (nx, nx).
+        Its :math:`S_a(k)` flattened by rows, ``Sa[k, i (nx+1) + j]`` =
+        :math:`S_a(k)_{ij}` (at least N rows and (nx+1)^2 columns: the compiled run's
+        stage buffer SB as it is, or a reshaped (N, nx+1, nx+1) array), and S(N)
+        (nx, nx).
     Cx, Cu
         Its mixed-constraint Jacobians (N, nc, nx), (N, nc, nu).
     Cv
@@ -268,7 +274,7 @@ def ne_correction(shift, entry, x_p, u_p, u_N, phix, lam_p, mu_p, mub_p, Wc_p, W
                     acc = 0.0
                     for j in range(nx):
                         if k < N - 1:
-                            acc += Sa[k + 1, i, j] * dx[k, j]
+                            acc += Sa[k + 1, i * (nx + 1) + j] * dx[k, j]
                         else:
                             acc += S_N[i, j] * dx[k, j]
                     lam[k, i] = lam[k, i] + alpha * acc

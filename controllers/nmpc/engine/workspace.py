@@ -44,8 +44,11 @@ class NEArguments:
     fac
         The factorisation they were taken from (kept: its identity keys the cache).
     fx, fu, K, Sa, S_N, Cx, Cu, Cbx
-        C-contiguous float64 copies (or the arrays themselves when they already are) of
-        its QP Jacobians, gains K*(k), :math:`S_a(k)`, S(N) and constraint Jacobians.
+        C-contiguous float64 arrays (the factorisation's own when they are, else copies)
+        of its QP Jacobians, gains K*(k), :math:`S_a(k)` flattened by rows
+        (``Sa[k, i (nx+1) + j]``), S(N) and constraint Jacobians.  From a compiled run,
+        K and Sa are its buffers [K*(k) k(k)] (N, nu, nx+1) and SB (N+1, width) as they
+        are, which the kernel reads in place (``ne_kernels.ne_correction``).
     """
 
     fac: Any
@@ -66,12 +69,13 @@ class NEArguments:
         ----------
         fac
             A factorisation (``data.fx``, ``data.fu``, ``K``, ``Sa``, ``S_N``,
-            ``data.Cx``, ``data.Cu``, ``data.Cbx``).
+            ``data.Cx``, ``data.Cu``, ``data.Cbx``, ``backend``).
 
         Returns
         -------
         NEArguments
-            O(1) when the arrays are contiguous float64, else one copy of each.
+            O(1) when the arrays are contiguous float64 (a compiled run's K and
+            :math:`S_a` are read from its buffers), else one copy of each.
         """
         def f(a: np.ndarray) -> np.ndarray:  # (~0.2 us less than ascontiguousarray's check)
             if a.dtype is _F64 and a.flags.c_contiguous:
@@ -79,8 +83,15 @@ class NEArguments:
             return np.ascontiguousarray(a, dtype=np.float64)
 
         d = fac.data
-        return cls(fac, f(d.fx), f(d.fu), f(fac.K), f(fac.Sa), f(fac.S_N), f(d.Cx), f(d.Cu),
-                   f(d.Cbx))
+        be = fac.backend
+        if be is not None:
+            # the compiled run's buffers themselves, which the views K = KA[:, :, :nx] and
+            # S_a = SB[:N, :(nx+1)^2] (strided: a copy each) come from
+            return cls(fac, f(d.fx), f(d.fu), be.KA, be.SB, f(fac.S_N), f(d.Cx), f(d.Cu),
+                       f(d.Cbx))
+        Sa = f(fac.Sa)
+        return cls(fac, f(d.fx), f(d.fu), f(fac.K), Sa.reshape(Sa.shape[0], -1), f(fac.S_N),
+                   f(d.Cx), f(d.Cu), f(d.Cbx))
 
 
 @dataclass(eq=False)
