@@ -9,7 +9,8 @@ it reduces :math:`\|\Lambda\|` by a tenth (Maratos safeguard; its linearisation 
 for the next iteration).  ``globalization="filter"`` tries the filter line search of
 :mod:`~controllers.nmpc.engine.globalization` first.  The trial points are written into
 the solver's workspace buffers when the shapes fit (the full step, α = 1, by one compiled
-call with the compiled path on: :func:`full_step_into`), and φ(0)'s
+call with the compiled path on: :func:`full_step_into`, or :func:`full_step_merit`, which
+also evaluates the merit there by a generated model's compiled merit function), and φ(0)'s
 :math:`\|x(0) - x_0\|_1` is the iteration's KKT test's
 (:func:`~controllers.nmpc.engine.kkt.kkt_test`, the same sum).
 
