@@ -11,7 +11,12 @@
 * ``merit_entry`` is 0 (the caller's NumPy or driver call) when the arrays cannot go to
   the entry point as they are, when the compiled path is off, and for a model without
   generated kernels;
-* the address is an argument, not a constant: one kernel signature serves two models.
+* the address is an argument, not a constant: one kernel signature serves two models;
+* ``ModelKernels.built`` (the by-address paths' test for a built module) does not count
+  towards ``jit_after``, so those paths do not move the evaluation at which a model
+  compiles;
+* the start kernel (``ne_correction`` with the model's shift entry point) raises on a
+  trajectory whose dimensions the entry point refuses, or of inconsistent shapes.
 """
 
 from __future__ import annotations
@@ -163,3 +168,47 @@ def test_the_line_search_takes_the_one_call_for_a_generated_model(monkeypatch):
     assert res.status == "converged"
     # one call per line search (every one starts at the full step), each accepted there
     assert len(calls) == res.extra["sqp_iterations"] > 0
+
+
+@jit
+def test_built_does_not_count_towards_jit_after():
+    ocp = rk4_substeps_ocp()  # a fresh model: not built, jit_after not reached
+    kernels = ocp.model.kernels
+    ocp.model.jit_after = 3
+    x, u = random_point(ocp, 4)[:2]
+    for _ in range(5):
+        assert kernels.built() is None
+        assert ocp.merit_entry(x, u, np.zeros(ocp.nx)) == 0
+    assert kernels.calls == 0
+    for _ in range(4):  # (the fourth evaluation builds the module)
+        ocp.merit_parts(x, u, np.zeros(ocp.nx))
+    assert kernels.built() is not None and kernels.calls == 4
+    assert ocp.merit_entry(x, u, np.zeros(ocp.nx)) != 0
+
+
+@jit
+def test_the_start_kernel_refuses_a_trajectory_the_shift_entry_does_not_fit():
+    from controllers.nmpc.compiled.ne_kernels import ne_correction
+
+    ocp = _ocp("rk4-2substeps-nc0")  # nx = 2, nu = 1, nc = 0, ncs = 2
+    entry = ocp.model.kernels.shift_address(ocp.model.kernels.built())
+    N, nx, nu, nc, ncs = 4, 3, 1, 0, 2  # three states: consistent arrays, not the model's
+    rng = np.random.default_rng(0)
+
+    def r(*shape):
+        return rng.standard_normal(shape)
+
+    def args(x_rows):
+        b = np.zeros
+        return (True, entry, r(x_rows, nx), r(N, nu), r(nu), b(nx), r(N + 1, nx), r(N, nc),
+                r(N + 1, ncs), b((N, nc), bool), b((N + 1, ncs), bool), b(nx), r(N, nx, nx),
+                r(N, nx, nu), r(N, nu, nx), r(N + 1, (nx + 1) ** 2), r(nx, nx),
+                r(N, nc, nx), r(N, nc, nu), b((N, nc)), r(N + 1, ncs, nx), b((N + 1, ncs)),
+                r(nx), 1e-12, True, b((x_rows, nx)), b((N, nu)), b((N + 1, nx)),
+                b((N, nc)), b((N + 1, ncs)), b((N, nc), bool), b((N + 1, ncs), bool),
+                b((N + 1, nx)), b((N, nu)))
+
+    with pytest.raises(ValueError, match="refused"):  # the model's nx is 2
+        ne_correction(*args(N + 1))
+    with pytest.raises(ValueError, match="shape"):  # x of N rows, not N + 1
+        ne_correction(*args(N))
