@@ -15,7 +15,7 @@ were measured (a driver calling a 2-state merit function, 2-core machine):
   baked into the code, which then cannot be cached (the note in :mod:`.driver_source`);
 * a C entry point of the model (``numba.cfunc``, cached with the model's module) whose
   address the kernel receives as a plain ``int64`` and calls through
-  :func:`call_merit`: one cached kernel for every model, no per-call boxing (a merit
+  :func:`call_entry`: one cached kernel for every model, no per-call boxing (a merit
   evaluation through the address takes 1.20 us against 1.13 us called directly from
   Python), and the entry point compiles in ~0.2 s per model because it reuses the
   driver's compiled signature.
@@ -24,10 +24,12 @@ The last is what this module provides: :func:`float_pointer` turns an address in
 typed pointer for ``numba.carray`` (inside the generated entry points), and
 :func:`call_entry` calls a model's entry point (``merit_entry``, ``shift_entry`` of
 :mod:`.driver_source`) with the addresses of C-contiguous float64 arrays and their
-dimensions.  The entry
-point checks the dimensions it is given against its model's; an address is only valid in
-the process that took it (``ModelKernels.merit_address``), which is why it is an
-argument and never a constant.
+dimensions.  The entry point checks the dimensions it is given against its model's; an
+address is only valid in the process that took it (``ModelKernels.merit_address``,
+``shift_address``), which is why it is an argument and never a constant.  Safety rests
+on the callers: a kernel passes only addresses of arrays it holds, of the shapes it
+passes with them (``step_kernels.full_step_merit`` and ``ne_kernels.ne_correction``
+check shapes and contiguity first).
 
 Cost: one indirect call; no allocation.
 """
