@@ -16,7 +16,10 @@
   towards ``jit_after``, so those paths do not move the evaluation at which a model
   compiles;
 * the start kernel (``ne_correction`` with the model's shift entry point) raises on a
-  trajectory whose dimensions the entry point refuses, or of inconsistent shapes.
+  trajectory whose dimensions the entry point refuses, or of inconsistent shapes;
+* the SQP baseline's start (``mpc_start.rollout``) takes its one kernel call
+  (``rollout_merits``) in an MPC loop of a generated model (its numbers against the
+  previous code: ``test_step_start.py``).
 """
 
 from __future__ import annotations
@@ -212,3 +215,27 @@ def test_the_start_kernel_refuses_a_trajectory_the_shift_entry_does_not_fit():
         ne_correction(*args(N + 1))
     with pytest.raises(ValueError, match="shape"):  # x of N rows, not N + 1
         ne_correction(*args(N))
+
+
+@jit
+def test_the_sqp_start_takes_the_one_call_for_a_generated_model(monkeypatch):
+    from controllers.nmpc import ActiveSetSQP
+    from controllers.nmpc.engine import mpc_start
+
+    calls = []
+    real = mpc_start._compiled_rollout
+
+    def spy(*args):
+        out = real(*args)
+        calls.append(out is not None)
+        return out
+
+    monkeypatch.setattr(mpc_start, "_compiled_rollout", spy)
+    ocp = pendulum_ocp(N=10)
+    ocp.model.kernels.build()
+    solver = ActiveSetSQP(ocp, tol=1e-8)
+    res = solver.solve(np.array([0.3, 0.0, 0.0, 0.0]))
+    for _ in range(3):
+        res = solver.step(res.x[1] + 0.01)
+        assert res.converged
+    assert calls == [True, True, True]

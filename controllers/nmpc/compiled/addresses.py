@@ -22,14 +22,15 @@ were measured (a driver calling a 2-state merit function, 2-core machine):
 
 The last is what this module provides: :func:`float_pointer` turns an address into a
 typed pointer for ``numba.carray`` (inside the generated entry points), and
-:func:`call_entry` calls a model's entry point (``merit_entry``, ``shift_entry`` of
-:mod:`.driver_source`) with the addresses of C-contiguous float64 arrays and their
-dimensions.  The entry point checks the dimensions it is given against its model's; an
-address is only valid in the process that took it (``ModelKernels.merit_address``,
-``shift_address``), which is why it is an argument and never a constant.  Safety rests
-on the callers: a kernel passes only addresses of arrays it holds, of the shapes it
-passes with them (``step_kernels.full_step_merit`` and ``ne_kernels.ne_correction``
-check shapes and contiguity first).
+:func:`call_entry` calls a model's entry point (``merit_entry``, ``shift_entry``,
+``rollout_entry`` of :mod:`.driver_source`) with the addresses of C-contiguous float64
+arrays and their dimensions.  The entry point checks the dimensions it is given against
+its model's; an address is only valid in the process that took it
+(``ModelKernels.merit_address``, ``shift_address``, ``rollout_address``), which is why
+it is an argument and never a constant.  Safety rests on the callers: a kernel passes
+only addresses of arrays it holds, of the shapes it passes with them
+(``step_kernels.full_step_merit``, ``step_kernels.rollout_merits`` and
+``ne_kernels.ne_correction`` check shapes and contiguity first).
 
 Cost: one indirect call; no allocation.
 """
@@ -42,7 +43,8 @@ from . import numba as _numba
 
 _nb: Any = _numba()
 
-__all__ = ["float_pointer", "call_entry", "MERIT_ENTRY_SIGNATURE", "SHIFT_ENTRY_SIGNATURE"]
+__all__ = ["float_pointer", "call_entry", "MERIT_ENTRY_SIGNATURE", "SHIFT_ENTRY_SIGNATURE",
+           "ROLLOUT_ENTRY_SIGNATURE"]
 
 #: the C signature of a model's merit entry point: (address of X (N+1, nx), of U (N, nu),
 #: of x0 (nx,), N, nx, nu, address of the output (2,)) -> 0, or -1 when nx or nu is not
@@ -54,6 +56,11 @@ MERIT_ENTRY_SIGNATURE = "int64(int64, int64, int64, int64, int64, int64, int64)"
 #: nx, nu, nc, ncs) -> 0, or -1 when a dimension is not the model's
 SHIFT_ENTRY_SIGNATURE = ("int64(int64, int64, int64, int64, int64, int64, int64, int64, "
                          "int64, int64)")
+
+#: the C signature of a model's rollout entry point: (addresses of x0 (nx,), U (N, nu),
+#: X (N+1, nx), then N, nx, nu) -> 0 (X holds x(0) = x0, x(k+1) = f(x(k), u(k))), or -1
+#: when nx or nu is not the model's
+ROLLOUT_ENTRY_SIGNATURE = "int64(int64, int64, int64, int64, int64, int64)"
 
 
 def _float_pointer_intrinsic(typingctx: Any, address: Any) -> Any:
@@ -88,12 +95,13 @@ def _call_entry_intrinsic(typingctx: Any, entry: Any, args: Any) -> Any:
     typingctx
         numba's typing context (numba passes it; the call is ``call_entry(entry, args)``).
     entry : int64
-        The address of one of the model's entry points (``merit_entry``, ``shift_entry``
-        of :mod:`.driver_source`; ``ModelKernels.merit_address`` / ``shift_address``), in
-        this process.
+        The address of one of the model's entry points (``merit_entry``, ``shift_entry``,
+        ``rollout_entry`` of :mod:`.driver_source`; ``ModelKernels.merit_address``,
+        ``shift_address``, ``rollout_address``), in this process.
     args : tuple of 64-bit integers
         The entry point's arguments, in the order of its C signature
-        (:data:`MERIT_ENTRY_SIGNATURE`, :data:`SHIFT_ENTRY_SIGNATURE`): array addresses
+        (:data:`MERIT_ENTRY_SIGNATURE`, :data:`SHIFT_ENTRY_SIGNATURE`,
+        :data:`ROLLOUT_ENTRY_SIGNATURE`): array addresses
         (``a.ctypes.data`` of C-contiguous float64 arrays) and dimensions.
 
     Returns

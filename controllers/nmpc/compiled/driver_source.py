@@ -20,9 +20,9 @@ the drivers printed here chain them over a whole horizon:
 * ``shift_tail`` -- the model evaluations of an MPC step's shifted start: the new last
   state, the terminal gradient there, the constraint values along the shifted
   trajectory (:func:`eval_source`);
-* ``merit_entry``, ``shift_entry`` -- ``merit`` and ``shift_tail`` as C entry points,
-  which the engine's compiled kernels call by their addresses (:mod:`.addresses`;
-  :func:`eval_source`).
+* ``merit_entry``, ``shift_entry``, ``rollout_entry`` -- ``merit``, ``shift_tail`` and
+  ``rollout`` as C entry points, which the engine's compiled kernels call by their
+  addresses (:mod:`.addresses`; :func:`eval_source`).
 
 The arithmetic follows the NumPy path of ``CompiledModel`` operation by operation (the
 same printed expressions, the same order of the Runge-Kutta sums); differences are the
@@ -520,10 +520,11 @@ _SHIFT_C_DISCRETE = """    f1 = np.zeros((1, _NX))
         pt_stage_values(X, k, U, k, f1, z, l1, z, Cv, k)"""
 
 
-# the C entry points of the merit function and of the shift's evaluations
-# (addresses.MERIT_ENTRY_SIGNATURE, SHIFT_ENTRY_SIGNATURE): the engine's compiled kernels
-# call ``merit`` and ``shift_tail`` through their addresses, without being compiled per
-# model (outputs zero-filled by the caller, as the drivers')
+# the C entry points of the merit function, the shift's evaluations and the rollout
+# (addresses.MERIT_ENTRY_SIGNATURE, SHIFT_ENTRY_SIGNATURE, ROLLOUT_ENTRY_SIGNATURE): the
+# engine's compiled kernels call ``merit``, ``shift_tail`` and ``rollout`` through their
+# addresses, without being compiled per model (outputs zero-filled by the caller, as the
+# drivers')
 _MERIT_ENTRY = """
 
 @_nb.cfunc(_MERIT_ENTRY_SIGNATURE, cache=True, error_model='numpy')
@@ -550,6 +551,17 @@ def shift_entry(px, pu, pphix, pcv, pcb, N, nx, nu, nc, ncs):
     Cv = _nb.carray(_float_pointer(pcv), (N, _NC))
     Cb = _nb.carray(_float_pointer(pcb), (N + 1, _NCS))
     shift_tail(X, U, PHIX, Cv, Cb)
+    return 0
+
+
+@_nb.cfunc(_ROLLOUT_ENTRY_SIGNATURE, cache=True, error_model='numpy')
+def rollout_entry(px0, pu, px, N, nx, nu):
+    if nx != _NX or nu != _NU or N < 0:
+        return -1
+    x0 = _nb.carray(_float_pointer(px0), (_NX,))
+    U = _nb.carray(_float_pointer(pu), (N, _NU))
+    X = _nb.carray(_float_pointer(px), (N + 1, _NX))
+    rollout(x0, U, X)
     return 0
 """
 
@@ -609,9 +621,10 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, callees_digest: s
       :math:`\bar C` (N+1, ncs) along the whole trajectory (the point kernels of the
       stacked loops ``stage_constraints`` and ``state_values`` evaluate; outputs
       zero-filled by the caller);
-    * ``merit_entry``, ``shift_entry``: ``merit`` and ``shift_tail`` as C entry points
-      (``numba.cfunc``, signatures :data:`.addresses.MERIT_ENTRY_SIGNATURE` and
-      :data:`.addresses.SHIFT_ENTRY_SIGNATURE`) on the addresses of their arrays (the
+    * ``merit_entry``, ``shift_entry``, ``rollout_entry``: ``merit``, ``shift_tail`` and
+      ``rollout`` as C entry points (``numba.cfunc``, signatures
+      :data:`.addresses.MERIT_ENTRY_SIGNATURE`, :data:`.addresses.SHIFT_ENTRY_SIGNATURE`,
+      :data:`.addresses.ROLLOUT_ENTRY_SIGNATURE`) on the addresses of their arrays (the
       merit's two numbers into a (2,) output), for the engine's kernels
       (:mod:`.addresses`); they return -1 without reading anything when the dimensions
       they are given are not the model's.
@@ -625,6 +638,7 @@ def eval_source(nx: int, nu: int, nc: int, ncs: int, rk: bool, callees_digest: s
             "from controllers.nmpc.compiled.addresses import (\n"
             "    MERIT_ENTRY_SIGNATURE as _MERIT_ENTRY_SIGNATURE,\n"
             "    SHIFT_ENTRY_SIGNATURE as _SHIFT_ENTRY_SIGNATURE,\n"
+            "    ROLLOUT_ENTRY_SIGNATURE as _ROLLOUT_ENTRY_SIGNATURE,\n"
             "    float_pointer as _float_pointer)\n")
     body = (_EVAL_RK if rk else _EVAL_DISCRETE).replace("{rest}", _LIN_REST.rstrip("\n"))
     body += _SHIFT.replace("{stage_c}", _SHIFT_C_RK if rk else _SHIFT_C_DISCRETE)

@@ -54,7 +54,7 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[:, :, ::1], float64[:, :, ::1], float64[::1], boolean[::1], int8[::1], "
      "boolean[:, ::1], boolean[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
      "int64[:, ::1], float64[:, ::1], boolean, float64, float64, int64[::1], none)",
-     6.73),
+     7.38),
     ('ne_kernels.ne_correction',
      "(boolean, int64, float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
@@ -64,68 +64,72 @@ SIGNATURES: tuple[Entry, ...] = (
      "float64[::1], float64, boolean, float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], boolean[:, ::1], "
      "boolean[:, ::1], float64[:, ::1], float64[:, ::1])",
-     4.52),
+     4.12),
     ('qp_kernels.exchange',
      "(float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
      "float64[:, :, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64, float64, "
      "boolean[:, ::1], int64[::1], boolean[:, ::1], boolean[:, ::1])",
-     1.99),
-    ('recursion_kernels.determined',
-     "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
-     "float64[:, :, ::1])",
-     1.48),
+     1.71),
     ('kkt_kernels.kkt_reductions',
      "(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "boolean[:, ::1], boolean[:, ::1], float64, float64[::1])",
-     1.38),
+     1.62),
+    ('recursion_kernels.determined',
+     "(boolean[:, ::1], float64[:, :, ::1], float64, int8[::1], int64[:, ::1], "
+     "float64[:, :, ::1])",
+     1.4),
     ('recursion_kernels.prepare',
      "(float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], float64[:, :, ::1], "
      "float64[:, ::1], boolean, float64[:, :, ::1], float64[:, :, ::1], "
      "float64[:, :, ::1], float64[:, :, ::1])",
-     1.21),
+     1.39),
+    ('step_kernels.rollout_merits',
+     "(int64, int64, float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1])",
+     1.03),
+    ('recursion_kernels.forward',
+     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
+     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1], float64[:, ::1])",
+     1.01),
     ('step_kernels.full_step_into',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1])",
-     1.0),
-    ('qp_kernels.multiplier_gradients',
-     "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
-     "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1])",
-     0.98),
-    ('recursion_kernels.forward',
-     "(float64[:, :, ::1], float64[:, :, ::1], float64[:, :, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1], float64[::1], int8[::1], float64[:, :, ::1], "
-     "int64[:, ::1], boolean, float64[::1], float64[:, ::1], float64[:, ::1], "
-     "float64[:, ::1], float64[:, ::1])",
-     0.89),
+     0.83),
     ('step_kernels.full_step_merit',
      "(int64, float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
      "float64[:, ::1], boolean[:, ::1], boolean[:, ::1], float64[::1], float64[::1])",
-     0.85),
+     0.81),
+    ('qp_kernels.multiplier_gradients',
+     "(float64[:, ::1], float64[:, ::1], float64[:, :, ::1], float64[:, :, ::1], "
+     "float64[:, :, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], "
+     "float64[:, ::1])",
+     0.71),
     ('recursion_kernels.setup',
      "(boolean[:, ::1], boolean[:, ::1], float64[:, ::1], float64[:, ::1], boolean, "
      "float64[:, ::1], float64[::1], float64[:, ::1], float64[::1], boolean[::1], "
      "int8[::1])",
-     0.48),
+     0.4),
     ('step_kernels.abs_maxima',
      "(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])",
-     0.44),
+     0.32),
     ('qp_kernels._remember',
      "(boolean[:, ::1], int64, boolean[:, ::1], boolean[:, ::1])",
      0.3),
     ('step_kernels.zero_off_working_set',
      "(float64[:, ::1], boolean[:, ::1])",
-     0.17),
+     0.18),
 )
 
 
@@ -270,6 +274,8 @@ _BY_ADDRESS = (
     ("step_kernels", "full_step_merit",
      "(int64, " + "float64[:, ::1], " * 5 + "boolean[:, ::1], " * 2 + "float64[:, ::1], " * 10
      + "boolean[:, ::1], " * 2 + "float64[::1], float64[::1])"),
+    ("step_kernels", "rollout_merits",
+     "(int64, int64, float64[::1], " + "float64[:, ::1], " * 6 + "float64[::1])"),
 )
 
 

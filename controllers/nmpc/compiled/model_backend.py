@@ -428,6 +428,24 @@ class ModelKernels(StackedLoops):
         """
         return int(mod.shift_entry.address)
 
+    @staticmethod
+    def rollout_address(mod: Any) -> int:
+        """The address of the module's rollout entry point (``rollout_entry`` of
+        :mod:`.driver_source`: :meth:`rollout`'s driver), for the engine kernels that
+        call it (:mod:`.addresses`).
+
+        Parameters
+        ----------
+        mod
+            The kernel module (from :meth:`module` or :meth:`built`).
+
+        Returns
+        -------
+        int
+            A function address, valid in this process only.  O(1).
+        """
+        return int(mod.rollout_entry.address)
+
     def rollout(self, mod: Any, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
         r"""Compiled ``CompiledModel.rollout``: :math:`x(0) = x_0,\ x(k+1) = f(x(k), u(k))`.
 

@@ -12,6 +12,9 @@ reference (comparisons, and maxima, which do not depend on the order):
 * :func:`full_step_merit`: the same trial point and the merit function's two parts there
   in one call: the kernel calls the model's compiled merit function by its address
   (:mod:`.addresses`), so it is compiled once for every model.
+* :func:`rollout_merits`: the SQP baseline's MPC start up to its choice -- the rollout,
+  the penalty's maxima and the two merit evaluations -- in one call, the model's code
+  called by address.
 * :func:`zero_off_working_set`: the accepted full step's μ zeroed off the working set in
   place (the values of ``np.where(Wc, mu, 0.0)``).
 
@@ -45,7 +48,8 @@ from .addresses import call_entry
 _nb: Any = _numba()
 _njit = _nb.njit(cache=True, fastmath=False)
 
-__all__ = ["abs_maxima", "full_step_into", "full_step_merit", "zero_off_working_set"]
+__all__ = ["abs_maxima", "full_step_into", "full_step_merit", "rollout_merits",
+           "zero_off_working_set"]
 
 
 @_njit
@@ -170,6 +174,74 @@ def full_step_merit(merit, x, u, lam, mu, mub, Wc, Wb, dx, du, dlam, dmu, dmub, 
                    omub, oWc, oWb)
     return call_entry(merit, (ox.ctypes.data, ou.ctypes.data, x0.ctypes.data, ou.shape[0],
                               ox.shape[1], ou.shape[1], parts.ctypes.data))
+
+
+@_njit
+def rollout_merits(rollout, merit, x0, u, xs, lam, mu, mub, xr, out):
+    """The SQP baseline's start (``engine/mpc_start.rollout``) up to its choice: the
+    rollout, x(0) = x0 of the kept states, the penalty's maxima and both merits.
+
+    Parameters
+    ----------
+    rollout, merit
+        The addresses of the model's ``rollout_entry`` and ``merit_entry`` (int64).
+    x0
+        The initial state (nx,).
+    u
+        The inputs (N, nu).
+    xs
+        The (shifted) iterate's states (N+1, nx); xs[0] is set to x0.
+    lam, mu, mub
+        The iterate's co-states (N+1, nx) and multipliers (N, nc), (N+1, ncs).
+    xr
+        Output (N+1, nx): the rollout x(0) = x0, x(k+1) = f(x(k), u(k)) (the numbers of
+        ``OptimalControlProblem.simulate``).
+    out
+        Output (7,), written only when the rollout is finite: (J, violation) of the
+        merit function at (xr, u), then at (xs, u), then max|λ|, max|μ|, max|μ̄|
+        (:func:`abs_maxima` of a zero step: the numbers of ``merit_penalty``'s kernel).
+
+    Returns
+    -------
+    int
+        1 when the rollout is finite, else 0.  Raises ValueError on a wrong shape or a
+        dimension the model's entry points refuse.
+    """
+    N = u.shape[0]
+    nx = xs.shape[1]
+    nu = u.shape[1]
+    if (xs.shape[0] != N + 1 or xr.shape[0] != N + 1 or xr.shape[1] != nx
+            or x0.shape[0] != nx or out.shape[0] != 7 or lam.shape != xs.shape
+            or not (x0.flags.c_contiguous and u.flags.c_contiguous
+                    and xs.flags.c_contiguous and xr.flags.c_contiguous
+                    and out.flags.c_contiguous)):
+        raise ValueError("rollout_merits: an array has a wrong shape or is not C-contiguous")
+    for k in range(N + 1):
+        for i in range(nx):
+            xr[k, i] = 0.0
+    if call_entry(rollout, (x0.ctypes.data, u.ctypes.data, xr.ctypes.data, N, nx,
+                            nu)) != 0:
+        raise ValueError("rollout_merits: the model's rollout entry point refused the "
+                         "dimensions")
+    for i in range(nx):
+        xs[0, i] = x0[i]
+    for k in range(N + 1):
+        for i in range(nx):
+            if not np.isfinite(xr[k, i]):
+                return 0
+    a, b, c = abs_maxima(np.zeros(lam.shape), lam, mu, mub)
+    parts = np.empty(2)
+    for n, x in enumerate((xr, xs)):
+        if call_entry(merit, (x.ctypes.data, u.ctypes.data, x0.ctypes.data, N, nx, nu,
+                              parts.ctypes.data)) != 0:
+            raise ValueError("rollout_merits: the model's merit entry point refused the "
+                             "dimensions")
+        out[2 * n] = parts[0]
+        out[2 * n + 1] = parts[1]
+    out[4] = a
+    out[5] = b
+    out[6] = c
+    return 1
 
 
 @_njit

@@ -17,11 +17,13 @@ its NE correction).
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .. import compiled
+from ..model.derivatives import CompiledModel
 from ..problem import OptimalControlProblem
 from ..result import NMPCResult
 from .initialization import cold_start
@@ -215,8 +217,14 @@ def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
     rad, rollout J = 8.0e3 against J = 0.50 and θ = 0.12 (ρ = 10) kept; from the
     rollout the SQP took 402 QP solves, and at later steps ended in pole-down minima).
     A rollout that is not finite is never kept.  Cost: O(N) model steps (the rollout,
-    as before) and two merit evaluations (no derivatives).
+    as before) and two merit evaluations (no derivatives); with a generated model's
+    compiled kernels built, the rollout, the penalty's maxima and both merits in one
+    kernel call (:func:`_compiled_rollout`: the same numbers, the choice made here).
     """
+    if compiled.enabled():
+        chosen = _compiled_rollout(ocp, x0, it)
+        if chosen is not None:
+            return chosen
     with np.errstate(over="ignore", invalid="ignore"):
         x = ocp.simulate(x0, it.u)
     it.x[0] = x0
@@ -228,3 +236,41 @@ def rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate) -> Iterate:
     if J_r + rho * theta_r <= J_s + rho * theta_s:
         it.x = x
     return it
+
+
+def _compiled_rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate
+                      ) -> Iterate | None:
+    """:func:`rollout` with its evaluations in one kernel call
+    (:func:`controllers.nmpc.compiled.step_kernels.rollout_merits`, which calls the
+    model's rollout and merit functions by address); None when the arrays or the model
+    do not allow it (the caller then evaluates as the reference does).  The choice
+    itself -- ρ from the three maxima, the non-finite rule of
+    :meth:`OptimalControlProblem.merit_parts`, the comparison -- is made here, as in
+    :func:`rollout`."""
+    model = ocp.model
+    kernels = model.kernels if isinstance(model, CompiledModel) else None
+    mod = kernels.built() if kernels is not None else None
+    merit = ocp.merit_entry(it.x, it.u, x0) if mod is not None else 0
+    if kernels is None or not merit:
+        return None
+    c, f8 = np.ascontiguousarray, np.float64
+    x = np.empty(it.x.shape)
+    out = np.empty(7)
+    if not step_kernels().rollout_merits(kernels.rollout_address(mod), merit, x0, it.u,
+                                         it.x, c(it.lam, f8), c(it.mu, f8), c(it.mub, f8),
+                                         x, out):
+        return it  # (x(0) = x0 written; a rollout that is not finite is not kept)
+    J_r, theta_r, J_s, theta_s = (_finite_parts(out.item(0), out.item(1)) +
+                                  _finite_parts(out.item(2), out.item(3)))
+    rho = exact_penalty(max(out.item(4), out.item(5), out.item(6)))
+    if J_r + rho * theta_r <= J_s + rho * theta_s:
+        it.x = x
+    return it
+
+
+def _finite_parts(J: float, viol: float) -> tuple[float, float]:
+    """``OptimalControlProblem.merit_parts``' rule: (inf, inf) when J + violation is not
+    finite."""
+    if not math.isfinite(J + viol):
+        return np.inf, np.inf
+    return J, viol
