@@ -449,7 +449,7 @@ class OptimalControlProblem:
                 or x0.dtype != np.float64 or not x0.flags.c_contiguous
                 or not kernels.ready_pair(self.N, x, u)):
             return 0
-        return kernels.merit_address(mod)  # type: ignore[no-any-return]
+        return kernels.entry_address(mod, "merit")  # type: ignore[no-any-return]
 
     def dynamics_defect(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """f(x_k, u_k) - x_{k+1} along (x, u).

@@ -194,7 +194,7 @@ def test_the_start_kernel_refuses_a_trajectory_the_shift_entry_does_not_fit():
     from controllers.nmpc.compiled.ne_kernels import ne_correction
 
     ocp = _ocp("rk4-2substeps-nc0")  # nx = 2, nu = 1, nc = 0, ncs = 2
-    entry = ocp.model.kernels.shift_address(ocp.model.kernels.built())
+    entry = ocp.model.kernels.entry_address(ocp.model.kernels.built(), "shift")
     N, nx, nu, nc, ncs = 4, 3, 1, 0, 2  # three states: consistent arrays, not the model's
     rng = np.random.default_rng(0)
 

@@ -26,9 +26,9 @@ typed pointer for ``numba.carray`` (inside the generated entry points), and
 ``rollout_entry`` of :mod:`.driver_source`) with the addresses of C-contiguous float64
 arrays and their dimensions.  The entry point checks the dimensions it is given against
 its model's; an address is only valid in the process that took it
-(``ModelKernels.merit_address``, ``shift_address``, ``rollout_address``), which is why
-it is an argument and never a constant.  Safety rests on the callers: a kernel passes
-only addresses of arrays it holds, of the shapes it passes with them
+(``ModelKernels.entry_address``), which is why it is an argument and never a constant.
+Safety rests on the callers: a kernel passes only addresses of arrays it holds, of the
+shapes it passes with them
 (``step_kernels.full_step_merit``, ``step_kernels.rollout_merits`` and
 ``ne_kernels.ne_correction`` check shapes and contiguity first).
 
@@ -96,8 +96,8 @@ def _call_entry_intrinsic(typingctx: Any, entry: Any, args: Any) -> Any:
         numba's typing context (numba passes it; the call is ``call_entry(entry, args)``).
     entry : int64
         The address of one of the model's entry points (``merit_entry``, ``shift_entry``,
-        ``rollout_entry`` of :mod:`.driver_source`; ``ModelKernels.merit_address``,
-        ``shift_address``, ``rollout_address``), in this process.
+        ``rollout_entry`` of :mod:`.driver_source`; ``ModelKernels.entry_address``), in
+        this process.
     args : tuple of 64-bit integers
         The entry point's arguments, in the order of its C signature
         (:data:`MERIT_ENTRY_SIGNATURE`, :data:`SHIFT_ENTRY_SIGNATURE`,

@@ -33,6 +33,9 @@ _TAPE_BLOCK_BYTES = 64 * 1024
 _GEN_DIGEST: list[str] = []
 _CALLEES_DIGEST: list[str] = []
 
+#: the C entry points of a generated module (driver_source), by the name callers use
+_ENTRY_POINTS = {"merit": "merit_entry", "shift": "shift_entry", "rollout": "rollout_entry"}
+
 
 def _callees_digest() -> str:
     """Hash of the sources the generated drivers compile in: the gradient kernel and the
@@ -394,57 +397,25 @@ class ModelKernels(StackedLoops):
         return J, viol
 
     @staticmethod
-    def merit_address(mod: Any) -> int:
-        """The address of the module's merit entry point (``merit_entry`` of
-        :mod:`.driver_source`), for the engine kernels that call it (:mod:`.addresses`).
-
-        Parameters
-        ----------
-        mod
-            The kernel module (from :meth:`module`).
-
-        Returns
-        -------
-        int
-            A function address, valid in this process only.  O(1).
-        """
-        return int(mod.merit_entry.address)
-
-    @staticmethod
-    def shift_address(mod: Any) -> int:
-        """The address of the module's shift entry point (``shift_entry`` of
-        :mod:`.driver_source`: :meth:`shift_values`'s driver), for the engine kernels that
+    def entry_address(mod: Any, entry: str) -> int:
+        """The address of one of the module's C entry points, for the engine kernels that
         call it (:mod:`.addresses`).
 
         Parameters
         ----------
         mod
             The kernel module (from :meth:`module` or :meth:`built`).
+        entry
+            ``"merit"``, ``"shift"`` or ``"rollout"``: ``merit_entry``, ``shift_entry``
+            or ``rollout_entry`` of :mod:`.driver_source` (the drivers of
+            :meth:`merit`, :meth:`shift_values` and :meth:`rollout`).
 
         Returns
         -------
         int
             A function address, valid in this process only.  O(1).
         """
-        return int(mod.shift_entry.address)
-
-    @staticmethod
-    def rollout_address(mod: Any) -> int:
-        """The address of the module's rollout entry point (``rollout_entry`` of
-        :mod:`.driver_source`: :meth:`rollout`'s driver), for the engine kernels that
-        call it (:mod:`.addresses`).
-
-        Parameters
-        ----------
-        mod
-            The kernel module (from :meth:`module` or :meth:`built`).
-
-        Returns
-        -------
-        int
-            A function address, valid in this process only.  O(1).
-        """
-        return int(mod.rollout_entry.address)
+        return int(getattr(mod, _ENTRY_POINTS[entry]).address)
 
     def rollout(self, mod: Any, x0: np.ndarray, U: np.ndarray) -> np.ndarray:
         r"""Compiled ``CompiledModel.rollout``: :math:`x(0) = x_0,\ x(k+1) = f(x(k), u(k))`.

@@ -269,7 +269,7 @@ def _compiled_shifted_start(solver: InPASQP, fac: Factorization, ws: SQPWorkspac
         dx0 = np.subtract(x0, x_p[1], out=ws.ne_dx0)
         a = ws.ne_arguments(fac)
         lam_p = c(last.lam, f8)
-        _ne_kernel()(True, kernels.shift_address(mod), x_p, u_p, u_N, phix, lam_p,
+        _ne_kernel()(True, kernels.entry_address(mod, "shift"), x_p, u_p, u_N, phix, lam_p,
                      c(last.mu, f8), c(last.mub, f8), c(last.Wc, b1), c(last.Wb, b1),
                      phix if solver.shift_costates else lam_p[-1], a.fx, a.fu, a.K, a.Sa,
                      a.S_N, a.Cx, a.Cu, Cv, a.Cbx, Cb, dx0, float(solver.tolerance.zero),

@@ -256,7 +256,7 @@ def _compiled_rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate
     c, f8 = np.ascontiguousarray, np.float64
     x = np.empty(it.x.shape)
     out = np.empty(7)
-    if not step_kernels().rollout_merits(kernels.rollout_address(mod), merit, x0, it.u,
+    if not step_kernels().rollout_merits(kernels.entry_address(mod, "rollout"), merit, x0, it.u,
                                          it.x, c(it.lam, f8), c(it.mu, f8), c(it.mub, f8),
                                          x, out):
         return it  # (x(0) = x0 written; a rollout that is not finite is not kept)
