@@ -32,7 +32,8 @@ from .model.linearization import (
 )
 from .model.tracing import trace_model
 
-__all__ = ["OptimalControlProblem", "Linearization", "DerivativeCheck", "integrate"]
+__all__ = ["OptimalControlProblem", "Linearization", "DerivativeCheck", "integrate",
+           "finite_merit_parts"]
 
 #: placeholder of the Hessians of a first-order linearisation (computed on first access)
 _NOT_YET = np.zeros(0)
@@ -417,9 +418,7 @@ class OptimalControlProblem:
             if self.ncs:
                 Cb = m.state_values(x[1:])
                 viol += float(np.maximum(Cb, 0.0).sum())
-        if not math.isfinite(J + viol):
-            return np.inf, np.inf
-        return J, viol
+        return finite_merit_parts(J, viol)
 
     def merit_entry(self, x: np.ndarray, u: np.ndarray, x0: np.ndarray) -> int:
         r"""The address of the compiled merit function for a compiled kernel that
@@ -440,11 +439,10 @@ class OptimalControlProblem:
             ``u`` and ``x0`` are C-contiguous float64 arrays of these shapes (the kernel
             may then read them by address), else 0: the caller uses :meth:`merit_parts`.
             The parts the entry point gives are those of :meth:`merit_parts`'s compiled
-            branch before its non-finite rule (``(inf, inf)`` when J + violation is not
-            finite), which the caller applies.  O(1).
+            branch before its non-finite rule (:func:`finite_merit_parts`), which the
+            caller applies.  O(1).
         """
-        kernels: Any = getattr(self.model, "kernels", None)  # (a CallableModel has none)
-        mod = kernels.built() if kernels is not None else None  # (no jit_after count)
+        kernels, mod = self.built_kernels()
         if (mod is None or type(x0) is not np.ndarray or x0.shape != self._state_shape
                 or x0.dtype != np.float64 or not x0.flags.c_contiguous
                 or not kernels.ready_pair(self.N, x, u)):
@@ -510,6 +508,22 @@ class OptimalControlProblem:
                 return self._linearize_compiled(kernels, mod, f64(x), f64(u), f64(lam),
                                                 f64(mu), f64(mubar), second_order)
         return self._linearize_reference(x, u, lam, mu, mubar, second_order)
+
+    def built_kernels(self) -> tuple[Any, Any]:
+        """The model's compiled kernels and their module, when the module is built and the
+        compiled path is on (the entry points of :mod:`controllers.nmpc.compiled.addresses`
+        are then callable), else ``(kernels or None, None)``.
+
+        Returns
+        -------
+        tuple
+            ``(ModelKernels or None, module or None)``; a CallableModel has no kernels.
+            Does not count an evaluation towards the model's ``jit_after``
+            (``ModelKernels.built``), so a by-address path does not move the evaluation
+            at which a model compiles.  O(1).
+        """
+        kernels: Any = getattr(self.model, "kernels", None)  # (a CallableModel has none)
+        return kernels, kernels.built() if kernels is not None else None
 
     def _kernels(self) -> tuple[Any, Any]:
         """(the model's compiled kernels, their module or None when the NumPy path runs)."""
@@ -621,3 +635,24 @@ class OptimalControlProblem:
 
         return finite_difference_check(self, x, u, lam=lam, mu=mu, mubar=mubar, step=step,
                                        threshold=threshold, seed=seed)
+
+
+def finite_merit_parts(J: float, viol: float) -> tuple[float, float]:
+    r"""The two parts of the :math:`\ell_1` merit function as the line searches compare
+    them: ``(inf, inf)`` when :math:`J + \theta` is not finite, else ``(J, viol)``.
+
+    Parameters
+    ----------
+    J, viol
+        The objective and the violation of :meth:`OptimalControlProblem.merit_parts`
+        (from any evaluation: the NumPy one, a compiled driver, an entry point called by
+        a kernel, the sums of a linearisation).
+
+    Returns
+    -------
+    tuple
+        Two floats; O(1).
+    """
+    if not math.isfinite(J + viol):
+        return np.inf, np.inf
+    return J, viol

@@ -255,10 +255,8 @@ def _compiled_shifted_start(solver: InPASQP, fac: Factorization, ws: SQPWorkspac
     gain = fac.K[-1] if solver.shift_feedback else None
     x, u = out.x, out.u
     c, f8, b1 = np.ascontiguousarray, np.float64, np.bool_
-    kernels = model.kernels if isinstance(model, CompiledModel) else None
-    mod = kernels.built() if kernels is not None else None
-    if kernels is not None and mod is not None and not (
-            ocp.ncs and np.count_nonzero(last.mub[-1])):
+    kernels, mod = ocp.built_kernels()
+    if mod is not None and not (ocp.ncs and np.count_nonzero(last.mub[-1])):
         # the row moves, the model's evaluations (by the model's shift entry point) and
         # the NE correction in one kernel call; λ(N) = Φ_x(x(N)) (μ̄(N) = 0:
         # ``Iterate.terminal_costate`` without its C̄ term) or the stored λ(N)

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .. import compiled
-from ..problem import Linearization
+from ..problem import Linearization, finite_merit_parts
 from .globalization import ARMIJO, MIN_STEP, Filter, corrected_direction, filter_line_search
 from .iterate import Direction, Iterate
 from .kkt import INITIAL_L1, kkt_components, kkt_residual
@@ -192,10 +192,7 @@ def full_step_merit(it: Iterate, step: Direction, buf: Iterate, entry: int, x0: 
                                       buf.Wc, buf.Wb, x0, parts) != 0:
         return Iterate(buf.x, buf.u, buf.lam, buf.mu, buf.mub, buf.Wc, buf.Wb), None
     trial = Iterate(buf.x, buf.u, buf.lam, buf.mu, buf.mub, buf.Wc, buf.Wb)
-    J, viol = parts.item(0), parts.item(1)
-    if not math.isfinite(J + viol):
-        return trial, (np.inf, np.inf)
-    return trial, (J, viol)
+    return trial, finite_merit_parts(parts.item(0), parts.item(1))
 
 
 def filter_search(solver: ActiveSetSQP, lin: Linearization, it: Iterate, step: Direction,

@@ -17,14 +17,12 @@ its NE correction).
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from .. import compiled
-from ..model.derivatives import CompiledModel
-from ..problem import OptimalControlProblem
+from ..problem import OptimalControlProblem, finite_merit_parts
 from ..result import NMPCResult
 from .initialization import cold_start
 from .iterate import Iterate
@@ -247,11 +245,9 @@ def _compiled_rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate
     itself -- ρ from the three maxima, the non-finite rule of
     :meth:`OptimalControlProblem.merit_parts`, the comparison -- is made here, as in
     :func:`rollout`."""
-    model = ocp.model
-    kernels = model.kernels if isinstance(model, CompiledModel) else None
-    mod = kernels.built() if kernels is not None else None
+    kernels, mod = ocp.built_kernels()
     merit = ocp.merit_entry(it.x, it.u, x0) if mod is not None else 0
-    if kernels is None or not merit:
+    if not merit:
         return None
     c, f8 = np.ascontiguousarray, np.float64
     x = np.empty(it.x.shape)
@@ -260,17 +256,10 @@ def _compiled_rollout(ocp: OptimalControlProblem, x0: np.ndarray, it: Iterate
                                          it.x, c(it.lam, f8), c(it.mu, f8), c(it.mub, f8),
                                          x, out):
         return it  # (x(0) = x0 written; a rollout that is not finite is not kept)
-    J_r, theta_r, J_s, theta_s = (_finite_parts(out.item(0), out.item(1)) +
-                                  _finite_parts(out.item(2), out.item(3)))
+    J_r, theta_r, J_s, theta_s = (finite_merit_parts(out.item(0), out.item(1)) +
+                                  finite_merit_parts(out.item(2), out.item(3)))
     rho = exact_penalty(max(out.item(4), out.item(5), out.item(6)))
     if J_r + rho * theta_r <= J_s + rho * theta_s:
         it.x = x
     return it
 
-
-def _finite_parts(J: float, viol: float) -> tuple[float, float]:
-    """``OptimalControlProblem.merit_parts``' rule: (inf, inf) when J + violation is not
-    finite."""
-    if not math.isfinite(J + viol):
-        return np.inf, np.inf
-    return J, viol

@@ -59,7 +59,7 @@ from robustsets.tolerance import Tolerance, resolve
 from robustsets.validation import check_choice, tolerance_argument
 
 from .. import compiled
-from ..problem import Linearization, OptimalControlProblem
+from ..problem import Linearization, OptimalControlProblem, finite_merit_parts
 from ..result import NMPCResult
 from .active_set import QPOutcome
 from .eqp import build_eqp, project_hessians
@@ -438,9 +438,7 @@ class ActiveSetSQP(QPSubproblem):
                 viol += float(np.maximum(lin.C, 0.0).sum())
             if ocp.ncs:
                 viol += float(np.maximum(lin.Cb[1:], 0.0).sum())
-        if not math.isfinite(J + viol):
-            return np.inf, np.inf
-        return J, viol
+        return finite_merit_parts(J, viol)
 
     # ------------------------------------------------------------------ the iteration
     def _linearization(self, it: Iterate, prog: Progress) -> Linearization:
